@@ -1,0 +1,37 @@
+// TinyRender pinhole camera: full vertical field of view, row 0 at the top.
+// The host passes the forward axis and the right/up axes pre-scaled by
+// tan(fov / 2) (times the aspect ratio for right), so that the raster camera
+// of the real-time mode can use the very same numbers.
+
+typedef struct {
+    float3 origin;
+    float3 forward;
+    float3 right;
+    float3 up;
+    int width;
+    int height;
+} Camera;
+
+Camera make_camera(float4 origin, float4 forward, float4 right, float4 up, int width, int height)
+{
+    Camera c;
+    c.origin = origin.xyz;
+    c.forward = forward.xyz;
+    c.right = right.xyz;
+    c.up = up.xyz;
+    c.width = width;
+    c.height = height;
+    return c;
+}
+
+// Direction through film position (x + jitter.x, y + jitter.y) in pixels.
+float3 camera_ray_dir(const Camera* c, int x, int y, float2 jitter)
+{
+    float sx = 2.0f * ((float)x + jitter.x) / (float)c->width - 1.0f;
+    float sy = 1.0f - 2.0f * ((float)y + jitter.y) / (float)c->height;
+    return normalize(c->forward + sx * c->right + sy * c->up);
+}
+
+#define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
+    int width, int height
+#define CAMERA_ARGS cam_origin, cam_forward, cam_right, cam_up, width, height

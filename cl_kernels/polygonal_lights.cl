@@ -1,0 +1,212 @@
+// Direct illumination from polygonal (triangle-mesh) emitters: the closed
+// form G, and light samples giving the unshadowed integrand g and the
+// shadowed h = V g, shared by the offline integrator and the real-time
+// residual pass.  The shading is Lambertian (the diffuse part of the
+// material) unless BONUS adds the analytic Phong lobe (Arvo 1995).
+
+float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
+{
+#ifdef BONUS
+    return bsdf_eval_cos(b, n, wo, wi);
+#else
+    return bsdf_diffuse_eval_cos(b, n, wi);
+#endif
+}
+
+#ifdef NEED_ANALYTIC
+// G: the unshadowed radiance reflected from every emitter, in closed form.
+float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo)
+{
+    float3 total = (float3)(0.0f);
+#ifdef BONUS
+    float3 wr = reflect_about(wo, sh->n);
+    int exponent = (int)b->exponent;
+#endif
+    for (int e = 0; e < s->num_emitters; ++e) {
+        float form_factor = 0.0f;
+#ifdef BONUS
+        float moment = 0.0f;
+#endif
+        int first = emitter_first_tri(s, e);
+        for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+            float3 a0 = s->emitter_tris[4 * t].xyz - sh->p;
+            float3 e0 = s->emitter_tris[4 * t + 1].xyz;
+            float3 e1 = s->emitter_tris[4 * t + 2].xyz;
+            float3 n_light = s->emitter_tris[4 * t + 3].xyz;
+            form_factor += triangle_form_factor(a0, e0, e1, n_light, sh->n);
+#ifdef BONUS
+            if (b->phong) {
+                moment += triangle_phong_moment(a0, e0, e1, n_light, sh->n, wr, exponent);
+            }
+#endif
+        }
+        // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
+        float3 value = b->kd * form_factor;
+#ifdef BONUS
+        value += b->ks * ((b->exponent + 2.0f) * INV_TWO_PI_F * moment);
+#endif
+        total += emitter_radiance(s, e) * value;
+    }
+    return total;
+}
+#endif
+
+#ifdef NEED_LIGHT_SAMPLES
+typedef struct {
+    float3 g;        // unshadowed integrand over its pdf
+    float3 p;        // the light point, for the shadow ray
+    int shape;       // the emitter's shape (ignored by the shadow ray)
+} LightSample;
+
+#ifdef LIGHT_SOLID_ANGLE
+// Below this solid angle Arvo's construction loses its digits in float32;
+// such triangles are sampled by area instead (the pdf says which).
+#define SPHERICAL_SAMPLING_MIN_SOLID_ANGLE 1e-4f
+
+// Triangle by its solid angle, then a direction uniform in its spherical
+// triangle; back-facing triangles are never chosen.
+bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float3* point, float* pdf_sa)
+{
+    int first = emitter_first_tri(s, e);
+    int count = emitter_tri_count(s, e);
+    float total = 0.0f;
+    for (int t = first; t < first + count; ++t) {
+        float3 a0 = s->emitter_tris[4 * t].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
+            float3 a1 = a0 + s->emitter_tris[4 * t + 1].xyz;
+            float3 a2 = a1 + s->emitter_tris[4 * t + 2].xyz;
+            total += spherical_triangle_solid_angle(normalize(a0), normalize(a1), normalize(a2));
+        }
+    }
+    if (!(total > 0.0f)) {
+        return false;
+    }
+    float target = u.x * total;
+    float omega = 0.0f;
+    int chosen = -1;
+    for (int t = first; t < first + count && chosen < 0; ++t) {
+        float3 a0 = s->emitter_tris[4 * t].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
+            float3 a1 = a0 + s->emitter_tris[4 * t + 1].xyz;
+            float3 a2 = a1 + s->emitter_tris[4 * t + 2].xyz;
+            omega = spherical_triangle_solid_angle(normalize(a0), normalize(a1), normalize(a2));
+            target -= omega;
+            if (target <= 0.0f || t == first + count - 1) {
+                chosen = t;
+            }
+        }
+    }
+    if (chosen < 0 || !(omega > 0.0f)) {
+        return false;
+    }
+    float3 v0 = s->emitter_tris[4 * chosen].xyz;
+    float3 e0 = s->emitter_tris[4 * chosen + 1].xyz;
+    float3 e1 = s->emitter_tris[4 * chosen + 2].xyz;
+    float3 n_light = s->emitter_tris[4 * chosen + 3].xyz;
+    float3 a0 = v0 - p;
+    float select = omega / total;
+    // Reuse u.x, rescaled to [0, 1) within the chosen triangle's share.
+    float u_in = clamp((target + omega) / omega, 0.0f, 0.99999994f);
+    if (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE) {
+        float3 a1 = a0 + e0;
+        float3 dir = sample_spherical_triangle(normalize(a0), normalize(a1), normalize(a1 + e1), omega,
+                                               (float2)(u_in, u.y));
+        float along = dot(dir, n_light);
+        if (!(along < 0.0f)) {
+            return false;
+        }
+        *point = p + (dot(a0, n_light) / along) * dir;
+        *pdf_sa = select / omega;
+    } else {
+        float2 b = sample_triangle_barycentrics((float2)(u_in, u.y));
+        *point = v0 + (b.x + b.y) * e0 + b.y * e1;
+        float3 d = *point - p;
+        float dist2 = dot(d, d);
+        float cos_l = -dot(d, n_light) * rsqrt(dist2);
+        if (!(cos_l > 0.0f)) {
+            return false;
+        }
+        *pdf_sa = select * dist2 / (cos_l * 0.5f * length(cross(e0, e1)));
+    }
+    return true;
+}
+#endif
+
+// One light sample: emitter uniformly, then a point on it.
+LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, Rng* rng)
+{
+    LightSample ls;
+    ls.g = (float3)(0.0f);
+    float u_e = rng_next(rng);
+    float3 u = (float3)(rng_next(rng), rng_next(rng), rng_next(rng));
+    int e = min((int)(u_e * (float)s->num_emitters), s->num_emitters - 1);
+    ls.shape = emitter_shape(s, e);
+    float3 radiance = emitter_radiance(s, e) * (float)s->num_emitters;
+#ifdef LIGHT_SOLID_ANGLE
+    float pdf_sa;
+    if (!emitter_sample_solid_angle(s, e, sh->p, u, &ls.p, &pdf_sa)) {
+        return ls;
+    }
+    float3 wi = normalize(ls.p - sh->p);
+    ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
+#else
+    AreaSample as = emitter_sample_area(s, e, u);
+    ls.p = as.p;
+    float3 d = as.p - sh->p;
+    float dist2 = dot(d, d);
+    float3 wi = d * rsqrt(dist2);
+    float cos_l = -dot(wi, as.n);
+    if (cos_l > 0.0f && dist2 > 0.0f) {
+        ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
+    }
+#endif
+    return ls;
+}
+
+#ifdef NEED_OCCLUSION
+float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* ls)
+{
+    float3 origin = offset_origin(sh, ls->p - sh->p);
+    float3 d = ls->p - origin;
+    float dist = length(d);
+    Ray shadow = make_ray(origin, d / dist, 0.0f, dist * (1.0f - 1e-4f));
+    return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
+}
+
+// Sums over N light samples of h = V g and of g (and of the products that a
+// per-pixel regression coefficient needs), each over its pdf.
+typedef struct {
+    float3 h;
+    float3 g;
+    float3 hg;
+    float3 gg;
+} SampleSums;
+
+SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                                 int samples, Rng* rng)
+{
+    SampleSums sums;
+    sums.h = sums.g = sums.hg = sums.gg = (float3)(0.0f);
+    for (int i = 0; i < samples; ++i) {
+        LightSample ls = polygonal_light_sample(s, sh, b, wo, rng);
+        if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
+            float3 h = ls.g * light_visibility(s, sh, &ls);
+            sums.h += h;
+            sums.g += ls.g;
+            sums.hg += h * ls.g;
+            sums.gg += ls.g * ls.g;
+        }
+    }
+    return sums;
+}
+
+// <h - alpha g>: the control-variate correction that the offline
+// controlVariates method and each real-time residual pass add to alpha G.
+float3 polygonal_residual(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                          int samples, float alpha, Rng* rng)
+{
+    SampleSums sums = polygonal_sample_sums(s, sh, b, wo, samples, rng);
+    return (sums.h - alpha * sums.g) / (float)samples;
+}
+#endif
+#endif  // NEED_LIGHT_SAMPLES

@@ -1,0 +1,26 @@
+"""TinyRender's pinhole camera as the four vectors both the ray-traced kernels
+(cl_kernels/camera.cl) and the raster pass use."""
+
+import math
+
+import numpy as np
+
+
+def camera_vectors(camera, width, height):
+    """(origin, forward, right * tan(fov/2) * aspect, up * tan(fov/2)) as float64 (3,) each."""
+    eye = np.asarray(camera["eye"], dtype=np.float64)
+    at = np.asarray(camera["at"], dtype=np.float64)
+    up = np.asarray(camera["up"], dtype=np.float64)
+    forward = at - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    half = math.tan(math.radians(camera["fov"]) / 2.0)
+    return eye, forward, right * half * (width / height), true_up * half
+
+
+def camera_args(camera, width, height):
+    vectors = camera_vectors(camera, width, height)
+    args = [np.array([*v, 0.0], dtype=np.float32) for v in vectors]
+    return args + [np.int32(width), np.int32(height)]

@@ -1,0 +1,16 @@
+"""Integrators by renderer type."""
+
+from .polygonal import PolygonalIntegrator
+
+INTEGRATORS = {
+    "polygonal": PolygonalIntegrator,
+}
+
+
+def make_integrator(desc):
+    from ..errors import ClrenderError
+    kind = desc.renderer["type"]
+    if kind not in INTEGRATORS:
+        raise ClrenderError(f"renderer type {kind!r} is not available in this build",
+                            desc.path, "renderer.type")
+    return INTEGRATORS[kind](desc)

@@ -1,0 +1,80 @@
+"""type = "polygonal": polygonal area lights (TinyRender assignment 4, extended)."""
+
+from ..errors import ClrenderError
+from .base import BASE_FILES, Integrator, scalar_args
+
+METHOD_DEFINES = {
+    "analytic": "METHOD_ANALYTIC",
+    "area": "METHOD_AREA",
+    "controlVariates": "METHOD_CONTROL_VARIATES",
+    "ratio": "METHOD_RATIO",
+}
+
+
+class PolygonalIntegrator(Integrator):
+    kernel_name = "render_polygonal"
+
+    def __init__(self, desc):
+        super().__init__(desc)
+        if not desc.emitters:
+            raise ClrenderError("a polygonal scene needs at least one emitter (a material with Ke)",
+                                desc.path, "renderer.type")
+        if self.renderer["method"] != "controlVariates" and self.renderer["alpha"] == "auto":
+            raise ClrenderError('alpha = "auto" applies to method = "controlVariates" only',
+                                desc.path, "renderer.alpha")
+
+    @property
+    def method(self):
+        return self.renderer["method"]
+
+    @property
+    def monte_carlo(self):
+        return self.method != "analytic"
+
+    @property
+    def shadowed(self):
+        return self.method in ("controlVariates", "ratio") or (
+            self.method == "area" and self.renderer["traceShadows"])
+
+    @property
+    def bonus(self):
+        return self.renderer["bonus"] and self.has_phong
+
+    def files(self):
+        files = list(BASE_FILES)
+        if self.monte_carlo:
+            files.append("sampling.cl")
+        files += ["bsdf.cl", "emitters.cl"]
+        if self.method != "area":
+            files.append("polygon.cl")
+            if self.bonus:
+                files.append("polygon_phong.cl")
+        return files + ["polygonal_lights.cl", "integrator_polygonal.cl"]
+
+    def defines(self):
+        defines = super().defines()
+        defines[METHOD_DEFINES[self.method]] = 1
+        if self.method != "area":
+            defines["NEED_ANALYTIC"] = 1
+        if self.monte_carlo:
+            defines["NEED_LIGHT_SAMPLES"] = 1
+            if self.renderer["lightSampling"] == "solidAngle":
+                defines["LIGHT_SOLID_ANGLE"] = 1
+        if self.shadowed:
+            defines["NEED_OCCLUSION"] = 1
+            defines["TRACE_SHADOWS"] = 1
+        if self.bonus:
+            defines["BONUS"] = 1
+            defines["HAS_PHONG"] = 1
+        if self.renderer["alpha"] == "auto":
+            defines["ALPHA_AUTO"] = 1
+        return defines
+
+    def samples(self):
+        if self.method == "area":
+            return self.renderer["emitterSamples"]
+        return self.renderer["visSamples"]
+
+    def extra_args(self):
+        alpha = self.renderer["alpha"]
+        return scalar_args(max(self.samples(), 1), 1.0 if alpha == "auto" else alpha)

@@ -1,0 +1,190 @@
+"""TinyRender scene: TOML settings + OBJ shapes -> arrays the renderer uses."""
+
+from dataclasses import dataclass
+from pathlib import Path
+import sys
+import tomllib
+
+import numpy as np
+
+from ..errors import ClrenderError
+from .obj import read_obj
+from . import settings as schema
+
+# A shape counts as a sphere light when every vertex lies within this relative
+# distance of TinyRender's sphere (center = corner mean, radius = aabb.max.x -
+# center.x); otherwise it is a mesh light, sampled by triangle area.
+SPHERE_TOLERANCE = 0.02
+
+
+@dataclass
+class Shape:
+    name: str
+    material: int
+    first_tri: int
+    tri_count: int
+    emitter: int = -1
+
+
+@dataclass
+class Emitter:
+    shape: int
+    radiance: np.ndarray        # Ke, (3,)
+    first_tri: int              # into the emitter triangle arrays
+    tri_count: int
+    area: float
+    is_sphere: bool
+    center: np.ndarray          # TinyRender sphere center
+    radius: float
+
+
+@dataclass
+class Geometry:
+    positions: np.ndarray       # (T, 3, 3) float64
+    normals: np.ndarray         # (T, 3, 3) float64
+    tri_shape: np.ndarray       # (T,) int32
+
+
+@dataclass
+class EmitterTriangles:
+    v0: np.ndarray              # (E, 3) first vertex
+    e0: np.ndarray              # (E, 3) v1 - v0
+    e1: np.ndarray              # (E, 3) v2 - v1
+    normal: np.ndarray          # (E, 3) emitting unit normal; winding is CCW around it
+    area: np.ndarray            # (E,)
+    cdf: np.ndarray             # (E,) per emitter: cumulative area / emitter area
+    emitter: np.ndarray         # (E,) emitter index
+
+
+def tinyrender_sphere(positions):
+    """TinyRender's sphere: mean of all triangle corners, radius from the x extent."""
+    corners = positions.reshape(-1, 3)
+    center = corners.mean(axis=0)
+    radius = corners[:, 0].max() - center[0]
+    return center, float(radius)
+
+
+def _emitter_triangles(positions, normals):
+    """Orient each triangle's winding to its emitting (interpolated) normal."""
+    v0, v1, v2 = positions[:, 0], positions[:, 1], positions[:, 2]
+    face = np.cross(v1 - v0, v2 - v0)
+    twice_area = np.linalg.norm(face, axis=1)
+    flip = np.einsum("ij,ij->i", face, normals.sum(axis=1)) < 0.0
+    v1o = np.where(flip[:, None], v2, v1)
+    v2o = np.where(flip[:, None], v1, v2)
+    unit = np.divide(face, twice_area[:, None], out=np.zeros_like(face), where=twice_area[:, None] > 0)
+    unit = np.where(flip[:, None], -unit, unit)
+    return v0, v1o - v0, v2o - v1o, unit, 0.5 * twice_area
+
+
+class SceneDescription:
+    """Everything read from disk, checked, before any device work."""
+
+    def __init__(self, path, settings, materials, shapes, geometry, emitters, emitter_tris):
+        self.path = Path(path)
+        self.settings = settings
+        self.materials = materials
+        self.shapes = shapes
+        self.geometry = geometry
+        self.emitters = emitters
+        self.emitter_tris = emitter_tris
+
+    @property
+    def camera(self):
+        return self.settings["camera"]
+
+    @property
+    def film(self):
+        return self.settings["film"]
+
+    @property
+    def renderer(self):
+        return self.settings["renderer"]
+
+
+def read_toml(path):
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise ClrenderError("scene file not found", path) from None
+    except OSError as exc:
+        raise ClrenderError(f"cannot read scene file ({exc.strerror})", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ClrenderError(f"invalid TOML ({exc})", path) from None
+
+
+def load_description(path, overrides=None, warn=True):
+    path = Path(path)
+    data = schema.apply_overrides(read_toml(path), overrides)
+    if warn:
+        for key in schema.unknown_keys(data):
+            print(f"clrender: warning: {path}: {key}: unknown key ignored", file=sys.stderr)
+    settings = schema.validate(data, path)
+    objfile = data.get("input", {}).get("objfile")
+    if objfile is None:
+        raise ClrenderError("missing required key", path, "input.objfile")
+    if not isinstance(objfile, str):
+        raise ClrenderError(f"expected a file name, got {objfile!r}", path, "input.objfile")
+    obj_path = (path.parent / objfile).resolve()
+    if not obj_path.is_file():
+        raise ClrenderError(f"OBJ file {obj_path} not found", path, "input.objfile")
+    obj = read_obj(obj_path)
+    if not obj.shapes:
+        raise ClrenderError("the OBJ file holds no faces", obj_path)
+    return build_description(path, settings, obj)
+
+
+def build_description(path, settings, obj):
+    material_names = []
+    materials = []
+    shapes = []
+    positions, normals, tri_shape = [], [], []
+    first = 0
+    for shape_index, obj_shape in enumerate(obj.shapes):
+        name = obj_shape.material
+        if name is None or name not in obj.materials:
+            raise ClrenderError(f"shape {obj_shape.name!r} uses undefined material {name!r}",
+                                obj.path, "usemtl")
+        if name not in material_names:
+            material_names.append(name)
+            materials.append(obj.materials[name])
+        count = len(obj_shape.positions)
+        shapes.append(Shape(obj_shape.name, material_names.index(name), first, count))
+        positions.append(obj_shape.positions)
+        normals.append(obj_shape.normals)
+        tri_shape.append(np.full(count, shape_index, dtype=np.int32))
+        first += count
+    geometry = Geometry(np.concatenate(positions), np.concatenate(normals), np.concatenate(tri_shape))
+
+    emitters = []
+    parts = []
+    emitter_first = 0
+    for shape_index, shape in enumerate(shapes):
+        material = materials[shape.material]
+        if not material.is_emitter:
+            continue
+        tri_pos = geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count]
+        tri_nrm = geometry.normals[shape.first_tri:shape.first_tri + shape.tri_count]
+        v0, e0, e1, unit, area = _emitter_triangles(tri_pos, tri_nrm)
+        total = float(area.sum())
+        if total <= 0.0:
+            raise ClrenderError(f"emitter {shape.name!r} has zero area", obj.path, "Ke")
+        center, radius = tinyrender_sphere(tri_pos)
+        distance = np.linalg.norm(tri_pos.reshape(-1, 3) - center, axis=1)
+        is_sphere = radius > 0.0 and shape.tri_count >= 20 and bool(
+            np.all(np.abs(distance - radius) <= SPHERE_TOLERANCE * radius))
+        shape.emitter = len(emitters)
+        emitters.append(Emitter(shape_index, np.asarray(material.ke, dtype=np.float64), emitter_first,
+                                shape.tri_count, total, is_sphere, center, radius))
+        cdf = np.cumsum(area) / total
+        cdf[-1] = 1.0
+        parts.append((v0, e0, e1, unit, area, cdf, np.full(shape.tri_count, len(emitters) - 1)))
+        emitter_first += shape.tri_count
+    if parts:
+        emitter_tris = EmitterTriangles(*(np.concatenate(column) for column in zip(*parts)))
+    else:
+        emitter_tris = EmitterTriangles(*(np.zeros((0, 3)),) * 4, np.zeros(0), np.zeros(0),
+                                        np.zeros(0, dtype=np.int64))
+    return SceneDescription(path, settings, materials, shapes, geometry, emitters, emitter_tris)

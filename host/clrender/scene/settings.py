@@ -1,0 +1,152 @@
+"""TinyRender TOML keys: defaults, types and the values each may take.
+
+The same table (with clrender's extra keys) is the project's own scene
+format; `--set section.key=value` overrides go through the same checks.
+"""
+
+import math
+import tomllib
+
+from ..errors import ClrenderError
+
+RENDERER_TYPES = ("direct", "polygonal")
+SAMPLING_STRATEGIES = ("area", "solidAngle", "cosineHemisphere", "bsdf", "mis")
+POLYGONAL_METHODS = ("analytic", "area", "controlVariates", "ratio")
+MIS_HEURISTICS = ("balance", "power")
+LIGHT_SAMPLING = ("area", "solidAngle")
+
+# key -> (kind, default, choices); kinds: vec3, float, int, bool, str, alpha
+SCHEMA = {
+    "camera": {
+        "eye": ("vec3", None, None),
+        "at": ("vec3", None, None),
+        "up": ("vec3", None, None),
+        "fov": ("float", 30.0, None),
+    },
+    "film": {
+        "width": ("int", 768, None),
+        "height": ("int", 576, None),
+    },
+    "renderer": {
+        "type": ("str", None, RENDERER_TYPES),
+        "realtime": ("bool", False, None),
+        "test": ("bool", False, None),
+        "bonus": ("bool", False, None),
+        "spp": ("int", 1, None),
+        "samplingStrategy": ("str", "bsdf", SAMPLING_STRATEGIES),
+        "emitterSamples": ("count", 1, None),
+        "bsdfSamples": ("count", 1, None),
+        "misHeuristic": ("str", "balance", MIS_HEURISTICS),
+        "method": ("str", "area", POLYGONAL_METHODS),
+        "traceShadows": ("bool", False, None),
+        "alpha": ("alpha", 1.0, None),
+        "visSamples": ("int", 1, None),
+        "lightSampling": ("str", "area", LIGHT_SAMPLING),
+        "pixelJitter": ("bool", True, None),
+    },
+}
+REQUIRED = {("camera", "eye"), ("camera", "at"), ("camera", "up"), ("renderer", "type")}
+
+
+def parse_override(text):
+    """'section.key=value' with the value parsed as TOML (bare words as strings)."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise ClrenderError(f"override {text!r} is not section.key=value", key="--set")
+    name, raw = text.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return name.strip(), value
+
+
+def apply_overrides(data, overrides):
+    for name, value in (overrides or {}).items():
+        section, key = name.split(".", 1)
+        if section not in SCHEMA or key not in SCHEMA[section]:
+            known = ", ".join(f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s])
+            raise ClrenderError(f"unknown key (known: {known})", key=name)
+        data.setdefault(section, {})[key] = value
+    return data
+
+
+def _check(kind, value, choices, path, key):
+    def fail(expected):
+        raise ClrenderError(f"expected {expected}, got {value!r}", path, key)
+
+    if kind == "vec3":
+        if (not isinstance(value, list) or len(value) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+                or not all(math.isfinite(v) for v in value)):
+            fail("an array of 3 finite numbers")
+        return tuple(float(v) for v in value)
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            fail("a finite number")
+        return float(value)
+    if kind in ("int", "count"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail("an integer")
+        low = 0 if kind == "count" else 1
+        if value < low:
+            fail(f"an integer >= {low}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            fail("true or false")
+        return value
+    if kind == "alpha":
+        if value == "auto":
+            return value
+        return _check("float", value, None, path, key)
+    if kind == "str":
+        if not isinstance(value, str) or value not in choices:
+            fail("one of " + ", ".join(repr(c) for c in choices))
+        return value
+    raise AssertionError(kind)
+
+
+def validate(data, path):
+    """Checked settings: {section: {key: value}} with defaults filled in."""
+    settings = {}
+    for section, keys in SCHEMA.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ClrenderError("expected a table", path, f"[{section}]")
+        settings[section] = {}
+        for key, (kind, default, choices) in keys.items():
+            name = f"{section}.{key}"
+            if key in table:
+                settings[section][key] = _check(kind, table[key], choices, path, name)
+            elif (section, key) in REQUIRED:
+                raise ClrenderError("missing required key", path, name)
+            else:
+                settings[section][key] = default
+    # A real-time scene shows alpha G plus residual passes: offline, that is
+    # the control-variate estimator, unless the file names another method.
+    if settings["renderer"]["realtime"] and "method" not in data.get("renderer", {}):
+        settings["renderer"]["method"] = "controlVariates"
+    fov = settings["camera"]["fov"]
+    if not 0.0 < fov < 180.0:
+        raise ClrenderError(f"field of view must be in (0, 180) degrees, got {fov}", path, "camera.fov")
+    cam = settings["camera"]
+    forward = [a - e for a, e in zip(cam["at"], cam["eye"])]
+    if math.hypot(*forward) == 0.0:
+        raise ClrenderError("eye and at coincide", path, "camera.at")
+    cross = [forward[1] * cam["up"][2] - forward[2] * cam["up"][1],
+             forward[2] * cam["up"][0] - forward[0] * cam["up"][2],
+             forward[0] * cam["up"][1] - forward[1] * cam["up"][0]]
+    if math.hypot(*cross) == 0.0:
+        raise ClrenderError("up is zero or parallel to the view direction", path, "camera.up")
+    return settings
+
+
+def unknown_keys(data):
+    """Keys clrender ignores (other course assignments use more)."""
+    found = []
+    for section, table in data.items():
+        if section == "input" or not isinstance(table, dict):
+            continue
+        known = SCHEMA.get(section, {})
+        found += [f"{section}.{k}" for k in table if k not in known]
+    return found

@@ -1,0 +1,24 @@
+"""Shared fixtures: the course scenes in ../shared (tests skip without them)."""
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "tinyrender"
+SCENES = REPO / "scenes"
+
+
+def shared_scene(relative):
+    """Path of a TinyRender course scene, or skip the test when ../shared is absent."""
+    path = SHARED / relative
+    if not path.exists():
+        pytest.skip(f"course scenes not available ({SHARED})")
+    return path
+
+
+@pytest.fixture
+def shared():
+    if not SHARED.is_dir():
+        pytest.skip(f"course scenes not available ({SHARED})")
+    return SHARED
