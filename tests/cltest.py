@@ -28,6 +28,6 @@ def run(program, context, queue, name, count, inputs, out_shape, out_dtype=np.fl
     out = np.empty(out_shape, dtype=out_dtype)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     buffers = [to_device(context, a) for a in inputs]
-    getattr(program, name)(queue, (count,), None, *buffers, *scalars, out_buf)
+    cl.Kernel(program, name)(queue, (count,), None, *buffers, *scalars, out_buf)
     cl.enqueue_copy(queue, out, out_buf)
     return out

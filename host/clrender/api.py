@@ -58,10 +58,11 @@ class Scene:
         return opencl.assemble(self.integrator.files(), self.integrator.defines())
 
     def kernel(self):
+        import pyopencl as cl
         if self._kernel is None:
             program = opencl.build_program(self.context[0], self.program_source(),
                                            f"{self.path}: renderer.type")
-            self._kernel = getattr(program, self.integrator.kernel_name)
+            self._kernel = cl.Kernel(program, self.integrator.kernel_name)
         return self._kernel
 
 

@@ -1,0 +1,162 @@
+"""BVH closest hit and any hit against brute force over every triangle."""
+
+import numpy as np
+import pytest
+
+from clrender.accel.bvh import build_bvh
+from clrender.scene.loader import load_description
+
+from cltest import build, float4, run
+from conftest import shared_scene
+
+KERNEL = """
+__kernel void trace(__global const float4* nodes, __global const float4* verts, __global const int* shapes,
+                    __global const float4* origins, __global const float4* dirs, __global float4* out)
+{
+    int i = get_global_id(0);
+    Scene s;
+    s.bvh_nodes = nodes;
+    s.tri_verts = verts;
+    s.tri_shape = shapes;
+    Ray r = make_ray(origins[i].xyz, dirs[i].xyz, 0.0f, origins[i].w);
+    Hit h;
+    bool hit = bvh_closest(&s, &r, &h);
+    bool occluded = bvh_occluded(&s, &r, -1);
+    out[i] = (float4)(hit ? h.t : -1.0f, as_float(hit ? h.tri : -1), occluded ? 1.0f : 0.0f, 0.0f);
+}
+"""
+
+
+def brute_force(tris, origins, dirs, tmax):
+    """float64 Moller-Trumbore over all triangles: (t or inf, triangle index)."""
+    v0, v1, v2 = tris[:, 0], tris[:, 1], tris[:, 2]
+    e1, e2 = v1 - v0, v2 - v0
+    best_t = np.full(len(origins), np.inf)
+    best_i = np.full(len(origins), -1)
+    for start in range(0, len(tris), 2048):
+        sl = slice(start, start + 2048)
+        p = np.cross(dirs[:, None, :], e2[None, sl])
+        det = np.einsum("ijk,jk->ij", p, e1[sl])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / det
+            s = origins[:, None, :] - v0[None, sl]
+            u = np.einsum("ijk,ijk->ij", s, p) * inv
+            q = np.cross(s, e1[None, sl])
+            v = np.einsum("ijk,ik->ij", q, dirs) * inv
+            t = np.einsum("ijk,jk->ij", q, e2[sl]) * inv
+            ok = (np.abs(det) > 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < tmax[:, None])
+            t = np.where(ok, t, np.inf)
+        idx = np.argmin(t, axis=1)
+        tt = t[np.arange(len(t)), idx]
+        better = tt < best_t
+        best_t[better] = tt[better]
+        best_i[better] = idx[better] + start
+    return best_t, best_i
+
+
+def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2):
+    tris32 = tris.astype(np.float32)
+    bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
+    ordered = tris32[bvh.order]
+    program, context, queue = build(["common.h", "bvh.cl"], KERNEL, {"NEED_OCCLUSION": 1})
+    rays = np.concatenate([origins, tmax[:, None]], axis=1).astype(np.float32)
+    out = run(program, context, queue, "trace", len(origins),
+              [bvh.nodes, float4(ordered.reshape(-1, 3)), np.zeros(len(tris), np.int32),
+               rays, float4(dirs)], (len(origins), 4))
+    t_gpu = out[:, 0]
+    tri_gpu = out[:, 1].view(np.int32)
+    occluded = out[:, 2] > 0
+    # Brute force on the same float32 data the kernel sees.
+    t_ref, i_ref = brute_force(tris32.astype(np.float64), origins.astype(np.float32).astype(np.float64),
+                               dirs.astype(np.float32).astype(np.float64), tmax)
+    hit_ref = np.isfinite(t_ref)
+    hit = tri_gpu >= 0
+    # Rays that graze an edge within float tolerance may legitimately differ.
+    assert np.mean(hit != hit_ref) <= 1e-3
+    both = hit & hit_ref
+    assert both.sum() >= max(1, min_hit_fraction * len(origins))
+    np.testing.assert_allclose(t_gpu[both], t_ref[both], rtol=1e-4, atol=1e-5)
+    mapped = bvh.order[tri_gpu[both]]
+    same = mapped == i_ref[both]
+    # A different triangle is fine only at an exact tie in distance.
+    ties = np.isclose(t_ref[both], t_gpu[both], rtol=1e-5)
+    assert np.all(same | ties)
+    assert np.mean(same) > 0.99
+    assert np.mean(occluded != hit_ref) <= 1e-3
+    return bvh
+
+
+def random_rays(rng, lo, hi, count):
+    origins = rng.uniform(lo, hi, size=(count, 3))
+    dirs = rng.normal(size=(count, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    return origins, dirs
+
+
+@pytest.mark.parametrize("count", [1, 7, 500, 20000])
+def test_random_triangle_soup(count):
+    rng = np.random.default_rng(count)
+    centers = rng.uniform(-1, 1, size=(count, 1, 3))
+    tris = centers + rng.normal(scale=0.08, size=(count, 3, 3))
+    origins, dirs = random_rays(rng, -1.2, 1.2, 3000)
+    # Half the rays aim at a random point of a random triangle.
+    targets = tris[rng.integers(0, count, 1500)].mean(axis=1)
+    aimed = targets - origins[:1500]
+    dirs[:1500] = aimed / np.linalg.norm(aimed, axis=1, keepdims=True)
+    tmax = np.where(rng.random(3000) < 0.3, rng.uniform(0.1, 1.0, 3000), np.inf)
+    check_traversal(tris, origins, dirs, tmax)
+
+
+def test_degenerate_soup_coincident_centroids():
+    """All centroids equal: the builder must fall back to median splits."""
+    rng = np.random.default_rng(3)
+    count = 300
+    a = rng.normal(scale=0.5, size=(count, 3))
+    b = rng.normal(scale=0.5, size=(count, 3))
+    tris = np.stack([a, b, -(a + b)], axis=1)
+    origins, dirs = random_rays(rng, -1, 1, 2000)
+    bvh = check_traversal(tris, origins, dirs, np.full(2000, np.inf), min_hit_fraction=0.05)
+    assert bvh.depth < 64
+
+
+@pytest.mark.parametrize("scene", ["a4/veach_test/tinyrender/veach_mis.toml",
+                                   "a3/sphere/tinyrender/sphere_area.toml",
+                                   "a4/grid/tinyrender/grid_cv.toml"])
+def test_shared_scene_rays(scene):
+    desc = load_description(shared_scene(scene), warn=False)
+    tris = desc.geometry.positions
+    rng = np.random.default_rng(11)
+    lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)
+    origins, dirs = random_rays(rng, lo, hi, 1500)
+    # Rays from the camera too, which hit the visible surfaces.
+    eye = np.asarray(desc.camera["eye"])
+    at = np.asarray(desc.camera["at"])
+    cam_dirs = (at - eye) + rng.normal(scale=0.3 * np.linalg.norm(at - eye), size=(1500, 3))
+    cam_dirs /= np.linalg.norm(cam_dirs, axis=1, keepdims=True)
+    origins = np.concatenate([origins, np.repeat(eye[None], 1500, axis=0)])
+    dirs = np.concatenate([dirs, cam_dirs])
+    check_traversal(tris, origins, dirs, np.full(len(origins), np.inf))
+
+
+def test_flattening_invariants():
+    rng = np.random.default_rng(5)
+    tris = rng.uniform(-1, 1, size=(5000, 1, 3)) + rng.normal(scale=0.02, size=(5000, 3, 3))
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    bvh = build_bvh(lo, hi)
+    bits = bvh.nodes.view(np.int32)
+    counts = bits[1::2, 3]
+    firsts = bits[0::2, 3]
+    # Every triangle sits in exactly one leaf, inside that leaf's box.
+    covered = np.zeros(len(tris), int)
+    for node in np.flatnonzero(counts > 0):
+        slots = np.arange(firsts[node], firsts[node] + counts[node])
+        covered[slots] += 1
+        assert np.all(lo[bvh.order[slots]] >= bvh.nodes[2 * node, :3])
+        assert np.all(hi[bvh.order[slots]] <= bvh.nodes[2 * node + 1, :3])
+    assert np.all(covered == 1)
+    # Depth-first: an inner node's left child follows it; children lie inside the parent.
+    for node in np.flatnonzero(counts == 0):
+        for child in (node + 1, firsts[node]):
+            assert child > node
+            assert np.all(bvh.nodes[2 * child, :3] >= bvh.nodes[2 * node, :3])
+            assert np.all(bvh.nodes[2 * child + 1, :3] <= bvh.nodes[2 * node + 1, :3])
