@@ -38,15 +38,31 @@ float3 reflect_about(float3 wo, float3 n)
     return 2.0f * dot(n, wo) * n - wo;
 }
 
+// 1 - dot(a, b) of unit vectors as |a - b|^2 / 2: accurate near 0, where
+// 1 - dot(a, b) keeps only the digits above float32 epsilon (a lobe of
+// exponent 10^4 is ~0.01 rad wide: 1 - cos ~ 1e-4).
+float one_minus_dot_unit(float3 a, float3 b)
+{
+    float3 d = a - b;
+    return 0.5f * dot(d, d);
+}
+
+// cos^n from h = 1 - cos: exp(n log1p(-h)), where pow(cos, n) would amplify
+// the rounding of cos n times.  0 at and beyond 90 degrees.
+float power_cosine_h(float h, float exponent)
+{
+    return h < 1.0f ? exp(exponent * log1p(-h)) : 0.0f;
+}
+
 // The glossy term alone: Ks (n + 2) / (2 pi) max(0, wr . wi)^n cos_i.
 float3 bsdf_phong_lobe_eval_cos(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
     float cos_i = dot(n, wi);
-    float cos_r = dot(reflect_about(wo, n), wi);
-    if (cos_i <= 0.0f || cos_r <= 0.0f) {
+    if (cos_i <= 0.0f) {
         return (float3)(0.0f);
     }
-    return b->ks * ((b->exponent + 2.0f) * INV_TWO_PI_F * pow(cos_r, b->exponent) * cos_i);
+    float h = one_minus_dot_unit(reflect_about(wo, n), wi);
+    return b->ks * ((b->exponent + 2.0f) * INV_TWO_PI_F * power_cosine_h(h, b->exponent) * cos_i);
 }
 #endif
 
@@ -68,7 +84,8 @@ float bsdf_pdf(const Bsdf* b, float3 n, float3 wo, float3 wi)
     float pdf = pdf_cosine_hemisphere(dot(n, wi));
 #ifdef HAS_PHONG
     if (b->phong) {
-        float lobe = pdf_power_cosine(dot(reflect_about(wo, n), wi), b->exponent);
+        float h = one_minus_dot_unit(reflect_about(wo, n), wi);
+        float lobe = (b->exponent + 1.0f) * INV_TWO_PI_F * power_cosine_h(h, b->exponent);
         pdf = b->spec_weight * lobe + (1.0f - b->spec_weight) * pdf;
     }
 #endif
@@ -80,18 +97,18 @@ float bsdf_pdf(const Bsdf* b, float3 n, float3 wo, float3 wi)
 float3 bsdf_sample(const Bsdf* b, float3 n, float3 wo, float3 u)
 {
     float3 axis = n;
-    float3 local;
+    float3 lv;
 #ifdef HAS_PHONG
     if (b->phong && u.z < b->spec_weight) {
         axis = reflect_about(wo, n);
-        local = sample_power_cosine(u.xy, b->exponent);
+        lv = sample_power_cosine(u.xy, b->exponent);
     } else
 #endif
     {
-        local = sample_cosine_hemisphere(u.xy);
+        lv = sample_cosine_hemisphere(u.xy);
     }
     float3 t, bt;
     make_frame(axis, &t, &bt);
-    return normalize(local.x * t + local.y * bt + local.z * axis);
+    return normalize(lv.x * t + lv.y * bt + lv.z * axis);
 }
 #endif  // NEED_BSDF_SAMPLING

@@ -61,14 +61,30 @@ float pdf_uniform_cone(float cos_max)
     return 1.0f / (2.0f * M_PI_F * (1.0f - cos_max));
 }
 
-// Power-cosine lobe (n + 1) / (2 pi) cos^n around +z.  cos = u^(1/(n+1)) is
-// evaluated as exp(log(u) / (n + 1)) so that n = 10^4 keeps its precision.
+// The same cone given by h = 1 - cos_max, which small cones (a far sphere
+// light: h ~ r^2 / 2 d^2 can be 1e-6) need: 1 - cos_t = u h is exact in
+// float32 where cos_t itself would round to 1, and sin_t follows from it.
+float3 sample_uniform_cone_h(float2 u, float h)
+{
+    float one_minus = u.x * h;
+    float sin_t = sqrt(fmax(0.0f, one_minus * (2.0f - one_minus)));
+    float phi = 2.0f * M_PI_F * u.y;
+    return (float3)(sin_t * cos(phi), sin_t * sin(phi), 1.0f - one_minus);
+}
+
+float pdf_uniform_cone_h(float h)
+{
+    return h > 0.0f ? 1.0f / (2.0f * M_PI_F * h) : 0.0f;
+}
+
+// Power-cosine lobe (n + 1) / (2 pi) cos^n around +z.  1 - cos = -expm1(log(u) / (n + 1))
+// keeps its digits for n = 10^4 (the lobe is ~0.01 rad wide) and sin follows from it.
 float3 sample_power_cosine(float2 u, float exponent)
 {
-    float cos_t = exp(log(fmax(u.x, 1e-30f)) / (exponent + 1.0f));
-    float sin_t = sqrt(fmax(0.0f, (1.0f - cos_t) * (1.0f + cos_t)));
+    float one_minus = -expm1(log(fmax(u.x, 1e-30f)) / (exponent + 1.0f));
+    float sin_t = sqrt(fmax(0.0f, one_minus * (2.0f - one_minus)));
     float phi = 2.0f * M_PI_F * u.y;
-    return (float3)(sin_t * cos(phi), sin_t * sin(phi), cos_t);
+    return (float3)(sin_t * cos(phi), sin_t * sin(phi), 1.0f - one_minus);
 }
 
 float pdf_power_cosine(float cos_t, float exponent)

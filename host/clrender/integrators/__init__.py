@@ -1,8 +1,10 @@
 """Integrators by renderer type."""
 
+from .direct import DirectIntegrator
 from .polygonal import PolygonalIntegrator
 
 INTEGRATORS = {
+    "direct": DirectIntegrator,
     "polygonal": PolygonalIntegrator,
 }
 

@@ -1,0 +1,49 @@
+// Real-time residual pass: one estimate of the control-variate correction
+// <h - alpha g> per pixel (polygonal_residual, the very function the offline
+// controlVariates method adds to alpha G), for the raster pass of the
+// real-time mode to add to its alpha G.  Same arguments as render_polygonal.
+// The host leaves PIXEL_JITTER undefined so that the rays go through pixel
+// centers, where the raster pass shades its fragments.  Emitters and misses
+// get 0: the raster pass shows them exactly.
+//
+// RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit
+// shape (-1 on a miss) instead, to check that ray (x, y) hits the point that
+// fragment (x, y) shades.
+
+__kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
+                              float alpha, __global float4* out)
+{
+    int x = get_global_id(0);
+    int y = get_global_id(1);
+    if (x >= width || y >= height) {
+        return;
+    }
+    Scene s = make_scene(SCENE_ARGS);
+    Camera cam = make_camera(CAMERA_ARGS);
+    Rng rng = rng_init(seed, (uint)(y * width + x), pass, 0u);
+#ifdef PIXEL_JITTER
+    float2 jitter = rng_next2(&rng);
+#else
+    float2 jitter = (float2)(0.5f);
+#endif
+    Ray ray = make_ray(cam.origin, camera_ray_dir(&cam, x, y, jitter), 0.0f, INFINITY);
+    Hit hit;
+#ifdef RESIDUAL_DEBUG_POSITION
+    float4 value = (float4)(0.0f, 0.0f, 0.0f, -1.0f);
+    if (bvh_closest(&s, &ray, &hit)) {
+        SurfaceHit sh = surface_at(&s, &ray, &hit);
+        value = (float4)(sh.p, (float)sh.shape);
+    }
+    out[y * width + x] = value;
+#else
+    float3 residual = (float3)(0.0f);
+    if (bvh_closest(&s, &ray, &hit)) {
+        SurfaceHit sh = surface_at(&s, &ray, &hit);
+        if (s.shape_emitter[sh.shape] < 0) {
+            Bsdf b = bsdf_of(&s, s.shape_material[sh.shape]);
+            residual = polygonal_residual(&s, &sh, &b, -ray.dir, samples, alpha, &rng);
+        }
+    }
+    out[y * width + x] = (float4)(finite_or_zero(residual), 0.0f);
+#endif
+}

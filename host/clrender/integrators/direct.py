@@ -1,0 +1,87 @@
+"""type = "direct": direct illumination (TinyRender assignments 3 and 4).
+
+samplingStrategy picks the estimator (see docs/direct.md):
+  area, solidAngle     emitterSamples light samples per camera sample
+  cosineHemisphere,    bsdfSamples directions per camera sample
+  bsdf
+  mis                  emitterSamples light (cone for sphere lights, triangle
+                       area for mesh lights) + bsdfSamples BSDF samples, balance
+                       heuristic, or misHeuristic = "power"
+"""
+
+from ..errors import ClrenderError
+from .base import BASE_FILES, Integrator, scalar_args
+
+STRATEGY_DEFINES = {
+    "area": "STRATEGY_AREA",
+    "solidAngle": "STRATEGY_SOLID_ANGLE",
+    "cosineHemisphere": "STRATEGY_COSINE",
+    "bsdf": "STRATEGY_BSDF",
+    "mis": "STRATEGY_MIS",
+}
+EMITTER_STRATEGIES = ("area", "solidAngle", "mis")
+BSDF_STRATEGIES = ("cosineHemisphere", "bsdf", "mis")
+
+
+class DirectIntegrator(Integrator):
+    kernel_name = "render_direct"
+
+    def __init__(self, desc):
+        super().__init__(desc)
+        strategy = self.strategy
+        n_e, n_b = self.renderer["emitterSamples"], self.renderer["bsdfSamples"]
+        if strategy in ("area", "solidAngle") and n_e == 0:
+            raise ClrenderError(f"samplingStrategy = {strategy!r} draws emitterSamples light samples; "
+                                "emitterSamples = 0 leaves nothing to estimate", desc.path,
+                                "renderer.emitterSamples")
+        if strategy in ("cosineHemisphere", "bsdf") and n_b == 0:
+            raise ClrenderError(f"samplingStrategy = {strategy!r} draws bsdfSamples directions; "
+                                "bsdfSamples = 0 leaves nothing to estimate", desc.path,
+                                "renderer.bsdfSamples")
+        if strategy == "mis" and n_e == 0 and n_b == 0:
+            raise ClrenderError("samplingStrategy = 'mis' needs emitterSamples or bsdfSamples > 0",
+                                desc.path, "renderer.emitterSamples")
+
+    @property
+    def strategy(self):
+        return self.renderer["samplingStrategy"]
+
+    @property
+    def samples_emitters(self):
+        return self.strategy in EMITTER_STRATEGIES
+
+    @property
+    def has_sphere_emitters(self):
+        return any(e.is_sphere for e in self.desc.emitters)
+
+    @property
+    def has_mesh_emitters(self):
+        return any(not e.is_sphere for e in self.desc.emitters)
+
+    def files(self):
+        files = list(BASE_FILES) + ["sampling.cl", "bsdf.cl", "emitters.cl"]
+        # MIS needs the cone pdf of a BSDF ray that hits a sphere light.
+        if self.samples_emitters and self.has_sphere_emitters:
+            files.append("emitters_sphere.cl")
+        return files + ["integrator_direct.cl"]
+
+    def defines(self):
+        defines = super().defines()
+        defines[STRATEGY_DEFINES[self.strategy]] = 1
+        if self.has_phong:
+            defines["HAS_PHONG"] = 1
+        if self.strategy in ("bsdf", "mis"):
+            defines["NEED_BSDF_SAMPLING"] = 1
+        if self.samples_emitters:
+            if self.has_sphere_emitters:
+                defines["HAS_SPHERE_EMITTERS"] = 1
+            if self.has_mesh_emitters:
+                defines["HAS_MESH_EMITTERS"] = 1
+                defines["NEED_LIGHT_SAMPLES"] = 1
+                defines["NEED_OCCLUSION"] = 1
+        if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
+            defines["MIS_POWER"] = 1
+        return defines
+
+    def extra_args(self):
+        return scalar_args(self.renderer["emitterSamples"], self.renderer["bsdfSamples"])

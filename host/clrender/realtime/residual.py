@@ -1,0 +1,207 @@
+"""The ray-traced half of the hybrid: 1-spp launches of render_residual
+(cl_kernels/integrator_residual.cl) estimating <h - alpha g> per pixel, their
+exact running mean, and a worker thread that keeps the launches off the
+window's event loop.
+
+Nothing here touches OpenCL or builds the BVH until the first pass is
+requested (ResidualRenderer.render).
+"""
+
+from dataclasses import dataclass
+import queue
+import threading
+import time
+
+import numpy as np
+
+from ..camera import camera_args
+from ..integrators.base import BASE_FILES, scalar_args
+
+RESIDUAL_FILES = BASE_FILES + ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl",
+                               "integrator_residual.cl"]
+
+
+def residual_defines(desc, glossy=False, debug_position=False):
+    """What render_residual needs for this scene: light samples, shadow rays,
+    the light-sampling technique, and the Phong lobe only when the raster
+    pass shades it too (G and <h - alpha g> must use the same BSDF)."""
+    defines = {"NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1}
+    if desc.renderer["lightSampling"] == "solidAngle":
+        defines["LIGHT_SOLID_ANGLE"] = 1
+    if glossy:
+        defines["BONUS"] = 1
+        defines["HAS_PHONG"] = 1
+    if debug_position:
+        defines["RESIDUAL_DEBUG_POSITION"] = 1
+    return defines
+
+
+class ResidualRenderer:
+    """render_residual for one scene; context, BVH and program on first use."""
+
+    def __init__(self, desc, device=None, seed=0, samples=1, alpha=1.0, glossy=False):
+        self.desc = desc
+        self.device = device
+        self.seed = int(seed)
+        self.samples = int(samples)
+        self.alpha = float(alpha)
+        self.glossy = bool(glossy)
+        self._scene = None
+        self._kernels = {}
+        self._out = {}
+
+    @property
+    def built(self):
+        """Whether the OpenCL context and the BVH exist yet."""
+        return self._scene is not None
+
+    def _ensure(self):
+        if self._scene is None:
+            from ..api import Scene
+            scene = Scene(self.desc, device=self.device)
+            scene.device_scene  # BVH and buffers, now
+            self._scene = scene
+        return self._scene
+
+    def program_source(self, debug_position=False):
+        from ..runtime import opencl
+        return opencl.assemble(RESIDUAL_FILES, residual_defines(self.desc, self.glossy, debug_position))
+
+    def _kernel(self, debug_position):
+        if debug_position not in self._kernels:
+            from ..runtime import opencl
+            scene = self._ensure()
+            program = opencl.build_program(scene.context[0], self.program_source(debug_position),
+                                           f"{self.desc.path}: real-time residual pass")
+            self._kernels[debug_position] = program.render_residual
+        return self._kernels[debug_position]
+
+    def render(self, camera, width, height, pass_index, debug_position=False):
+        """One launch: (H, W, 4) float32, row 0 = top; rgb = h - alpha g over
+        `samples` light samples (or hit point and shape with debug_position)."""
+        import pyopencl as cl
+        kernel = self._kernel(debug_position)
+        scene = self._scene
+        context, queue_ = scene.context
+        key = (width, height)
+        if key not in self._out:
+            self._out[key] = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 16)
+        out_buf = self._out[key]
+        args = (scene.device_scene.args + camera_args(camera, width, height)
+                + [np.uint32(self.seed), np.uint32(pass_index)]
+                + scalar_args(self.samples, self.alpha) + [out_buf])
+        kernel(queue_, (width, height), None, *args)
+        out = np.empty((height, width, 4), dtype=np.float32)
+        cl.enqueue_copy(queue_, out, out_buf)
+        return out
+
+
+class ResidualAccumulator:
+    """Exact running mean of the residual passes of one camera view.
+
+    The sum is kept in float64 and divided by the pass count, so the mean of
+    K passes is the mean of the K images to float64 rounding.  Each clear
+    starts a new generation; results of an older generation (passes that were
+    in flight when the camera moved) are refused.
+    """
+
+    def __init__(self, width, height):
+        self.width, self.height = width, height
+        self.sum = np.zeros((height, width, 3), dtype=np.float64)
+        self.count = 0
+        self.generation = 0
+
+    def clear(self):
+        self.sum.fill(0.0)
+        self.count = 0
+        self.generation += 1
+
+    def add(self, image, generation=None):
+        if generation is not None and generation != self.generation:
+            return False
+        self.sum += np.asarray(image, dtype=np.float64)[..., :3]
+        self.count += 1
+        return True
+
+    def mean(self):
+        """float32 (H, W, 3) mean, or None before the first pass."""
+        if self.count == 0:
+            return None
+        return (self.sum / self.count).astype(np.float32)
+
+
+@dataclass
+class PassResult:
+    generation: int
+    pass_index: int
+    image: np.ndarray = None
+    seconds: float = 0.0
+    error: BaseException = None
+
+
+class ResidualWorker:
+    """Runs ResidualRenderer.render on a thread (pyopencl releases the GIL
+    while it waits for the device), one pass at a time."""
+
+    def __init__(self, renderer):
+        self.renderer = renderer
+        self._jobs = queue.Queue()
+        self._results = queue.Queue()
+        self._thread = None
+        self._busy = False
+
+    @property
+    def busy(self):
+        return self._busy
+
+    def submit(self, camera, width, height, pass_index, generation):
+        """Queue one pass unless one is already running; True when queued."""
+        if self._busy:
+            return False
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="clrender-residual", daemon=True)
+            self._thread.start()
+        self._busy = True
+        self._jobs.put((dict(camera), width, height, pass_index, generation))
+        return True
+
+    def _run(self):
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            camera, width, height, pass_index, generation = job
+            start = time.perf_counter()
+            try:
+                image = self.renderer.render(camera, width, height, pass_index)
+                result = PassResult(generation, pass_index, image, time.perf_counter() - start)
+            except BaseException as exc:  # reported on the main thread
+                result = PassResult(generation, pass_index, error=exc)
+            self._results.put(result)
+
+    def poll(self):
+        """Finished passes since the last call (non-blocking)."""
+        done = []
+        while True:
+            try:
+                done.append(self._results.get_nowait())
+            except queue.Empty:
+                break
+        if done:
+            self._busy = False
+        return done
+
+    def wait(self, timeout=None):
+        """Block until the running pass (if any) is done; returns poll()."""
+        if not self._busy:
+            return self.poll()
+        first = self._results.get(timeout=timeout)
+        rest = self.poll()
+        self._busy = False
+        return [first] + rest
+
+    def close(self):
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join(timeout=30)
+            self._thread = None

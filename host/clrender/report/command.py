@@ -1,0 +1,106 @@
+"""The `report` subcommand: `add_parser(subparsers)` registers it."""
+
+import argparse
+from pathlib import Path
+import sys
+
+from ..errors import ClrenderError
+
+
+def cmd_report(args):
+    from ..scene.settings import parse_override
+    from .output import format_table, write_csv, write_json, write_plot
+    from .runner import run_report
+
+    if args.budget <= 0:
+        raise ClrenderError("the budget must be a positive number of seconds", key="--budget")
+    if args.samples < 1:
+        raise ClrenderError("need at least 1 sample per pass", key="--samples")
+    if args.reference_passes < 2:
+        raise ClrenderError("the reference needs at least 2 passes", key="--reference-passes")
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise ClrenderError("not a directory", out, "-o")
+    methods = None
+    if args.methods:
+        methods = [m.strip() for part in args.methods for m in part.split(",") if m.strip()]
+    overrides = dict(parse_override(v) for v in args.set or [])
+    log = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
+    report = run_report(args.scene, overrides, budget=args.budget, methods=methods,
+                        samples=args.samples, target=args.target, max_passes=args.max_passes,
+                        reference_passes=args.reference_passes,
+                        reference_samples=args.reference_samples, cache_dir=args.cache_dir,
+                        refresh_reference=args.refresh_reference, device=args.device, log=log,
+                        keep_images=args.images)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "report.json", report)
+    write_csv(out / "report.csv", report)
+    note = write_plot(out / "error_vs_time.png", report)
+    if args.images:
+        from ..io.exr import write_exr
+        for entry in report["estimators"]:
+            write_exr(out / f"{entry['name']}.exr", entry["image"])
+    print(format_table(report))
+    written = ["report.json", "report.csv"] + ([] if note else ["error_vs_time.png"])
+    print(f"wrote {', '.join(str(out / w) for w in written)}")
+    if note:
+        print(f"note: {note}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register `report` on an argparse subparsers object; returns its parser."""
+    p = subparsers.add_parser(
+        "report", help="error against run time for every estimator that applies to a scene",
+        description="Render each estimator that applies to SCENE progressively (independent "
+                    "one-pass images, running mean) and record wall time and error after each "
+                    "pass against a reference: the closed form where one exists, else a long "
+                    "render cached on disk. Writes report.json, report.csv and error_vs_time.png.")
+    p.add_argument("scene", help="TinyRender TOML scene")
+    p.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
+                   help="pass time per estimator (default 10)")
+    p.add_argument("--methods", action="append", metavar="NAMES",
+                   help="comma-separated estimators to run (a trailing * matches a prefix); "
+                        "default: all that apply")
+    p.add_argument("-o", "--output", default="report", metavar="DIR",
+                   help="output directory (default ./report)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a scene key (value parsed as TOML), repeatable")
+    p.add_argument("--samples", type=int, default=4,
+                   help="light (and BSDF) samples per pixel per pass, the same for every "
+                        "estimator (default 4)")
+    p.add_argument("--target", type=float, default=None, metavar="RELMSE",
+                   help="relative MSE for the time-to-error column (default: the largest "
+                        "final relMSE among the estimators)")
+    p.add_argument("--max-passes", type=int, default=None, help="stop an estimator after this many passes")
+    p.add_argument("--reference-passes", type=int, default=256,
+                   help="passes of a long-render reference (default 256)")
+    p.add_argument("--reference-samples", type=int, default=16,
+                   help="samples per pass of a long-render reference (default 16)")
+    p.add_argument("--cache-dir", default=None,
+                   help="where long-render references are kept (default "
+                        "$CLRENDER_CACHE/reference or ~/.cache/clrender/reference)")
+    p.add_argument("--refresh-reference", action="store_true", help="re-render a cached reference")
+    p.add_argument("--images", action="store_true", help="also write each estimator's final image (EXR)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    p.add_argument("--device", help="OpenCL device: 'P:D' indices or a name substring "
+                                    "(default: PoCL CPU; env CLRENDER_DEVICE)")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    p.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv=None):
+    """Standalone entry (`python -m clrender.report`) until cli.py wires the subcommand."""
+    import traceback
+    parser = argparse.ArgumentParser(prog="clrender")
+    parser.add_argument("--debug", action="store_true")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ClrenderError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"clrender: error: {exc}", file=sys.stderr)
+        return 1

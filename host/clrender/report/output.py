@@ -1,0 +1,144 @@
+"""report.json, report.csv, the printed table and the log-log plot."""
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+import tempfile
+
+COLUMNS = ("passes", "seconds", "rmse", "relmse", "p99")
+
+
+def _atomic_text(path, text):
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _jsonable(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items() if k != "image"}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def write_json(path, report):
+    _atomic_text(path, json.dumps(_jsonable(report), indent=1) + "\n")
+
+
+def write_csv(path, report):
+    import io
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(("estimator",) + COLUMNS)
+    for entry in report["estimators"]:
+        for rec in entry["records"]:
+            writer.writerow([entry["name"]] + [f"{rec[c]:.6g}" if isinstance(rec[c], float) else rec[c]
+                                               for c in COLUMNS])
+    _atomic_text(path, buffer.getvalue())
+
+
+def _fmt(value, spec=".3g"):
+    if value is None:
+        return "-"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "inf"
+    return format(value, spec)
+
+
+def format_table(report):
+    ref = report["reference"]
+    lines = [
+        f"scene: {report['scene']}  ({report['film'][0]}x{report['film'][1]}, {report['problem']})",
+        f"device: {report['device']}   budget: {report['budget_seconds']:g} s per estimator, "
+        f"{report['samples_per_pass']} light samples per pixel per pass",
+        f"reference: {ref['kind']} ({ref['method']}"
+        + (f", {ref['passes']} passes x {ref.get('samples_per_pass')} samples, "
+           f"{'cached' if ref.get('cached') else 'rendered now'}" if ref["kind"] != "closed form" else "")
+        + f"); noise floor relMSE {_fmt(ref['noise_floor_relmse'])}",
+        f"target relMSE {_fmt(report['target_relmse'])} ({report['target_source']}); "
+        f"speed-up = time of {report['baseline']} / time of the estimator at that error",
+        "",
+    ]
+    header = ("estimator", "passes", "seconds", "RMSE", "relMSE", "p99 rel", "efficiency", "slope",
+              "t(target) s", "speed-up")
+    rows = []
+    for e in report["estimators"]:
+        f = e["final"]
+        t = _fmt(e["time_to_target"])
+        if e["time_to_target_how"] == "extrapolated":
+            t += "*"
+        rows.append((e["name"], str(f["passes"]), _fmt(f["seconds"], ".2f"), _fmt(f["rmse"]),
+                     _fmt(f["relmse"]), _fmt(f["p99"]), _fmt(e["efficiency"]),
+                     _fmt(e["slope"], ".2f"), t, _fmt(e["speedup_vs_baseline"], ".2f")))
+    widths = [max(len(header[i]), *(len(r[i]) for r in rows)) for i in range(len(header))]
+    lines.append("  ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(header, widths))))
+    lines.append("  ".join("-" * w for w in widths))
+    for r in rows:
+        lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
+    if any(e["time_to_target_how"] == "extrapolated" for e in report["estimators"]):
+        lines.append("* extrapolated from the last pass (relMSE proportional to 1 / seconds)")
+    for e in report["estimators"]:
+        if e["nonfinite_passes"]:
+            lines.append(f"! {e['name']}: {e['nonfinite_passes']} passes had non-finite samples (set to 0)")
+        if not e["above_floor"]:
+            lines.append(f"! {e['name']}: final relMSE within 3x of the reference's noise floor")
+    for s in report["skipped"]:
+        lines.append(f"left out: {s['name']}: {s['reason']}")
+    for f in report["failed"]:
+        lines.append(f"failed: {f['name']}: {f['error']}")
+    return "\n".join(lines)
+
+
+def write_plot(path, report):
+    """Log-log error against seconds; returns None, or a note when
+    matplotlib (the `report` extra) is missing."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return "matplotlib not installed (pip install 'clrender[report]'): plot skipped"
+    panels = (("relmse", "relative MSE"), ("rmse", "RMSE"), ("p99", "99th percentile per-pixel rel. error"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4))
+    for ax, (key, label) in zip(axes, panels):
+        for e in report["estimators"]:
+            t = [r["seconds"] for r in e["records"]]
+            v = [r[key] for r in e["records"]]
+            ax.loglog(t, v, marker=".", markersize=3, linewidth=1.2, label=e["name"])
+        if key == "relmse":
+            floor = report["reference"]["noise_floor_relmse"]
+            if floor:
+                ax.axhline(floor, color="gray", linestyle="--", linewidth=0.8, label="reference noise")
+            target = report["target_relmse"]
+            if target:
+                ax.axhline(target, color="gray", linestyle=":", linewidth=0.8, label="target")
+        ax.set_xlabel("seconds (pass time)")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{Path(report['scene']).name}: error against time "
+                 f"(reference: {report['reference']['kind']})", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return None
