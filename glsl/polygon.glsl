@@ -63,6 +63,30 @@ Polygon polygon_clip(Polygon poly_in, vec3 plane)
     return poly_out;
 }
 
+// atan2(y, x) for y >= 0, in [0, pi], to a few float32 ulps.  GLSL's atan
+// is not good enough: Mesa's (llvmpipe's) has a relative error of 2e-5, which
+// the edge sum turns into errors of that order in the irradiance; OpenCL's
+// atan2 is within 6 ulps.  Octant reduction to |t| <= tan(pi/8), then the
+// Cephes atanf polynomial.
+float polygon_atan2(float y, float x)
+{
+    float ax = abs(x);
+    bool swap = y > ax;
+    float t = swap ? ax / y : (ax > 0.0 ? y / ax : 0.0);   // in [0, 1]
+    float base = 0.0;
+    if (t > 0.41421356237309503) {
+        base = 0.78539816339744831;
+        t = (t - 1.0) / (t + 1.0);
+    }
+    float z = t * t;
+    float r = (((0.0805374449538 * z - 0.138776856032) * z + 0.199777106478) * z - 0.333329491539) * z * t + t;
+    r += base;
+    if (swap) {
+        r = 1.5707963267948966 - r;
+    }
+    return x < 0.0 ? 3.1415926535897932 - r : r;
+}
+
 // sum_e Theta_e (Gamma_e . axis), Theta = atan2(|a x e|, a . b).
 float polygon_edge_sum(Polygon poly, vec3 axis)
 {
@@ -74,7 +98,7 @@ float polygon_edge_sum(Polygon poly, vec3 axis)
         float cn = length(c);
         float ab = dot(a, poly.v[j]);
         if (cn > 0.0) {
-            float theta = atan(cn, ab);
+            float theta = polygon_atan2(cn, ab);
             sum += theta * (dot(c, axis) / cn);
         }
     }

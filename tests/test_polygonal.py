@@ -7,7 +7,7 @@ import pytest
 import clrender
 from clrender.runtime import opencl
 
-from conftest import shared_scene
+from conftest import SCENES, shared_scene
 from test_loader import write_scene
 
 SMALL = {"film.width": 96, "film.height": 64, "renderer.pixelJitter": False}
@@ -152,3 +152,24 @@ def test_course_polygonal_scenes_render(toml):
     image = clrender.render(scene)
     assert image.shape == (40, 60, 3)
     assert np.isfinite(image).all() and image.max() > 0
+
+
+@pytest.mark.parametrize("name", ["perforated", "star", "logo", "horizon"])
+def test_project_scenes_render(name):
+    path = SCENES / name / f"{name}.toml"
+    scene = clrender.load_scene(path, {"film.width": 60, "film.height": 40, "renderer.spp": 1})
+    if name == "logo":
+        assert scene.desc.emitters[0].tri_count >= 30
+    image = clrender.render(scene)
+    assert np.isfinite(image).all() and image.max() > 0
+
+
+def test_horizon_scene_unshadowed_area_matches_analytic():
+    """The light stands through the floor: the closed form clips it at every
+    floor point's horizon, the Monte Carlo estimator never needs to."""
+    path = SCENES / "horizon" / "horizon.toml"
+    analytic = clrender.render(clrender.load_scene(path, {**SMALL, "renderer.method": "analytic"}))
+    images = independent_renders(path, {"renderer.method": "area", "renderer.traceShadows": False,
+                                        "renderer.emitterSamples": 8, "renderer.spp": 1}, runs=12)
+    z, _, _ = z_scores(images, block_means(analytic[None])[0])
+    assert np.abs(z).max() < Z_MAX

@@ -20,10 +20,11 @@ def glsl_exists(name):
 
 
 class ShaderSource:
-    def __init__(self, name, defines=None):
+    def __init__(self, name, defines=None, text=None):
+        """glsl/`name`, or `text` (its includes still read from glsl/) named `name`."""
         self.defines = dict(defines or {})
         self.files = []
-        lines = read_source("glsl", name).splitlines()
+        lines = (read_source("glsl", name) if text is None else text).splitlines()
         if not lines or not lines[0].startswith("#version"):
             raise ClrenderError("a shader must start with #version", f"glsl/{name}")
         head = [lines[0]] + [f"#define {k} {v}" for k, v in sorted(self.defines.items())]
@@ -54,10 +55,11 @@ def shader_source(name, defines=None):
     return ShaderSource(name, defines).text
 
 
-def build_program(ctx, vertex, fragment, defines=None):
-    """A moderngl program from two glsl/ files; build errors name the files."""
+def build_program(ctx, vertex, fragment, defines=None, fragment_text=None):
+    """A moderngl program from two glsl/ files (or a fragment shader text that
+    includes glsl/ files); build errors name the files."""
     vs = ShaderSource(vertex, defines)
-    fs = ShaderSource(fragment, defines)
+    fs = ShaderSource(fragment, defines, fragment_text)
     try:
         return ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
     except Exception as exc:  # moderngl.Error

@@ -1,0 +1,85 @@
+"""`python -m clrender view SCENE.toml`: the real-time hybrid mode.
+
+add_parser(subparsers) registers the subcommand on clrender's CLI parser;
+cmd_view runs it.  `--headless --passes K -o out.exr [--png]` renders the
+hybrid image offscreen (EGL) instead of opening a window.
+"""
+
+import argparse
+from pathlib import Path
+import sys
+
+from ..errors import ClrenderError
+
+
+def _overrides(values):
+    from ..scene.settings import parse_override
+    return dict(parse_override(v) for v in values or [])
+
+
+def default_output(scene):
+    return Path.cwd() / (Path(scene).stem + ".exr")
+
+
+def cmd_view(args):
+    from ..scene.loader import load_description
+    from .viewer import render_hybrid, run_window, write_outputs
+    output = Path(args.output) if args.output else default_output(args.scene)
+    if output.suffix.lower() != ".exr":
+        raise ClrenderError("output must be an .exr file", output, "-o")
+    desc = load_description(args.scene, _overrides(args.set))
+    test_mode = bool(desc.renderer["test"])
+    if args.headless:
+        passes = args.passes if args.passes is not None else (1 if test_mode else 0)
+        image = render_hybrid(desc, passes=passes, device=args.device, seed=args.seed, warn=not args.quiet)
+        write_outputs(output, image, args.png, args.quiet)
+        return 0
+    run_window(desc, output, png=args.png, device=args.device, seed=args.seed,
+               passes=args.passes or 0, frames=args.frames, continuous=args.continuous,
+               screenshot=args.screenshot, quiet=args.quiet)
+    return 0
+
+
+def add_parser(subparsers):
+    v = subparsers.add_parser(
+        "view", help="real-time hybrid view: rasterized alpha*G plus ray-traced residual passes",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    v.add_argument("scene", help="TinyRender TOML scene (type = \"polygonal\")")
+    v.add_argument("--headless", action="store_true",
+                   help="no window: render offscreen through EGL and write -o")
+    v.add_argument("--passes", type=int, metavar="K",
+                   help="residual passes before the (first) frame (headless default 0, "
+                        "or 1 for test = true scenes)")
+    v.add_argument("-o", "--output", help="output .exr (default: <scene stem>.exr here); in a window "
+                                          "written by test = true scenes and by the P key")
+    v.add_argument("--png", action="store_true", help="also write an sRGB PNG beside the EXR")
+    v.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a scene key (value parsed as TOML), repeatable")
+    v.add_argument("--seed", type=int, default=0, help="random seed of the residual passes (default 0)")
+    v.add_argument("--continuous", action="store_true", help="start with continuous refinement on")
+    v.add_argument("--frames", type=int, metavar="N", help="close the window after N frames")
+    v.add_argument("--screenshot", metavar="PNG", help="write the window's last frame (8-bit sRGB) here")
+    v.add_argument("--quiet", action="store_true", help="no messages")
+    v.add_argument("--device", help="OpenCL device of the residual passes: 'P:D' or a name substring")
+    v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    v.set_defaults(func=cmd_view)
+    return v
+
+
+def main(argv=None):
+    """Stand-alone entry (python -m clrender.realtime.command ...), same as `clrender view`."""
+    parser = argparse.ArgumentParser(prog="clrender")
+    parser.add_argument("--debug", action="store_true")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ClrenderError as exc:
+        if args.debug:
+            raise
+        print(f"clrender: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
