@@ -40,6 +40,17 @@ def _half_area_columns(lo, hi):
     return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 
 
+def _outward_float32(lo, hi):
+    """float32 boxes (the kernel's precision) that contain the given ones."""
+    lo = np.asarray(lo)
+    hi = np.asarray(hi)
+    lo32 = lo.astype(np.float32)
+    hi32 = hi.astype(np.float32)
+    lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
+    hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
+    return lo32, hi32
+
+
 def _segment_positions(start, count):
     """Concatenated ranges start[k] .. start[k] + count[k] and their segment ids."""
     total = int(count.sum())
@@ -50,8 +61,7 @@ def _segment_positions(start, count):
 
 def build_bvh(tri_lo, tri_hi):
     """BVH over boxes (T, 3); returns the depth-first flattened tree."""
-    tri_lo = np.asarray(tri_lo, dtype=np.float64)
-    tri_hi = np.asarray(tri_hi, dtype=np.float64)
+    tri_lo, tri_hi = _outward_float32(tri_lo, tri_hi)
     n = len(tri_lo)
     if n == 0:
         raise ValueError("cannot build a BVH over no triangles")
@@ -61,7 +71,7 @@ def build_bvh(tri_lo, tri_hi):
     box_lo = np.ascontiguousarray(tri_lo.T)
     box_hi = np.ascontiguousarray(tri_hi.T)
     box_c = 0.5 * (box_lo + box_hi)
-    order = np.arange(n)
+    order = np.arange(n, dtype=np.int32)
 
     # Breadth-first node records, appended level by level.
     rec_lo, rec_hi, rec_first, rec_count, rec_left = [], [], [], [], []
@@ -95,8 +105,8 @@ def build_bvh(tri_lo, tri_hi):
             prim_bins[axis] = b
             key = seg * BINS + b
             counts = np.bincount(key, minlength=k * BINS).reshape(k, BINS)
-            b_lo = np.full((3, k * BINS), np.inf)
-            b_hi = np.full((3, k * BINS), -np.inf)
+            b_lo = np.full((3, k * BINS), np.inf, dtype=np.float32)
+            b_hi = np.full((3, k * BINS), -np.inf, dtype=np.float32)
             for c in range(3):
                 np.minimum.at(b_lo[c], key, p_lo[c])
                 np.maximum.at(b_hi[c], key, p_hi[c])
@@ -187,13 +197,8 @@ def _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth)
     nodes = np.zeros((2 * total, 4), dtype=np.float32)
     bits = nodes.view(np.int32)
     leaf = left < 0
-    # Round the bounds outwards so that float32 boxes contain the float32 triangles.
-    lo32 = lo.astype(np.float32)
-    hi32 = hi.astype(np.float32)
-    lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
-    hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
-    nodes[2 * pre, :3] = lo32
-    nodes[2 * pre + 1, :3] = hi32
+    nodes[2 * pre, :3] = lo
+    nodes[2 * pre + 1, :3] = hi
     right_pre = np.where(leaf, 0, pre[np.where(leaf, 0, left + 1)])
     bits[2 * pre, 3] = np.where(leaf, first, right_pre).astype(np.int32)
     bits[2 * pre + 1, 3] = np.where(leaf, counts, 0).astype(np.int32)
