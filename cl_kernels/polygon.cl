@@ -65,22 +65,23 @@ Polygon polygon_clip(const Polygon* in, float3 plane)
     return out;
 }
 
-// sum_e Theta_e (Gamma_e . axis) with Gamma_e = unit(v_i x v_{i+1}).
-// Theta = atan2(|c|, a.b) with c = a x e kept unnormalised: no acos of a
-// rounded dot product and no division by a vanishing norm.
+// Theta_e (Gamma_e . axis) for the edge from a to b = a + e, Gamma_e =
+// unit(a x b).  Theta = atan2(|c|, a.b) with c = a x e kept unnormalised: no
+// acos of a rounded dot product and no division by a vanishing norm.
+float polygon_edge_term(float3 a, float3 e, float3 b, float3 axis)
+{
+    float3 c = cross(a, e);
+    float cn = length(c);
+    return cn > 0.0f ? atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0f;
+}
+
+// sum_e Theta_e (Gamma_e . axis) over the edges of a polygon.
 float polygon_edge_sum(const Polygon* poly, float3 axis)
 {
     float sum = 0.0f;
     for (int i = 0; i < poly->n; ++i) {
         int j = (i + 1 == poly->n) ? 0 : i + 1;
-        float3 a = poly->v[i];
-        float3 c = cross(a, poly->e[i]);
-        float cn = length(c);
-        float ab = dot(a, poly->v[j]);
-        float theta = atan2(cn, ab);
-        if (cn > 0.0f) {
-            sum += theta * (dot(c, axis) / cn);
-        }
+        sum += polygon_edge_term(poly->v[i], poly->e[i], poly->v[j], axis);
     }
     return sum;
 }
@@ -115,11 +116,24 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
         return area * (sum / 3.0f) * M_1_PI_F;
     }
     float inv_scale = 1.0f / d_min;
-    Polygon tri = polygon_triangle(a0 * inv_scale, e0 * inv_scale, e1 * inv_scale);
-    Polygon clipped = polygon_clip(&tri, n);
-    if (clipped.n < 3) {
+    a0 *= inv_scale;
+    a1 *= inv_scale;
+    a2 *= inv_scale;
+    e0 *= inv_scale;
+    e1 *= inv_scale;
+    float h0 = dot(a0, n), h1 = dot(a1, n), h2 = dot(a2, n);
+    float sum;
+    if (h0 >= 0.0f && h1 >= 0.0f && h2 >= 0.0f) {
+        // Wholly above the horizon, the common case: no clipping.
+        sum = polygon_edge_term(a0, e0, a1, n) + polygon_edge_term(a1, e1, a2, n)
+            + polygon_edge_term(a2, -(e0 + e1), a0, n);
+    } else if (h0 <= 0.0f && h1 <= 0.0f && h2 <= 0.0f) {
         return 0.0f;
+    } else {
+        Polygon tri = polygon_triangle(a0, e0, e1);
+        Polygon clipped = polygon_clip(&tri, n);
+        sum = polygon_edge_sum(&clipped, n);
     }
     // Counter-clockwise around n_light seen from its front gives a negative sum.
-    return fmax(0.0f, -polygon_edge_sum(&clipped, n) * (0.5f * M_1_PI_F));
+    return fmax(0.0f, -sum * (0.5f * M_1_PI_F));
 }
