@@ -1,4 +1,4 @@
-"""`python -m clrender`: render, info (and the other subcommands)."""
+"""clrender command line: render, view (real-time), report (error against run time), info."""
 
 import argparse
 from pathlib import Path
@@ -63,6 +63,11 @@ def build_parser():
     i = sub.add_parser("info", help="list OpenCL platforms and devices")
     common(i)
     i.set_defaults(func=cmd_info)
+
+    from .realtime.command import add_parser as add_view
+    from .report.command import add_parser as add_report
+    add_view(sub)
+    add_report(sub)
     return parser
 
 
