@@ -8,7 +8,8 @@
 //
 // RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit
 // shape (-1 on a miss) instead, to check that ray (x, y) hits the point that
-// fragment (x, y) shades.
+// fragment (x, y) shades; RESIDUAL_DEBUG_NORMAL the geometric normal facing
+// the camera (0 on a miss), to find creases.
 
 __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                               float alpha, __global float4* out)
@@ -28,11 +29,15 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
 #endif
     Ray ray = make_ray(cam.origin, camera_ray_dir(&cam, x, y, jitter), 0.0f, INFINITY);
     Hit hit;
-#ifdef RESIDUAL_DEBUG_POSITION
+#if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     float4 value = (float4)(0.0f, 0.0f, 0.0f, -1.0f);
     if (bvh_closest(&s, &ray, &hit)) {
         SurfaceHit sh = surface_at(&s, &ray, &hit);
+#ifdef RESIDUAL_DEBUG_POSITION
         value = (float4)(sh.p, (float)sh.shape);
+#else
+        value = (float4)(sh.ng, (float)sh.shape);
+#endif
     }
     out[y * width + x] = value;
 #else

@@ -1,18 +1,46 @@
 #version 330 core
 // Unshadowed analytic shading alpha * G of one fragment: the Lambert/Arvo
-// irradiance of every emitter triangle, read from a float texture (no cap
-// on the triangle count), as polygonal_analytic in cl_kernels/polygonal_lights.cl.
-// GLOSSY (defined by the host only when some material is Phong and the scene
-// asks for bonus = true) adds the analytic Phong lobe.
+// irradiance of every emitter, as polygonal_analytic in
+// cl_kernels/polygonal_lights.cl (emitter by emitter, triangle by triangle).
+// Emitter data come from a uniform block, or from a float texture when they
+// do not fit one (DATA_IN_TEXTURE): no cap on the triangle count.
+//
+// Shortcut for planar emitters: the edges two triangles of one emitter share
+// cancel in Lambert's edge sum, so when the whole emitter is above the
+// horizon of the shading point (no clipping) and not so small that its sum
+// cancels in float32, the sum runs over its boundary edges only (10 for the
+// 8-triangle star instead of 24).  Otherwise, or with NO_BOUNDARY_EDGES, the
+// triangles are clipped and summed one by one.
+//
+// GLOSSY (defined by the host only when a material is Phong and the scene
+// asks for bonus = true) adds the analytic Phong lobe, triangle by triangle.
 
 #include "polygon.glsl"
 #include_if GLOSSY "polygon_phong.glsl"
 
-// Five texels per emitter triangle: (v0), (v1 - v0), (v2 - v1), (unit
-// emitting normal), (radiance Ke); texel i at (i % tri_tex_width, i / tri_tex_width).
-uniform sampler2D emitter_tris;
-uniform int tri_count;
-uniform int tri_tex_width;
+// Scene data, vec4 records (host/clrender/realtime/raster.py, pack_emitters):
+//   emitter e at 4 e:  (Ke, planar), (plane normal, bounding radius),
+//                      (bounding center, 0), (first triangle record,
+//                      triangle count, first edge record, edge count)
+//   triangle record:   (v0), (v1 - v0), (v2 - v1), (unit emitting normal)
+//   boundary edge:     (start), (exact edge vector)
+#ifdef DATA_IN_TEXTURE
+uniform sampler2D scene_data;
+uniform int data_width;
+vec4 fetch(int i)
+{
+    return texelFetch(scene_data, ivec2(i % data_width, i / data_width), 0);
+}
+#else
+layout(std140) uniform SceneData {
+    vec4 scene_data[DATA_SIZE];
+};
+vec4 fetch(int i)
+{
+    return scene_data[i];
+}
+#endif
+
 uniform float alpha;
 #ifdef GLOSSY
 uniform vec3 eye;
@@ -26,9 +54,50 @@ flat in float v_shape;
 
 layout(location = 0) out vec4 frag_color;
 
-vec3 tri_texel(int i)
+float triangles_form_factor(int first, int count, vec3 p, vec3 n)
 {
-    return texelFetch(emitter_tris, ivec2(i % tri_tex_width, i / tri_tex_width), 0).xyz;
+    float sum = 0.0;
+    for (int k = 0; k < count; ++k) {
+        int r = first + 4 * k;
+        sum += triangle_form_factor(fetch(r).xyz - p, fetch(r + 1).xyz, fetch(r + 2).xyz, fetch(r + 3).xyz, n);
+    }
+    return sum;
+}
+
+float emitter_form_factor(int e, vec3 p, vec3 n)
+{
+    vec4 r0 = fetch(4 * e);
+    vec4 r1 = fetch(4 * e + 1);
+    vec4 r2 = fetch(4 * e + 2);
+    ivec4 index = ivec4(fetch(4 * e + 3));
+#ifndef NO_BOUNDARY_EDGES
+    if (r0.w > 0.5) {
+        vec3 to_center = r2.xyz - p;
+        float radius = r1.w;
+        float dist = length(to_center);
+        // Not small: its edge sum keeps its digits (polygon.cl switches to a
+        // 3-point rule below edge / distance = POLYGON_SMALL_RATIO).
+        if (2.0 * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
+            vec3 start = fetch(index.z).xyz - p;
+            if (dot(start, r1.xyz) >= 0.0) {
+                return 0.0;                      // behind the emitting face
+            }
+            float inv_scale = inversesqrt(dot(start, start));
+            float sum = 0.0;
+            float lowest = 1.0;
+            for (int k = 0; k < index.w; ++k) {
+                vec3 a = (fetch(index.z + 2 * k).xyz - p) * inv_scale;
+                vec3 edge = fetch(index.z + 2 * k + 1).xyz * inv_scale;
+                lowest = min(lowest, dot(a, n));
+                sum += polygon_edge_term(a, edge, a + edge, n);
+            }
+            if (lowest >= 0.0) {
+                return max(0.0, -sum * (0.5 * POLYGON_INV_PI));
+            }
+        }
+    }
+#endif
+    return triangles_form_factor(index.x, index.y, p, n);
 }
 
 void main()
@@ -45,21 +114,22 @@ void main()
     bool phong = dot(v_ks.xyz, vec3(1.0)) > 0.0;
 #endif
     vec3 total = vec3(0.0);
-    for (int t = 0; t < tri_count; ++t) {
-        vec3 a0 = tri_texel(5 * t) - p;
-        vec3 e0 = tri_texel(5 * t + 1);
-        vec3 e1 = tri_texel(5 * t + 2);
-        vec3 n_light = tri_texel(5 * t + 3);
-        vec3 radiance = tri_texel(5 * t + 4);
+    for (int e = 0; e < NUM_EMITTERS; ++e) {
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
-        vec3 value = v_kd * triangle_form_factor(a0, e0, e1, n_light, n);
+        vec3 value = v_kd * emitter_form_factor(e, p, n);
 #ifdef GLOSSY
         if (phong) {
-            float moment = triangle_phong_moment(a0, e0, e1, n_light, n, wr, exponent);
+            ivec4 index = ivec4(fetch(4 * e + 3));
+            float moment = 0.0;
+            for (int k = 0; k < index.y; ++k) {
+                int r = index.x + 4 * k;
+                moment += triangle_phong_moment(fetch(r).xyz - p, fetch(r + 1).xyz, fetch(r + 2).xyz,
+                                                fetch(r + 3).xyz, n, wr, exponent);
+            }
             value += v_ks.xyz * ((v_ks.w + 2.0) * (0.5 * POLYGON_INV_PI) * moment);
         }
 #endif
-        total += radiance * value;
+        total += fetch(4 * e).xyz * value;
     }
     frag_color = vec4(alpha * total, 1.0);
 #endif

@@ -1,17 +1,17 @@
 #version 330 core
 // Hybrid image: the raster pass alpha * G plus the running mean of the
 // ray-traced residual <h - alpha g> (a signed float texture, row 0 = top of
-// the picture, as the OpenCL kernel writes it), then either linear output
-// (offscreen, for EXR) or sRGB encoding for the display.
+// the picture, as the OpenCL kernel writes it); linear output (offscreen,
+// for EXR), or with SRGB defined sRGB-encoded for the display.
 
 uniform sampler2D raster;      // linear radiance, GL orientation (row 0 = bottom)
 uniform sampler2D residual;    // signed mean residual, image orientation (row 0 = top)
 uniform float residual_weight; // 1 once a pass has arrived, 0 before
-uniform int encode_srgb;
 uniform vec2 pixel_scale;      // film pixels per target pixel (1 unless the window is scaled)
 
 layout(location = 0) out vec4 frag_color;
 
+#ifdef SRGB
 vec3 linear_to_srgb(vec3 c)
 {
     c = clamp(c, 0.0, 1.0);
@@ -19,6 +19,7 @@ vec3 linear_to_srgb(vec3 c)
     vec3 high = 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055;
     return mix(high, low, vec3(lessThanEqual(c, vec3(0.0031308))));
 }
+#endif
 
 void main()
 {
@@ -28,5 +29,8 @@ void main()
     if (residual_weight > 0.0) {
         color += residual_weight * texelFetch(residual, ivec2(pixel.x, height - 1 - pixel.y), 0).rgb;
     }
-    frag_color = vec4(encode_srgb != 0 ? linear_to_srgb(color) : color, 1.0);
+#ifdef SRGB
+    color = linear_to_srgb(color);
+#endif
+    frag_color = vec4(color, 1.0);
 }

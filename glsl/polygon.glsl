@@ -1,113 +1,74 @@
-// Lambert/Arvo polygon irradiance for the raster pass: a line-for-line port
-// of cl_kernels/polygon.cl (triangle_form_factor), which stays the one source
-// of truth; tests/test_glsl_polygon.py checks this file against it and
-// against a float64 reference.  Included into fragment shaders by the host
+// Lambert/Arvo polygon irradiance for the raster pass: a port of
+// cl_kernels/polygon.cl (triangle_form_factor, polygon_edge_term), which
+// stays the one source of truth; tests/test_glsl_polygon.py checks this file
+// against it and against a float64 reference.  Included into fragment shaders by the host
 // (host/clrender/realtime/shaders.py), after the #version line.
 
-#define POLYGON_MAX_VERTS 8
 #define POLYGON_SMALL_RATIO 0.01
 #define POLYGON_INV_PI 0.31830988618379067
 
-struct Polygon {
-    vec3 v[POLYGON_MAX_VERTS];   // vertex i relative to the shading point
-    vec3 e[POLYGON_MAX_VERTS];   // edge from vertex i to vertex i + 1
-    int n;
-};
-
-Polygon polygon_triangle(vec3 a0, vec3 e0, vec3 e1)
-{
-    Polygon poly;
-    poly.n = 3;
-    poly.v[0] = a0;
-    poly.v[1] = a0 + e0;
-    poly.v[2] = a0 + e0 + e1;
-    poly.e[0] = e0;
-    poly.e[1] = e1;
-    poly.e[2] = -(e0 + e1);
-    return poly;
-}
-
-// Sutherland-Hodgman clip to the half-space dot(x, plane) >= 0; pieces of
-// original edges keep scaled exact edge vectors.
-Polygon polygon_clip(Polygon poly_in, vec3 plane)
-{
-    Polygon poly_out;
-    poly_out.n = 0;
-    bool pending[POLYGON_MAX_VERTS];
-    for (int i = 0; i < poly_in.n; ++i) {
-        int j = (i + 1 == poly_in.n) ? 0 : i + 1;
-        vec3 a = poly_in.v[i];
-        vec3 e = poly_in.e[i];
-        float da = dot(a, plane);
-        float db = dot(poly_in.v[j], plane);
-        bool a_in = da >= 0.0;
-        bool b_in = db >= 0.0;
-        if (a_in && b_in) {
-            poly_out.v[poly_out.n] = a; poly_out.e[poly_out.n] = e; pending[poly_out.n] = false; poly_out.n++;
-        } else if (a_in) {
-            float t = da / (da - db);
-            poly_out.v[poly_out.n] = a; poly_out.e[poly_out.n] = t * e; pending[poly_out.n] = false; poly_out.n++;
-            poly_out.v[poly_out.n] = a + t * e; pending[poly_out.n] = true; poly_out.n++;
-        } else if (b_in) {
-            float t = da / (da - db);
-            poly_out.v[poly_out.n] = a + t * e; poly_out.e[poly_out.n] = (1.0 - t) * e;
-            pending[poly_out.n] = false; poly_out.n++;
-        }
-    }
-    for (int k = 0; k < poly_out.n; ++k) {
-        if (pending[k]) {
-            int next = (k + 1 == poly_out.n) ? 0 : k + 1;
-            poly_out.e[k] = poly_out.v[next] - poly_out.v[k];
-        }
-    }
-    return poly_out;
-}
-
-// atan2(y, x) for y >= 0, in [0, pi], to a few float32 ulps.  GLSL's atan
-// is not good enough: Mesa's (llvmpipe's) has a relative error of 2e-5, which
+// atan2(y, x) for y >= 0, in [0, pi], to 2 float32 ulps (1 ulp for small
+// angles, where the edge sums of small lights cancel most).  GLSL's atan is
+// not good enough: Mesa's (llvmpipe's) has a relative error of 2e-5, which
 // the edge sum turns into errors of that order in the irradiance; OpenCL's
-// atan2 is within 6 ulps.  Octant reduction to |t| <= tan(pi/8), then the
-// Cephes atanf polynomial.
+// atan2 is within 6 ulps.  One division to t = min / max in [0, 1], then
+// t + t z Q(z), z = t^2, Q of degree 7 fitted to atan's relative error
+// (1.7e-8 in exact arithmetic).
 float polygon_atan2(float y, float x)
 {
     float ax = abs(x);
-    bool swap = y > ax;
-    float t = swap ? ax / y : (ax > 0.0 ? y / ax : 0.0);   // in [0, 1]
-    float base = 0.0;
-    if (t > 0.41421356237309503) {
-        base = 0.78539816339744831;
-        t = (t - 1.0) / (t + 1.0);
-    }
+    float hi = max(y, ax);
+    float t = hi > 0.0 ? min(y, ax) / hi : 0.0;
     float z = t * t;
-    float r = (((0.0805374449538 * z - 0.138776856032) * z + 0.199777106478) * z - 0.333329491539) * z * t + t;
-    r += base;
-    if (swap) {
-        r = 1.5707963267948966 - r;
-    }
+    float q = 0.0029162755480745817;
+    q = q * z - 0.016351714555224307;
+    q = q * z + 0.04318806871935009;
+    q = q * z - 0.07550437567948282;
+    q = q * z + 0.10665294945701599;
+    q = q * z - 0.14210910286238282;
+    q = q * z + 0.19993759949728662;
+    q = q * z - 0.3333315243086469;
+    float r = t + (t * z) * q;
+    r = y > ax ? 1.5707963267948966 - r : r;
     return x < 0.0 ? 3.1415926535897932 - r : r;
 }
 
-// sum_e Theta_e (Gamma_e . axis), Theta = atan2(|a x e|, a . b).
-float polygon_edge_sum(Polygon poly, vec3 axis)
+// Theta_e (Gamma_e . axis) of the edge from a to b = a + e (b passed as
+// computed by the clip, as polygon.cl stores it).
+float polygon_edge_term(vec3 a, vec3 e, vec3 b, vec3 axis)
 {
-    float sum = 0.0;
-    for (int i = 0; i < poly.n; ++i) {
-        int j = (i + 1 == poly.n) ? 0 : i + 1;
-        vec3 a = poly.v[i];
-        vec3 c = cross(a, poly.e[i]);
-        float cn = length(c);
-        float ab = dot(a, poly.v[j]);
-        if (cn > 0.0) {
-            float theta = polygon_atan2(cn, ab);
-            sum += theta * (dot(c, axis) / cn);
-        }
-    }
-    return sum;
+    vec3 c = cross(a, e);
+    float cn = length(c);
+    return cn > 0.0 ? polygon_atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0;
+}
+
+// The part of edge a -> b (exact edge vector e, signed plane distances da,
+// db) inside dot(x, plane) >= 0, as polygon_clip of polygon.cl cuts it;
+// records where the boundary leaves (exit) or re-enters (entry) the
+// half-space.  Branch-free: software rasterizers run both sides of a branch
+// that diverges within a block of fragments anyway.
+float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, float da, float db, vec3 axis,
+                           inout vec3 exit_point, inout vec3 entry_point)
+{
+    bool a_in = da >= 0.0;
+    bool b_in = db >= 0.0;
+    float t = (a_in != b_in) ? da / (da - db) : 0.0;
+    vec3 p = a + t * e;
+    vec3 start = a_in ? a : p;
+    vec3 end = b_in ? b : p;
+    vec3 piece = (a_in && b_in) ? e : (a_in ? t * e : (1.0 - t) * e);
+    exit_point = (a_in && !b_in) ? p : exit_point;
+    entry_point = (!a_in && b_in) ? p : entry_point;
+    return (a_in || b_in) ? polygon_edge_term(start, piece, end, axis) : 0.0;
 }
 
 // Form factor of a uniformly emitting triangle (vertex a0 relative to the
 // shading point, edges e0, e1, counter-clockwise around n_light) seen from a
-// point with normal n: one-sided, clipped to the horizon.
+// point with normal n: one-sided, clipped to the horizon.  polygon.cl clips
+// a general polygon held in arrays; a triangle cut by one plane has at most
+// one exit and one entry point, so here the clip is unrolled into the three
+// edges plus the one new edge along the horizon (arrays indexed at run time
+// are slow on software rasterizers).
 float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
 {
     if (dot(a0, n_light) >= 0.0) {
@@ -118,21 +79,37 @@ float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
     float d_min = min(length(a0), min(length(a1), length(a2)));
     float h_max = max(length(e0), max(length(e1), length(e0 + e1)));
     if (h_max < POLYGON_SMALL_RATIO * d_min) {
-        vec3 ms[3] = vec3[3](a0 + 0.5 * e0, a1 + 0.5 * e1, 0.5 * (a2 + a0));
+        vec3 m0 = a0 + 0.5 * e0;
+        vec3 m1 = a1 + 0.5 * e1;
+        vec3 m2 = 0.5 * (a2 + a0);
         float area = 0.5 * length(cross(e0, e1));
-        float sum = 0.0;
-        for (int k = 0; k < 3; ++k) {
-            float inv_len = inversesqrt(dot(ms[k], ms[k]));
-            vec3 u = ms[k] * inv_len;
-            sum += max(0.0, dot(n, u)) * max(0.0, -dot(n_light, u)) * (inv_len * inv_len);
-        }
+        float il0 = inversesqrt(dot(m0, m0));
+        float il1 = inversesqrt(dot(m1, m1));
+        float il2 = inversesqrt(dot(m2, m2));
+        vec3 u0 = m0 * il0, u1 = m1 * il1, u2 = m2 * il2;
+        float sum = max(0.0, dot(n, u0)) * max(0.0, -dot(n_light, u0)) * (il0 * il0);
+        sum += max(0.0, dot(n, u1)) * max(0.0, -dot(n_light, u1)) * (il1 * il1);
+        sum += max(0.0, dot(n, u2)) * max(0.0, -dot(n_light, u2)) * (il2 * il2);
         return area * (sum / 3.0) * POLYGON_INV_PI;
     }
     float inv_scale = 1.0 / d_min;
-    Polygon tri = polygon_triangle(a0 * inv_scale, e0 * inv_scale, e1 * inv_scale);
-    Polygon clipped = polygon_clip(tri, n);
-    if (clipped.n < 3) {
+    vec3 v0 = a0 * inv_scale;
+    vec3 v1 = a1 * inv_scale;
+    vec3 v2 = a2 * inv_scale;
+    vec3 f0 = e0 * inv_scale;
+    vec3 f1 = e1 * inv_scale;
+    vec3 f2 = -(f0 + f1);
+    float d0 = dot(v0, n), d1 = dot(v1, n), d2 = dot(v2, n);
+    if (max(d0, max(d1, d2)) <= 0.0) {
         return 0.0;
     }
-    return max(0.0, -polygon_edge_sum(clipped, n) * (0.5 * POLYGON_INV_PI));
+    vec3 exit_point = vec3(0.0), entry_point = vec3(0.0);
+    float sum = polygon_clipped_edge(v0, f0, v1, d0, d1, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(v1, f1, v2, d1, d2, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(v2, f2, v0, d2, d0, n, exit_point, entry_point);
+    if (min(d0, min(d1, d2)) < 0.0) {
+        sum += polygon_edge_term(exit_point, entry_point - exit_point, entry_point, n);
+    }
+    // Counter-clockwise around n_light seen from its front gives a negative sum.
+    return max(0.0, -sum * (0.5 * POLYGON_INV_PI));
 }

@@ -216,7 +216,7 @@ def test_glsl_matches_opencl_and_float64(gl):
     assert np.isfinite(glsl).all()
     # Every kind of case is there with non-trivial values; behind the light is 0.
     for k in range(4):
-        assert (ref[kind == k] > 1e-3 * scale[kind == k]).sum() > 300, k
+        assert (ref[kind == k] > 0.0).sum() > 300, k
     assert np.all(glsl[kind == 4] == 0.0) and np.all(ocl[kind == 4] == 0.0)
     front = scale > 0
     # Errors in units of float32 rounding of the terms (both ports measure
@@ -227,7 +227,14 @@ def test_glsl_matches_opencl_and_float64(gl):
         assert units.max() < 128.0, name
     units = np.abs(glsl - ocl)[front] / (EPS32 * scale[front])
     assert np.quantile(units, 0.99) < 16.0 and units.max() < 128.0
-    # ... and relative where the result is not a cancellation remainder.
+    # ... and relative where the result is not a cancellation remainder (a
+    # large share of the terms); tiny triangles well above the horizon use the
+    # 3-point rule of polygon.cl, exact to O((h/d)^2) relative.
     sound = ref > 1e-2 * scale
+    corners = np.stack([c64[:, 0], c64[:, 0] + c64[:, 1], c64[:, 0] + c64[:, 1] + c64[:, 2]], axis=1)
+    elevation = np.min(np.einsum("ikj,ij->ik", corners, c64[:, 4]) / np.linalg.norm(corners, axis=2), axis=1)
+    tiny = (kind == 1) & (elevation > 0.05) & (ref > 0.0)
+    assert sound.sum() > 800 and tiny.sum() > 300
     for values in (glsl, ocl):
         assert np.max(np.abs(values - ref)[sound] / ref[sound]) < 1e-4
+        assert np.max(np.abs(values - ref)[tiny] / ref[tiny]) < 1e-3

@@ -21,23 +21,34 @@ def default_output(scene):
     return Path.cwd() / (Path(scene).stem + ".exr")
 
 
-def cmd_view(args):
+def view_scene(scene, overrides=None, output=None, png=False, headless=False, passes=None, device=None,
+               seed=0, continuous=False, frames=None, screenshot=None, quiet=False):
+    """Open `scene` in the real-time view (or render it offscreen with
+    headless=True).  For `clrender render` of a realtime = true scene too:
+    the TinyRender behaviour is this mode, and test = true adds one pass
+    before the first frame, saves `output` and exits."""
     from ..scene.loader import load_description
     from .viewer import render_hybrid, run_window, write_outputs
-    output = Path(args.output) if args.output else default_output(args.scene)
+    output = Path(output) if output else default_output(scene)
+    if passes is not None and passes < 0:
+        raise ClrenderError(f"expected a number of passes >= 0, got {passes}", key="--passes")
     if output.suffix.lower() != ".exr":
         raise ClrenderError("output must be an .exr file", output, "-o")
-    desc = load_description(args.scene, _overrides(args.set))
-    test_mode = bool(desc.renderer["test"])
-    if args.headless:
-        passes = args.passes if args.passes is not None else (1 if test_mode else 0)
-        image = render_hybrid(desc, passes=passes, device=args.device, seed=args.seed, warn=not args.quiet)
-        write_outputs(output, image, args.png, args.quiet)
+    desc = load_description(scene, overrides)
+    if headless:
+        if passes is None:
+            passes = 1 if desc.renderer["test"] else 0
+        image = render_hybrid(desc, passes=passes, device=device, seed=seed, warn=not quiet)
+        write_outputs(output, image, png, quiet)
         return 0
-    run_window(desc, output, png=args.png, device=args.device, seed=args.seed,
-               passes=args.passes or 0, frames=args.frames, continuous=args.continuous,
-               screenshot=args.screenshot, quiet=args.quiet)
+    run_window(desc, output, png=png, device=device, seed=seed, passes=passes or 0, frames=frames,
+               continuous=continuous, screenshot=screenshot, quiet=quiet)
     return 0
+
+
+def cmd_view(args):
+    return view_scene(args.scene, _overrides(args.set), args.output, args.png, args.headless, args.passes,
+                      args.device, args.seed, args.continuous, args.frames, args.screenshot, args.quiet)
 
 
 def add_parser(subparsers):

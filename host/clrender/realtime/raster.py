@@ -9,7 +9,6 @@ coordinates sx, sy of camera.cl's camera_ray_dir, so fragment (x, y) is
 shaded at the point the ray through pixel center (x, y) hits.
 """
 
-import math
 import time
 
 import numpy as np
@@ -18,10 +17,75 @@ from ..camera import camera_vectors
 from ..runtime.device_scene import material_records
 from .shaders import build_program, glsl_exists
 
-# Emitter triangles: five RGBA32F texels each (see glsl/analytic.frag).
-TEXELS_PER_TRIANGLE = 5
-TRI_TEXTURE_WIDTH = 4095          # a multiple of 5: a triangle never spans two rows
+TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
 NEAR_FRACTION = 1e-3              # near plane = this fraction of the far distance, at least
+PLANAR_TOLERANCE = 1e-6           # relative: normals and vertex offsets from the plane
+
+
+def boundary_edges(starts, vectors):
+    """Indices of the directed triangle edges (start points, exact edge
+    vectors, (3T, 3) each) not cancelled by the same edge run the other way
+    in another triangle: Lambert's edge sum over them equals the sum over
+    all triangles when nothing is clipped.  Matching is exact (float32
+    endpoints); an unmatched interior edge is kept, which stays correct."""
+    starts32 = np.asarray(starts, dtype=np.float32)
+    ends32 = (np.asarray(starts, dtype=np.float64) + vectors).astype(np.float32)
+    keys = [(tuple(a), tuple(b)) for a, b in zip(starts32.tolist(), ends32.tolist())]
+    count = {}
+    for key in keys:
+        count[key] = count.get(key, 0) + 1
+    seen = {}
+    keep = []
+    for index, (a, b) in enumerate(keys):
+        seen[(a, b)] = seen.get((a, b), 0) + 1
+        # Keep the copies of a -> b beyond the number of b -> a copies.
+        if seen[(a, b)] > count.get((b, a), 0):
+            keep.append(index)
+    return np.array(keep, dtype=np.int64)
+
+
+def pack_emitters(desc):
+    """(N, 4) float32 records read by glsl/analytic.frag: per emitter
+    (Ke, planar), (plane normal, radius), (center, 0), (first triangle record,
+    triangle count, first edge record, edge count); then four records per
+    emitter triangle (v0, v1 - v0, v2 - v1, normal); then two per boundary
+    edge of each planar emitter (start, edge vector)."""
+    et = desc.emitter_tris
+    emitters = desc.emitters
+    head = np.zeros((4 * len(emitters), 4))
+    tris = np.zeros((4 * len(et.area), 4))
+    tris[0::4, :3], tris[1::4, :3], tris[2::4, :3], tris[3::4, :3] = et.v0, et.e0, et.e1, et.normal
+    tri_base = len(head)
+    edges = []
+    edge_base = tri_base + len(tris)
+    for index, e in enumerate(emitters):
+        sl = slice(e.first_tri, e.first_tri + e.tri_count)
+        v0, e0, e1, normal = et.v0[sl], et.e0[sl], et.e1[sl], et.normal[sl]
+        corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1)
+        lo, hi = corners.reshape(-1, 3).min(axis=0), corners.reshape(-1, 3).max(axis=0)
+        center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+        n0 = normal[0]
+        offsets = (corners.reshape(-1, 3) - v0[0]) @ n0
+        planar = bool(np.all(np.abs(normal - n0) <= PLANAR_TOLERANCE)
+                      and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
+        first_edge, edge_count = 0, 0
+        if planar:
+            starts = corners.reshape(-1, 3)
+            vectors = np.stack([e0, e1, -(e0 + e1)], axis=1).reshape(-1, 3)
+            keep = boundary_edges(starts, vectors)
+            first_edge = edge_base + 2 * sum(len(x) // 2 for x in edges)
+            block = np.zeros((2 * len(keep), 4))
+            block[0::2, :3], block[1::2, :3] = starts[keep], vectors[keep]
+            edges.append(block)
+            edge_count = len(keep)
+        head[4 * index] = (*e.radiance, 1.0 if planar else 0.0)
+        head[4 * index + 1] = (*n0, radius)
+        head[4 * index + 2] = (*center, 0.0)
+        head[4 * index + 3] = (tri_base + 4 * e.first_tri, e.tri_count, first_edge, edge_count)
+    records = np.concatenate([head, tris] + edges) if edges else np.concatenate([head, tris])
+    if len(records) >= 2 ** 24:
+        raise ValueError("too many emitter triangles for float-coded indices")
+    return records.astype(np.float32)
 
 
 def has_phong(desc):
@@ -89,24 +153,9 @@ class RasterScene:
         self.surface_vertices = np.ascontiguousarray(vertices[~per_corner])
         self.emitter_vertices = np.ascontiguousarray(vertices[per_corner])
 
-        et = desc.emitter_tris
-        count = len(et.area)
-        texels = np.zeros((max(count, 1), TEXELS_PER_TRIANGLE, 4), dtype=np.float32)
-        if count:
-            radiance = np.array([e.radiance for e in desc.emitters], dtype=np.float64)
-            texels[:count, 0, :3] = et.v0
-            texels[:count, 1, :3] = et.e0
-            texels[:count, 2, :3] = et.e1
-            texels[:count, 3, :3] = et.normal
-            texels[:count, 4, :3] = radiance[et.emitter.astype(np.int64)]
-        flat = texels.reshape(-1, 4)
-        width = min(len(flat), TRI_TEXTURE_WIDTH)
-        rows = -(-len(flat) // width)
-        padded = np.zeros((rows * width, 4), dtype=np.float32)
-        padded[:len(flat)] = flat
-        self.tri_texels = padded.reshape(rows, width, 4)
-        self.tri_count = count
-        self.tri_texture_width = width
+        self.records = pack_emitters(desc)
+        self.num_emitters = len(desc.emitters)
+        self.tri_count = len(desc.emitter_tris.area)
 
         positions = geometry.positions.reshape(-1, 3)
         self.bounds = (positions.min(axis=0), positions.max(axis=0))
@@ -125,25 +174,44 @@ class RasterScene:
 class Raster:
     """GL objects of the raster and composite passes at a fixed film size."""
 
-    def __init__(self, ctx, scene, width, height, alpha=1.0, glossy=False):
+    def __init__(self, ctx, scene, width, height, alpha=1.0, glossy=False, data_in_texture=None,
+                 boundary_edges=True):
         import moderngl
         self.ctx = ctx
         self.scene = scene
         self.width, self.height = width, height
         self.alpha = float(alpha)
         self.glossy = bool(glossy)
-        self.defines = {"GLOSSY": 1} if self.glossy else {}
+        if data_in_texture is None:
+            data_in_texture = 16 * len(scene.records) > ctx.info["GL_MAX_UNIFORM_BLOCK_SIZE"]
+        self.defines = {"NUM_EMITTERS": scene.num_emitters}
+        self.defines.update({"DATA_IN_TEXTURE": 1} if data_in_texture else {"DATA_SIZE": len(scene.records)})
+        if self.glossy:
+            self.defines["GLOSSY"] = 1
+        if not boundary_edges:
+            self.defines["NO_BOUNDARY_EDGES"] = 1
         self.surface_program = build_program(ctx, "scene.vert", "analytic.frag", self.defines)
         self.emitter_program = build_program(ctx, "scene.vert", "emitter.frag")
-        self.composite_program = build_program(ctx, "fullscreen.vert", "composite.frag")
+        self._composite = {}
         self._debug_programs = None
+        self.drawn_camera = None      # the camera of the image in self.color
 
-        self.tri_texture = ctx.texture(scene.tri_texels.shape[1::-1], 4, scene.tri_texels.tobytes(), dtype="f4")
-        self.tri_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.surface_program["emitter_tris"].value = 0
-        self.surface_program["tri_count"].value = scene.tri_count
-        self.surface_program["tri_tex_width"].value = scene.tri_texture_width
-        self.surface_program["alpha"].value = self.alpha
+        records = scene.records
+        self.data_in_texture = bool(data_in_texture)
+        if self.data_in_texture:
+            data_width = min(len(records), TEXTURE_WIDTH)
+            rows = -(-len(records) // data_width)
+            padded = np.zeros((rows * data_width, 4), dtype=np.float32)
+            padded[:len(records)] = records
+            self.data = ctx.texture((data_width, rows), 4, padded.tobytes(), dtype="f4")
+            self.data.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.surface_program["scene_data"].value = 0
+            self.surface_program["data_width"].value = data_width
+        else:
+            self.data = ctx.buffer(records.tobytes())
+            self.surface_program["SceneData"].binding = 0
+        if "alpha" in self.surface_program:
+            self.surface_program["alpha"].value = self.alpha
 
         layout = "3f 3f 3f 4f 1f"
         names = ("in_position", "in_normal", "in_kd", "in_ks", "in_shape")
@@ -162,14 +230,11 @@ class Raster:
         self.depth = ctx.depth_renderbuffer((width, height))
         self.fbo = ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth)
         # Signed float residual: the mean <h - alpha g>, row 0 = top of the picture.
-        self.residual = ctx.texture((width, height), 4, dtype="f4")
+        self.residual = ctx.texture((width, height), 3, dtype="f4")
         self.residual.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.residual_weight = 0.0
         self.output = ctx.texture((width, height), 4, dtype="f4")
         self.output_fbo = ctx.framebuffer(color_attachments=[self.output])
-        self.composite_vao = ctx.vertex_array(self.composite_program, [])
-        self.composite_program["raster"].value = 1
-        self.composite_program["residual"].value = 2
 
     def _make_vaos(self, key, surface_program, emitter_program, layout, names):
         vaos = []
@@ -187,7 +252,7 @@ class Raster:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.fbo.clear(0.0, 0.0, 0.0, -1.0 if key == "debug" else 0.0, depth=1.0)
-        self.tri_texture.use(0)
+        self._bind_data()
         data = matrix.T.astype("f4").tobytes()
         for _, vao in self._vaos[key]:
             vao.program["view_projection"].write(data)
@@ -195,6 +260,12 @@ class Raster:
                 vao.program["eye"].value = tuple(float(c) for c in eye)
             vao.render(moderngl.TRIANGLES)
         self.ctx.disable(moderngl.DEPTH_TEST)
+
+    def _bind_data(self):
+        if self.data_in_texture:
+            self.data.use(0)
+        else:
+            self.data.bind_to_uniform_block(0)
 
     def matrix(self, camera):
         vectors = camera_vectors(camera, self.width, self.height)
@@ -205,6 +276,7 @@ class Raster:
         """Raster pass for `camera` ({eye, at, up, fov}) into self.color."""
         matrix, eye = self.matrix(camera)
         self._draw("main", matrix, eye)
+        self.drawn_camera = dict(camera)
 
     def draw_positions(self, camera):
         """(H, W, 4) float32, row 0 = top: world position and shape index of the
@@ -216,6 +288,7 @@ class Raster:
             self._debug_programs = (surface, emitter)
             self._make_vaos("debug", surface, emitter, self._layout, self._names)
         matrix, eye = self.matrix(camera)
+        self.drawn_camera = None
         self._draw("debug", matrix, eye)
         return self._read(self.fbo, 4)
 
@@ -224,10 +297,10 @@ class Raster:
         if mean is None:
             self.residual_weight = 0.0
             return
-        mean = np.asarray(mean, dtype=np.float32)
-        rgba = np.zeros((self.height, self.width, 4), dtype=np.float32)
-        rgba[..., :3] = mean[..., :3]
-        self.residual.write(rgba.tobytes())
+        rgb = np.ascontiguousarray(np.asarray(mean, dtype=np.float32)[..., :3])
+        if rgb.shape != (self.height, self.width, 3):
+            raise ValueError(f"residual of shape {rgb.shape}, expected {(self.height, self.width, 3)}")
+        self.residual.write(rgb)
         self.residual_weight = 1.0
 
     def composite(self, target=None, srgb=False, viewport=None):
@@ -237,12 +310,20 @@ class Raster:
         self.ctx.viewport = viewport or (0, 0, self.width, self.height)
         self.color.use(1)
         self.residual.use(2)
-        program = self.composite_program
+        program, vao = self._composite_pass(bool(srgb))
         program["residual_weight"].value = self.residual_weight
-        program["encode_srgb"].value = 1 if srgb else 0
         vw, vh = self.ctx.viewport[2:]
         program["pixel_scale"].value = (self.width / vw, self.height / vh)
-        self.composite_vao.render(vertices=3)
+        vao.render(vertices=3)
+
+    def _composite_pass(self, srgb):
+        """The composite program, linear or sRGB-encoding, built on first use."""
+        if srgb not in self._composite:
+            program = build_program(self.ctx, "fullscreen.vert", "composite.frag", {"SRGB": 1} if srgb else {})
+            program["raster"].value = 1
+            program["residual"].value = 2
+            self._composite[srgb] = (program, self.ctx.vertex_array(program, []))
+        return self._composite[srgb]
 
     def _read(self, fbo, components):
         raw = fbo.read(components=components, dtype="f4", viewport=(0, 0, self.width, self.height))
@@ -265,11 +346,16 @@ class Raster:
         return 1e3 * (time.perf_counter() - start)
 
     def release(self):
-        for obj in [self.tri_texture, self.color, self.depth, self.fbo, self.residual, self.output,
-                    self.output_fbo, self.composite_vao]:
+        for obj in [self.data, self.color, self.depth, self.fbo, self.residual, self.output,
+                    self.output_fbo]:
             obj.release()
+        for program, vao in self._composite.values():
+            vao.release()
+            program.release()
         for vaos in self._vaos.values():
             for _, vao in vaos:
                 vao.release()
         for _, buffer in self._buffers:
             buffer.release()
+        for program in [self.surface_program, self.emitter_program, *(self._debug_programs or ())]:
+            program.release()

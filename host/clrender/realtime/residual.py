@@ -21,7 +21,10 @@ RESIDUAL_FILES = BASE_FILES + ["sampling.cl", "bsdf.cl", "emitters.cl", "polygon
                                "integrator_residual.cl"]
 
 
-def residual_defines(desc, glossy=False, debug_position=False):
+DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
+
+
+def residual_defines(desc, glossy=False, debug=None):
     """What render_residual needs for this scene: light samples, shadow rays,
     the light-sampling technique, and the Phong lobe only when the raster
     pass shades it too (G and <h - alpha g> must use the same BSDF)."""
@@ -31,8 +34,8 @@ def residual_defines(desc, glossy=False, debug_position=False):
     if glossy:
         defines["BONUS"] = 1
         defines["HAS_PHONG"] = 1
-    if debug_position:
-        defines["RESIDUAL_DEBUG_POSITION"] = 1
+    if debug is not None:
+        defines[DEBUG_DEFINES[debug]] = 1
     return defines
 
 
@@ -63,24 +66,26 @@ class ResidualRenderer:
             self._scene = scene
         return self._scene
 
-    def program_source(self, debug_position=False):
+    def program_source(self, debug=None):
         from ..runtime import opencl
-        return opencl.assemble(RESIDUAL_FILES, residual_defines(self.desc, self.glossy, debug_position))
+        return opencl.assemble(RESIDUAL_FILES, residual_defines(self.desc, self.glossy, debug))
 
-    def _kernel(self, debug_position):
-        if debug_position not in self._kernels:
+    def _kernel(self, debug=None):
+        if debug not in self._kernels:
             from ..runtime import opencl
             scene = self._ensure()
-            program = opencl.build_program(scene.context[0], self.program_source(debug_position),
+            program = opencl.build_program(scene.context[0], self.program_source(debug),
                                            f"{self.desc.path}: real-time residual pass")
-            self._kernels[debug_position] = program.render_residual
-        return self._kernels[debug_position]
+            import pyopencl as cl
+            self._kernels[debug] = cl.Kernel(program, "render_residual")
+        return self._kernels[debug]
 
-    def render(self, camera, width, height, pass_index, debug_position=False):
+    def render(self, camera, width, height, pass_index, debug=None):
         """One launch: (H, W, 4) float32, row 0 = top; rgb = h - alpha g over
-        `samples` light samples (or hit point and shape with debug_position)."""
+        `samples` light samples.  debug = "position" / "normal" (tests): the
+        hit point / geometric normal, and the hit shape (-1 on a miss) in w."""
         import pyopencl as cl
-        kernel = self._kernel(debug_position)
+        kernel = self._kernel(debug)
         scene = self._scene
         context, queue_ = scene.context
         key = (width, height)
@@ -108,6 +113,7 @@ class ResidualAccumulator:
     def __init__(self, width, height):
         self.width, self.height = width, height
         self.sum = np.zeros((height, width, 3), dtype=np.float64)
+        self._mean64 = np.empty_like(self.sum)
         self.count = 0
         self.generation = 0
 
@@ -119,7 +125,7 @@ class ResidualAccumulator:
     def add(self, image, generation=None):
         if generation is not None and generation != self.generation:
             return False
-        self.sum += np.asarray(image, dtype=np.float64)[..., :3]
+        np.add(self.sum, np.asarray(image)[..., :3], out=self.sum)
         self.count += 1
         return True
 
@@ -127,7 +133,8 @@ class ResidualAccumulator:
         """float32 (H, W, 3) mean, or None before the first pass."""
         if self.count == 0:
             return None
-        return (self.sum / self.count).astype(np.float32)
+        np.divide(self.sum, self.count, out=self._mean64)
+        return self._mean64.astype(np.float32)
 
 
 @dataclass

@@ -6,8 +6,10 @@ running mean); run_window drives it from a window's event loop, and
 render_hybrid renders K passes offscreen.
 """
 
+from collections import deque
 import math
 from pathlib import Path
+import statistics
 import struct
 import sys
 import time
@@ -19,6 +21,7 @@ from ..errors import ClrenderError
 from .raster import Raster, RasterScene, glossy_raster_available, wants_glossy
 from .residual import ResidualAccumulator, ResidualRenderer, ResidualWorker
 
+FRAME_RATE = 60
 HELP = ("space: one residual pass   R: continuous refinement on/off   W/A/S/D + mouse drag: move "
         "(clears the residual)   P: save image   Esc: quit")
 
@@ -107,10 +110,33 @@ class HybridView:
         self.accum = ResidualAccumulator(self.width, self.height)
         self._worker = None
         self.next_pass_index = 0      # Philox counter of the next pass, never reused
-        self.raster_ms = None
-        self.residual_ms = None
+        # Medians of recent timings; the first raster pass (which compiles
+        # the shaders on the GL side) and the first residual pass (which
+        # builds the BVH and the program) count only until others come.
+        self._times = {"raster": deque(maxlen=15), "residual": deque(maxlen=5)}
+        self._first_ms = {}
         extent = self.scene.bounds[1] - self.scene.bounds[0]
         self.speed = 0.5 * float(np.linalg.norm(extent))   # scene units per second
+
+    def _record(self, kind, ms):
+        if kind in self._first_ms:
+            self._times[kind].append(ms)
+        else:
+            self._first_ms[kind] = ms
+
+    def _median(self, kind):
+        times = self._times[kind]
+        return statistics.median(times) if times else self._first_ms.get(kind)
+
+    @property
+    def raster_ms(self):
+        """Milliseconds per raster pass (median of the recent ones), or None."""
+        return self._median("raster")
+
+    @property
+    def residual_ms(self):
+        """Milliseconds per residual pass (median of the recent ones), or None."""
+        return self._median("residual")
 
     @property
     def passes(self):
@@ -137,7 +163,7 @@ class HybridView:
     def _take(self, image, generation, seconds):
         if self.accum.add(image, generation):
             self.raster.upload_residual(self.accum.mean())
-            self.residual_ms = 1e3 * seconds
+            self._record("residual", 1e3 * seconds)
             return True
         return False
 
@@ -172,10 +198,17 @@ class HybridView:
 
     # frames
     def frame(self, target=None, srgb=False, viewport=None):
-        """Raster pass and composite into target; records raster_ms."""
-        ms = self.raster.timed_frame(self.camera, target, srgb, viewport)
-        self.raster_ms = ms if self.raster_ms is None else 0.9 * self.raster_ms + 0.1 * ms
-        return ms
+        """Composite into target (default: the linear output texture); the
+        raster pass runs again only when the camera has changed since the
+        last one (its time is raster_ms).  Returns whether it ran."""
+        drawn = self.raster.drawn_camera != self.camera
+        if drawn:
+            start = time.perf_counter()
+            self.raster.draw(self.camera)
+            self.ctx.finish()
+            self._record("raster", 1e3 * (time.perf_counter() - start))
+        self.raster.composite(target, srgb, viewport)
+        return drawn
 
     def image(self):
         """The linear hybrid image (H, W, 3) float32, row 0 = top."""
@@ -183,9 +216,8 @@ class HybridView:
         return self.raster.read_output()
 
     def current_image(self):
-        """The linear hybrid image of the last raster pass, without redrawing it."""
-        self.raster.composite()
-        return self.raster.read_output()
+        """The linear hybrid image of the last frame's camera."""
+        return self.image()
 
     def status(self):
         parts = [f"{self.passes} pass{'es' if self.passes != 1 else ''}"]
@@ -264,79 +296,131 @@ def write_png_bytes(path, rgb8):
 
 # --- the window -----------------------------------------------------------
 
+class ViewerWindow:
+    """A moderngl-window window showing a HybridView.
+
+    Keys: space queues one residual pass on the worker thread, R toggles
+    continuous refinement, W/A/S/D (held) and a mouse drag move the camera,
+    P saves the linear image to `output`, Esc closes.  The title shows the
+    pass count and the milliseconds per raster frame and per residual pass.
+    """
+
+    def __init__(self, desc, output=None, png=False, device=None, seed=0, continuous=False,
+                 window="pyglet", quiet=False):
+        import moderngl_window as mglw
+        self.desc = desc
+        self.output = output
+        self.png = png
+        self.quiet = quiet
+        self.continuous = continuous
+        self.save_requested = False
+        try:
+            window_cls = mglw.get_local_window_cls(window)
+            self.win = window_cls(title=f"clrender: {desc.path.name}", gl_version=(3, 3),
+                                  size=(desc.film["width"], desc.film["height"]), resizable=False,
+                                  vsync=False, cursor=True)
+        except Exception as exc:
+            raise ClrenderError(f"cannot open a window ({exc}); use --headless for offscreen rendering",
+                                desc.path) from None
+        mglw.activate_context(window=self.win)
+        self.keys = self.win.keys
+        self.view = HybridView(self.win.ctx, desc, device=device, seed=seed, warn=not quiet)
+        self.win.key_event_func = self.on_key
+        self.win.mouse_drag_event_func = self.on_drag
+        self.frames = 0
+        self._last = time.perf_counter()
+
+    def on_key(self, key, action, modifiers):
+        if action != self.keys.ACTION_PRESS:
+            return
+        if key == self.keys.SPACE:
+            self.view.request_pass()
+        elif key == self.keys.R:
+            self.continuous = not self.continuous
+        elif key == self.keys.P:
+            self.save_requested = True
+
+    def on_drag(self, x, y, dx, dy):
+        self.view.set_camera(rotate_camera(self.view.camera, yaw=-0.004 * dx, pitch=-0.004 * dy))
+
+    @property
+    def closing(self):
+        return self.win.is_closing
+
+    def title(self):
+        refining = ", refining" if self.continuous else ""
+        return f"clrender: {self.desc.path.name}: {self.view.status()}{refining}"
+
+    def step(self):
+        """One frame: camera keys, finished passes, raster + composite, swap."""
+        view, win, keys = self.view, self.win, self.keys
+        now = time.perf_counter()
+        dt, self._last = min(now - self._last, 0.1), now
+        forward = (win.is_key_pressed(keys.W) - win.is_key_pressed(keys.S)) * view.speed * dt
+        right = (win.is_key_pressed(keys.D) - win.is_key_pressed(keys.A)) * view.speed * dt
+        if forward or right:
+            view.set_camera(move_camera(view.camera, forward, right))
+        view.poll()
+        if self.continuous:
+            view.request_pass()
+        vw, vh = win.buffer_size
+        view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh))
+        win.title = self.title()
+        if self.save_requested:
+            self.save_requested = False
+            self.save()
+        self.frames += 1
+
+    def swap(self):
+        """Show the frame and take the window's events; at most FRAME_RATE
+        frames a second, so that an idle view leaves the CPU to the residual
+        passes (the OpenCL device here is the same CPU)."""
+        self.win.swap_buffers()
+        rest = 1.0 / FRAME_RATE - (time.perf_counter() - self._last)
+        if rest > 0:
+            time.sleep(rest)
+
+    def screenshot(self):
+        """The window's framebuffer as displayed, (H, W, 3) uint8, row 0 = top."""
+        vw, vh = self.win.buffer_size
+        raw = self.win.fbo.read(components=3, viewport=(0, 0, vw, vh))
+        return np.frombuffer(raw, np.uint8).reshape(vh, vw, 3)[::-1].copy()
+
+    def save(self):
+        if self.output is not None:
+            write_outputs(self.output, self.view.current_image(), self.png, self.quiet)
+
+    def close(self):
+        self.view.close()
+        self.win.destroy()
+
+
 def run_window(desc, output, png=False, device=None, seed=0, passes=0, frames=None,
                continuous=False, screenshot=None, window="pyglet", quiet=False):
     """Open the interactive window.  `passes` residual passes run before the
-    first frame (test = true: one pass, then save `output` and exit);
-    `frames` closes the window after that many frames (for tests);
+    first frame; test = true scenes run one, show one frame, save `output` and
+    exit; `frames` closes the window after that many frames (for tests);
     `screenshot` writes the window's last frame as an 8-bit PNG."""
-    import moderngl_window as mglw
-
     test_mode = bool(desc.renderer["test"])
     if test_mode:
-        passes = max(passes, 1)
-        frames = 1
-    try:
-        window_cls = mglw.get_local_window_cls(window)
-        win = window_cls(title=f"clrender: {desc.path.name}", gl_version=(3, 3),
-                         size=(desc.film["width"], desc.film["height"]), resizable=False, vsync=False,
-                         cursor=True)
-    except Exception as exc:
-        raise ClrenderError(f"cannot open a window ({exc}); use --headless for offscreen rendering",
-                            desc.path) from None
-    mglw.activate_context(window=win)
-    view = HybridView(win.ctx, desc, device=device, seed=seed, warn=not quiet)
-    keys = win.keys
-    state = {"continuous": continuous, "save": False, "error": None}
-
-    def on_key(key, action, modifiers):
-        if action != keys.ACTION_PRESS:
-            return
-        if key == keys.SPACE:
-            view.request_pass()
-        elif key == keys.R:
-            state["continuous"] = not state["continuous"]
-        elif key == keys.P:
-            state["save"] = True
-
-    def on_drag(x, y, dx, dy):
-        view.set_camera(rotate_camera(view.camera, yaw=-0.004 * dx, pitch=-0.004 * dy))
-
-    win.key_event_func = on_key
-    win.mouse_drag_event_func = on_drag
+        passes, frames = max(passes, 1), 1
+    viewer = ViewerWindow(desc, output, png, device, seed, continuous, window, quiet)
     if not quiet:
         print(f"clrender view: {HELP}", file=sys.stderr)
     try:
         for _ in range(passes):
-            view.run_pass()
-        count = 0
-        last = time.perf_counter()
-        while not win.is_closing:
-            now = time.perf_counter()
-            dt, last = min(now - last, 0.1), now
-            forward = (win.is_key_pressed(keys.W) - win.is_key_pressed(keys.S)) * view.speed * dt
-            right = (win.is_key_pressed(keys.D) - win.is_key_pressed(keys.A)) * view.speed * dt
-            if forward or right:
-                view.set_camera(move_camera(view.camera, forward, right))
-            view.poll()
-            if state["continuous"]:
-                view.request_pass()
-            vw, vh = win.buffer_size
-            view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh))
-            refining = ", refining" if state["continuous"] else ""
-            win.title = f"clrender: {desc.path.name}: {view.status()}{refining}"
-            count += 1
-            last_frame = frames is not None and count >= frames
-            if last_frame and screenshot:
-                raw = win.fbo.read(components=3, viewport=(0, 0, vw, vh))
-                write_png_bytes(screenshot, np.frombuffer(raw, np.uint8).reshape(vh, vw, 3)[::-1])
-            if state["save"] or (last_frame and test_mode):
-                state["save"] = False
-                write_outputs(output, view.current_image(), png, quiet)
-            win.swap_buffers()
-            if last_frame:
+            viewer.view.run_pass()
+        while not viewer.closing:
+            viewer.step()
+            last = frames is not None and viewer.frames >= frames
+            if last:
+                if screenshot:
+                    write_png_bytes(screenshot, viewer.screenshot())
+                if test_mode:
+                    viewer.save()
+            viewer.swap()
+            if last:
                 break
-        return view.passes
+        return viewer.view.passes
     finally:
-        view.close()
-        win.destroy()
+        viewer.close()

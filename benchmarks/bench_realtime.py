@@ -1,0 +1,143 @@
+"""Real-time hybrid mode: raster frame time (software OpenGL, llvmpipe through
+EGL) and residual pass time (OpenCL, PoCL CPU) at 600x400.
+
+    python benchmarks/bench_realtime.py [--frames 40] [--passes 12] [--json out.json]
+
+A raster frame is the raster pass (alpha * G per fragment from every emitter
+triangle) plus the composite, finished on the GL side (ctx.finish).  A
+residual pass is one 1-spp launch of render_residual, its read-back, the
+running-mean update and the texture upload; the first pass (BVH, program
+build) is timed apart as "first pass".  Medians.  Scenes: the course's star
+and polygon scenes (no occluders: the residual is zero, the pass still traces
+every ray) and grid scene (shadows), and the project's 48-triangle logo light
+(scenes/logo); without it, a generated 32-triangle star light stands in.
+"""
+
+import argparse
+import json
+import math
+from pathlib import Path
+import statistics
+import sys
+import tempfile
+import time
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "tinyrender"
+sys.path.insert(0, str(REPO / "host"))
+
+TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0}
+TARGET_RASTER_MANY_MS = 33.0        # a 30+-triangle light
+TARGET_RESIDUAL_MS = 100.0
+
+
+def star_light_scene(directory, points=16):
+    """A floor, a box occluder and a star light of 2 * points triangles."""
+    directory = Path(directory)
+    lines = ["mtllib star32.mtl", "o light"]
+    center, r_out, r_in, height = (0.0, 2.5, 0.0), 1.2, 0.5, 2.5
+    verts = [(center[0], height, center[2])]
+    for k in range(2 * points):
+        angle = math.pi * k / points
+        radius = r_out if k % 2 == 0 else r_in
+        verts.append((radius * math.cos(angle), height, radius * math.sin(angle)))
+    for v in verts:
+        lines.append("v %.6f %.6f %.6f" % v)
+    lines += ["vn 0 -1 0", "usemtl light"]
+    n = len(verts)
+    for k in range(2 * points):
+        a, b = 2 + k, 2 + (k + 1) % (2 * points)
+        lines.append(f"f 1//1 {b}//1 {a}//1")
+    base = n
+    lines += ["o floor", "v -6 0 -6", "v 6 0 -6", "v 6 0 6", "v -6 0 6", "vn 0 1 0", "usemtl diffuse",
+              f"f {base + 1}//2 {base + 4}//2 {base + 3}//2 {base + 2}//2"]
+    lines += ["o box"]
+    box = [(x, y, z) for x in (-0.4, 0.4) for y in (0.0, 0.8) for z in (-0.4, 0.4)]
+    for v in box:
+        lines.append("v %.2f %.2f %.2f" % v)
+    b0 = base + 5
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    for f in faces:
+        lines.append("f " + " ".join(str(b0 + i) for i in f))
+    (directory / "star32.obj").write_text("\n".join(lines) + "\n")
+    (directory / "star32.mtl").write_text("newmtl light\nKe 6 6 6\n\nnewmtl diffuse\nKd 0.5 0.5 0.5\nillum 7\n")
+    (directory / "star32.toml").write_text(
+        '[input]\nobjfile = "star32.obj"\n[camera]\neye = [5.0, 3.0, 5.0]\nat = [0.0, 0.5, 0.0]\n'
+        'up = [0.0, 1.0, 0.0]\nfov = 40.0\n[film]\nwidth = 600\nheight = 400\n'
+        '[renderer]\ntype = "polygonal"\nrealtime = true\n')
+    return directory / "star32.toml"
+
+
+def scenes(workdir):
+    found = []
+    for name, rel in (("star", "a4/star/tinyrender/star_analytic_realtime.toml"),
+                      ("polygon", "a4/polygon/tinyrender/polygon_analytic_realtime.toml"),
+                      ("grid", "a4/grid/tinyrender/grid_cv_realtime.toml")):
+        if (SHARED / rel).is_file():
+            found.append((name, SHARED / rel))
+        else:
+            print(f"skipping {name}: {SHARED / rel} not found", file=sys.stderr)
+    logo = REPO / "scenes" / "logo" / "logo.toml"
+    if logo.is_file():
+        found.append(("logo", logo))
+    else:
+        found.append(("star32", star_light_scene(workdir)))
+    return found
+
+
+def bench_scene(ctx, path, frames, passes):
+    from clrender.scene.loader import load_description
+    from clrender.realtime.viewer import HybridView
+    desc = load_description(path, {"film.width": 600, "film.height": 400}, warn=False)
+    view = HybridView(ctx, desc, warn=False)
+    try:
+        for _ in range(3):
+            view.frame()
+        raster = [view.raster.timed_frame(view.camera) for _ in range(frames)]
+        start = time.perf_counter()
+        view.run_pass()
+        first = 1e3 * (time.perf_counter() - start)
+        times = []
+        for _ in range(passes):
+            start = time.perf_counter()
+            view.run_pass()
+            times.append(1e3 * (time.perf_counter() - start))
+        return {"emitter_triangles": len(desc.emitter_tris.area),
+                "raster_ms": statistics.median(raster), "residual_ms": statistics.median(times),
+                "first_pass_ms": first}
+    finally:
+        view.close()
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--passes", type=int, default=12)
+    parser.add_argument("--json", help="also write the results here")
+    args = parser.parse_args(argv)
+    from clrender.realtime.viewer import create_offscreen_context
+    from clrender.runtime import opencl
+    ctx = create_offscreen_context()
+    gl_name = ctx.info["GL_RENDERER"]
+    cl_name = opencl.select_device().name.strip()
+    results = {}
+    with tempfile.TemporaryDirectory() as workdir:
+        for name, path in scenes(workdir):
+            results[name] = bench_scene(ctx, path, args.frames, args.passes)
+            print(f"{name}: {results[name]}", file=sys.stderr)
+    ctx.release()
+    print(f"600x400; raster: {gl_name} (EGL); residual: {cl_name}; medians of {args.frames} frames "
+          f"and {args.passes} passes\n")
+    print("| scene | emitter triangles | raster frame (ms) | target | residual pass (ms) | target | first pass (ms) |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in results.items():
+        target = TARGET_RASTER_MS.get(name, TARGET_RASTER_MANY_MS)
+        print(f"| {name} | {r['emitter_triangles']} | {r['raster_ms']:.1f} | {target:.0f} | "
+              f"{r['residual_ms']:.0f} | {TARGET_RESIDUAL_MS:.0f} | {r['first_pass_ms']:.0f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"gl": gl_name, "cl": cl_name, "results": results}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
