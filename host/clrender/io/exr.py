@@ -17,6 +17,10 @@ def _atomic_write(path, write):
         raise ClrenderError("output directory does not exist", path, "-o")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=directory)
     os.close(fd)
+    # mkstemp makes the file private; give it the permissions of a normal file.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         write(tmp)
         os.replace(tmp, path)
