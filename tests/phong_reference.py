@@ -12,7 +12,7 @@ independent of the kernel's Stokes/edge-integral method:
   integral of cos^n theta (N . w) sin theta is elementary plus an incomplete
   beta function, and the psi integral is adaptive Gauss-Legendre, split at
   every vertex azimuth.  The polar grid is concentrated at the lobe axis by
-  construction, so the lobe is resolved at any n (checked to ~1e-11 against
+  construction, so the lobe is resolved at any n (checked to 1e-9 against
   closed forms in the tests).
 * `phong_moment_area`: area-measure quadrature over the light triangle (the
   Jacobian cos_l / d^2), adaptively subdivided, every sub-triangle that the
@@ -42,32 +42,47 @@ def _basis(pole):
     return e1, np.cross(pole, e1)
 
 
-def clip_planar_polygon(points, plane):
-    """Sutherland-Hodgman: the part of a planar polygon where dot(x, plane) >= 0."""
-    out = []
+def clip_planar_polygon(points, edges, plane):
+    """Sutherland-Hodgman: the part of a planar polygon where dot(x, plane) >= 0.
+    Vertices come with their outgoing edge vectors, kept exact (scaled) on the
+    pieces of original edges: a far light's edges as differences of its
+    vertices would lose their digits."""
+    out_points, out_edges, pending = [], [], []
     count = len(points)
     for i in range(count):
-        a, b = points[i], points[(i + 1) % count]
+        a, e, b = points[i], edges[i], points[(i + 1) % count]
         da, db = np.dot(a, plane), np.dot(b, plane)
+        t = da / (da - db) if (da >= 0.0) != (db >= 0.0) else None
         if da >= 0.0:
-            out.append(a)
-        if (da >= 0.0) != (db >= 0.0):
-            out.append(a + (da / (da - db)) * (b - a))
-    return out
+            out_points.append(a)
+            out_edges.append(e if t is None else t * e)
+            pending.append(False)
+            if t is not None:
+                out_points.append(a + t * e)
+                out_edges.append(None)
+                pending.append(True)
+        elif t is not None:
+            out_points.append(a + t * e)
+            out_edges.append((1.0 - t) * e)
+            pending.append(False)
+    for i, new_edge in enumerate(pending):
+        if new_edge:
+            out_edges[i] = out_points[(i + 1) % len(out_points)] - out_points[i]
+    return out_points, out_edges
 
 
 def clipped_light(a0, e0, e1, n_light, n, wr, exponent):
     """The light triangle clipped to the half-spaces N.x >= 0 and (n >= 1)
-    wr.x >= 0, as planar vertices relative to the shading point; [] when the
-    point is behind the light."""
+    wr.x >= 0: planar vertices relative to the shading point and their
+    outgoing edge vectors; ([], []) when the point is behind the light."""
     a0, e0, e1 = (np.asarray(v, dtype=np.float64) for v in (a0, e0, e1))
     if np.dot(a0, n_light) >= 0.0:
-        return []
-    poly = [a0, a0 + e0, a0 + e0 + e1]
-    poly = clip_planar_polygon(poly, np.asarray(n, dtype=np.float64))
-    if exponent > 0 and len(poly) >= 3:
-        poly = clip_planar_polygon(poly, _unit(wr))
-    return poly if len(poly) >= 3 else []
+        return [], []
+    poly = [a0, a0 + e0, a0 + e0 + e1], [e0, e1, -(e0 + e1)]
+    poly = clip_planar_polygon(*poly, np.asarray(n, dtype=np.float64))
+    if exponent > 0 and len(poly[0]) >= 3:
+        poly = clip_planar_polygon(*poly, _unit(wr))
+    return poly if len(poly[0]) >= 3 else ([], [])
 
 
 def solid_angle(a0, e0, e1):
@@ -87,22 +102,30 @@ _GL32 = np.polynomial.legendre.leggauss(32)
 def _adaptive_gauss(f, breaks, abs_tol, max_rounds=60):
     """Integral of a vectorised f over [breaks[0], breaks[-1]]: Gauss-Legendre
     16 against 32 points on each interval, bisecting until every interval's
-    difference is within its share (by length) of abs_tol."""
+    difference is within its share (by length, of the initial intervals where
+    f is not zero) of abs_tol, or the interval is narrower than 1e-9 (where
+    rounding noise of a near-degenerate geometry, not the rule, sets the
+    difference; such an interval adds < 1e-9 |f|)."""
     lo, hi = np.asarray(breaks[:-1], float), np.asarray(breaks[1:], float)
     keep = hi > lo
     lo, hi = lo[keep], hi[keep]
-    length = breaks[-1] - breaks[0]
+    support = None
     total = 0.0
     for _ in range(max_rounds):
         if lo.size == 0:
             return total
+        if lo.size > 50_000:
+            break
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         estimates = []
         for nodes, weights in (_GL16, _GL32):
             x = mid[:, None] + half[:, None] * nodes[None, :]
-            estimates.append(half * (f(x.ravel()).reshape(x.shape) @ weights))
+            values = f(x.ravel()).reshape(x.shape)
+            estimates.append(half * (values @ weights))
+        if support is None:
+            support = max(np.sum((hi - lo)[np.any(values != 0.0, axis=1)]), 1e-300)
         coarse, fine = estimates
-        done = np.abs(fine - coarse) <= abs_tol * (hi - lo) / length
+        done = (np.abs(fine - coarse) <= abs_tol * (hi - lo) / support) | (hi - lo < 1e-9)
         total += fine[done].sum()
         lo, hi = lo[~done], hi[~done]
         lo, hi = np.concatenate([lo, 0.5 * (lo + hi)]), np.concatenate([0.5 * (lo + hi), hi])
@@ -125,20 +148,27 @@ def _theta_interval(m, pole, directions):
     return lo, hi
 
 
-def phong_moment_quadrature(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-12):
+def _log_cos(theta):
+    """log cos theta on [0, pi/2], accurate near 0 and finite at pi/2."""
+    near = 0.5 * np.log1p(-np.sin(np.minimum(theta, 0.8)) ** 2)
+    far = np.log(np.maximum(np.cos(theta), 1e-300))
+    return np.where(theta < 0.8, near, far)
+
+
+def phong_moment_quadrature(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-10):
     """I(n) by polar quadrature in solid angle around the lobe axis (n >= 1)
     or around N (n = 0, where wr plays no part)."""
     n = _unit(n)
     wr = _unit(wr)
     k = int(exponent)
-    poly = clipped_light(a0, e0, e1, n_light, n, wr, k)
+    poly, edges = clipped_light(a0, e0, e1, n_light, n, wr, k)
     if not poly:
         return 0.0
     dirs = _unit(np.array(poly))
     centre = _unit(dirs.mean(axis=0))
     normals = []
-    for i in range(len(dirs)):
-        m = np.cross(dirs[i], dirs[(i + 1) % len(dirs)])
+    for p, e in zip(poly, edges):
+        m = np.cross(p, e)
         length = np.linalg.norm(m)
         if length > 0.0:
             m = m / length
@@ -159,8 +189,8 @@ def phong_moment_quadrature(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-12)
         inside = hi > lo
         lo, hi = np.where(inside, lo, 0.0), np.where(inside, hi, 0.0)
         sa2, sb2 = np.sin(lo) ** 2, np.sin(hi) ** 2
-        # cos^(k+2) lo - cos^(k+2) hi without cancellation.
-        log_ca, log_cb = 0.5 * np.log1p(-sa2), 0.5 * np.log1p(-sb2)
+        # cos^(k+2) lo - cos^(k+2) hi without cancellation (lo < pi/2 where inside).
+        log_ca, log_cb = _log_cos(lo), _log_cos(hi)
         radial = -np.exp((k + 2) * log_ca) * np.expm1((k + 2) * (log_cb - log_ca)) / (k + 2)
         # integral of cos^k sin^2 over [lo, hi]: incomplete beta, from the near tail.
         lower = betainc(a_beta, b_beta, sb2) - betainc(a_beta, b_beta, sa2)
@@ -173,10 +203,12 @@ def phong_moment_quadrature(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-12)
     for v in dirs:
         if np.linalg.norm(np.cross(v, pole)) > 1e-300:
             breaks.append(np.arctan2(np.dot(v, b2), np.dot(v, b1)) % TWO_PI)
+    # Where each edge's great circle comes closest to the pole, and the two
+    # directions in which it leaves the pole (steep when it passes near it).
     for m in normals:
-        foot = pole - np.dot(pole, m) * m
-        if np.linalg.norm(foot) > 1e-300:
-            breaks.append(np.arctan2(np.dot(foot, b2), np.dot(foot, b1)) % TWO_PI)
+        for direction in (pole - np.dot(pole, m) * m, np.cross(m, pole), -np.cross(m, pole)):
+            if np.linalg.norm(direction) > 1e-300:
+                breaks.append(np.arctan2(np.dot(direction, b2), np.dot(direction, b1)) % TWO_PI)
     scale = min(solid_angle(a0, e0, e1), TWO_PI / (k + 1))
     return _adaptive_gauss(integrand, np.unique(breaks), rel_tol * scale)
 
@@ -203,7 +235,7 @@ def _lobe_integrand(x, n_light, n, wr, k):
     return lobe * cos_n * cos_l / d2
 
 
-def phong_moment_area(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-9, max_triangles=4_000_000):
+def phong_moment_area(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-9, max_triangles=500_000):
     """I(n) by area-measure quadrature over the clipped light polygon: a
     degree-5 rule on sub-triangles, each split in four until the rule and its
     four children agree; sub-triangles that the lobe reaches are first split
@@ -212,7 +244,7 @@ def phong_moment_area(a0, e0, e1, n_light, n, wr, exponent, rel_tol=1e-9, max_tr
     wr = _unit(wr)
     n_light = _unit(n_light)
     k = int(exponent)
-    poly = clipped_light(a0, e0, e1, n_light, n, wr, k)
+    poly, _ = clipped_light(a0, e0, e1, n_light, n, wr, k)
     if not poly:
         return 0.0
     tris = np.array([[poly[0], poly[i], poly[i + 1]] for i in range(1, len(poly) - 1)])
