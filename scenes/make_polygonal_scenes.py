@@ -4,6 +4,8 @@
   star/        a tilted non-convex star light over boxes
   logo/        a non-convex toothed-ring "logo" light of 48 triangles over
                extruded blocks
+  glossy/      Phong plates of exponents 10 to 5000 under a tilted quad
+               light (bonus = true: the analytic Phong lobe)
   horizon/     a tall light standing through the floor: part of it is below
                the horizon of every floor point (horizon clipping), and a block
 
@@ -185,7 +187,25 @@ def horizon():
               TOML.format(eye="[6.0, 3.5, 4.5]", at="[-0.5, 0.3, 0.0]", fov=45.0))
 
 
+def glossy():
+    obj = ObjWriter()
+    # A tilted quad light, facing down and toward the plates.
+    c, u, v = np.array([0.0, 2.5, -2.0]), np.array([2.4, 0.0, 0.0]), np.array([0.0, 0.35, 0.6])
+    obj.shape("light", "light", quad(c - u - v, c + u - v, c + u + v, c - u + v))
+    obj.shape("floor", "white", floor(6.0))
+    materials = {"light": {"Ke": "10 10 10"}, "white": DIFFUSE}
+    for k, exponent in enumerate([10, 100, 1000, 5000]):
+        x0 = -1.7 + 0.85 * k
+        obj.shape(f"plate{k}", f"phong{k}", quad(np.array([x0, 0.01, -0.8]), np.array([x0, 0.01, 0.8]),
+                                                 np.array([x0 + 0.7, 0.01, 0.8]), np.array([x0 + 0.7, 0.01, -0.8])))
+        materials[f"phong{k}"] = {"Kd": "0.05 0.05 0.1", "Ks": "0.8 0.8 0.8", "Ns": exponent, "illum": 2}
+    toml = TOML.format(eye="[0.0, 3.5, 4.5]", at="[0.0, 0.0, -0.3]", fov=40.0)
+    toml = toml.replace('method = "controlVariates"', 'method = "controlVariates"\nbonus = true')
+    obj.write(HERE / "glossy", "glossy", materials, toml)
+
+
 if __name__ == "__main__":
+    glossy()
     perforated()
     star()
     logo()
