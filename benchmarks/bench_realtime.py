@@ -8,7 +8,7 @@ triangle) plus the composite, finished on the GL side (ctx.finish).  A
 residual pass is one 1-spp launch of render_residual, its read-back, the
 running-mean update and the texture upload; the first pass (BVH, program
 build) is timed apart as "first pass".  Medians.  Scenes: the course's star
-and polygon scenes (no occluders: the residual is zero, the pass still traces
+(diffuse, and bonus = true: the glossy raster path, Phong n = 100) and polygon scenes (no occluders: the residual is zero, the pass still traces
 every ray) and grid scene (shadows), and the project's 48-triangle logo light
 (scenes/logo); without it, a generated 32-triangle star light stands in.
 """
@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "tinyrender"
 sys.path.insert(0, str(REPO / "host"))
 
-TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0}
+TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0, "star bonus": 16.0}
 TARGET_RASTER_MANY_MS = 33.0        # a 30+-triangle light
 TARGET_RESIDUAL_MS = 100.0
 
@@ -71,6 +71,7 @@ def star_light_scene(directory, points=16):
 def scenes(workdir):
     found = []
     for name, rel in (("star", "a4/star/tinyrender/star_analytic_realtime.toml"),
+                      ("star bonus", "a4/star/tinyrender/star_analytic_realtime_bonus.toml"),
                       ("polygon", "a4/polygon/tinyrender/polygon_analytic_realtime.toml"),
                       ("grid", "a4/grid/tinyrender/grid_cv_realtime.toml")):
         if (SHARED / rel).is_file():
@@ -114,6 +115,7 @@ def main(argv=None):
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--passes", type=int, default=12)
     parser.add_argument("--json", help="also write the results here")
+    parser.add_argument("--only", nargs="*", help="scene names to run (default: all)")
     args = parser.parse_args(argv)
     from clrender.realtime.viewer import create_offscreen_context
     from clrender.runtime import opencl
@@ -123,6 +125,8 @@ def main(argv=None):
     results = {}
     with tempfile.TemporaryDirectory() as workdir:
         for name, path in scenes(workdir):
+            if args.only and name not in args.only:
+                continue
             results[name] = bench_scene(ctx, path, args.frames, args.passes)
             print(f"{name}: {results[name]}", file=sys.stderr)
     ctx.release()

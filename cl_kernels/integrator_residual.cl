@@ -4,7 +4,10 @@
 // real-time mode to add to its alpha G.  Same arguments as render_polygonal.
 // The host leaves PIXEL_JITTER undefined so that the rays go through pixel
 // centers, where the raster pass shades its fragments.  Emitters and misses
-// get 0: the raster pass shows them exactly.
+// get 0: the raster pass shows them exactly.  For bonus = true scenes with a
+// Phong material the host defines BONUS and HAS_PHONG (as the offline
+// integrator does), so h and g use the full Phong BSDF, as the glossy raster
+// pass (glsl/polygon_phong.glsl) shades G.
 //
 // RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit
 // shape (-1 on a miss) instead, to check that ray (x, y) hits the point that

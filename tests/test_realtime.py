@@ -21,6 +21,8 @@ GRID = "a4/grid/tinyrender/grid_cv_realtime.toml"
 NO_JITTER = {"renderer.pixelJitter": False}
 LOGO = "logo/logo.toml"          # the project's 48-triangle light (boundary-edge shortcut)
 HORIZON = "horizon/horizon.toml"  # a light through the floor (horizon clipping, triangle sums)
+STAR_BONUS = "a4/star/tinyrender/star_analytic_realtime_bonus.toml"   # Phong n = 100 (glossy raster)
+GLOSSY = "glossy/glossy.toml"     # bonus = true, Phong n = 10 ... 5000 and shadows
 
 
 def scene_path(name):
@@ -79,12 +81,12 @@ def interior_mask(normals):
 
 # --- zero passes ----------------------------------------------------------
 
-@pytest.mark.parametrize("scene", [STAR, POLYGON, GRID, LOGO, HORIZON])
+@pytest.mark.parametrize("scene", [STAR, POLYGON, GRID, LOGO, HORIZON, STAR_BONUS, GLOSSY])
 def test_zero_passes_equals_offline_analytic(gl, scene):
     from clrender.realtime.viewer import render_hybrid
     path = scene_path(scene)
     desc = load_description(path, warn=False)
-    reference = offline(path, method="analytic")
+    reference = offline(path, method="analytic", spp=1)
     hybrid = render_hybrid(desc, passes=0, ctx=gl, warn=False)
     normals = hit_image(desc, debug="normal")
     shapes = normals[..., 3]
@@ -369,13 +371,58 @@ def test_glossy_path_only_when_needed(gl):
         assert "#define BONUS" not in diffuse.residual.program_source()
     finally:
         diffuse.close()
-    bonus = HybridView(gl, load_description(shared_scene("a4/star/tinyrender/star_analytic_realtime_bonus.toml")),
-                       warn=False)
+    bonus = HybridView(gl, load_description(shared_scene(STAR_BONUS)), warn=False)
     try:
-        # Raster and residual shade the same BSDF: both glossy, or both diffuse.
-        assert bonus.glossy == glossy_raster_available() == bonus.residual.glossy
+        # Raster and residual shade the same BSDF, the full Phong one.
+        assert glossy_raster_available()
+        assert bonus.glossy and bonus.residual.glossy and bonus.raster.defines.get("GLOSSY") == 1
+        assert "polygon_phong.glsl" in ShaderSource("analytic.frag", bonus.raster.defines).files
+        assert "eye" in bonus.raster.surface_program
+        source = bonus.residual.program_source()
+        assert "#define BONUS" in source and "#define HAS_PHONG" in source
     finally:
         bonus.close()
+
+
+def test_glossy_raster_shows_the_lobe(gl):
+    """The bonus star with and without the Phong lobe: the highlight is there
+    (a large share of the light on some pixels), and the diffuse part is the
+    same."""
+    from clrender.realtime.raster import Raster, RasterScene
+    desc = load_description(shared_scene(STAR_BONUS), warn=False)
+    scene_data = RasterScene(desc)
+    images = {}
+    for glossy in (False, True):
+        raster = Raster(gl, scene_data, 150, 100, glossy=glossy)
+        try:
+            raster.draw(desc.camera)
+            images[glossy] = raster.read_raster().astype(np.float64)
+        finally:
+            raster.release()
+    lobe = images[True] - images[False]
+    assert lobe.min() >= 0.0
+    assert np.quantile(lobe / np.maximum(images[True], 1e-12), 0.99) > 0.5
+
+
+def test_glossy_residual_pass_is_the_offline_correction():
+    """bonus = true: pass 0 of render_residual is the offline controlVariates
+    correction (full Phong BSDF in h and g) to rounding, on a scene with
+    shadows and n from 10 to 5000."""
+    from clrender.realtime.residual import ResidualRenderer
+    from clrender.realtime.viewer import glossy_mode
+    path = scene_path(GLOSSY)
+    desc = load_description(path, {"film.width": 150, "film.height": 100}, warn=False)
+    assert glossy_mode(desc)
+    residual = ResidualRenderer(desc, glossy=True).render(desc.camera, 150, 100, 0)[..., :3]
+    size = {"film.width": 150, "film.height": 100}
+    settings = dict(NO_JITTER, **size, **{"renderer.spp": 1})
+    cv = clrender.render(clrender.load_scene(path, dict(settings, **{"renderer.method": "controlVariates",
+                                                                    "renderer.visSamples": 1})))
+    analytic = clrender.render(clrender.load_scene(path, dict(settings, **{"renderer.method": "analytic"})))
+    correction = cv - analytic
+    # The shadows of the glossy spheres: few pixels, large corrections.
+    assert (residual != 0).any(axis=-1).sum() > 50 and np.abs(correction).max() > 1e-2
+    np.testing.assert_allclose(residual, correction, rtol=0, atol=1e-5 * max(1.0, float(np.abs(analytic).max())))
 
 
 # --- command line ---------------------------------------------------------

@@ -39,16 +39,11 @@ def check_scene(desc):
 
 
 def glossy_mode(desc, warn=True):
-    """Whether raster and residual shade the Phong lobe (bonus = true, a Phong
-    material, and the GLSL port of the analytic Phong present)."""
-    if not wants_glossy(desc):
-        return False
-    if glossy_raster_available():
-        return True
-    if warn:
-        print(f"clrender: warning: {desc.path}: bonus = true: the real-time view has no analytic "
-              "Phong raster path yet; showing the diffuse part only", file=sys.stderr)
-    return False
+    """Whether raster and residual shade the Phong lobe: bonus = true and a
+    Phong material (the offline integrator's BONUS), with the GLSL port of
+    the analytic Phong moment (glsl/polygon_phong.glsl) in the raster pass.
+    `warn` is kept for the callers; nothing is left to warn about."""
+    return wants_glossy(desc) and glossy_raster_available()
 
 
 # --- camera motion --------------------------------------------------------
