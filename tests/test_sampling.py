@@ -1,0 +1,565 @@
+"""Chi-square goodness of fit of every sampling routine of the direct
+integrator against its own pdf (the OpenCL pdf function, integrated
+numerically over each bin by Gauss-Legendre quadrature), and checks that each
+pdf integrates to 1 over the domain it covers.  Uniform numbers come from
+numpy with fixed seeds, so every run draws the same samples."""
+
+import numpy as np
+import pyopencl as cl
+import pytest
+from scipy.stats import chi2
+
+from clrender.runtime.device_scene import HostArrays
+from clrender.scene.loader import load_description
+
+import cltest
+
+FILES = ["common.h", "sampling.cl", "bsdf.cl", "emitters.cl", "emitters_sphere.cl"]
+DEFINES = {"HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "NEED_LIGHT_SAMPLES": 1}
+P_MIN = 1e-4          # fixed seeds: a deterministic pass/fail at this level
+N = 120_000
+
+SOURCE = r"""
+Bsdf test_bsdf(float4 kd, float4 ks, float n, float sw)
+{
+    Bsdf b;
+    b.kd = kd.xyz;
+    b.ks = ks.xyz;
+    b.exponent = n;
+    b.spec_weight = sw;
+    b.phong = 1;
+    return b;
+}
+
+__kernel void t_power_cosine(__global const float4* u, float n, __global float4* out)
+{
+    int i = get_global_id(0);
+    out[i] = (float4)(sample_power_cosine(u[i].xy, n), 0.0f);
+}
+
+__kernel void t_pdf_power_cosine(__global const float4* d, float n, __global float* out)
+{
+    int i = get_global_id(0);
+    out[i] = pdf_power_cosine(d[i].z, n);
+}
+
+__kernel void t_cosine(__global const float4* u, __global float4* out)
+{
+    int i = get_global_id(0);
+    out[i] = (float4)(sample_cosine_hemisphere(u[i].xy), 0.0f);
+}
+
+__kernel void t_pdf_cosine(__global const float4* d, __global float* out)
+{
+    int i = get_global_id(0);
+    out[i] = pdf_cosine_hemisphere(d[i].z);
+}
+
+// (wi, pdf), (f cos, 0)
+__kernel void t_bsdf_sample(__global const float4* u, float4 kd, float4 ks, float n, float sw,
+                            float4 nrm, float4 wo, __global float4* out)
+{
+    int i = get_global_id(0);
+    Bsdf b = test_bsdf(kd, ks, n, sw);
+    float3 wi = bsdf_sample(&b, nrm.xyz, wo.xyz, u[i].xyz);
+    out[2 * i] = (float4)(wi, bsdf_pdf(&b, nrm.xyz, wo.xyz, wi));
+    out[2 * i + 1] = (float4)(bsdf_eval_cos(&b, nrm.xyz, wo.xyz, wi), 0.0f);
+}
+
+__kernel void t_bsdf_pdf(__global const float4* d, float4 kd, float4 ks, float n, float sw,
+                         float4 nrm, float4 wo, __global float* out)
+{
+    int i = get_global_id(0);
+    Bsdf b = test_bsdf(kd, ks, n, sw);
+    out[i] = bsdf_pdf(&b, nrm.xyz, wo.xyz, d[i].xyz);
+}
+
+__kernel void t_sphere_cone(__global const float4* u, float4 center, float radius, float4 p,
+                            __global float4* out)
+{
+    int i = get_global_id(0);
+    float3 dir;
+    float pdf;
+    if (!sample_sphere_cone(center.xyz, radius, p.xyz, u[i].xy, &dir, &pdf)) {
+        dir = (float3)(0.0f);
+        pdf = -1.0f;
+    }
+    out[i] = (float4)(dir, pdf);
+}
+
+__kernel void t_pdf_sphere_cone(__global const float4* d, float4 center, float radius, float4 p,
+                                __global float* out)
+{
+    int i = get_global_id(0);
+    out[i] = pdf_sphere_cone(center.xyz, radius, p.xyz, d[i].xyz);
+}
+
+__kernel void t_sphere_surface(__global const float4* u, float4 center, float radius, __global float4* out)
+{
+    int i = get_global_id(0);
+    float3 normal;
+    float3 q = sample_sphere_surface(center.xyz, radius, u[i].xy, &normal);
+    out[2 * i] = (float4)(q, pdf_sphere_surface(radius));
+    out[2 * i + 1] = (float4)(normal, 0.0f);
+}
+
+// (direction, solid angle)
+__kernel void t_spherical_triangle(__global const float4* u, float4 a, float4 b, float4 c, __global float4* out)
+{
+    int i = get_global_id(0);
+    float area = spherical_triangle_solid_angle(a.xyz, b.xyz, c.xyz);
+    out[i] = (float4)(sample_spherical_triangle(a.xyz, b.xyz, c.xyz, area, u[i].xy), area);
+}
+
+// (point, pdf_area), (normal, 0)
+__kernel void t_emitter_area(SCENE_PARAMS, __global const float4* u, int e, __global float4* out)
+{
+    int i = get_global_id(0);
+    Scene s = make_scene(SCENE_ARGS);
+    AreaSample as = emitter_sample_area(&s, e, u[i].xyz);
+    out[2 * i] = (float4)(as.p, as.pdf_area);
+    out[2 * i + 1] = (float4)(as.n, 0.0f);
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def prog():
+    return cltest.build(FILES, SOURCE, DEFINES)
+
+
+def uniforms(seed, count=N):
+    u = np.random.default_rng(seed).random((count, 4), dtype=np.float64).astype(np.float32)
+    return np.minimum(u, np.float32(1.0 - 2.0 ** -24))
+
+
+def vec4(v):
+    out = np.zeros(4, np.float32)
+    out[:3] = v
+    return out
+
+
+def run(prog, name, inputs, rows, scalars=(), width=4):
+    program, context, queue = prog
+    count = len(inputs[0])
+    shape = (count * rows, width) if width > 1 else (count * rows,)
+    return cltest.run(program, context, queue, name, count, inputs, shape, scalars=scalars)
+
+
+def chi_square_pvalue(observed, expected, min_expected=5.0):
+    """Pearson's test; bins expecting fewer than min_expected samples are pooled."""
+    observed = np.asarray(observed, float).ravel()
+    expected = np.asarray(expected, float).ravel()
+    keep = expected >= min_expected
+    obs, exp = list(observed[keep]), list(expected[keep])
+    if (~keep).any():
+        obs.append(observed[~keep].sum())
+        exp.append(max(expected[~keep].sum(), 1e-12))
+    obs, exp = np.array(obs), np.array(exp)
+    stat = np.sum((obs - exp) ** 2 / exp)
+    return float(chi2.sf(stat, len(obs) - 1))
+
+
+def frame(axis):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t = np.cross(helper, axis)
+    t /= np.linalg.norm(t)
+    return t, np.cross(axis, t), axis
+
+
+def to_polar(dirs, axes):
+    t, b, z = axes
+    d = np.asarray(dirs, float)[:, :3]
+    x, y, w = d @ t, d @ b, d @ z
+    theta = np.arctan2(np.hypot(x, y), w)
+    phi = np.mod(np.arctan2(y, x), 2.0 * np.pi)
+    return theta, phi
+
+
+def polar_bins(prog, pdf_kernel, pdf_args, axes, theta_edges, phi_bins=8, nodes=6):
+    """Expected probability of each (theta, phi) bin about `axes`: the kernel's
+    pdf integrated by Gauss-Legendre (nodes x nodes per bin) in the measure
+    sin(theta) dtheta dphi."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    phi_edges = np.linspace(0.0, 2.0 * np.pi, phi_bins + 1)
+    t0, t1 = theta_edges[:-1, None], theta_edges[1:, None]
+    th = 0.5 * (t0 + t1) + 0.5 * (t1 - t0) * x          # (T, nodes)
+    wth = 0.5 * (t1 - t0) * w * np.sin(th)
+    p0, p1 = phi_edges[:-1, None], phi_edges[1:, None]
+    ph = 0.5 * (p0 + p1) + 0.5 * (p1 - p0) * x          # (P, nodes)
+    wph = 0.5 * (p1 - p0) * w
+    T, P = len(th), len(ph)
+    TH = th[:, None, :, None]
+    PH = ph[None, :, None, :]
+    t, b, z = axes
+    dirs = (np.sin(TH) * np.cos(PH))[..., None] * t + (np.sin(TH) * np.sin(PH))[..., None] * b \
+        + np.broadcast_to(np.cos(TH), (T, P, nodes, nodes))[..., None] * z
+    flat = cltest.float4(dirs.reshape(-1, 3))
+    pdf = run(prog, pdf_kernel, [flat], 1, scalars=pdf_args, width=1).reshape(T, P, nodes, nodes)
+    weights = wth[:, None, :, None] * wph[None, :, None, :]
+    return np.sum(pdf * weights, axis=(2, 3)), phi_edges
+
+
+def histogram(theta, phi, theta_edges, phi_edges):
+    counts, _, _ = np.histogram2d(theta, phi, bins=[theta_edges, phi_edges])
+    return counts
+
+
+def lobe_edges(exponent, top):
+    """Theta edges at quantiles of the cos^n lobe, then on to `top`."""
+    q = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.97, 0.995, 0.9995, 0.99995, 0.999995])
+    edges = np.arccos((1.0 - q) ** (1.0 / (exponent + 1.0)))
+    rest = np.linspace(edges[-1], top, 8)[1:] if edges[-1] < top - 1e-9 else []
+    return np.concatenate([edges, rest])
+
+
+EXPONENTS = [1.0, 10.0, 100.0, 1e4]
+
+
+@pytest.mark.parametrize("exponent", EXPONENTS)
+def test_power_cosine_lobe(prog, exponent):
+    u = uniforms(11 + int(exponent))
+    dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(exponent),))
+    assert np.all(np.isfinite(dirs)) and np.all(dirs[:, 2] >= 0.0)
+    assert np.allclose(np.linalg.norm(dirs[:, :3], axis=1), 1.0, atol=1e-5)
+    axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+    edges = lobe_edges(exponent, np.pi / 2)
+    prob, phi_edges = polar_bins(prog, "t_pdf_power_cosine", (np.float32(exponent),), axes, edges)
+    assert abs(prob.sum() - 1.0) < 2e-3
+    theta, phi = to_polar(dirs, axes)
+    assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
+
+
+def test_chi_square_detects_a_wrong_lobe(prog):
+    """The test has power: samples of n = 100 against the pdf of n = 110 fail."""
+    u = uniforms(5)
+    dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(100.0),))
+    axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+    edges = lobe_edges(100.0, np.pi / 2)
+    prob, phi_edges = polar_bins(prog, "t_pdf_power_cosine", (np.float32(110.0),), axes, edges)
+    theta, phi = to_polar(dirs, axes)
+    assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) < 1e-8
+
+
+def reflect(wo, n):
+    return 2.0 * np.dot(n, wo) * n - wo
+
+
+def view(normal, angle_deg):
+    """A unit wo at angle_deg from the unit normal."""
+    t, b, n = frame(normal)
+    a = np.radians(angle_deg)
+    return np.sin(a) * (0.6 * t + 0.8 * b) + np.cos(a) * n
+
+
+NORMAL = np.array([0.3, 0.2, 0.9]) / np.linalg.norm([0.3, 0.2, 0.9])
+LUM = np.array([0.212671, 0.715160, 0.072169])
+
+
+def phong_args(kd, ks, exponent, wo):
+    ld, ls = LUM @ kd, LUM @ ks
+    sw = ls / (ld + ls)
+    return (vec4(kd), vec4(ks), np.float32(exponent), np.float32(sw), vec4(NORMAL), vec4(wo))
+
+
+@pytest.mark.parametrize("exponent", EXPONENTS)
+@pytest.mark.parametrize("angle", [0.0, 40.0, 75.0])
+def test_phong_mixture_sampling(prog, exponent, angle):
+    """bsdf_sample against bsdf_pdf (lobe about wr with probability Ls / (Ld + Ls), else cosine)."""
+    wo = view(NORMAL, angle)
+    args = phong_args(np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]), exponent, wo)
+    u = uniforms(100 + int(exponent) + int(angle))
+    out = run(prog, "t_bsdf_sample", [u], 2, scalars=args)
+    samples, values = out[0::2], out[1::2]
+    assert np.all(np.isfinite(out))
+    axes = frame(reflect(wo, NORMAL))
+    edges = lobe_edges(exponent, np.pi)
+    prob, phi_edges = polar_bins(prog, "t_bsdf_pdf", args, axes, edges)
+    assert abs(prob.sum() - 1.0) < 2e-3
+    theta, phi = to_polar(samples, axes)
+    assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
+    # The pdf returned beside each sample is positive wherever f cos is.
+    assert np.all(samples[:, 3][values[:, :3].max(axis=1) > 0] > 0)
+
+
+def phong_albedo_quadrature(exponent, wo, normal, kd, ks):
+    """Float64 integral of TinyRender's modified Phong f cos over the sphere (numpy)."""
+    axes = frame(reflect(wo, normal))
+    edges = lobe_edges(exponent, np.pi)
+    x, w = np.polynomial.legendre.leggauss(24)
+    th = (0.5 * (edges[:-1, None] + edges[1:, None]) + 0.5 * np.diff(edges)[:, None] * x).ravel()
+    wth = (0.5 * np.diff(edges)[:, None] * w).ravel() * np.sin(th)
+    ph = np.linspace(0.0, 2.0 * np.pi, 257)[:-1] + np.pi / 256
+    TH, PH = np.meshgrid(th, ph, indexing="ij")
+    t, b, z = axes
+    d = (np.sin(TH) * np.cos(PH))[..., None] * t + (np.sin(TH) * np.sin(PH))[..., None] * b \
+        + np.cos(TH)[..., None] * z
+    cos_i = np.maximum(d @ normal, 0.0)
+    cos_r = np.maximum(np.cos(TH), 0.0)
+    f = (kd[:, None, None] / np.pi + ks[:, None, None] * (exponent + 2.0) / (2.0 * np.pi) * cos_r ** exponent) * cos_i
+    return np.sum(f * wth[None, :, None], axis=(1, 2)) * (2.0 * np.pi / 256)
+
+
+@pytest.mark.parametrize("exponent", [1.0, 50.0, 1000.0, 1e4])
+@pytest.mark.parametrize("angle", [0.0, 45.0, 80.0])
+def test_phong_energy(prog, exponent, angle):
+    """E[f cos / pdf] over bsdf_sample equals the float64 quadrature of f cos:
+    no NaN/Inf, no energy lost at any exponent (for Kd = 0, Ks = 1 at normal
+    incidence the albedo is exactly 1)."""
+    wo = view(NORMAL, angle)
+    for kd, ks in ((np.zeros(3), np.ones(3)), (np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]))):
+        args = phong_args(kd, ks, exponent, wo)
+        out = run(prog, "t_bsdf_sample", [uniforms(7 + int(angle))], 2, scalars=args)
+        pdf, f = out[0::2, 3].astype(float), out[1::2, :3].astype(float)
+        assert np.all(np.isfinite(out))
+        ratio = np.where(pdf[:, None] > 0, f / np.where(pdf > 0, pdf, 1.0)[:, None], 0.0)
+        estimate = ratio.mean(axis=0)
+        sigma = ratio.std(axis=0) / np.sqrt(len(ratio))
+        truth = phong_albedo_quadrature(exponent, wo, NORMAL, kd, ks)
+        assert np.all(np.abs(estimate - truth) <= 5.0 * sigma + 1e-4 * truth), (estimate, truth)
+        if angle == 0.0 and not kd.any():
+            assert np.allclose(truth, 1.0, atol=1e-6)
+
+
+def test_cosine_hemisphere(prog):
+    u = uniforms(21)
+    dirs = run(prog, "t_cosine", [u], 1)
+    assert np.all(dirs[:, 2] > 0.0)
+    axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+    edges = np.arcsin(np.sqrt(np.linspace(0.0, 1.0, 13)))
+    prob, phi_edges = polar_bins(prog, "t_pdf_cosine", (), axes, edges)
+    assert abs(prob.sum() - 1.0) < 1e-4
+    theta, phi = to_polar(dirs, axes)
+    assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
+
+
+CONES = [
+    ((0.0, 0.0, 4.0), 1.0, (0.0, 0.0, 0.0)),
+    ((3.0, -2.0, 5.0), 0.5, (0.1, 0.2, 0.3)),
+    ((0.0, 0.0, 10.0), 0.01, (0.0, 0.0, 0.0)),      # 1 - cos_max = 5e-7
+    ((-3.75, 0.0, 0.0), 0.016665, (0.5, -2.9, 2.2)),  # Veach's smallest light from a plate
+]
+
+
+@pytest.mark.parametrize("center,radius,p", CONES)
+def test_sphere_cone(prog, center, radius, p):
+    center, p = np.array(center), np.array(p)
+    args = (vec4(center), np.float32(radius), vec4(p))
+    out = run(prog, "t_sphere_cone", [uniforms(31)], 1, scalars=args)
+    assert np.all(out[:, 3] > 0)
+    d = center - p
+    dist = np.linalg.norm(d)
+    h = 1.0 - np.sqrt(1.0 - (radius / dist) ** 2)          # float64 1 - cos_max
+    theta_max = np.arccos(1.0 - h) if h > 1e-6 else 2.0 * np.arcsin(np.sqrt(h / 2.0))
+    # The pdf is 1 / (solid angle of the cone).
+    assert np.allclose(out[:, 3], 1.0 / (2.0 * np.pi * h), rtol=1e-5)
+    axes = frame(d)
+    theta, phi = to_polar(out, axes)
+    # Every sample lies in the tangent cone (hits the sphere) and the cone is filled.
+    assert theta.max() <= theta_max * (1.0 + 1e-4)
+    assert theta.max() >= theta_max * 0.999
+    edges = 2.0 * np.arcsin(np.sqrt(np.linspace(0.0, 1.0, 11) * h / 2.0))
+    edges[-1] = theta_max * (1.0 + 1e-4)
+    prob, phi_edges = polar_bins(prog, "t_pdf_sphere_cone", args, axes, edges)
+    assert abs(prob.sum() - 1.0) < 2e-3
+    assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
+    # And the pdf vanishes outside the cone.
+    outside = cltest.float4(np.cos(1.01 * theta_max) * axes[2] + np.sin(1.01 * theta_max) * axes[0])
+    assert run(prog, "t_pdf_sphere_cone", [outside], 1, scalars=args, width=1)[0] == 0.0
+
+
+def test_sphere_surface(prog):
+    center, radius = np.array([1.0, -2.0, 0.5]), 0.75
+    out = run(prog, "t_sphere_surface", [uniforms(41)], 2, scalars=(vec4(center), np.float32(radius)))
+    q, pdf, normal = out[0::2, :3].astype(float), out[0::2, 3].astype(float), out[1::2, :3].astype(float)
+    local = (q - center) / radius
+    assert np.allclose(np.linalg.norm(local, axis=1), 1.0, atol=1e-5)
+    assert np.allclose(normal, local, atol=1e-5)
+    # Bins equal in area: z in 10 slabs (Archimedes), phi in 8 sectors.
+    z_edges = np.linspace(-1.0, 1.0, 11)
+    phi_edges = np.linspace(0.0, 2.0 * np.pi, 9)
+    counts, _, _ = np.histogram2d(local[:, 2], np.mod(np.arctan2(local[:, 1], local[:, 0]), 2 * np.pi),
+                                  bins=[z_edges, phi_edges])
+    bin_area = radius ** 2 * np.diff(z_edges)[:, None] * np.diff(phi_edges)[None, :]
+    prob = pdf[0] * bin_area
+    assert np.allclose(pdf, pdf[0]) and abs(prob.sum() - 1.0) < 1e-5
+    assert chi_square_pvalue(counts, N * prob) > P_MIN
+
+
+# ---------------------------------------------------------------- triangle-area mesh lights
+
+MESH_OBJ = """mtllib m.mtl
+o floor
+usemtl grey
+v -5 0 -5
+v 5 0 -5
+v 5 0 5
+f 1 2 3
+o lamp_a
+usemtl glow
+v 0 2 0
+v 1 2 0
+v 0 2 3
+v 2 2.5 2
+v 3 2.5 2
+v 2.2 2.5 2.1
+f 4 5 6
+f 7 8 9
+o lamp_b
+usemtl glow
+v 0 3 0
+v 1 3 0
+v 0 4 0
+v 0 3 1
+f 10 11 12
+f 10 12 13
+f 10 13 11
+f 11 12 13
+"""
+MESH_MTL = "newmtl grey\nKd 0.5 0.5 0.5\nillum 7\nnewmtl glow\nKe 1 1 1\nillum 7\n"
+MESH_TOML = ('[input]\nobjfile = "m.obj"\n[camera]\neye = [0, 1, 8]\nat = [0, 1, 0]\nup = [0, 1, 0]\n'
+             '[renderer]\ntype = "direct"\n')
+
+
+def sub_cell(b1, b2, m):
+    """Index of the cell of an m x m barycentric grid (m^2 equal-area triangles)."""
+    i = np.clip(np.floor(b1 * m), 0, m - 1)
+    j = np.clip(np.floor(b2 * m), 0, m - 1)
+    upper = (b1 * m - i) + (b2 * m - j) >= 1.0
+    return ((i * m + j) * 2 + upper).astype(int)
+
+
+@pytest.mark.parametrize("emitter", [0, 1])
+def test_emitter_area_sampling(prog, tmp_path, emitter):
+    (tmp_path / "m.obj").write_text(MESH_OBJ)
+    (tmp_path / "m.mtl").write_text(MESH_MTL)
+    (tmp_path / "m.toml").write_text(MESH_TOML)
+    desc = load_description(tmp_path / "m.toml")
+    arrays = HostArrays(desc)
+    program, context, queue = prog
+    scene_args = [cltest.to_device(context, getattr(arrays, name)) for name in HostArrays.NAMES]
+    scene_args.append(arrays.num_emitters)
+    u = uniforms(51 + emitter)
+    out = np.empty((2 * N, 4), np.float32)
+    out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
+    cl.Kernel(program, "t_emitter_area")(queue, (N,), None, *scene_args, cltest.to_device(context, u),
+                           np.int32(emitter), out_buf)
+    cl.enqueue_copy(queue, out, out_buf)
+    points, pdf = out[0::2, :3].astype(float), out[0::2, 3].astype(float)
+
+    shape = desc.shapes[desc.emitters[emitter].shape]
+    tris = desc.geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count]
+    areas = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
+    assert np.allclose(pdf, 1.0 / areas.sum(), rtol=1e-6)
+    # Locate each point: the triangle whose plane holds it with barycentrics inside.
+    m = 4
+    best = np.full(N, -1)
+    cell = np.zeros(N, int)
+    for k, (a, b, c) in enumerate(tris):
+        e1, e2 = b - a, c - a
+        nrm = np.cross(e1, e2)
+        d = points - a
+        off_plane = np.abs(d @ nrm) / np.linalg.norm(nrm)
+        gram = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+        b12 = np.linalg.solve(gram, np.stack([d @ e1, d @ e2]))
+        inside = (off_plane < 1e-5) & (b12[0] >= -1e-5) & (b12[1] >= -1e-5) & (b12.sum(axis=0) <= 1 + 1e-5)
+        take = inside & (best < 0)
+        best[take] = k
+        cell[take] = sub_cell(b12[0][take], b12[1][take], m)
+    assert np.all(best >= 0), "a sample left the emitter"
+    counts = np.zeros((len(tris), 2 * m * m))
+    np.add.at(counts, (best, cell), 1)
+    # pdf (area measure) integrated over each of the m^2 cells: pdf * area / m^2.
+    i, j, upper = np.divmod(np.arange(2 * m * m) // 2, m) + (np.arange(2 * m * m) % 2,)
+    valid = i + j + upper <= m - 1
+    assert counts[:, ~valid].sum() == 0
+    counts = counts[:, valid]
+    prob = np.repeat((pdf[0] * areas / (m * m))[:, None], m * m, axis=1)
+    assert abs(prob.sum() - 1.0) < 1e-5
+    assert chi_square_pvalue(counts, N * prob) > P_MIN
+
+
+# ---------------------------------------------------------------- spherical triangles
+
+def unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def girard_solid_angle(a, b, c):
+    """Angle excess alpha + beta + gamma - pi (float64; independent of the kernel's formula)."""
+    def angle(p, q, r):
+        t1 = unit(np.cross(p, q))
+        t2 = unit(np.cross(p, r))
+        return np.arccos(np.clip(t1 @ t2, -1.0, 1.0))
+    return angle(a, b, c) + angle(b, c, a) + angle(c, a, b) - np.pi
+
+
+SPHERICAL_TRIANGLES = [
+    ((1, 0, 0), (0, 1, 0), (0, 0, 1)),                          # an octant, pi / 2
+    ((1, 0.1, 0.2), (-0.6, 1, 0.1), (0.1, -0.5, -1)),             # a large obtuse one
+    ((1, 0, 0), (1, 0.9, 0.02), (1, 0.5, 0.06)),                 # a thin sliver
+    ((0.2, 0.1, 1), (0.23, 0.1, 1), (0.2, 0.14, 1)),             # small: about 1e-3 sr
+    ((0.2, 0.1, 1), (0.212, 0.1, 1), (0.2, 0.118, 1)),           # about 2e-4 sr
+]
+
+
+def midpoint_children(a, b, c):
+    ab, bc, ca = unit(a + b), unit(b + c), unit(c + a)
+    return [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
+
+
+def locate(d, a, b, c, levels):
+    """Index of the level-`levels` midpoint sub-triangle holding each direction d."""
+    n = len(d)
+    A, B, C = (np.repeat(v[None], n, axis=0) for v in (a, b, c))
+    index = np.zeros(n, int)
+    side = lambda x, p, q: np.einsum("ij,ij->i", x, np.cross(p, q))
+    for _ in range(levels):
+        ab, bc, ca = unit(A + B), unit(B + C), unit(C + A)
+        in_a = np.sign(side(d, ca, ab)) == np.sign(side(A, ca, ab))
+        in_b = np.sign(side(d, ab, bc)) == np.sign(side(B, ab, bc))
+        in_c = np.sign(side(d, bc, ca)) == np.sign(side(C, bc, ca))
+        child = np.where(in_a, 0, np.where(in_b, 1, np.where(in_c, 2, 3)))
+        kids = [(A, ab, ca), (ab, B, bc), (ca, bc, C), (ab, bc, ca)]
+        A, B, C = (np.choose(child[:, None] * np.ones((1, 3), int), [k[i] for k in kids]) for i in range(3))
+        index = index * 4 + child
+    return index
+
+
+def leaves(a, b, c, levels):
+    tris = [(a, b, c)]
+    for _ in range(levels):
+        tris = [kid for t in tris for kid in midpoint_children(*t)]
+    return tris
+
+
+@pytest.mark.parametrize("tri", SPHERICAL_TRIANGLES)
+def test_spherical_triangle(prog, tri):
+    a, b, c = (unit(v) for v in tri)
+    if np.dot(a, np.cross(b, c)) < 0:
+        b, c = c, b
+    out = run(prog, "t_spherical_triangle", [uniforms(61)], 1,
+              scalars=tuple(vec4(v) for v in (a, b, c)))
+    omega = girard_solid_angle(a, b, c)
+    omega_cl = float(out[0, 3])
+    assert abs(omega_cl - omega) <= 2e-5 * omega + 1e-7, (omega_cl, omega)
+    d = unit(out[:, :3].astype(float))
+    # Inside the triangle, up to float32 rounding: Arvo's construction loses
+    # digits as the triangle shrinks (polygonal_lights.cl samples triangles
+    # below 1e-4 sr by area instead); 1e-3 of the triangle's angular size.
+    normals = [unit(np.cross(a, b)), unit(np.cross(b, c)), unit(np.cross(c, a))]
+    tol = 1e-3 * np.sqrt(omega)
+    assert all((d @ nrm >= -tol).all() for nrm in normals), "a sample left the spherical triangle"
+    levels = 3
+    cells = leaves(a, b, c, levels)
+    sub = np.array([girard_solid_angle(*t) if omega > 1e-2 else
+                    2.0 * np.arctan2(abs(t[0] @ np.cross(t[1], t[2])),
+                                     1.0 + t[0] @ t[1] + t[1] @ t[2] + t[2] @ t[0]) for t in cells])
+    assert abs(sub.sum() - omega) < 1e-9 * max(omega, 1.0) + 1e-12
+    # pdf 1 / omega (the kernel's solid angle) integrated over each cell.
+    prob = sub / omega_cl
+    assert abs(prob.sum() - 1.0) < 3e-5
+    counts = np.bincount(locate(d, a, b, c, levels), minlength=len(cells))
+    assert chi_square_pvalue(counts, N * prob) > P_MIN
