@@ -1,6 +1,6 @@
 // Shared definitions for every clrender kernel program.  The host assembles a
 // program by concatenating the kernel files a scene needs, after a block of
-// feature #defines (see host/clrender/runtime/program.py).
+// feature #defines (see host/clrender/runtime/opencl.py, assemble).
 
 #define INV_TWO_PI_F (0.5f * M_1_PI_F)
 
