@@ -32,6 +32,18 @@ float3 camera_ray_dir(const Camera* c, int x, int y, float2 jitter)
     return normalize(c->forward + sx * c->right + sy * c->up);
 }
 
+// The camera ray of pixel (x, y): jittered inside the pixel, or through its
+// centre when the host leaves PIXEL_JITTER undefined.
+Ray camera_ray(const Camera* c, int x, int y, Rng* rng)
+{
+#ifdef PIXEL_JITTER
+    float2 jitter = rng_next2(rng);
+#else
+    float2 jitter = (float2)(0.5f);
+#endif
+    return make_ray(c->origin, camera_ray_dir(c, x, y, jitter), 0.0f, INFINITY);
+}
+
 #define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
     int width, int height
 #define CAMERA_ARGS cam_origin, cam_forward, cam_right, cam_up, width, height

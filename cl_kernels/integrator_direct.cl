@@ -256,12 +256,7 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, i
     Camera cam = make_camera(CAMERA_ARGS);
     uint pixel = (uint)(y * width + x);
     Rng rng = rng_init(seed, pixel, pass, 0u);
-#ifdef PIXEL_JITTER
-    float2 jitter = rng_next2(&rng);
-#else
-    float2 jitter = (float2)(0.5f);
-#endif
-    Ray ray = make_ray(cam.origin, camera_ray_dir(&cam, x, y, jitter), 0.0f, INFINITY);
+    Ray ray = camera_ray(&cam, x, y, &rng);
     Hit hit;
     float3 radiance = (float3)(0.0f);
     if (bvh_closest(&s, &ray, &hit)) {

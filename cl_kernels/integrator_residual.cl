@@ -25,12 +25,7 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     Rng rng = rng_init(seed, (uint)(y * width + x), pass, 0u);
-#ifdef PIXEL_JITTER
-    float2 jitter = rng_next2(&rng);
-#else
-    float2 jitter = (float2)(0.5f);
-#endif
-    Ray ray = make_ray(cam.origin, camera_ray_dir(&cam, x, y, jitter), 0.0f, INFINITY);
+    Ray ray = camera_ray(&cam, x, y, &rng);
     Hit hit;
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     float4 value = (float4)(0.0f, 0.0f, 0.0f, -1.0f);

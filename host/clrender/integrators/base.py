@@ -34,7 +34,7 @@ class Integrator:
         return any(m.is_phong for m in self.desc.materials if not m.is_emitter)
 
 
-BASE_FILES = ["common.h", "rng.cl", "camera.cl", "bvh.cl"]
+BASE_FILES = ["common.h", "rng.cl", "bvh.cl", "camera.cl"]
 
 
 def scalar_args(*values):
