@@ -5,10 +5,12 @@
 
 #define POLYGON_MAX_VERTS 8
 // Below this edge-length / distance ratio a triangle subtends so small a solid
-// angle that the edge sum cancels catastrophically in float32 (its terms are
-// O(h/d), the result O((h/d)^2)); a 3-point rule of degree 2 is then accurate
-// to O((h/d)^3), below 1e-6 relative (see README, "Numerical stability").
-#define POLYGON_SMALL_RATIO 0.01f
+// angle that the edge sum cancels in float32: its terms are O(h/d), the
+// result O((h/d)^2), so the relative error grows like eps / (h/d)^2 (6e-6 at
+// 0.1).  There Radon's 7-point rule of degree 5 is used instead, whose error
+// is O((h/d)^6) (about 5e-9 at 0.1), for triangles wholly above the horizon
+// (where the integrand is smooth).  See README, "Numerical stability".
+#define POLYGON_SMALL_RATIO 0.1f
 
 typedef struct {
     float3 v[POLYGON_MAX_VERTS];   // vertex i relative to the shading point
@@ -86,6 +88,32 @@ float polygon_edge_sum(const Polygon* poly, float3 axis)
     return sum;
 }
 
+// (1/pi) integral of cos_r cos_l / d^2 dA by Radon's degree-5 rule, for a
+// small triangle wholly above the horizon and in front of the light.
+float triangle_form_factor_radon(float3 a0, float3 e0, float3 e1, float3 n_light, float3 n)
+{
+    // Barycentric weights of vertices 1 and 2 (b1, b2) and quadrature weights.
+    const float4 nodes[7] = {
+        (float4)(0.33333333f, 0.33333333f, 0.225f, 0.0f),
+        (float4)(0.10128651f, 0.10128651f, 0.12593918f, 0.0f),
+        (float4)(0.79742699f, 0.10128651f, 0.12593918f, 0.0f),
+        (float4)(0.10128651f, 0.79742699f, 0.12593918f, 0.0f),
+        (float4)(0.47014206f, 0.47014206f, 0.13239415f, 0.0f),
+        (float4)(0.05971587f, 0.47014206f, 0.13239415f, 0.0f),
+        (float4)(0.47014206f, 0.05971587f, 0.13239415f, 0.0f),
+    };
+    float sum = 0.0f;
+    for (int k = 0; k < 7; ++k) {
+        // x = v0 + b1 (v1 - v0) + b2 (v2 - v0), with v1 - v0 = e0, v2 - v0 = e0 + e1.
+        float3 x = a0 + (nodes[k].x + nodes[k].y) * e0 + nodes[k].y * e1;
+        float inv_len = rsqrt(dot(x, x));
+        float3 u = x * inv_len;
+        sum += nodes[k].z * fmax(0.0f, dot(n, u)) * fmax(0.0f, -dot(n_light, u)) * (inv_len * inv_len);
+    }
+    float area = 0.5f * length(cross(e0, e1));
+    return area * sum * M_1_PI_F;
+}
+
 // Cosine-weighted solid angle / pi (the form factor) of a uniformly emitting
 // triangle with vertex a0 (relative to the shading point), edges e0, e1, and
 // emitting normal n_light (the winding is counter-clockwise around n_light),
@@ -101,19 +129,9 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
     float3 a2 = a1 + e1;
     float d_min = fmin(length(a0), fmin(length(a1), length(a2)));
     float h_max = fmax(length(e0), fmax(length(e1), length(e0 + e1)));
-    if (h_max < POLYGON_SMALL_RATIO * d_min) {
-        float3 m0 = a0 + 0.5f * e0;
-        float3 m1 = a1 + 0.5f * e1;
-        float3 m2 = 0.5f * (a2 + a0);
-        float area = 0.5f * length(cross(e0, e1));
-        float3 ms[3] = {m0, m1, m2};
-        float sum = 0.0f;
-        for (int k = 0; k < 3; ++k) {
-            float inv_len = rsqrt(dot(ms[k], ms[k]));
-            float3 u = ms[k] * inv_len;
-            sum += fmax(0.0f, dot(n, u)) * fmax(0.0f, -dot(n_light, u)) * (inv_len * inv_len);
-        }
-        return area * (sum / 3.0f) * M_1_PI_F;
+    bool above = dot(a0, n) >= 0.0f && dot(a1, n) >= 0.0f && dot(a2, n) >= 0.0f;
+    if (above && h_max < POLYGON_SMALL_RATIO * d_min) {
+        return triangle_form_factor_radon(a0, e0, e1, n_light, n);
     }
     float inv_scale = 1.0f / d_min;
     a0 *= inv_scale;

@@ -4,7 +4,7 @@
 // against it and against a float64 reference.  Included into fragment shaders by the host
 // (host/clrender/realtime/shaders.py), after the #version line.
 
-#define POLYGON_SMALL_RATIO 0.01
+#define POLYGON_SMALL_RATIO 0.1
 #define POLYGON_INV_PI 0.31830988618379067
 
 // atan2(y, x) for y >= 0, in [0, pi], to 2 float32 ulps (1 ulp for small
@@ -62,6 +62,29 @@ float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, float da, float db, vec3 axis
     return (a_in || b_in) ? polygon_edge_term(start, piece, end, axis) : 0.0;
 }
 
+// Radon's 7-point rule of degree 5 for a small triangle wholly above the
+// horizon (as polygon.cl): nodes as barycentric weights (b1, b2), weight.
+const vec3 RADON_NODES[7] = vec3[7](
+    vec3(0.33333333, 0.33333333, 0.225),
+    vec3(0.10128651, 0.10128651, 0.12593918),
+    vec3(0.79742699, 0.10128651, 0.12593918),
+    vec3(0.10128651, 0.79742699, 0.12593918),
+    vec3(0.47014206, 0.47014206, 0.13239415),
+    vec3(0.05971587, 0.47014206, 0.13239415),
+    vec3(0.47014206, 0.05971587, 0.13239415));
+
+float triangle_form_factor_radon(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
+{
+    float sum = 0.0;
+    for (int k = 0; k < 7; ++k) {
+        vec3 x = a0 + (RADON_NODES[k].x + RADON_NODES[k].y) * e0 + RADON_NODES[k].y * e1;
+        float inv_len = inversesqrt(dot(x, x));
+        vec3 u = x * inv_len;
+        sum += RADON_NODES[k].z * max(0.0, dot(n, u)) * max(0.0, -dot(n_light, u)) * (inv_len * inv_len);
+    }
+    return 0.5 * length(cross(e0, e1)) * sum * POLYGON_INV_PI;
+}
+
 // Form factor of a uniformly emitting triangle (vertex a0 relative to the
 // shading point, edges e0, e1, counter-clockwise around n_light) seen from a
 // point with normal n: one-sided, clipped to the horizon.  polygon.cl clips
@@ -78,19 +101,9 @@ float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
     vec3 a2 = a1 + e1;
     float d_min = min(length(a0), min(length(a1), length(a2)));
     float h_max = max(length(e0), max(length(e1), length(e0 + e1)));
-    if (h_max < POLYGON_SMALL_RATIO * d_min) {
-        vec3 m0 = a0 + 0.5 * e0;
-        vec3 m1 = a1 + 0.5 * e1;
-        vec3 m2 = 0.5 * (a2 + a0);
-        float area = 0.5 * length(cross(e0, e1));
-        float il0 = inversesqrt(dot(m0, m0));
-        float il1 = inversesqrt(dot(m1, m1));
-        float il2 = inversesqrt(dot(m2, m2));
-        vec3 u0 = m0 * il0, u1 = m1 * il1, u2 = m2 * il2;
-        float sum = max(0.0, dot(n, u0)) * max(0.0, -dot(n_light, u0)) * (il0 * il0);
-        sum += max(0.0, dot(n, u1)) * max(0.0, -dot(n_light, u1)) * (il1 * il1);
-        sum += max(0.0, dot(n, u2)) * max(0.0, -dot(n_light, u2)) * (il2 * il2);
-        return area * (sum / 3.0) * POLYGON_INV_PI;
+    bool above = dot(a0, n) >= 0.0 && dot(a1, n) >= 0.0 && dot(a2, n) >= 0.0;
+    if (above && h_max < POLYGON_SMALL_RATIO * d_min) {
+        return triangle_form_factor_radon(a0, e0, e1, n_light, n);
     }
     float inv_scale = 1.0 / d_min;
     vec3 v0 = a0 * inv_scale;

@@ -100,7 +100,7 @@ def _unit(v):
 
 
 def make_cases(count=3000, seed=7):
-    """(count, 5, 3) float32 cases: general, tiny (the 3-point branch), huge,
+    """(count, 5, 3) float32 cases: general, tiny (the 7-point Radon branch), huge,
     straddling the horizon, behind the light; windings CCW around n_light."""
     rng = np.random.default_rng(seed)
     n = _unit(rng.normal(size=(count, 3)))
@@ -229,7 +229,7 @@ def test_glsl_matches_opencl_and_float64(gl):
     assert np.quantile(units, 0.99) < 16.0 and units.max() < 128.0
     # ... and relative where the result is not a cancellation remainder (a
     # large share of the terms); tiny triangles well above the horizon use the
-    # 3-point rule of polygon.cl, exact to O((h/d)^2) relative.
+    # 7-point Radon rule of polygon.cl, exact to O((h/d)^6) relative.
     sound = ref > 1e-2 * scale
     corners = np.stack([c64[:, 0], c64[:, 0] + c64[:, 1], c64[:, 0] + c64[:, 1] + c64[:, 2]], axis=1)
     elevation = np.min(np.einsum("ikj,ij->ik", corners, c64[:, 4]) / np.linalg.norm(corners, axis=2), axis=1)
