@@ -429,7 +429,7 @@ def test_glossy_residual_pass_is_the_offline_correction():
 
 def test_headless_command_writes_the_hybrid_image(gl, tmp_path):
     from clrender.io.exr import read_exr
-    from clrender.realtime.command import main
+    from clrender.cli import main
     from clrender.realtime.viewer import render_hybrid
     path = shared_scene(GRID)
     out = tmp_path / "hybrid.exr"

@@ -167,7 +167,7 @@ def test_test_mode_scene_saves_one_pass_and_exits(display, tmp_path):
     path = shared_scene(GRID)
     out, shot = tmp_path / "grid.exr", tmp_path / "shot.png"
     sets = [a for k, v in SIZE.items() for a in ("--set", f"{k}={v}")]
-    result = run_child(["-m", "clrender.realtime.command", "view", str(path), "-o", str(out), "--png",
+    result = run_child(["-m", "clrender", "view", str(path), "-o", str(out), "--png",
                         "--screenshot", str(shot), "--quiet", *sets], display)
     assert result.returncode == 0, result.stderr[-3000:]
     desc = load_description(path, SIZE)

@@ -8,19 +8,20 @@ import traceback
 from .errors import ClrenderError
 
 
-def _overrides(values):
-    from .scene.settings import parse_override
-    return dict(parse_override(v) for v in values or [])
+def default_output(scene):
+    """`<scene stem>.exr` in the current directory."""
+    return Path.cwd() / (Path(scene).stem + ".exr")
 
 
 def cmd_render(args):
     from .api import load_scene, render
     from .io.exr import write_exr
     from .io.png import write_png
-    output = Path(args.output) if args.output else Path.cwd() / (Path(args.scene).stem + ".exr")
+    from .scene.settings import parse_overrides
+    output = Path(args.output) if args.output else default_output(args.scene)
     if output.suffix.lower() != ".exr":
         raise ClrenderError("output must be an .exr file", output, "-o")
-    scene = load_scene(args.scene, _overrides(args.set), device=args.device)
+    scene = load_scene(args.scene, parse_overrides(args.set), device=args.device)
     image = render(scene, seed=args.seed, progress=not args.quiet)
     write_exr(output, image)
     if args.png:

@@ -7,18 +7,9 @@ hybrid image offscreen (EGL) instead of opening a window.
 
 import argparse
 from pathlib import Path
-import sys
 
 from ..errors import ClrenderError
-
-
-def _overrides(values):
-    from ..scene.settings import parse_override
-    return dict(parse_override(v) for v in values or [])
-
-
-def default_output(scene):
-    return Path.cwd() / (Path(scene).stem + ".exr")
+from ..scene.settings import parse_overrides
 
 
 def view_scene(scene, overrides=None, output=None, png=False, headless=False, passes=None, device=None,
@@ -29,6 +20,7 @@ def view_scene(scene, overrides=None, output=None, png=False, headless=False, pa
     before the first frame, saves `output` and exits."""
     from ..scene.loader import load_description
     from .viewer import render_hybrid, run_window, write_outputs
+    from ..cli import default_output
     output = Path(output) if output else default_output(scene)
     if passes is not None and passes < 0:
         raise ClrenderError(f"expected a number of passes >= 0, got {passes}", key="--passes")
@@ -47,7 +39,7 @@ def view_scene(scene, overrides=None, output=None, png=False, headless=False, pa
 
 
 def cmd_view(args):
-    return view_scene(args.scene, _overrides(args.set), args.output, args.png, args.headless, args.passes,
+    return view_scene(args.scene, parse_overrides(args.set), args.output, args.png, args.headless, args.passes,
                       args.device, args.seed, args.continuous, args.frames, args.screenshot, args.quiet)
 
 
@@ -75,22 +67,3 @@ def add_parser(subparsers):
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_view)
     return v
-
-
-def main(argv=None):
-    """Stand-alone entry (python -m clrender.realtime.command ...), same as `clrender view`."""
-    parser = argparse.ArgumentParser(prog="clrender")
-    parser.add_argument("--debug", action="store_true")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ClrenderError as exc:
-        if args.debug:
-            raise
-        print(f"clrender: error: {exc}", file=sys.stderr)
-        return 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

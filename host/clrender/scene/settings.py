@@ -60,6 +60,11 @@ def parse_override(text):
     return name.strip(), value
 
 
+def parse_overrides(values):
+    """The `--set` values of a command line as an overrides dict."""
+    return dict(parse_override(v) for v in values or [])
+
+
 def apply_overrides(data, overrides):
     for name, value in (overrides or {}).items():
         section, key = name.split(".", 1)
