@@ -31,7 +31,7 @@ def cmd_report(args):
                         reference_passes=args.reference_passes,
                         reference_samples=args.reference_samples, cache_dir=args.cache_dir,
                         refresh_reference=args.refresh_reference, device=args.device, log=log,
-                        keep_images=args.images)
+                        keep_images=args.images, baseline=args.baseline)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "report.json", report)
     write_csv(out / "report.csv", report)
@@ -70,8 +70,10 @@ def add_parser(subparsers):
                    help="light (and BSDF) samples per pixel per pass, the same for every "
                         "estimator (default 4)")
     p.add_argument("--target", type=float, default=None, metavar="RELMSE",
-                   help="relative MSE for the time-to-error column (default: the largest "
-                        "final relMSE among the estimators)")
+                   help="relative MSE for the time-to-error column (default: the final "
+                        "relMSE of the baseline estimator)")
+    p.add_argument("--baseline", default=None, metavar="NAME",
+                   help="estimator the speed-ups are relative to (default: area)")
     p.add_argument("--max-passes", type=int, default=None, help="stop an estimator after this many passes")
     p.add_argument("--reference-passes", type=int, default=256,
                    help="passes of a long-render reference (default 256)")

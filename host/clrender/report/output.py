@@ -62,7 +62,8 @@ def format_table(report):
     lines = [
         f"scene: {report['scene']}  ({report['film'][0]}x{report['film'][1]}, {report['problem']})",
         f"device: {report['device']}   budget: {report['budget_seconds']:g} s per estimator, "
-        f"{report['samples_per_pass']} light samples per pixel per pass",
+        f"{report['samples_per_pass']} light samples per pixel per pass; load average "
+        f"{report['load_average'][0]} -> {report['load_average'][1]} on {report['cpu_count']} CPUs",
         f"reference: {ref['kind']} ({ref['method']}"
         + (f", {ref['passes']} passes x {ref.get('samples_per_pass')} samples, "
            f"{'cached' if ref.get('cached') else 'rendered now'}" if ref["kind"] != "closed form" else "")

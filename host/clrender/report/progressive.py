@@ -1,9 +1,11 @@
-"""Progressive rendering of one estimator: independent one-pass images
-(a different seed per pass), their running mean, and the error after each
-pass against the reference.
+"""Progressive rendering: independent one-pass images (a different seed per
+pass), their running mean, and the error after each pass against the
+reference.
 
-The clock covers the passes only (launch, kernel, read-back and the
-accumulation): the kernel build, the BVH and a warm-up pass come first and
+Estimators take their passes in turn (round robin), so that a change in the
+machine's load during the run weighs on all of them alike.  Each clock
+covers that estimator's passes only (launch, kernel, read-back and the
+accumulation); the kernel build, the BVH and a warm-up pass come first and
 are reported apart as setup time.  Computing the errors is not timed.
 """
 
@@ -13,6 +15,7 @@ import warnings
 import numpy as np
 
 from ..api import load_scene, render
+from ..errors import ClrenderError
 from .metrics import errors
 
 WARMUP_SEED = 0x7FFF0000
@@ -28,37 +31,84 @@ def quiet_render(scene, seed, passes=1):
     return image, bad
 
 
-def run_estimator(path, overrides, reference, budget, max_passes=None, min_passes=2, device=None,
-                  first_seed=FIRST_SEED, keep_image=False):
-    """Render pass after pass until `budget` seconds of pass time (at least
-    `min_passes`, at most `max_passes`).  Returns a dict with the setup time,
-    the per-pass records (passes, seconds, rmse, relmse, p99) and the count
-    of passes that produced non-finite samples."""
-    t0 = time.perf_counter()
-    scene = load_scene(path, overrides, device=device)
-    quiet_render(scene, WARMUP_SEED)       # builds BVH, buffers and kernel
-    setup = time.perf_counter() - t0
-    accum = np.zeros(reference.shape, dtype=np.float64)
-    records = []
-    elapsed = 0.0
-    nonfinite = 0
-    k = 0
-    while True:
+class Progressive:
+    """One estimator's scene, running sum and per-pass records."""
+
+    def __init__(self, name, path, overrides, reference, device=None, first_seed=FIRST_SEED):
+        self.name = name
+        t0 = time.perf_counter()
+        self.scene = load_scene(path, overrides, device=device)
+        quiet_render(self.scene, WARMUP_SEED)       # builds BVH, buffers and kernel
+        self.setup = time.perf_counter() - t0
+        self.reference = reference
+        self.accum = np.zeros(reference.shape, dtype=np.float64)
+        self.first_seed = first_seed
+        self.records = []
+        self.elapsed = 0.0
+        self.nonfinite = 0
+
+    @property
+    def passes(self):
+        return len(self.records)
+
+    def step(self):
         start = time.perf_counter()
-        image, bad = quiet_render(scene, first_seed + k)
-        accum += image
-        elapsed += time.perf_counter() - start
-        k += 1
-        nonfinite += bad
-        rec = {"passes": k, "seconds": elapsed}
-        rec.update(errors(accum / k, reference))
-        records.append(rec)
-        if max_passes is not None and k >= max_passes:
-            break
-        if elapsed >= budget and k >= min_passes:
-            break
-    result = {"setup_seconds": setup, "records": records, "nonfinite_passes": nonfinite,
-              "width": scene.width, "height": scene.height}
-    if keep_image:
-        result["image"] = (accum / k).astype(np.float32)
-    return result
+        image, bad = quiet_render(self.scene, self.first_seed + self.passes)
+        self.accum += image
+        self.elapsed += time.perf_counter() - start
+        self.nonfinite += bad
+        k = self.passes + 1
+        rec = {"passes": k, "seconds": self.elapsed}
+        rec.update(errors(self.accum / k, self.reference))
+        self.records.append(rec)
+
+    def result(self, keep_image=False):
+        out = {"setup_seconds": self.setup, "records": self.records, "nonfinite_passes": self.nonfinite,
+               "width": self.scene.width, "height": self.scene.height}
+        if keep_image:
+            out["image"] = (self.accum / max(self.passes, 1)).astype(np.float32)
+        return out
+
+
+def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, device=None,
+                    log=None, keep_images=False):
+    """jobs: [(name, path, overrides)].  Every estimator renders until its
+    own pass time reaches `budget` seconds (at least `min_passes`, at most
+    `max_passes` passes).  Returns ({name: result}, [(name, error)])."""
+    runs, failed = [], []
+    for name, path, overrides in jobs:
+        try:
+            runs.append(Progressive(name, path, overrides, reference, device=device))
+        except ClrenderError as exc:
+            failed.append((name, str(exc)))
+            if log:
+                log(f"{name}: failed: {exc}")
+
+    def done(run):
+        if max_passes is not None and run.passes >= max_passes:
+            return True
+        return run.elapsed >= budget and run.passes >= min_passes
+
+    active = list(runs)
+    while active:
+        for run in active:
+            run.step()
+        finished = [run for run in active if done(run)]
+        for run in finished:
+            if log:
+                last = run.records[-1]
+                log(f"{run.name}: {last['passes']} passes in {last['seconds']:.2f} s, "
+                    f"relMSE {last['relmse']:.3g}")
+        active = [run for run in active if not done(run)]
+    return {run.name: run.result(keep_images) for run in runs}, failed
+
+
+def run_estimator(path, overrides, reference, budget, max_passes=None, min_passes=2, device=None,
+                  keep_image=False):
+    """One estimator alone; see run_round_robin."""
+    results, failed = run_round_robin([("estimator", path, overrides)], reference, budget,
+                                      max_passes=max_passes, min_passes=min_passes, device=device,
+                                      keep_images=keep_image)
+    if failed:
+        raise ClrenderError(failed[0][1])
+    return results["estimator"]

@@ -1,6 +1,7 @@
 """`clrender report`: every estimator that applies to a scene, rendered
 progressively against one reference, summarised and written out."""
 
+import os
 from pathlib import Path
 import platform
 import sys
@@ -11,8 +12,16 @@ from ..errors import ClrenderError
 from ..scene.loader import load_description
 from . import estimators as est
 from .metrics import efficiency, loglog_slope, time_to_reach
-from .progressive import run_estimator
+from .progressive import run_round_robin
 from .reference import DEFAULT_PASSES, DEFAULT_SAMPLES, make_reference
+
+
+def _load():
+    """1-minute load average (other processes share the CPU device)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
 
 
 def _summarise(entry, target, floor):
@@ -30,13 +39,24 @@ def _summarise(entry, target, floor):
 
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
                max_passes=None, reference_passes=DEFAULT_PASSES, reference_samples=DEFAULT_SAMPLES,
-               cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False):
+               cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False,
+               baseline=None):
     """Returns the report as a dict (see docs/report.md)."""
-    log = log or (lambda message: print(message, file=sys.stderr))
-    overrides = dict(overrides or {})
     # Several Scene objects share one cached program; pyopencl warns when
     # each retrieves its kernel.  Harmless here.
-    warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
+        return _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
+                           reference_passes, reference_samples, cache_dir, refresh_reference,
+                           device, log, keep_images, baseline)
+
+
+def _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
+                reference_passes, reference_samples, cache_dir, refresh_reference, device, log,
+                keep_images, baseline):
+    log = log or (lambda message: print(message, file=sys.stderr))
+    overrides = dict(overrides or {})
+    load_start = _load()
     desc = load_description(scene_path, overrides, warn=False)
     plan = est.select(est.plan_for(desc, samples), methods)
     reference, ref_info = make_reference(scene_path, overrides, plan, passes=reference_passes,
@@ -46,39 +66,39 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
     where = "cached" if ref_info.get("cached") else f"{ref_info['seconds']:.1f} s"
     log(f"reference: {ref_info['kind']} ({ref_info['method']}, {where}), "
         f"noise floor relMSE {floor:.3g}")
-    entries = []
-    failed = []
+    jobs = []
     for estimator in plan.estimators:
         keys = dict(overrides)
         keys.update(plan.common)
         keys.update(estimator.overrides)
-        try:
-            result = run_estimator(scene_path, keys, reference, budget, max_passes=max_passes,
-                                   device=device, keep_image=keep_images)
-        except ClrenderError as exc:
-            failed.append({"name": estimator.name, "error": str(exc)})
-            log(f"{estimator.name}: failed: {exc}")
-            continue
-        entry = {"name": estimator.name, "description": estimator.description, "overrides": keys}
-        entry.update(result)
-        entries.append(entry)
-        last = result["records"][-1]
-        log(f"{estimator.name}: {last['passes']} passes in {last['seconds']:.2f} s, "
-            f"relMSE {last['relmse']:.3g}")
+        jobs.append((estimator.name, scene_path, keys))
+    results, failures = run_round_robin(jobs, reference, budget, max_passes=max_passes,
+                                        device=device, log=log, keep_images=keep_images)
+    failed = [{"name": name, "error": error} for name, error in failures]
+    entries = []
+    for estimator, (_, _, keys) in zip(plan.estimators, jobs):
+        if estimator.name in results:
+            entry = {"name": estimator.name, "description": estimator.description, "overrides": keys}
+            entry.update(results[estimator.name])
+            entries.append(entry)
     if not entries:
         raise ClrenderError("no estimator could be run: "
                             + "; ".join(f"{f['name']}: {f['error']}" for f in failed), scene_path)
 
+    names = [e["name"] for e in entries]
+    if baseline is None:
+        baseline = "area" if "area" in names else names[0]
+    elif baseline not in names:
+        raise ClrenderError(f"no estimator {baseline!r} in this report; ran: {', '.join(names)}",
+                            key="--baseline")
+    base = entries[names.index(baseline)]
     if target is None:
-        target = max(e["records"][-1]["relmse"] for e in entries)
-        target_source = "auto: the largest final relMSE, so that every estimator reached it"
+        target = base["records"][-1]["relmse"]
+        target_source = f"auto: the final relMSE of {baseline}"
     else:
         target_source = "--target"
     for entry in entries:
         _summarise(entry, target, floor)
-    names = [e["name"] for e in entries]
-    baseline = "area" if "area" in names else names[0]
-    base = entries[names.index(baseline)]
     for entry in entries:
         t, tb = entry["time_to_target"], base["time_to_target"]
         entry["speedup_vs_baseline"] = tb / t if t and tb else None
@@ -97,6 +117,8 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
         "problem": plan.problem,
         "device": device_name,
         "host": platform.node(),
+        "cpu_count": os.cpu_count(),
+        "load_average": [load_start, _load()],
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "budget_seconds": budget,
         "samples_per_pass": samples,
