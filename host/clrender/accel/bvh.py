@@ -93,43 +93,44 @@ def build_bvh(tri_lo, tri_hi):
         c_hi = np.maximum.reduceat(p_c, offsets, axis=1).T
         extent = c_hi - c_lo
 
-        # SAH over BINS buckets per axis; deep levels hold many small nodes,
+        # SAH over BINS buckets along each node's longest centroid axis (all
+        # three axes cost 3x the time for ~3 % better trees); deep levels hold many small nodes,
         # for which fewer buckets lose nothing and save most of the work.
         BINS = int(np.clip(len(prims) // (2 * k), MIN_BINS, MAX_BINS))
         scale = np.divide(BINS, extent, out=np.zeros_like(extent), where=extent > 0)
-        cost = np.full((k, 3, BINS - 1), np.inf)
-        prim_bins = np.empty((3, len(prims)), dtype=np.int64)
-        for axis in range(3):
-            b = ((p_c[axis] - c_lo[seg, axis]) * scale[seg, axis]).astype(np.int64)
-            np.clip(b, 0, BINS - 1, out=b)
-            prim_bins[axis] = b
-            key = seg * BINS + b
-            counts = np.bincount(key, minlength=k * BINS).reshape(k, BINS)
-            b_lo = np.full((3, k * BINS), np.inf, dtype=np.float32)
-            b_hi = np.full((3, k * BINS), -np.inf, dtype=np.float32)
-            for c in range(3):
-                np.minimum.at(b_lo[c], key, p_lo[c])
-                np.maximum.at(b_hi[c], key, p_hi[c])
-            b_lo = b_lo.reshape(3, k, BINS)
-            b_hi = b_hi.reshape(3, k, BINS)
-            left_lo = np.minimum.accumulate(b_lo, axis=2)[:, :, :-1]
-            left_hi = np.maximum.accumulate(b_hi, axis=2)[:, :, :-1]
-            right_lo = np.minimum.accumulate(b_lo[:, :, ::-1], axis=2)[:, :, -2::-1]
-            right_hi = np.maximum.accumulate(b_hi[:, :, ::-1], axis=2)[:, :, -2::-1]
-            n_left = np.cumsum(counts, axis=1)[:, :-1]
-            n_right = count[:, None] - n_left
-            with np.errstate(invalid="ignore"):
-                area_left = np.where(n_left > 0, _half_area_columns(left_lo, left_hi), 0.0)
-                area_right = np.where(n_right > 0, _half_area_columns(right_lo, right_hi), 0.0)
-            valid = (n_left > 0) & (n_right > 0)
-            cost[:, axis] = np.where(valid, n_left * area_left + n_right * area_right, np.inf)
+        # One binning pass, along each node's longest centroid axis.
+        node_axis = np.argmax(extent, axis=1).astype(np.int32)
+        seg_base = np.repeat(np.arange(k, dtype=np.int32) * BINS, count)
+        axis_rep = np.repeat(node_axis, count)
+        pc_axis = np.take_along_axis(p_c, axis_rep[None, :].astype(np.intp), axis=0)[0]
+        lo_axis = c_lo[np.arange(k), node_axis]
+        sc_axis = scale[np.arange(k), node_axis]
+        b = ((pc_axis - np.repeat(lo_axis, count)) * np.repeat(sc_axis, count)).astype(np.int32)
+        np.clip(b, 0, BINS - 1, out=b)
+        key = seg_base + b
+        counts = np.bincount(key, minlength=k * BINS).reshape(k, BINS)
+        b_lo = np.full((3, k * BINS), np.inf, dtype=np.float32)
+        b_hi = np.full((3, k * BINS), -np.inf, dtype=np.float32)
+        for c in range(3):
+            np.minimum.at(b_lo[c], key, p_lo[c])
+            np.maximum.at(b_hi[c], key, p_hi[c])
+        b_lo = b_lo.reshape(3, k, BINS)
+        b_hi = b_hi.reshape(3, k, BINS)
+        left_lo = np.minimum.accumulate(b_lo, axis=2)[:, :, :-1]
+        left_hi = np.maximum.accumulate(b_hi, axis=2)[:, :, :-1]
+        right_lo = np.minimum.accumulate(b_lo[:, :, ::-1], axis=2)[:, :, -2::-1]
+        right_hi = np.maximum.accumulate(b_hi[:, :, ::-1], axis=2)[:, :, -2::-1]
+        n_left = np.cumsum(counts, axis=1)[:, :-1]
+        n_right = count[:, None] - n_left
+        with np.errstate(invalid="ignore"):
+            area_left = np.where(n_left > 0, _half_area_columns(left_lo, left_hi), 0.0)
+            area_right = np.where(n_right > 0, _half_area_columns(right_lo, right_hi), 0.0)
+        valid = (n_left > 0) & (n_right > 0)
+        cost = np.where(valid, n_left * area_left + n_right * area_right, np.inf)
 
         node_area = _half_area(lo, hi)
-        flat = cost.reshape(k, -1)
-        best = np.argmin(flat, axis=1)
-        best_cost = flat[np.arange(k), best]
-        best_axis = best // (BINS - 1)
-        best_split = best % (BINS - 1)
+        best_split = np.argmin(cost, axis=1)
+        best_cost = cost[np.arange(k), best_split]
         with np.errstate(divide="ignore", invalid="ignore"):
             split_cost = TRAVERSAL_COST + np.where(node_area > 0, best_cost / node_area, np.inf)
         splittable = np.isfinite(best_cost) & (depth < MEDIAN_DEPTH)
@@ -149,23 +150,30 @@ def build_bvh(tri_lo, tri_hi):
 
         # Partition the triangles of inner nodes in place: left side first,
         # each side in its previous order.
-        active = inner[seg]
-        goes_left = np.take_along_axis(prim_bins, best_axis[seg][None, :], axis=0)[0] <= best_split[seg]
-        rank = pos - np.repeat(start, count)
-        goes_left = np.where(median[seg], rank < count[seg] // 2, goes_left)
+        def rep(per_node):
+            return np.repeat(per_node, count)
+
+        active = rep(inner)
+        goes_left = b <= rep(best_split.astype(np.int32))
+        rank = pos - rep(start)
+        med = rep(median)
+        if med.any():
+            goes_left = np.where(med, rank < rep(count // 2), goes_left)
         left_flag = goes_left.astype(np.int64)
-        cum_left = np.cumsum(left_flag) - left_flag
-        cum_right = np.cumsum(1 - left_flag) - (1 - left_flag)
-        base_left = cum_left[offsets]
-        base_right = cum_right[offsets]
-        n_left = np.bincount(seg, weights=left_flag, minlength=k).astype(np.int64)
-        new_pos = np.where(goes_left,
-                           start[seg] + cum_left - base_left[seg],
-                           start[seg] + n_left[seg] + cum_right - base_right[seg])
-        order[new_pos[active]] = prims[active]
-        box_lo[:, new_pos[active]] = p_lo[:, active]
-        box_hi[:, new_pos[active]] = p_hi[:, active]
-        box_c[:, new_pos[active]] = p_c[:, active]
+        cum_left = np.cumsum(left_flag)
+        cum_left -= left_flag
+        # rank among the right-going prims of the segment = rank - rank among left-going
+        n_left = np.add.reduceat(left_flag, offsets) if len(offsets) else np.zeros(0, np.int64)
+        within_left = cum_left - rep(cum_left[offsets])
+        seg_start = rep(start)
+        new_pos = np.where(goes_left, seg_start + within_left,
+                           seg_start + rep(n_left) + (rank - within_left))
+        # Leaf segments keep their place.
+        new_pos = np.where(active, new_pos, pos)
+        order[new_pos] = prims
+        box_lo[:, new_pos] = p_lo
+        box_hi[:, new_pos] = p_hi
+        box_c[:, new_pos] = p_c
 
         child_start = np.stack([start[inner], start[inner] + n_left[inner]], axis=1).ravel()
         child_count = np.stack([n_left[inner], count[inner] - n_left[inner]], axis=1).ravel()
