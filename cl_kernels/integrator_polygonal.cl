@@ -23,14 +23,16 @@ float3 polygonal_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* 
     float3 G = polygonal_analytic(s, sh, &b, wo);
 #ifdef ALPHA_AUTO
     // Regression-optimal alpha = Cov(h, g) / Var(g) from this pixel's own
-    // samples (biased by O(1/N); see README).
+    // samples (biased by O(1/N); see README), clamped to [0, 1]: with few
+    // samples the estimate has heavy tails, and V in {0, 1} puts the optimum
+    // there in all but contrived cases.
     SampleSums sums = polygonal_sample_sums(s, sh, &b, wo, samples, rng);
     float n = (float)samples;
     float3 var_g = sums.gg - sums.g * sums.g / n;
     float3 cov = sums.hg - sums.h * sums.g / n;
     float3 a = (float3)(1.0f);
     if (samples > 1) {
-        a = select(a, cov / var_g, isgreater(var_g, 1e-12f * sums.gg));
+        a = select(a, clamp(cov / var_g, 0.0f, 1.0f), isgreater(var_g, 1e-12f * sums.gg));
     }
     return a * G + (sums.h - a * sums.g) / n;
 #else
