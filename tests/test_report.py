@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from clrender.errors import ClrenderError
+from clrender.cli import main as cli_main
 from clrender.report import command, estimators, metrics
 from clrender.report.runner import run_report
 from clrender.scene.loader import load_description
@@ -186,9 +187,9 @@ def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch):
 
 def test_command_errors(tmp_path, capsys):
     scene = str(shared_scene(GRID + "grid_analytic.toml"))
-    assert command.main(["report", scene, "--methods", "ratio", "-o", str(tmp_path)]) == 1
+    assert cli_main(["report", scene, "--methods", "ratio", "-o", str(tmp_path)]) == 1
     assert "left out" in capsys.readouterr().err
-    assert command.main(["report", scene, "--budget", "0"]) == 1
+    assert cli_main(["report", scene, "--budget", "0"]) == 1
     assert not (tmp_path / "report.json").exists()
 
 

@@ -8,7 +8,7 @@ from ..errors import ClrenderError
 
 
 def cmd_report(args):
-    from ..scene.settings import parse_override
+    from ..scene.settings import parse_overrides
     from .output import format_table, write_csv, write_json, write_plot
     from .runner import run_report
 
@@ -24,7 +24,7 @@ def cmd_report(args):
     methods = None
     if args.methods:
         methods = [m.strip() for part in args.methods for m in part.split(",") if m.strip()]
-    overrides = dict(parse_override(v) for v in args.set or [])
+    overrides = parse_overrides(args.set)
     log = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     report = run_report(args.scene, overrides, budget=args.budget, methods=methods,
                         samples=args.samples, target=args.target, max_passes=args.max_passes,
@@ -90,19 +90,3 @@ def add_parser(subparsers):
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     p.set_defaults(func=cmd_report)
     return p
-
-
-def main(argv=None):
-    """Standalone entry (`python -m clrender.report`) until cli.py wires the subcommand."""
-    import traceback
-    parser = argparse.ArgumentParser(prog="clrender")
-    parser.add_argument("--debug", action="store_true")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ClrenderError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"clrender: error: {exc}", file=sys.stderr)
-        return 1
