@@ -8,8 +8,9 @@
 // angle that the edge sum cancels in float32: its terms are O(h/d), the
 // result O((h/d)^2), so the relative error grows like eps / (h/d)^2 (6e-6 at
 // 0.1).  There Radon's 7-point rule of degree 5 is used instead, whose error
-// is O((h/d)^6) (about 5e-9 at 0.1), for triangles wholly above the horizon
-// (where the integrand is smooth).  See README, "Numerical stability".
+// is O((h/d)^6) (about 5e-9 at 0.1); a triangle that crosses the horizon is
+// clipped first, so that the rule sees a smooth integrand.  See README,
+// "Numerical stability".
 #define POLYGON_SMALL_RATIO 0.1f
 
 typedef struct {
@@ -89,7 +90,7 @@ float polygon_edge_sum(const Polygon* poly, float3 axis)
 }
 
 // (1/pi) integral of cos_r cos_l / d^2 dA by Radon's degree-5 rule, for a
-// small triangle wholly above the horizon and in front of the light.
+// small triangle above the horizon and in front of the light.
 float triangle_form_factor_radon(float3 a0, float3 e0, float3 e1, float3 n_light, float3 n)
 {
     // Barycentric weights of vertices 1 and 2 (b1, b2) and quadrature weights.
@@ -129,9 +130,23 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
     float3 a2 = a1 + e1;
     float d_min = fmin(length(a0), fmin(length(a1), length(a2)));
     float h_max = fmax(length(e0), fmax(length(e1), length(e0 + e1)));
-    bool above = dot(a0, n) >= 0.0f && dot(a1, n) >= 0.0f && dot(a2, n) >= 0.0f;
-    if (above && h_max < POLYGON_SMALL_RATIO * d_min) {
-        return triangle_form_factor_radon(a0, e0, e1, n_light, n);
+    if (h_max < POLYGON_SMALL_RATIO * d_min) {
+        float h0 = dot(a0, n), h1 = dot(a1, n), h2 = dot(a2, n);
+        if (h0 >= 0.0f && h1 >= 0.0f && h2 >= 0.0f) {
+            return triangle_form_factor_radon(a0, e0, e1, n_light, n);
+        }
+        // Crossing the horizon: the rule on a fan over the clipped part, where
+        // the integrand is smooth again (its kink lies on the boundary).  The
+        // fan edges are sums of exact edge pieces, not vertex differences.
+        Polygon tri = polygon_triangle(a0, e0, e1);
+        Polygon clipped = polygon_clip(&tri, n);
+        float sum = 0.0f;
+        float3 spoke = clipped.e[0];
+        for (int k = 1; k + 1 < clipped.n; ++k) {
+            sum += triangle_form_factor_radon(clipped.v[0], spoke, clipped.e[k], n_light, n);
+            spoke += clipped.e[k];
+        }
+        return sum;
     }
     float inv_scale = 1.0f / d_min;
     a0 *= inv_scale;

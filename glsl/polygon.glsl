@@ -85,6 +85,47 @@ float triangle_form_factor_radon(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n
     return 0.5 * length(cross(e0, e1)) * sum * POLYGON_INV_PI;
 }
 
+// A small triangle crossing the horizon (polygon.cl): clipped to it as in
+// polygon_clip, keeping exact edge pieces, then the rule on a fan over the
+// clipped part.  Rare, so the run-time indexed arrays cost little.
+float small_clipped_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
+{
+    vec3 tv[3] = vec3[3](a0, a0 + e0, a0 + e0 + e1);
+    vec3 te[3] = vec3[3](e0, e1, -(e0 + e1));
+    vec3 pv[4];
+    vec3 pe[4];
+    bool pending[4] = bool[4](false, false, false, false);
+    int m = 0;
+    for (int i = 0; i < 3; ++i) {
+        vec3 a = tv[i];
+        vec3 e = te[i];
+        float da = dot(a, n);
+        float db = dot(tv[(i + 1) % 3], n);
+        if (da >= 0.0 && db >= 0.0) {
+            pv[m] = a; pe[m] = e; m++;
+        } else if (da >= 0.0) {
+            float t = da / (da - db);
+            pv[m] = a; pe[m] = t * e; m++;
+            pv[m] = a + t * e; pending[m] = true; m++;
+        } else if (db >= 0.0) {
+            float t = da / (da - db);
+            pv[m] = a + t * e; pe[m] = (1.0 - t) * e; m++;
+        }
+    }
+    for (int k = 0; k < m; ++k) {
+        if (pending[k]) {
+            pe[k] = pv[(k + 1) % m] - pv[k];
+        }
+    }
+    float sum = 0.0;
+    vec3 spoke = pe[0];
+    for (int k = 1; k + 1 < m; ++k) {
+        sum += triangle_form_factor_radon(pv[0], spoke, pe[k], n_light, n);
+        spoke += pe[k];
+    }
+    return sum;
+}
+
 // Form factor of a uniformly emitting triangle (vertex a0 relative to the
 // shading point, edges e0, e1, counter-clockwise around n_light) seen from a
 // point with normal n: one-sided, clipped to the horizon.  polygon.cl clips
@@ -101,9 +142,10 @@ float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
     vec3 a2 = a1 + e1;
     float d_min = min(length(a0), min(length(a1), length(a2)));
     float h_max = max(length(e0), max(length(e1), length(e0 + e1)));
-    bool above = dot(a0, n) >= 0.0 && dot(a1, n) >= 0.0 && dot(a2, n) >= 0.0;
-    if (above && h_max < POLYGON_SMALL_RATIO * d_min) {
-        return triangle_form_factor_radon(a0, e0, e1, n_light, n);
+    if (h_max < POLYGON_SMALL_RATIO * d_min) {
+        bool above = dot(a0, n) >= 0.0 && dot(a1, n) >= 0.0 && dot(a2, n) >= 0.0;
+        return above ? triangle_form_factor_radon(a0, e0, e1, n_light, n)
+                     : small_clipped_form_factor(a0, e0, e1, n_light, n);
     }
     float inv_scale = 1.0 / d_min;
     vec3 v0 = a0 * inv_scale;

@@ -238,3 +238,38 @@ def test_glsl_matches_opencl_and_float64(gl):
     for values in (glsl, ocl):
         assert np.max(np.abs(values - ref)[sound] / ref[sound]) < 1e-4
         assert np.max(np.abs(values - ref)[tiny] / ref[tiny]) < 1e-3
+
+
+def test_small_triangles_crossing_the_horizon(gl):
+    """Lights of edge/distance < 0.1 cut by the horizon: both ports clip, then
+    integrate the clipped part by Radon's rule; relative accuracy against
+    quadrature of the clipped integrand, where the edge sum would cancel."""
+    rng = np.random.default_rng(11)
+    n = np.array([0.0, 1.0, 0.0])
+    cases = []
+    while len(cases) < 40:
+        distance = np.exp(rng.uniform(np.log(0.5), np.log(1e3)))
+        size = distance * rng.uniform(0.002, 0.04)
+        center = distance * _unit(np.array([rng.normal(), rng.uniform(-0.02, 0.02), rng.normal()]))
+        corners = center + size * rng.normal(size=(3, 3))
+        heights = corners @ n
+        if heights.min() >= 0 or heights.max() <= 0:
+            continue
+        # Wound counter-clockwise around the normal that faces the point.
+        if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ center > 0:
+            corners = corners[[0, 2, 1]]
+        e0, e1 = corners[1] - corners[0], corners[2] - corners[1]
+        h_max = max(np.linalg.norm(e0), np.linalg.norm(e1), np.linalg.norm(e0 + e1))
+        if h_max >= 0.09 * np.linalg.norm(corners, axis=1).min():
+            continue                                 # not the small-light branch
+        cases.append([corners[0], e0, e1, _unit(np.cross(e0, e1)), n])
+    cases = np.array(cases, dtype=np.float32)
+    c64 = cases.astype(np.float64)
+    ref = np.array([quadrature_form_factor(*c, m=400) for c in c64])
+    glsl = glsl_form_factors(gl, cases)
+    ocl = opencl_form_factors(cases)
+    lit = ref > 1e-6 * np.array([term_scale(*c) for c in c64])
+    assert lit.sum() > 20
+    # The reference's own error at the clipped boundary is O(1/m).
+    np.testing.assert_allclose(ocl[lit], ref[lit], rtol=5e-3)
+    np.testing.assert_allclose(glsl[lit], ocl[lit], rtol=1e-4)

@@ -534,12 +534,8 @@ class Case:
     # K = 0.  `rel`: besides, |K - F| <= rel F for configurations with F > 0.
     kind: str = "cond"
     rel: float = None
-    known_bug: str = None
 
 
-SMALL_RULE = ("small lights crossing the horizon take the clipped float32 edge sum, whose relative "
-              "error is ~eps32 (S + C) / F (F ~ (edge/distance)^2 x the part above the horizon); "
-              "clipping, then the quadrature rule on the clipped polygon, would be relatively accurate")
 CASES = [
     Case("general", case_general, "ordinary lights at 0.3-3 units", rel=1e-5),
     Case("near_edge_1e-6", case_near_edge, "point within 1e-6 of an edge's line and of the light's plane"),
@@ -554,7 +550,7 @@ CASES = [
     Case("grazing_emission", case_grazing_emission, "light seen edge-on, 1e-1..1e-5 off its plane"),
     Case("horizon_crossing", case_horizon, "light crossing the tangent plane, sizes 1..1e-4"),
     Case("horizon_crossing_small", case_horizon_small, "light of edge/distance < 0.1 crossing the horizon",
-         rel=1e-3, known_bug=SMALL_RULE),
+         rel=1e-3),
     Case("degenerate", case_degenerate, "collinear / repeated vertices (zero area)", kind="zero"),
     Case("sliver", case_sliver, "width 1e-2..1e-7 for length 1"),
     Case("back_facing", case_back_facing, "point behind the light", kind="zero"),
@@ -601,7 +597,6 @@ def summarise(case, r):
         "nonfinite": int((~finite).sum()),
         "rel": case.rel,
         "kind": case.kind,
-        "known_bug": case.known_bug,
     }
 
 
@@ -691,26 +686,9 @@ def _check(case):
         assert np.all(err <= case.rel * F), s
 
 
-PLAIN = [c for c in CASES if c.known_bug is None]
-KNOWN = [c for c in CASES if c.known_bug is not None]
-
-
-@pytest.mark.parametrize("case", PLAIN, ids=[c.name for c in PLAIN])
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_form_factor_stability(case):
     _check(case)
-
-
-@pytest.mark.parametrize("case", KNOWN, ids=[c.name for c in KNOWN])
-def test_form_factor_known_accuracy_gaps(case):
-    """Accuracy the kernel could reach in float32 but does not yet (reported;
-    these pass the float32 bound eps32 (S + C) and are NaN-free)."""
-    r = result(case)
-    s = summarise(case, r)
-    assert s["nonfinite"] == 0 and np.all(r["K"] >= 0)
-    assert np.all(np.abs(r["K"] - r["F"]) <= EPS32 * (r["S"] + r["C"])), s
-    if np.all(np.abs(r["K"] - r["F"]) <= case.rel * r["F"]):
-        return       # fixed
-    pytest.xfail(f"{case.name}: worst relative error {s['worst_rel']:.2g} > {case.rel:g}: {case.known_bug}")
 
 
 
@@ -1012,7 +990,7 @@ def table():
         if r["kind"] == "zero":
             claim = "F = K = 0"
         elif r["rel"] is not None:
-            claim = f"<= eps32 (S + C) and rel. <= {r['rel']:g}" + (" (known gap: xfail)" if r["known_bug"] else "")
+            claim = f"<= eps32 (S + C) and rel. <= {r['rel']:g}"
         else:
             claim = "<= eps32 (S + C)"
         f_range = f"{r['F_min']:.2g} .. {r['F_max']:.2g}" if r["F_max"] > 0 else "0"
