@@ -28,7 +28,6 @@ import pyopencl as cl
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-import phong_reference as ref  # noqa: E402
 import test_polygon_phong as cases  # noqa: E402
 
 EXPONENTS = (0, 1, 2, 3, 10, 50, 64, 65, 100, 1000, 10000)  # timed; 64 | 65 is the switch

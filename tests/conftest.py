@@ -22,3 +22,16 @@ def shared():
     if not SHARED.is_dir():
         pytest.skip(f"course scenes not available ({SHARED})")
     return SHARED
+
+
+@pytest.fixture(scope="module")
+def gl():
+    """An offscreen (EGL) OpenGL context, or skip where none can be had."""
+    from clrender.errors import ClrenderError
+    from clrender.realtime.viewer import create_offscreen_context
+    try:
+        ctx = create_offscreen_context()
+    except ClrenderError as exc:
+        pytest.skip(str(exc))
+    yield ctx
+    ctx.release()

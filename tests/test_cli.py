@@ -10,7 +10,7 @@ import clrender
 from clrender.io.exr import read_exr
 from clrender.runtime import opencl
 
-from test_loader import GOOD_TOML, write_scene
+from test_loader import write_scene
 
 
 def cli(*args, cwd=None):

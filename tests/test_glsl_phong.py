@@ -41,18 +41,6 @@ def selected_cases():
 CASES = selected_cases()
 
 
-@pytest.fixture(scope="module")
-def gl():
-    from clrender.errors import ClrenderError
-    from clrender.realtime.viewer import create_offscreen_context
-    try:
-        ctx = create_offscreen_context()
-    except ClrenderError as exc:
-        pytest.skip(str(exc))
-    yield ctx
-    ctx.release()
-
-
 def glsl_moments(ctx, rows, cols=64):
     """triangle_phong_moment of glsl/polygon_phong.glsl, one fragment per row
     (tri, n, wr, k) of float32 inputs."""

@@ -130,18 +130,6 @@ def make_cases(count=3000, seed=7):
     return cases, kind
 
 
-@pytest.fixture(scope="module")
-def gl():
-    from clrender.errors import ClrenderError
-    from clrender.realtime.viewer import create_offscreen_context
-    try:
-        ctx = create_offscreen_context()
-    except ClrenderError as exc:
-        pytest.skip(str(exc))
-    yield ctx
-    ctx.release()
-
-
 def glsl_form_factors(ctx, cases, cols=64):
     from clrender.realtime.shaders import build_program
     count = len(cases)

@@ -35,18 +35,6 @@ def scene_path(name):
     return path
 
 
-@pytest.fixture(scope="module")
-def gl():
-    from clrender.errors import ClrenderError
-    from clrender.realtime.viewer import create_offscreen_context
-    try:
-        ctx = create_offscreen_context()
-    except ClrenderError as exc:
-        pytest.skip(str(exc))
-    yield ctx
-    ctx.release()
-
-
 def offline(path, **overrides):
     settings = dict(NO_JITTER, **{f"renderer.{k}": v for k, v in overrides.items()})
     return clrender.render(clrender.load_scene(path, settings))

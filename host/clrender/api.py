@@ -4,7 +4,6 @@ A Scene builds its BVH, device buffers and kernel program once, on first
 use; rendering it again reuses all of them.
 """
 
-import sys
 import warnings
 
 import numpy as np
