@@ -44,6 +44,18 @@ Ray camera_ray(const Camera* c, int x, int y, Rng* rng)
     return make_ray(c->origin, camera_ray_dir(c, x, y, jitter), 0.0f, INFINITY);
 }
 
+// The first surface seen through pixel (x, y); false on a miss.
+bool camera_hit(const Scene* s, const Camera* c, int x, int y, Rng* rng, Ray* ray, SurfaceHit* sh)
+{
+    *ray = camera_ray(c, x, y, rng);
+    Hit hit;
+    if (!bvh_closest(s, ray, &hit)) {
+        return false;
+    }
+    *sh = surface_at(s, ray, &hit);
+    return true;
+}
+
 #define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
     int width, int height
 #define CAMERA_ARGS cam_origin, cam_forward, cam_right, cam_up, width, height

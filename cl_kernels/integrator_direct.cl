@@ -256,11 +256,10 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, i
     Camera cam = make_camera(CAMERA_ARGS);
     uint pixel = (uint)(y * width + x);
     Rng rng = rng_init(seed, pixel, pass, 0u);
-    Ray ray = camera_ray(&cam, x, y, &rng);
-    Hit hit;
+    Ray ray;
+    SurfaceHit sh;
     float3 radiance = (float3)(0.0f);
-    if (bvh_closest(&s, &ray, &hit)) {
-        SurfaceHit sh = surface_at(&s, &ray, &hit);
+    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
         int e = s.shape_emitter[sh.shape];
         if (e >= 0) {
             radiance = emitter_radiance(&s, e);

@@ -58,11 +58,10 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     Rng rng = rng_init(seed, (uint)(y * width + x), pass, 0u);
-    Ray ray = camera_ray(&cam, x, y, &rng);
-    Hit hit;
+    Ray ray;
+    SurfaceHit sh;
     float3 radiance = (float3)(0.0f);
-    if (bvh_closest(&s, &ray, &hit)) {
-        SurfaceHit sh = surface_at(&s, &ray, &hit);
+    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
         int e = s.shape_emitter[sh.shape];
         radiance = e >= 0 ? emitter_radiance(&s, e)
                           : polygonal_radiance(&s, &sh, -ray.dir, &rng, samples, alpha);

@@ -25,12 +25,11 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     Rng rng = rng_init(seed, (uint)(y * width + x), pass, 0u);
-    Ray ray = camera_ray(&cam, x, y, &rng);
-    Hit hit;
+    Ray ray;
+    SurfaceHit sh;
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     float4 value = (float4)(0.0f, 0.0f, 0.0f, -1.0f);
-    if (bvh_closest(&s, &ray, &hit)) {
-        SurfaceHit sh = surface_at(&s, &ray, &hit);
+    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
 #ifdef RESIDUAL_DEBUG_POSITION
         value = (float4)(sh.p, (float)sh.shape);
 #else
@@ -40,8 +39,7 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     out[y * width + x] = value;
 #else
     float3 residual = (float3)(0.0f);
-    if (bvh_closest(&s, &ray, &hit)) {
-        SurfaceHit sh = surface_at(&s, &ray, &hit);
+    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
         if (s.shape_emitter[sh.shape] < 0) {
             Bsdf b = bsdf_of(&s, s.shape_material[sh.shape]);
             residual = polygonal_residual(&s, &sh, &b, -ray.dir, samples, alpha, &rng);
