@@ -6,6 +6,9 @@
                extruded blocks
   glossy/      Phong plates of exponents 10 to 5000 under a tilted quad
                light (bonus = true: the analytic Phong lobe)
+  showcase/    the default scene (`python -m clrender render`): a tilted star light
+               over glossy Phong and diffuse blocks on a Phong floor, with soft
+               shadows (ratio estimator) and the analytic Phong lobe (bonus)
   horizon/     a tall light standing through the floor: part of it is below
                the horizon of every floor point (horizon clipping), and a block
 
@@ -204,7 +207,26 @@ def glossy():
     obj.write(HERE / "glossy", "glossy", materials, toml)
 
 
+def showcase():
+    obj = ObjWriter()
+    obj.shape("star", "light", star_light(np.array([-0.3, 2.4, -0.4]), [0.35, -1.0, 0.25], 1.0, 0.42, 5))
+    obj.shape("floor", "floor", floor(6.0))
+    obj.shape("pillar", "red", box((-1.0, 0.0, 0.2), (-0.45, 1.1, 0.75)))
+    obj.shape("block", "blue", box((0.35, 0.0, -0.9), (1.25, 0.45, -0.1)))
+    obj.shape("slab", "white", box((0.3, 0.0, 0.5), (1.4, 0.18, 1.3)))
+    materials = {"light": {"Ke": "9 7.5 5"},
+                 "floor": {"Kd": "0.35 0.35 0.38", "Ks": "0.25 0.25 0.25", "Ns": 40, "illum": 2},
+                 "red": {"Kd": "0.65 0.12 0.08", "Ks": "0.3 0.3 0.3", "Ns": 60, "illum": 2},
+                 "blue": {"Kd": "0.12 0.25 0.7", "illum": 7},
+                 "white": DIFFUSE}
+    toml = TOML.format(eye="[4.4, 2.2, 4.8]", at="[-0.2, 0.6, -0.3]", fov=40.0)
+    toml = toml.replace('method = "controlVariates"\nvisSamples = 4\nspp = 4',
+                        'method = "ratio"\nbonus = true\nvisSamples = 8\nspp = 4')
+    obj.write(HERE / "showcase", "showcase", materials, toml)
+
+
 if __name__ == "__main__":
+    showcase()
     glossy()
     perforated()
     star()

@@ -6,7 +6,7 @@ import argparse
 import csv
 import json
 import math
-import sys
+import os
 
 import numpy as np
 import pytest
@@ -150,6 +150,12 @@ def test_long_render_reference_is_cached(tmp_path):
     assert not other["reference"]["cached"]
 
 
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _parse(argv):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command", required=True)
@@ -171,18 +177,10 @@ def test_command_writes_json_csv_plot_and_table(tmp_path, capsys):
     rows = list(csv.DictReader((out / "report.csv").open()))
     assert {r["estimator"] for r in rows} == {"area", "area_solidAngle"}
     assert all(float(r["relmse"]) > 0 for r in rows)
-    try:
-        import matplotlib  # noqa: F401
-        assert (out / "error_vs_time.png").stat().st_size > 0
-    except ImportError:
-        assert "plot skipped" in text
-
-
-def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch):
-    from clrender.report import output
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    note = output.write_plot(tmp_path / "p.png", {"estimators": []})
-    assert "matplotlib" in note and not (tmp_path / "p.png").exists()
+    assert (out / "error_vs_time.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    mode = 0o666 & ~_umask()
+    for name in ("report.json", "report.csv", "error_vs_time.png"):
+        assert (out / name).stat().st_mode & 0o777 == mode
 
 
 def test_command_errors(tmp_path, capsys):

@@ -4,13 +4,15 @@ A Scene builds its BVH, device buffers and kernel program once, on first
 use; rendering it again reuses all of them.
 """
 
+import time
 import warnings
 
 import numpy as np
 
 from .camera import camera_args
 from .integrators import make_integrator
-from .progress import Progress
+from .errors import ClrenderError
+from .progress import progress_bar
 from .runtime import opencl
 from .runtime.device_scene import DeviceScene, HostArrays
 from .scene.loader import load_description
@@ -71,9 +73,32 @@ def load_scene(path, overrides=None, device=None):
     return Scene(load_description(path, overrides), device=device)
 
 
+SEED_LIMIT = 2 ** 32
+# A launch covers this many seconds of work at most (measured on the first
+# rows), so the progress bar moves and Ctrl-C is answered within a second.
+SLICE_SECONDS = 0.25
+FIRST_SLICE_PIXELS = 16384
+
+
+def check_seed(seed, key="--seed"):
+    """Seeds key the counter-based generator: unsigned 32-bit integers."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < SEED_LIMIT:
+        raise ClrenderError(f"expected an integer in [0, 2^32), got {seed!r}", key=key)
+    return int(seed)
+
+
+def _launch_rows(width, height, seconds_per_row):
+    if seconds_per_row is None:
+        rows = FIRST_SLICE_PIXELS // width
+    else:
+        rows = int(SLICE_SECONDS / max(seconds_per_row, 1e-9))
+    return max(1, min(height, rows))
+
+
 def render(scene, seed=0, progress=False, passes=None):
     """Render to a float32 (H, W, 3) linear RGB array (the mean of the passes)."""
     import pyopencl as cl
+    seed = check_seed(seed)
     context, queue = scene.context
     kernel = scene.kernel()
     width, height = scene.width, scene.height
@@ -82,17 +107,22 @@ def render(scene, seed=0, progress=False, passes=None):
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
     total = scene.integrator.passes() if passes is None else passes
     accum = np.zeros((height * width, 3), dtype=np.float64)
-    bar = Progress(total, label=scene.path.name, enabled=progress)
-    try:
+    seconds_per_row = None
+    with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
         for index in range(total):
             args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
-            kernel(queue, (width, height), None, *args)
+            row = 0
+            while row < height:
+                rows = min(_launch_rows(width, height, seconds_per_row), height - row)
+                start = time.perf_counter()
+                kernel(queue, (width, rows), None, *args, global_offset=(0, row))
+                queue.finish()
+                seconds_per_row = (time.perf_counter() - start) / rows
+                row += rows
+                bar.update(rows / height)
             cl.enqueue_copy(queue, out, out_buf)
             accum += out[:, :3]
-            bar.update(index + 1)
-    finally:
-        bar.close()
-    image = (accum / total).reshape(height, width, 3)
+    image = (accum / max(total, 1)).reshape(height, width, 3)
     bad = ~np.isfinite(image)
     if bad.any():
         warnings.warn(f"{int(bad.sum())} non-finite values replaced by 0", RuntimeWarning)

@@ -1,33 +1,48 @@
-"""clrender command line: render, view (real-time), report (error against run time), info."""
+"""clrender command line: render, view (real-time), report (error against run time), scenes, info."""
 
 import argparse
-from pathlib import Path
 import sys
+import time
 import traceback
 
+from . import __version__
+from .command_options import add_common, add_scene_options
 from .errors import ClrenderError
 
 
-def default_output(scene):
-    """`<scene stem>.exr` in the current directory."""
-    return Path.cwd() / (Path(scene).stem + ".exr")
-
-
 def cmd_render(args):
-    from .api import load_scene, render
-    from .io.exr import write_exr
-    from .io.png import write_png
-    from .scene.settings import parse_overrides
-    output = Path(args.output) if args.output else default_output(args.scene)
-    if output.suffix.lower() != ".exr":
-        raise ClrenderError("output must be an .exr file", output, "-o")
-    scene = load_scene(args.scene, parse_overrides(args.set), device=args.device)
-    image = render(scene, seed=args.seed, progress=not args.quiet)
-    write_exr(output, image)
-    if args.png:
-        write_png(output.with_suffix(".png"), image)
+    from .api import check_seed, load_scene, render
+    from .catalog import resolve_scene
+    from .io.image import check_image_output, default_output, write_image
+    from .scene.settings import FILM_BYTES_PER_PIXEL, parse_overrides
+    scene_path = resolve_scene(args.scene)
+    output = check_image_output(args.output or default_output(scene_path), args.png)
+    seed = check_seed(args.seed)
+    scene = load_scene(scene_path, parse_overrides(args.set), device=args.device)
+    need = scene.width * scene.height * FILM_BYTES_PER_PIXEL
+    if need > 2 ** 30 and not args.quiet:
+        print(f"clrender: note: the {scene.width}x{scene.height} film takes {need / 2**30:.1f} GiB "
+              "of buffers", file=sys.stderr)
+    start = time.perf_counter()
+    image = render(scene, seed=seed, progress=not args.quiet)
+    seconds = time.perf_counter() - start
+    written = write_image(output, image, args.png)
     if not args.quiet:
-        print(f"wrote {output} ({scene.width}x{scene.height})", file=sys.stderr)
+        passes = scene.integrator.passes()
+        print(f"rendered {scene_path.name} ({scene.width}x{scene.height}, {passes} "
+              f"pass{'es' if passes != 1 else ''}) in {seconds:.1f} s: {scene.integrator.summary()}",
+              file=sys.stderr)
+        print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
+    return 0
+
+
+def cmd_scenes(args):
+    from .catalog import DEFAULT_SCENE, shipped_scenes, summary
+    scenes = shipped_scenes()
+    width = max(len(name) for name in scenes)
+    for name, path in scenes.items():
+        mark = " (default)" if name == DEFAULT_SCENE else ""
+        print(f"{name.ljust(width)}  {summary(path)}{mark}")
     return 0
 
 
@@ -42,27 +57,24 @@ def cmd_info(args):
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="clrender", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"clrender {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    def common(p):
-        p.add_argument("--device", help="OpenCL device: 'P:D' indices or a name substring "
-                                        "(default: PoCL CPU; env CLRENDER_DEVICE)")
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
-
     r = sub.add_parser("render", help="render a scene to a linear EXR")
-    r.add_argument("scene", help="TinyRender TOML scene")
+    add_scene_options(r)
     r.add_argument("-o", "--output", help="output .exr (default: <scene stem>.exr here)")
-    r.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                   help="override a scene key (value parsed as TOML), repeatable")
-    r.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    common(r)
+    r.add_argument("--seed", type=int, default=0, help="random seed in [0, 2^32) (default 0)")
+    r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    add_common(r)
     r.set_defaults(func=cmd_render)
 
+    s = sub.add_parser("scenes", help="list the scenes shipped with clrender")
+    s.set_defaults(func=cmd_scenes)
+
     i = sub.add_parser("info", help="list OpenCL platforms and devices")
-    common(i)
+    add_common(i)
     i.set_defaults(func=cmd_info)
 
     from .realtime.command import add_parser as add_view
@@ -77,7 +89,7 @@ def main(argv=None):
     try:
         return args.func(args)
     except ClrenderError as exc:
-        if args.debug:
+        if getattr(args, "debug", False):
             traceback.print_exc()
         print(f"clrender: error: {exc}", file=sys.stderr)
         return 1

@@ -1,37 +1,15 @@
-"""A progress bar on stderr that appears only once a render takes a moment."""
+"""Progress bars on stderr (tqdm), shown only once work takes a moment."""
 
 import sys
-import time
 
 DELAY_S = 0.5
 
 
-class Progress:
-    def __init__(self, total, label="render", enabled=True, stream=None):
-        self.total = max(total, 1)
-        self.label = label
-        self.enabled = enabled
-        self.stream = stream or sys.stderr
-        self.start = time.perf_counter()
-        self.shown = False
-
-    def update(self, done):
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        if elapsed < DELAY_S and done < self.total:
-            return
-        if elapsed < DELAY_S and not self.shown:
-            return
-        width = 30
-        filled = int(width * done / self.total)
-        eta = elapsed / done * (self.total - done) if done else 0.0
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
-                          f"{done}/{self.total} passes {elapsed:6.1f}s eta {eta:5.1f}s")
-        self.stream.flush()
-        self.shown = True
-
-    def close(self):
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
+def progress_bar(total, desc, unit, enabled=True):
+    """A tqdm bar over `total` units (floats allowed: a pass advances by the
+    fraction of the image done); a no-op when disabled."""
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, delay=DELAY_S,
+                file=sys.stderr, dynamic_ncols=True, leave=False,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} {unit} "
+                           "[{elapsed}<{remaining}]")

@@ -28,6 +28,9 @@ class DirectIntegrator(Integrator):
 
     def __init__(self, desc):
         super().__init__(desc)
+        if not desc.emitters:
+            raise ClrenderError("a direct scene needs at least one emitter (a material with Ke > 0); "
+                                "without one every pixel would be black", desc.path, "renderer.type")
         strategy = self.strategy
         n_e, n_b = self.renderer["emitterSamples"], self.renderer["bsdfSamples"]
         if strategy in ("area", "solidAngle") and n_e == 0:
@@ -82,6 +85,16 @@ class DirectIntegrator(Integrator):
         if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1
         return defines
+
+    def summary(self):
+        counts = []
+        if self.samples_emitters:
+            counts.append(f"{self.renderer['emitterSamples']} emitter")
+        if self.strategy in BSDF_STRATEGIES:
+            counts.append(f"{self.renderer['bsdfSamples']} BSDF")
+        heuristic = f" ({self.renderer['misHeuristic']} heuristic)" if self.strategy == "mis" else ""
+        return (f"direct, samplingStrategy {self.strategy}{heuristic}, "
+                f"{' + '.join(counts)} samples per camera sample, shadows traced")
 
     def extra_args(self):
         return scalar_args(self.renderer["emitterSamples"], self.renderer["bsdfSamples"])

@@ -19,6 +19,9 @@ class PolygonalIntegrator(Integrator):
         if not desc.emitters:
             raise ClrenderError("a polygonal scene needs at least one emitter (a material with Ke)",
                                 desc.path, "renderer.type")
+        if self.renderer["method"] == "area" and self.renderer["emitterSamples"] == 0:
+            raise ClrenderError('method = "area" draws emitterSamples light samples; emitterSamples = 0 '
+                                "leaves nothing to estimate", desc.path, "renderer.emitterSamples")
         if self.renderer["method"] != "controlVariates" and self.renderer["alpha"] == "auto":
             raise ClrenderError('alpha = "auto" applies to method = "controlVariates" only',
                                 desc.path, "renderer.alpha")
@@ -69,6 +72,22 @@ class PolygonalIntegrator(Integrator):
         if self.renderer["alpha"] == "auto":
             defines["ALPHA_AUTO"] = 1
         return defines
+
+    def summary(self):
+        parts = [f"polygonal, method {self.method}"]
+        if self.monte_carlo:
+            key = "emitterSamples" if self.method == "area" else "visSamples"
+            parts.append(f"{self.samples()} light samples per camera sample ({key}), "
+                         f"lightSampling {self.renderer['lightSampling']}")
+        if self.shadowed:
+            parts.append("shadows traced")
+        elif self.method == "area":
+            parts.append("no shadows (traceShadows = false)")
+        else:
+            parts.append("no shadows (closed form)")
+        if self.bonus:
+            parts.append("analytic Phong lobe (bonus)")
+        return ", ".join(parts)
 
     def samples(self):
         if self.method == "area":

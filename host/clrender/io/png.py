@@ -1,11 +1,8 @@
-"""sRGB 8-bit PNG preview of a linear image (no dependency beyond zlib)."""
-
-import struct
-import zlib
+"""sRGB 8-bit PNG previews, encoded by Pillow."""
 
 import numpy as np
 
-from .exr import _atomic_write
+from .atomic import atomic_paths
 
 
 def linear_to_srgb(rgb):
@@ -13,21 +10,21 @@ def linear_to_srgb(rgb):
     return np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * np.power(rgb, 1.0 / 2.4) - 0.055)
 
 
+def srgb8(rgb):
+    return (linear_to_srgb(rgb) * 255.0 + 0.5).astype(np.uint8)
+
+
+def save_png8(tmp, rgb8):
+    from PIL import Image
+    Image.fromarray(np.ascontiguousarray(rgb8, dtype=np.uint8), "RGB").save(tmp, format="PNG")
+
+
+def write_png8(path, rgb8):
+    """An 8-bit RGB PNG of already-encoded pixels (e.g. a window's framebuffer)."""
+    with atomic_paths(path) as (tmp,):
+        save_png8(tmp, rgb8)
+
+
 def write_png(path, rgb):
-    srgb = (linear_to_srgb(rgb) * 255.0 + 0.5).astype(np.uint8)
-    height, width, _ = srgb.shape
-    raw = b"".join(b"\x00" + srgb[y].tobytes() for y in range(height))
-
-    def chunk(tag, data):
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
-
-    data = (b"\x89PNG\r\n\x1a\n"
-            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw, 6))
-            + chunk(b"IEND", b""))
-
-    def write(tmp):
-        with open(tmp, "wb") as handle:
-            handle.write(data)
-
-    _atomic_write(path, write)
+    """The sRGB preview of a linear image."""
+    write_png8(path, srgb8(rgb))

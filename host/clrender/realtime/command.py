@@ -6,9 +6,10 @@ hybrid image offscreen (EGL) instead of opening a window.
 """
 
 import argparse
-from pathlib import Path
 
+from ..command_options import add_common, add_scene_options
 from ..errors import ClrenderError
+from ..io.atomic import check_writable
 from ..scene.settings import parse_overrides
 
 
@@ -18,19 +19,24 @@ def view_scene(scene, overrides=None, output=None, png=False, headless=False, pa
     headless=True).  For `clrender render` of a realtime = true scene too:
     the TinyRender behaviour is this mode, and test = true adds one pass
     before the first frame, saves `output` and exits."""
+    from ..api import check_seed
+    from ..catalog import resolve_scene
+    from ..io.image import check_image_output, default_output
     from ..scene.loader import load_description
     from .viewer import render_hybrid, run_window, write_outputs
-    from ..cli import default_output
-    output = Path(output) if output else default_output(scene)
+    scene = resolve_scene(scene)
+    output = check_image_output(output or default_output(scene), png)
     if passes is not None and passes < 0:
         raise ClrenderError(f"expected a number of passes >= 0, got {passes}", key="--passes")
-    if output.suffix.lower() != ".exr":
-        raise ClrenderError("output must be an .exr file", output, "-o")
+    seed = check_seed(seed)
+    if screenshot is not None:
+        check_writable(screenshot, "--screenshot")
     desc = load_description(scene, overrides)
     if headless:
         if passes is None:
             passes = 1 if desc.renderer["test"] else 0
-        image = render_hybrid(desc, passes=passes, device=device, seed=seed, warn=not quiet)
+        image = render_hybrid(desc, passes=passes, device=device, seed=seed, warn=not quiet,
+                              progress=not quiet)
         write_outputs(output, image, png, quiet)
         return 0
     run_window(desc, output, png=png, device=device, seed=seed, passes=passes or 0, frames=frames,
@@ -47,7 +53,7 @@ def add_parser(subparsers):
     v = subparsers.add_parser(
         "view", help="real-time hybrid view: rasterized alpha*G plus ray-traced residual passes",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    v.add_argument("scene", help="TinyRender TOML scene (type = \"polygonal\")")
+    add_scene_options(v)
     v.add_argument("--headless", action="store_true",
                    help="no window: render offscreen through EGL and write -o")
     v.add_argument("--passes", type=int, metavar="K",
@@ -56,14 +62,11 @@ def add_parser(subparsers):
     v.add_argument("-o", "--output", help="output .exr (default: <scene stem>.exr here); in a window "
                                           "written by test = true scenes and by the P key")
     v.add_argument("--png", action="store_true", help="also write an sRGB PNG beside the EXR")
-    v.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                   help="override a scene key (value parsed as TOML), repeatable")
     v.add_argument("--seed", type=int, default=0, help="random seed of the residual passes (default 0)")
     v.add_argument("--continuous", action="store_true", help="start with continuous refinement on")
     v.add_argument("--frames", type=int, metavar="N", help="close the window after N frames")
     v.add_argument("--screenshot", metavar="PNG", help="write the window's last frame (8-bit sRGB) here")
     v.add_argument("--quiet", action="store_true", help="no messages")
-    v.add_argument("--device", help="OpenCL device of the residual passes: 'P:D' or a name substring")
-    v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_common(v)
     v.set_defaults(func=cmd_view)
     return v

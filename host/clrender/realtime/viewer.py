@@ -8,16 +8,14 @@ render_hybrid renders K passes offscreen.
 
 from collections import deque
 import math
-from pathlib import Path
 import statistics
-import struct
 import sys
 import time
-import zlib
 
 import numpy as np
 
 from ..errors import ClrenderError
+from ..io.png import write_png8
 from .raster import Raster, RasterScene, glossy_raster_available, wants_glossy
 from .residual import ResidualAccumulator, ResidualRenderer, ResidualWorker
 
@@ -244,15 +242,18 @@ def create_offscreen_context():
                         "EGL (libegl1, libegl-mesa0, libgl1-mesa-dri)", key="--headless")
 
 
-def render_hybrid(desc, passes=0, device=None, seed=0, ctx=None, warn=True):
+def render_hybrid(desc, passes=0, device=None, seed=0, ctx=None, warn=True, progress=False):
     """Offscreen: raster alpha * G plus the mean of `passes` residual passes,
     (H, W, 3) float32 linear, row 0 = top."""
+    from ..progress import progress_bar
     own = ctx is None
     ctx = create_offscreen_context() if own else ctx
     view = HybridView(ctx, desc, device=device, seed=seed, warn=warn)
     try:
-        for _ in range(passes):
-            view.run_pass()
+        with progress_bar(passes, desc.path.name, "residual passes", enabled=progress) as bar:
+            for _ in range(passes):
+                view.run_pass()
+                bar.update(1)
         return view.image()
     finally:
         view.close()
@@ -261,32 +262,11 @@ def render_hybrid(desc, passes=0, device=None, seed=0, ctx=None, warn=True):
 
 
 def write_outputs(output, image, png, quiet=False):
-    from ..io.exr import write_exr
-    from ..io.png import write_png
-    write_exr(output, image)
-    if png:
-        write_png(Path(output).with_suffix(".png"), image)
+    from ..io.image import write_image
+    written = write_image(output, image, png)
     if not quiet:
-        print(f"wrote {output} ({image.shape[1]}x{image.shape[0]})", file=sys.stderr)
-
-
-def write_png_bytes(path, rgb8):
-    """An 8-bit RGB PNG of already-encoded pixels (the window's framebuffer)."""
-    from ..io.exr import _atomic_write
-    height, width, _ = rgb8.shape
-    raw = b"".join(b"\x00" + rgb8[y].tobytes() for y in range(height))
-
-    def chunk(tag, data):
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
-
-    data = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
-
-    def write(tmp):
-        with open(tmp, "wb") as handle:
-            handle.write(data)
-
-    _atomic_write(path, write)
+        print(f"wrote {', '.join(str(p) for p in written)} ({image.shape[1]}x{image.shape[0]})",
+              file=sys.stderr)
 
 
 # --- the window -----------------------------------------------------------
@@ -410,7 +390,7 @@ def run_window(desc, output, png=False, device=None, seed=0, passes=0, frames=No
             last = frames is not None and viewer.frames >= frames
             if last:
                 if screenshot:
-                    write_png_bytes(screenshot, viewer.screenshot())
+                    write_png8(screenshot, viewer.screenshot())
                 if test_mode:
                     viewer.save()
             viewer.swap()

@@ -1,15 +1,18 @@
 """The `report` subcommand: `add_parser(subparsers)` registers it."""
 
-import argparse
 from pathlib import Path
 import sys
 
+from ..command_options import add_common, add_scene_options
 from ..errors import ClrenderError
 
 
 def cmd_report(args):
     from ..scene.settings import parse_overrides
-    from .output import format_table, write_csv, write_json, write_plot
+    from ..catalog import resolve_scene
+    from ..io.atomic import atomic_paths, check_writable
+    from ..io.exr import save_exr
+    from .output import format_table, save_csv, save_json, save_plot
     from .runner import run_report
 
     if args.budget <= 0:
@@ -21,30 +24,35 @@ def cmd_report(args):
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise ClrenderError("not a directory", out, "-o")
+    # Before any rendering: the directory (or the one it will be made in) takes files.
+    check_writable((out if out.is_dir() else out.parent) / "report.json", "-o")
+    scene = resolve_scene(args.scene)
     methods = None
     if args.methods:
         methods = [m.strip() for part in args.methods for m in part.split(",") if m.strip()]
     overrides = parse_overrides(args.set)
     log = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
-    report = run_report(args.scene, overrides, budget=args.budget, methods=methods,
+    report = run_report(scene, overrides, budget=args.budget, methods=methods,
                         samples=args.samples, target=args.target, max_passes=args.max_passes,
                         reference_passes=args.reference_passes,
                         reference_samples=args.reference_samples, cache_dir=args.cache_dir,
                         refresh_reference=args.refresh_reference, device=args.device, log=log,
-                        keep_images=args.images, baseline=args.baseline)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "report.json", report)
-    write_csv(out / "report.csv", report)
-    note = write_plot(out / "error_vs_time.png", report)
-    if args.images:
-        from ..io.exr import write_exr
-        for entry in report["estimators"]:
-            write_exr(out / f"{entry['name']}.exr", entry["image"])
+                        keep_images=args.images, baseline=args.baseline, progress=not args.quiet)
+    # The table first: a failure to write the files below must not lose it.
     print(format_table(report))
-    written = ["report.json", "report.csv"] + ([] if note else ["error_vs_time.png"])
-    print(f"wrote {', '.join(str(out / w) for w in written)}")
-    if note:
-        print(f"note: {note}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ClrenderError(f"cannot make the output directory ({exc.strerror})", out, "-o") from None
+    images = [entry for entry in report["estimators"]] if args.images else []
+    names = ["report.json", "report.csv", "error_vs_time.png"] + [f"{e['name']}.exr" for e in images]
+    with atomic_paths(*(out / name for name in names)) as (json_tmp, csv_tmp, plot_tmp, *exr_tmps):
+        save_json(json_tmp, report)
+        save_csv(csv_tmp, report)
+        save_plot(plot_tmp, report)
+        for entry, tmp in zip(images, exr_tmps):
+            save_exr(tmp, entry["image"])
+    print(f"wrote {', '.join(str(out / name) for name in names)}")
     return 0
 
 
@@ -56,7 +64,7 @@ def add_parser(subparsers):
                     "one-pass images, running mean) and record wall time and error after each "
                     "pass against a reference: the closed form where one exists, else a long "
                     "render cached on disk. Writes report.json, report.csv and error_vs_time.png.")
-    p.add_argument("scene", help="TinyRender TOML scene")
+    add_scene_options(p)
     p.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
                    help="pass time per estimator (default 10)")
     p.add_argument("--methods", action="append", metavar="NAMES",
@@ -64,8 +72,6 @@ def add_parser(subparsers):
                         "default: all that apply")
     p.add_argument("-o", "--output", default="report", metavar="DIR",
                    help="output directory (default ./report)")
-    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                   help="override a scene key (value parsed as TOML), repeatable")
     p.add_argument("--samples", type=int, default=4,
                    help="light (and BSDF) samples per pixel per pass, the same for every "
                         "estimator (default 4)")
@@ -85,8 +91,6 @@ def add_parser(subparsers):
     p.add_argument("--refresh-reference", action="store_true", help="re-render a cached reference")
     p.add_argument("--images", action="store_true", help="also write each estimator's final image (EXR)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
-    p.add_argument("--device", help="OpenCL device: 'P:D' indices or a name substring "
-                                    "(default: PoCL CPU; env CLRENDER_DEVICE)")
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    add_common(p)
     p.set_defaults(func=cmd_report)
     return p

@@ -65,23 +65,33 @@ def loglog_slope(seconds, values):
 
 
 def time_to_reach(seconds, values, target):
-    """Seconds at which a running error first falls to `target`, interpolated
-    in log-log between the two passes around the crossing; beyond the run,
-    extrapolated from the last pass assuming error proportional to 1 /
-    seconds.  Returns (seconds, how) with how "measured" or "extrapolated"."""
+    """Seconds after which a running error stays at or below `target`: the
+    crossing after its last pass above the target, interpolated in log-log
+    between the two passes around it; when the last pass is still above,
+    extrapolated from it assuming error proportional to 1 / seconds.  A run
+    that dips below and rises again (a firefly) is timed from its final
+    crossing, not its first.  Returns (seconds, how) with how "measured" or
+    "extrapolated"."""
     t = np.asarray(seconds, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
     if len(t) == 0 or not target > 0.0:
         return None, None
-    below = np.nonzero(v <= target)[0]
-    if len(below):
-        i = int(below[0])
-        if i == 0:
-            # Reached by the first pass: the first pass's time is an upper bound.
-            return float(t[0]), "measured"
-        t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
-        if v0 <= 0 or v1 <= 0 or v0 == v1:
-            return float(t1), "measured"
-        frac = (math.log(target) - math.log(v0)) / (math.log(v1) - math.log(v0))
-        return float(math.exp(math.log(t0) + frac * (math.log(t1) - math.log(t0)))), "measured"
-    return float(t[-1] * v[-1] / target), "extrapolated"
+    above = np.nonzero(v > target)[0]
+    if len(above) == 0:
+        # Below from the first pass on: the first pass's time is an upper bound.
+        return float(t[0]), "measured"
+    i = int(above[-1]) + 1
+    if i == len(t):
+        return float(t[-1] * v[-1] / target), "extrapolated"
+    t0, t1, v0, v1 = t[i - 1], t[i], v[i - 1], v[i]
+    if v0 <= 0 or v1 <= 0 or v0 == v1:
+        return float(t1), "measured"
+    frac = (math.log(target) - math.log(v0)) / (math.log(v1) - math.log(v0))
+    return float(math.exp(math.log(t0) + frac * (math.log(t1) - math.log(t0)))), "measured"
+
+
+def target_crossings(values, target):
+    """How many times a running error falls from above `target` to at or
+    below it; more than one means its time to the target is fragile."""
+    below = np.asarray(values, dtype=np.float64) <= target
+    return int(np.count_nonzero(below[1:] & ~below[:-1]) + (1 if len(below) and below[0] else 0))

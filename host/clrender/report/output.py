@@ -1,26 +1,13 @@
-"""report.json, report.csv, the printed table and the log-log plot."""
+"""report.json, report.csv, the printed table and the log-log plot; the
+command writes them together through io.atomic."""
 
 import csv
 import json
 import math
-import os
 from pathlib import Path
-import tempfile
+
 
 COLUMNS = ("passes", "seconds", "rmse", "relmse", "p99")
-
-
-def _atomic_text(path, text):
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _jsonable(value):
@@ -33,20 +20,22 @@ def _jsonable(value):
     return value
 
 
-def write_json(path, report):
-    _atomic_text(path, json.dumps(_jsonable(report), indent=1) + "\n")
+def save_json(path, report):
+    Path(path).write_text(json.dumps(_jsonable(report), indent=1) + "\n")
 
 
-def write_csv(path, report):
-    import io
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
+def save_csv(path, report):
+    with open(path, "w", newline="") as handle:
+        _write_csv(handle, report)
+
+
+def _write_csv(handle, report):
+    writer = csv.writer(handle)
     writer.writerow(("estimator",) + COLUMNS)
     for entry in report["estimators"]:
         for rec in entry["records"]:
             writer.writerow([entry["name"]] + [f"{rec[c]:.6g}" if isinstance(rec[c], float) else rec[c]
                                                for c in COLUMNS])
-    _atomic_text(path, buffer.getvalue())
 
 
 def _fmt(value, spec=".3g"):
@@ -80,6 +69,8 @@ def format_table(report):
         t = _fmt(e["time_to_target"])
         if e["time_to_target_how"] == "extrapolated":
             t += "*"
+        if e.get("target_crossings", 0) > 1:
+            t += "~"
         rows.append((e["name"], str(f["passes"]), _fmt(f["seconds"], ".2f"), _fmt(f["rmse"]),
                      _fmt(f["relmse"]), _fmt(f["p99"]), _fmt(e["efficiency"]),
                      _fmt(e["slope"], ".2f"), t, _fmt(e["speedup_vs_baseline"], ".2f")))
@@ -90,6 +81,9 @@ def format_table(report):
         lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
     if any(e["time_to_target_how"] == "extrapolated" for e in report["estimators"]):
         lines.append("* extrapolated from the last pass (relMSE proportional to 1 / seconds)")
+    if any(e.get("target_crossings", 0) > 1 for e in report["estimators"]):
+        lines.append("~ crossed the target more than once: timed from the last crossing, after which "
+                     "the error stays below it")
     for e in report["estimators"]:
         if e["nonfinite_passes"]:
             lines.append(f"! {e['name']}: {e['nonfinite_passes']} passes had non-finite samples (set to 0)")
@@ -102,17 +96,14 @@ def format_table(report):
     return "\n".join(lines)
 
 
-def write_plot(path, report):
-    """Log-log error against seconds; returns None, or a note when
-    matplotlib (the `report` extra) is missing."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return "matplotlib not installed (pip install 'clrender[report]'): plot skipped"
+def save_plot(path, report):
+    """Log-log error against seconds, one panel per metric, the legend beside
+    the panels (never over the curves)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
     panels = (("relmse", "relative MSE"), ("rmse", "RMSE"), ("p99", "99th percentile per-pixel rel. error"))
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels) + 2.4, 4.4))
     for ax, (key, label) in zip(axes, panels):
         for e in report["estimators"]:
             t = [r["seconds"] for r in e["records"]]
@@ -128,18 +119,12 @@ def write_plot(path, report):
         ax.set_xlabel("seconds (pass time)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
     fig.suptitle(f"{Path(report['scene']).name}: error against time "
                  f"(reference: {report['reference']['kind']})", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0 - 2.2 / fig.get_figwidth(), 1.0))
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        fig.savefig(path, dpi=110, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return None

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..api import load_scene, render
 from ..errors import ClrenderError
+from ..progress import progress_bar
 from .metrics import errors
 
 WARMUP_SEED = 0x7FFF0000
@@ -71,7 +72,7 @@ class Progressive:
 
 
 def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, device=None,
-                    log=None, keep_images=False):
+                    log=None, keep_images=False, progress=False):
     """jobs: [(name, path, overrides)].  Every estimator renders until its
     own pass time reaches `budget` seconds (at least `min_passes`, at most
     `max_passes` passes).  Returns ({name: result}, [(name, error)])."""
@@ -90,16 +91,22 @@ def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, devi
         return run.elapsed >= budget and run.passes >= min_passes
 
     active = list(runs)
-    while active:
-        for run in active:
-            run.step()
-        finished = [run for run in active if done(run)]
-        for run in finished:
-            if log:
-                last = run.records[-1]
-                log(f"{run.name}: {last['passes']} passes in {last['seconds']:.2f} s, "
-                    f"relMSE {last['relmse']:.3g}")
-        active = [run for run in active if not done(run)]
+    # The bar counts pass seconds against the budgets; max_passes may end runs early.
+    with progress_bar(budget * len(runs), "estimators", "s", enabled=progress) as bar:
+        while active:
+            for run in active:
+                before = run.elapsed
+                run.step()
+                bar.update(min(run.elapsed, budget) - min(before, budget))
+            finished = [run for run in active if done(run)]
+            for run in finished:
+                bar.update(budget - min(run.elapsed, budget))
+                if log:
+                    last = run.records[-1]
+                    with bar.external_write_mode():
+                        log(f"{run.name}: {last['passes']} passes in {last['seconds']:.2f} s, "
+                            f"relMSE {last['relmse']:.3g}")
+            active = [run for run in active if not done(run)]
     return {run.name: run.result(keep_images) for run in runs}, failed
 
 

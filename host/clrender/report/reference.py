@@ -12,7 +12,6 @@ import hashlib
 import json
 import os
 from pathlib import Path
-import sys
 import time
 
 import numpy as np
@@ -47,7 +46,7 @@ def _digest(scene, passes, seed):
 
 
 def make_reference(path, overrides, plan, passes=DEFAULT_PASSES, samples=DEFAULT_SAMPLES,
-                   cache_dir=None, refresh=False, device=None, log=print):
+                   cache_dir=None, refresh=False, device=None, log=print, progress=False):
     """Returns (image float64 (H, W, 3), info dict)."""
     keys = dict(overrides)
     keys.update(plan.common)
@@ -83,7 +82,6 @@ def make_reference(path, overrides, plan, passes=DEFAULT_PASSES, samples=DEFAULT
         log(f"reference: {2 * half} passes of {info['method']} ({samples} samples/pass), "
             f"cached in {file}")
         start = time.perf_counter()
-        progress = sys.stderr.isatty()
         a = render(scene, seed=REFERENCE_SEED, passes=half, progress=progress).astype(np.float64)
         b = render(scene, seed=REFERENCE_SEED + 1, passes=half, progress=progress).astype(np.float64)
         seconds = time.perf_counter() - start

@@ -11,7 +11,7 @@ import warnings
 from ..errors import ClrenderError
 from ..scene.loader import load_description
 from . import estimators as est
-from .metrics import efficiency, loglog_slope, time_to_reach
+from .metrics import efficiency, loglog_slope, target_crossings, time_to_reach
 from .progressive import run_round_robin
 from .reference import DEFAULT_PASSES, DEFAULT_SAMPLES, make_reference
 
@@ -34,13 +34,14 @@ def _summarise(entry, target, floor):
     t, how = time_to_reach(seconds, [r["relmse"] for r in records], target)
     entry["time_to_target"] = t
     entry["time_to_target_how"] = how
+    entry["target_crossings"] = target_crossings([r["relmse"] for r in records], target)
     entry["above_floor"] = last["relmse"] > 3.0 * floor if floor else True
 
 
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
                max_passes=None, reference_passes=DEFAULT_PASSES, reference_samples=DEFAULT_SAMPLES,
                cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False,
-               baseline=None):
+               baseline=None, progress=False):
     """Returns the report as a dict (see docs/report.md)."""
     # Several Scene objects share one cached program; pyopencl warns when
     # each retrieves its kernel.  Harmless here.
@@ -48,12 +49,12 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
         warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
         return _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                            reference_passes, reference_samples, cache_dir, refresh_reference,
-                           device, log, keep_images, baseline)
+                           device, log, keep_images, baseline, progress)
 
 
 def _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                 reference_passes, reference_samples, cache_dir, refresh_reference, device, log,
-                keep_images, baseline):
+                keep_images, baseline, progress):
     log = log or (lambda message: print(message, file=sys.stderr))
     overrides = dict(overrides or {})
     load_start = _load()
@@ -61,7 +62,8 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
     plan = est.select(est.plan_for(desc, samples), methods)
     reference, ref_info = make_reference(scene_path, overrides, plan, passes=reference_passes,
                                          samples=reference_samples, cache_dir=cache_dir,
-                                         refresh=refresh_reference, device=device, log=log)
+                                         refresh=refresh_reference, device=device, log=log,
+                                         progress=progress)
     floor = ref_info["noise_floor_relmse"]
     where = "cached" if ref_info.get("cached") else f"{ref_info['seconds']:.1f} s"
     log(f"reference: {ref_info['kind']} ({ref_info['method']}, {where}), "
@@ -73,7 +75,8 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
         keys.update(estimator.overrides)
         jobs.append((estimator.name, scene_path, keys))
     results, failures = run_round_robin(jobs, reference, budget, max_passes=max_passes,
-                                        device=device, log=log, keep_images=keep_images)
+                                        device=device, log=log, keep_images=keep_images,
+                                        progress=progress)
     failed = [{"name": name, "error": error} for name, error in failures]
     entries = []
     for estimator, (_, _, keys) in zip(plan.estimators, jobs):

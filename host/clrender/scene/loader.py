@@ -113,6 +113,8 @@ def read_toml(path):
         raise ClrenderError(f"cannot read scene file ({exc.strerror})", path) from None
     except tomllib.TOMLDecodeError as exc:
         raise ClrenderError(f"invalid TOML ({exc})", path) from None
+    except UnicodeDecodeError as exc:
+        raise ClrenderError(f"not a text scene file (invalid UTF-8 at byte {exc.start})", path) from None
 
 
 def load_description(path, overrides=None, warn=True):

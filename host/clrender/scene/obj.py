@@ -62,12 +62,19 @@ def _floats(tokens, count, path, lineno, what):
     return values
 
 
+def read_text(path, what, key):
+    """A scene text file as UTF-8 (ASCII in practice), or the one-line error."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ClrenderError(f"cannot read {what} ({exc.strerror})", path, key) from None
+    except UnicodeDecodeError as exc:
+        raise ClrenderError(f"not a text {what} (invalid UTF-8 at byte {exc.start})", path, key) from None
+
+
 def read_mtl(path):
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ClrenderError(f"cannot read material library ({exc.strerror})", path, "mtllib") from None
+    text = read_text(path, "material library", "mtllib")
     materials = {}
     current = None
     for lineno, line in enumerate(text.splitlines(), 1):
@@ -81,7 +88,12 @@ def read_mtl(path):
         elif current is None:
             continue
         elif tag in ("Kd", "Ks", "Ke"):
-            setattr(current, tag.lower(), tuple(_floats(args, 3, path, lineno, tag)))
+            values = _floats(args, 3, path, lineno, tag)
+            if min(values) < 0.0:
+                # Negative reflectance or emission would put negative radiance in the image.
+                raise ClrenderError(f"line {lineno}: material {current.name!r}: expected values >= 0, "
+                                    f"got {' '.join(args[:3])}", path, tag)
+            setattr(current, tag.lower(), tuple(values))
         elif tag == "Ns":
             current.ns = _floats(args, 1, path, lineno, tag)[0]
         elif tag == "illum":
@@ -101,10 +113,7 @@ def _resolve(index, count, path, lineno):
 
 def read_obj(path):
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ClrenderError(f"cannot read OBJ file ({exc.strerror})", path, "input.objfile") from None
+    text = read_text(path, "OBJ file", "input.objfile")
     positions, normals = [], []
     materials = {}
     # Per shape: name, material of its first face, corner (position, normal) index triples.

@@ -4,7 +4,9 @@ The same table (with clrender's extra keys) is the project's own scene
 format; `--set section.key=value` overrides go through the same checks.
 """
 
+import difflib
 import math
+import os
 import tomllib
 
 from ..errors import ClrenderError
@@ -69,8 +71,10 @@ def apply_overrides(data, overrides):
     for name, value in (overrides or {}).items():
         section, key = name.split(".", 1)
         if section not in SCHEMA or key not in SCHEMA[section]:
-            known = ", ".join(f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s])
-            raise ClrenderError(f"unknown key (known: {known})", key=name)
+            known = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
+            close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+            hint = f"did you mean {close[0]}?" if close else "known: " + ", ".join(known)
+            raise ClrenderError(f"unknown key ({hint})", key=f"--set {name}")
         data.setdefault(section, {})[key] = value
     return data
 
@@ -131,6 +135,7 @@ def validate(data, path):
     # the control-variate estimator, unless the file names another method.
     if settings["renderer"]["realtime"] and "method" not in data.get("renderer", {}):
         settings["renderer"]["method"] = "controlVariates"
+    check_film_memory(settings["film"]["width"], settings["film"]["height"], path)
     fov = settings["camera"]["fov"]
     if not 0.0 < fov < 180.0:
         raise ClrenderError(f"field of view must be in (0, 180) degrees, got {fov}", path, "camera.fov")
@@ -144,6 +149,40 @@ def validate(data, path):
     if math.hypot(*cross) == 0.0:
         raise ClrenderError("up is zero or parallel to the view direction", path, "camera.up")
     return settings
+
+
+# Host and device bytes per pixel of an offline render: the kernel's float4
+# output on the device and its host copy, the float64 RGB running sum, and
+# the float64 and float32 images made from it.
+FILM_BYTES_PER_PIXEL = 16 + 16 + 24 + 24 + 12
+
+
+def available_memory():
+    """Bytes the kernel reports as available (MemAvailable), else free RAM."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return None
+
+
+def check_film_memory(width, height, path):
+    """Refuse, before any work, a film whose buffers do not fit in memory."""
+    if width * height >= 2 ** 31:
+        raise ClrenderError(f"a {width}x{height} film has more pixels than 32-bit pixel indices "
+                            "address (2^31)", path, "film.width")
+    need = width * height * FILM_BYTES_PER_PIXEL
+    have = available_memory()
+    if have is not None and need > have:
+        raise ClrenderError(f"a {width}x{height} film needs {need / 2**30:.1f} GiB of buffers, "
+                            f"{have / 2**30:.1f} GiB of memory is available", path, "film.width")
+    return need
 
 
 def unknown_keys(data):
