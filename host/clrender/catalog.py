@@ -12,7 +12,7 @@ DEFAULT_SCENE = "showcase"
 
 def shipped_scenes():
     """{name: path} of every shipped TOML scene."""
-    root = Path(str(source_dir("scenes")))
+    root = source_dir("scenes")
     return {path.stem: path for path in sorted(root.rglob("*.toml"))}
 
 

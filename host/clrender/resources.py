@@ -1,21 +1,24 @@
-"""Kernel and shader sources shipped inside the package.
+"""Kernel, shader and scene files shipped inside the package.
 
-A wheel installs cl_kernels/ and glsl/ as the data packages
-clrender.cl_kernels and clrender.glsl; an editable (development) install
-maps only the Python package, so there the top-level folders of the
+A wheel installs cl_kernels/, glsl/ and scenes/ as the data packages
+clrender.cl_kernels, clrender.glsl and clrender.scenes (folders without an
+__init__.py, found on the package's path); an editable (development)
+install maps only the Python package, so there the top-level folders of the
 checkout are used.
 """
 
-from importlib import resources
+import importlib
 from pathlib import Path
 
 
 def source_dir(name):
+    """The folder of data package `name` as a filesystem path."""
     try:
-        return resources.files(f"clrender.{name}")
+        module = importlib.import_module(f"clrender.{name}")
     except ModuleNotFoundError:
         return Path(__file__).resolve().parents[2] / name
+    return Path(next(iter(module.__path__)))
 
 
 def read_source(kind, filename):
-    return source_dir(kind).joinpath(filename).read_text()
+    return (source_dir(kind) / filename).read_text()
