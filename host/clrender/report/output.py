@@ -119,11 +119,12 @@ def save_plot(path, report):
         ax.set_xlabel("seconds (pass time)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
+    right = 1.0 - 2.2 / fig.get_figwidth()
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="center right", fontsize=8, frameon=False)
+    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
     fig.suptitle(f"{Path(report['scene']).name}: error against time "
                  f"(reference: {report['reference']['kind']})", fontsize=10)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0 - 2.2 / fig.get_figwidth(), 1.0))
+    fig.tight_layout(rect=(0.0, 0.0, right, 1.0))
     try:
         fig.savefig(path, dpi=110, format="png")
     finally:
