@@ -1,3 +1,5 @@
 from .cli import main
 
-raise SystemExit(main())
+# Guarded: cluster worker processes start by importing the main module.
+if __name__ == "__main__":
+    raise SystemExit(main())

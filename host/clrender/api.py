@@ -4,6 +4,8 @@ A Scene builds its BVH, device buffers and kernel program once, on first
 use; rendering it again reuses all of them.
 """
 
+import hashlib
+import json
 import time
 import warnings
 
@@ -55,6 +57,19 @@ class Scene:
             self._device_scene = DeviceScene(self.context[0], self.arrays)
         return self._device_scene
 
+    def content_digest(self):
+        """A hash of everything that determines the images of this scene:
+        the kernel program with its defines, geometry, materials, settings."""
+        desc = self.desc
+        h = hashlib.sha256()
+        h.update(self.program_source().encode())
+        h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
+        h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
+        h.update(np.ascontiguousarray(desc.geometry.tri_shape).tobytes())
+        h.update(repr([(m.kd, m.ks, m.ns, m.ke, m.is_phong) for m in desc.materials]).encode())
+        h.update(json.dumps(desc.settings, sort_keys=True, default=str).encode())
+        return h.hexdigest()
+
     def program_source(self):
         return opencl.assemble(self.integrator.files(), self.integrator.defines())
 
@@ -74,6 +89,7 @@ def load_scene(path, overrides=None, device=None):
 
 
 SEED_LIMIT = 2 ** 32
+CHUNK_PASSES = 8
 # A launch covers this many seconds of work at most (measured on the first
 # rows), so the progress bar moves and Ctrl-C is answered within a second.
 SLICE_SECONDS = 0.25
@@ -95,34 +111,60 @@ def _launch_rows(width, height, seconds_per_row):
     return max(1, min(height, rows))
 
 
-def render(scene, seed=0, progress=False, passes=None):
-    """Render to a float32 (H, W, 3) linear RGB array (the mean of the passes)."""
+def render_pass_sum(scene, seed, first, count, bar=None):
+    """The float64 (H * W, 3) sum of passes [first, first + count): the unit
+    of work of a render, in this process or on a cluster worker."""
     import pyopencl as cl
-    seed = check_seed(seed)
     context, queue = scene.context
     kernel = scene.kernel()
     width, height = scene.width, scene.height
     out = np.empty((height * width, 4), dtype=np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
-    total = scene.integrator.passes() if passes is None else passes
-    accum = np.zeros((height * width, 3), dtype=np.float64)
+    total = np.zeros((height * width, 3), dtype=np.float64)
     seconds_per_row = None
-    with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
-        for index in range(total):
-            args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
-            row = 0
-            while row < height:
-                rows = min(_launch_rows(width, height, seconds_per_row), height - row)
-                start = time.perf_counter()
-                kernel(queue, (width, rows), None, *args, global_offset=(0, row))
-                queue.finish()
-                seconds_per_row = (time.perf_counter() - start) / rows
-                row += rows
+    for index in range(first, first + count):
+        args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
+        row = 0
+        while row < height:
+            rows = min(_launch_rows(width, height, seconds_per_row), height - row)
+            start = time.perf_counter()
+            kernel(queue, (width, rows), None, *args, global_offset=(0, row))
+            queue.finish()
+            seconds_per_row = (time.perf_counter() - start) / rows
+            row += rows
+            if bar is not None:
                 bar.update(rows / height)
-            cl.enqueue_copy(queue, out, out_buf)
-            accum += out[:, :3]
-    image = (accum / max(total, 1)).reshape(height, width, 3)
+        cl.enqueue_copy(queue, out, out_buf)
+        total += out[:, :3]
+    return total
+
+
+def pass_chunks(total):
+    """[(first, count)]: passes in runs of CHUNK_PASSES.  The sums of the
+    runs are added in this order wherever they were rendered, so an image
+    does not depend on where, or in which order, its passes ran."""
+    return [(first, min(CHUNK_PASSES, total - first)) for first in range(0, total, CHUNK_PASSES)]
+
+
+def render(scene, seed=0, progress=False, passes=None, cluster=None):
+    """Render to a float32 (H, W, 3) linear RGB array (the mean of the
+    passes).  `cluster`: a dask cluster spec ("local:N", "tcp://host:port")
+    or a clrender.cluster.Cluster to render the passes on; the image is the
+    same, bit for bit."""
+    seed = check_seed(seed)
+    total = scene.integrator.passes() if passes is None else passes
+    chunks = pass_chunks(total)
+    accum = np.zeros((scene.height * scene.width, 3), dtype=np.float64)
+    with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
+        if cluster is not None:
+            from .cluster import render_on_cluster
+            sums = render_on_cluster(cluster, scene, seed, chunks, bar)
+        else:
+            sums = (render_pass_sum(scene, seed, first, count, bar) for first, count in chunks)
+        for chunk_sum in sums:
+            accum += chunk_sum
+    image = (accum / max(total, 1)).reshape(scene.height, scene.width, 3)
     bad = ~np.isfinite(image)
     if bad.any():
         warnings.warn(f"{int(bad.sum())} non-finite values replaced by 0", RuntimeWarning)

@@ -6,13 +6,15 @@ import time
 import traceback
 
 from . import __version__
-from .command_options import add_common, add_scene_options
+from .command_options import add_cluster_option, add_common, add_scene_options
 from .errors import ClrenderError
 
 
 def cmd_render(args):
+    import contextlib
     from .api import check_seed, load_scene, render
     from .catalog import resolve_scene
+    from .cluster import Cluster, cluster_spec
     from .io.image import check_image_output, default_output, write_image
     from .scene.settings import FILM_BYTES_PER_PIXEL, parse_overrides
     scene_path = resolve_scene(args.scene)
@@ -23,14 +25,17 @@ def cmd_render(args):
     if need > 2 ** 30 and not args.quiet:
         print(f"clrender: note: the {scene.width}x{scene.height} film takes {need / 2**30:.1f} GiB "
               "of buffers", file=sys.stderr)
-    start = time.perf_counter()
-    image = render(scene, seed=seed, progress=not args.quiet)
-    seconds = time.perf_counter() - start
+    spec = cluster_spec(args.cluster)
+    with Cluster(spec) if spec else contextlib.nullcontext() as cluster:
+        start = time.perf_counter()
+        image = render(scene, seed=seed, progress=not args.quiet, cluster=cluster)
+        seconds = time.perf_counter() - start
     written = write_image(output, image, args.png)
     if not args.quiet:
         passes = scene.integrator.passes()
+        where = f" on {spec}" if spec else ""
         print(f"rendered {scene_path.name} ({scene.width}x{scene.height}, {passes} "
-              f"pass{'es' if passes != 1 else ''}) in {seconds:.1f} s: {scene.integrator.summary()}",
+              f"pass{'es' if passes != 1 else ''}) in {seconds:.1f} s{where}: {scene.integrator.summary()}",
               file=sys.stderr)
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
@@ -67,6 +72,7 @@ def build_parser():
     r.add_argument("--seed", type=int, default=0, help="random seed in [0, 2^32) (default 0)")
     r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
     r.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    add_cluster_option(r)
     add_common(r)
     r.set_defaults(func=cmd_render)
 

@@ -17,3 +17,9 @@ def add_scene_options(parser):
                              "(`clrender scenes`; default: showcase)")
     parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                         help="override a scene key (value parsed as TOML), repeatable")
+
+
+def add_cluster_option(parser):
+    parser.add_argument("--cluster", metavar="SPEC",
+                        help="render the passes on a Dask cluster: tcp://HOST:8786, or local[:N] for N "
+                             "worker processes here (env CLRENDER_CLUSTER; needs pip install \".[cluster]\")")

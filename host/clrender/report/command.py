@@ -9,7 +9,9 @@ from ..errors import ClrenderError
 
 def cmd_report(args):
     from ..scene.settings import parse_overrides
+    import contextlib
     from ..catalog import resolve_scene
+    from ..cluster import Cluster, cluster_spec
     from ..io.atomic import atomic_paths, check_writable
     from ..io.exr import save_exr
     from .output import format_table, save_csv, save_json, save_plot
@@ -32,12 +34,15 @@ def cmd_report(args):
         methods = [m.strip() for part in args.methods for m in part.split(",") if m.strip()]
     overrides = parse_overrides(args.set)
     log = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
-    report = run_report(scene, overrides, budget=args.budget, methods=methods,
-                        samples=args.samples, target=args.target, max_passes=args.max_passes,
-                        reference_passes=args.reference_passes,
-                        reference_samples=args.reference_samples, cache_dir=args.cache_dir,
-                        refresh_reference=args.refresh_reference, device=args.device, log=log,
-                        keep_images=args.images, baseline=args.baseline, progress=not args.quiet)
+    spec = cluster_spec(args.cluster)
+    with Cluster(spec) if spec else contextlib.nullcontext() as cluster:
+        report = run_report(scene, overrides, budget=args.budget, methods=methods,
+                            samples=args.samples, target=args.target, max_passes=args.max_passes,
+                            reference_passes=args.reference_passes,
+                            reference_samples=args.reference_samples, cache_dir=args.cache_dir,
+                            refresh_reference=args.refresh_reference, device=args.device, log=log,
+                            keep_images=args.images, baseline=args.baseline, progress=not args.quiet,
+                            cluster=cluster)
     # The table first: a failure to write the files below must not lose it.
     print(format_table(report))
     try:
@@ -91,6 +96,9 @@ def add_parser(subparsers):
     p.add_argument("--refresh-reference", action="store_true", help="re-render a cached reference")
     p.add_argument("--images", action="store_true", help="also write each estimator's final image (EXR)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    p.add_argument("--cluster", metavar="SPEC",
+                   help="render the long-render reference on a Dask cluster (tcp://HOST:8786 or local[:N]; "
+                        "env CLRENDER_CLUSTER); the estimators' passes are timed here")
     add_common(p)
     p.set_defaults(func=cmd_report)
     return p

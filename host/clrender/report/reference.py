@@ -9,7 +9,6 @@ under every error measured against it) can be estimated.
 """
 
 import hashlib
-import json
 import os
 from pathlib import Path
 import time
@@ -33,20 +32,13 @@ def default_cache_dir():
 
 
 def _digest(scene, passes, seed):
-    desc = scene.desc
-    h = hashlib.sha256()
-    h.update(scene.program_source().encode())
-    h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
-    h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
-    h.update(np.ascontiguousarray(desc.geometry.tri_shape).tobytes())
-    h.update(repr([(m.kd, m.ks, m.ns, m.ke, m.is_phong) for m in desc.materials]).encode())
-    h.update(json.dumps(desc.settings, sort_keys=True, default=str).encode())
+    h = hashlib.sha256(scene.content_digest().encode())
     h.update(f"{passes}/{seed}".encode())
     return h.hexdigest()[:24]
 
 
 def make_reference(path, overrides, plan, passes=DEFAULT_PASSES, samples=DEFAULT_SAMPLES,
-                   cache_dir=None, refresh=False, device=None, log=print, progress=False):
+                   cache_dir=None, refresh=False, device=None, log=print, progress=False, cluster=None):
     """Returns (image float64 (H, W, 3), info dict)."""
     keys = dict(overrides)
     keys.update(plan.common)
@@ -82,8 +74,10 @@ def make_reference(path, overrides, plan, passes=DEFAULT_PASSES, samples=DEFAULT
         log(f"reference: {2 * half} passes of {info['method']} ({samples} samples/pass), "
             f"cached in {file}")
         start = time.perf_counter()
-        a = render(scene, seed=REFERENCE_SEED, passes=half, progress=progress).astype(np.float64)
-        b = render(scene, seed=REFERENCE_SEED + 1, passes=half, progress=progress).astype(np.float64)
+        a = render(scene, seed=REFERENCE_SEED, passes=half, progress=progress,
+                   cluster=cluster).astype(np.float64)
+        b = render(scene, seed=REFERENCE_SEED + 1, passes=half, progress=progress,
+                   cluster=cluster).astype(np.float64)
         seconds = time.perf_counter() - start
         cache.mkdir(parents=True, exist_ok=True)
         tmp = file.with_name(file.name + ".tmp.npz")

@@ -41,7 +41,7 @@ def _summarise(entry, target, floor):
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
                max_passes=None, reference_passes=DEFAULT_PASSES, reference_samples=DEFAULT_SAMPLES,
                cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False,
-               baseline=None, progress=False):
+               baseline=None, progress=False, cluster=None):
     """Returns the report as a dict (see docs/report.md)."""
     # Several Scene objects share one cached program; pyopencl warns when
     # each retrieves its kernel.  Harmless here.
@@ -49,12 +49,12 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
         warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
         return _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                            reference_passes, reference_samples, cache_dir, refresh_reference,
-                           device, log, keep_images, baseline, progress)
+                           device, log, keep_images, baseline, progress, cluster)
 
 
 def _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                 reference_passes, reference_samples, cache_dir, refresh_reference, device, log,
-                keep_images, baseline, progress):
+                keep_images, baseline, progress, cluster):
     log = log or (lambda message: print(message, file=sys.stderr))
     overrides = dict(overrides or {})
     load_start = _load()
@@ -63,7 +63,7 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
     reference, ref_info = make_reference(scene_path, overrides, plan, passes=reference_passes,
                                          samples=reference_samples, cache_dir=cache_dir,
                                          refresh=refresh_reference, device=device, log=log,
-                                         progress=progress)
+                                         progress=progress, cluster=cluster)
     floor = ref_info["noise_floor_relmse"]
     where = "cached" if ref_info.get("cached") else f"{ref_info['seconds']:.1f} s"
     log(f"reference: {ref_info['kind']} ({ref_info['method']}, {where}), "

@@ -1,0 +1,120 @@
+"""Render passes on a Dask cluster (`--cluster`, CLRENDER_CLUSTER).
+
+The unit of work is a run of passes of the whole image (api.pass_chunks);
+each task returns its float64 sum and the client adds the sums in pass
+order, so the image equals the single-process render of the same seed bit
+for bit, whichever worker finished first and whether or not a task was
+rerun after its worker died.  The checked scene description is sent to
+every worker once (scatter), so workers need no shared filesystem; each
+worker builds the scene (BVH, buffers, kernel) once per scene digest and
+keeps it for later tasks.  Dask is imported only when a cluster is asked for.
+"""
+
+import logging
+import os
+import uuid
+
+from .errors import ClrenderError
+
+CLUSTER_ENV = "CLRENDER_CLUSTER"
+KEY = "--cluster"
+
+# Built scenes of this worker process, by content digest.
+_worker_scenes = {}
+
+
+def cluster_spec(value=None):
+    """The --cluster value, else CLRENDER_CLUSTER, else None (no cluster)."""
+    return value or os.environ.get(CLUSTER_ENV) or None
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise ClrenderError("rendering on a cluster needs Dask: pip install \".[cluster]\"", key=KEY) from None
+    return distributed
+
+
+class Cluster:
+    """A connection to a Dask scheduler, or a LocalCluster of N worker
+    processes started for it (`local` or `local:N`); a context manager."""
+
+    def __init__(self, spec):
+        distributed = _distributed()
+        self.spec = spec
+        self.local = None
+        try:
+            if spec == "local" or spec.startswith("local:"):
+                workers = spec.partition(":")[2] or str(os.cpu_count() or 1)
+                if not workers.isdigit() or int(workers) < 1:
+                    raise ClrenderError(f"expected local or local:N with N >= 1, got {spec!r}", key=KEY)
+                self.local = distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1,
+                                                      processes=True, dashboard_address=":0",
+                                                      silence_logs=logging.ERROR)
+                self.client = distributed.Client(self.local)
+            else:
+                self.client = distributed.Client(spec, timeout="10s")
+        except ClrenderError:
+            raise
+        except (OSError, TimeoutError, ValueError) as exc:
+            self.close()
+            raise ClrenderError(f"cannot reach the Dask scheduler {spec!r} ({exc})", key=KEY) from None
+
+    def close(self):
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+        if self.local is not None:
+            self.local.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _render_chunk(digest, desc, device, seed, first, count):
+    """On a worker: the sum of passes [first, first + count)."""
+    from .api import Scene, render_pass_sum
+    scene = _worker_scenes.get(digest)
+    if scene is None:
+        scene = _worker_scenes[digest] = Scene(desc, device=device)
+    return render_pass_sum(scene, seed, first, count)
+
+
+def render_on_cluster(cluster, scene, seed, chunks, bar=None, on_result=None):
+    """Yields the sums of `chunks` in order.  `cluster` is a Cluster or a
+    spec for one made (and closed) here.  A clrender error in any task
+    stops the render with that error; Ctrl-C cancels every task."""
+    if not isinstance(cluster, Cluster):
+        with Cluster(cluster) as made:
+            yield from render_on_cluster(made, scene, seed, chunks, bar, on_result)
+        return
+    distributed = _distributed()
+    client = cluster.client
+    digest = scene.content_digest()
+    # Keys unique to this render: a finished render releases its keys while
+    # the next one (same scene, same passes) may already use them.
+    token = uuid.uuid4().hex[:12]
+    [desc] = client.scatter([scene.desc], broadcast=True, hash=False)
+    futures = [client.submit(_render_chunk, digest, desc, scene.device, seed, first, count,
+                             key=f"clrender-{token}-passes-{first}-{first + count}")
+               for first, count in chunks]
+    index = {future.key: i for i, future in enumerate(futures)}
+    results, done, ready = {}, 0, 0
+    try:
+        for future in distributed.as_completed(futures):
+            results[index[future.key]] = future.result()
+            done += 1
+            if bar is not None:
+                bar.update(chunks[index[future.key]][1])
+            if on_result is not None:
+                on_result(done)
+            while ready in results:          # in pass order, as soon as the next one is in
+                yield results.pop(ready)
+                ready += 1
+    except BaseException:
+        client.cancel(futures)
+        raise
