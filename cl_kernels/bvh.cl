@@ -6,6 +6,14 @@
 
 #define BVH_STACK_SIZE 64
 
+// PoCL calls fmin, fmax, fabs and shuffle as functions and then leaves the
+// whole kernel scalar (docs/performance.md); the traversal uses plain
+// comparisons instead.  They propagate NaN differently from fmin, so the
+// ray keeps every slab product finite (see make_ray).
+#define MIN_F(a, b) ((a) < (b) ? (a) : (b))
+#define MAX_F(a, b) ((a) > (b) ? (a) : (b))
+#define ABS_F(a) ((a) < 0.0f ? -(a) : (a))
+
 typedef struct {
     float3 origin;
     float3 dir;
@@ -13,7 +21,7 @@ typedef struct {
     // Watertight ray/triangle test (Woop, Benthin, Wald 2013): the axis along
     // which the direction is largest becomes z, and the shear that maps the
     // direction onto z.
-    uint4 perm;
+    uint kx, ky, kz;
     float3 shear;
     float tmin;
     float tmax;
@@ -26,24 +34,40 @@ typedef struct {
     int tri;
 } Hit;
 
+// v.x, v.y or v.z by index, by selects rather than shuffle().
+float component(float3 v, uint k)
+{
+    return k == 0u ? v.x : (k == 1u ? v.y : v.z);
+}
+
+float3 permute(float3 v, uint kx, uint ky, uint kz)
+{
+    return (float3)(component(v, kx), component(v, ky), component(v, kz));
+}
+
 Ray make_ray(float3 origin, float3 dir, float tmin, float tmax)
 {
     Ray r;
     r.origin = origin;
     r.dir = dir;
-    r.inv_dir = 1.0f / dir;
-    float3 ad = fabs(dir);
+    // A zero direction component gives an infinite reciprocal, and 0 * inf
+    // a NaN in the slab test; FLT_MAX keeps the products finite or +-inf.
+    float3 inv = 1.0f / dir;
+    r.inv_dir = (float3)(isinf(inv.x) ? copysign(FLT_MAX, inv.x) : inv.x,
+                         isinf(inv.y) ? copysign(FLT_MAX, inv.y) : inv.y,
+                         isinf(inv.z) ? copysign(FLT_MAX, inv.z) : inv.z);
+    float3 ad = (float3)(ABS_F(dir.x), ABS_F(dir.y), ABS_F(dir.z));
     uint kz = (ad.x > ad.y) ? ((ad.x > ad.z) ? 0u : 2u) : ((ad.y > ad.z) ? 1u : 2u);
     uint kx = (kz + 1u) % 3u;
     uint ky = (kx + 1u) % 3u;
-    float4 d4 = (float4)(dir, 0.0f);
-    float dz = shuffle(d4, (uint4)(kz)).x;
-    if (dz < 0.0f) {
+    if (component(dir, kz) < 0.0f) {
         uint tmp = kx; kx = ky; ky = tmp;
     }
-    r.perm = (uint4)(kx, ky, kz, 3u);
-    float4 dp = shuffle(d4, r.perm);
-    r.shear = (float3)(dp.x / dp.z, dp.y / dp.z, 1.0f / dp.z);
+    r.kx = kx;
+    r.ky = ky;
+    r.kz = kz;
+    float dz = component(dir, kz);
+    r.shear = (float3)(component(dir, kx) / dz, component(dir, ky) / dz, 1.0f / dz);
     r.tmin = tmin;
     r.tmax = tmax;
     return r;
@@ -54,11 +78,11 @@ float ray_box(const Ray* r, float3 bmin, float3 bmax, float tmax)
 {
     float3 t0 = (bmin - r->origin) * r->inv_dir;
     float3 t1 = (bmax - r->origin) * r->inv_dir;
-    float3 tlo = fmin(t0, t1);
-    float3 thi = fmax(t0, t1);
-    float enter = fmax(fmax(tlo.x, tlo.y), fmax(tlo.z, r->tmin));
+    float3 tlo = (float3)(MIN_F(t0.x, t1.x), MIN_F(t0.y, t1.y), MIN_F(t0.z, t1.z));
+    float3 thi = (float3)(MAX_F(t0.x, t1.x), MAX_F(t0.y, t1.y), MAX_F(t0.z, t1.z));
+    float enter = MAX_F(MAX_F(tlo.x, tlo.y), MAX_F(tlo.z, r->tmin));
     // Scaling the exit by 1 + 2 gamma(3) keeps the test conservative (Ize 2013).
-    float leave = fmin(fmin(thi.x, thi.y), fmin(thi.z, tmax)) * 1.0000004f;
+    float leave = MIN_F(MIN_F(thi.x, thi.y), MIN_F(thi.z, tmax)) * 1.0000004f;
     return enter <= leave ? enter : INFINITY;
 }
 
@@ -66,10 +90,9 @@ float ray_box(const Ray* r, float3 bmin, float3 bmax, float tmax)
 // barycentrics of vertices 1 and 2.
 bool ray_triangle(const Ray* r, float4 v0, float4 v1, float4 v2, float tmax, float* t, float* b1, float* b2)
 {
-    float4 o = (float4)(r->origin, 0.0f);
-    float4 a = shuffle(v0 - o, r->perm);
-    float4 b = shuffle(v1 - o, r->perm);
-    float4 c = shuffle(v2 - o, r->perm);
+    float3 a = permute(v0.xyz - r->origin, r->kx, r->ky, r->kz);
+    float3 b = permute(v1.xyz - r->origin, r->kx, r->ky, r->kz);
+    float3 c = permute(v2.xyz - r->origin, r->kx, r->ky, r->kz);
     float ax = a.x - r->shear.x * a.z, ay = a.y - r->shear.y * a.z;
     float bx = b.x - r->shear.x * b.z, by = b.y - r->shear.y * b.z;
     float cx = c.x - r->shear.x * c.z, cy = c.y - r->shear.y * c.z;
@@ -132,7 +155,7 @@ bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
             if (tl != INFINITY || tr != INFINITY) {
                 int near = tl <= tr ? left : right;
                 int far = tl <= tr ? right : left;
-                float tfar = fmax(tl, tr);
+                float tfar = MAX_F(tl, tr);
                 if (tfar != INFINITY) {
                     stack[sp] = far;
                     stack_t[sp] = tfar;
@@ -232,7 +255,7 @@ SurfaceHit surface_at(const Scene* s, const Ray* r, const Hit* h)
 // since float32 rounding of the hit point does too.
 float3 offset_origin(const SurfaceHit* sh, float3 dir)
 {
-    float3 ap = fabs(sh->p);
-    float scale = 1e-5f * (1.0f + fmax(ap.x, fmax(ap.y, ap.z)));
+    float3 ap = (float3)(ABS_F(sh->p.x), ABS_F(sh->p.y), ABS_F(sh->p.z));
+    float scale = 1e-5f * (1.0f + MAX_F(ap.x, MAX_F(ap.y, ap.z)));
     return sh->p + (dot(dir, sh->ng) >= 0.0f ? scale : -scale) * sh->ng;
 }

@@ -110,15 +110,22 @@ def _quiet_stderr():
             os.close(saved)
 
 
+# Denormals arise inside the traversal arithmetic and slow PoCL's CPU code
+# down severalfold; flushing them changes no test image or stability bound
+# (docs/performance.md).  No -cl-fast-relaxed-math: isfinite(), INFINITY and
+# atan2 must stay exact.
+BUILD_OPTIONS = ["-cl-denorms-are-zero"]
+
+
 def build_program(context, source, label):
     """Built programs are kept per process; pyopencl also caches binaries on
-    disk.  No -cl-fast-relaxed-math: isfinite() and atan2 must stay exact."""
+    disk."""
     cl = _cl()
     key = (context.int_ptr, hashlib.sha256(source.encode()).hexdigest())
     if key not in _programs:
         try:
             with _quiet_stderr():
-                _programs[key] = cl.Program(context, source).build()
+                _programs[key] = cl.Program(context, source).build(options=BUILD_OPTIONS)
         except cl.RuntimeError as exc:
             log = str(exc).strip().splitlines()
             first = next((line for line in log if "error" in line.lower()), log[0] if log else "")
