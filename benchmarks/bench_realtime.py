@@ -69,13 +69,19 @@ def star_light_scene(directory, points=16):
 
 
 def scenes(workdir):
+    """The course scenes, or the project's twins of them where ../shared is absent."""
+    from clrender.catalog import shipped_scenes
+    shipped = shipped_scenes()
     found = []
     for name, rel in (("star", "a4/star/tinyrender/star_analytic_realtime.toml"),
                       ("star bonus", "a4/star/tinyrender/star_analytic_realtime_bonus.toml"),
                       ("polygon", "a4/polygon/tinyrender/polygon_analytic_realtime.toml"),
                       ("grid", "a4/grid/tinyrender/grid_cv_realtime.toml")):
+        twin = shipped.get(Path(rel).stem)
         if (SHARED / rel).is_file():
             found.append((name, SHARED / rel))
+        elif twin is not None:
+            found.append((f"{name} (twin)", twin))
         else:
             print(f"skipping {name}: {SHARED / rel} not found", file=sys.stderr)
     logo = REPO / "scenes" / "logo" / "logo.toml"
@@ -84,6 +90,24 @@ def scenes(workdir):
     else:
         found.append(("star32", star_light_scene(workdir)))
     return found
+
+
+def moving_frames(ctx, view, frames):
+    """Frames of a turning camera under AdaptiveScale, as the window runs
+    them: (median ms of raster + composite over the second half, the scale
+    then)."""
+    from clrender.realtime.viewer import AdaptiveScale, rotate_camera
+    adaptive = AdaptiveScale()
+    times, scales = [], []
+    for _ in range(2 * frames):
+        view.set_camera(rotate_camera(view.camera, yaw=0.002))
+        scale = adaptive.update(True, view.last_raster_ms)
+        start = time.perf_counter()
+        view.frame(scale=scale)
+        ctx.finish()
+        times.append(1e3 * (time.perf_counter() - start))
+        scales.append(scale)
+    return statistics.median(times[frames:]), statistics.median(scales[frames:])
 
 
 def bench_scene(ctx, path, frames, passes):
@@ -95,6 +119,7 @@ def bench_scene(ctx, path, frames, passes):
         for _ in range(3):
             view.frame()
         raster = [view.raster.timed_frame(view.camera) for _ in range(frames)]
+        moving, scale = moving_frames(ctx, view, frames)
         start = time.perf_counter()
         view.run_pass()
         first = 1e3 * (time.perf_counter() - start)
@@ -104,8 +129,8 @@ def bench_scene(ctx, path, frames, passes):
             view.run_pass()
             times.append(1e3 * (time.perf_counter() - start))
         return {"emitter_triangles": len(desc.emitter_tris.area),
-                "raster_ms": statistics.median(raster), "residual_ms": statistics.median(times),
-                "first_pass_ms": first}
+                "raster_ms": statistics.median(raster), "moving_ms": moving, "moving_scale": scale,
+                "residual_ms": statistics.median(times), "first_pass_ms": first}
     finally:
         view.close()
 
@@ -132,12 +157,14 @@ def main(argv=None):
     ctx.release()
     print(f"600x400; raster: {gl_name} (EGL); residual: {cl_name}; medians of {args.frames} frames "
           f"and {args.passes} passes\n")
-    print("| scene | emitter triangles | raster frame (ms) | target | residual pass (ms) | target | first pass (ms) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| scene | emitter triangles | raster frame, still (ms) | moving (ms) | at scale | target | "
+          "residual pass (ms) | target | first pass (ms) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
-        target = TARGET_RASTER_MS.get(name, TARGET_RASTER_MANY_MS)
-        print(f"| {name} | {r['emitter_triangles']} | {r['raster_ms']:.1f} | {target:.0f} | "
-              f"{r['residual_ms']:.0f} | {TARGET_RESIDUAL_MS:.0f} | {r['first_pass_ms']:.0f} |")
+        target = TARGET_RASTER_MS.get(name.split(" (")[0], TARGET_RASTER_MANY_MS)
+        print(f"| {name} | {r['emitter_triangles']} | {r['raster_ms']:.1f} | {r['moving_ms']:.1f} | "
+              f"{r['moving_scale']:.2f} | {target:.0f} | {r['residual_ms']:.0f} | {TARGET_RESIDUAL_MS:.0f} | "
+              f"{r['first_pass_ms']:.0f} |")
     if args.json:
         Path(args.json).write_text(json.dumps({"gl": gl_name, "cl": cl_name, "results": results}, indent=2))
     return 0

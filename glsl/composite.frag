@@ -8,6 +8,7 @@ uniform sampler2D raster;      // linear radiance, GL orientation (row 0 = botto
 uniform sampler2D residual;    // signed mean residual, image orientation (row 0 = top)
 uniform float residual_weight; // 1 once a pass has arrived, 0 before
 uniform vec2 pixel_scale;      // film pixels per target pixel (1 unless the window is scaled)
+uniform ivec2 raster_size;     // pixels the raster pass drew (the film size, less while moving)
 
 layout(location = 0) out vec4 frag_color;
 
@@ -24,8 +25,17 @@ vec3 linear_to_srgb(vec3 c)
 void main()
 {
     ivec2 pixel = ivec2(gl_FragCoord.xy * pixel_scale);
-    int height = textureSize(raster, 0).y;
-    vec3 color = texelFetch(raster, pixel, 0).rgb;
+    ivec2 film = textureSize(raster, 0);
+    int height = film.y;
+    vec3 color;
+    if (raster_size == film) {
+        color = texelFetch(raster, pixel, 0).rgb;
+    } else {
+        // Bilinear upsampling of the reduced raster in the texture's lower-left corner.
+        vec2 at = (vec2(pixel) + 0.5) * vec2(raster_size) / vec2(film);
+        at = clamp(at, vec2(0.5), vec2(raster_size) - 0.5);
+        color = texture(raster, at / vec2(film)).rgb;
+    }
     if (residual_weight > 0.0) {
         color += residual_weight * texelFetch(residual, ivec2(pixel.x, height - 1 - pixel.y), 0).rgb;
     }

@@ -226,7 +226,10 @@ class Raster:
         self._layout, self._names = layout, names
 
         self.color = ctx.texture((width, height), 4, dtype="f4")
-        self.color.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        # Linear for the upsampling of a reduced-scale raster (composite.frag);
+        # a full-scale one is read texel by texel.
+        self.color.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.drawn_size = (width, height)
         self.depth = ctx.depth_renderbuffer((width, height))
         self.fbo = ctx.framebuffer(color_attachments=[self.color], depth_attachment=self.depth)
         # Signed float residual: the mean <h - alpha g>, row 0 = top of the picture.
@@ -245,10 +248,14 @@ class Raster:
         vaos.sort(key=lambda item: item[0] != "emitter")
         self._vaos[key] = vaos
 
-    def _draw(self, key, matrix, eye):
+    def scaled_size(self, scale):
+        """Film size times `scale` in (0, 1], whole pixels, at least 1."""
+        return (max(1, round(self.width * scale)), max(1, round(self.height * scale)))
+
+    def _draw(self, key, matrix, eye, size=None):
         import moderngl
         self.fbo.use()
-        self.ctx.viewport = (0, 0, self.width, self.height)
+        self.ctx.viewport = (0, 0, *(size or (self.width, self.height)))
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.fbo.clear(0.0, 0.0, 0.0, -1.0 if key == "debug" else 0.0, depth=1.0)
@@ -272,10 +279,13 @@ class Raster:
         near, far = self.scene.depth_range(vectors)
         return raster_matrix(vectors, near, far), vectors[0]
 
-    def draw(self, camera):
-        """Raster pass for `camera` ({eye, at, up, fov}) into self.color."""
+    def draw(self, camera, scale=1.0):
+        """Raster pass for `camera` ({eye, at, up, fov}) into self.color, at
+        `scale` times the film size (the lower-left part of the texture; the
+        composite upsamples it) while the camera moves."""
         matrix, eye = self.matrix(camera)
-        self._draw("main", matrix, eye)
+        self.drawn_size = self.scaled_size(scale)
+        self._draw("main", matrix, eye, self.drawn_size)
         self.drawn_camera = dict(camera)
 
     def draw_positions(self, camera):
@@ -289,6 +299,7 @@ class Raster:
             self._make_vaos("debug", surface, emitter, self._layout, self._names)
         matrix, eye = self.matrix(camera)
         self.drawn_camera = None
+        self.drawn_size = (self.width, self.height)
         self._draw("debug", matrix, eye)
         return self._read(self.fbo, 4)
 
@@ -314,6 +325,7 @@ class Raster:
         program["residual_weight"].value = self.residual_weight
         vw, vh = self.ctx.viewport[2:]
         program["pixel_scale"].value = (self.width / vw, self.height / vh)
+        program["raster_size"].value = self.drawn_size
         vao.render(vertices=3)
 
     def _composite_pass(self, srgb):

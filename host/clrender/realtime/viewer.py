@@ -81,6 +81,29 @@ def rotate_camera(camera, yaw=0.0, pitch=0.0):
     return dict(camera, at=tuple(eye + distance * _unit(f)))
 
 
+# --- adaptive resolution --------------------------------------------------
+
+class AdaptiveScale:
+    """The raster scale while the camera moves, chosen frame by frame to
+    hold the frame budget (a raster costs about its pixel count, so the
+    scale follows the square root of budget / last frame time); 1 as soon
+    as the view is still, when residual passes accumulate again."""
+
+    def __init__(self, budget_ms=16.0, minimum=0.25):
+        self.budget_ms = budget_ms
+        self.minimum = minimum
+        self.scale = 1.0
+
+    def update(self, moving, last_frame_ms):
+        if not moving:
+            self.scale = 1.0
+        elif last_frame_ms:
+            wanted = self.scale * math.sqrt(self.budget_ms / last_frame_ms)
+            # Steps of 1/32 so that small timing noise does not redraw every frame.
+            self.scale = min(1.0, max(self.minimum, math.floor(wanted * 32.0) / 32.0))
+        return self.scale
+
+
 # --- the shared state -----------------------------------------------------
 
 class HybridView:
@@ -108,6 +131,7 @@ class HybridView:
         # builds the BVH and the program) count only until others come.
         self._times = {"raster": deque(maxlen=15), "residual": deque(maxlen=5)}
         self._first_ms = {}
+        self.last_raster_ms = None
         extent = self.scene.bounds[1] - self.scene.bounds[0]
         self.speed = 0.5 * float(np.linalg.norm(extent))   # scene units per second
 
@@ -190,16 +214,20 @@ class HybridView:
         return added
 
     # frames
-    def frame(self, target=None, srgb=False, viewport=None):
+    def frame(self, target=None, srgb=False, viewport=None, scale=1.0):
         """Composite into target (default: the linear output texture); the
-        raster pass runs again only when the camera has changed since the
-        last one (its time is raster_ms).  Returns whether it ran."""
-        drawn = self.raster.drawn_camera != self.camera
+        raster pass runs again only when the camera or the scale has changed
+        since the last one (its time is raster_ms, the last one's
+        last_raster_ms).  Returns whether it ran."""
+        drawn = (self.raster.drawn_camera != self.camera
+                 or self.raster.drawn_size != self.raster.scaled_size(scale))
         if drawn:
             start = time.perf_counter()
-            self.raster.draw(self.camera)
+            self.raster.draw(self.camera, scale)
             self.ctx.finish()
-            self._record("raster", 1e3 * (time.perf_counter() - start))
+            self.last_raster_ms = 1e3 * (time.perf_counter() - start)
+            if scale == 1.0:
+                self._record("raster", self.last_raster_ms)
         self.raster.composite(target, srgb, viewport)
         return drawn
 
@@ -276,8 +304,11 @@ class ViewerWindow:
 
     Keys: space queues one residual pass on the worker thread, R toggles
     continuous refinement, W/A/S/D (held) and a mouse drag move the camera,
-    P saves the linear image to `output`, Esc closes.  The title shows the
-    pass count and the milliseconds per raster frame and per residual pass.
+    P saves the linear image to `output`, Esc closes.  While the camera
+    moves the raster runs at the scale that holds the frame budget
+    (AdaptiveScale) and no residual pass starts; the title shows the pass
+    count, the milliseconds per raster frame and per residual pass, and the
+    scale while it is below 1.
     """
 
     def __init__(self, desc, output=None, png=False, device=None, seed=0, continuous=False,
@@ -304,6 +335,8 @@ class ViewerWindow:
         self.win.mouse_drag_event_func = self.on_drag
         self.frames = 0
         self._last = time.perf_counter()
+        self.dragged = False
+        self.adaptive = AdaptiveScale()
 
     def on_key(self, key, action, modifiers):
         if action != self.keys.ACTION_PRESS:
@@ -317,6 +350,7 @@ class ViewerWindow:
 
     def on_drag(self, x, y, dx, dy):
         self.view.set_camera(rotate_camera(self.view.camera, yaw=-0.004 * dx, pitch=-0.004 * dy))
+        self.dragged = True
 
     @property
     def closing(self):
@@ -324,7 +358,8 @@ class ViewerWindow:
 
     def title(self):
         refining = ", refining" if self.continuous else ""
-        return f"clrender: {self.desc.path.name}: {self.view.status()}{refining}"
+        scale = f", moving at scale {self.adaptive.scale:.2f}" if self.adaptive.scale < 1.0 else ""
+        return f"clrender: {self.desc.path.name}: {self.view.status()}{refining}{scale}"
 
     def step(self):
         """One frame: camera keys, finished passes, raster + composite, swap."""
@@ -335,11 +370,14 @@ class ViewerWindow:
         right = (win.is_key_pressed(keys.D) - win.is_key_pressed(keys.A)) * view.speed * dt
         if forward or right:
             view.set_camera(move_camera(view.camera, forward, right))
+        moving = bool(forward or right or self.dragged)
+        self.dragged = False
+        scale = self.adaptive.update(moving, view.last_raster_ms)
         view.poll()
-        if self.continuous:
+        if self.continuous and not moving:
             view.request_pass()
         vw, vh = win.buffer_size
-        view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh))
+        view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh), scale=scale)
         win.title = self.title()
         if self.save_requested:
             self.save_requested = False
