@@ -54,10 +54,12 @@ Scene make_scene(SCENE_PARAMS)
     return s;
 }
 
-// Never let a NaN or Inf reach the film: a non-finite sample is dropped.
-float3 finite_or_zero(float3 v)
+// What a kernel writes for a pixel: the radiance in xyz, w = 0; a NaN or Inf
+// sample never reaches the film but is reported, not hidden: it is written as
+// 0 with w = 1, and the host counts and names such pixels.
+float4 film_sample(float3 v)
 {
-    return (isfinite(v.x) && isfinite(v.y) && isfinite(v.z)) ? v : (float3)(0.0f);
+    return (isfinite(v.x) && isfinite(v.y) && isfinite(v.z)) ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
 }
 
 // Orthonormal basis around a unit vector (Duff et al. 2017).

@@ -269,5 +269,5 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, i
             radiance = direct_radiance(&s, &sh, -ray.dir, &rng_light, &rng_bsdf, emitter_samples, bsdf_samples);
         }
     }
-    out[y * width + x] = (float4)(finite_or_zero(radiance), 0.0f);
+    out[y * width + x] = film_sample(radiance);
 }

@@ -66,5 +66,5 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
         radiance = e >= 0 ? emitter_radiance(&s, e)
                           : polygonal_radiance(&s, &sh, -ray.dir, &rng, samples, alpha);
     }
-    out[y * width + x] = (float4)(finite_or_zero(radiance), 0.0f);
+    out[y * width + x] = film_sample(radiance);
 }

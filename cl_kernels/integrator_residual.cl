@@ -45,6 +45,6 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
             residual = polygonal_residual(&s, &sh, &b, -ray.dir, samples, alpha, &rng);
         }
     }
-    out[y * width + x] = (float4)(finite_or_zero(residual), 0.0f);
+    out[y * width + x] = film_sample(residual);
 #endif
 }

@@ -54,11 +54,11 @@ def test_worker_killed_mid_render_changes_nothing(tmp_path):
             if not killed:
                 os.kill(pids[0], signal.SIGKILL)
                 killed.append(pids[0])
-        total = np.zeros_like(expected, dtype=np.float64).reshape(-1, 3)
+        total = np.zeros((expected.shape[0] * expected.shape[1], 4), dtype=np.float64)
         for chunk_sum in render_on_cluster(cluster, scene, 4, chunks, on_result=kill_one):
             total += chunk_sum
-    assert killed
-    image = (total / 96).reshape(expected.shape).astype(np.float32)
+    assert killed and not total[:, 3].any()
+    image = (total[:, :3] / 96).reshape(expected.shape).astype(np.float32)
     np.testing.assert_array_equal(image, expected)
 
 

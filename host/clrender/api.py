@@ -112,8 +112,10 @@ def _launch_rows(width, height, seconds_per_row):
 
 
 def render_pass_sum(scene, seed, first, count, bar=None):
-    """The float64 (H * W, 3) sum of passes [first, first + count): the unit
-    of work of a render, in this process or on a cluster worker."""
+    """The float64 (H * W, 4) sum of passes [first, first + count): radiance
+    in the first three columns, in the fourth the number of non-finite
+    samples (written as 0 by the kernels); the unit of work of a render, in
+    this process or on a cluster worker."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
@@ -121,7 +123,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     out = np.empty((height * width, 4), dtype=np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
-    total = np.zeros((height * width, 3), dtype=np.float64)
+    total = np.zeros((height * width, 4), dtype=np.float64)
     seconds_per_row = None
     for index in range(first, first + count):
         args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
@@ -136,7 +138,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
             if bar is not None:
                 bar.update(rows / height)
         cl.enqueue_copy(queue, out, out_buf)
-        total += out[:, :3]
+        total += out
     return total
 
 
@@ -155,7 +157,7 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None):
     seed = check_seed(seed)
     total = scene.integrator.passes() if passes is None else passes
     chunks = pass_chunks(total)
-    accum = np.zeros((scene.height * scene.width, 3), dtype=np.float64)
+    accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
     with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
         if cluster is not None:
             from .cluster import render_on_cluster
@@ -164,9 +166,15 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None):
             sums = (render_pass_sum(scene, seed, first, count, bar) for first, count in chunks)
         for chunk_sum in sums:
             accum += chunk_sum
-    image = (accum / max(total, 1)).reshape(scene.height, scene.width, 3)
-    bad = ~np.isfinite(image)
-    if bad.any():
-        warnings.warn(f"{int(bad.sum())} non-finite values replaced by 0", RuntimeWarning)
-        image[bad] = 0.0
-    return image.astype(np.float32)
+    warn_nonfinite(scene, accum[:, 3])
+    return (accum[:, :3] / max(total, 1)).reshape(scene.height, scene.width, 3).astype(np.float32)
+
+
+def warn_nonfinite(scene, counts):
+    """A RuntimeWarning naming how many samples and pixels were NaN or Inf
+    (the kernels wrote them as 0), and the first such pixel."""
+    bad = np.flatnonzero(counts)
+    if len(bad):
+        y, x = divmod(int(bad[0]), scene.width)
+        warnings.warn(f"{scene.path}: {int(counts.sum())} non-finite samples in {len(bad)} pixels "
+                      f"(first at x={x}, y={y}) were set to 0", RuntimeWarning)

@@ -82,7 +82,8 @@ class ResidualRenderer:
 
     def render(self, camera, width, height, pass_index, debug=None):
         """One launch: (H, W, 4) float32, row 0 = top; rgb = h - alpha g over
-        `samples` light samples.  debug = "position" / "normal" (tests): the
+        `samples` light samples, w = 1 where that was NaN or Inf (written as 0,
+        and warned about).  debug = "position" / "normal" (tests): the
         hit point / geometric normal, and the hit shape (-1 on a miss) in w."""
         import pyopencl as cl
         kernel = self._kernel(debug)
@@ -98,6 +99,9 @@ class ResidualRenderer:
         kernel(queue_, (width, height), None, *args)
         out = np.empty((height, width, 4), dtype=np.float32)
         cl.enqueue_copy(queue_, out, out_buf)
+        if debug is None:
+            from ..api import warn_nonfinite
+            warn_nonfinite(scene, out[..., 3].reshape(-1))
         return out
 
 
