@@ -17,7 +17,7 @@ from clrender.report import command, estimators, metrics
 from clrender.report.runner import run_report
 from clrender.scene.loader import load_description
 
-from conftest import shared_scene
+from conftest import REPO, shared_scene
 
 TINY = {"film.width": 24, "film.height": 16}
 GRID = "a4/grid/tinyrender/"
@@ -204,3 +204,27 @@ def test_direct_scene_report(tmp_path):
     assert dict((s["name"], s["reason"]) for s in report["skipped"])["bsdf"].startswith("no glossy")
     for e in report["estimators"]:
         assert len(e["records"]) == 3 and all(math.isfinite(r["relmse"]) for r in e["records"])
+
+
+def test_report_reads_the_scene_once(tmp_path, monkeypatch):
+    """Every estimator and the reference derive their scenes from one loaded
+    scene (Scene.with_overrides): the OBJ is parsed once, the BVH built once."""
+    from clrender.runtime import device_scene
+    from clrender.scene import loader
+    calls = {"obj": 0, "bvh": 0}
+    read_obj, build = loader.read_obj, device_scene.build_bvh
+
+    def counting_read(*args, **kwargs):
+        calls["obj"] += 1
+        return read_obj(*args, **kwargs)
+
+    def counting_build(*args, **kwargs):
+        calls["bvh"] += 1
+        return build(*args, **kwargs)
+    monkeypatch.setattr(loader, "read_obj", counting_read)
+    monkeypatch.setattr(device_scene, "build_bvh", counting_build)
+    report = run_report(REPO / "scenes" / "star" / "star.toml", TINY, budget=60.0, methods=["area", "ratio"],
+                        samples=1, max_passes=2, reference_passes=2, reference_samples=1,
+                        cache_dir=tmp_path, log=lambda m: None)
+    assert [e["name"] for e in report["estimators"]] == ["area", "ratio"]
+    assert calls == {"obj": 1, "bvh": 1}

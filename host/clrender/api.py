@@ -29,6 +29,16 @@ class Scene:
         self._device_scene = None
         self._kernel = None
 
+    def with_overrides(self, overrides):
+        """This scene under other settings (`--set` keys), e.g. another
+        estimator: no file is read again, and the BVH and device buffers are
+        shared while the camera (their origin) stays the same."""
+        desc = self.desc.with_overrides(overrides)
+        scene = Scene(desc, device=self.device)
+        if desc.camera == self.desc.camera:
+            scene._arrays, scene._device_scene = self.arrays, self.device_scene
+        return scene
+
     @property
     def path(self):
         return self.desc.path
@@ -84,7 +94,10 @@ class Scene:
 
 def load_scene(path, overrides=None, device=None):
     """Read and check a TinyRender TOML scene; overrides use `--set` keys,
-    e.g. {"renderer.spp": 64, "film.width": 300}."""
+    e.g. {"renderer.spp": 64, "film.width": 300}.  `path` may be a Scene:
+    then it is not read again (Scene.with_overrides)."""
+    if isinstance(path, Scene):
+        return path.with_overrides(overrides or {})
     return Scene(load_description(path, overrides), device=device)
 
 

@@ -9,7 +9,7 @@ import time
 import warnings
 
 from ..errors import ClrenderError
-from ..scene.loader import load_description
+from ..api import load_scene
 from . import estimators as est
 from .metrics import efficiency, loglog_slope, target_crossings, time_to_reach
 from .progressive import run_round_robin
@@ -58,9 +58,11 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
     log = log or (lambda message: print(message, file=sys.stderr))
     overrides = dict(overrides or {})
     load_start = _load()
-    desc = load_description(scene_path, overrides, warn=False)
+    # Read once: the reference and every estimator derive their scenes from it.
+    base = load_scene(scene_path, overrides, device=device)
+    desc = base.desc
     plan = est.select(est.plan_for(desc, samples), methods)
-    reference, ref_info = make_reference(scene_path, overrides, plan, passes=reference_passes,
+    reference, ref_info = make_reference(base, overrides, plan, passes=reference_passes,
                                          samples=reference_samples, cache_dir=cache_dir,
                                          refresh=refresh_reference, device=device, log=log,
                                          progress=progress, cluster=cluster)
@@ -73,7 +75,7 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
         keys = dict(overrides)
         keys.update(plan.common)
         keys.update(estimator.overrides)
-        jobs.append((estimator.name, scene_path, keys))
+        jobs.append((estimator.name, base, keys))
     results, failures = run_round_robin(jobs, reference, budget, max_passes=max_passes,
                                         device=device, log=log, keep_images=keep_images,
                                         progress=progress)

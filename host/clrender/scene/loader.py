@@ -89,6 +89,16 @@ class SceneDescription:
         self.emitters = emitters
         self.emitter_tris = emitter_tris
 
+    def with_overrides(self, overrides):
+        """The same geometry and materials under other settings (`--set` keys)."""
+        # Back to TOML's types (vectors are lists there) for the same checks.
+        data = {section: {key: list(value) if isinstance(value, tuple) else value
+                          for key, value in values.items()}
+                for section, values in self.settings.items()}
+        settings = schema.validate(schema.apply_overrides(data, overrides), self.path)
+        return SceneDescription(self.path, settings, self.materials, self.shapes, self.geometry,
+                                self.emitters, self.emitter_tris)
+
     @property
     def camera(self):
         return self.settings["camera"]
