@@ -1,16 +1,10 @@
-// Flattened BVH traversal.  Nodes are two float4 each, depth-first:
-//   node[2i]   = (bounds min, as_float(leaf ? first triangle : right child))
-//   node[2i+1] = (bounds max, as_float(triangle count, 0 for an inner node))
-// An inner node's left child is the next node.  Triangles are reordered on
-// the host so that every leaf references a contiguous range.
-
-#define BVH_STACK_SIZE 64
+// Rays and BVH traversal.  Triangles are reordered on the host so that every
+// leaf references a contiguous range.
 
 // PoCL calls fmin, fmax, fabs and shuffle as functions and then leaves the
 // whole kernel scalar (docs/performance.md); the traversal uses plain
 // comparisons instead.  They propagate NaN differently from fmin, so the
 // ray keeps every slab product finite (see make_ray).
-#define MIN_F(a, b) ((a) < (b) ? (a) : (b))
 #define MAX_F(a, b) ((a) > (b) ? (a) : (b))
 #define ABS_F(a) ((a) < 0.0f ? -(a) : (a))
 
@@ -38,11 +32,6 @@ typedef struct {
 float component(float3 v, uint k)
 {
     return k == 0u ? v.x : (k == 1u ? v.y : v.z);
-}
-
-float3 permute(float3 v, uint kx, uint ky, uint kz)
-{
-    return (float3)(component(v, kx), component(v, ky), component(v, kz));
 }
 
 Ray make_ray(float3 origin, float3 dir, float tmin, float tmax)
@@ -73,106 +62,155 @@ Ray make_ray(float3 origin, float3 dir, float tmin, float tmax)
     return r;
 }
 
-// Slab test; returns the entry distance or INFINITY on a miss.
-float ray_box(const Ray* r, float3 bmin, float3 bmax, float tmax)
+// The 8-wide BVH (host/clrender/accel/wide_bvh.py has the layout): one node
+// test is float8 arithmetic over the 8 children, one leaf test float8
+// arithmetic over a pack of up to 8 triangles, which PoCL compiles to
+// vector instructions although it runs every work-item as scalar code.
+#define BVH_WIDTH 8
+#define BVH_EMPTY ((int)0x80000000)
+#define BVH_STACK_SIZE 192
+
+typedef struct {
+    float8 lo_x, lo_y, lo_z, hi_x, hi_y, hi_z;
+    int8 child;
+    int8 unused;
+} WideNode;
+
+typedef struct {
+    float8 v0_x, v0_y, v0_z, v1_x, v1_y, v1_z, v2_x, v2_y, v2_z;
+    int8 shape;
+    int8 info;        // s0: first triangle, s1: triangles in the pack
+} TrianglePack;
+
+typedef union {
+    float8 v;
+    float s[BVH_WIDTH];
+} Float8Lanes;
+
+typedef union {
+    int8 v;
+    int s[BVH_WIDTH];
+} Int8Lanes;
+
+__global const WideNode* bvh_wide_nodes(const Scene* s)
 {
-    float3 t0 = (bmin - r->origin) * r->inv_dir;
-    float3 t1 = (bmax - r->origin) * r->inv_dir;
-    float3 tlo = (float3)(MIN_F(t0.x, t1.x), MIN_F(t0.y, t1.y), MIN_F(t0.z, t1.z));
-    float3 thi = (float3)(MAX_F(t0.x, t1.x), MAX_F(t0.y, t1.y), MAX_F(t0.z, t1.z));
-    float enter = MAX_F(MAX_F(tlo.x, tlo.y), MAX_F(tlo.z, r->tmin));
-    // Scaling the exit by 1 + 2 gamma(3) keeps the test conservative (Ize 2013).
-    float leave = MIN_F(MIN_F(thi.x, thi.y), MIN_F(thi.z, tmax)) * 1.0000004f;
-    return enter <= leave ? enter : INFINITY;
+    return (__global const WideNode*)(s->bvh_nodes + 2);
 }
 
-// Watertight intersection; on a hit with t in (tmin, tmax) fills t and the
-// barycentrics of vertices 1 and 2.
-bool ray_triangle(const Ray* r, float4 v0, float4 v1, float4 v2, float tmax, float* t, float* b1, float* b2)
+__global const TrianglePack* bvh_packs(const Scene* s)
 {
-    float3 a = permute(v0.xyz - r->origin, r->kx, r->ky, r->kz);
-    float3 b = permute(v1.xyz - r->origin, r->kx, r->ky, r->kz);
-    float3 c = permute(v2.xyz - r->origin, r->kx, r->ky, r->kz);
-    float ax = a.x - r->shear.x * a.z, ay = a.y - r->shear.y * a.z;
-    float bx = b.x - r->shear.x * b.z, by = b.y - r->shear.y * b.z;
-    float cx = c.x - r->shear.x * c.z, cy = c.y - r->shear.y * c.z;
-    float u = cx * by - cy * bx;
-    float v = ax * cy - ay * cx;
-    float w = bx * ay - by * ax;
-    if ((u < 0.0f || v < 0.0f || w < 0.0f) && (u > 0.0f || v > 0.0f || w > 0.0f)) {
-        return false;
-    }
-    float det = u + v + w;
-    if (det == 0.0f) {
-        return false;
-    }
-    float tt = (u * a.z + v * b.z + w * c.z) * r->shear.z;
-    float inv_det = 1.0f / det;
-    float dist = tt * inv_det;
-    if (!(dist > r->tmin && dist < tmax)) {
-        return false;
-    }
-    *t = dist;
+    int node_count = as_int(s->bvh_nodes[0].x);
+    return (__global const TrianglePack*)(s->bvh_nodes + 2 + 16 * node_count);
+}
+
+float8 axis_of(uint k, float8 x, float8 y, float8 z)
+{
+    return k == 0u ? x : (k == 1u ? y : z);
+}
+
+// Entry distances of the ray into the 8 child boxes: NaN-free (make_ray),
+// INFINITY where a box is missed or a slot is empty.
+float8 ray_boxes(const Ray* r, __global const WideNode* node, float tmax)
+{
+    float8 t0x = (node->lo_x - r->origin.x) * r->inv_dir.x, t1x = (node->hi_x - r->origin.x) * r->inv_dir.x;
+    float8 t0y = (node->lo_y - r->origin.y) * r->inv_dir.y, t1y = (node->hi_y - r->origin.y) * r->inv_dir.y;
+    float8 t0z = (node->lo_z - r->origin.z) * r->inv_dir.z, t1z = (node->hi_z - r->origin.z) * r->inv_dir.z;
+    float8 near_x = t0x < t1x ? t0x : t1x, far_x = t0x < t1x ? t1x : t0x;
+    float8 near_y = t0y < t1y ? t0y : t1y, far_y = t0y < t1y ? t1y : t0y;
+    float8 near_z = t0z < t1z ? t0z : t1z, far_z = t0z < t1z ? t1z : t0z;
+    float8 enter = near_x > near_y ? near_x : near_y;
+    enter = enter > near_z ? enter : near_z;
+    enter = enter > (float8)(r->tmin) ? enter : (float8)(r->tmin);
+    float8 leave = far_x < far_y ? far_x : far_y;
+    leave = leave < far_z ? leave : far_z;
+    leave = leave < (float8)(tmax) ? leave : (float8)(tmax);
+    // Scaling the exit by 1 + 2 gamma(3) keeps the test conservative (Ize 2013).
+    int8 hit = (enter <= leave * 1.0000004f) & (node->child != (int8)(BVH_EMPTY));
+    return hit ? enter : (float8)(INFINITY);
+}
+
+// The watertight test (Woop, Benthin and Wald 2013) on the 8 lanes of a
+// pack: the distance of each lane's hit in (tmin, tmax), else INFINITY;
+// b1 and b2 the barycentrics of vertices 1 and 2.
+float8 ray_pack(const Ray* r, __global const TrianglePack* p, float tmax, float8* b1, float8* b2)
+{
+    float8 ax = axis_of(r->kx, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->kx);
+    float8 ay = axis_of(r->ky, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->ky);
+    float8 az = axis_of(r->kz, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->kz);
+    float8 bx = axis_of(r->kx, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->kx);
+    float8 by = axis_of(r->ky, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->ky);
+    float8 bz = axis_of(r->kz, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->kz);
+    float8 cx = axis_of(r->kx, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->kx);
+    float8 cy = axis_of(r->ky, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->ky);
+    float8 cz = axis_of(r->kz, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->kz);
+    ax -= r->shear.x * az; ay -= r->shear.y * az;
+    bx -= r->shear.x * bz; by -= r->shear.y * bz;
+    cx -= r->shear.x * cz; cy -= r->shear.y * cz;
+    float8 u = cx * by - cy * bx;
+    float8 v = ax * cy - ay * cx;
+    float8 w = bx * ay - by * ax;
+    float8 det = u + v + w;
+    float8 inv_det = 1.0f / det;
+    float8 dist = (u * az + v * bz + w * cz) * r->shear.z * inv_det;
+    int8 inside = ((u >= 0.0f) & (v >= 0.0f) & (w >= 0.0f)) | ((u <= 0.0f) & (v <= 0.0f) & (w <= 0.0f));
+    int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+    int8 hit = inside & (det != 0.0f) & (dist > r->tmin) & (dist < tmax) & (lane < (int8)(p->info.s1));
     *b1 = v * inv_det;
     *b2 = w * inv_det;
-    return true;
+    return hit ? dist : (float8)(INFINITY);
 }
 
-// Closest hit, nearest child first.
+// Closest hit, nearest children first.
 bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
 {
+    __global const WideNode* nodes = bvh_wide_nodes(s);
+    __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
     float stack_t[BVH_STACK_SIZE];
     int sp = 0;
     float tmax = r->tmax;
     hit->tri = -1;
-    int node = 0;
-    if (ray_box(r, s->bvh_nodes[0].xyz, s->bvh_nodes[1].xyz, tmax) == INFINITY) {
-        return false;
-    }
-    while (true) {
-        float4 lo = s->bvh_nodes[2 * node];
-        float4 hi = s->bvh_nodes[2 * node + 1];
-        int count = as_int(hi.w);
-        if (count > 0) {
-            int first = as_int(lo.w);
-            for (int i = first; i < first + count; ++i) {
-                float t, b1, b2;
-                if (ray_triangle(r, s->tri_verts[3 * i], s->tri_verts[3 * i + 1], s->tri_verts[3 * i + 2],
-                                 tmax, &t, &b1, &b2)) {
-                    tmax = t;
-                    hit->t = t;
-                    hit->b1 = b1;
-                    hit->b2 = b2;
-                    hit->tri = i;
+    stack[sp] = 0;
+    stack_t[sp++] = r->tmin;
+    while (sp > 0) {
+        int entry = stack[--sp];
+        if (stack_t[sp] > tmax) {
+            continue;
+        }
+        if (entry < 0) {
+            __global const TrianglePack* p = packs + ~entry;
+            Float8Lanes t, u, v;
+            t.v = ray_pack(r, p, tmax, &u.v, &v.v);
+            for (int k = 0; k < BVH_WIDTH; ++k) {
+                if (t.s[k] < tmax) {
+                    tmax = t.s[k];
+                    hit->t = t.s[k];
+                    hit->b1 = u.s[k];
+                    hit->b2 = v.s[k];
+                    hit->tri = p->info.s0 + k;
                 }
             }
-        } else {
-            int left = node + 1;
-            int right = as_int(lo.w);
-            float tl = ray_box(r, s->bvh_nodes[2 * left].xyz, s->bvh_nodes[2 * left + 1].xyz, tmax);
-            float tr = ray_box(r, s->bvh_nodes[2 * right].xyz, s->bvh_nodes[2 * right + 1].xyz, tmax);
-            if (tl != INFINITY || tr != INFINITY) {
-                int near = tl <= tr ? left : right;
-                int far = tl <= tr ? right : left;
-                float tfar = MAX_F(tl, tr);
-                if (tfar != INFINITY) {
-                    stack[sp] = far;
-                    stack_t[sp] = tfar;
-                    sp++;
+            continue;
+        }
+        __global const WideNode* node = nodes + entry;
+        Float8Lanes t;
+        Int8Lanes child;
+        t.v = ray_boxes(r, node, tmax);
+        child.v = node->child;
+        // Push the children hit, farthest first, so the nearest is popped next.
+        int first = sp;
+        for (int k = 0; k < BVH_WIDTH; ++k) {
+            if (t.s[k] != INFINITY) {
+                int at = sp++;
+                while (at > first && stack_t[at - 1] < t.s[k]) {
+                    stack[at] = stack[at - 1];
+                    stack_t[at] = stack_t[at - 1];
+                    at--;
                 }
-                node = near;
-                continue;
+                stack[at] = child.s[k];
+                stack_t[at] = t.s[k];
             }
         }
-        // Pop the next subtree that can still hold a closer hit.
-        while (sp > 0 && stack_t[sp - 1] > tmax) {
-            sp--;
-        }
-        if (sp == 0) {
-            break;
-        }
-        node = stack[--sp];
     }
     return hit->tri >= 0;
 }
@@ -182,45 +220,37 @@ bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
 // (the emitter a shadow ray aims at; -1 ignores none).
 bool bvh_occluded(const Scene* s, const Ray* r, int ignore_shape)
 {
+    __global const WideNode* nodes = bvh_wide_nodes(s);
+    __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
     int sp = 0;
-    int node = 0;
-    if (ray_box(r, s->bvh_nodes[0].xyz, s->bvh_nodes[1].xyz, r->tmax) == INFINITY) {
-        return false;
-    }
-    while (true) {
-        float4 lo = s->bvh_nodes[2 * node];
-        float4 hi = s->bvh_nodes[2 * node + 1];
-        int count = as_int(hi.w);
-        if (count > 0) {
-            int first = as_int(lo.w);
-            for (int i = first; i < first + count; ++i) {
-                float t, b1, b2;
-                if (s->tri_shape[i] != ignore_shape &&
-                    ray_triangle(r, s->tri_verts[3 * i], s->tri_verts[3 * i + 1], s->tri_verts[3 * i + 2],
-                                 r->tmax, &t, &b1, &b2)) {
+    stack[sp++] = 0;
+    while (sp > 0) {
+        int entry = stack[--sp];
+        if (entry < 0) {
+            __global const TrianglePack* p = packs + ~entry;
+            float8 b1, b2;
+            Float8Lanes t;
+            Int8Lanes shape;
+            t.v = ray_pack(r, p, r->tmax, &b1, &b2);
+            shape.v = p->shape;
+            for (int k = 0; k < BVH_WIDTH; ++k) {
+                if (t.s[k] != INFINITY && shape.s[k] != ignore_shape) {
                     return true;
                 }
             }
-        } else {
-            int left = node + 1;
-            int right = as_int(lo.w);
-            float tl = ray_box(r, s->bvh_nodes[2 * left].xyz, s->bvh_nodes[2 * left + 1].xyz, r->tmax);
-            float tr = ray_box(r, s->bvh_nodes[2 * right].xyz, s->bvh_nodes[2 * right + 1].xyz, r->tmax);
-            if (tl != INFINITY && tr != INFINITY) {
-                stack[sp++] = tl <= tr ? right : left;
-                node = tl <= tr ? left : right;
-                continue;
-            }
-            if (tl != INFINITY || tr != INFINITY) {
-                node = tl != INFINITY ? left : right;
-                continue;
+            continue;
+        }
+        __global const WideNode* node = nodes + entry;
+        Float8Lanes t;
+        Int8Lanes child;
+        t.v = ray_boxes(r, node, r->tmax);
+        child.v = node->child;
+        for (int k = 0; k < BVH_WIDTH; ++k) {
+            if (t.s[k] != INFINITY) {
+                stack[sp++] = child.s[k];
             }
         }
-        if (sp == 0) {
-            break;
-        }
-        node = stack[--sp];
     }
     return false;
 }

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from clrender.accel.bvh import build_bvh
+from clrender.accel.wide_bvh import collapse
 from clrender.scene.loader import load_description
 
 from cltest import build, float4, run
@@ -58,10 +59,11 @@ def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2):
     tris32 = tris.astype(np.float32)
     bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
     ordered = tris32[bvh.order]
+    shapes = np.zeros(len(tris), np.int32)
     program, context, queue = build(["common.h", "bvh.cl"], KERNEL, {"NEED_OCCLUSION": 1})
     rays = np.concatenate([origins, tmax[:, None]], axis=1).astype(np.float32)
     out = run(program, context, queue, "trace", len(origins),
-              [bvh.nodes, float4(ordered.reshape(-1, 3)), np.zeros(len(tris), np.int32),
+              [collapse(bvh, ordered, shapes), float4(ordered.reshape(-1, 3)), shapes,
                rays, float4(dirs)], (len(origins), 4))
     t_gpu = out[:, 0]
     tri_gpu = out[:, 1].view(np.int32)
@@ -160,3 +162,46 @@ def test_flattening_invariants():
             assert child > node
             assert np.all(bvh.nodes[2 * child, :3] >= bvh.nodes[2 * node, :3])
             assert np.all(bvh.nodes[2 * child + 1, :3] <= bvh.nodes[2 * node + 1, :3])
+
+
+def test_wide_bvh_covers_every_triangle_once_within_its_bounds():
+    """The 8-wide collapse: every triangle in exactly one pack lane, every
+    pack and child inside its parent's child box, the stack bound kept."""
+    from clrender.accel import wide_bvh
+    rng = np.random.default_rng(7)
+    tris = rng.random((3000, 1, 3)) * 10 + rng.normal(scale=0.2, size=(3000, 3, 3))
+    tris32 = tris.astype(np.float32)
+    bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
+    ordered = tris32[bvh.order]
+    buffer = wide_bvh.collapse(bvh, ordered, np.arange(len(tris), dtype=np.int32))
+    n_nodes, n_packs = buffer.view(np.int32)[0, :2]
+    nodes = buffer[2:2 + 16 * n_nodes].reshape(n_nodes, 64)
+    packs = buffer[2 + 16 * n_nodes:].reshape(n_packs, 88)
+    lo, hi = nodes[:, :24].reshape(-1, 3, 8), nodes[:, 24:48].reshape(-1, 3, 8)
+    child = nodes[:, 48:56].view(np.int32)
+    info = packs[:, 80:88].view(np.int32)
+    shapes = packs[:, 72:80].view(np.int32)
+    seen = np.zeros(len(tris), int)
+    for p in range(n_packs):
+        first, count = info[p, :2]
+        seen[first:first + count] += 1
+        np.testing.assert_array_equal(shapes[p, :count], np.arange(first, first + count))
+        assert np.all(shapes[p, count:] == -1)
+    assert np.all(seen == 1)
+    parents = {}
+    for w in range(n_nodes):
+        for lane in range(8):
+            c = child[w, lane]
+            if c == wide_bvh.EMPTY:
+                continue
+            box = lo[w, :, lane], hi[w, :, lane]
+            if c < 0:
+                first, count = info[~c, :2]
+                corners = ordered[first:first + count].reshape(-1, 3)
+                assert np.all(corners >= box[0]) and np.all(corners <= box[1])
+            else:
+                parents[c] = box
+    assert sorted(parents) == list(range(1, n_nodes))
+    for w, (plo, phi) in parents.items():
+        used = child[w] != wide_bvh.EMPTY
+        assert np.all(lo[w][:, used] >= plo[:, None]) and np.all(hi[w][:, used] <= phi[:, None])

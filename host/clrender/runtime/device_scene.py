@@ -4,6 +4,7 @@ bsdf.cl, emitters.cl, bvh.cl), and their OpenCL buffers."""
 import numpy as np
 
 from ..accel.bvh import build_bvh
+from ..accel.wide_bvh import collapse
 
 # Rec. 709 luminance, as TinyRender's getLuminance.
 LUMINANCE = np.array([0.212671, 0.715160, 0.072169])
@@ -45,10 +46,10 @@ class HostArrays:
         self.bvh = build_bvh(pos32.min(axis=1), pos32.max(axis=1))
         order = self.bvh.order
         self.tri_order = order
-        self.bvh_nodes = self.bvh.nodes
         self.tri_verts = _float4(pos32[order].reshape(-1, 3))
         self.tri_normals = _float4(geometry.normals[order].reshape(-1, 3))
         self.tri_shape = geometry.tri_shape[order].astype(np.int32)
+        self.bvh_nodes = collapse(self.bvh, pos32[order], self.tri_shape)
         self.shape_material = np.array([s.material for s in desc.shapes], dtype=np.int32)
         self.shape_emitter = np.array([s.emitter for s in desc.shapes], dtype=np.int32)
         self.materials = material_records(desc.materials)
