@@ -34,10 +34,10 @@ float3 camera_ray_dir(const Camera* c, int x, int y, float2 jitter)
 
 // The camera ray of pixel (x, y): jittered inside the pixel, or through its
 // centre when the host leaves PIXEL_JITTER undefined.
-Ray camera_ray(const Camera* c, int x, int y, Rng* rng)
+Ray camera_ray(const Camera* c, int x, int y, Sampler* sampler)
 {
 #ifdef PIXEL_JITTER
-    float2 jitter = rng_next2(rng);
+    float2 jitter = sampler_get2d(sampler);
 #else
     float2 jitter = (float2)(0.5f);
 #endif
@@ -45,9 +45,9 @@ Ray camera_ray(const Camera* c, int x, int y, Rng* rng)
 }
 
 // The first surface seen through pixel (x, y); false on a miss.
-bool camera_hit(const Scene* s, const Camera* c, int x, int y, Rng* rng, Ray* ray, SurfaceHit* sh)
+bool camera_hit(const Scene* s, const Camera* c, int x, int y, Sampler* sampler, Ray* ray, SurfaceHit* sh)
 {
-    *ray = camera_ray(c, x, y, rng);
+    *ray = camera_ray(c, x, y, sampler);
     Hit hit;
     if (!bvh_closest(s, ray, &hit)) {
         return false;

@@ -37,12 +37,15 @@ typedef struct {
     float pdf_area;
 } AreaSample;
 
-// Triangle by area, then a uniform point on it: pdf 1 / emitter area.
-AreaSample emitter_sample_area(const Scene* s, int e, float3 u)
+// Triangle by area, then a uniform point on it: pdf 1 / emitter area.  u.x
+// picks the triangle and, rescaled, the point with u.y, so that stratified
+// u are stratified over the whole emitter.
+AreaSample emitter_sample_area(const Scene* s, int e, float2 u)
 {
     int first = emitter_first_tri(s, e);
-    int t = first + sample_discrete_cdf(s->emitter_tri_cdf + first, emitter_tri_count(s, e), u.x);
-    float2 b = sample_triangle_barycentrics(u.yz);
+    float u_tri = u.x;
+    int t = first + sample_discrete_cdf(s->emitter_tri_cdf + first, emitter_tri_count(s, e), &u_tri);
+    float2 b = sample_triangle_barycentrics((float2)(u_tri, u.y));
     float3 v0 = s->emitter_tris[4 * t].xyz;
     float3 e0 = s->emitter_tris[4 * t + 1].xyz;
     float3 e1 = s->emitter_tris[4 * t + 2].xyz;

@@ -8,9 +8,12 @@
 // and HAS_SPHERE_EMITTERS / HAS_MESH_EMITTERS for the emitter kinds the scene
 // has (mesh emitters are sampled by triangle area, emitters.cl).
 //
-// Random streams: 0 for the pixel jitter, 1 for the light samples, 2 for the
-// BSDF samples, so that mis with one count at 0 draws exactly the samples of
-// the matching single-strategy estimator.
+// Sampler dimensions: 0 for the pixel jitter (camera.cl), DIM_EMITTER for the
+// light samples, DIM_BSDF on for the BSDF samples, each kind of inner sample
+// on consecutive sample indices (sampler_inner), so that mis with one count
+// at 0 draws exactly the samples of the matching single-strategy estimator.
+#define DIM_EMITTER 1u
+#define DIM_BSDF 2u
 
 #if defined(STRATEGY_AREA) || defined(STRATEGY_SOLID_ANGLE) || defined(STRATEGY_MIS)
 #define DIRECT_EMITTER_SAMPLES
@@ -59,13 +62,16 @@ int trace_to_emitter(const Scene* s, const SurfaceHit* sh, float3 wi, SurfaceHit
 }
 
 #ifdef DIRECT_EMITTER_SAMPLES
-// One light sample: an emitter uniformly, then a direction to it.
-DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, Rng* rng)
+// One light sample: an emitter uniformly, then a direction to it, from one
+// 2D point (u.x picks the emitter and, rescaled, the point with u.y).
+DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                                   Sampler* sampler)
 {
     DirectSample ds = direct_sample_none();
-    float u_e = rng_next(rng);
-    float3 u = (float3)(rng_next(rng), rng_next(rng), rng_next(rng));
-    int e = min((int)(u_e * (float)s->num_emitters), s->num_emitters - 1);
+    float2 u = sampler_get2d(sampler);
+    float u_e = u.x;
+    int e = sample_uniform_index(s->num_emitters, &u_e);
+    u.x = u_e;
     float select = 1.0f / (float)s->num_emitters;
 #ifdef HAS_SPHERE_EMITTERS
     if (emitter_is_sphere(s, e)) {
@@ -75,7 +81,7 @@ DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const B
         float pdf;
 #ifdef STRATEGY_AREA
         float3 n_light;
-        float3 q = sample_sphere_surface(center, radius, u.xy, &n_light);
+        float3 q = sample_sphere_surface(center, radius, u, &n_light);
         float3 d = q - sh->p;
         float dist2 = dot(d, d);
         wi = d * rsqrt(dist2);
@@ -85,7 +91,7 @@ DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const B
         }
         pdf = pdf_sphere_surface(radius) * dist2 / cos_l;
 #else
-        if (!sample_sphere_cone(center, radius, sh->p, u.xy, &wi, &pdf)) {
+        if (!sample_sphere_cone(center, radius, sh->p, u, &wi, &pdf)) {
             return ds;
         }
 #endif
@@ -161,12 +167,13 @@ float mis_weight(float a, float b)
 #ifdef DIRECT_BSDF_SAMPLES
 // One direction from the BSDF (or the cosine hemisphere); *emitter_pdf is
 // the light-sampling pdf of that direction (MIS only).
-DirectSample direct_bsdf_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, Rng* rng,
-                                float* emitter_pdf)
+DirectSample direct_bsdf_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                                Sampler* sampler, float* emitter_pdf)
 {
     DirectSample ds = direct_sample_none();
     *emitter_pdf = 0.0f;
-    float3 u = (float3)(rng_next(rng), rng_next(rng), rng_next(rng));
+    float2 u_dir = sampler_get2d(sampler);
+    float3 u = (float3)(u_dir, sampler_get1d(sampler));   // direction, then lobe
 #ifdef STRATEGY_COSINE
     float3 lv = sample_cosine_hemisphere(u.xy);
     float3 t, bt;
@@ -197,7 +204,7 @@ DirectSample direct_bsdf_sample(const Scene* s, const SurfaceHit* sh, const Bsdf
 }
 #endif
 
-float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* rng_light, Rng* rng_bsdf,
+float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, const Sampler* camera,
                        int emitter_samples, int bsdf_samples)
 {
     if (s->num_emitters <= 0) {
@@ -208,7 +215,8 @@ float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* rng
 #ifdef STRATEGY_MIS
     float n_e = (float)emitter_samples, n_b = (float)bsdf_samples;
     for (int i = 0; i < emitter_samples; ++i) {
-        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, rng_light);
+        Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
+        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, &sampler);
         if (ds.pdf > 0.0f && any_positive(ds.value)) {
             float p_b = bsdf_samples > 0 ? bsdf_pdf(&b, sh->n, wo, ds.wi) : 0.0f;
             float a = n_e * ds.pdf;
@@ -217,7 +225,8 @@ float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* rng
     }
     for (int i = 0; i < bsdf_samples; ++i) {
         float p_e;
-        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, rng_bsdf, &p_e);
+        Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
+        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, &sampler, &p_e);
         if (ds.pdf > 0.0f && any_positive(ds.value)) {
             float a = n_b * ds.pdf;
             total += ds.value * (mis_weight(a, n_e * p_e) / a);
@@ -225,7 +234,8 @@ float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* rng
     }
 #elif defined(DIRECT_EMITTER_SAMPLES)
     for (int i = 0; i < emitter_samples; ++i) {
-        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, rng_light);
+        Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
+        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, &sampler);
         if (ds.pdf > 0.0f && any_positive(ds.value)) {
             total += ds.value / ds.pdf;
         }
@@ -234,7 +244,8 @@ float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, Rng* rng
 #else
     for (int i = 0; i < bsdf_samples; ++i) {
         float p_e;
-        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, rng_bsdf, &p_e);
+        Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
+        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, &sampler, &p_e);
         if (ds.pdf > 0.0f && any_positive(ds.value)) {
             total += ds.value / ds.pdf;
         }
@@ -255,18 +266,16 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, i
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     uint pixel = (uint)(y * width + x);
-    Rng rng = rng_init(seed, pixel, pass, 0u);
+    Sampler sampler = sampler_start_pixel_sample(seed, pixel, pass);
     Ray ray;
     SurfaceHit sh;
     float3 radiance = (float3)(0.0f);
-    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
+    if (camera_hit(&s, &cam, x, y, &sampler, &ray, &sh)) {
         int e = s.shape_emitter[sh.shape];
         if (e >= 0) {
             radiance = emitter_radiance(&s, e);
         } else {
-            Rng rng_light = rng_init(seed, pixel, pass, 1u);
-            Rng rng_bsdf = rng_init(seed, pixel, pass, 2u);
-            radiance = direct_radiance(&s, &sh, -ray.dir, &rng_light, &rng_bsdf, emitter_samples, bsdf_samples);
+            radiance = direct_radiance(&s, &sh, -ray.dir, &sampler, emitter_samples, bsdf_samples);
         }
     }
     out[y * width + x] = (float4)(finite_or_zero(radiance), 0.0f);

@@ -24,12 +24,12 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Rng rng = rng_init(seed, (uint)(y * width + x), pass, 0u);
+    Sampler sampler = sampler_start_pixel_sample(seed, (uint)(y * width + x), pass);
     Ray ray;
     SurfaceHit sh;
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     float4 value = (float4)(0.0f, 0.0f, 0.0f, -1.0f);
-    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
+    if (camera_hit(&s, &cam, x, y, &sampler, &ray, &sh)) {
 #ifdef RESIDUAL_DEBUG_POSITION
         value = (float4)(sh.p, (float)sh.shape);
 #else
@@ -39,10 +39,10 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     out[y * width + x] = value;
 #else
     float3 residual = (float3)(0.0f);
-    if (camera_hit(&s, &cam, x, y, &rng, &ray, &sh)) {
+    if (camera_hit(&s, &cam, x, y, &sampler, &ray, &sh)) {
         if (s.shape_emitter[sh.shape] < 0) {
             Bsdf b = bsdf_of(&s, s.shape_material[sh.shape]);
-            residual = polygonal_residual(&s, &sh, &b, -ray.dir, samples, alpha, &rng);
+            residual = polygonal_residual(&s, &sh, &b, -ray.dir, &sampler, samples, alpha);
         }
     }
     out[y * width + x] = (float4)(finite_or_zero(residual), 0.0f);

@@ -58,14 +58,23 @@ typedef struct {
     int shape;       // the emitter's shape (ignored by the shadow ray)
 } LightSample;
 
+// Dimension of the light samples' 2D point (one per light sample): the
+// emitter, its triangle and the point on it all come from it.
+#define DIM_LIGHT 1u
+// The second, independently scrambled half of the samples of alpha = "auto".
+#define DIM_LIGHT_SECOND_HALF 2u
+
 #ifdef LIGHT_SOLID_ANGLE
-// Below this solid angle Arvo's construction loses its digits in float32;
-// such triangles are sampled by area instead (the pdf says which).
-#define SPHERICAL_SAMPLING_MIN_SOLID_ANGLE 1e-4f
+// Below this solid angle a triangle is sampled by area: its solid-angle pdf
+// is then nearly constant anyway, and Arvo's construction, which works with
+// cosines of arcs, has a relative error of about epsilon / solid angle
+// (1e-4 here; docs/sampling.md).  The pdf says which was used.
+#define SPHERICAL_SAMPLING_MIN_SOLID_ANGLE 1e-3f
 
 // Triangle by its solid angle, then a direction uniform in its spherical
-// triangle; back-facing triangles are never chosen.
-bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float3* point, float* pdf_sa)
+// triangle; back-facing triangles are never chosen.  u.x picks the triangle
+// and, rescaled, the direction with u.y.
+bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float3* point, float* pdf_sa)
 {
     int first = emitter_first_tri(s, e);
     int count = emitter_tri_count(s, e);
@@ -73,26 +82,23 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float
     for (int t = first; t < first + count; ++t) {
         float3 a0 = s->emitter_tris[4 * t].xyz - p;
         if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
-            float3 a1 = a0 + s->emitter_tris[4 * t + 1].xyz;
-            float3 a2 = a1 + s->emitter_tris[4 * t + 2].xyz;
-            total += spherical_triangle_solid_angle(normalize(a0), normalize(a1), normalize(a2));
+            total += triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
         }
     }
     if (!(total > 0.0f)) {
         return false;
     }
     float target = u.x * total;
-    float omega = 0.0f;
+    float below = 0.0f, omega = 0.0f;
     int chosen = -1;
     for (int t = first; t < first + count && chosen < 0; ++t) {
         float3 a0 = s->emitter_tris[4 * t].xyz - p;
         if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
-            float3 a1 = a0 + s->emitter_tris[4 * t + 1].xyz;
-            float3 a2 = a1 + s->emitter_tris[4 * t + 2].xyz;
-            omega = spherical_triangle_solid_angle(normalize(a0), normalize(a1), normalize(a2));
-            target -= omega;
-            if (target <= 0.0f || t == first + count - 1) {
+            omega = triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
+            if (target < below + omega || t == first + count - 1) {
                 chosen = t;
+            } else {
+                below += omega;
             }
         }
     }
@@ -105,12 +111,10 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float
     float3 n_light = s->emitter_tris[4 * chosen + 3].xyz;
     float3 a0 = v0 - p;
     float select = omega / total;
-    // Reuse u.x, rescaled to [0, 1) within the chosen triangle's share.
-    float u_in = clamp((target + omega) / omega, 0.0f, 0.99999994f);
+    float2 u_in = (float2)(remap_to_unit(target, below, below + omega), u.y);
     if (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE) {
-        float3 a1 = a0 + e0;
-        float3 dir = sample_spherical_triangle(normalize(a0), normalize(a1), normalize(a1 + e1), omega,
-                                               (float2)(u_in, u.y));
+        SphericalTriangle st = spherical_triangle(a0, e0, e1);
+        float3 dir = sample_spherical_triangle(&st, u_in);
         float along = dot(dir, n_light);
         if (!(along < 0.0f)) {
             return false;
@@ -118,7 +122,7 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float
         *point = p + (dot(a0, n_light) / along) * dir;
         *pdf_sa = select / omega;
     } else {
-        float2 b = sample_triangle_barycentrics((float2)(u_in, u.y));
+        float2 b = sample_triangle_barycentrics(u_in);
         *point = v0 + (b.x + b.y) * e0 + b.y * e1;
         float3 d = *point - p;
         float dist2 = dot(d, d);
@@ -132,14 +136,17 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float3 u, float
 }
 #endif
 
-// One light sample: emitter uniformly, then a point on it.
-LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, Rng* rng)
+// One light sample: emitter uniformly, then a point on it, all from one
+// stratified 2D point of `sampler`.
+LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                                   Sampler* sampler)
 {
     LightSample ls;
     ls.g = (float3)(0.0f);
-    float u_e = rng_next(rng);
-    float3 u = (float3)(rng_next(rng), rng_next(rng), rng_next(rng));
-    int e = min((int)(u_e * (float)s->num_emitters), s->num_emitters - 1);
+    float2 u = sampler_get2d(sampler);
+    float u_e = u.x;
+    int e = sample_uniform_index(s->num_emitters, &u_e);
+    u.x = u_e;
     ls.shape = emitter_shape(s, e);
     float3 radiance = emitter_radiance(s, e) * (float)s->num_emitters;
 #ifdef LIGHT_SOLID_ANGLE
@@ -163,6 +170,15 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     return ls;
 }
 
+// Light sample i of the `count` of camera sample `camera`: consecutive
+// sample indices, so that the samples of all passes stratify together.
+LightSample polygonal_light_sample_at(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
+                                      const Sampler* camera, int count, int i, uint first_dim)
+{
+    Sampler sampler = sampler_inner(camera, count, i, first_dim);
+    return polygonal_light_sample(s, sh, b, wo, &sampler);
+}
+
 #ifdef NEED_OCCLUSION
 float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* ls)
 {
@@ -173,22 +189,24 @@ float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* 
     return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
 }
 
-// Sums over N light samples of h = V g and of g (and of the products that a
-// per-pixel regression coefficient needs), each over its pdf.
+// Sums over `count` light samples of h = V g and of g (and of the products
+// that a per-pixel regression coefficient needs), each over its pdf.
 typedef struct {
     float3 h;
     float3 g;
     float3 hg;
     float3 gg;
+    int n;
 } SampleSums;
 
 SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                                 int samples, Rng* rng)
+                                 const Sampler* camera, int count, uint first_dim)
 {
     SampleSums sums;
     sums.h = sums.g = sums.hg = sums.gg = (float3)(0.0f);
-    for (int i = 0; i < samples; ++i) {
-        LightSample ls = polygonal_light_sample(s, sh, b, wo, rng);
+    sums.n = count;
+    for (int i = 0; i < count; ++i) {
+        LightSample ls = polygonal_light_sample_at(s, sh, b, wo, camera, count, i, first_dim);
         if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
             float3 h = ls.g * light_visibility(s, sh, &ls);
             sums.h += h;
@@ -203,9 +221,9 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
 // <h - alpha g>: the control-variate correction that the offline
 // controlVariates method and each real-time residual pass add to alpha G.
 float3 polygonal_residual(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                          int samples, float alpha, Rng* rng)
+                          const Sampler* camera, int samples, float alpha)
 {
-    SampleSums sums = polygonal_sample_sums(s, sh, b, wo, samples, rng);
+    SampleSums sums = polygonal_sample_sums(s, sh, b, wo, camera, samples, DIM_LIGHT);
     return (sums.h - alpha * sums.g) / (float)samples;
 }
 #endif

@@ -9,14 +9,32 @@ float2 sample_triangle_barycentrics(float2 u)
     return (float2)(su * (1.0f - u.y), su * u.y);
 }
 
-// Index i with probability cdf[i] - cdf[i - 1] over cdf[0 .. n-1] (cdf[n-1] = 1).
-int sample_discrete_cdf(__global const float* cdf, int n, float u)
+// u in [lo, hi) rescaled to [0, 1): the share of one discrete choice, reused
+// as a continuous coordinate so that one stratified sample drives both the
+// choice and the point (stratified over the whole light, not per triangle).
+float remap_to_unit(float u, float lo, float hi)
+{
+    return hi > lo ? clamp((u - lo) / (hi - lo), 0.0f, 0.99999994f) : 0.0f;
+}
+
+// Index i uniform in [0, n); *u is rescaled to [0, 1) within i's share.
+int sample_uniform_index(int n, float* u)
+{
+    int i = min((int)(*u * (float)n), n - 1);
+    *u = remap_to_unit(*u, (float)i / (float)n, (float)(i + 1) / (float)n);
+    return i;
+}
+
+// Index i with probability cdf[i] - cdf[i - 1] over cdf[0 .. n-1] (cdf[n-1] = 1);
+// *u is rescaled to [0, 1) within i's share.
+int sample_discrete_cdf(__global const float* cdf, int n, float* u)
 {
     int lo = 0, hi = n - 1;
     while (lo < hi) {
         int mid = (lo + hi) / 2;
-        if (u < cdf[mid]) hi = mid; else lo = mid + 1;
+        if (*u < cdf[mid]) hi = mid; else lo = mid + 1;
     }
+    *u = remap_to_unit(*u, lo > 0 ? cdf[lo - 1] : 0.0f, cdf[lo]);
     return lo;
 }
 
@@ -92,37 +110,110 @@ float pdf_power_cosine(float cos_t, float exponent)
     return cos_t > 0.0f ? (exponent + 1.0f) * INV_TWO_PI_F * pow(cos_t, exponent) : 0.0f;
 }
 
-// Solid angle of the spherical triangle of unit vectors a, b, c
-// (Van Oosterom & Strackee 1983), stable for tiny triangles where the angle
-// excess alpha + beta + gamma - pi cancels.
-float spherical_triangle_solid_angle(float3 a, float3 b, float3 c)
+// ---------------------------------------------------------------- spherical triangles
+// The spherical triangle that the planar triangle (a0, a0 + e0, a0 + e0 + e1)
+// subtends from the origin (the shading point), with e0, e1 the exact edge
+// vectors the host stores: the great-circle normals a_i x e_i and the
+// triple product a0 . (e0 x e1) keep their digits for far, huge and grazing
+// triangles, where differences of unit vertex directions would not.
+
+// Angle between unit vectors, accurate near 0 and pi, where acos of a dot
+// product loses half its digits (pbrt-v4's AngleBetween).
+float angle_between_units(float3 v1, float3 v2)
 {
-    float num = fabs(dot(a, cross(b, c)));
-    float den = 1.0f + dot(a, b) + dot(b, c) + dot(c, a);
-    return 2.0f * atan2(num, den);
+    if (dot(v1, v2) < 0.0f) {
+        return M_PI_F - 2.0f * asin(fmin(0.5f * length(v1 + v2), 1.0f));
+    }
+    return 2.0f * asin(fmin(0.5f * length(v2 - v1), 1.0f));
 }
 
-// Uniform direction inside the spherical triangle (a, b, c) of unit vectors
-// (Arvo 1995, "Stratified sampling of spherical triangles"); pdf 1 / area.
-float3 sample_spherical_triangle(float3 a, float3 b, float3 c, float area, float2 u)
+typedef struct {
+    float3 dir[3];      // unit vertex directions
+    float3 normal[3];   // unit normal of the great circle of edge i -> i + 1
+    float angle[3];     // interior angle at vertex i
+    float solid_angle;
+} SphericalTriangle;
+
+// Below this solid angle, the solid angle is Van Oosterom and Strackee's
+// 2 atan2(|a . (b x c)|, 1 + a.b + b.c + c.a), whose relative error stays at
+// float32 epsilon for small triangles; above it, Girard's angle excess, whose
+// absolute error is a few epsilon, where the former's denominator and
+// numerator both vanish (a huge light seen from just below it).
+#define SOLID_ANGLE_BY_EXCESS_ABOVE 1.0f
+
+SphericalTriangle spherical_triangle(float3 a0, float3 e0, float3 e1)
 {
-    // Interior angles from the normals of the great circles through the edges.
-    float3 n_ab = normalize(cross(a, b));
-    float3 n_ca = normalize(cross(c, a));
-    float alpha = acos(clamp(-dot(n_ab, n_ca), -1.0f, 1.0f));
+    SphericalTriangle st;
+    float3 v[3] = {a0, a0 + e0, a0 + e0 + e1};
+    float3 e[3] = {e0, e1, -(e0 + e1)};
+    float len[3];
+    for (int i = 0; i < 3; ++i) {
+        len[i] = length(v[i]);
+        st.dir[i] = v[i] / len[i];
+        st.normal[i] = normalize(cross(v[i], e[i]));
+    }
+    for (int i = 0; i < 3; ++i) {
+        st.angle[i] = angle_between_units(st.normal[i], -st.normal[(i + 2) % 3]);
+    }
+    float num = fabs(dot(a0, cross(e0, e1))) / (len[0] * len[1] * len[2]);
+    float den = 1.0f + dot(st.dir[0], st.dir[1]) + dot(st.dir[1], st.dir[2]) + dot(st.dir[2], st.dir[0]);
+    st.solid_angle = 2.0f * atan2(num, den);
+    if (st.solid_angle > SOLID_ANGLE_BY_EXCESS_ABOVE) {
+        st.solid_angle = st.angle[0] + st.angle[1] + st.angle[2] - M_PI_F;
+    }
+    return st;
+}
+
+float triangle_solid_angle(float3 a0, float3 e0, float3 e1)
+{
+    return spherical_triangle(a0, e0, e1).solid_angle;
+}
+
+// 1 - dot(a, b) of unit vectors as |a - b|^2 / 2, exact where they are close.
+float one_minus_cos_between(float3 a, float3 b)
+{
+    float3 d = a - b;
+    return 0.5f * dot(d, d);
+}
+
+// Uniform direction in the spherical triangle; pdf 1 / st->solid_angle.
+// Arvo's construction (1995) in the form of pbrt-v4's SampleSphericalTriangle:
+// u.x picks the area A' = u.x A of the sub-triangle (a, b, c') with c' on the
+// arc a -> c, u.y the point on the arc b -> c'.  The sweep divides by
+// sin(alpha), so it starts at the vertex whose interior angle is nearest a
+// right angle (never the nearly straight corner of a huge light seen from
+// below), and b is the nearer of the other two, so that neither arc runs
+// between nearly antipodal points.
+float3 sample_spherical_triangle(const SphericalTriangle* st, float2 u)
+{
+    int k = 0;
+    for (int i = 1; i < 3; ++i) {
+        if (sin(st->angle[i]) > sin(st->angle[k])) {
+            k = i;
+        }
+    }
+    int next = (k + 1) % 3, prev = (k + 2) % 3;
+    float3 a = st->dir[k];
+    bool next_is_b = dot(a, st->dir[next]) >= dot(a, st->dir[prev]);
+    float3 b = next_is_b ? st->dir[next] : st->dir[prev];
+    // Unit tangent at a along the great circle towards c.
+    float3 t_ac = next_is_b ? cross(a, st->normal[prev]) : cross(st->normal[k], a);
+    t_ac = normalize(t_ac);
+    float alpha = st->angle[k];
     float cos_alpha = cos(alpha), sin_alpha = sin(alpha);
-    float area_hat = u.x * area;
-    float s = sin(area_hat - alpha);
-    float t = cos(area_hat - alpha);
-    float uu = t - cos_alpha;
-    float vv = s + sin_alpha * dot(a, b);
-    float q = ((vv * t - uu * s) * cos_alpha - vv) / ((vv * s + uu * t) * sin_alpha);
-    q = clamp(q, -1.0f, 1.0f);
-    float3 c_perp = normalize(c - dot(c, a) * a);
-    float3 c_hat = q * a + sqrt(fmax(0.0f, 1.0f - q * q)) * c_perp;
-    float z = 1.0f - u.y * (1.0f - dot(c_hat, b));
-    float3 ch_perp = c_hat - dot(c_hat, b) * b;
-    float len = length(ch_perp);
-    float3 dir = z * b + (len > 0.0f ? sqrt(fmax(0.0f, 1.0f - z * z)) / len : 0.0f) * ch_perp;
+    float phi = (M_PI_F - alpha) + u.x * st->solid_angle;   // beta' + gamma' of the sub-triangle
+    float sin_phi = sin(phi), cos_phi = cos(phi);
+    float k1 = cos_phi + cos_alpha;
+    float k2 = sin_phi - sin_alpha * dot(a, b);
+    float cos_bp = (k2 + (k2 * cos_phi - k1 * sin_phi) * cos_alpha) / ((k2 * sin_phi + k1 * cos_phi) * sin_alpha);
+    cos_bp = clamp(cos_bp, -1.0f, 1.0f);
+    float sin_bp = sqrt(fmax(0.0f, 1.0f - cos_bp * cos_bp));
+    float3 c_p = cos_bp * a + sin_bp * t_ac;
+    // Uniform in cos theta about b up to c'; 1 - cos theta kept exact near b.
+    float one_minus = u.y * one_minus_cos_between(c_p, b);
+    float sin_t = sqrt(fmax(0.0f, one_minus * (2.0f - one_minus)));
+    float3 perp = c_p - dot(c_p, b) * b;
+    float perp_len = length(perp);
+    float3 dir = (1.0f - one_minus) * b + (perp_len > 0.0f ? sin_t / perp_len : 0.0f) * perp;
     return normalize(dir);
 }

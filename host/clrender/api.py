@@ -71,8 +71,10 @@ def load_scene(path, overrides=None, device=None):
     return Scene(load_description(path, overrides), device=device)
 
 
-def render(scene, seed=0, progress=False, passes=None):
-    """Render to a float32 (H, W, 3) linear RGB array (the mean of the passes)."""
+def render(scene, seed=0, progress=False, passes=None, first_pass=0):
+    """Render to a float32 (H, W, 3) linear RGB array (the mean of the passes).
+    Passes first_pass .. first_pass + passes - 1 of the sample sequence: with
+    the same seed, renders of consecutive pass ranges continue one another."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
@@ -81,11 +83,13 @@ def render(scene, seed=0, progress=False, passes=None):
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
     total = scene.integrator.passes() if passes is None else passes
+    scene.integrator.check_passes(first_pass + total - 1)
     accum = np.zeros((height * width, 3), dtype=np.float64)
     bar = Progress(total, label=scene.path.name, enabled=progress)
     try:
         for index in range(total):
-            args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
+            pass_args = [np.uint32(seed), np.uint32(first_pass + index)]
+            args = fixed + pass_args + scene.integrator.extra_args() + [out_buf]
             kernel(queue, (width, height), None, *args)
             cl.enqueue_copy(queue, out, out_buf)
             accum += out[:, :3]

@@ -3,6 +3,30 @@ feature defines for this scene, and how many passes to launch."""
 
 import numpy as np
 
+from ..errors import ClrenderError
+
+SAMPLER_FILES = {"sobol": ["sampler.cl"], "independent": ["rng.cl", "sampler.cl"]}
+SAMPLER_DEFINES = {"sobol": "SAMPLER_SOBOL", "independent": "SAMPLER_INDEPENDENT"}
+MAX_SAMPLE_INDEX = 2 ** 32   # sample indices are 32-bit in the kernels (sampler.cl)
+
+
+def base_files(sampler):
+    """common.h, the sampler, the BVH and the camera: what every program starts with."""
+    return ["common.h"] + SAMPLER_FILES[sampler] + ["bvh.cl", "camera.cl"]
+
+
+def sampler_defines(sampler):
+    return {SAMPLER_DEFINES[sampler]: 1}
+
+
+def check_sample_indices(last_pass, inner_samples, path=None):
+    """Refuse a launch whose inner sample indices (pass * inner_samples + i)
+    would overflow the kernels' 32-bit sample index."""
+    if (int(last_pass) + 1) * max(int(inner_samples), 1) > MAX_SAMPLE_INDEX:
+        raise ClrenderError(f"pass {last_pass} with {inner_samples} samples per pass exceeds the "
+                            f"sampler's 2^32 sample indices per pixel; render fewer passes or samples",
+                            path, "renderer.spp")
+
 
 class Integrator:
     kernel_name = None
@@ -14,9 +38,12 @@ class Integrator:
     def files(self):
         raise NotImplementedError
 
+    def base_files(self):
+        return base_files(self.renderer["sampler"])
+
     def defines(self):
         """Feature switches; each one compiles in code the scene needs."""
-        defines = {}
+        defines = sampler_defines(self.renderer["sampler"])
         if self.renderer["pixelJitter"]:
             defines["PIXEL_JITTER"] = 1
         return defines
@@ -25,6 +52,13 @@ class Integrator:
         """One camera sample per pixel per launch."""
         return self.renderer["spp"]
 
+    def inner_samples(self):
+        """The most samples one camera sample draws of one kind (light, BSDF)."""
+        return 1
+
+    def check_passes(self, last_pass):
+        check_sample_indices(last_pass, self.inner_samples(), self.desc.path)
+
     def extra_args(self):
         """Kernel arguments after (seed, pass) and before the output buffer."""
         return []
@@ -32,9 +66,6 @@ class Integrator:
     @property
     def has_phong(self):
         return any(m.is_phong for m in self.desc.materials if not m.is_emitter)
-
-
-BASE_FILES = ["common.h", "rng.cl", "bvh.cl", "camera.cl"]
 
 
 def scalar_args(*values):

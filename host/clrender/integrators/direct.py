@@ -10,7 +10,7 @@ samplingStrategy picks the estimator (see docs/direct.md):
 """
 
 from ..errors import ClrenderError
-from .base import BASE_FILES, Integrator, scalar_args
+from .base import Integrator, scalar_args
 
 STRATEGY_DEFINES = {
     "area": "STRATEGY_AREA",
@@ -59,7 +59,7 @@ class DirectIntegrator(Integrator):
         return any(not e.is_sphere for e in self.desc.emitters)
 
     def files(self):
-        files = list(BASE_FILES) + ["sampling.cl", "bsdf.cl", "emitters.cl"]
+        files = self.base_files() + ["sampling.cl", "bsdf.cl", "emitters.cl"]
         # MIS needs the cone pdf of a BSDF ray that hits a sphere light.
         if self.samples_emitters and self.has_sphere_emitters:
             files.append("emitters_sphere.cl")
@@ -82,6 +82,9 @@ class DirectIntegrator(Integrator):
         if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1
         return defines
+
+    def inner_samples(self):
+        return max(self.renderer["emitterSamples"], self.renderer["bsdfSamples"], 1)
 
     def extra_args(self):
         return scalar_args(self.renderer["emitterSamples"], self.renderer["bsdfSamples"])

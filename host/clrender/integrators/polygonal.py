@@ -1,7 +1,7 @@
 """type = "polygonal": polygonal area lights (TinyRender assignment 4, extended)."""
 
 from ..errors import ClrenderError
-from .base import BASE_FILES, Integrator, scalar_args
+from .base import Integrator, scalar_args
 
 METHOD_DEFINES = {
     "analytic": "METHOD_ANALYTIC",
@@ -41,7 +41,7 @@ class PolygonalIntegrator(Integrator):
         return self.renderer["bonus"] and self.has_phong
 
     def files(self):
-        files = list(BASE_FILES)
+        files = self.base_files()
         if self.monte_carlo:
             files.append("sampling.cl")
         files += ["bsdf.cl", "emitters.cl"]
@@ -74,6 +74,9 @@ class PolygonalIntegrator(Integrator):
         if self.method == "area":
             return self.renderer["emitterSamples"]
         return self.renderer["visSamples"]
+
+    def inner_samples(self):
+        return max(self.samples(), 1)
 
     def extra_args(self):
         alpha = self.renderer["alpha"]

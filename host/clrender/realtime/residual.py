@@ -15,10 +15,14 @@ import time
 import numpy as np
 
 from ..camera import camera_args
-from ..integrators.base import BASE_FILES, scalar_args
+from ..integrators.base import base_files, check_sample_indices, sampler_defines, scalar_args
 
-RESIDUAL_FILES = BASE_FILES + ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl",
-                               "integrator_residual.cl"]
+RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_residual.cl"]
+
+
+def residual_files(desc):
+    """The offline programs' sampler, BVH and camera, then the residual pass."""
+    return base_files(desc.renderer["sampler"]) + RESIDUAL_FILES
 
 
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
@@ -27,8 +31,11 @@ DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBU
 def residual_defines(desc, glossy=False, debug=None):
     """What render_residual needs for this scene: light samples, shadow rays,
     the light-sampling technique, and the Phong lobe only when the raster
-    pass shades it too (G and <h - alpha g> must use the same BSDF)."""
-    defines = {"NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1}
+    pass shades it too (G and <h - alpha g> must use the same BSDF), and the
+    scene's sampler, so that pass k takes light sample indices [k n, (k+1) n)
+    as the offline passes do."""
+    defines = sampler_defines(desc.renderer["sampler"])
+    defines.update({"NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1})
     if desc.renderer["lightSampling"] == "solidAngle":
         defines["LIGHT_SOLID_ANGLE"] = 1
     if glossy:
@@ -68,7 +75,7 @@ class ResidualRenderer:
 
     def program_source(self, debug=None):
         from ..runtime import opencl
-        return opencl.assemble(RESIDUAL_FILES, residual_defines(self.desc, self.glossy, debug))
+        return opencl.assemble(residual_files(self.desc), residual_defines(self.desc, self.glossy, debug))
 
     def _kernel(self, debug=None):
         if debug not in self._kernels:
@@ -85,6 +92,7 @@ class ResidualRenderer:
         `samples` light samples.  debug = "position" / "normal" (tests): the
         hit point / geometric normal, and the hit shape (-1 on a miss) in w."""
         import pyopencl as cl
+        check_sample_indices(pass_index, self.samples, self.desc.path)
         kernel = self._kernel(debug)
         scene = self._scene
         context, queue_ = scene.context

@@ -14,6 +14,7 @@ SAMPLING_STRATEGIES = ("area", "solidAngle", "cosineHemisphere", "bsdf", "mis")
 POLYGONAL_METHODS = ("analytic", "area", "controlVariates", "ratio")
 MIS_HEURISTICS = ("balance", "power")
 LIGHT_SAMPLING = ("area", "solidAngle")
+SAMPLERS = ("sobol", "independent")
 
 # key -> (kind, default, choices); kinds: vec3, float, int, bool, str, alpha
 SCHEMA = {
@@ -43,6 +44,7 @@ SCHEMA = {
         "visSamples": ("int", 1, None),
         "lightSampling": ("str", "area", LIGHT_SAMPLING),
         "pixelJitter": ("bool", True, None),
+        "sampler": ("str", "sobol", SAMPLERS),
     },
 }
 REQUIRED = {("camera", "eye"), ("camera", "at"), ("camera", "up"), ("renderer", "type")}

@@ -1,0 +1,150 @@
+// The sample generator every integrator draws from: one sample of pixel
+// `pixel` is addressed by its sample index, and every random decision takes
+// the next dimension of that sample (a pair: get1d uses its first half).
+// The host defines one of
+//   SAMPLER_SOBOL        Owen-scrambled Sobol points (Burley 2020, "Practical
+//                        Hash-based Owen Scrambling"): each dimension pair is
+//                        the first two Sobol dimensions, a (0, 2)-sequence,
+//                        with its own hashed index shuffle and nested uniform
+//                        scramble per (seed, pixel, dimension), so that every
+//                        pair is stratified and pairs and pixels are independent
+//   SAMPLER_INDEPENDENT  Philox-4x32-10 (rng.cl) keyed by (seed, pixel), one
+//                        block per (sample index, dimension)
+// Sample indices are 32-bit: the host refuses renders that would exceed 2^32
+// (host/clrender/integrators/base.py, check_sample_indices).
+
+typedef struct {
+    uint seed;      // the render's seed
+    uint pixel;
+    uint index;     // sample index within the pixel
+    uint dim;       // next dimension (pair) to draw
+} Sampler;
+
+// The sampler of sample `index` of pixel `pixel`, at dimension 0.
+Sampler sampler_start_pixel_sample(uint seed, uint pixel, uint index)
+{
+    Sampler s;
+    s.seed = seed;
+    s.pixel = pixel;
+    s.index = index;
+    s.dim = 0u;
+    return s;
+}
+
+// Inner sample i of the `count` that camera sample `camera` draws (light
+// samples, BSDF samples): sample index camera.index * count + i, so that pass
+// k of n inner samples takes indices [k n, (k + 1) n) and all of them
+// stratify together; its dimensions start at first_dim, which keeps each
+// kind of inner sample on dimensions of its own.
+Sampler sampler_inner(const Sampler* camera, int count, int i, uint first_dim)
+{
+    Sampler s = *camera;
+    s.index = camera->index * (uint)count + (uint)i;
+    s.dim = first_dim;
+    return s;
+}
+
+// 24 random bits as a float in [0, 1): 1 is never returned.
+float sampler_bits_to_float(uint bits)
+{
+    return (float)(bits >> 8) * (1.0f / 16777216.0f);
+}
+
+#ifdef SAMPLER_SOBOL
+uint reverse_bits32(uint x)
+{
+    x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);
+    x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);
+    x = ((x >> 4) & 0x0F0F0F0Fu) | ((x & 0x0F0F0F0Fu) << 4);
+    x = ((x >> 8) & 0x00FF00FFu) | ((x & 0x00FF00FFu) << 8);
+    return (x >> 16) | (x << 16);
+}
+
+// A 32-bit integer hash (the "lowbias32" finalizer of C. Wellons).
+uint hash_u32(uint x)
+{
+    x ^= x >> 16;
+    x *= 0x7FEB352Du;
+    x ^= x >> 15;
+    x *= 0x846CA68Bu;
+    x ^= x >> 16;
+    return x;
+}
+
+uint hash_combine(uint seed, uint value)
+{
+    return hash_u32(seed ^ (value + 0x9E3779B9u + (seed << 6) + (seed >> 2)));
+}
+
+// Burley's Laine-Karras style permutation: each output bit depends only on
+// the input bits below it (addition and multiplication by even constants
+// carry upwards only), so on reversed bits it is a nested uniform (Owen)
+// scramble.
+uint laine_karras_permutation(uint x, uint seed)
+{
+    x += seed;
+    x ^= x * 0x6C50B47Cu;
+    x ^= x * 0xB82F1E52u;
+    x ^= x * 0xC7AFE638u;
+    x ^= x * 0x8D22F6E6u;
+    return x;
+}
+
+uint nested_uniform_scramble(uint x, uint seed)
+{
+    return reverse_bits32(laine_karras_permutation(reverse_bits32(x), seed));
+}
+
+// Sobol dimension 1 (dimension 0 is the van der Corput sequence,
+// reverse_bits32(index)): the generator matrix is Pascal's triangle mod 2.
+uint sobol_dimension1(uint index)
+{
+    uint result = 0u;
+    for (uint v = 1u << 31; index != 0u; index >>= 1, v ^= v >> 1) {
+        if (index & 1u) {
+            result ^= v;
+        }
+    }
+    return result;
+}
+
+// The scrambled (x, y) bits of dimension pair `dim` of a sample.  The
+// shuffle is itself a nested uniform scramble of the index, so the 2^m
+// points of an aligned index block [k 2^m, (k + 1) 2^m) stay an aligned block
+// of the Sobol sequence: a (0, m, 2)-net, which the scramble keeps.
+uint2 sobol_pair_bits(uint seed, uint pixel, uint index, uint dim)
+{
+    uint key = hash_combine(hash_combine(seed, pixel), dim);
+    uint i = nested_uniform_scramble(index, key);
+    uint x = nested_uniform_scramble(reverse_bits32(i), hash_combine(key, 1u));
+    uint y = nested_uniform_scramble(sobol_dimension1(i), hash_combine(key, 2u));
+    return (uint2)(x, y);
+}
+
+uint2 sampler_pair_bits(const Sampler* s)
+{
+    return sobol_pair_bits(s->seed, s->pixel, s->index, s->dim);
+}
+#endif  // SAMPLER_SOBOL
+
+#ifdef SAMPLER_INDEPENDENT
+uint2 sampler_pair_bits(const Sampler* s)
+{
+    uint4 block = philox4x32((uint4)(s->dim, s->index, 0u, 0x5EEDu), (uint2)(s->seed, s->pixel));
+    return block.xy;
+}
+#endif
+
+float2 sampler_get2d(Sampler* s)
+{
+    uint2 bits = sampler_pair_bits(s);
+    s->dim += 1u;
+    return (float2)(sampler_bits_to_float(bits.x), sampler_bits_to_float(bits.y));
+}
+
+float sampler_get1d(Sampler* s)
+{
+    uint2 bits = sampler_pair_bits(s);
+    s->dim += 1u;
+    return sampler_bits_to_float(bits.x);
+}
