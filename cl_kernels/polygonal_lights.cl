@@ -65,12 +65,6 @@ typedef struct {
 #define DIM_LIGHT_SECOND_HALF 2u
 
 #ifdef LIGHT_SOLID_ANGLE
-// Below this solid angle a triangle is sampled by area: its solid-angle pdf
-// is then nearly constant anyway, and Arvo's construction, which works with
-// cosines of arcs, has a relative error of about epsilon / solid angle
-// (1e-4 here; docs/sampling.md).  The pdf says which was used.
-#define SPHERICAL_SAMPLING_MIN_SOLID_ANGLE 1e-3f
-
 // Triangle by its solid angle, then a direction uniform in its spherical
 // triangle; back-facing triangles are never chosen.  u.x picks the triangle
 // and, rescaled, the direction with u.y.
@@ -109,29 +103,11 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float
     float3 e0 = s->emitter_tris[4 * chosen + 1].xyz;
     float3 e1 = s->emitter_tris[4 * chosen + 2].xyz;
     float3 n_light = s->emitter_tris[4 * chosen + 3].xyz;
-    float3 a0 = v0 - p;
-    float select = omega / total;
     float2 u_in = (float2)(remap_to_unit(target, below, below + omega), u.y);
-    if (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE) {
-        SphericalTriangle st = spherical_triangle(a0, e0, e1);
-        float3 dir = sample_spherical_triangle(&st, u_in);
-        float along = dot(dir, n_light);
-        if (!(along < 0.0f)) {
-            return false;
-        }
-        *point = p + (dot(a0, n_light) / along) * dir;
-        *pdf_sa = select / omega;
-    } else {
-        float2 b = sample_triangle_barycentrics(u_in);
-        *point = v0 + (b.x + b.y) * e0 + b.y * e1;
-        float3 d = *point - p;
-        float dist2 = dot(d, d);
-        float cos_l = -dot(d, n_light) * rsqrt(dist2);
-        if (!(cos_l > 0.0f)) {
-            return false;
-        }
-        *pdf_sa = select * dist2 / (cos_l * 0.5f * length(cross(e0, e1)));
+    if (!sample_triangle_from_point(p, v0, e0, e1, n_light, omega, u_in, point, pdf_sa)) {
+        return false;
     }
+    *pdf_sa *= omega / total;
     return true;
 }
 #endif

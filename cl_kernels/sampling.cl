@@ -217,3 +217,40 @@ float3 sample_spherical_triangle(const SphericalTriangle* st, float2 u)
     float3 dir = (1.0f - one_minus) * b + (perp_len > 0.0f ? sin_t / perp_len : 0.0f) * perp;
     return normalize(dir);
 }
+
+// Below this solid angle a triangle is sampled by area: its solid-angle pdf
+// is then nearly constant anyway, while the sweep above, which works with
+// cosines of arcs, has a relative error of about epsilon / solid angle
+// (1e-4 here; docs/sampling.md).
+#define SPHERICAL_SAMPLING_MIN_SOLID_ANGLE 1e-3f
+
+// A point of the planar triangle (v0, v0 + e0, v0 + e0 + e1) with unit normal
+// n (facing p, omega its solid angle from p): uniform in solid angle, or by
+// area for small triangles; *pdf_sa is its solid-angle pdf either way.
+// False when float32 puts the sample on or behind the triangle's plane.
+bool sample_triangle_from_point(float3 p, float3 v0, float3 e0, float3 e1, float3 n, float omega, float2 u,
+                                float3* point, float* pdf_sa)
+{
+    float3 a0 = v0 - p;
+    if (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE) {
+        SphericalTriangle st = spherical_triangle(a0, e0, e1);
+        float3 dir = sample_spherical_triangle(&st, u);
+        float along = dot(dir, n);
+        if (!(along < 0.0f)) {
+            return false;
+        }
+        *point = p + (dot(a0, n) / along) * dir;
+        *pdf_sa = 1.0f / omega;
+        return true;
+    }
+    float2 b = sample_triangle_barycentrics(u);
+    *point = v0 + (b.x + b.y) * e0 + b.y * e1;
+    float3 d = *point - p;
+    float dist2 = dot(d, d);
+    float cos_l = -dot(d, n) * rsqrt(dist2);
+    if (!(cos_l > 0.0f)) {
+        return false;
+    }
+    *pdf_sa = dist2 / (cos_l * 0.5f * length(cross(e0, e1)));
+    return true;
+}

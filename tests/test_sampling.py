@@ -1,8 +1,12 @@
 """Chi-square goodness of fit of every sampling routine of the direct
 integrator against its own pdf (the OpenCL pdf function, integrated
 numerically over each bin by Gauss-Legendre quadrature), and checks that each
-pdf integrates to 1 over the domain it covers.  Uniform numbers come from
-numpy with fixed seeds, so every run draws the same samples."""
+pdf integrates to 1 over the domain it covers.  Each warp runs twice: on
+uniform numbers from numpy and on the renderer's Owen-scrambled Sobol points
+(sampler.cl), both with fixed seeds, so every run draws the same samples.
+Stratified points fit their bins better than independent ones, so Pearson's
+statistic only gets smaller for a correct warp, while a wrong one still
+shows as a deviation."""
 
 import numpy as np
 import pyopencl as cl
@@ -14,12 +18,21 @@ from clrender.scene.loader import load_description
 
 import cltest
 
-FILES = ["common.h", "sampling.cl", "bsdf.cl", "emitters.cl", "emitters_sphere.cl"]
-DEFINES = {"HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "NEED_LIGHT_SAMPLES": 1}
+FILES = ["common.h", "sampler.cl", "sampling.cl", "bsdf.cl", "emitters.cl", "emitters_sphere.cl"]
+DEFINES = {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "NEED_LIGHT_SAMPLES": 1}
 P_MIN = 1e-4          # fixed seeds: a deterministic pass/fail at this level
 N = 120_000
 
 SOURCE = r"""
+// Sample i of pixel 0: (dimension pair 0, first half of pair 1, 0).
+__kernel void t_sobol_points(uint seed, __global float4* out)
+{
+    int i = get_global_id(0);
+    Sampler s = sampler_start_pixel_sample(seed, 0u, (uint)i);
+    float2 u = sampler_get2d(&s);
+    out[i] = (float4)(u, sampler_get1d(&s), 0.0f);
+}
+
 Bsdf test_bsdf(float4 kd, float4 ks, float n, float sw)
 {
     Bsdf b;
@@ -103,12 +116,27 @@ __kernel void t_sphere_surface(__global const float4* u, float4 center, float ra
     out[2 * i + 1] = (float4)(normal, 0.0f);
 }
 
-// (direction, solid angle)
+// (direction, solid angle) for the spherical triangle of the planar triangle (a, b, c)
 __kernel void t_spherical_triangle(__global const float4* u, float4 a, float4 b, float4 c, __global float4* out)
 {
     int i = get_global_id(0);
-    float area = spherical_triangle_solid_angle(a.xyz, b.xyz, c.xyz);
-    out[i] = (float4)(sample_spherical_triangle(a.xyz, b.xyz, c.xyz, area, u[i].xy), area);
+    SphericalTriangle st = spherical_triangle(a.xyz, (b - a).xyz, (c - b).xyz);
+    out[i] = (float4)(sample_spherical_triangle(&st, u[i].xy), st.solid_angle);
+}
+
+// (point, solid-angle pdf) of the planar triangle (v0, v0 + e0, v0 + e0 + e1) seen from p; pdf -1 on failure
+__kernel void t_triangle_from_point(__global const float4* u, float4 p, float4 v0, float4 e0, float4 e1,
+                                    float4 n, __global float4* out)
+{
+    int i = get_global_id(0);
+    float omega = triangle_solid_angle((v0 - p).xyz, e0.xyz, e1.xyz);
+    float3 point;
+    float pdf;
+    if (!sample_triangle_from_point(p.xyz, v0.xyz, e0.xyz, e1.xyz, n.xyz, omega, u[i].xy, &point, &pdf)) {
+        point = (float3)(0.0f);
+        pdf = -1.0f;
+    }
+    out[i] = (float4)(point, pdf);
 }
 
 // (point, pdf_area), (normal, 0)
@@ -116,7 +144,7 @@ __kernel void t_emitter_area(SCENE_PARAMS, __global const float4* u, int e, __gl
 {
     int i = get_global_id(0);
     Scene s = make_scene(SCENE_ARGS);
-    AreaSample as = emitter_sample_area(&s, e, u[i].xyz);
+    AreaSample as = emitter_sample_area(&s, e, u[i].xy);
     out[2 * i] = (float4)(as.p, as.pdf_area);
     out[2 * i + 1] = (float4)(as.n, 0.0f);
 }
@@ -131,6 +159,19 @@ def prog():
 def uniforms(seed, count=N):
     u = np.random.default_rng(seed).random((count, 4), dtype=np.float64).astype(np.float32)
     return np.minimum(u, np.float32(1.0 - 2.0 ** -24))
+
+
+@pytest.fixture(params=["random", "sobol"])
+def draw(request, prog):
+    """Input points of a warp: numpy uniforms or the renderer's Sobol points."""
+    if request.param == "random":
+        return uniforms
+
+    def sobol(seed, count=N):
+        program, context, queue = prog
+        return cltest.run(program, context, queue, "t_sobol_points", count, [], (count, 4),
+                          scalars=(np.uint32(seed),))
+    return sobol
 
 
 def vec4(v):
@@ -218,8 +259,8 @@ EXPONENTS = [1.0, 10.0, 100.0, 1e4]
 
 
 @pytest.mark.parametrize("exponent", EXPONENTS)
-def test_power_cosine_lobe(prog, exponent):
-    u = uniforms(11 + int(exponent))
+def test_power_cosine_lobe(prog, exponent, draw):
+    u = draw(11 + int(exponent))
     dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(exponent),))
     assert np.all(np.isfinite(dirs)) and np.all(dirs[:, 2] >= 0.0)
     assert np.allclose(np.linalg.norm(dirs[:, :3], axis=1), 1.0, atol=1e-5)
@@ -231,9 +272,9 @@ def test_power_cosine_lobe(prog, exponent):
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
 
 
-def test_chi_square_detects_a_wrong_lobe(prog):
+def test_chi_square_detects_a_wrong_lobe(prog, draw):
     """The test has power: samples of n = 100 against the pdf of n = 110 fail."""
-    u = uniforms(5)
+    u = draw(5)
     dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(100.0),))
     axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     edges = lobe_edges(100.0, np.pi / 2)
@@ -265,11 +306,11 @@ def phong_args(kd, ks, exponent, wo):
 
 @pytest.mark.parametrize("exponent", EXPONENTS)
 @pytest.mark.parametrize("angle", [0.0, 40.0, 75.0])
-def test_phong_mixture_sampling(prog, exponent, angle):
+def test_phong_mixture_sampling(prog, exponent, angle, draw):
     """bsdf_sample against bsdf_pdf (lobe about wr with probability Ls / (Ld + Ls), else cosine)."""
     wo = view(NORMAL, angle)
     args = phong_args(np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]), exponent, wo)
-    u = uniforms(100 + int(exponent) + int(angle))
+    u = draw(100 + int(exponent) + int(angle))
     out = run(prog, "t_bsdf_sample", [u], 2, scalars=args)
     samples, values = out[0::2], out[1::2]
     assert np.all(np.isfinite(out))
@@ -303,14 +344,14 @@ def phong_albedo_quadrature(exponent, wo, normal, kd, ks):
 
 @pytest.mark.parametrize("exponent", [1.0, 50.0, 1000.0, 1e4])
 @pytest.mark.parametrize("angle", [0.0, 45.0, 80.0])
-def test_phong_energy(prog, exponent, angle):
+def test_phong_energy(prog, exponent, angle, draw):
     """E[f cos / pdf] over bsdf_sample equals the float64 quadrature of f cos:
     no NaN/Inf, no energy lost at any exponent (for Kd = 0, Ks = 1 at normal
     incidence the albedo is exactly 1)."""
     wo = view(NORMAL, angle)
     for kd, ks in ((np.zeros(3), np.ones(3)), (np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]))):
         args = phong_args(kd, ks, exponent, wo)
-        out = run(prog, "t_bsdf_sample", [uniforms(7 + int(angle))], 2, scalars=args)
+        out = run(prog, "t_bsdf_sample", [draw(7 + int(angle))], 2, scalars=args)
         pdf, f = out[0::2, 3].astype(float), out[1::2, :3].astype(float)
         assert np.all(np.isfinite(out))
         ratio = np.where(pdf[:, None] > 0, f / np.where(pdf > 0, pdf, 1.0)[:, None], 0.0)
@@ -322,8 +363,8 @@ def test_phong_energy(prog, exponent, angle):
             assert np.allclose(truth, 1.0, atol=1e-6)
 
 
-def test_cosine_hemisphere(prog):
-    u = uniforms(21)
+def test_cosine_hemisphere(prog, draw):
+    u = draw(21)
     dirs = run(prog, "t_cosine", [u], 1)
     assert np.all(dirs[:, 2] > 0.0)
     axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
@@ -343,10 +384,10 @@ CONES = [
 
 
 @pytest.mark.parametrize("center,radius,p", CONES)
-def test_sphere_cone(prog, center, radius, p):
+def test_sphere_cone(prog, center, radius, p, draw):
     center, p = np.array(center), np.array(p)
     args = (vec4(center), np.float32(radius), vec4(p))
-    out = run(prog, "t_sphere_cone", [uniforms(31)], 1, scalars=args)
+    out = run(prog, "t_sphere_cone", [draw(31)], 1, scalars=args)
     assert np.all(out[:, 3] > 0)
     d = center - p
     dist = np.linalg.norm(d)
@@ -369,9 +410,9 @@ def test_sphere_cone(prog, center, radius, p):
     assert run(prog, "t_pdf_sphere_cone", [outside], 1, scalars=args, width=1)[0] == 0.0
 
 
-def test_sphere_surface(prog):
+def test_sphere_surface(prog, draw):
     center, radius = np.array([1.0, -2.0, 0.5]), 0.75
-    out = run(prog, "t_sphere_surface", [uniforms(41)], 2, scalars=(vec4(center), np.float32(radius)))
+    out = run(prog, "t_sphere_surface", [draw(41)], 2, scalars=(vec4(center), np.float32(radius)))
     q, pdf, normal = out[0::2, :3].astype(float), out[0::2, 3].astype(float), out[1::2, :3].astype(float)
     local = (q - center) / radius
     assert np.allclose(np.linalg.norm(local, axis=1), 1.0, atol=1e-5)
@@ -431,7 +472,7 @@ def sub_cell(b1, b2, m):
 
 
 @pytest.mark.parametrize("emitter", [0, 1])
-def test_emitter_area_sampling(prog, tmp_path, emitter):
+def test_emitter_area_sampling(prog, tmp_path, emitter, draw):
     (tmp_path / "m.obj").write_text(MESH_OBJ)
     (tmp_path / "m.mtl").write_text(MESH_MTL)
     (tmp_path / "m.toml").write_text(MESH_TOML)
@@ -440,7 +481,7 @@ def test_emitter_area_sampling(prog, tmp_path, emitter):
     program, context, queue = prog
     scene_args = [cltest.to_device(context, getattr(arrays, name)) for name in HostArrays.NAMES]
     scene_args.append(arrays.num_emitters)
-    u = uniforms(51 + emitter)
+    u = draw(51 + emitter)
     out = np.empty((2 * N, 4), np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     cl.Kernel(program, "t_emitter_area")(queue, (N,), None, *scene_args, cltest.to_device(context, u),
@@ -496,12 +537,25 @@ def girard_solid_angle(a, b, c):
     return angle(a, b, c) + angle(b, c, a) + angle(c, a, b) - np.pi
 
 
+def ring(elevation, count=3, radius=1.0, start=0.0):
+    """Vertices at `elevation` above the xy plane, evenly around the z axis (counter-clockwise)."""
+    az = start + 2.0 * np.pi * np.arange(count) / count
+    return tuple((radius * np.cos(elevation) * np.cos(t), radius * np.cos(elevation) * np.sin(t),
+                  radius * np.sin(elevation)) for t in az)
+
+
+# Planar triangles seen from the origin (the kernel gets the vertices as
+# they are; numpy their unit directions).
 SPHERICAL_TRIANGLES = [
     ((1, 0, 0), (0, 1, 0), (0, 0, 1)),                          # an octant, pi / 2
     ((1, 0.1, 0.2), (-0.6, 1, 0.1), (0.1, -0.5, -1)),             # a large obtuse one
     ((1, 0, 0), (1, 0.9, 0.02), (1, 0.5, 0.06)),                 # a thin sliver
-    ((0.2, 0.1, 1), (0.23, 0.1, 1), (0.2, 0.14, 1)),             # small: about 1e-3 sr
-    ((0.2, 0.1, 1), (0.212, 0.1, 1), (0.2, 0.118, 1)),           # about 2e-4 sr
+    ((0.2, 0.1, 1), (0.23, 0.1, 1), (0.2, 0.14, 1)),             # small: about 5e-4 sr
+    ring(0.3),                                                    # about 4.6 sr
+    ring(0.02),                                                   # near-hemispherical: 2 pi - 0.1 sr
+    ((-1e4, -1e4, 3.0), (1e4, -1e4, 3.0), (1e4, 1e4, 3.0)),     # half of a huge light 3 above: pi sr
+    ((-1e4, -1e4, 3.0), (1e4, 1e4, 3.0), (-1e4, 1e4, 3.0)),     # its other half
+    ((-9e3, -1.1e4, 3.0), (1.2e4, -8e3, 3.0), (7e3, 1.3e4, 3.0)),  # huge, over the point: 2 pi - 5e-3 sr
 ]
 
 
@@ -536,21 +590,23 @@ def leaves(a, b, c, levels):
 
 
 @pytest.mark.parametrize("tri", SPHERICAL_TRIANGLES)
-def test_spherical_triangle(prog, tri):
-    a, b, c = (unit(v) for v in tri)
+def test_spherical_triangle(prog, tri, draw):
+    raw = [np.asarray(v, float) for v in tri]
+    a, b, c = (unit(v) for v in raw)
     if np.dot(a, np.cross(b, c)) < 0:
         b, c = c, b
-    out = run(prog, "t_spherical_triangle", [uniforms(61)], 1,
-              scalars=tuple(vec4(v) for v in (a, b, c)))
+        raw = [raw[0], raw[2], raw[1]]
+    out = run(prog, "t_spherical_triangle", [draw(61)], 1, scalars=tuple(vec4(v) for v in raw))
     omega = girard_solid_angle(a, b, c)
     omega_cl = float(out[0, 3])
     assert abs(omega_cl - omega) <= 2e-5 * omega + 1e-7, (omega_cl, omega)
     d = unit(out[:, :3].astype(float))
-    # Inside the triangle, up to float32 rounding: Arvo's construction loses
-    # digits as the triangle shrinks (polygonal_lights.cl samples triangles
-    # below 1e-4 sr by area instead); 1e-3 of the triangle's angular size.
+    # Inside the triangle, up to float32 rounding: the sweep works with
+    # cosines of arcs, so its error grows as epsilon / solid angle
+    # (sample_triangle_from_point takes triangles below 1e-3 sr by area);
+    # 1e-3 of the triangle's angular size.
     normals = [unit(np.cross(a, b)), unit(np.cross(b, c)), unit(np.cross(c, a))]
-    tol = 1e-3 * np.sqrt(omega)
+    tol = 1e-3 * np.sqrt(min(omega, 1.0))
     assert all((d @ nrm >= -tol).all() for nrm in normals), "a sample left the spherical triangle"
     levels = 3
     cells = leaves(a, b, c, levels)
@@ -562,4 +618,69 @@ def test_spherical_triangle(prog, tri):
     prob = sub / omega_cl
     assert abs(prob.sum() - 1.0) < 3e-5
     counts = np.bincount(locate(d, a, b, c, levels), minlength=len(cells))
+    assert chi_square_pvalue(counts, N * prob) > P_MIN
+
+
+SPHERICAL_SAMPLING_MIN_SOLID_ANGLE = 1e-3   # sampling.cl: smaller triangles go by area
+
+# (p, v0, v1, v2): planar triangles seen from p, from tiny to near-hemispherical.
+TRIANGLES_FROM_POINT = [
+    ((0.0, 0.0, 0.0), (0.0, 0.0, 1000.0), (1.4, 0.0, 1000.0), (0.0, 1.4, 1000.0)),      # about 1e-6 sr
+    ((0.1, 0.2, 0.0), (0.3, 0.1, 1.0), (0.312, 0.1, 1.0), (0.3, 0.118, 1.2)),            # about 1e-4 sr, tilted
+    ((0.0, 0.0, 0.0), (-0.5, -0.2, 2.0), (0.7, -0.1, 1.5), (0.1, 0.8, 1.8)),              # ordinary
+    ((0.0, 0.0, 0.0), (-1e4, -1e4, 3.0), (1e4, -1e4, 3.0), (1e4, 1e4, 3.0)),              # pi sr
+    ((0.0, 0.0, 0.0), (-9e3, -1.1e4, 0.5), (1.2e4, -8e3, 0.5), (7e3, 1.3e4, 0.5)),        # near-hemispherical
+]
+
+
+def solid_angle64(p, a, b, c):
+    """Van Oosterom and Strackee in float64 (rows of a, b, c are triangles)."""
+    a, b, c = (unit(np.asarray(v, float) - p) for v in (a, b, c))
+    dot = lambda x, y: np.sum(x * y, axis=-1)
+    num = np.abs(dot(a, np.cross(b, c)))
+    return 2.0 * np.arctan2(num, 1.0 + dot(a, b) + dot(b, c) + dot(c, a))
+
+
+@pytest.mark.parametrize("tri", TRIANGLES_FROM_POINT)
+def test_triangle_from_point(prog, tri, draw):
+    """sample_triangle_from_point (uniform in solid angle, or by area for small
+    triangles) against its own pdf, in m x m barycentric cells of the planar
+    triangle: each cell's probability is its float64 solid angle over the
+    triangle's, or its area share."""
+    p, v0, v1, v2 = (np.asarray(v, float) for v in tri)
+    e0, e1 = v1 - v0, v2 - v1
+    n = unit(np.cross(e0, e1))
+    if np.dot(v0 - p, n) > 0:
+        n = -n
+    u = draw(71)
+    out = run(prog, "t_triangle_from_point", [u], 1, scalars=tuple(vec4(v) for v in (p, v0, e0, e1, n)))
+    assert np.all(out[:, 3] > 0) and np.all(np.isfinite(out))
+    q, pdf = out[:, :3].astype(float), out[:, 3].astype(float)
+    omega = float(solid_angle64(p, v0[None], v1[None], v2[None])[0])
+    # Barycentrics (of v1 - v0, v2 - v0) of each point: least squares in the plane.
+    d1, d2 = v1 - v0, v2 - v0
+    gram = np.array([[d1 @ d1, d1 @ d2], [d1 @ d2, d2 @ d2]])
+    bary = np.linalg.solve(gram, np.stack([(q - v0) @ d1, (q - v0) @ d2]))
+    assert np.all(bary >= -1e-4) and np.all(bary.sum(axis=0) <= 1 + 1e-4), "a sample left the triangle"
+    m = 6
+    cell = sub_cell(bary[0], bary[1], m)
+    i, j, upper = np.divmod(np.arange(2 * m * m) // 2, m) + (np.arange(2 * m * m) % 2,)
+    valid = i + j + upper <= m - 1
+    corner = lambda di, dj: v0 + np.outer((i + di) / m, d1) + np.outer((j + dj) / m, d2)
+    lower = solid_angle64(p, corner(0, 0), corner(1, 0), corner(0, 1))
+    upper_sa = solid_angle64(p, corner(1, 0), corner(1, 1), corner(0, 1))
+    cell_sa = np.where(upper == 1, upper_sa, lower)[valid]
+    counts = np.bincount(cell, minlength=2 * m * m)[valid]
+    if omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE:
+        assert np.allclose(pdf, 1.0 / omega, rtol=2e-5)
+        prob = cell_sa / omega
+    else:
+        to = q - p
+        dist2 = np.sum(to * to, axis=1)
+        cos_l = np.abs(to @ n) / np.sqrt(dist2)
+        area = 0.5 * np.linalg.norm(np.cross(e0, e1))
+        assert np.allclose(pdf, dist2 / (cos_l * area), rtol=1e-4)
+        prob = np.full(valid.sum(), 1.0 / (m * m))
+    assert abs(cell_sa.sum() - omega) < 1e-6 * omega
+    assert abs(prob.sum() - 1.0) < 1e-5
     assert chi_square_pvalue(counts, N * prob) > P_MIN
