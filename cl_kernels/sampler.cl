@@ -71,9 +71,13 @@ uint hash_u32(uint x)
     return x;
 }
 
-uint hash_combine(uint seed, uint value)
+// A key for `value` under key `key`.  hash_u32 is a bijection, so for one
+// key distinct values never share a result, and two keys collide only by
+// chance (an additive mix such as key ^ (value + (key << 6) + ...) repeats
+// the key of (s, p) at (s + 1, p + 65): correlated renders for nearby seeds).
+uint hash_combine(uint key, uint value)
 {
-    return hash_u32(seed ^ (value + 0x9E3779B9u + (seed << 6) + (seed >> 2)));
+    return hash_u32(value ^ hash_u32(key + 0x9E3779B9u));
 }
 
 // Burley's Laine-Karras style permutation: each output bit depends only on

@@ -172,4 +172,14 @@ def test_horizon_scene_unshadowed_area_matches_analytic():
     images = independent_renders(path, {"renderer.method": "area", "renderer.traceShadows": False,
                                         "renderer.emitterSamples": 8, "renderer.spp": 1}, runs=12)
     z, _, _ = z_scores(images, block_means(analytic[None])[0])
-    assert np.abs(z).max() < Z_MAX
+    # Floor points next to the light's foot (pixels beside those that see
+    # the light) have an integrand ~ 1 / r^2 whose per-sample variance grows
+    # without bound as r -> 0: rarely sampled tails, so 12 runs cannot
+    # estimate the standard error there (|z| up to 11 for fine seeds, with
+    # either sampler).  The z-test covers every other block.
+    from scipy.ndimage import binary_dilation
+    light = np.all(analytic == clrender.load_scene(path).desc.emitters[0].radiance.astype(np.float32), axis=2)
+    foot = binary_dilation(light, np.ones((3, 3), bool)) & ~light
+    away = block_means(np.repeat(foot[None, ..., None], 3, axis=3).astype(float))[0] == 0
+    assert 0.8 * len(z) < away.sum() < len(z)
+    assert np.abs(z[away]).max() < Z_MAX

@@ -144,6 +144,15 @@ def test_pixels_and_pairs_decorrelate(programs):
     assert np.mean(e ** 2) < np.mean(errors["independent"] ** 2) / 10
 
 
+def test_every_seed_and_pixel_has_its_own_scramble(programs):
+    """No two (seed, pixel) of 64 consecutive seeds x 4096 pixels share their
+    first sample: for 2^18 points of 48 random bits, a repeat has
+    probability 1e-4.  (A weak combination of seed and pixel repeats the
+    scramble of pixel p at seed s in pixel p + 65 at seed s + 1.)"""
+    first = np.concatenate([pixel_points(programs["sobol"], seed, 4096, 1)[:, 0] for seed in range(64)])
+    assert len(np.unique(first, axis=0)) == len(first)
+
+
 @pytest.mark.parametrize("kind", ["sobol", "independent"])
 def test_pairs_are_uniform(programs, kind):
     """Pearson's test of 2^16 points of a pair over 16 x 16 cells, and of
