@@ -170,11 +170,15 @@ def test_shadowed_estimators_converge_to_the_long_render(long_render, variant, s
 # ---------------------------------------------------------------- direct illumination
 
 MIS = SCENES / "mis" / "mis.toml"
+# BSDF samples enter through MIS: alone they hit Veach's small lights so
+# rarely (heavy tails, |z| of 7 for either sampler) that 12 runs cannot
+# estimate their standard error; test_direct.py compares them with masks.
 DIRECT = {
     "area": {"renderer.samplingStrategy": "area", "renderer.emitterSamples": 4},
     "solidAngle": {"renderer.samplingStrategy": "solidAngle", "renderer.emitterSamples": 4},
-    "bsdf": {"renderer.samplingStrategy": "bsdf", "renderer.bsdfSamples": 8},
     "mis": {"renderer.samplingStrategy": "mis", "renderer.emitterSamples": 2, "renderer.bsdfSamples": 2},
+    "mis power": {"renderer.samplingStrategy": "mis", "renderer.misHeuristic": "power",
+                  "renderer.emitterSamples": 2, "renderer.bsdfSamples": 2},
 }
 
 
