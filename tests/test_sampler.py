@@ -218,3 +218,18 @@ def test_sample_index_overflow_is_refused():
         clrender.render(scene, passes=1, first_pass=2 ** 12)
     # The last pass that fits is fine (checked, not launched here).
     scene.integrator.check_passes(2 ** 12 - 1)
+
+
+@pytest.mark.parametrize("sampler,absent", [("sobol", "philox4x32((uint4)(0u), (uint2)(0u))"),
+                                            ("independent", "sobol_dimension1(0u)")])
+def test_programs_hold_only_their_sampler(sampler, absent):
+    """A Sobol program has no Philox and an independent one no Sobol code:
+    calling the other sampler's functions does not compile."""
+    from clrender.runtime import opencl
+    for path in (SCENES / "star" / "star.toml", SCENES / "mis" / "mis.toml"):
+        scene = clrender.load_scene(path, {**SMALL, "renderer.sampler": sampler})
+        source = scene.program_source()
+        context, _ = scene.context
+        opencl.build_program(context, source, "sampler")
+        with pytest.raises(ClrenderError):
+            opencl.build_program(context, source + f"__kernel void probe(void) {{ {absent}; }}\n", "probe")
