@@ -108,10 +108,11 @@ def test_scrambled_pairs_are_nets_in_every_aligned_block(programs, seed, pixel):
             points = pairs(programs["sobol"], seed, pixel, k * 2 ** m, 2 ** m, dims)
             for d in range(dims):
                 assert is_net(points[:, d], m), (m, k, d)
-    # ... and the points are scrambled, not the plain sequence.
-    plain = sobol_unscrambled(256)
-    assert not np.allclose(np.sort(pairs(programs["sobol"], seed, pixel, 0, 256, 1)[:, 0, 0]) - plain[np.argsort(
-        plain[:, 0]), 0], 0.0, atol=1e-3)
+    # ... and the points are scrambled: the first 256 plain points lie on the
+    # 1/256 grid, scrambled ones off it (their lower bits are random).
+    assert np.all(np.mod(sobol_unscrambled(256) * 256, 1.0) == 0.0)
+    scrambled = pairs(programs["sobol"], seed, pixel, 0, 256, 1)[:, 0]
+    assert np.mean(np.mod(scrambled * 256, 1.0) == 0.0) < 0.05
 
 
 def test_unaligned_blocks_are_not_nets(programs):
