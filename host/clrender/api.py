@@ -155,21 +155,25 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     return total
 
 
-def pass_chunks(total):
-    """[(first, count)]: passes in runs of CHUNK_PASSES.  The sums of the
-    runs are added in this order wherever they were rendered, so an image
-    does not depend on where, or in which order, its passes ran."""
-    return [(first, min(CHUNK_PASSES, total - first)) for first in range(0, total, CHUNK_PASSES)]
+def pass_chunks(total, first_pass=0):
+    """[(first, count)]: passes first_pass .. first_pass + total - 1 in runs
+    of CHUNK_PASSES.  The sums of the runs are added in this order wherever
+    they were rendered, so an image does not depend on where, or in which
+    order, its passes ran."""
+    return [(first_pass + first, min(CHUNK_PASSES, total - first)) for first in range(0, total, CHUNK_PASSES)]
 
 
-def render(scene, seed=0, progress=False, passes=None, cluster=None):
+def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):
     """Render to a float32 (H, W, 3) linear RGB array (the mean of the
-    passes).  `cluster`: a dask cluster spec ("local:N", "tcp://host:port")
-    or a clrender.cluster.Cluster to render the passes on; the image is the
-    same, bit for bit."""
+    passes).  Passes first_pass .. first_pass + passes - 1 of the sample
+    sequence: with the same seed, renders of consecutive pass ranges
+    continue one another.  `cluster`: a dask cluster spec ("local:N",
+    "tcp://host:port") or a clrender.cluster.Cluster to render the passes
+    on; the image is the same, bit for bit."""
     seed = check_seed(seed)
     total = scene.integrator.passes() if passes is None else passes
-    chunks = pass_chunks(total)
+    scene.integrator.check_passes(first_pass + total - 1)
+    chunks = pass_chunks(total, first_pass)
     accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
     with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
         if cluster is not None:

@@ -10,7 +10,7 @@ samplingStrategy picks the estimator (see docs/direct.md):
 """
 
 from ..errors import ClrenderError
-from .base import BASE_FILES, Integrator, scalar_args
+from .base import Integrator, scalar_args
 
 STRATEGY_DEFINES = {
     "area": "STRATEGY_AREA",
@@ -62,7 +62,7 @@ class DirectIntegrator(Integrator):
         return any(not e.is_sphere for e in self.desc.emitters)
 
     def files(self):
-        files = list(BASE_FILES) + ["sampling.cl", "bsdf.cl", "emitters.cl"]
+        files = self.base_files() + ["sampling.cl", "bsdf.cl", "emitters.cl"]
         # MIS needs the cone pdf of a BSDF ray that hits a sphere light.
         if self.samples_emitters and self.has_sphere_emitters:
             files.append("emitters_sphere.cl")
@@ -95,6 +95,9 @@ class DirectIntegrator(Integrator):
         heuristic = f" ({self.renderer['misHeuristic']} heuristic)" if self.strategy == "mis" else ""
         return (f"direct, samplingStrategy {self.strategy}{heuristic}, "
                 f"{' + '.join(counts)} samples per camera sample, shadows traced")
+
+    def inner_samples(self):
+        return max(self.renderer["emitterSamples"], self.renderer["bsdfSamples"], 1)
 
     def extra_args(self):
         return scalar_args(self.renderer["emitterSamples"], self.renderer["bsdfSamples"])
