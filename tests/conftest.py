@@ -1,12 +1,16 @@
-"""Shared fixtures: the course scenes in ../shared (tests skip without them)."""
+"""Shared fixtures: the course scenes in ../shared (the tests that check the
+course files themselves skip without them; CLRENDER_SHARED names another
+folder) and the project's twins of them in scenes/twins/."""
 
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared" / "tinyrender"
+SHARED = Path(os.environ.get("CLRENDER_SHARED", REPO.parent / "shared" / "tinyrender"))
 SCENES = REPO / "scenes"
+TWINS = SCENES / "twins"
 
 
 def shared_scene(relative):
@@ -14,6 +18,17 @@ def shared_scene(relative):
     path = SHARED / relative
     if not path.exists():
         pytest.skip(f"course scenes not available ({SHARED})")
+    return path
+
+
+def course_twin(relative):
+    """The project's twin of a course file (scenes/make_course_twins.py):
+    "a4/grid/tinyrender/grid_area.toml" -> scenes/twins/grid/grid_area.toml,
+    "a4/star/mesh/star_phong.obj" -> scenes/twins/star/star_phong.obj."""
+    _, scene, _, name = Path(relative).parts
+    path = TWINS / scene / name
+    if not path.is_file():
+        raise FileNotFoundError(f"no twin of course file {relative} ({path})")
     return path
 
 
