@@ -5,7 +5,7 @@ cameras, TOML stems and renderer keys -- on geometry of its own, so that the
 tests and examples that use the course scenes run in a clone without
 ../shared:
 
-  twins/grid/     a lattice of slats on a tilted frame, under a tilted quad
+  twins/grid/     a lattice of slats in a tilted plane, under a tilted quad
                   light, over a diffuse floor (grid_analytic, grid_area,
                   grid_cv, grid_cv_realtime)
   twins/polygon/  a vertical convex hexagon light over a floor, diffuse and
@@ -135,9 +135,9 @@ GRID_CAMERA = {"eye": [5.0, 3.0, -2.0], "at": [-2.0, 0.4, 1.0], "up": [0.0, 1.0,
 
 
 def grid(root):
-    """Seven slats along z on a frame tilted 14 degrees about z, resting on
-    two cross bars just beneath them: the slats cut the light of a tilted
-    quad into bands of shadow on the floor."""
+    """A lattice in a plane tilted 14 degrees about z: seven slats along z
+    joined by two cross bars, 18 holes between them, under a tilted quad
+    light; its shadow on the floor is a grid of light spots in penumbrae."""
     obj = ObjWriter()
     tilt = np.radians(25.0)                  # the light leans 25 degrees from vertical, toward +x
     normal = np.array([np.cos(tilt), -np.sin(tilt), 0.0])
@@ -152,17 +152,17 @@ def grid(root):
     along = np.array([np.cos(frame), np.sin(frame), 0.0])       # up the tilted frame, toward +x
     up = np.array([-np.sin(frame), np.cos(frame), 0.0])
     origin = np.array([-0.15, 0.47, 0.1])
-    slats = []
-    for k in range(7):
-        u0 = -0.95 + 0.27 * k
-        u1 = u0 + 0.15
-        corners = [origin + u * along + w * z for u, w in ((u0, -1.15), (u1, -1.15), (u1, 1.15), (u0, 1.15))]
-        slats += facing(quad(*corners), up)
-    for w in (-0.6, 0.55):
-        w0, w1 = w - 0.06, w + 0.06
-        corners = [origin - 0.04 * up + u * along + c * z for u, c in ((-1.05, w0), (0.82, w0), (0.82, w1), (-1.05, w1))]
-        slats += facing(quad(*corners), up)
-    obj.shape("grid", "grid", flat(slats))
+    # One plane, cut into cells that share their corners (no T-junctions, no
+    # overlapping faces): a cell is solid on a slat or on a cross bar.
+    slat_edges = [-0.95 + 0.27 * k + d for k in range(7) for d in (0.0, 0.15)]
+    bar_edges = [-1.15, -0.66, -0.54, 0.49, 0.61, 1.15]
+    cells = []
+    for i, (u0, u1) in enumerate(zip(slat_edges, slat_edges[1:])):
+        for j, (w0, w1) in enumerate(zip(bar_edges, bar_edges[1:])):
+            if i % 2 == 0 or j % 2 == 1:
+                corners = [origin + u * along + w * z for u, w in ((u0, w0), (u1, w0), (u1, w1), (u0, w1))]
+                cells += facing(quad(*corners), up)
+    obj.shape("grid", "grid", flat(cells))
     folder = root / "grid"
     obj.write(folder, "grid", {"grid": {"Kd": "0.1 0.2 1.0", "illum": 7}, "diffuse": DIFFUSE,
                                "light": {"Ke": "12 12 12"}})

@@ -7,7 +7,7 @@ from clrender.accel.bvh import build_bvh
 from clrender.scene.loader import load_description
 
 from cltest import build, float4, run
-from conftest import shared_scene
+from conftest import SCENES, course_twin
 
 KERNEL = """
 __kernel void trace(__global const float4* nodes, __global const float4* verts, __global const int* shapes,
@@ -119,11 +119,11 @@ def test_degenerate_soup_coincident_centroids():
     assert bvh.depth < 64
 
 
-@pytest.mark.parametrize("scene", ["a4/veach_test/tinyrender/veach_mis.toml",
-                                   "a3/sphere/tinyrender/sphere_area.toml",
-                                   "a4/grid/tinyrender/grid_cv.toml"])
+@pytest.mark.parametrize("scene", [SCENES / "mis" / "mis.toml",
+                                   course_twin("a3/sphere/tinyrender/sphere_area.toml"),
+                                   course_twin("a4/grid/tinyrender/grid_cv.toml")], ids=lambda p: p.stem)
 def test_shared_scene_rays(scene):
-    desc = load_description(shared_scene(scene), warn=False)
+    desc = load_description(scene, warn=False)
     tris = desc.geometry.positions
     rng = np.random.default_rng(11)
     lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)

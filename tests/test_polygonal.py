@@ -7,7 +7,7 @@ import pytest
 import clrender
 from clrender.runtime import opencl
 
-from conftest import SCENES, shared_scene
+from conftest import SCENES, course_twin, shared_scene
 from test_loader import write_scene
 
 SMALL = {"film.width": 96, "film.height": 64, "renderer.pixelJitter": False}
@@ -43,8 +43,8 @@ def z_scores(images, reference_blocks):
 Z_MAX = 5.5
 
 
-def test_unshadowed_area_converges_to_analytic(shared):
-    path = shared_scene("a4/grid/tinyrender/grid_area.toml")
+def test_unshadowed_area_converges_to_analytic():
+    path = course_twin("a4/grid/tinyrender/grid_area.toml")
     analytic = clrender.render(clrender.load_scene(path, {**SMALL, "renderer.method": "analytic"}))
     images = independent_renders(path, {"renderer.traceShadows": False, "renderer.emitterSamples": 8,
                                         "renderer.spp": 1}, runs=12)
@@ -96,7 +96,7 @@ SHADOWED_VARIANTS = {
 @pytest.fixture(scope="module")
 def shadowed_area_reference():
     """Plain shadowed area sampling, the course estimator: block means and errors."""
-    path = shared_scene("a4/grid/tinyrender/grid_area.toml")
+    path = course_twin("a4/grid/tinyrender/grid_area.toml")
     images = independent_renders(path, {"renderer.traceShadows": True, "renderer.emitterSamples": 32,
                                         "renderer.spp": 1}, runs=12)
     blocks = block_means(images)
@@ -119,10 +119,10 @@ def test_shadowed_estimators_agree_in_the_mean(shadowed_area_reference, variant)
     assert noisy.sum() > 0.5 * len(mean)
 
 
-def test_analytic_has_no_shadow_or_sampling_code(shared):
+def test_analytic_has_no_shadow_or_sampling_code():
     """Leave out what a scene does not need: the analytic program builds no
     shadow traversal and no light sampling; calling them does not compile."""
-    scene = clrender.load_scene(shared_scene("a4/grid/tinyrender/grid_analytic.toml"))
+    scene = clrender.load_scene(course_twin("a4/grid/tinyrender/grid_analytic.toml"))
     source = scene.program_source()
     context, _ = scene.context
     opencl.build_program(context, source, "analytic")
@@ -133,8 +133,8 @@ def test_analytic_has_no_shadow_or_sampling_code(shared):
             opencl.build_program(context, probe, "probe")
 
 
-def test_unshadowed_area_builds_no_shadow_rays(shared):
-    scene = clrender.load_scene(shared_scene("a4/grid/tinyrender/grid_area.toml"),
+def test_unshadowed_area_builds_no_shadow_rays():
+    scene = clrender.load_scene(course_twin("a4/grid/tinyrender/grid_area.toml"),
                                 {"renderer.traceShadows": False})
     context, _ = scene.context
     probe = scene.program_source() + "__kernel void probe(void) { bvh_occluded(0, 0, 0); }\n"
@@ -142,13 +142,14 @@ def test_unshadowed_area_builds_no_shadow_rays(shared):
         opencl.build_program(context, probe, "probe")
 
 
+@pytest.mark.parametrize("source", [course_twin, shared_scene], ids=["twin", "course"])
 @pytest.mark.parametrize("toml", ["a4/grid/tinyrender/grid_area.toml", "a4/grid/tinyrender/grid_cv.toml",
                                   "a4/grid/tinyrender/grid_analytic.toml",
                                   "a4/grid/tinyrender/grid_cv_realtime.toml",
                                   "a4/polygon/tinyrender/polygon_analytic_realtime.toml",
                                   "a4/star/tinyrender/star_analytic_realtime.toml"])
-def test_course_polygonal_scenes_render(toml):
-    scene = clrender.load_scene(shared_scene(toml), {"film.width": 60, "film.height": 40})
+def test_course_polygonal_scenes_render(toml, source):
+    scene = clrender.load_scene(source(toml), {"film.width": 60, "film.height": 40})
     image = clrender.render(scene)
     assert image.shape == (40, 60, 3)
     assert np.isfinite(image).all() and image.max() > 0

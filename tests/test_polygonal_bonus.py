@@ -6,7 +6,7 @@ import pytest
 
 import clrender
 
-from conftest import SCENES, shared_scene
+from conftest import SCENES, course_twin, shared_scene
 from test_loader import GOOD_MTL, GOOD_TOML, write_scene
 from test_polygonal import SMALL, Z_MAX, block_means, independent_renders, z_scores
 
@@ -26,8 +26,8 @@ def test_glossy_control_variates_without_occluders_have_zero_variance(tmp_path):
 
 
 def phong_scene(tmp_path, mesh):
-    """The course's Phong meshes have no TOML of their own: the star camera."""
-    obj = shared_scene(f"a4/{mesh}")
+    """The Phong meshes (the twins of the course's) have no TOML of their own: the star camera."""
+    obj = course_twin(f"a4/{mesh}")
     toml = tmp_path / "phong.toml"
     toml.write_text(GOOD_TOML.replace('"s.obj"', f'"{obj}"').replace("width = 32", "width = 600")
                     .replace("height = 24", "height = 400")
@@ -48,8 +48,9 @@ def test_glossy_analytic_matches_monte_carlo(tmp_path, mesh):
     assert np.median(stderr / np.maximum(mean, 1e-6)) < 0.05
 
 
-def test_course_bonus_scene_renders():
-    path = shared_scene("a4/star/tinyrender/star_analytic_realtime_bonus.toml")
+@pytest.mark.parametrize("source", [course_twin, shared_scene], ids=["twin", "course"])
+def test_course_bonus_scene_renders(source):
+    path = source("a4/star/tinyrender/star_analytic_realtime_bonus.toml")
     bonus = clrender.render(clrender.load_scene(path, {"film.width": 120, "film.height": 80}))
     plain = clrender.render(clrender.load_scene(path, {"film.width": 120, "film.height": 80,
                                                        "renderer.bonus": False}))

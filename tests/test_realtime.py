@@ -11,7 +11,7 @@ import pytest
 import clrender
 from clrender.scene.loader import load_description
 
-from conftest import SCENES, shared_scene
+from conftest import SCENES, course_twin
 
 moderngl = pytest.importorskip("moderngl")
 
@@ -26,9 +26,9 @@ GLOSSY = "glossy/glossy.toml"     # bonus = true, Phong n = 10 ... 5000 and shad
 
 
 def scene_path(name):
-    """A course scene (skip without ../shared) or one of the project's scenes/."""
+    """The twin of a course scene or one of the project's scenes/."""
     if name.startswith("a4/"):
-        return shared_scene(name)
+        return course_twin(name)
     path = SCENES / name
     if not path.is_file():
         pytest.skip(f"{path} not found")
@@ -152,7 +152,7 @@ def test_residual_pixel_lands_on_fragment(gl):
     to pixel center (x + 1/2, y + 1/2) through the raster matrix."""
     from clrender.realtime.raster import Raster, RasterScene, project_to_pixels, raster_matrix
     from clrender.camera import camera_vectors
-    desc = load_description(shared_scene(GRID))
+    desc = load_description(course_twin(GRID))
     width, height = 240, 130                          # not the scene's aspect ratio
     scene = RasterScene(desc)
     raster = Raster(gl, scene, width, height)
@@ -182,7 +182,7 @@ def test_composite_puts_residual_texel_on_its_pixel(gl):
     """Residual texel (x, y) (row 0 = top, as the kernel writes it) is added
     to raster pixel (x, y) exactly; signed values survive."""
     from clrender.realtime.raster import Raster, RasterScene
-    desc = load_description(shared_scene(STAR))
+    desc = load_description(course_twin(STAR))
     width, height = 97, 61
     raster = Raster(gl, RasterScene(desc), width, height)
     try:
@@ -208,7 +208,7 @@ def test_residual_pass_is_the_offline_correction():
     render_polygonal's controlVariates (visSamples = 1, pass 0) draws: the
     two corrections agree to rounding."""
     from clrender.realtime.residual import ResidualRenderer
-    path = shared_scene(GRID)
+    path = course_twin(GRID)
     desc = load_description(path)
     residual = ResidualRenderer(desc).render(desc.camera, desc.film["width"], desc.film["height"], 0)
     correction = offline(path, method="controlVariates", visSamples=1) - offline(path, method="analytic")
@@ -221,7 +221,7 @@ def test_k_passes_match_offline_control_variates(gl):
     independent samples of the same estimator, so block means of their
     difference are zero within the noise measured inside each block."""
     from clrender.realtime.viewer import render_hybrid
-    path = shared_scene(GRID)
+    path = course_twin(GRID)
     k = 4
     desc = load_description(path)
     hybrid = render_hybrid(desc, passes=k, ctx=gl, seed=11, warn=False)
@@ -260,7 +260,7 @@ def test_k_passes_match_offline_control_variates(gl):
 
 def test_running_mean_pass_count_and_camera_move(gl):
     from clrender.realtime.viewer import HybridView, move_camera
-    desc = load_description(shared_scene(GRID), {"film.width": 160, "film.height": 100})
+    desc = load_description(course_twin(GRID), {"film.width": 160, "film.height": 100})
     view = HybridView(gl, desc, seed=5, warn=False)
     try:
         assert not view.residual.built                  # no BVH or OpenCL context yet
@@ -296,7 +296,7 @@ def test_running_mean_pass_count_and_camera_move(gl):
 
 def test_worker_pass_does_not_block_and_stale_pass_is_dropped(gl):
     from clrender.realtime.viewer import HybridView, rotate_camera
-    desc = load_description(shared_scene(GRID), {"film.width": 300, "film.height": 200})
+    desc = load_description(course_twin(GRID), {"film.width": 300, "film.height": 200})
     view = HybridView(gl, desc, warn=False)
     try:
         view.run_pass()                                 # build outside the timing
@@ -339,7 +339,7 @@ print("OPENCL" if "pyopencl" in sys.modules else "NO-OPENCL")
 def test_no_bvh_or_opencl_before_the_first_pass():
     import subprocess
     import sys
-    result = subprocess.run([sys.executable, "-c", LAZY, str(shared_scene(STAR))], capture_output=True,
+    result = subprocess.run([sys.executable, "-c", LAZY, str(course_twin(STAR))], capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.split()[-1] == "NO-OPENCL"
@@ -349,7 +349,7 @@ def test_glossy_path_only_when_needed(gl):
     from clrender.realtime.raster import glossy_raster_available
     from clrender.realtime.shaders import ShaderSource
     from clrender.realtime.viewer import HybridView
-    diffuse = HybridView(gl, load_description(shared_scene(STAR)), warn=False)
+    diffuse = HybridView(gl, load_description(course_twin(STAR)), warn=False)
     try:
         assert not diffuse.glossy and "GLOSSY" not in diffuse.raster.defines
         assert not diffuse.residual.glossy
@@ -359,7 +359,7 @@ def test_glossy_path_only_when_needed(gl):
         assert "#define BONUS" not in diffuse.residual.program_source()
     finally:
         diffuse.close()
-    bonus = HybridView(gl, load_description(shared_scene(STAR_BONUS)), warn=False)
+    bonus = HybridView(gl, load_description(course_twin(STAR_BONUS)), warn=False)
     try:
         # Raster and residual shade the same BSDF, the full Phong one.
         assert glossy_raster_available()
@@ -377,7 +377,7 @@ def test_glossy_raster_shows_the_lobe(gl):
     (a large share of the light on some pixels), and the diffuse part is the
     same."""
     from clrender.realtime.raster import Raster, RasterScene
-    desc = load_description(shared_scene(STAR_BONUS), warn=False)
+    desc = load_description(course_twin(STAR_BONUS), warn=False)
     scene_data = RasterScene(desc)
     images = {}
     for glossy in (False, True):
@@ -419,7 +419,7 @@ def test_headless_command_writes_the_hybrid_image(gl, tmp_path):
     from clrender.io.exr import read_exr
     from clrender.cli import main
     from clrender.realtime.viewer import render_hybrid
-    path = shared_scene(GRID)
+    path = course_twin(GRID)
     out = tmp_path / "hybrid.exr"
     args = ["view", str(path), "--headless", "--passes", "2", "-o", str(out), "--png", "--quiet",
             "--set", "film.width=120", "--set", "film.height=80"]
@@ -436,7 +436,7 @@ def test_view_subcommand_on_the_clrender_cli(tmp_path):
     args = build_parser().parse_args(["view", "s.toml", "--headless", "--passes", "3", "-o", "o.exr", "--png"])
     assert args.headless and args.passes == 3 and args.png and args.func.__name__ == "cmd_view"
     out = tmp_path / "v.exr"
-    path = shared_scene(POLYGON)
+    path = course_twin(POLYGON)
     assert main(["view", str(path), "--headless", "-o", str(out), "--quiet", "--set", "film.width=64",
                  "--set", "film.height=48"]) == 0
     assert out.is_file()

@@ -18,7 +18,7 @@ import pytest
 
 from clrender.scene.loader import load_description
 
-from conftest import REPO, shared_scene
+from conftest import REPO, course_twin
 
 pytestmark = pytest.mark.window
 
@@ -140,7 +140,7 @@ def srgb8(linear):
 
 def test_window_shows_the_hybrid_and_reacts_to_keys(display, tmp_path):
     from clrender.realtime.viewer import render_hybrid
-    path = shared_scene(STAR)
+    path = course_twin(STAR)
     result = run_child(["-c", DRIVER, str(path), str(tmp_path)], display)
     lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
     assert result.returncode == 0 and lines, result.stderr[-3000:]
@@ -164,7 +164,7 @@ def test_window_shows_the_hybrid_and_reacts_to_keys(display, tmp_path):
 def test_test_mode_scene_saves_one_pass_and_exits(display, tmp_path):
     from clrender.io.exr import read_exr
     from clrender.realtime.viewer import render_hybrid
-    path = shared_scene(GRID)
+    path = course_twin(GRID)
     out, shot = tmp_path / "grid.exr", tmp_path / "shot.png"
     sets = [a for k, v in SIZE.items() for a in ("--set", f"{k}={v}")]
     result = run_child(["-m", "clrender", "view", str(path), "-o", str(out), "--png",

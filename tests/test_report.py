@@ -17,7 +17,7 @@ from clrender.report import command, estimators, metrics
 from clrender.report.runner import run_report
 from clrender.scene.loader import load_description
 
-from conftest import shared_scene
+from conftest import SCENES, course_twin
 
 TINY = {"film.width": 24, "film.height": 16}
 GRID = "a4/grid/tinyrender/"
@@ -64,7 +64,7 @@ def test_time_to_reach_interpolates_and_extrapolates():
 # ---------------------------------------------------------------- plans
 
 def test_plan_unshadowed_polygonal_uses_closed_form():
-    desc = load_description(shared_scene(GRID + "grid_analytic.toml"), warn=False)
+    desc = load_description(course_twin(GRID + "grid_analytic.toml"), warn=False)
     plan = estimators.plan_for(desc, samples=4)
     assert plan.closed_form and plan.reference == {"renderer.method": "analytic"}
     assert plan.common["renderer.pixelJitter"] is False
@@ -75,7 +75,7 @@ def test_plan_unshadowed_polygonal_uses_closed_form():
 
 
 def test_plan_shadowed_polygonal_runs_every_variant():
-    desc = load_description(shared_scene(GRID + "grid_area.toml"), warn=False)
+    desc = load_description(course_twin(GRID + "grid_area.toml"), warn=False)
     plan = estimators.plan_for(desc, samples=4)
     assert not plan.closed_form
     names = [e.name for e in plan.estimators]
@@ -91,21 +91,21 @@ def test_plan_shadowed_polygonal_runs_every_variant():
 
 
 def test_plan_direct_skips_bsdf_sampling_without_gloss():
-    diffuse = load_description(shared_scene("a3/sphere/tinyrender/sphere_area.toml"), warn=False)
+    diffuse = load_description(course_twin("a3/sphere/tinyrender/sphere_area.toml"), warn=False)
     names = [e.name for e in estimators.plan_for(diffuse).estimators]
     assert names == ["area", "solidAngle", "cosineHemisphere", "mis"]
-    glossy = load_description(shared_scene("a4/veach_test/tinyrender/veach_mis.toml"), warn=False)
+    glossy = load_description(SCENES / "mis" / "mis.toml", warn=False)
     names = [e.name for e in estimators.plan_for(glossy).estimators]
     assert "bsdf" in names and "mis_power" in names
 
 
 def test_select_methods():
-    desc = load_description(shared_scene(GRID + "grid_area.toml"), warn=False)
+    desc = load_description(course_twin(GRID + "grid_area.toml"), warn=False)
     plan = estimators.select(estimators.plan_for(desc), ["ratio*", "area"])
     assert [e.name for e in plan.estimators] == ["area", "ratio", "ratio_solidAngle"]
     with pytest.raises(ClrenderError, match="available: area"):
         estimators.select(estimators.plan_for(desc), ["bogus"])
-    unshadowed = load_description(shared_scene(GRID + "grid_analytic.toml"), warn=False)
+    unshadowed = load_description(course_twin(GRID + "grid_analytic.toml"), warn=False)
     with pytest.raises(ClrenderError, match="left out"):
         estimators.select(estimators.plan_for(unshadowed), ["ratio"])
 
@@ -115,7 +115,7 @@ def test_select_methods():
 def test_closed_form_report_converges(tmp_path):
     """Unshadowed area sampling against the analytic image: the error of the
     running mean falls like 1 / passes (an independent pass each time)."""
-    report = run_report(shared_scene(GRID + "grid_analytic.toml"), TINY, budget=60.0,
+    report = run_report(course_twin(GRID + "grid_analytic.toml"), TINY, budget=60.0,
                         methods=["area"], samples=2, max_passes=32, log=lambda m: None)
     assert report["reference"]["kind"] == "closed form"
     (entry,) = report["estimators"]
@@ -131,7 +131,7 @@ def test_closed_form_report_converges(tmp_path):
 
 
 def test_long_render_reference_is_cached(tmp_path):
-    scene = shared_scene(GRID + "grid_cv.toml")
+    scene = course_twin(GRID + "grid_cv.toml")
     kwargs = dict(budget=60.0, methods=["controlVariates", "area"], samples=2, max_passes=3,
                   reference_passes=4, reference_samples=2, cache_dir=tmp_path / "cache",
                   log=lambda m: None)
@@ -159,7 +159,7 @@ def _parse(argv):
 
 def test_command_writes_json_csv_plot_and_table(tmp_path, capsys):
     out = tmp_path / "rep"
-    args = _parse(["report", str(shared_scene(GRID + "grid_analytic.toml")), "--budget", "0.05",
+    args = _parse(["report", str(course_twin(GRID + "grid_analytic.toml")), "--budget", "0.05",
                    "--max-passes", "3", "--samples", "1", "-o", str(out), "--quiet",
                    "--set", "film.width=24", "--set", "film.height=16"])
     assert args.func(args) == 0
@@ -186,7 +186,7 @@ def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch):
 
 
 def test_command_errors(tmp_path, capsys):
-    scene = str(shared_scene(GRID + "grid_analytic.toml"))
+    scene = str(course_twin(GRID + "grid_analytic.toml"))
     assert cli_main(["report", scene, "--methods", "ratio", "-o", str(tmp_path)]) == 1
     assert "left out" in capsys.readouterr().err
     assert cli_main(["report", scene, "--budget", "0"]) == 1
@@ -195,7 +195,7 @@ def test_command_errors(tmp_path, capsys):
 
 def test_direct_scene_report(tmp_path):
     """type = "direct": strategies against a cached MIS long render."""
-    report = run_report(shared_scene("a3/sphere/tinyrender/sphere_area.toml"), TINY, budget=60.0,
+    report = run_report(course_twin("a3/sphere/tinyrender/sphere_area.toml"), TINY, budget=60.0,
                         methods=["area", "solidAngle", "mis"], samples=1, max_passes=3, reference_passes=4,
                         reference_samples=2, cache_dir=tmp_path, log=lambda m: None)
     assert report["renderer_type"] == "direct"
