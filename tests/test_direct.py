@@ -14,7 +14,7 @@ import clrender
 from clrender.errors import ClrenderError
 from clrender.scene.loader import load_description
 
-from conftest import SCENES, SHARED, shared_scene
+from conftest import SCENES, SHARED, TWINS, course_twin, shared_scene
 
 SPHERE_DIFFUSE = "a3/sphere/tinyrender/sphere_area.toml"
 SPHERE_PHONG = "a3/sphere/tinyrender/sphere_bsdf_phong_4.toml"
@@ -23,7 +23,11 @@ OWN_MIS = SCENES / "mis" / "mis.toml"
 
 
 def scene_path(name):
-    return OWN_MIS if name == "own" else shared_scene(name)
+    """The own MIS scene, Veach's course scene (no twin: "own" is the project's
+    scene of that kind), or the twin of a course sphere scene."""
+    if name == "own":
+        return OWN_MIS
+    return shared_scene(name) if name == VEACH else course_twin(name)
 
 
 def strategy(name, n):
@@ -232,7 +236,7 @@ def test_strategies_converge_to_the_same_image(mis_renders, name, kind):
 
 def test_cosine_is_bsdf_on_diffuse_scenes():
     """Lambertian bsdf_sample is the cosine-hemisphere warp of the same numbers."""
-    path = shared_scene(SPHERE_DIFFUSE)
+    path = course_twin(SPHERE_DIFFUSE)
     small = {"film.width": 40, "film.height": 30, "renderer.bsdfSamples": 8}
     a = renders(path, {**small, "renderer.samplingStrategy": "cosineHemisphere"}, [5])[0]
     b = renders(path, {**small, "renderer.samplingStrategy": "bsdf"}, [5])[0]
@@ -381,7 +385,7 @@ REFERENCE_PIXELS = {
     # film 24 x 16: floor and wall, the four plates (Ns 50 .. 10000) with highlights
     VEACH: [(3, 2), (20, 13), (6, 10), (6, 12), (17, 8), (17, 7), (17, 10), (13, 8)],
     # backdrop lit and in penumbra, the Phong sphere and its highlight
-    SPHERE_PHONG: [(2, 14), (9, 8), (8, 6), (14, 13), (11, 7)],
+    SPHERE_PHONG: [(18, 14), (3, 2), (7, 10), (8, 11), (13, 7), (12, 8)],
     # floor, wall, highlights of the four plates (sphere and quad lights)
     "own": [(10, 4), (10, 9), (10, 10), (10, 12), (13, 13), (16, 13), (2, 0)],
 }
@@ -430,6 +434,15 @@ def test_course_scene_renders_finite(toml):
     assert np.all(np.isfinite(image)) and image.max() > 0
 
 
+@pytest.mark.parametrize("toml", sorted(p.name for p in (TWINS / "sphere").glob("*.toml")))
+def test_sphere_twin_scene_renders_finite(toml):
+    path = TWINS / "sphere" / toml
+    desc = load_description(path, warn=False)
+    assert desc.renderer["type"] == "direct"
+    image = renders(path, {"film.width": 40, "film.height": 30, "renderer.spp": 1}, [0])[0]
+    assert np.all(np.isfinite(image)) and image.max() > 0
+
+
 @pytest.mark.parametrize("variant", ["mis", "mis_power", "mis_light", "mis_bsdf"])
 def test_own_mis_scene_renders_finite(variant):
     image = renders(SCENES / "mis" / f"{variant}.toml", {"film.width": 48, "film.height": 32, "renderer.spp": 1},
@@ -460,13 +473,13 @@ def test_no_samples_is_an_error(kind, ne, nb):
                                       "renderer.bsdfSamples": nb})
 
 
-def test_programs_hold_only_what_the_scene_needs(shared):
-    diffuse = clrender.load_scene(shared_scene(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "bsdf",
+def test_programs_hold_only_what_the_scene_needs():
+    diffuse = clrender.load_scene(course_twin(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "bsdf",
                                                                 "renderer.bsdfSamples": 1})
     source = diffuse.program_source()
     assert "HAS_PHONG" not in source.split('#line 1 "common.h"')[0]
     assert "emitters_sphere.cl" not in diffuse.integrator.files()
-    cone = clrender.load_scene(shared_scene(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "solidAngle"})
+    cone = clrender.load_scene(course_twin(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "solidAngle"})
     assert "emitters_sphere.cl" in cone.integrator.files()
     assert "HAS_MESH_EMITTERS" not in cone.integrator.defines()
     own = clrender.load_scene(OWN_MIS)
