@@ -144,6 +144,8 @@ def grid(root):
     across = np.array([np.sin(tilt), np.cos(tilt), 0.0])
     center = np.array([-3.1, 2.0, 0.0])
     z = np.array([0.0, 0.0, 1.0])
+    # 1.2 x 1.6: small enough that 12 renders of area sampling resolve a 1%
+    # bias in the floor's blocks (tests/test_polygonal.py).
     light = quad(*(center + a * 0.6 * across + b * 0.8 * z for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))))
     obj.shape("light", "light", flat(facing(light, normal)))
     obj.shape("floor", "diffuse", flat(floor(4.5, 7.0)))
