@@ -13,7 +13,7 @@ import pytest
 from clrender.scene.loader import load_description
 
 import test_loader
-from conftest import SCENES, TWINS, course_twin, shared_scene
+from conftest import SCENES, TWINS, course_twin
 
 TWIN_TOMLS = sorted(TWINS.glob("*/*.toml"))
 # course path of every twin TOML: a3 holds the sphere, a4 the rest
@@ -82,19 +82,20 @@ def _sections(path):
     return data
 
 
-@pytest.mark.parametrize("toml", TWIN_TOMLS, ids=lambda p: p.stem)
-def test_twin_has_the_course_scene_structure(toml):
-    """Course compatibility (skips without ../shared): the twin's camera, film
-    and renderer keys are the course scene's; its emitters are of the same
+def test_twins_have_the_course_scenes_structure(shared):
+    """Course compatibility (skips without ../shared): each twin's camera, film
+    and renderer keys are its course scene's; its emitters are of the same
     kinds, its materials of the same models."""
-    course = shared_scene(COURSE[toml])
-    assert _sections(toml) == _sections(course)
-    twin, theirs = (load_description(p, warn=False) for p in (toml, course))
-    assert [e.is_sphere for e in twin.emitters] == [e.is_sphere for e in theirs.emitters]
 
     def models(desc):
         return sorted({(m.illum == 7, m.ns if m.illum != 7 else 0.0) for m in desc.materials if not m.is_emitter})
-    assert models(twin) == models(theirs)
+
+    for toml in TWIN_TOMLS:
+        course = shared / COURSE[toml]
+        assert _sections(toml) == _sections(course), toml.stem
+        twin, theirs = (load_description(p, warn=False) for p in (toml, course))
+        assert [e.is_sphere for e in twin.emitters] == [e.is_sphere for e in theirs.emitters], toml.stem
+        assert models(twin) == models(theirs), toml.stem
 
 
 def test_course_twin_names_its_missing_twins():
