@@ -4,7 +4,6 @@ commands as README.md gives them (the test command on a subset of the
 suite, so that CI does not run the suite twice)."""
 
 import os
-from pathlib import Path
 import re
 import shutil
 import subprocess
