@@ -30,6 +30,8 @@ SHARED = REPO.parent / "shared" / "tinyrender"
 sys.path.insert(0, str(REPO / "host"))
 
 VEACH = SHARED / "a4" / "veach_final" / "tinyrender" / "veach_color_mis_offline.toml"
+if not VEACH.exists():
+    VEACH = REPO / "scenes" / "mis" / "mis.toml"     # the project's own Veach-like plates
 
 
 def random_soup(count, seed=0, size=0.01):

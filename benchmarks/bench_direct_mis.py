@@ -33,6 +33,8 @@ import clrender
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENE = REPO.parent / "shared" / "tinyrender" / "a4" / "veach_test" / "tinyrender" / "veach_mis.toml"
+if not DEFAULT_SCENE.exists():
+    DEFAULT_SCENE = REPO / "scenes" / "mis" / "mis.toml"     # the project's own Veach-like plates
 
 # (label, emitterSamples, bsdfSamples, spp, heuristic)
 CONFIGS = [
