@@ -288,8 +288,8 @@ def test_running_mean_pass_count_and_camera_move(gl):
         np.testing.assert_array_equal(moved, view.raster.read_raster())
         view.run_pass()
         assert view.passes == 1
-        # Pass indices are never reused, so a new view gets fresh samples.
-        assert view.next_pass_index == 4
+        # A new view starts its sample sequence again, as one render of it.
+        assert view.next_pass_index == 1
     finally:
         view.close()
 

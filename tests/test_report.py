@@ -112,11 +112,14 @@ def test_select_methods():
 
 # ---------------------------------------------------------------- runs
 
-def test_closed_form_report_converges(tmp_path):
-    """Unshadowed area sampling against the analytic image: the error of the
-    running mean falls like 1 / passes (an independent pass each time)."""
-    report = run_report(course_twin(GRID + "grid_analytic.toml"), TINY, budget=60.0,
-                        methods=["area"], samples=2, max_passes=32, log=lambda m: None)
+@pytest.mark.parametrize("sampler", ["independent", "sobol"])
+def test_closed_form_report_converges(tmp_path, sampler):
+    """Unshadowed area sampling against the analytic image: with independent
+    samples the error of the running mean falls like 1 / passes; the report's
+    passes continue one Sobol sequence, whose stratification across passes
+    makes it fall faster."""
+    report = run_report(course_twin(GRID + "grid_analytic.toml"), dict(TINY, **{"renderer.sampler": sampler}),
+                        budget=60.0, methods=["area"], samples=2, max_passes=32, log=lambda m: None)
     assert report["reference"]["kind"] == "closed form"
     (entry,) = report["estimators"]
     assert entry["overrides"]["renderer.pixelJitter"] is False
@@ -124,7 +127,10 @@ def test_closed_form_report_converges(tmp_path):
     assert len(rec) == 32 and rec[-1]["passes"] == 32
     assert all(b["seconds"] > a["seconds"] for a, b in zip(rec, rec[1:]))
     ratio = rec[0]["relmse"] / rec[-1]["relmse"]
-    assert 16 < ratio < 64          # 32 expected
+    if sampler == "independent":
+        assert 16 < ratio < 64          # 32 expected
+    else:
+        assert ratio > 128              # better than 1 / passes by 4x at least
     assert entry["nonfinite_passes"] == 0
     assert entry["speedup_vs_baseline"] == pytest.approx(1.0)
     assert report["target_relmse"] == rec[-1]["relmse"]

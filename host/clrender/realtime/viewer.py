@@ -125,7 +125,7 @@ class HybridView:
                                          glossy=self.glossy)
         self.accum = ResidualAccumulator(self.width, self.height)
         self._worker = None
-        self.next_pass_index = 0      # Philox counter of the next pass, never reused
+        self.next_pass_index = 0      # sample-sequence pass of the next residual pass of this view
         # Medians of recent timings; the first raster pass (which compiles
         # the shaders on the GL side) and the first residual pass (which
         # builds the BVH and the program) count only until others come.
@@ -173,7 +173,11 @@ class HybridView:
             self.clear_residual()
 
     def clear_residual(self):
+        """A new view starts its sample sequence again, so its first passes
+        are stratified as one render (passes in flight are refused by
+        generation)."""
         self.accum.clear()
+        self.next_pass_index = 0
         self.raster.upload_residual(None)
 
     # residual passes

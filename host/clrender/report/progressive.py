@@ -1,6 +1,6 @@
-"""Progressive rendering: independent one-pass images (a different seed per
-pass), their running mean, and the error after each pass against the
-reference.
+"""Progressive rendering: one-pass images, pass k of one sample sequence
+(the same seed, first_pass = k), their running mean, and the error after
+each pass against the reference.
 
 Estimators take their passes in turn (round robin), so that a change in the
 machine's load during the run weighs on all of them alike.  Each clock
@@ -23,11 +23,11 @@ WARMUP_SEED = 0x7FFF0000
 FIRST_SEED = 1
 
 
-def quiet_render(scene, seed, passes=1):
+def quiet_render(scene, seed, passes=1, first_pass=0):
     """render(), counting (not printing) its non-finite-sample warnings."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        image = render(scene, seed=seed, passes=passes)
+        image = render(scene, seed=seed, passes=passes, first_pass=first_pass)
     bad = sum(1 for w in caught if issubclass(w.category, RuntimeWarning) and "non-finite" in str(w.message))
     return image, bad
 
@@ -54,7 +54,9 @@ class Progressive:
 
     def step(self):
         start = time.perf_counter()
-        image, bad = quiet_render(self.scene, self.first_seed + self.passes)
+        # Pass k of one sample sequence: the running mean of k passes is a
+        # render of k passes, stratified across them by the Sobol sampler.
+        image, bad = quiet_render(self.scene, self.first_seed, first_pass=self.passes)
         self.accum += image
         self.elapsed += time.perf_counter() - start
         self.nonfinite += bad
