@@ -348,14 +348,19 @@ def direct_light(scene, occluders, emitters, p, n, wo, material, rel_tol=1e-4, m
     """(L, estimated absolute error, points used) at shading point p.
 
     Starts from every emitter triangle subdivided until it subtends less than
-    min_angle (default: the Phong lobe's width / 4, at most 0.1 rad), then
+    min_angle (default: the Phong lobe's width / 4 within 8 widths of the
+    lobe's axis, elsewhere 0.1 rad), then
     splits the triangles with the largest |children - parent| until the sum of
     those differences is below rel_tol of L."""
     sh = Shading(scene, occluders, p, n, wo, material)
+    lobe_axis, lobe_reach = None, None
     if min_angle is None:
         min_angle = 0.1
         if material.illum != 7 and material.ks.max() > 0.0:
             min_angle = min(min_angle, 0.25 * math.sqrt(2.0 / material.ns))
+            if min_angle < 0.1:
+                lobe_axis = 2.0 * (n @ wo) * n - wo
+                lobe_reach = 8.0 * math.sqrt(1.0 / material.ns)
     total, err_sum, points = np.zeros(3), 0.0, 0
     leaves = []     # (corners, normals, ng, ke, shape, free, own estimate)
     for em in emitters:
@@ -365,6 +370,12 @@ def direct_light(scene, occluders, emitters, p, n, wo, material, rel_tol=1e-4, m
             size = np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2).max(axis=1)
             reach = np.linalg.norm(corners - p, axis=2).min(axis=1)
             big = size > min_angle * reach
+            if lobe_axis is not None:
+                # Only near the lobe: 8 widths out, cos^n < 1e-13 of its peak.
+                centre = corners.mean(axis=1) - p
+                centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+                off = np.arccos(np.clip(centre @ lobe_axis, -1.0, 1.0)) - size / reach
+                big &= off < lobe_reach
             if not big.any():
                 break
             c2, n2, parent = _children(corners[big], normals[big])
