@@ -5,10 +5,11 @@ of Veach's scene and of the own MIS scene, for every strategy.
 
 Each case renders `RUNS` independent images (fixed seeds, pixel jitter off),
 so that each pixel's standard error is measured, not assumed.  Two tests at
-once: every pixel's Student t (Bonferroni over the pixels), and the mean of
-the pixels' relative deviations against its standard error, which a bias of
-1% must push over the threshold (checked: the same statistics of the render
-scaled by 0.99 and 1.01 must fail)."""
+once: every pixel's Student t (Bonferroni over the pixels), and the weighted
+mean of the pixels' relative deviations (weights from separate pilot
+renders) against its standard error, which a bias of 1% must push over the
+threshold (checked: the same renders scaled by 0.99 and by 1.01 must fail).
+The reference itself is checked against closed forms at the end."""
 
 import math
 import warnings
