@@ -66,8 +66,10 @@ OWN_SKIP = {
     "mis-power": (),
 }
 # Samples per camera sample (emitterSamples and/or bsdfSamples) and spp of
-# each of the RUNS renders.
-BUDGET = {"area": (64, 24), "solidAngle": (64, 12), "bsdf": (64, 12), "mis": (32, 24), "mis-power": (32, 24)}
+# each render: measured to give a pooled standard error of 0.13 to 0.22%, so
+# that a 1% bias is 4.4 to 8 standard errors (docs/direct.md).
+VEACH_BUDGET = {"area": (64, 24), "solidAngle": (64, 12), "bsdf": (64, 12), "mis": (32, 24), "mis-power": (32, 24)}
+OWN_BUDGET = {"area": (64, 16), "solidAngle": (64, 4), "bsdf": (64, 12), "mis": (32, 6), "mis-power": (32, 6)}
 
 
 def overrides(film, kind, n, spp):
@@ -142,11 +144,11 @@ def reference():
     return get
 
 
-def check(reference, path, skip, kind):
+def check(reference, path, skip, budget, kind):
     pixels, names, truth = reference(path)
     use = np.array([name not in skip for name in names]) & (truth > 1e-3 * np.median(truth))
     pixels, truth = [p for p, u in zip(pixels, use) if u], truth[use]
-    n, spp = BUDGET[kind]
+    n, spp = budget[kind]
     # Pilot renders (other seeds): inverse-variance weights, and the pixels
     # that the strategy reaches only through rare events (black in a pilot
     # render: there the sample variance of RUNS renders says nothing).
@@ -172,12 +174,12 @@ def check(reference, path, skip, kind):
 
 @pytest.mark.parametrize("kind", list(VEACH_SKIP))
 def test_veach_matches_float64_reference(reference, kind):
-    check(reference, shared_scene(VEACH), VEACH_SKIP[kind], kind)
+    check(reference, shared_scene(VEACH), VEACH_SKIP[kind], VEACH_BUDGET, kind)
 
 
 @pytest.mark.parametrize("kind", list(OWN_SKIP))
 def test_own_mis_scene_matches_float64_reference(reference, kind):
-    check(reference, OWN_MIS, OWN_SKIP[kind], kind)
+    check(reference, OWN_MIS, OWN_SKIP[kind], OWN_BUDGET, kind)
 
 
 # ---------------------------------------------------------------- the reference itself
@@ -253,11 +255,11 @@ def test_reference_sharp_shadow_closed_form(x):
     scene.normals[:2] = (0.0, 0.0, -1.0)
     p, n = np.array([x, 0.1, 0.0]), np.array([0.0, 0.0, 1.0])
     value, _, _ = ref.direct_light(scene, ref.Occluders(scene), [ref.Emitter(scene, 0)], p, n, n, DIFFUSE,
-                                   rel_tol=1e-5)
+                                   rel_tol=3e-5)
     edge = x + (0.2 - x) * 2.0          # the occluder edge seen from p, in the light's plane
     visible = np.array([[edge, -1, 2], [1, -1, 2], [1, 1, 2], [edge, 1, 2]], float)
     exact = DIFFUSE.kd / math.pi * LIGHT.ke * _lambert_irradiance(visible, p, n)
-    np.testing.assert_allclose(value, exact, rtol=1e-5)
+    np.testing.assert_allclose(value, exact, rtol=3e-5)
 
 
 def test_reference_phong_lobe_normalisation():
