@@ -68,12 +68,34 @@ Polygon polygon_clip(const Polygon* in, float3 plane)
     return out;
 }
 
+// x y - z w to about 1.5 ulps (Kahan's algorithm: the fma recovers the
+// rounding error of z w exactly), where the plain expression cancels.
+float difference_of_products(float x, float y, float z, float w)
+{
+    float zw = z * w;
+    float error = fma(-z, w, zw);
+    return fma(x, y, -zw) + error;
+}
+
+// a x e, each component to about 1.5 ulps of itself.  Plain float32 loses
+// eps |a| |e| per component, which is all of |a x e| = |e| dist when the
+// edge's line passes at dist << |a| from the shading point: the edge two
+// triangles of a huge light share passes right above the floor points under
+// it (|a| / dist up to 1e6), and its term decides how the light splits
+// between the two.
+float3 polygon_cross(float3 a, float3 e)
+{
+    return (float3)(difference_of_products(a.y, e.z, a.z, e.y),
+                    difference_of_products(a.z, e.x, a.x, e.z),
+                    difference_of_products(a.x, e.y, a.y, e.x));
+}
+
 // Theta_e (Gamma_e . axis) for the edge from a to b = a + e, Gamma_e =
 // unit(a x b).  Theta = atan2(|c|, a.b) with c = a x e kept unnormalised: no
 // acos of a rounded dot product and no division by a vanishing norm.
 float polygon_edge_term(float3 a, float3 e, float3 b, float3 axis)
 {
-    float3 c = cross(a, e);
+    float3 c = polygon_cross(a, e);
     float cn = length(c);
     return cn > 0.0f ? atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0f;
 }
@@ -148,7 +170,9 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
         }
         return sum;
     }
-    float inv_scale = 1.0f / d_min;
+    // A power of two: exact, so the edge terms two triangles share stay
+    // those of the same line (a rounded 1 / d_min would move it by eps |a|).
+    float inv_scale = ldexp(1.0f, -ilogb(d_min));
     a0 *= inv_scale;
     a1 *= inv_scale;
     a2 *= inv_scale;
@@ -169,4 +193,51 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
     }
     // Counter-clockwise around n_light seen from its front gives a negative sum.
     return fmax(0.0f, -sum * (0.5f * M_1_PI_F));
+}
+
+// F of one emitter (triangles first .. first + count - 1 of emitter_tris).
+// For a planar emitter the host adds a block of records (device_scene.py,
+// boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
+// block, -1 if none); the block holds (bounding centre, radius), (emitting
+// normal, as_float(edge count)), then (start, exact edge vector) per
+// boundary edge.  When such an emitter lies wholly above the horizon and is
+// not small, the edge sum runs over its boundary alone: the edges two of its
+// triangles share would cancel, but only up to a sliver an ulp of the
+// light's size wide, which under a light much larger than its height is a
+// large relative error (see emitter_outlines).  Otherwise, triangle by
+// triangle (clipped, or by Radon's rule when small).  glsl/analytic.frag
+// does the same.
+float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3 n)
+{
+    int block = as_int(s->emitter_tris[4 * first + 1].w);
+    if (block >= 0) {
+        float4 bounds = s->emitter_tris[block];
+        float4 plane = s->emitter_tris[block + 1];
+        float radius = bounds.w;
+        if (2.0f * radius >= POLYGON_SMALL_RATIO * (length(bounds.xyz - p) + radius)) {
+            float3 start = s->emitter_tris[block + 2].xyz - p;
+            if (dot(start, plane.xyz) >= 0.0f) {
+                return 0.0f;  // behind the emitting face
+            }
+            float inv_scale = ldexp(1.0f, -ilogb(length(start)));
+            float sum = 0.0f;
+            float lowest = 1.0f;
+            int edges = as_int(plane.w);
+            for (int k = 0; k < edges; ++k) {
+                float3 a = (s->emitter_tris[block + 2 + 2 * k].xyz - p) * inv_scale;
+                float3 e = s->emitter_tris[block + 3 + 2 * k].xyz * inv_scale;
+                lowest = fmin(lowest, dot(a, n));
+                sum += polygon_edge_term(a, e, a + e, n);
+            }
+            if (lowest >= 0.0f) {
+                return fmax(0.0f, -sum * (0.5f * M_1_PI_F));
+            }
+        }
+    }
+    float sum = 0.0f;
+    for (int t = first; t < first + count; ++t) {
+        sum += triangle_form_factor(s->emitter_tris[4 * t].xyz - p, s->emitter_tris[4 * t + 1].xyz,
+                                    s->emitter_tris[4 * t + 2].xyz, s->emitter_tris[4 * t + 3].xyz, n);
+    }
+    return sum;
 }

@@ -23,23 +23,16 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
     int exponent = (int)b->exponent;
 #endif
     for (int e = 0; e < s->num_emitters; ++e) {
-        float form_factor = 0.0f;
+        int first = emitter_first_tri(s, e);
+        float form_factor = emitter_form_factor(s, first, emitter_tri_count(s, e), sh->p, sh->n);
 #ifdef BONUS
         float moment = 0.0f;
-#endif
-        int first = emitter_first_tri(s, e);
-        for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+        for (int t = first; b->phong && t < first + emitter_tri_count(s, e); ++t) {
             float3 a0 = s->emitter_tris[4 * t].xyz - sh->p;
-            float3 e0 = s->emitter_tris[4 * t + 1].xyz;
-            float3 e1 = s->emitter_tris[4 * t + 2].xyz;
-            float3 n_light = s->emitter_tris[4 * t + 3].xyz;
-            form_factor += triangle_form_factor(a0, e0, e1, n_light, sh->n);
-#ifdef BONUS
-            if (b->phong) {
-                moment += triangle_phong_moment(a0, e0, e1, n_light, sh->n, wr, exponent);
-            }
-#endif
+            moment += triangle_phong_moment(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz,
+                                            s->emitter_tris[4 * t + 3].xyz, sh->n, wr, exponent);
         }
+#endif
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
         float3 value = b->kd * form_factor;
 #ifdef BONUS

@@ -121,7 +121,7 @@ def test_raster_data_paths_agree(gl, scene):
 
 
 def test_boundary_edges_of_a_fan_and_of_unmatched_triangles():
-    from clrender.realtime.raster import boundary_edges
+    from clrender.runtime.device_scene import boundary_edges
     # A convex hexagon fanned from vertex 0: 4 triangles, 12 edges, 6 on the boundary.
     ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 7)[:-1]])
     tris = [(ring[0], ring[i], ring[i + 1]) for i in range(1, 5)]
@@ -168,7 +168,7 @@ def test_residual_pixel_lands_on_fragment(gl):
             hit = interior & (rays[..., 3] >= 0)
             extent = np.linalg.norm(scene.bounds[1] - scene.bounds[0])
             assert np.abs(fragments[..., :3] - rays[..., :3])[hit].max() < 1e-4 * extent
-            vectors = camera_vectors(camera, width, height)
+            vectors = camera_vectors(camera, width, height, scene.origin)
             matrix = raster_matrix(vectors, *scene.depth_range(vectors))
             pixels = project_to_pixels(matrix, rays[..., :3][hit].astype(np.float64), width, height)
             ys, xs = np.nonzero(hit)

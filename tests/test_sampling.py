@@ -446,7 +446,7 @@ def test_emitter_area_sampling(prog, tmp_path, emitter):
     cl.Kernel(program, "t_emitter_area")(queue, (N,), None, *scene_args, cltest.to_device(context, u),
                            np.int32(emitter), out_buf)
     cl.enqueue_copy(queue, out, out_buf)
-    points, pdf = out[0::2, :3].astype(float), out[0::2, 3].astype(float)
+    points, pdf = out[0::2, :3].astype(float) + arrays.origin, out[0::2, 3].astype(float)
 
     shape = desc.shapes[desc.emitters[emitter].shape]
     tris = desc.geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count]

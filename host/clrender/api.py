@@ -79,7 +79,7 @@ def render(scene, seed=0, progress=False, passes=None):
     width, height = scene.width, scene.height
     out = np.empty((height * width, 4), dtype=np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
-    fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
+    fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
     total = scene.integrator.passes() if passes is None else passes
     accum = np.zeros((height * width, 3), dtype=np.float64)
     bar = Progress(total, label=scene.path.name, enabled=progress)

@@ -6,7 +6,10 @@ Camera: `raster_matrix` turns the four vectors of camera.camera_vectors (the
 very numbers the ray-traced kernels get through camera_args) into a
 view-projection matrix whose clip x / w and y / w are exactly the film
 coordinates sx, sy of camera.cl's camera_ray_dir, so fragment (x, y) is
-shaded at the point the ray through pixel center (x, y) hits.
+shaded at the point the ray through pixel center (x, y) hits.  Like the
+kernels' buffers, the GL buffers hold camera-relative positions
+(runtime/device_scene.py, camera_relative), and the matrix and the eye
+uniform are relative to the same origin.
 """
 
 import time
@@ -14,38 +17,16 @@ import time
 import numpy as np
 
 from ..camera import camera_vectors
-from ..runtime.device_scene import material_records
+from ..runtime.device_scene import camera_relative, emitter_outlines, material_records
 from .shaders import build_program, glsl_exists
 
 TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
 NEAR_FRACTION = 1e-3              # near plane = this fraction of the far distance, at least
-PLANAR_TOLERANCE = 1e-6           # relative: normals and vertex offsets from the plane
 
 
-def boundary_edges(starts, vectors):
-    """Indices of the directed triangle edges (start points, exact edge
-    vectors, (3T, 3) each) not cancelled by the same edge run the other way
-    in another triangle: Lambert's edge sum over them equals the sum over
-    all triangles when nothing is clipped.  Matching is exact (float32
-    endpoints); an unmatched interior edge is kept, which stays correct."""
-    starts32 = np.asarray(starts, dtype=np.float32)
-    ends32 = (np.asarray(starts, dtype=np.float64) + vectors).astype(np.float32)
-    keys = [(tuple(a), tuple(b)) for a, b in zip(starts32.tolist(), ends32.tolist())]
-    count = {}
-    for key in keys:
-        count[key] = count.get(key, 0) + 1
-    seen = {}
-    keep = []
-    for index, (a, b) in enumerate(keys):
-        seen[(a, b)] = seen.get((a, b), 0) + 1
-        # Keep the copies of a -> b beyond the number of b -> a copies.
-        if seen[(a, b)] > count.get((b, a), 0):
-            keep.append(index)
-    return np.array(keep, dtype=np.int64)
-
-
-def pack_emitters(desc):
-    """(N, 4) float32 records read by glsl/analytic.frag: per emitter
+def pack_emitters(desc, relative):
+    """(N, 4) float32 records read by glsl/analytic.frag, positions from
+    `relative` (camera_relative(desc)): per emitter
     (Ke, planar), (plane normal, radius), (center, 0), (first triangle record,
     triangle count, first edge record, edge count); then four records per
     emitter triangle (v0, v1 - v0, v2 - v1, normal); then two per boundary
@@ -54,33 +35,22 @@ def pack_emitters(desc):
     emitters = desc.emitters
     head = np.zeros((4 * len(emitters), 4))
     tris = np.zeros((4 * len(et.area), 4))
-    tris[0::4, :3], tris[1::4, :3], tris[2::4, :3], tris[3::4, :3] = et.v0, et.e0, et.e1, et.normal
+    v0 = relative.emitter_v0
+    tris[0::4, :3], tris[1::4, :3], tris[2::4, :3], tris[3::4, :3] = v0, et.e0, et.e1, et.normal
     tri_base = len(head)
     edges = []
     edge_base = tri_base + len(tris)
-    for index, e in enumerate(emitters):
-        sl = slice(e.first_tri, e.first_tri + e.tri_count)
-        v0, e0, e1, normal = et.v0[sl], et.e0[sl], et.e1[sl], et.normal[sl]
-        corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1)
-        lo, hi = corners.reshape(-1, 3).min(axis=0), corners.reshape(-1, 3).max(axis=0)
-        center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-        n0 = normal[0]
-        offsets = (corners.reshape(-1, 3) - v0[0]) @ n0
-        planar = bool(np.all(np.abs(normal - n0) <= PLANAR_TOLERANCE)
-                      and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
+    for index, (e, outline) in enumerate(zip(emitters, emitter_outlines(desc, relative))):
         first_edge, edge_count = 0, 0
-        if planar:
-            starts = corners.reshape(-1, 3)
-            vectors = np.stack([e0, e1, -(e0 + e1)], axis=1).reshape(-1, 3)
-            keep = boundary_edges(starts, vectors)
+        if outline.planar:
             first_edge = edge_base + 2 * sum(len(x) // 2 for x in edges)
-            block = np.zeros((2 * len(keep), 4))
-            block[0::2, :3], block[1::2, :3] = starts[keep], vectors[keep]
+            block = np.zeros((2 * len(outline.starts), 4))
+            block[0::2, :3], block[1::2, :3] = outline.starts, outline.vectors
             edges.append(block)
-            edge_count = len(keep)
-        head[4 * index] = (*e.radiance, 1.0 if planar else 0.0)
-        head[4 * index + 1] = (*n0, radius)
-        head[4 * index + 2] = (*center, 0.0)
+            edge_count = len(outline.starts)
+        head[4 * index] = (*e.radiance, 1.0 if outline.planar else 0.0)
+        head[4 * index + 1] = (*outline.normal, outline.radius)
+        head[4 * index + 2] = (*outline.center, 0.0)
         head[4 * index + 3] = (tri_base + 4 * e.first_tri, e.tri_count, first_edge, edge_count)
     records = np.concatenate([head, tris] + edges) if edges else np.concatenate([head, tris])
     if len(records) >= 2 ** 24:
@@ -128,10 +98,12 @@ def project_to_pixels(matrix, points, width, height):
 
 class RasterScene:
     """Vertex and emitter-triangle arrays of a scene description (numpy only:
-    no BVH, no OpenCL)."""
+    no BVH, no OpenCL); positions relative to `origin` (camera_relative)."""
 
     def __init__(self, desc):
         geometry = desc.geometry
+        relative = camera_relative(desc)
+        self.origin = relative.origin
         records = material_records(desc.materials)
         shape_material = np.array([s.material for s in desc.shapes], dtype=np.int64)
         shape_emitter = np.array([s.emitter for s in desc.shapes], dtype=np.int64)
@@ -141,7 +113,7 @@ class RasterScene:
 
         corners = len(tri_shape) * 3
         vertices = np.zeros((corners, 14), dtype=np.float32)
-        vertices[:, 0:3] = geometry.positions.reshape(-1, 3)
+        vertices[:, 0:3] = relative.positions.reshape(-1, 3)
         vertices[:, 3:6] = geometry.normals.reshape(-1, 3)
         kd = records[3 * tri_material, :3]
         ks = records[3 * tri_material + 1, :4]
@@ -153,11 +125,11 @@ class RasterScene:
         self.surface_vertices = np.ascontiguousarray(vertices[~per_corner])
         self.emitter_vertices = np.ascontiguousarray(vertices[per_corner])
 
-        self.records = pack_emitters(desc)
+        self.records = pack_emitters(desc, relative)
         self.num_emitters = len(desc.emitters)
         self.tri_count = len(desc.emitter_tris.area)
 
-        positions = geometry.positions.reshape(-1, 3)
+        positions = relative.positions.reshape(-1, 3)
         self.bounds = (positions.min(axis=0), positions.max(axis=0))
 
     def depth_range(self, vectors):
@@ -268,7 +240,7 @@ class Raster:
             self.data.bind_to_uniform_block(0)
 
     def matrix(self, camera):
-        vectors = camera_vectors(camera, self.width, self.height)
+        vectors = camera_vectors(camera, self.width, self.height, self.scene.origin)
         near, far = self.scene.depth_range(vectors)
         return raster_matrix(vectors, near, far), vectors[0]
 

@@ -92,7 +92,7 @@ class ResidualRenderer:
         if key not in self._out:
             self._out[key] = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 16)
         out_buf = self._out[key]
-        args = (scene.device_scene.args + camera_args(camera, width, height)
+        args = (scene.device_scene.args + camera_args(camera, width, height, scene.arrays.origin)
                 + [np.uint32(self.seed), np.uint32(pass_index)]
                 + scalar_args(self.samples, self.alpha) + [out_buf])
         kernel(queue_, (width, height), None, *args)

@@ -1,5 +1,15 @@
 """Scene arrays in the layouts the kernels read (see cl_kernels/common.h,
-bsdf.cl, emitters.cl, bvh.cl), and their OpenCL buffers."""
+bsdf.cl, emitters.cl, bvh.cl), and their OpenCL buffers.
+
+Every position the device sees (OpenCL buffers and the raster pass's GL
+buffers alike) is camera-relative: camera_relative subtracts the scene
+camera's eye in float64, before anything is rounded to float32, so that the
+BVH, the hit points and the closed forms all work with small numbers near
+the viewer, wherever the scene lies in the world.  A scene translated by
+1e5 renders as at the origin.
+"""
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,12 +46,119 @@ def material_records(materials):
     return out
 
 
+@dataclass
+class RelativePositions:
+    """The positions of a scene description minus `origin`, float64."""
+    origin: np.ndarray              # (3,) world position of the device's origin
+    positions: np.ndarray           # (T, 3, 3) triangle corners
+    emitter_v0: np.ndarray          # (E, 3) first vertex of each emitter triangle
+    emitter_centers: np.ndarray     # (N, 3) TinyRender sphere centres
+
+
+def camera_relative(desc):
+    """The one place where positions leave the world frame: everything
+    positional is shifted by the scene camera's eye (edges, normals and
+    radii are differences and stay as they are)."""
+    origin = np.asarray(desc.camera["eye"], dtype=np.float64)
+    centers = np.array([np.asarray(e.center, np.float64) for e in desc.emitters]).reshape(-1, 3)
+    return RelativePositions(origin, desc.geometry.positions - origin, desc.emitter_tris.v0 - origin,
+                             centers - origin)
+
+
+PLANAR_TOLERANCE = 1e-6           # relative: normals and vertex offsets from the plane
+
+
+def boundary_edges(starts, vectors):
+    """Indices of the directed triangle edges (start points, exact edge
+    vectors, (3T, 3) each) not cancelled by the same edge run the other way
+    in another triangle: Lambert's edge sum over them equals the sum over
+    all triangles when nothing is clipped.  Matching is exact (float32
+    endpoints); an unmatched interior edge is kept, which stays correct."""
+    starts32 = np.asarray(starts, dtype=np.float32)
+    ends32 = (np.asarray(starts, dtype=np.float64) + vectors).astype(np.float32)
+    keys = [(tuple(a), tuple(b)) for a, b in zip(starts32.tolist(), ends32.tolist())]
+    count = {}
+    for key in keys:
+        count[key] = count.get(key, 0) + 1
+    seen = {}
+    keep = []
+    for index, (a, b) in enumerate(keys):
+        seen[(a, b)] = seen.get((a, b), 0) + 1
+        # Keep the copies of a -> b beyond the number of b -> a copies.
+        if seen[(a, b)] > count.get((b, a), 0):
+            keep.append(index)
+    return np.array(keep, dtype=np.int64)
+
+
+@dataclass
+class EmitterOutline:
+    """What the boundary shortcut of the closed form needs of one emitter."""
+    center: np.ndarray          # (3,) bounding-box centre (camera-relative)
+    radius: float               # half the bounding-box diagonal
+    normal: np.ndarray          # (3,) emitting normal of its first triangle
+    planar: bool
+    starts: np.ndarray          # (K, 3) boundary edges of a planar emitter (camera-relative)
+    vectors: np.ndarray         # (K, 3) their exact edge vectors
+
+
+def emitter_outlines(desc, relative):
+    """Per emitter: bounds, and for a planar one its boundary edges.  The
+    edges two triangles share cancel in Lambert's sum in exact arithmetic,
+    not in float32: their triangles' corners are reconstructed from rounded
+    vertices and edges, so the two copies of a shared edge can lie an ulp of
+    the light's size apart, and under a light much larger than its height
+    (|a| / dist up to 1e6) that sliver is a relative error of up to 1e-2.
+    Summing the boundary alone has no such edge at all."""
+    et = desc.emitter_tris
+    out = []
+    for e in desc.emitters:
+        sl = slice(e.first_tri, e.first_tri + e.tri_count)
+        v0, e0, e1, normal = relative.emitter_v0[sl], et.e0[sl], et.e1[sl], et.normal[sl]
+        corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1).reshape(-1, 3)
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+        n0 = normal[0]
+        offsets = (corners - v0[0]) @ n0
+        planar = bool(np.all(np.abs(normal - n0) <= PLANAR_TOLERANCE)
+                      and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
+        starts = vectors = np.zeros((0, 3))
+        if planar:
+            vectors = np.stack([e0, e1, -(e0 + e1)], axis=1).reshape(-1, 3)
+            keep = boundary_edges(corners, vectors)
+            starts, vectors = corners[keep], vectors[keep]
+        out.append(EmitterOutline(center, radius, n0, planar, starts, vectors))
+    return out
+
+
+def boundary_blocks(outlines, base):
+    """float4 records appended to emitter_tris from index `base` (the layout
+    of polygon.cl, emitter_form_factor): per planar emitter (centre, radius),
+    (normal, edge count), then (start, edge vector) per boundary edge; and
+    each emitter's block index (-1 when not planar)."""
+    blocks, index = [], []
+    for o in outlines:
+        if not o.planar:
+            index.append(-1)
+            continue
+        index.append(base + sum(len(b) for b in blocks))
+        block = np.zeros((2 + 2 * len(o.starts), 4), dtype=np.float32)
+        block[0] = (*o.center, o.radius)
+        block[1, :3] = o.normal
+        block[1, 3] = _int_bits(len(o.starts))
+        block[2::2, :3], block[3::2, :3] = o.starts, o.vectors
+        blocks.append(block)
+    return (np.concatenate(blocks) if blocks else np.zeros((0, 4), np.float32)), index
+
+
 class HostArrays:
-    """Everything the kernels read, as numpy arrays, BVH built once."""
+    """Everything the kernels read, as numpy arrays, BVH built once;
+    positions relative to `origin` (camera_relative)."""
 
     def __init__(self, desc):
         geometry = desc.geometry
-        pos32 = geometry.positions.astype(np.float32)
+        relative = camera_relative(desc)
+        self.origin = relative.origin
+        pos32 = relative.positions.astype(np.float32)
         self.bvh = build_bvh(pos32.min(axis=1), pos32.max(axis=1))
         order = self.bvh.order
         self.tri_order = order
@@ -57,20 +174,23 @@ class HostArrays:
         count = max(len(et.area), 1)
         tris = np.zeros((count, 4, 4), dtype=np.float32)
         if len(et.area):
-            tris[:, 0, :3] = et.v0
+            tris[:, 0, :3] = relative.emitter_v0
             tris[:, 0, 3] = _int_bits(et.emitter)
             tris[:, 1, :3] = et.e0
             tris[:, 2, :3] = et.e1
             tris[:, 3, :3] = et.normal
             tris[:, 3, 3] = et.area
-        self.emitter_tris = tris.reshape(-1, 4)
+        blocks, block_index = boundary_blocks(emitter_outlines(desc, relative), 4 * count)
+        for e, block in zip(desc.emitters, block_index):
+            tris[e.first_tri, 1, 3] = _int_bits(block)
+        self.emitter_tris = np.concatenate([tris.reshape(-1, 4), blocks])
         self.emitter_tri_cdf = np.ones(count, dtype=np.float32)
         self.emitter_tri_cdf[:len(et.cdf)] = et.cdf
         records = np.zeros((3 * max(len(desc.emitters), 1), 4), dtype=np.float32)
         for i, e in enumerate(desc.emitters):
             records[3 * i, :3] = e.radiance
             records[3 * i, 3] = _int_bits(e.first_tri)
-            records[3 * i + 1, :3] = e.center
+            records[3 * i + 1, :3] = relative.emitter_centers[i]
             records[3 * i + 1, 3] = e.radius
             records[3 * i + 2] = (_int_bits(e.tri_count), e.area, _int_bits(e.shape), _int_bits(int(e.is_sphere)))
         self.emitters = records
