@@ -13,28 +13,70 @@
 // "Numerical stability".
 #define POLYGON_SMALL_RATIO 0.1f
 
+// x y - z w to about 1.5 ulps (Kahan's algorithm: the fma recovers the
+// rounding error of z w exactly), where the plain expression cancels.
+float difference_of_products(float x, float y, float z, float w)
+{
+    float zw = z * w;
+    float error = fma(-z, w, zw);
+    return fma(x, y, -zw) + error;
+}
+
+// a x e, each component to about 1.5 ulps of itself.  Plain float32 loses
+// eps |a| |e| per component, which is all of |a x e| = |e| dist when the
+// edge's line passes at dist << |a| from the shading point: under a light
+// much larger than its height (|a| / dist up to 1e6), the edge two of its
+// triangles share passes right above the floor, and its plane decides how
+// the light splits between the two.
+float3 polygon_cross(float3 a, float3 e)
+{
+    return (float3)(difference_of_products(a.y, e.z, a.z, e.y),
+                    difference_of_products(a.z, e.x, a.x, e.z),
+                    difference_of_products(a.x, e.y, a.y, e.x));
+}
+
+// x + y = s + t exactly (Knuth's TwoSum), componentwise; returns s.
+float3 two_sum(float3 x, float3 y, float3* t)
+{
+    float3 s = x + y;
+    float3 y_part = s - x;
+    *t = (x - (s - y_part)) + (y - y_part);
+    return s;
+}
+
 typedef struct {
     float3 v[POLYGON_MAX_VERTS];   // vertex i relative to the shading point
     float3 e[POLYGON_MAX_VERTS];   // edge from vertex i to vertex i + 1
+    float3 c[POLYGON_MAX_VERTS];   // v[i] x v[i + 1]: the normal of the edge's plane, |c| = |v_i| |v_i+1| sin
     int n;
 } Polygon;
 
+// The triangle's vertices are rounded sums of a0 and the edges; the planes
+// of its edges are those of the exact triangle (a0, a0 + e0, a0 + e0 + e1):
+// a rounded corner would turn the plane of an edge that passes close to the
+// point by eps |a| / dist.
 Polygon polygon_triangle(float3 a0, float3 e0, float3 e1)
 {
     Polygon poly;
     poly.n = 3;
+    float3 a1_low, e01_low;
+    float3 a1 = two_sum(a0, e0, &a1_low);
+    float3 e01 = two_sum(e0, e1, &e01_low);
     poly.v[0] = a0;
-    poly.v[1] = a0 + e0;
-    poly.v[2] = a0 + e0 + e1;
+    poly.v[1] = a1;
+    poly.v[2] = a1 + e1;
     poly.e[0] = e0;
     poly.e[1] = e1;
-    poly.e[2] = -(e0 + e1);
+    poly.e[2] = -e01;
+    poly.c[0] = polygon_cross(a0, e0);
+    poly.c[1] = polygon_cross(a1, e1) + cross(a1_low, e1);
+    poly.c[2] = -(polygon_cross(a0, e01) + cross(a0, e01_low));
     return poly;
 }
 
 // Sutherland-Hodgman clip to the half-space dot(x, plane) >= 0.  Pieces of
-// original edges keep scaled exact edge vectors; only the new edge along the
-// clipping plane is a difference of vertices.
+// original edges keep scaled exact edge vectors and the plane of their edge;
+// only the new edge along the clipping plane is a difference of vertices.
 Polygon polygon_clip(const Polygon* in, float3 plane)
 {
     Polygon out;
@@ -48,56 +90,43 @@ Polygon polygon_clip(const Polygon* in, float3 plane)
         float db = dot(in->v[j], plane);
         bool a_in = da >= 0.0f;
         bool b_in = db >= 0.0f;
+        float3 c = in->c[i];
         if (a_in && b_in) {
-            out.v[out.n] = a; out.e[out.n] = e; pending[out.n] = false; out.n++;
+            out.v[out.n] = a; out.e[out.n] = e; out.c[out.n] = c; pending[out.n] = false; out.n++;
         } else if (a_in) {
             float t = da / (da - db);
-            out.v[out.n] = a; out.e[out.n] = t * e; pending[out.n] = false; out.n++;
+            out.v[out.n] = a; out.e[out.n] = t * e; out.c[out.n] = t * c; pending[out.n] = false; out.n++;
             out.v[out.n] = a + t * e; pending[out.n] = true; out.n++;
         } else if (b_in) {
             float t = da / (da - db);
-            out.v[out.n] = a + t * e; out.e[out.n] = (1.0f - t) * e; pending[out.n] = false; out.n++;
+            out.v[out.n] = a + t * e; out.e[out.n] = (1.0f - t) * e; out.c[out.n] = (1.0f - t) * c;
+            pending[out.n] = false; out.n++;
         }
     }
     for (int k = 0; k < out.n; ++k) {
         if (pending[k]) {
             int next = (k + 1 == out.n) ? 0 : k + 1;
             out.e[k] = out.v[next] - out.v[k];
+            out.c[k] = polygon_cross(out.v[k], out.e[k]);
         }
     }
     return out;
 }
 
-// x y - z w to about 1.5 ulps (Kahan's algorithm: the fma recovers the
-// rounding error of z w exactly), where the plain expression cancels.
-float difference_of_products(float x, float y, float z, float w)
+// Theta_e (Gamma_e . axis) for the edge from a to b whose plane has the
+// normal c = a x b, Gamma_e = unit(c).  Theta = atan2(|c|, a.b) with c kept
+// unnormalised: no acos of a rounded dot product and no division by a
+// vanishing norm.
+float polygon_plane_term(float3 c, float3 a, float3 b, float3 axis)
 {
-    float zw = z * w;
-    float error = fma(-z, w, zw);
-    return fma(x, y, -zw) + error;
-}
-
-// a x e, each component to about 1.5 ulps of itself.  Plain float32 loses
-// eps |a| |e| per component, which is all of |a x e| = |e| dist when the
-// edge's line passes at dist << |a| from the shading point: the edge two
-// triangles of a huge light share passes right above the floor points under
-// it (|a| / dist up to 1e6), and its term decides how the light splits
-// between the two.
-float3 polygon_cross(float3 a, float3 e)
-{
-    return (float3)(difference_of_products(a.y, e.z, a.z, e.y),
-                    difference_of_products(a.z, e.x, a.x, e.z),
-                    difference_of_products(a.x, e.y, a.y, e.x));
-}
-
-// Theta_e (Gamma_e . axis) for the edge from a to b = a + e, Gamma_e =
-// unit(a x b).  Theta = atan2(|c|, a.b) with c = a x e kept unnormalised: no
-// acos of a rounded dot product and no division by a vanishing norm.
-float polygon_edge_term(float3 a, float3 e, float3 b, float3 axis)
-{
-    float3 c = polygon_cross(a, e);
     float cn = length(c);
     return cn > 0.0f ? atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0f;
+}
+
+// The same for the edge from a to b = a + e: c = a x e.
+float polygon_edge_term(float3 a, float3 e, float3 b, float3 axis)
+{
+    return polygon_plane_term(polygon_cross(a, e), a, b, axis);
 }
 
 // sum_e Theta_e (Gamma_e . axis) over the edges of a polygon.
@@ -106,7 +135,7 @@ float polygon_edge_sum(const Polygon* poly, float3 axis)
     float sum = 0.0f;
     for (int i = 0; i < poly->n; ++i) {
         int j = (i + 1 == poly->n) ? 0 : i + 1;
-        sum += polygon_edge_term(poly->v[i], poly->e[i], poly->v[j], axis);
+        sum += polygon_plane_term(poly->c[i], poly->v[i], poly->v[j], axis);
     }
     return sum;
 }
@@ -170,24 +199,21 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
         }
         return sum;
     }
-    // A power of two: exact, so the edge terms two triangles share stay
-    // those of the same line (a rounded 1 / d_min would move it by eps |a|).
+    // A power of two: exact, so the planes of the edges stay those of the
+    // inputs (a rounded 1 / d_min would turn them by eps |a| / dist).
     float inv_scale = ldexp(1.0f, -ilogb(d_min));
     a0 *= inv_scale;
-    a1 *= inv_scale;
-    a2 *= inv_scale;
     e0 *= inv_scale;
     e1 *= inv_scale;
-    float h0 = dot(a0, n), h1 = dot(a1, n), h2 = dot(a2, n);
+    Polygon tri = polygon_triangle(a0, e0, e1);
+    float h0 = dot(tri.v[0], n), h1 = dot(tri.v[1], n), h2 = dot(tri.v[2], n);
     float sum;
     if (h0 >= 0.0f && h1 >= 0.0f && h2 >= 0.0f) {
         // Wholly above the horizon, the common case: no clipping.
-        sum = polygon_edge_term(a0, e0, a1, n) + polygon_edge_term(a1, e1, a2, n)
-            + polygon_edge_term(a2, -(e0 + e1), a0, n);
+        sum = polygon_edge_sum(&tri, n);
     } else if (h0 <= 0.0f && h1 <= 0.0f && h2 <= 0.0f) {
         return 0.0f;
     } else {
-        Polygon tri = polygon_triangle(a0, e0, e1);
         Polygon clipped = polygon_clip(&tri, n);
         sum = polygon_edge_sum(&clipped, n);
     }
@@ -195,6 +221,7 @@ float triangle_form_factor(float3 a0, float3 e0, float3 e1, float3 n_light, floa
     return fmax(0.0f, -sum * (0.5f * M_1_PI_F));
 }
 
+#ifdef NEED_ANALYTIC
 // F of one emitter (triangles first .. first + count - 1 of emitter_tris).
 // For a planar emitter the host adds a block of records (device_scene.py,
 // boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
@@ -241,3 +268,4 @@ float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3
     }
     return sum;
 }
+#endif

@@ -232,7 +232,7 @@ float triangle_phong_moment(float3 a0, float3 e0, float3 e1, float3 n_light, flo
     float3 a2 = a1 + e1;
     float d_min = fmin(length(a0), fmin(length(a1), length(a2)));
     float h_max = fmax(length(e0), fmax(length(e1), length(e0 + e1)));
-    float inv_scale = 1.0f / d_min;
+    float inv_scale = ldexp(1.0f, -ilogb(d_min));  // exact (see triangle_form_factor)
     a0 *= inv_scale;
     e0 *= inv_scale;
     e1 *= inv_scale;
@@ -252,7 +252,7 @@ float triangle_phong_moment(float3 a0, float3 e0, float3 e1, float3 n_light, flo
     float lateral = 0.0f;   // sum_i (N.nu_i) E_i
     for (int i = 0; i < poly.n; ++i) {
         int j = (i + 1 == poly.n) ? 0 : i + 1;
-        float3 cr = cross(poly.v[i], poly.e[i]);
+        float3 cr = poly.c[i];
         float crn = length(cr);
         if (!(crn > 0.0f)) {
             continue;

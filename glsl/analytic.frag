@@ -5,12 +5,14 @@
 // Emitter data come from a uniform block, or from a float texture when they
 // do not fit one (DATA_IN_TEXTURE): no cap on the triangle count.
 //
-// Shortcut for planar emitters: the edges two triangles of one emitter share
-// cancel in Lambert's edge sum, so when the whole emitter is above the
-// horizon of the shading point (no clipping) and not so small that its sum
-// cancels in float32, the sum runs over its boundary edges only (10 for the
-// 8-triangle star instead of 24).  Otherwise, or with NO_BOUNDARY_EDGES, the
-// triangles are clipped and summed one by one.
+// Planar emitters, as emitter_form_factor in cl_kernels/polygon.cl: the
+// edges two triangles of one emitter share cancel in Lambert's edge sum, so
+// when the whole emitter is above the horizon of the shading point (no
+// clipping) and not so small that its sum cancels in float32, the sum runs
+// over its boundary edges only (10 for the 8-triangle star instead of 24;
+// and no sliver between two rounded copies of a shared edge, a large error
+// under a light much larger than its height).  Otherwise, or with
+// NO_BOUNDARY_EDGES, the triangles are clipped and summed one by one.
 //
 // GLOSSY (defined by the host only when a material is Phong and the scene
 // asks for bonus = true) adds the analytic Phong lobe, triangle by triangle.
@@ -75,14 +77,14 @@ float emitter_form_factor(int e, vec3 p, vec3 n)
         vec3 to_center = r2.xyz - p;
         float radius = r1.w;
         float dist = length(to_center);
-        // Not small: its edge sum keeps its digits (polygon.cl switches to a
-        // 3-point rule below edge / distance = POLYGON_SMALL_RATIO).
+        // Not small: its edge sum keeps its digits (polygon.cl switches to
+        // Radon's rule below edge / distance = POLYGON_SMALL_RATIO).
         if (2.0 * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
             vec3 start = fetch(index.z).xyz - p;
             if (dot(start, r1.xyz) >= 0.0) {
                 return 0.0;                      // behind the emitting face
             }
-            float inv_scale = inversesqrt(dot(start, start));
+            float inv_scale = polygon_inverse_scale(length(start));
             float sum = 0.0;
             float lowest = 1.0;
             for (int k = 0; k < index.w; ++k) {

@@ -4,6 +4,10 @@
 // against it and against a float64 reference.  Included into fragment shaders by the host
 // (host/clrender/realtime/shaders.py), after the #version line.
 
+// `precise` (GLSL 4.00, or this extension to 3.30) for the exact products
+// of polygon_cross and two_sum; without it they are the plain ones.
+#extension GL_ARB_gpu_shader5 : enable
+
 #define POLYGON_SMALL_RATIO 0.1
 #define POLYGON_INV_PI 0.31830988618379067
 
@@ -33,21 +37,98 @@ float polygon_atan2(float y, float x)
     return x < 0.0 ? 3.1415926535897932 - r : r;
 }
 
-// Theta_e (Gamma_e . axis) of the edge from a to b = a + e (b passed as
-// computed by the clip, as polygon.cl stores it).
-float polygon_edge_term(vec3 a, vec3 e, vec3 b, vec3 axis)
+// x y exactly as hi + lo (Dekker's product with Veltkamp's split: llvmpipe
+// evaluates fma unfused, so it cannot recover the error); `precise` keeps
+// the compiler from contracting or reordering it.
+#ifdef GL_ARB_gpu_shader5
+vec2 exact_product(float x, float y)
 {
-    vec3 c = cross(a, e);
+    precise float cx = 4097.0 * x;
+    precise float x_hi = cx - (cx - x);
+    precise float x_lo = x - x_hi;
+    precise float cy = 4097.0 * y;
+    precise float y_hi = cy - (cy - y);
+    precise float y_lo = y - y_hi;
+    precise float hi = x * y;
+    precise float lo = ((x_hi * y_hi - hi) + x_hi * y_lo + x_lo * y_hi) + x_lo * y_lo;
+    return vec2(hi, lo);
+}
+
+// x y - z w to about 2 ulps (polygon.cl uses Kahan's algorithm with fma).
+float difference_of_products(float x, float y, float z, float w)
+{
+    vec2 xy = exact_product(x, y);
+    vec2 zw = exact_product(z, w);
+    precise float result = (xy.x - zw.x) + (xy.y - zw.y);
+    return result;
+}
+#else
+float difference_of_products(float x, float y, float z, float w)
+{
+    return x * y - z * w;
+}
+#endif
+
+// a x e, each component to about 1.5 ulps of itself (polygon.cl,
+// polygon_cross: the edge two triangles of a huge light share passes close
+// to the shading points under it).
+vec3 polygon_cross(vec3 a, vec3 e)
+{
+    return vec3(difference_of_products(a.y, e.z, a.z, e.y),
+                difference_of_products(a.z, e.x, a.x, e.z),
+                difference_of_products(a.x, e.y, a.y, e.x));
+}
+
+// x + y = s + t exactly (Knuth's TwoSum), componentwise; returns s.
+vec3 two_sum(vec3 x, vec3 y, out vec3 t)
+{
+#ifdef GL_ARB_gpu_shader5
+    precise vec3 s = x + y;
+    precise vec3 y_part = s - x;
+    precise vec3 low = (x - (s - y_part)) + (y - y_part);
+    t = low;
+    return s;
+#else
+    t = vec3(0.0);
+    return x + y;
+#endif
+}
+
+// 2^-k with 2^k <= x < 2^(k+1): an exact rescaling (polygon.cl uses ldexp
+// and ilogb).
+float polygon_inverse_scale(float x)
+{
+#ifdef GL_ARB_gpu_shader5
+    int k;
+    frexp(x, k);
+    return ldexp(1.0, 1 - k);
+#else
+    return 1.0 / x;
+#endif
+}
+
+// Theta_e (Gamma_e . axis) of the edge from a to b whose plane has the
+// normal c = a x b (polygon.cl, polygon_plane_term).
+float polygon_plane_term(vec3 c, vec3 a, vec3 b, vec3 axis)
+{
     float cn = length(c);
     return cn > 0.0 ? polygon_atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0;
 }
 
-// The part of edge a -> b (exact edge vector e, signed plane distances da,
-// db) inside dot(x, plane) >= 0, as polygon_clip of polygon.cl cuts it;
-// records where the boundary leaves (exit) or re-enters (entry) the
-// half-space.  Branch-free: software rasterizers run both sides of a branch
-// that diverges within a block of fragments anyway.
-float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, float da, float db, vec3 axis,
+// The same for the edge from a to b = a + e (b passed as computed by the
+// clip, as polygon.cl stores it): c = a x e.
+float polygon_edge_term(vec3 a, vec3 e, vec3 b, vec3 axis)
+{
+    return polygon_plane_term(polygon_cross(a, e), a, b, axis);
+}
+
+// The part of edge a -> b (exact edge vector e, plane normal c = a x b,
+// signed plane distances da, db) inside dot(x, plane) >= 0, as polygon_clip
+// of polygon.cl cuts it: the piece keeps the edge's plane; records where the
+// boundary leaves (exit) or re-enters (entry) the half-space.  Branch-free:
+// software rasterizers run both sides of a branch that diverges within a
+// block of fragments anyway.
+float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, vec3 c, float da, float db, vec3 axis,
                            inout vec3 exit_point, inout vec3 entry_point)
 {
     bool a_in = da >= 0.0;
@@ -56,10 +137,10 @@ float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, float da, float db, vec3 axis
     vec3 p = a + t * e;
     vec3 start = a_in ? a : p;
     vec3 end = b_in ? b : p;
-    vec3 piece = (a_in && b_in) ? e : (a_in ? t * e : (1.0 - t) * e);
+    float share = (a_in && b_in) ? 1.0 : (a_in ? t : 1.0 - t);
     exit_point = (a_in && !b_in) ? p : exit_point;
     entry_point = (!a_in && b_in) ? p : entry_point;
-    return (a_in || b_in) ? polygon_edge_term(start, piece, end, axis) : 0.0;
+    return (a_in || b_in) ? polygon_plane_term(share * c, start, end, axis) : 0.0;
 }
 
 // Radon's 7-point rule of degree 5 for a small triangle wholly above the
@@ -147,21 +228,27 @@ float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
         return above ? triangle_form_factor_radon(a0, e0, e1, n_light, n)
                      : small_clipped_form_factor(a0, e0, e1, n_light, n);
     }
-    float inv_scale = 1.0 / d_min;
+    // Exact rescaling, and the planes of the exact triangle's edges
+    // (polygon.cl, polygon_triangle).
+    float inv_scale = polygon_inverse_scale(d_min);
     vec3 v0 = a0 * inv_scale;
-    vec3 v1 = a1 * inv_scale;
-    vec3 v2 = a2 * inv_scale;
     vec3 f0 = e0 * inv_scale;
     vec3 f1 = e1 * inv_scale;
-    vec3 f2 = -(f0 + f1);
+    vec3 v1_low, f01_low;
+    vec3 v1 = two_sum(v0, f0, v1_low);
+    vec3 f01 = two_sum(f0, f1, f01_low);
+    vec3 v2 = v1 + f1;
+    vec3 c0 = polygon_cross(v0, f0);
+    vec3 c1 = polygon_cross(v1, f1) + cross(v1_low, f1);
+    vec3 c2 = -(polygon_cross(v0, f01) + cross(v0, f01_low));
     float d0 = dot(v0, n), d1 = dot(v1, n), d2 = dot(v2, n);
     if (max(d0, max(d1, d2)) <= 0.0) {
         return 0.0;
     }
     vec3 exit_point = vec3(0.0), entry_point = vec3(0.0);
-    float sum = polygon_clipped_edge(v0, f0, v1, d0, d1, n, exit_point, entry_point);
-    sum += polygon_clipped_edge(v1, f1, v2, d1, d2, n, exit_point, entry_point);
-    sum += polygon_clipped_edge(v2, f2, v0, d2, d0, n, exit_point, entry_point);
+    float sum = polygon_clipped_edge(v0, f0, v1, c0, d0, d1, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(v1, f1, v2, c1, d1, d2, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(v2, -f01, v0, c2, d2, d0, n, exit_point, entry_point);
     if (min(d0, min(d1, d2)) < 0.0) {
         sum += polygon_edge_term(exit_point, entry_point - exit_point, entry_point, n);
     }

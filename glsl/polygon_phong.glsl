@@ -219,14 +219,16 @@ vec2 phong_edge_gauss(vec3 u0, vec3 u1, float theta, vec3 nh, vec3 wr, int n)
     return vec2(e, d);
 }
 
-// Sutherland-Hodgman clip of (v, e, count) to dot(x, plane) >= 0, as
+// Sutherland-Hodgman clip of (v, e, c, count) to dot(x, plane) >= 0, as
 // polygon_clip of cl_kernels/polygon.cl: pieces of original edges keep scaled
-// exact edge vectors, the new edge along the plane is a difference.
-void phong_clip(inout vec3 v[PHONG_MAX_VERTS], inout vec3 e[PHONG_MAX_VERTS], inout int count,
-                vec3 plane)
+// exact edge vectors and their edge's plane normal c, the new edge along the
+// plane is a difference.
+void phong_clip(inout vec3 v[PHONG_MAX_VERTS], inout vec3 e[PHONG_MAX_VERTS], inout vec3 c[PHONG_MAX_VERTS],
+                inout int count, vec3 plane)
 {
     vec3 ov[PHONG_MAX_VERTS];
     vec3 oe[PHONG_MAX_VERTS];
+    vec3 oc[PHONG_MAX_VERTS];
     bool pending[PHONG_MAX_VERTS];
     int n = 0;
     for (int i = 0; i < count; ++i) {
@@ -238,24 +240,26 @@ void phong_clip(inout vec3 v[PHONG_MAX_VERTS], inout vec3 e[PHONG_MAX_VERTS], in
         bool a_in = da >= 0.0;
         bool b_in = db >= 0.0;
         if (a_in && b_in) {
-            ov[n] = a; oe[n] = ed; pending[n] = false; n++;
+            ov[n] = a; oe[n] = ed; oc[n] = c[i]; pending[n] = false; n++;
         } else if (a_in) {
             float t = da / (da - db);
-            ov[n] = a; oe[n] = t * ed; pending[n] = false; n++;
+            ov[n] = a; oe[n] = t * ed; oc[n] = t * c[i]; pending[n] = false; n++;
             ov[n] = a + t * ed; pending[n] = true; n++;
         } else if (b_in) {
             float t = da / (da - db);
-            ov[n] = a + t * ed; oe[n] = (1.0 - t) * ed; pending[n] = false; n++;
+            ov[n] = a + t * ed; oe[n] = (1.0 - t) * ed; oc[n] = (1.0 - t) * c[i]; pending[n] = false; n++;
         }
     }
     for (int k = 0; k < n; ++k) {
         if (pending[k]) {
             int next = (k + 1 == n) ? 0 : k + 1;
             oe[k] = ov[next] - ov[k];
+            oc[k] = polygon_cross(ov[k], oe[k]);
         }
     }
     v = ov;
     e = oe;
+    c = oc;
     count = n;
 }
 
@@ -273,7 +277,7 @@ float triangle_phong_moment(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n, vec
     vec3 a2 = a1 + e1;
     float d_min = min(length(a0), min(length(a1), length(a2)));
     float h_max = max(length(e0), max(length(e1), length(e0 + e1)));
-    float inv_scale = 1.0 / d_min;
+    float inv_scale = polygon_inverse_scale(d_min);   // exact (polygon.glsl)
     a0 *= inv_scale;
     e0 *= inv_scale;
     e1 *= inv_scale;
@@ -281,18 +285,25 @@ float triangle_phong_moment(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n, vec
     if (ratio < POLYGON_SMALL_RATIO && ratio * sqrt(float(k)) < PHONG_SMALL_LOBE) {
         return phong_small_triangle(a0, e0, e1, n_light, n, wr, k);
     }
+    // The planes of the exact triangle's edges (polygon.cl, polygon_triangle).
     vec3 v[PHONG_MAX_VERTS];
     vec3 e[PHONG_MAX_VERTS];
+    vec3 c[PHONG_MAX_VERTS];
+    vec3 a1_low, e01_low;
     v[0] = a0;
-    v[1] = a0 + e0;
-    v[2] = a0 + e0 + e1;
+    v[1] = two_sum(a0, e0, a1_low);
+    vec3 e01 = two_sum(e0, e1, e01_low);
+    v[2] = v[1] + e1;
     e[0] = e0;
     e[1] = e1;
-    e[2] = -(e0 + e1);
+    e[2] = -e01;
+    c[0] = polygon_cross(a0, e0);
+    c[1] = polygon_cross(v[1], e1) + cross(a1_low, e1);
+    c[2] = -(polygon_cross(a0, e01) + cross(a0, e01_low));
     int count = 3;
-    phong_clip(v, e, count, n);
+    phong_clip(v, e, c, count, n);
     if (k > 0 && count >= 3) {
-        phong_clip(v, e, count, wr);
+        phong_clip(v, e, c, count, wr);
     }
     if (count < 3) {
         return 0.0;
@@ -301,7 +312,7 @@ float triangle_phong_moment(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n, vec
     float lateral = 0.0;
     for (int i = 0; i < count; ++i) {
         int j = (i + 1 == count) ? 0 : i + 1;
-        vec3 cr = cross(v[i], e[i]);
+        vec3 cr = c[i];
         float crn = length(cr);
         if (!(crn > 0.0)) {
             continue;
