@@ -524,6 +524,46 @@ def case_horizon_small(rng):
     return [c for c in case_horizon(rng) if _ratio(c.v[0] - c.p, c.v[1] - c.v[0], c.v[2] - c.v[1]) < 0.1]
 
 
+WIDE_WIDTHS = (1e2, 1e3, 1e4, 1e5, 1e6)
+WIDE_HEIGHTS = (1.0, 2.0, 5.0, 10.0)
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def wide_square(width, height, centre=(0.0, 0.0)):
+    """The corners of a square light of the given width in the plane z =
+    height, emitting towards -z, centred at `centre` (x, y)."""
+    w = 0.5 * width
+    return np.array([[-w, -w, height], [w, -w, height], [w, w, height], [-w, w, height]]) + \
+        np.array([centre[0], centre[1], 0.0])
+
+
+def case_wide_light(rng):
+    """Square lights of width 1e2..1e6 at heights 1..10 over points under
+    them (nearly the whole upper hemisphere), as a mesh stores them: two
+    triangles sharing a diagonal.  Points right under the diagonal (within
+    0..3 heights of its line, where the plane of that edge decides how the
+    light splits between the two) and anywhere under the light; receivers
+    facing up, and tilted (the light then crosses the horizon); the square
+    centred on the point's region and shifted by a third of its width."""
+    out = []
+    for width in WIDE_WIDTHS:
+        for h in WIDE_HEIGHTS:
+            for centre in (np.zeros(2), np.array([0.31, -0.17]) * width):
+                square = wide_square(width, h, centre)
+                points = []
+                for d in (0.0, 0.3, 1.0, 3.0):
+                    t = rng.uniform(-0.2, 0.2) * width
+                    points.append(np.array([centre[0] + t + d * h, centre[1] + t - d * h, 0.0]))
+                for _ in range(2):
+                    points.append(np.array([*(centre + rng.uniform(-0.45, 0.45, 2) * width), 0.0]))
+                for p in points:
+                    tilted = _unit(UP + 0.8 * rng.normal(size=3) * np.array([1.0, 1.0, 0.0]))
+                    for n in (UP, tilted):
+                        for tri in (square[[0, 1, 2]], square[[0, 2, 3]]):
+                            out.append(_oriented(tri.copy(), p, n))
+    return out
+
+
 @dataclass
 class Case:
     name: str
@@ -555,6 +595,8 @@ CASES = [
     Case("sliver", case_sliver, "width 1e-2..1e-7 for length 1"),
     Case("back_facing", case_back_facing, "point behind the light", kind="zero"),
     Case("coincident", case_coincident, "receiver on the light or in its plane", kind="zero"),
+    Case("light_width_1e2_1e6", case_wide_light, "square light (2 triangles) of width 1e2..1e6 at heights "
+         "1..10, points under its diagonal and anywhere, receivers up and tilted"),
 ]
 
 
@@ -689,6 +731,52 @@ def _check(case):
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_form_factor_stability(case):
     _check(case)
+
+
+# The accuracy target of the suite: median <= 1e-5 and 99th percentile <=
+# 1e-4 relative error against float64, counted where float32 can reach it,
+# i.e. where its bound eps32 (S + C) on the absolute error is at most
+# 1e-4 of the value.  Elsewhere (near an edge's line or a vertex, F a small
+# remainder of large terms) only the bound itself is claimed.
+TARGET_MEDIAN = 1e-5
+TARGET_P99 = 1e-4
+
+
+def target_errors(r):
+    """Relative errors where eps32 (S + C) <= TARGET_P99 F, and their count."""
+    K, F, S, C = r["K"], r["F"], r["S"], r["C"]
+    resolved = (F > 0) & (EPS32 * (S + C) <= TARGET_P99 * F)
+    return np.abs(K - F)[resolved] / F[resolved]
+
+
+def test_form_factor_target():
+    """Every case where float32 can resolve 1e-4: the target holds there."""
+    counted = 0
+    for case in CASES:
+        if case.kind == "zero":
+            continue
+        rel = target_errors(result(case))
+        if len(rel):
+            counted += len(rel)
+            assert np.median(rel) <= TARGET_MEDIAN and np.quantile(rel, 0.99) <= TARGET_P99, \
+                (case.name, np.median(rel), np.quantile(rel, 0.99))
+    assert counted > 1000
+
+
+def test_wide_light_under_its_diagonal():
+    """Receivers facing a huge light: every triangle whose terms do not
+    cancel (eps32 S <= 1e-4 F) is held to the target, whatever C says.  The
+    bound's C counts the conditioning of the shared diagonal (|a| / dist up
+    to 5e5), which the kernel's exact edge planes no longer pay: before them
+    these triangles were off by up to 3e-3."""
+    r = result(next(c for c in CASES if c.name == "light_width_1e2_1e6"))
+    K, F, S = r["K"], r["F"], r["S"]
+    facing = np.array([c.n[2] == 1.0 for c in r["configs"]])
+    sel = facing & (F > 0) & (EPS32 * S <= TARGET_P99 * F)
+    assert sel.sum() > 0.8 * facing.sum()
+    rel = np.abs(K - F)[sel] / F[sel]
+    assert np.median(rel) <= TARGET_MEDIAN and np.quantile(rel, 0.99) <= TARGET_P99, \
+        (np.median(rel), np.quantile(rel, 0.99))
 
 
 
@@ -977,6 +1065,44 @@ def test_phong_moment_stability():
     bound = PHONG_REL * I + PHONG_PEAK * 2 * math.pi / (n + 2)
     bad = np.flatnonzero(np.abs(K - I) > bound)
     assert not len(bad), [(r["rows"][i][0], int(n[i]), I[i], K[i]) for i in bad]
+
+
+def wide_phong_rows(rng):
+    """(Config, wr, n): both triangles of square lights of width 1e2..1e4
+    at heights 1 and 10, shifted off the point, receiver facing up, the lobe
+    axis upright and tilted (then the lobe's equator cuts the light close to
+    the point), exponents 1 to 1e3."""
+    rows = []
+    for width in (1e2, 1e3, 1e4):
+        for h in (1.0, 10.0):
+            centre = np.array([0.31, -0.17]) * width
+            square = wide_square(width, h, centre)
+            for d in (0.0, 1.0):
+                t = rng.uniform(-0.3, 0.3) * 0.5 * width
+                p = np.array([centre[0] + t + d * h, centre[1] + t - d * h, 0.0])
+                for wr in (UP, _unit(np.array([-0.3, 0.1, 1.0]))):
+                    for n in (1, 10, 100, 1000):
+                        for tri in (square[[0, 1, 2]], square[[0, 2, 3]]):
+                            rows.append((_oriented(tri.copy(), p, UP), wr, n))
+    return rows
+
+
+def test_phong_moment_of_wide_lights():
+    """The Phong moment of a whole square light (the sum over its two
+    triangles, as the kernel sums an emitter) of width up to 1e4 at heights
+    1 and 10: within the Phong suite's tolerance of the float64 quadrature."""
+    _needs_phong()
+    rows = wide_phong_rows(np.random.default_rng(17))
+    _, rounded = _inputs([c for c, _, _ in rows])
+    wr32 = np.array([np.float32(w).astype(np.float64) for _, w, _ in rows])
+    n = np.array([k for _, _, k in rows])
+    K = kernel_phong_moment(*(np.array([x[i] for x in rounded]) for i in range(5)), wr32, n).astype(np.float64)
+    I = np.array([phong64(x[0], x[1], x[2], x[4], w, int(k)) for x, w, k in zip(rounded, wr32, n)])
+    K, I, n = K[0::2] + K[1::2], I[0::2] + I[1::2], n[0::2]
+    assert np.all(np.isfinite(K))
+    bound = PHONG_REL * I + PHONG_PEAK * 2 * math.pi / (n + 2)
+    assert np.all(np.abs(K - I) <= bound), np.max(np.abs(K - I) / bound)
+    assert np.all(I > 1e-3 * 2 * math.pi / (n + 2))            # the lobe meets the light: not vacuous
 
 # ---------------------------------------------------------------- the table
 
