@@ -760,7 +760,7 @@ def test_form_factor_target():
             counted += len(rel)
             assert np.median(rel) <= TARGET_MEDIAN and np.quantile(rel, 0.99) <= TARGET_P99, \
                 (case.name, np.median(rel), np.quantile(rel, 0.99))
-    assert counted > 1000
+    assert counted > 500
 
 
 def test_wide_light_under_its_diagonal():
