@@ -1137,3 +1137,361 @@ def table():
 if __name__ == "__main__":
     text, _ = table()
     print(text)
+
+
+# ---------------------------------------------------------------- whole scenes
+# Camera-relative coordinates (runtime/device_scene.py, camera_relative): a
+# scene translated far from the world origin renders as at the origin, with
+# every integrator and the raster pass; and the floor under a light much
+# larger than its height against the float64 form factor, pixel by pixel.
+# Scenes are written into a temporary folder: a grid-like scene made here, and
+# translated copies of the project's scenes/ (no ../shared needed).
+
+from pathlib import Path        # noqa: E402
+import tomllib                  # noqa: E402
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+TRANSLATIONS = (1e3, 1e4, 1e5)
+# The direction the scenes are moved along: no coordinate stays small.
+SHIFT_DIRECTION = np.array([1.0, 0.37, -0.71])
+
+
+def _toml_value(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value + '"'
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return str(value)
+
+
+def write_toml(path, tables):
+    lines = []
+    for table, keys in tables.items():
+        lines.append(f"[{table}]")
+        lines += [f"{key} = {_toml_value(value)}" for key, value in keys.items()]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def write_obj(path, shapes, mtl):
+    """shapes: (name, material, triangles (k, 3, 3)); flat normals, full
+    float64 precision (repr), so that a translation loses nothing in the file."""
+    lines = [f"mtllib {mtl}"]
+    count = 0
+    for name, material, triangles in shapes:
+        lines += [f"o {name}", f"usemtl {material}"]
+        for tri in np.asarray(triangles, dtype=np.float64):
+            normal = _unit(np.cross(tri[1] - tri[0], tri[2] - tri[0]))
+            lines += ["v {!r} {!r} {!r}".format(*map(float, v)) for v in tri]
+            lines.append("vn {!r} {!r} {!r}".format(*map(float, normal)))
+            k = count
+            lines.append(f"f {3 * k + 1}//{k + 1} {3 * k + 2}//{k + 1} {3 * k + 3}//{k + 1}")
+            count += 1
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _quad(p0, p1, p2, p3):
+    return [(p0, p1, p2), (p0, p2, p3)]
+
+
+def _box(lo, hi):
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    c = [np.array(v, float) for v in [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0),
+                                      (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]]
+    faces = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (3, 7, 6, 2), (0, 4, 7, 3), (1, 2, 6, 5)]
+    return [t for f in faces for t in _quad(*(c[i] for i in f))]
+
+
+def _icosphere(centre, radius, levels=1):
+    """Outward triangles of a subdivided icosahedron (TinyRender's sphere
+    light rule recognises it: >= 20 triangles on a sphere)."""
+    t = (1.0 + math.sqrt(5.0)) / 2.0
+    verts = [np.array(v, float) for v in [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+                                         (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
+             (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
+             (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    tris = [[_unit(verts[i]) for i in f] for f in faces]
+    for _ in range(levels):
+        tris = [q for a, b, c in tris for q in (
+            (a, _unit(a + b), _unit(c + a)), (_unit(a + b), b, _unit(b + c)),
+            (_unit(c + a), _unit(b + c), c), (_unit(a + b), _unit(b + c), _unit(c + a)))]
+    return [[np.asarray(centre) + radius * v for v in tri] for tri in tris]
+
+
+GRID_MTL = """newmtl floor
+Kd 0.5 0.5 0.45
+illum 7
+newmtl block
+Kd 0.25 0.3 0.35
+Ks 0.5 0.5 0.5
+Ns 40
+illum 2
+newmtl panel
+Ke 6 6 6
+newmtl bulb
+Ke 20 16 12
+"""
+
+
+def grid_scene(folder, shift=np.zeros(3)):
+    """A grid-like scene: a floor, a 3 x 3 grid of Phong blocks, a quad light
+    above and a small sphere light to the side, moved by `shift`."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    shapes = [("floor", "floor", _quad((-4, 0, -4), (-4, 0, 4), (4, 0, 4), (4, 0, -4)))]
+    for i in range(3):
+        for j in range(3):
+            x, z = 1.6 * (i - 1), 1.6 * (j - 1)
+            shapes.append((f"block{i}{j}", "block", _box((x - 0.25, 0.0, z - 0.25), (x + 0.25, 0.8, z + 0.25))))
+    shapes.append(("panel", "panel", _quad((-0.75, 3.0, -0.75), (0.75, 3.0, -0.75), (0.75, 3.0, 0.75),
+                                           (-0.75, 3.0, 0.75))))
+    shapes.append(("bulb", "bulb", _icosphere((2.2, 1.6, -1.8), 0.25)))
+    shift = np.asarray(shift, dtype=np.float64)
+    write_obj(folder / "grid.obj", [(n, m, np.asarray(t, float) + shift) for n, m, t in shapes], "grid.mtl")
+    (folder / "grid.mtl").write_text(GRID_MTL)
+    write_toml(folder / "grid.toml", {
+        "input": {"objfile": "grid.obj"},
+        "camera": {"eye": np.array([5.5, 4.5, 6.5]) + shift, "at": np.array([0.0, 0.4, 0.0]) + shift,
+                   "up": [0.0, 1.0, 0.0], "fov": 40.0},
+        "film": {"width": 48, "height": 36},
+        "renderer": {"type": "polygonal", "method": "analytic", "spp": 1}})
+    return folder / "grid.toml"
+
+
+def translated_copy(toml_path, folder, shift):
+    """The scene of `toml_path` with its OBJ vertices and camera moved by
+    `shift` (float64, written in full), in `folder`; the MTL files copied."""
+    toml_path = Path(toml_path)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(toml_path, "rb") as handle:
+        tables = tomllib.load(handle)
+    obj_path = (toml_path.parent / tables["input"]["objfile"]).resolve()
+    lines = []
+    for line in obj_path.read_text().splitlines():
+        if line.startswith("v "):
+            v = np.array([float(x) for x in line.split()[1:4]]) + shift
+            line = "v {!r} {!r} {!r}".format(*map(float, v))
+        elif line.startswith("mtllib"):
+            name = line.split(None, 1)[1].strip()
+            (folder / name).write_text((obj_path.parent / name).read_text())
+        lines.append(line)
+    (folder / obj_path.name).write_text("\n".join(lines) + "\n")
+    tables["input"]["objfile"] = obj_path.name
+    for key in ("eye", "at"):
+        tables["camera"][key] = np.asarray(tables["camera"][key], dtype=np.float64) + shift
+    write_toml(folder / toml_path.name, tables)
+    return folder / toml_path.name
+
+
+SMALL_FILM = {"film.width": 48, "film.height": 32}
+# Every integrator and estimator, with few samples (pixels centred: the raster
+# pass and the closed forms see the same points).
+POLYGONAL_VARIANTS = {
+    "analytic": {"renderer.method": "analytic"},
+    "analytic_bonus": {"renderer.method": "analytic", "renderer.bonus": True},
+    "area": {"renderer.method": "area", "renderer.emitterSamples": 2, "renderer.traceShadows": True},
+    "controlVariates": {"renderer.method": "controlVariates", "renderer.visSamples": 2},
+    "controlVariates_solidAngle": {"renderer.method": "controlVariates", "renderer.visSamples": 2,
+                                   "renderer.lightSampling": "solidAngle"},
+    "ratio": {"renderer.method": "ratio", "renderer.visSamples": 2},
+}
+DIRECT_VARIANTS = {s: {"renderer.type": "direct", "renderer.samplingStrategy": s, "renderer.emitterSamples": 2,
+                       "renderer.bsdfSamples": 2}
+                   for s in ("area", "solidAngle", "cosineHemisphere", "bsdf", "mis")}
+
+
+def _render(path, overrides):
+    import clrender
+    settings = dict(SMALL_FILM, **{"renderer.pixelJitter": False, "renderer.spp": 2}, **overrides)
+    return clrender.render(clrender.load_scene(path, settings), seed=3).astype(np.float64)
+
+
+def translation_difference(image, reference):
+    """Per-pixel relative difference where the reference is not black (below
+    1e-3 of its maximum: relative numbers of nearly nothing mean nothing)."""
+    lit = reference > 1e-3 * reference.max()
+    return np.abs(image - reference)[lit] / reference[lit]
+
+
+TRANSLATED_SCENES = {
+    "grid": (None, {**{f"polygonal_{k}": v for k, v in POLYGONAL_VARIANTS.items()},
+                    **{f"direct_{k}": v for k, v in DIRECT_VARIANTS.items()}}),
+    "mis": (SCENES / "mis" / "mis.toml", {f"direct_{k}": v for k, v in DIRECT_VARIANTS.items()}),
+    "glossy": (SCENES / "glossy" / "glossy.toml", {f"polygonal_{k}": v for k, v in POLYGONAL_VARIANTS.items()}),
+}
+
+
+def _scene_copies(name, tmp_path):
+    source, _ = TRANSLATED_SCENES[name]
+    paths = {}
+    for t in (0.0,) + TRANSLATIONS:
+        folder = tmp_path / f"{name}_{t:g}"
+        shift = t * SHIFT_DIRECTION
+        paths[t] = grid_scene(folder, shift) if source is None else translated_copy(source, folder, shift)
+    return paths
+
+
+@pytest.mark.parametrize("name", list(TRANSLATED_SCENES))
+def test_translated_scenes_render_as_at_the_origin(name, tmp_path):
+    """Translations of 1e3, 1e4 and 1e5: every integrator's image within
+    1e-5 relative of the untranslated one, pixel by pixel."""
+    paths = _scene_copies(name, tmp_path)
+    worst = {}
+    for variant, overrides in TRANSLATED_SCENES[name][1].items():
+        reference = _render(paths[0.0], overrides)
+        assert reference.max() > 0
+        for t in TRANSLATIONS:
+            diff = translation_difference(_render(paths[t], overrides), reference)
+            worst[(variant, t)] = float(diff.max())
+    assert max(worst.values()) <= 1e-5, {k: v for k, v in worst.items() if v > 1e-5}
+
+
+@pytest.fixture(scope="module")
+def gl_context():
+    """An offscreen (EGL) OpenGL context, or skip where none can be had."""
+    pytest.importorskip("moderngl")
+    from clrender.errors import ClrenderError
+    from clrender.realtime.viewer import create_offscreen_context
+    try:
+        ctx = create_offscreen_context()
+    except ClrenderError as exc:
+        pytest.skip(str(exc))
+    yield ctx
+    ctx.release()
+
+
+def _hybrid(path, ctx, passes, overrides=None):
+    from clrender.realtime.viewer import render_hybrid
+    from clrender.scene.loader import load_description
+    settings = dict(SMALL_FILM, **{"renderer.pixelJitter": False}, **(overrides or {}))
+    desc = load_description(path, settings, warn=False)
+    return render_hybrid(desc, passes=passes, ctx=ctx, warn=False).astype(np.float64)
+
+
+@pytest.mark.parametrize("name", ["grid", "glossy"])
+def test_translated_scenes_in_the_raster_pass(name, tmp_path, gl_context):
+    """The real-time hybrid (raster alpha G, and raster plus one residual
+    pass; the glossy raster for bonus = true) of the translated copies within
+    1e-5 relative of the untranslated one."""
+    paths = _scene_copies(name, tmp_path)
+    worst = {}
+    for variant, overrides in (("raster", {}), ("raster_bonus", {"renderer.bonus": True})):
+        for passes in (0, 1):
+            reference = _hybrid(paths[0.0], gl_context, passes, overrides)
+            assert reference.max() > 0
+            for t in TRANSLATIONS:
+                diff = translation_difference(_hybrid(paths[t], gl_context, passes, overrides), reference)
+                worst[(variant, passes, t)] = float(diff.max())
+    assert max(worst.values()) <= 1e-5, {k: v for k, v in worst.items() if v > 1e-5}
+
+
+COURSE_GRID = Path(__file__).resolve().parents[2] / "shared" / "tinyrender" / "a4" / "grid" / "tinyrender" / \
+    "grid_analytic.toml"
+
+
+def test_translated_course_grid(tmp_path):
+    """The course's grid scene (skipped without ../shared), analytic and
+    control variates."""
+    if not COURSE_GRID.is_file():
+        pytest.skip(f"course scenes not available ({COURSE_GRID})")
+    for variant in ("analytic", "controlVariates"):
+        overrides = POLYGONAL_VARIANTS[variant]
+        reference = _render(translated_copy(COURSE_GRID, tmp_path / "0", np.zeros(3)), overrides)
+        for t in TRANSLATIONS:
+            moved = translated_copy(COURSE_GRID, tmp_path / f"{t:g}", t * SHIFT_DIRECTION)
+            assert translation_difference(_render(moved, overrides), reference).max() <= 1e-5, (variant, t)
+
+
+# ---------------------------------------------------------------- the floor under a light, against float64
+
+FLOOR_MTL = "newmtl floor\nKd 0.5 0.5 0.5\nillum 7\nnewmtl light\nKe 1 1 1\n"
+
+
+def floor_scene(folder, width, height, centre=(0.0, 0.0), shift=np.zeros(3), eye=(0.37, 1.0, 8.71),
+                at=(0.1, 0.0, 0.3)):
+    """A 20 x 20 floor (y = 0, Kd 0.5) under a square light of the given
+    width at the given height (emitting down, Ke 1), moved by `shift`: the
+    floor's radiance is 0.5 F."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    w = 0.5 * width
+    cx, cz = centre
+    light = [(cx - w, height, cz - w), (cx + w, height, cz - w), (cx + w, height, cz + w), (cx - w, height, cz + w)]
+    shift = np.asarray(shift, dtype=np.float64)
+    shapes = [("floor", "floor", _quad((-10, 0, -10), (-10, 0, 10), (10, 0, 10), (10, 0, -10))),
+              ("light", "light", _quad(*light))]
+    write_obj(folder / "floor.obj", [(n, m, np.asarray(t, float) + shift) for n, m, t in shapes], "floor.mtl")
+    (folder / "floor.mtl").write_text(FLOOR_MTL)
+    write_toml(folder / "floor.toml", {
+        "input": {"objfile": "floor.obj"},
+        "camera": {"eye": np.asarray(eye, float) + shift, "at": np.asarray(at, float) + shift,
+                   "up": [0.0, 1.0, 0.0], "fov": 60.0},
+        "film": {"width": 64, "height": 48},
+        "renderer": {"type": "polygonal", "method": "analytic", "pixelJitter": False, "spp": 1}})
+    return folder / "floor.toml", np.array(light, dtype=np.float64)
+
+
+def floor_truth(path, corners, floor=10.0):
+    """0.5 F at the floor point each pixel centre sees (NaN elsewhere), in
+    float64 from the scene's own numbers (untranslated: the truth does not
+    move with the scene): the ray of camera_vectors, the quad's edge sum."""
+    from clrender.camera import camera_vectors
+    from clrender.scene.loader import load_description
+    desc = load_description(path, warn=False)
+    width, height = desc.film["width"], desc.film["height"]
+    origin, forward, right, up = camera_vectors(desc.camera, width, height, np.zeros(3))
+    ys, xs = np.mgrid[0:height, 0:width]
+    sx = 2.0 * (xs + 0.5) / width - 1.0
+    sy = 1.0 - 2.0 * (ys + 0.5) / height
+    d = forward + sx[..., None] * right + sy[..., None] * up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    down = d[..., 1] < 0
+    t = np.where(down, -origin[1] / np.where(down, d[..., 1], -1.0), 0.0)
+    p = origin + t[..., None] * d
+    on_floor = down & (np.abs(p[..., 0]) < floor) & (np.abs(p[..., 2]) < floor)
+    # Not hidden by the light (a point seen through it would be behind it).
+    below = origin[1] < corners[0, 1]
+    total = np.zeros((height, width))
+    for i in range(4):
+        a = corners[i] - p
+        b = corners[(i + 1) % 4] - p
+        c = np.cross(a, b)
+        cn = np.linalg.norm(c, axis=-1)
+        total += np.arctan2(cn, np.einsum("ijk,ijk->ij", a, b)) * c[..., 1] / np.where(cn > 0, cn, 1.0)
+    # Corners are counter-clockwise seen from above, so the sum over this
+    # downward-emitting light is positive.
+    return np.where(on_floor & below, 0.5 * total / TWO_PI, np.nan)
+
+
+FLOOR_CASES = [(1.0, 1.5)] + [(w, h) for w in (1e2, 1e4, 1e6) for h in (1.0, 3.0, 10.0)]
+
+
+def _floor_errors(image, truth):
+    seen = np.isfinite(truth)
+    return np.abs(image[..., 0][seen] - truth[seen]) / truth[seen]
+
+
+@pytest.mark.parametrize("width,height", FLOOR_CASES)
+def test_floor_under_a_light_against_float64(width, height, tmp_path):
+    """Analytic method, pixel centres, every floor pixel against the exact
+    float64 form factor: a light of 1 at 1.5 (also translated by 1e3..1e5)
+    and lights of width 1e2..1e6 (nearly the whole hemisphere) at heights
+    1..10, shifted off the point so that the shared diagonal passes over the
+    floor: within 1e-5 relative everywhere."""
+    import clrender
+    centre = (0.1534567 * width, 0.1534567 * width + 0.31)
+    shifts = [0.0] + (list(TRANSLATIONS) if width == 1.0 else [])
+    for t in shifts:
+        path, corners = floor_scene(tmp_path / f"{t:g}", width, height, centre, t * SHIFT_DIRECTION,
+                                    eye=(0.37, 0.8 * min(height, 1.5), 8.71))
+        truth = floor_truth(floor_scene(tmp_path / "truth", width, height, centre,
+                                        eye=(0.37, 0.8 * min(height, 1.5), 8.71))[0], corners)
+        rel = _floor_errors(clrender.render(clrender.load_scene(path)).astype(np.float64), truth)
+        assert len(rel) > 1000
+        assert np.median(rel) <= TARGET_MEDIAN and np.quantile(rel, 0.99) <= TARGET_P99, (t, np.median(rel))
+        assert rel.max() <= 1e-5, (t, rel.max())
