@@ -261,3 +261,32 @@ def test_small_triangles_crossing_the_horizon(gl):
     # The reference's own error at the clipped boundary is O(1/m).
     np.testing.assert_allclose(ocl[lit], ref[lit], rtol=5e-3)
     np.testing.assert_allclose(glsl[lit], ocl[lit], rtol=1e-4)
+
+
+def test_triangles_of_huge_lights(gl):
+    """Both triangles of square lights of width 1e2..1e6 at heights 1..10,
+    the point under their shared diagonal: both ports compute the edges'
+    planes of the exact triangle (the diagonal passes at dist << |a|), within
+    1e-5 of float64 at the float32 inputs wherever the terms do not cancel."""
+    rng = np.random.default_rng(5)
+    cases = []
+    up = np.array([0.0, 1.0, 0.0])
+    for width in (1e2, 1e3, 1e4, 1e5, 1e6):
+        w = 0.5 * width
+        for height in (1.0, 3.0, 10.0):
+            corners = np.array([[-w, height, -w], [w, height, -w], [w, height, w], [-w, height, w]])
+            for _ in range(8):
+                t, d = rng.uniform(-0.3, 0.3) * w, rng.uniform(-3.0, 3.0) * height
+                p = np.array([t + d, 0.0, t - d])           # near the diagonal x = z
+                for tri in (corners[[0, 1, 2]], corners[[0, 2, 3]]):   # counter-clockwise seen from below
+                    e0, e1 = tri[1] - tri[0], tri[2] - tri[1]
+                    cases.append([tri[0] - p, e0, e1, _unit(np.cross(e0, e1)), up])
+    cases = np.array(cases, dtype=np.float32)
+    c64 = cases.astype(np.float64)
+    assert np.all(c64[:, 3] @ up < 0)                       # facing the floor
+    ref = np.array([reference_form_factor(*c) for c in c64])
+    sound = ref > 1e-2 * np.array([term_scale(*c) for c in c64])
+    assert sound.sum() > 0.9 * len(cases)
+    for values in (glsl_form_factors(gl, cases), opencl_form_factors(cases)):
+        rel = np.abs(values - ref)[sound] / ref[sound]
+        assert np.median(rel) <= 1e-6 and rel.max() <= 1e-5, (np.median(rel), rel.max())
