@@ -86,9 +86,12 @@ def test_zero_passes_equals_offline_analytic(gl, scene):
     assert surface.sum() > 10000
     np.testing.assert_array_equal(hybrid[emitter], reference[emitter])
     error = np.abs(hybrid - reference)[surface]
-    # Relative 1e-3 (an absolute 1e-6 floor for the pixels the horizon clip
-    # takes down to float32 rounding of the edge sum).
-    assert np.all(error <= 1e-3 * np.abs(reference[surface]) + 1e-6)
+    # Relative 1e-3, with an absolute floor of 1e-5 of the brightest surface
+    # pixel: the horizon clip takes some pixels down to float32 rounding of
+    # the edge sum, and next to the foot of a light standing in the floor F
+    # falls to zero within 1e-3, where the raster's and the ray's float32 hit
+    # points (an ulp, 1e-6, apart) see F differ by 1e-3 of itself.
+    assert np.all(error <= 1e-3 * np.abs(reference[surface]) + 1e-5 * np.abs(reference[surface]).max())
     lit = reference[surface] > 1e-2 * reference[surface].max()
     assert np.quantile(error[lit] / reference[surface][lit], 0.99) < 1e-4
     # Misses are black in both.
