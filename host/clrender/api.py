@@ -4,13 +4,17 @@ A Scene builds its BVH, device buffers and kernel program once, on first
 use; rendering it again reuses all of them.
 """
 
+import hashlib
+import json
+import time
 import warnings
 
 import numpy as np
 
 from .camera import camera_args
 from .integrators import make_integrator
-from .progress import Progress
+from .errors import ClrenderError
+from .progress import progress_bar
 from .runtime import opencl
 from .runtime.device_scene import DeviceScene, HostArrays
 from .scene.loader import load_description
@@ -24,6 +28,16 @@ class Scene:
         self._arrays = None
         self._device_scene = None
         self._kernel = None
+
+    def with_overrides(self, overrides):
+        """This scene under other settings (`--set` keys), e.g. another
+        estimator: no file is read again, and the BVH and device buffers are
+        shared while the camera (their origin) stays the same."""
+        desc = self.desc.with_overrides(overrides)
+        scene = Scene(desc, device=self.device)
+        if desc.camera == self.desc.camera:
+            scene._arrays, scene._device_scene = self.arrays, self.device_scene
+        return scene
 
     @property
     def path(self):
@@ -53,6 +67,19 @@ class Scene:
             self._device_scene = DeviceScene(self.context[0], self.arrays)
         return self._device_scene
 
+    def content_digest(self):
+        """A hash of everything that determines the images of this scene:
+        the kernel program with its defines, geometry, materials, settings."""
+        desc = self.desc
+        h = hashlib.sha256()
+        h.update(self.program_source().encode())
+        h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
+        h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
+        h.update(np.ascontiguousarray(desc.geometry.tri_shape).tobytes())
+        h.update(repr([(m.kd, m.ks, m.ns, m.ke, m.is_phong) for m in desc.materials]).encode())
+        h.update(json.dumps(desc.settings, sort_keys=True, default=str).encode())
+        return h.hexdigest()
+
     def program_source(self):
         return opencl.assemble(self.integrator.files(), self.integrator.defines())
 
@@ -67,12 +94,41 @@ class Scene:
 
 def load_scene(path, overrides=None, device=None):
     """Read and check a TinyRender TOML scene; overrides use `--set` keys,
-    e.g. {"renderer.spp": 64, "film.width": 300}."""
+    e.g. {"renderer.spp": 64, "film.width": 300}.  `path` may be a Scene:
+    then it is not read again (Scene.with_overrides)."""
+    if isinstance(path, Scene):
+        return path.with_overrides(overrides or {})
     return Scene(load_description(path, overrides), device=device)
 
 
-def render(scene, seed=0, progress=False, passes=None):
-    """Render to a float32 (H, W, 3) linear RGB array (the mean of the passes)."""
+SEED_LIMIT = 2 ** 32
+CHUNK_PASSES = 8
+# A launch covers this many seconds of work at most (measured on the first
+# rows), so the progress bar moves and Ctrl-C is answered within a second.
+SLICE_SECONDS = 0.25
+FIRST_SLICE_PIXELS = 16384
+
+
+def check_seed(seed, key="--seed"):
+    """Seeds key the counter-based generator: unsigned 32-bit integers."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < SEED_LIMIT:
+        raise ClrenderError(f"expected an integer in [0, 2^32), got {seed!r}", key=key)
+    return int(seed)
+
+
+def _launch_rows(width, height, seconds_per_row):
+    if seconds_per_row is None:
+        rows = FIRST_SLICE_PIXELS // width
+    else:
+        rows = int(SLICE_SECONDS / max(seconds_per_row, 1e-9))
+    return max(1, min(height, rows))
+
+
+def render_pass_sum(scene, seed, first, count, bar=None):
+    """The float64 (H * W, 4) sum of passes [first, first + count): radiance
+    in the first three columns, in the fourth the number of non-finite
+    samples (written as 0 by the kernels); the unit of work of a render, in
+    this process or on a cluster worker."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
@@ -80,21 +136,58 @@ def render(scene, seed=0, progress=False, passes=None):
     out = np.empty((height * width, 4), dtype=np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
+    total = np.zeros((height * width, 4), dtype=np.float64)
+    seconds_per_row = None
+    for index in range(first, first + count):
+        args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
+        row = 0
+        while row < height:
+            rows = min(_launch_rows(width, height, seconds_per_row), height - row)
+            start = time.perf_counter()
+            kernel(queue, (width, rows), None, *args, global_offset=(0, row))
+            queue.finish()
+            seconds_per_row = (time.perf_counter() - start) / rows
+            row += rows
+            if bar is not None:
+                bar.update(rows / height)
+        cl.enqueue_copy(queue, out, out_buf)
+        total += out
+    return total
+
+
+def pass_chunks(total):
+    """[(first, count)]: passes in runs of CHUNK_PASSES.  The sums of the
+    runs are added in this order wherever they were rendered, so an image
+    does not depend on where, or in which order, its passes ran."""
+    return [(first, min(CHUNK_PASSES, total - first)) for first in range(0, total, CHUNK_PASSES)]
+
+
+def render(scene, seed=0, progress=False, passes=None, cluster=None):
+    """Render to a float32 (H, W, 3) linear RGB array (the mean of the
+    passes).  `cluster`: a dask cluster spec ("local:N", "tcp://host:port")
+    or a clrender.cluster.Cluster to render the passes on; the image is the
+    same, bit for bit."""
+    seed = check_seed(seed)
     total = scene.integrator.passes() if passes is None else passes
-    accum = np.zeros((height * width, 3), dtype=np.float64)
-    bar = Progress(total, label=scene.path.name, enabled=progress)
-    try:
-        for index in range(total):
-            args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
-            kernel(queue, (width, height), None, *args)
-            cl.enqueue_copy(queue, out, out_buf)
-            accum += out[:, :3]
-            bar.update(index + 1)
-    finally:
-        bar.close()
-    image = (accum / total).reshape(height, width, 3)
-    bad = ~np.isfinite(image)
-    if bad.any():
-        warnings.warn(f"{int(bad.sum())} non-finite values replaced by 0", RuntimeWarning)
-        image[bad] = 0.0
-    return image.astype(np.float32)
+    chunks = pass_chunks(total)
+    accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
+    with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
+        if cluster is not None:
+            from .cluster import render_on_cluster
+            sums = render_on_cluster(cluster, scene, seed, chunks, bar)
+        else:
+            sums = (render_pass_sum(scene, seed, first, count, bar) for first, count in chunks)
+        for chunk_sum in sums:
+            accum += chunk_sum
+    warn_nonfinite(scene, accum[:, 3])
+    return (accum[:, :3] / max(total, 1)).reshape(scene.height, scene.width, 3).astype(np.float32)
+
+
+def warn_nonfinite(scene, counts):
+    """A RuntimeWarning naming how many samples and pixels were NaN or Inf
+    (the kernels wrote them as 0), and the first such pixel."""
+    bad = np.flatnonzero(counts)
+    if len(bad):
+        y, x = divmod(int(bad[0]), scene.width)
+        warnings.warn(f"{scene.path}: {int(counts.sum())} non-finite samples in {len(bad)} pixels "
+                      f"(first at x={x}, y={y}) were set to 0", RuntimeWarning)
