@@ -74,9 +74,31 @@ Polygon polygon_triangle(float3 a0, float3 e0, float3 e1)
     return poly;
 }
 
+// Where the edge from a (exact edge vector e, plane normal c = a x e) meets
+// the plane dot(x, plane) = 0, at a + t e.  That sum loses eps |a| of the
+// point, all of it when the edge's line passes much closer to the shading
+// point than its ends (a receiver tilted under a huge light: |x| << |a|);
+// the point on the line of the edge's plane and the clipping plane (g) at
+// the line's distance (q, its closest point) loses eps |x| (|g| |q| / |g.q|
+// + |c| / |g|) instead (the second term: g = c x plane cancels when the two
+// planes nearly coincide); the better of the two is taken.
+float3 polygon_crossing(float3 a, float3 e, float3 c, float3 plane, float t)
+{
+    float3 sum = a + t * e;
+    float3 g = cross(c, plane);
+    float3 q = cross(e, c) / dot(e, e);
+    float gq = dot(g, q);
+    float3 on_line = g * (dot(q, q) / gq);
+    float sum_error = length(a) + length(t * e);
+    float g_len = length(g);
+    float line_error = length(on_line) * (g_len * length(q) / fabs(gq) + length(c) / g_len);
+    return line_error < sum_error ? on_line : sum;
+}
+
 // Sutherland-Hodgman clip to the half-space dot(x, plane) >= 0.  Pieces of
-// original edges keep scaled exact edge vectors and the plane of their edge;
-// only the new edge along the clipping plane is a difference of vertices.
+// original edges keep scaled exact edge vectors and the plane of their edge,
+// the crossings come from polygon_crossing; only the new edge along the
+// clipping plane is a difference of vertices (its plane from its two points).
 Polygon polygon_clip(const Polygon* in, float3 plane)
 {
     Polygon out;
@@ -96,10 +118,11 @@ Polygon polygon_clip(const Polygon* in, float3 plane)
         } else if (a_in) {
             float t = da / (da - db);
             out.v[out.n] = a; out.e[out.n] = t * e; out.c[out.n] = t * c; pending[out.n] = false; out.n++;
-            out.v[out.n] = a + t * e; pending[out.n] = true; out.n++;
+            out.v[out.n] = polygon_crossing(a, e, c, plane, t); pending[out.n] = true; out.n++;
         } else if (b_in) {
             float t = da / (da - db);
-            out.v[out.n] = a + t * e; out.e[out.n] = (1.0f - t) * e; out.c[out.n] = (1.0f - t) * c;
+            out.v[out.n] = polygon_crossing(a, e, c, plane, t); out.e[out.n] = (1.0f - t) * e;
+            out.c[out.n] = (1.0f - t) * c;
             pending[out.n] = false; out.n++;
         }
     }
@@ -107,7 +130,9 @@ Polygon polygon_clip(const Polygon* in, float3 plane)
         if (pending[k]) {
             int next = (k + 1 == out.n) ? 0 : k + 1;
             out.e[k] = out.v[next] - out.v[k];
-            out.c[k] = polygon_cross(out.v[k], out.e[k]);
+            // From the two points, not the rounded difference: one of them
+            // may lie much closer to the shading point than the other.
+            out.c[k] = polygon_cross(out.v[k], out.v[next]);
         }
     }
     return out;

@@ -122,6 +122,23 @@ float polygon_edge_term(vec3 a, vec3 e, vec3 b, vec3 axis)
     return polygon_plane_term(polygon_cross(a, e), a, b, axis);
 }
 
+// Where the edge from a (exact edge vector e, plane normal c = a x e) meets
+// dot(x, plane) = 0, at a + t e: the better of that sum and the point on the
+// line of the two planes at the line's distance (polygon.cl,
+// polygon_crossing; the sum loses eps |a| of a point much nearer than a).
+vec3 polygon_crossing(vec3 a, vec3 e, vec3 c, vec3 plane, float t)
+{
+    vec3 sum = a + t * e;
+    vec3 g = cross(c, plane);
+    vec3 q = cross(e, c) / dot(e, e);
+    float gq = dot(g, q);
+    vec3 on_line = g * (dot(q, q) / gq);
+    float g_len = length(g);
+    float line_error = length(on_line) * (g_len * length(q) / abs(gq) + length(c) / g_len);
+    float sum_error = length(a) + length(t * e);
+    return line_error < sum_error ? on_line : sum;
+}
+
 // The part of edge a -> b (exact edge vector e, plane normal c = a x b,
 // signed plane distances da, db) inside dot(x, plane) >= 0, as polygon_clip
 // of polygon.cl cuts it: the piece keeps the edge's plane; records where the
@@ -134,7 +151,7 @@ float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, vec3 c, float da, float db, v
     bool a_in = da >= 0.0;
     bool b_in = db >= 0.0;
     float t = (a_in != b_in) ? da / (da - db) : 0.0;
-    vec3 p = a + t * e;
+    vec3 p = (a_in != b_in) ? polygon_crossing(a, e, c, axis, t) : a;
     vec3 start = a_in ? a : p;
     vec3 end = b_in ? b : p;
     float share = (a_in && b_in) ? 1.0 : (a_in ? t : 1.0 - t);
@@ -250,7 +267,8 @@ float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
     sum += polygon_clipped_edge(v1, f1, v2, c1, d1, d2, n, exit_point, entry_point);
     sum += polygon_clipped_edge(v2, -f01, v0, c2, d2, d0, n, exit_point, entry_point);
     if (min(d0, min(d1, d2)) < 0.0) {
-        sum += polygon_edge_term(exit_point, entry_point - exit_point, entry_point, n);
+        // The plane from the two points (polygon.cl, polygon_clip).
+        sum += polygon_plane_term(polygon_cross(exit_point, entry_point), exit_point, entry_point, n);
     }
     // Counter-clockwise around n_light seen from its front gives a negative sum.
     return max(0.0, -sum * (0.5 * POLYGON_INV_PI));

@@ -221,8 +221,9 @@ vec2 phong_edge_gauss(vec3 u0, vec3 u1, float theta, vec3 nh, vec3 wr, int n)
 
 // Sutherland-Hodgman clip of (v, e, c, count) to dot(x, plane) >= 0, as
 // polygon_clip of cl_kernels/polygon.cl: pieces of original edges keep scaled
-// exact edge vectors and their edge's plane normal c, the new edge along the
-// plane is a difference.
+// exact edge vectors and their edge's plane normal c, the crossings come from
+// polygon_crossing, the new edge along the plane is a difference (its plane
+// from its two points).
 void phong_clip(inout vec3 v[PHONG_MAX_VERTS], inout vec3 e[PHONG_MAX_VERTS], inout vec3 c[PHONG_MAX_VERTS],
                 inout int count, vec3 plane)
 {
@@ -244,17 +245,18 @@ void phong_clip(inout vec3 v[PHONG_MAX_VERTS], inout vec3 e[PHONG_MAX_VERTS], in
         } else if (a_in) {
             float t = da / (da - db);
             ov[n] = a; oe[n] = t * ed; oc[n] = t * c[i]; pending[n] = false; n++;
-            ov[n] = a + t * ed; pending[n] = true; n++;
+            ov[n] = polygon_crossing(a, ed, c[i], plane, t); pending[n] = true; n++;
         } else if (b_in) {
             float t = da / (da - db);
-            ov[n] = a + t * ed; oe[n] = (1.0 - t) * ed; oc[n] = (1.0 - t) * c[i]; pending[n] = false; n++;
+            ov[n] = polygon_crossing(a, ed, c[i], plane, t); oe[n] = (1.0 - t) * ed; oc[n] = (1.0 - t) * c[i];
+            pending[n] = false; n++;
         }
     }
     for (int k = 0; k < n; ++k) {
         if (pending[k]) {
             int next = (k + 1 == n) ? 0 : k + 1;
             oe[k] = ov[next] - ov[k];
-            oc[k] = polygon_cross(ov[k], oe[k]);
+            oc[k] = polygon_cross(ov[k], ov[next]);
         }
     }
     v = ov;

@@ -265,9 +265,11 @@ def test_small_triangles_crossing_the_horizon(gl):
 
 def test_triangles_of_huge_lights(gl):
     """Both triangles of square lights of width 1e2..1e6 at heights 1..10,
-    the point under their shared diagonal: both ports compute the edges'
-    planes of the exact triangle (the diagonal passes at dist << |a|), within
-    1e-5 of float64 at the float32 inputs wherever the terms do not cancel."""
+    the point under their shared diagonal, receivers facing up and tilted
+    (then the horizon cuts the diagonal close to the point): both ports
+    compute the edges' planes of the exact triangle and the crossings from
+    them (the diagonal passes at dist << |a|), within 1e-5 of float64 at the
+    float32 inputs wherever the terms do not cancel."""
     rng = np.random.default_rng(5)
     cases = []
     up = np.array([0.0, 1.0, 0.0])
@@ -278,9 +280,11 @@ def test_triangles_of_huge_lights(gl):
             for _ in range(8):
                 t, d = rng.uniform(-0.3, 0.3) * w, rng.uniform(-3.0, 3.0) * height
                 p = np.array([t + d, 0.0, t - d])           # near the diagonal x = z
-                for tri in (corners[[0, 1, 2]], corners[[0, 2, 3]]):   # counter-clockwise seen from below
-                    e0, e1 = tri[1] - tri[0], tri[2] - tri[1]
-                    cases.append([tri[0] - p, e0, e1, _unit(np.cross(e0, e1)), up])
+                tilted = _unit(up + 0.8 * np.array([rng.normal(), 0.0, rng.normal()]))
+                for n in (up, tilted):
+                    for tri in (corners[[0, 1, 2]], corners[[0, 2, 3]]):   # counter-clockwise seen from below
+                        e0, e1 = tri[1] - tri[0], tri[2] - tri[1]
+                        cases.append([tri[0] - p, e0, e1, _unit(np.cross(e0, e1)), n])
     cases = np.array(cases, dtype=np.float32)
     c64 = cases.astype(np.float64)
     assert np.all(c64[:, 3] @ up < 0)                       # facing the floor
