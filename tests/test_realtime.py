@@ -86,9 +86,12 @@ def test_zero_passes_equals_offline_analytic(gl, scene):
     assert surface.sum() > 10000
     np.testing.assert_array_equal(hybrid[emitter], reference[emitter])
     error = np.abs(hybrid - reference)[surface]
-    # Relative 1e-3 (an absolute 1e-6 floor for the pixels the horizon clip
-    # takes down to float32 rounding of the edge sum).
-    assert np.all(error <= 1e-3 * np.abs(reference[surface]) + 1e-6)
+    # Relative 1e-3, with an absolute floor of 1e-5 of the brightest surface
+    # pixel: the horizon clip takes some pixels down to float32 rounding of
+    # the edge sum, and next to the foot of a light standing in the floor F
+    # falls to zero within 1e-3, where the raster's and the ray's float32 hit
+    # points (an ulp, 1e-6, apart) see F differ by 1e-3 of itself.
+    assert np.all(error <= 1e-3 * np.abs(reference[surface]) + 1e-5 * np.abs(reference[surface]).max())
     lit = reference[surface] > 1e-2 * reference[surface].max()
     assert np.quantile(error[lit] / reference[surface][lit], 0.99) < 1e-4
     # Misses are black in both.
@@ -121,7 +124,7 @@ def test_raster_data_paths_agree(gl, scene):
 
 
 def test_boundary_edges_of_a_fan_and_of_unmatched_triangles():
-    from clrender.realtime.raster import boundary_edges
+    from clrender.runtime.device_scene import boundary_edges
     # A convex hexagon fanned from vertex 0: 4 triangles, 12 edges, 6 on the boundary.
     ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 7)[:-1]])
     tris = [(ring[0], ring[i], ring[i + 1]) for i in range(1, 5)]
@@ -168,7 +171,7 @@ def test_residual_pixel_lands_on_fragment(gl):
             hit = interior & (rays[..., 3] >= 0)
             extent = np.linalg.norm(scene.bounds[1] - scene.bounds[0])
             assert np.abs(fragments[..., :3] - rays[..., :3])[hit].max() < 1e-4 * extent
-            vectors = camera_vectors(camera, width, height)
+            vectors = camera_vectors(camera, width, height, scene.origin)
             matrix = raster_matrix(vectors, *scene.depth_range(vectors))
             pixels = project_to_pixels(matrix, rays[..., :3][hit].astype(np.float64), width, height)
             ys, xs = np.nonzero(hit)

@@ -135,7 +135,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     width, height = scene.width, scene.height
     out = np.empty((height * width, 4), dtype=np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
-    fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
+    fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
     total = np.zeros((height * width, 4), dtype=np.float64)
     seconds_per_row = None
     for index in range(first, first + count):
