@@ -11,9 +11,8 @@ DEFAULT_SCENE = "showcase"
 
 
 def shipped_scenes():
-    """{name: path} of every shipped TOML scene."""
-    root = source_dir("scenes")
-    return {path.stem: path for path in sorted(root.rglob("*.toml"))}
+    """{name: path} of every shipped TOML scene, by name."""
+    return dict(sorted((path.stem, path) for path in source_dir("scenes").rglob("*.toml")))
 
 
 def summary(path):
