@@ -24,7 +24,8 @@ def summary(path):
     kind = renderer.get("type", "?")
     if kind == "direct":
         return f"direct, samplingStrategy {renderer.get('samplingStrategy', 'bsdf')}"
-    parts = [f"{kind}, method {renderer.get('method', 'area')}"]
+    default = "controlVariates" if renderer.get("realtime") else "area"     # as settings.validate
+    parts = [f"{kind}, method {renderer.get('method', default)}"]
     if renderer.get("bonus"):
         parts.append("Phong lobe")
     if renderer.get("realtime"):
