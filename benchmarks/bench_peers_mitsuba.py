@@ -1,42 +1,52 @@
-"""clrender against Mitsuba 3 on the same diffuse TinyRender scene, measured
-side by side in one run: time to reach the same relative MSE, and a check
-that both converge to the same image.
+"""clrender against Mitsuba 3 as its users run it: time to reach the error of
+Mitsuba's best sampler at 16, 64 and 256 samples per pixel, measured side by
+side in one run (interleaved repeats, medians), on diffuse polygonal scenes.
 
-    python benchmarks/bench_peers_mitsuba.py [--scene grid_area.toml]
-        [--methods area,controlVariates,ratio] [--samples 4]
-        [--spp 1,2,4,8,16,32,64] [--repeats 3] [--json out.json]
+    python benchmarks/bench_peers_mitsuba.py [--scene PATH]... [--levels 16,64,256]
+        [--spp 4,16,64,256] [--samplers independent,stratified,...]
+        [--configs ratio/4,area/1,...] [--clrender-set renderer.sampler=sobol]...
+        [--repeats 3] [--budget 30] [--json out.json]
 
-The Mitsuba scene is built from clrender's loaded scene description: every
-shape as a triangle mesh (binary PLY with its corner normals, windings
-turned to agree with them), diffuse BSDFs with the same Kd, area emitters
-with the same radiance Ke, the same pinhole camera (vertical fov, look-at),
-a box pixel filter (uniform jitter in the pixel, as clrender's camera
-samples) and Mitsuba's `direct` integrator in the `llvm_ad_rgb` variant
-(by default one emitter and one BSDF sample per camera sample, combined by
-MIS; `--mitsuba-emitter-only` adds a run with bsdf_samples = 0).
+Default scenes: the course grid scene with shadows (../shared/.../grid_area.toml)
+and the project's star scene (scenes/star, shadowed).
 
-Each renderer is measured against its own converged image (Mitsuba: a long
-render of `direct`; clrender: the long render of `clrender report`, cached),
-so that relMSE measures noise only; the two converged images are then
-compared with each other against their own noise floors.  Mitsuba renders
-each spp count as one call (`mi.render(scene, spp=N, seed=...)`, after a
-warm-up call that compiles its kernel); clrender renders one-pass images
-progressively (`clrender.render(scene, seed=k, passes=1)`, running mean).
-Both use every core of the machine.  Repeats are interleaved; medians.
+Mitsuba (clrender.report.peer_mitsuba converts the scene): `llvm_ad_rgb`,
+`direct` integrator with one emitter sample and no BSDF sample per camera
+sample (clrender's area estimator; `--mitsuba-bsdf-samples 1` for Mitsuba's
+MIS default), every sampler, each spp one warmed `mi.render(scene, spp=N,
+seed=k)` call (the clock covers mi.render and the read-back; scene loading
+and the kernel compile are outside it: Dr.Jit's kernel cache serves every
+later spp and seed).  At each level N the target error is the lowest median
+relMSE of a sampler that renders exactly N spp (orthogonal rounds to the
+square of a prime and sets no target); Mitsuba's time for it is that of its
+fastest sampler (interpolated on the other samplers' curves, extrapolation
+not used for Mitsuba).
 
-Mitsuba needs a libLLVM >= 16: `apt-get install libllvm19`; the script
-sets DRJIT_LIBLLVM_PATH to it when unset.
+clrender: each configuration ("method/lightSamples[/lightSampling]", light
+samples = visSamples or emitterSamples per camera sample) renders one camera
+sample per pixel per pass (`render(scene, seed=k, passes=1)`, running mean),
+as `render(scene)` does spp passes; with no --configs, a short search over
+the candidates ranks them by efficiency and the best --keep go on.
+`--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
+a key today's clrender does not know is reported and dropped.
+
+Metric: relMSE as `clrender report` computes it (metrics.errors), against one
+reference for both renderers: a long Mitsuba render with its best sampler
+(cached); its noise floor is printed.  The check that both renderers
+converge to that image compares it with clrender's own long render (the
+report's reference) against their noise floors.  Both renderers use every
+core; wall and process CPU seconds are both recorded (on a shared machine
+the CPU share each got shows in their ratio).
 """
 
 import argparse
-import glob
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 import statistics
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -46,81 +56,54 @@ SHARED = REPO.parent / "shared" / "tinyrender"
 sys.path.insert(0, str(REPO / "host"))
 
 GRID = SHARED / "a4" / "grid" / "tinyrender" / "grid_area.toml"
-LLVM_CANDIDATES = ["/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/x86_64-linux-gnu/libLLVM.so.19*",
-                   "/usr/lib/llvm-19/lib/libLLVM*.so*", "/usr/lib/x86_64-linux-gnu/libLLVM-1[6-9]*.so*",
-                   "/usr/lib/x86_64-linux-gnu/libLLVM-2*.so*"]
+STAR = REPO / "scenes" / "star" / "star.toml"
+CANDIDATES = ("area/1", "area/4", "ratio/1", "ratio/4", "ratio/8", "ratio/16", "ratio/4/solidAngle",
+              "controlVariates/4", "controlVariates/16")
+REFERENCE_SEED = 1 << 20
 
 
-def import_mitsuba():
-    if "DRJIT_LIBLLVM_PATH" not in os.environ:
-        for pattern in LLVM_CANDIDATES:
-            found = sorted(glob.glob(pattern))
-            if found:
-                os.environ["DRJIT_LIBLLVM_PATH"] = found[0]
-                break
-    import mitsuba as mi
-    mi.set_variant("llvm_ad_rgb")
-    return mi
+def log(message):
+    print(message, file=sys.stderr, flush=True)
 
 
-# ---------------------------------------------------------------- scene conversion
+# ---------------------------------------------------------------- references
 
 
-def write_ply(path, positions, normals):
-    """Binary PLY of unshared vertices: three per triangle, with normals."""
-    count = len(positions)
-    header = ("ply\nformat binary_little_endian 1.0\n"
-              f"element vertex {3 * count}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              "property float nx\nproperty float ny\nproperty float nz\n"
-              f"element face {count}\nproperty list uchar int vertex_indices\nend_header\n")
-    vertices = np.concatenate([positions.reshape(-1, 3), normals.reshape(-1, 3)], axis=1).astype("<f4")
-    faces = np.zeros(count, dtype=[("n", "u1"), ("i", "<i4", 3)])
-    faces["n"] = 3
-    faces["i"] = np.arange(3 * count).reshape(count, 3)
-    with open(path, "wb") as handle:
-        handle.write(header.encode("ascii"))
-        handle.write(vertices.tobytes())
-        handle.write(faces.tobytes())
+def scene_key(desc, extra):
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
+    h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
+    h.update(repr([(m.kd, m.ke) for m in desc.materials]).encode())
+    h.update(json.dumps({"camera": desc.camera, "film": desc.film}, sort_keys=True, default=str).encode())
+    h.update(repr(extra).encode())
+    return h.hexdigest()[:16]
 
 
-def mitsuba_scene_dict(mi, desc, directory, emitter_samples=1, bsdf_samples=1):
-    """Mitsuba scene dict equivalent to a diffuse clrender scene description."""
-    geometry = desc.geometry
-    shapes = {}
-    for index, shape in enumerate(desc.shapes):
-        material = desc.materials[shape.material]
-        if material.is_phong:
-            raise SystemExit(f"shape {shape.name!r}: Phong materials are not converted (diffuse scenes only)")
-        sl = slice(shape.first_tri, shape.first_tri + shape.tri_count)
-        pos = geometry.positions[sl].copy()
-        nrm = geometry.normals[sl].copy()
-        face = np.cross(pos[:, 1] - pos[:, 0], pos[:, 2] - pos[:, 0])
-        flip = np.einsum("ij,ij->i", face, nrm.sum(axis=1)) < 0
-        pos[flip] = pos[flip][:, [0, 2, 1]]
-        nrm[flip] = nrm[flip][:, [0, 2, 1]]
-        filename = str(Path(directory) / f"shape{index}.ply")
-        write_ply(filename, pos, nrm)
-        kd = [0.0, 0.0, 0.0] if material.is_emitter else [float(v) for v in material.kd]
-        entry = {"type": "ply", "filename": filename,
-                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": kd}}}
-        if material.is_emitter:
-            entry["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": [float(v) for v in material.ke]}}
-        shapes[f"shape{index}"] = entry
-    cam = desc.camera
-    return {
-        "type": "scene",
-        "integrator": {"type": "direct", "emitter_samples": emitter_samples, "bsdf_samples": bsdf_samples},
-        "sensor": {
-            "type": "perspective", "fov": float(cam["fov"]), "fov_axis": "y",
-            "to_world": mi.ScalarTransform4f().look_at(origin=list(cam["eye"]), target=list(cam["at"]),
-                                                       up=list(cam["up"])),
-            "film": {"type": "hdrfilm", "width": desc.film["width"], "height": desc.film["height"],
-                     "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-            "sampler": {"type": "independent", "sample_count": 1},
-        },
-        **shapes,
-    }
+def mitsuba_reference(mi, scene, key, spp, chunk, cache_dir):
+    """Mean of two independent halves of `spp` samples (renders of `chunk`
+    spp), cached; returns (image, halves, seconds)."""
+    from clrender.report import peer_mitsuba
+    file = Path(cache_dir) / f"mitsuba-{key}-{spp}.npz"
+    if file.exists():
+        with np.load(file) as data:
+            a, b, seconds = data["a"].astype(np.float64), data["b"].astype(np.float64), float(data["seconds"])
+    else:
+        log(f"mitsuba reference: {spp} spp in renders of {chunk}, cached in {file}")
+        start = time.perf_counter()
+        count = max(spp // (2 * chunk), 1)
+        seed = REFERENCE_SEED
+        halves = []
+        for _ in range(2):
+            acc = 0.0
+            for _ in range(count):
+                acc = acc + peer_mitsuba.render(mi, scene, chunk, seed)[0]
+                seed += 1
+            halves.append(acc / count)
+        a, b = halves
+        seconds = time.perf_counter() - start
+        file.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(file, a=a.astype(np.float32), b=b.astype(np.float32), seconds=seconds)
+    return 0.5 * (a + b), (a, b), seconds
 
 
 def _dilate(mask, steps):
@@ -138,254 +121,317 @@ def _dilate(mask, steps):
 def compare_references(desc, halves_m, halves_c, block=20):
     """Do the two converged images agree?  relMSE between them against the
     sum of their own noise floors (equal if they agree), over the whole
-    image and without a 2-pixel band around the emitters (where sub-pixel
-    coverage of a bright edge dominates), and block-mean differences."""
+    image and without a 2-pixel band around the emitters, and block means."""
     from clrender.report.metrics import RELMSE_EPSILON, reference_floor
     (ma, mb), (ca, cb) = halves_m, halves_c
     M, C = 0.5 * (ma + mb), 0.5 * (ca + cb)
     ke = min(float(np.max(e.radiance)) for e in desc.emitters)
     band = _dilate((M.max(axis=2) >= 0.5 * ke) | (C.max(axis=2) >= 0.5 * ke), 2)
-
-    def relmse(x, y, mask):
-        return float(((x - y) ** 2 / (y * y + RELMSE_EPSILON))[mask].mean())
-
-    everywhere = np.ones(band.shape, bool)
     out = {}
-    for name, mask in (("all", everywhere), ("without_emitter_band", ~band)):
-        between = relmse(M, C, mask)
+    for name, mask in (("all", np.ones(band.shape, bool)), ("without_emitter_band", ~band)):
+        between = float(((M - C) ** 2 / (C * C + RELMSE_EPSILON))[mask].mean())
         floors = reference_floor(ma[mask], mb[mask]) + reference_floor(ca[mask], cb[mask])
-        out[name] = {"relmse_between": between, "floors": floors, "ratio": between / floors if floors else None,
-                     "pixels": int(mask.sum())}
+        out[name] = {"relmse_between": between, "floors": floors, "ratio": between / floors if floors else None}
     h, w = M.shape[0] // block * block, M.shape[1] // block * block
     bm = M[:h, :w].reshape(h // block, block, w // block, block, 3).mean(axis=(1, 3))
     bc = C[:h, :w].reshape(h // block, block, w // block, block, 3).mean(axis=(1, 3))
     lit = bc > 0.05
     rel = np.abs(bm[lit] / bc[lit] - 1.0)
-    out["blocks"] = {"size": block, "count": int(lit.sum()), "median_rel_diff": float(np.median(rel)),
-                     "p99_rel_diff": float(np.percentile(rel, 99)), "max_rel_diff": float(rel.max())}
-    out["channel_mean_ratio_mitsuba_over_clrender"] = (M.reshape(-1, 3).mean(0) / C.reshape(-1, 3).mean(0)).tolist()
+    out["blocks"] = {"size": block, "median_rel_diff": float(np.median(rel)),
+                     "p99_rel_diff": float(np.percentile(rel, 99))}
     return out
 
 
-def mitsuba_render(mi, scene, spp, seed):
-    start = time.perf_counter()
-    image = np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float64)
-    return image, time.perf_counter() - start
+# ---------------------------------------------------------------- clrender
 
 
-def mitsuba_reference(mi, scene, key, spp, chunk, cache_dir, log):
-    """Mean of two independent halves of `spp` samples (in chunks of
-    `chunk`), cached; returns (image, noise floor relMSE, info)."""
-    from clrender.report.metrics import reference_floor
-    cache = Path(cache_dir)
-    file = cache / f"mitsuba-{key}-{spp}.npz"
-    if file.exists():
-        with np.load(file) as data:
-            a, b, seconds = data["a"], data["b"], float(data["seconds"])
-        cached = True
+def config_overrides(config):
+    """'ratio/4/solidAngle' -> renderer overrides of that estimator."""
+    parts = config.split("/")
+    method, samples = parts[0], int(parts[1]) if len(parts) > 1 else 4
+    sampling = parts[2] if len(parts) > 2 else "area"
+    keys = {"renderer.type": "polygonal", "renderer.realtime": False, "renderer.test": False,
+            "renderer.method": method, "renderer.pixelJitter": True, "renderer.lightSampling": sampling,
+            "renderer.spp": 1}
+    if method == "area":
+        keys.update({"renderer.traceShadows": True, "renderer.emitterSamples": samples})
+    elif method in ("ratio", "controlVariates"):
+        keys["renderer.visSamples"] = samples
+        if method == "controlVariates":
+            keys["renderer.alpha"] = 1.0
     else:
-        log(f"mitsuba reference: {spp} spp in chunks of {chunk}, cached in {file}")
-        halves = []
-        start = time.perf_counter()
-        seed = 1 << 20
-        for _ in range(2):
-            acc = None
-            for _ in range(max(spp // (2 * chunk), 1)):
-                image, _ = mitsuba_render(mi, scene, chunk, seed)
-                seed += 1
-                acc = image if acc is None else acc + image
-            halves.append(acc / max(spp // (2 * chunk), 1))
-        a, b = halves
-        seconds = time.perf_counter() - start
-        cache.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(file, a=a.astype(np.float32), b=b.astype(np.float32), seconds=seconds)
-        cached = False
-    a = np.asarray(a, np.float64)
-    b = np.asarray(b, np.float64)
-    return 0.5 * (a + b), reference_floor(a, b), {"spp": spp, "seconds": seconds, "cached": cached,
-                                                  "file": str(file), "halves": (a, b)}
+        raise SystemExit(f"config {config!r}: method must be area, ratio or controlVariates")
+    return keys
 
 
-# ---------------------------------------------------------------- measurements
-
-
-def mitsuba_curve(mi, scene, spp_list, seed, reference, other_reference):
-    from clrender.report.metrics import errors
-    out = []
-    for spp in spp_list:
-        image, seconds = mitsuba_render(mi, scene, spp, seed)
-        seed += 1
-        e = errors(image, reference)
-        out.append({"spp": spp, "seconds": seconds, "relmse": e["relmse"], "rmse": e["rmse"],
-                    "relmse_vs_clrender_reference": errors(image, other_reference)["relmse"]})
-    return out, seed
-
-
-def clrender_curve(progressive, target, budget):
-    """Passes until relMSE <= target (and one more) or the budget."""
-    while True:
-        progressive.step()
-        last = progressive.records[-1]
-        if (last["relmse"] <= target and progressive.passes >= 2) or last["seconds"] >= budget:
+def usable_clrender_set(path, overrides, clrender_set):
+    """The --clrender-set keys today's clrender accepts; the others are
+    reported and dropped."""
+    from clrender.errors import ClrenderError
+    from clrender.scene.loader import load_description
+    kept = dict(clrender_set)
+    while kept:
+        try:
+            load_description(path, {**overrides, **kept}, warn=False)
             break
-    return list(progressive.records)
+        except ClrenderError as exc:
+            if exc.key not in kept:
+                raise
+            log(f"note: --clrender-set {exc.key} dropped: {exc.detail.split(' (known')[0]}")
+            kept.pop(exc.key)
+    return kept
 
 
-def time_at(records, target):
+class ClrenderRun:
+    """One configuration: one camera sample per pixel per pass, running
+    mean, errors after the passes of a geometric schedule (not timed)."""
+
+    def __init__(self, path, keys, reference, first_seed):
+        from clrender.api import load_scene, render
+        self.render = render
+        self.scene = load_scene(path, keys)
+        render(self.scene, seed=0x7FFF0000, passes=1)        # BVH, buffers, kernel build
+        self.reference = reference
+        self.accum = np.zeros(reference.shape)
+        self.seed = first_seed
+        self.passes = 0
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+        self.records = []
+
+    def run(self, target, budget):
+        from clrender.report.metrics import errors
+        next_check = 1
+        while True:
+            start, cpu = time.perf_counter(), time.process_time()
+            self.accum += self.render(self.scene, seed=self.seed + self.passes, passes=1)
+            self.seconds += time.perf_counter() - start
+            self.cpu_seconds += time.process_time() - cpu
+            self.passes += 1
+            if self.passes < next_check and self.seconds < budget:
+                continue
+            next_check = max(self.passes + 1, math.ceil(self.passes * 1.08))
+            e = errors(self.accum / self.passes, self.reference)
+            self.records.append({"passes": self.passes, "seconds": self.seconds,
+                                 "cpu_seconds": self.cpu_seconds, "relmse": e["relmse"]})
+            if (e["relmse"] <= target and self.passes >= 2) or self.seconds >= budget:
+                return self.records
+
+
+def time_to(records, target, clock="seconds"):
     from clrender.report.metrics import time_to_reach
-    return time_to_reach([r["seconds"] for r in records], [r["relmse"] for r in records], target)
+    return time_to_reach([r[clock] for r in records], [r["relmse"] for r in records], target)
 
 
-def scene_key(desc, extra):
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
-    h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
-    h.update(repr([(m.kd, m.ke) for m in desc.materials]).encode())
-    h.update(json.dumps({"camera": desc.camera, "film": desc.film}, sort_keys=True, default=str).encode())
-    h.update(repr(extra).encode())
-    return h.hexdigest()[:16]
+# ---------------------------------------------------------------- one scene
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scene", default=str(GRID))
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    parser.add_argument("--methods", default="area,controlVariates,ratio",
-                        help="clrender estimators (names of `clrender report`)")
-    parser.add_argument("--samples", type=int, default=4, help="clrender light samples per pixel per pass")
-    parser.add_argument("--spp", default="1,2,4,8,16,32,64", help="Mitsuba sample counts")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--budget", type=float, default=120.0, help="clrender pass-time cap per run, seconds")
-    parser.add_argument("--mitsuba-reference-spp", type=int, default=4096)
-    parser.add_argument("--mitsuba-emitter-only", action="store_true",
-                        help="also time Mitsuba's direct with bsdf_samples = 0")
-    parser.add_argument("--cache-dir", default=None)
-    parser.add_argument("--json")
-    args = parser.parse_args(argv)
-    log = lambda message: print(message, file=sys.stderr)
-
-    try:
-        mi = import_mitsuba()
-    except Exception as exc:      # ImportError, or no usable LLVM
-        print(f"Mitsuba 3 is not usable here ({exc}); pip install 'clrender[bench]' and "
-              "apt-get install libllvm19 (DRJIT_LIBLLVM_PATH)", file=sys.stderr)
-        return 2
-    import warnings
-    warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
+def measure_scene(args, mi, path):
+    from clrender.report import peer_mitsuba
     from clrender.report import estimators as est
-    from clrender.report.progressive import Progressive
+    from clrender.report.metrics import efficiency
     from clrender.report.reference import default_cache_dir, make_reference
-    from clrender.runtime import opencl
     from clrender.scene.loader import load_description
     from clrender.scene.settings import parse_override
 
     overrides = dict(parse_override(v) for v in args.set)
-    desc = load_description(args.scene, overrides, warn=False)
+    clrender_set = usable_clrender_set(path, overrides, dict(parse_override(v) for v in args.clrender_set))
+    desc = load_description(path, overrides, warn=False)
     cache_dir = Path(args.cache_dir) if args.cache_dir else default_cache_dir()
-    spp_list = [int(s) for s in args.spp.split(",")]
-    plan = est.select(est.plan_for(desc, args.samples), args.methods.split(","))
-    if plan.closed_form:
-        log("note: this scene's image is unshadowed (closed form); Mitsuba's direct traces shadows. "
-            "Use a scene with traceShadows = true (e.g. grid_area.toml).")
-
-    # References.
-    ref_c, ref_c_info = make_reference(args.scene, overrides, plan, cache_dir=cache_dir, log=log)
-    with tempfile.TemporaryDirectory() as tmp:
-        variants = {"mitsuba direct": (1, 1)}
-        if args.mitsuba_emitter_only:
-            variants["mitsuba direct, emitter only"] = (1, 0)
-        scenes = {name: mi.load_dict(mitsuba_scene_dict(mi, desc, tmp, *counts)) for name, counts in variants.items()}
-        key = scene_key(desc, (mi.__version__, "direct"))
-        ref_m, floor_m, ref_m_info = mitsuba_reference(mi, scenes["mitsuba direct"], key,
-                                                       args.mitsuba_reference_spp, 64, cache_dir, log)
-        floor_c = ref_c_info["noise_floor_relmse"]
-        with np.load(ref_c_info["cache_file"]) as data:
+    samplers = args.samplers.split(",")
+    scenes = peer_mitsuba.load_scenes(mi, desc, samplers, 1, args.mitsuba_bsdf_samples)
+    ref_scene = peer_mitsuba.load_scenes(mi, desc, (args.reference_sampler,), 1, args.mitsuba_bsdf_samples)
+    key = scene_key(desc, (mi.__version__, args.reference_sampler, args.mitsuba_bsdf_samples, "back copies"))
+    reference, halves_m, ref_seconds = mitsuba_reference(mi, ref_scene[args.reference_sampler], key,
+                                                         args.reference_spp, args.reference_chunk, cache_dir)
+    from clrender.report.metrics import reference_floor
+    floor = reference_floor(*halves_m)
+    log(f"{path}: Mitsuba reference ({args.reference_sampler}, {args.reference_spp} spp), noise floor {floor:.3g}")
+    convergence = None
+    if args.clrender_reference:
+        plan = est.plan_for(desc, 4)
+        _, info = make_reference(path, overrides, plan, cache_dir=cache_dir, log=log)
+        with np.load(info["cache_file"]) as data:
             halves_c = (data["a"].astype(np.float64), data["b"].astype(np.float64))
-        convergence = compare_references(desc, ref_m_info.pop("halves"), halves_c)
-        between = convergence["all"]["relmse_between"]
-        log(f"references: relMSE between them {between:.3g}; their noise floors {floor_m:.3g} + {floor_c:.3g}")
+        convergence = compare_references(desc, halves_m, halves_c)
 
-        # Warm-up: compile Mitsuba's kernels for every spp, clrender's programs.
-        for scene in scenes.values():
-            for spp in spp_list:
-                mitsuba_render(mi, scene, spp, 7)
-        jobs = []
-        for e in plan.estimators:
-            keys = dict(overrides)
-            keys.update(plan.common)
-            keys.update(e.overrides)
-            jobs.append((e.name, keys))
+    peer_mitsuba.warm_up(mi, scenes)
+    spps = sorted({int(s) for s in args.spp.split(",")} | {int(s) for s in args.levels.split(",")})
+    # Rough target for the search and the stopping rule: one Mitsuba pass.
+    first, seed = peer_mitsuba.measure(mi, scenes, reference, spps, seed=1000)
+    lowest = min(r["relmse"] for rows in first.values() for r in rows if r["spp"] == max(spps))
 
-        mitsuba_runs = {name: [] for name in scenes}
-        clrender_runs = {name: [] for name, _ in jobs}
-        seed = 1000
-        load_start = os.getloadavg()[0]
-        for repeat in range(args.repeats):
-            for name, scene in scenes.items():
-                curve, seed = mitsuba_curve(mi, scene, spp_list, seed, ref_m, ref_c)
-                mitsuba_runs[name].append(curve)
-            target = min(min(r["relmse"] for r in runs[-1]) for runs in mitsuba_runs.values())
-            for name, keys in jobs:
-                prog = Progressive(name, args.scene, keys, ref_c, first_seed=1 + 100000 * repeat)
-                clrender_runs[name].append(clrender_curve(prog, target / 1.05, args.budget))
-                log(f"repeat {repeat}: {name}: {prog.passes} passes, {prog.elapsed:.2f} s, "
-                    f"relMSE {prog.records[-1]['relmse']:.3g} (target {target:.3g})")
+    configs = args.configs.split(",") if args.configs else list(CANDIDATES)
+    search = None
+    if not args.configs:
+        search = {}
+        for config in configs:
+            run = ClrenderRun(path, {**overrides, **config_overrides(config), **clrender_set}, reference, 1)
+            records = run.run(0.0, args.search_budget)
+            last = records[-1]
+            search[config] = {"passes": last["passes"], "seconds": last["seconds"], "relmse": last["relmse"],
+                              "efficiency": efficiency(last["relmse"], last["seconds"])}
+            log(f"search {config}: {last['passes']} passes, {last['seconds']:.2f} s, relMSE {last['relmse']:.3g}, "
+                f"efficiency {search[config]['efficiency']:.3g}")
+        configs = sorted(configs, key=lambda c: -search[c]["efficiency"])[:args.keep]
 
-    # Summaries: Mitsuba medians per spp; clrender's median time to each of them.
-    summary = {}
-    for name, runs in mitsuba_runs.items():
-        rows = []
-        for i, spp in enumerate(spp_list):
-            t = statistics.median(run[i]["seconds"] for run in runs)
-            rel = statistics.median(run[i]["relmse"] for run in runs)
-            rel_x = statistics.median(run[i]["relmse_vs_clrender_reference"] for run in runs)
-            row = {"spp": spp, "mitsuba_seconds": t, "mitsuba_relmse": rel, "mitsuba_relmse_vs_clrender_ref": rel_x}
-            for cname, cruns in clrender_runs.items():
-                times = []
-                how = set()
-                for records in cruns:
-                    tt, h = time_at(records, rel)
-                    times.append(tt)
-                    how.add(h)
-                tc = statistics.median(times)
-                row[cname] = {"seconds": tc, "how": "/".join(sorted(how)), "ratio_clrender_over_mitsuba": tc / t}
-            rows.append(row)
-        summary[name] = rows
+    mitsuba_runs = {s: [] for s in samplers}
+    clrender_runs = {c: [] for c in configs}
+    load = [os.getloadavg()[0]]
+    for repeat in range(args.repeats):
+        def mitsuba_turn():
+            nonlocal seed
+            rows, seed = peer_mitsuba.measure(mi, scenes, reference, spps, seed=seed)
+            for s in samplers:
+                mitsuba_runs[s].append(rows[s])
 
-    device = opencl.select_device().name.strip()
-    print(f"scene {args.scene} ({desc.film['width']}x{desc.film['height']}); clrender on {device} "
-          f"({args.samples} light samples/pass); Mitsuba {mi.__version__} llvm_ad_rgb; "
-          f"{args.repeats} interleaved repeats, medians; load average {load_start:.2f} -> "
-          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    conv = convergence
-    print(f"converged images (Mitsuba {ref_m_info['spp']} spp, clrender {ref_c_info['passes']} passes): "
-          f"relMSE between them {conv['all']['relmse_between']:.3g} vs their noise floors "
-          f"{conv['all']['floors']:.3g} (ratio {conv['all']['ratio']:.2f}); without a 2-pixel band around the "
-          f"emitters {conv['without_emitter_band']['relmse_between']:.3g} vs {conv['without_emitter_band']['floors']:.3g} "
-          f"(ratio {conv['without_emitter_band']['ratio']:.2f}); {conv['blocks']['size']}x{conv['blocks']['size']} "
-          f"block means differ by {conv['blocks']['median_rel_diff']:.2g} (median), "
-          f"{conv['blocks']['p99_rel_diff']:.2g} (99th pct); channel means Mitsuba/clrender "
-          f"{', '.join(f'{v:.4f}' for v in conv['channel_mean_ratio_mitsuba_over_clrender'])}")
-    names = [n for n, _ in jobs]
-    for name, rows in summary.items():
-        print(f"\n{name}: time to reach Mitsuba's relMSE at each spp (ratio = clrender time / Mitsuba time)")
-        head = f"{'spp':>5s} {'mitsuba s':>10s} {'relMSE':>9s}" + "".join(f" {n + ' s':>18s} {'ratio':>6s}" for n in names)
-        print(head)
-        for row in rows:
-            line = f"{row['spp']:5d} {row['mitsuba_seconds']:10.3f} {row['mitsuba_relmse']:9.3g}"
-            for n in names:
-                c = row[n]
-                star = "*" if "extrapolated" in c["how"] else " "
-                line += f" {c['seconds']:17.3f}{star} {c['ratio_clrender_over_mitsuba']:6.2f}"
-            print(line)
+        def clrender_turn():
+            for config in configs:
+                run = ClrenderRun(path, {**overrides, **config_overrides(config), **clrender_set}, reference,
+                                  1 + 100000 * (repeat + 1))
+                records = run.run(lowest / 1.05, args.budget)
+                clrender_runs[config].append(records)
+                log(f"repeat {repeat}: {config}: {run.passes} passes, {run.seconds:.2f} s, "
+                    f"relMSE {records[-1]['relmse']:.3g}")
+
+        for turn in ((mitsuba_turn, clrender_turn) if repeat % 2 == 0 else (clrender_turn, mitsuba_turn)):
+            turn()
+        load.append(os.getloadavg()[0])
+
+    # Per-sampler medians per spp.
+    per_sampler = {}
+    for s, runs in mitsuba_runs.items():
+        per_sampler[s] = [{"spp": runs[0][i]["spp"], "requested_spp": runs[0][i]["requested_spp"],
+                           "seconds": statistics.median(r[i]["seconds"] for r in runs),
+                           "cpu_seconds": statistics.median(r[i]["cpu_seconds"] for r in runs),
+                           "relmse": statistics.median(r[i]["relmse"] for r in runs)}
+                          for i in range(len(runs[0]))]
+    levels = []
+    for level in (int(s) for s in args.levels.split(",")):
+        exact = {s: next(row for row in rows if row["requested_spp"] == level)
+                 for s, rows in per_sampler.items()
+                 if any(row["spp"] == level == row["requested_spp"] for row in rows)}
+        best = min(exact, key=lambda s: exact[s]["relmse"])
+        target = exact[best]["relmse"]
+        peer = {}
+        for clock in ("seconds", "cpu_seconds"):
+            times = {best: exact[best][clock]}
+            for s, runs in mitsuba_runs.items():
+                if s == best:
+                    continue
+                reached = [time_to(r, target, clock) for r in runs]
+                if all(how == "measured" and t is not None for t, how in reached):
+                    times[s] = statistics.median(t for t, _ in reached)
+            fastest = min(times, key=times.get)
+            peer[clock] = (fastest, times[fastest])
+        row = {"level": level, "best_sampler": best, "target_relmse": target,
+               "mitsuba_sampler": peer["seconds"][0], "mitsuba_seconds": peer["seconds"][1],
+               "mitsuba_cpu_seconds": peer["cpu_seconds"][1], "clrender": {}}
+        for config, runs in clrender_runs.items():
+            entry = {}
+            for clock in ("seconds", "cpu_seconds"):
+                reached = [time_to(r, target, clock) for r in runs]
+                entry[clock] = statistics.median(t for t, _ in reached)
+                entry[clock + "_how"] = "/".join(sorted({how for _, how in reached}))
+            entry["ratio"] = entry["seconds"] / row["mitsuba_seconds"]
+            entry["cpu_ratio"] = entry["cpu_seconds"] / row["mitsuba_cpu_seconds"]
+            row["clrender"][config] = entry
+        row["best_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["seconds"])
+        levels.append(row)
+    return {"scene": str(path), "overrides": overrides, "clrender_set": clrender_set,
+            "film": [desc.film["width"], desc.film["height"]],
+            "reference": {"sampler": args.reference_sampler, "spp": args.reference_spp, "noise_floor_relmse": floor,
+                          "seconds": ref_seconds},
+            "convergence": convergence, "search": search, "configs": configs, "per_sampler": per_sampler,
+            "levels": levels, "load_average": load, "mitsuba_runs": mitsuba_runs, "clrender_runs": clrender_runs}
+
+
+def print_scene(result):
+    print(f"\n## {result['scene']} ({result['film'][0]}x{result['film'][1]}, shadowed); "
+          f"clrender --set {result['clrender_set'] or '(none)'}; load average "
+          f"{' -> '.join(f'{v:.1f}' for v in result['load_average'])}")
+    ref = result["reference"]
+    print(f"reference: Mitsuba {ref['sampler']} {ref['spp']} spp, noise floor relMSE {ref['noise_floor_relmse']:.3g}")
+    conv = result["convergence"]
+    if conv:
+        print(f"converged images (Mitsuba reference vs clrender's report reference): relMSE between them "
+              f"{conv['all']['relmse_between']:.3g} vs their noise floors {conv['all']['floors']:.3g} "
+              f"(ratio {conv['all']['ratio']:.2f}); without a 2-pixel band around the emitters ratio "
+              f"{conv['without_emitter_band']['ratio']:.2f}; {conv['blocks']['size']}-pixel block means differ by "
+              f"{conv['blocks']['median_rel_diff']:.2g} (median), {conv['blocks']['p99_rel_diff']:.2g} (99th pct)")
+    if result["search"]:
+        print("search (one run each): " + "; ".join(
+            f"{c} {v['efficiency']:.3g}" for c, v in sorted(result["search"].items(), key=lambda kv: -kv[1]["efficiency"]))
+            + "  (efficiency 1 / (relMSE s))")
+    print("\nMitsuba per sampler (medians): spp: seconds / relMSE")
+    for s, rows in result["per_sampler"].items():
+        print(f"  {s:12s} " + "  ".join(f"{r['spp']}: {r['seconds']:.3f} s / {r['relmse']:.3g}" for r in rows))
+    print("\n| Mitsuba spp | best sampler | relMSE | Mitsuba s (CPU s) | clrender config | clrender s (CPU s) "
+          "| ratio | CPU ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row in result["levels"]:
+        for config, c in row["clrender"].items():
+            star = "*" if "extrapolated" in c["seconds_how"] else ""
+            mark = "**" if config == row["best_config"] else ""
+            peer = row["best_sampler"] if row["mitsuba_sampler"] == row["best_sampler"] else \
+                f"{row['best_sampler']} (time: {row['mitsuba_sampler']})"
+            print(f"| {row['level']} | {peer} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} "
+                  f"({row['mitsuba_cpu_seconds']:.2f}) | {mark}{config}{mark} | {c['seconds']:.2f}{star} "
+                  f"({c['cpu_seconds']:.2f}) | {mark}{c['ratio']:.2f}{mark} | {c['cpu_ratio']:.2f} |")
     print("* extrapolated beyond clrender's run (relMSE proportional to 1 / time)")
+    from clrender.report.metrics import loglog_slope
+    for config, runs in result["clrender_runs"].items():
+        last = [r[-1] for r in runs]
+        slopes = [loglog_slope([x["seconds"] for x in r], [x["relmse"] for x in r]) for r in runs]
+        print(f"clrender {config}: runs ended at {', '.join('%.1f s / %.3g' % (x['seconds'], x['relmse']) for x in last)}; "
+              f"log-log slopes {', '.join('-' if v is None else f'{v:.2f}' for v in slopes)}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scene", action="append", help="TinyRender TOML (repeatable; default grid_area + star)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="both renderers")
+    parser.add_argument("--clrender-set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="clrender only, e.g. renderer.sampler=sobol (dropped if unknown)")
+    parser.add_argument("--levels", default="16,64,256", help="Mitsuba spp whose error is the target")
+    parser.add_argument("--spp", default="4,16,64,256", help="Mitsuba spp of each curve")
+    parser.add_argument("--samplers", default="independent,stratified,multijitter,ldsampler,orthogonal")
+    parser.add_argument("--mitsuba-bsdf-samples", type=int, default=0)
+    parser.add_argument("--configs", default=None, help="clrender method/lightSamples[/lightSampling],...; "
+                                                         "default: search the candidates")
+    parser.add_argument("--search-budget", type=float, default=4.0, help="seconds per candidate in the search")
+    parser.add_argument("--keep", type=int, default=2, help="candidates kept after the search")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--budget", type=float, default=30.0, help="clrender pass time per run, seconds")
+    parser.add_argument("--reference-sampler", default="ldsampler")
+    parser.add_argument("--reference-spp", type=int, default=8192)
+    parser.add_argument("--reference-chunk", type=int, default=256)
+    parser.add_argument("--no-clrender-reference", dest="clrender_reference", action="store_false",
+                        help="skip the convergence check against clrender's own long render")
+    parser.add_argument("--cache-dir", default=None)
+    parser.add_argument("--json")
+    args = parser.parse_args(argv)
+
+    import warnings
+    warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
+    from clrender.errors import ClrenderError
+    from clrender.report import peer_mitsuba
+    from clrender.runtime import opencl
+    try:
+        mi = peer_mitsuba.import_mitsuba()
+    except ClrenderError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    results = [measure_scene(args, mi, Path(p)) for p in (args.scene or [GRID, STAR])]
+    device = opencl.select_device().name.strip()
+    print(f"clrender on {device}; Mitsuba {mi.__version__} {peer_mitsuba.VARIANT}, direct with 1 emitter and "
+          f"{args.mitsuba_bsdf_samples} BSDF samples; {args.repeats} interleaved repeats, medians; "
+          f"{os.cpu_count()} CPUs")
+    for result in results:
+        print_scene(result)
     if args.json:
-        Path(args.json).write_text(json.dumps({
-            "scene": args.scene, "overrides": overrides, "device": device, "mitsuba": mi.__version__,
-            "samples_per_pass": args.samples, "repeats": args.repeats, "load_average": load_start,
-            "cpu_count": os.cpu_count(), "clrender_reference": {k: v for k, v in ref_c_info.items()},
-            "mitsuba_reference": ref_m_info, "convergence": convergence, "summary": summary,
-            "mitsuba_runs": mitsuba_runs, "clrender_runs": clrender_runs}, indent=1, default=str))
+        Path(args.json).write_text(json.dumps({"device": device, "mitsuba": mi.__version__, "args": vars(args),
+                                               "scenes": results}, indent=1, default=str))
     return 0
 
 
