@@ -422,13 +422,15 @@ def main(argv=None):
     except ClrenderError as exc:
         print(exc, file=sys.stderr)
         return 2
-    results = [measure_scene(args, mi, Path(p)) for p in (args.scene or [GRID, STAR])]
     device = opencl.select_device().name.strip()
     print(f"clrender on {device}; Mitsuba {mi.__version__} {peer_mitsuba.VARIANT}, direct with 1 emitter and "
           f"{args.mitsuba_bsdf_samples} BSDF samples; {args.repeats} interleaved repeats, medians; "
           f"{os.cpu_count()} CPUs")
-    for result in results:
-        print_scene(result)
+    results = []
+    for path in args.scene or [GRID, STAR]:
+        results.append(measure_scene(args, mi, Path(path)))
+        print_scene(results[-1])
+        sys.stdout.flush()
     if args.json:
         Path(args.json).write_text(json.dumps({"device": device, "mitsuba": mi.__version__, "args": vars(args),
                                                "scenes": results}, indent=1, default=str))

@@ -57,6 +57,8 @@ def import_mitsuba():
         mi.set_variant(VARIANT)
     except Exception as exc:        # no usable libLLVM (>= 16)
         raise ClrenderError(f"Mitsuba 3 cannot run {VARIANT} ({exc}): {INSTALL_HINT}", key="--peer") from None
+    # Samplers warn when they round a sample count; the records say the count.
+    mi.set_log_level(mi.LogLevel.Error)
     return mi
 
 
