@@ -18,8 +18,9 @@ import pytest
 from clrender.api import Scene, render
 from clrender.errors import ClrenderError
 from clrender.report import peer_mitsuba
-from clrender.report.metrics import errors
 from clrender.scene.loader import load_description
+
+from conftest import SCENES
 
 STAR = Path(__file__).resolve().parents[1] / "scenes" / "star"
 # A small film, and a camera above and behind the star (its back in view).
@@ -124,3 +125,16 @@ def test_missing_mitsuba_is_one_line(monkeypatch):
     with pytest.raises(ClrenderError, match=r"pip install '\.\[peer\]'") as caught:
         peer_mitsuba.import_mitsuba()
     assert "\n" not in str(caught.value)
+
+
+def test_report_draws_mitsuba_beside_clrender(tmp_path):
+    from clrender.report.runner import run_report
+    _mitsuba()
+    report = run_report(SCENES / "star" / "star.toml", {"film.width": 24, "film.height": 16}, budget=0.2,
+                        methods=["area"], samples=1, max_passes=2, reference_passes=4, reference_samples=2,
+                        cache_dir=tmp_path, log=lambda m: None, peer="mitsuba")
+    assert sorted(report["peers"]) == sorted(f"mitsuba {name}" for name in
+                                             ("independent", "stratified", "multijitter", "ldsampler",
+                                              "orthogonal"))
+    for points in report["peers"].values():
+        assert points and all(t > 0 and 0 < v < 1 for t, v in points)

@@ -234,3 +234,11 @@ def test_report_reads_the_scene_once(tmp_path, monkeypatch):
                         cache_dir=tmp_path, log=lambda m: None)
     assert [e["name"] for e in report["estimators"]] == ["area", "ratio"]
     assert calls == {"obj": 1, "bvh": 1}
+
+
+def test_peer_needs_a_shadowed_polygonal_scene(capsys):
+    """Checked before anything renders or Mitsuba is imported."""
+    assert cli_main(["report", str(course_twin(GRID + "grid_analytic.toml")), "--peer", "mitsuba",
+                     "--set", "renderer.traceShadows=false", "--methods", "area", "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--peer" in err[0]

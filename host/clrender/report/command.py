@@ -42,7 +42,7 @@ def cmd_report(args):
                             reference_samples=args.reference_samples, cache_dir=args.cache_dir,
                             refresh_reference=args.refresh_reference, device=args.device, log=log,
                             keep_images=args.images, baseline=args.baseline, progress=not args.quiet,
-                            cluster=cluster)
+                            cluster=cluster, peer=args.peer)
     # The table first: a failure to write the files below must not lose it.
     print(format_table(report))
     try:
@@ -96,6 +96,9 @@ def add_parser(subparsers):
     p.add_argument("--refresh-reference", action="store_true", help="re-render a cached reference")
     p.add_argument("--images", action="store_true", help="also write each estimator's final image (EXR)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    p.add_argument("--peer", choices=["mitsuba"],
+                   help="also time Mitsuba 3 (every sampler, warmed) on the same scene, reference and "
+                        "metric, drawn on the same axes (pip install \".[peer]\")")
     p.add_argument("--cluster", metavar="SPEC",
                    help="render the long-render reference on a Dask cluster (tcp://HOST:8786 or local[:N]; "
                         "env CLRENDER_CLUSTER); the estimators' passes are timed here")

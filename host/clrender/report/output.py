@@ -89,6 +89,8 @@ def format_table(report):
             lines.append(f"! {e['name']}: {e['nonfinite_passes']} passes had non-finite samples (set to 0)")
         if not e["above_floor"]:
             lines.append(f"! {e['name']}: final relMSE within 3x of the reference's noise floor")
+    for name, points in report.get("peers", {}).items():
+        lines.append(f"peer {name}: " + ", ".join(f"relMSE {v:.3g} at {t:.2f} s" for t, v in points))
     for s in report["skipped"]:
         lines.append(f"left out: {s['name']}: {s['reason']}")
     for f in report["failed"]:
@@ -110,6 +112,9 @@ def save_plot(path, report):
             v = [r[key] for r in e["records"]]
             ax.loglog(t, v, marker=".", markersize=3, linewidth=1.2, label=e["name"])
         if key == "relmse":
+            for name, points in report.get("peers", {}).items():
+                ax.loglog([t for t, _ in points], [v for _, v in points], linestyle="--", marker="o",
+                          markersize=3, linewidth=1.0, label=name)
             floor = report["reference"]["noise_floor_relmse"]
             if floor:
                 ax.axhline(floor, color="gray", linestyle="--", linewidth=0.8, label="reference noise")

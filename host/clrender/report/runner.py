@@ -41,7 +41,7 @@ def _summarise(entry, target, floor):
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
                max_passes=None, reference_passes=DEFAULT_PASSES, reference_samples=DEFAULT_SAMPLES,
                cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False,
-               baseline=None, progress=False, cluster=None):
+               baseline=None, progress=False, cluster=None, peer=None):
     """Returns the report as a dict (see docs/report.md)."""
     # Several Scene objects share one cached program; pyopencl warns when
     # each retrieves its kernel.  Harmless here.
@@ -49,12 +49,12 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
         warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
         return _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                            reference_passes, reference_samples, cache_dir, refresh_reference,
-                           device, log, keep_images, baseline, progress, cluster)
+                           device, log, keep_images, baseline, progress, cluster, peer)
 
 
 def _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                 reference_passes, reference_samples, cache_dir, refresh_reference, device, log,
-                keep_images, baseline, progress, cluster):
+                keep_images, baseline, progress, cluster, peer):
     log = log or (lambda message: print(message, file=sys.stderr))
     overrides = dict(overrides or {})
     load_start = _load()
@@ -62,6 +62,13 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
     base = load_scene(scene_path, overrides, device=device)
     desc = base.desc
     plan = est.select(est.plan_for(desc, samples), methods)
+    if peer == "mitsuba":
+        from .peer_mitsuba import check_convertible, import_mitsuba
+        if plan.kind != "polygonal" or plan.closed_form:
+            raise ClrenderError("--peer mitsuba compares shadowed polygonal scenes (Mitsuba traces "
+                                "shadows and jitters the camera)", scene_path, "--peer")
+        check_convertible(desc)
+        import_mitsuba()
     reference, ref_info = make_reference(base, overrides, plan, passes=reference_passes,
                                          samples=reference_samples, cache_dir=cache_dir,
                                          refresh=refresh_reference, device=device, log=log,
@@ -70,6 +77,11 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
     where = "cached" if ref_info.get("cached") else f"{ref_info['seconds']:.1f} s"
     log(f"reference: {ref_info['kind']} ({ref_info['method']}, {where}), "
         f"noise floor relMSE {floor:.3g}")
+    peers = {}
+    if peer == "mitsuba":
+        from .peer_mitsuba import mitsuba_curves
+        curves = mitsuba_curves(desc, reference, budget_s=budget, log=log)
+        peers = {f"mitsuba {name}": points for name, points in curves.items()}
     jobs = []
     for estimator in plan.estimators:
         keys = dict(overrides)
@@ -133,6 +145,7 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
         "target_source": target_source,
         "baseline": baseline,
         "estimators": entries,
+        "peers": peers,
         "skipped": [{"name": n, "reason": r} for n, r in plan.skipped],
         "failed": failed,
     }
