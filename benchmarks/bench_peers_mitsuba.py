@@ -24,7 +24,7 @@ not used for Mitsuba).
 
 clrender: each configuration ("method/lightSamples[/lightSampling]", light
 samples = visSamples or emitterSamples per camera sample) renders one camera
-sample per pixel per pass (`render(scene, seed=k, passes=1)`, running mean),
+sample per pixel per pass (`render(scene, seed, passes=1, first_pass=k)`, running mean),
 as `render(scene)` does spp passes; with no --configs, a short search over
 the candidates ranks them by efficiency and the best --keep go on.
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
@@ -204,7 +204,8 @@ class ClrenderRun:
         next_check = 1
         while True:
             start, cpu = time.perf_counter(), time.process_time()
-            self.accum += self.render(self.scene, seed=self.seed + self.passes, passes=1)
+            # Pass k of one sample sequence, as `render(scene)` runs its passes.
+            self.accum += self.render(self.scene, seed=self.seed, passes=1, first_pass=self.passes)
             self.seconds += time.perf_counter() - start
             self.cpu_seconds += time.process_time() - cpu
             self.passes += 1
