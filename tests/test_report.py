@@ -118,8 +118,8 @@ def test_closed_form_report_converges(tmp_path, sampler):
     samples the error of the running mean falls like 1 / passes; the report's
     passes continue one Sobol sequence, whose stratification across passes
     makes it fall faster."""
-    report = run_report(course_twin(GRID + "grid_analytic.toml"), dict(TINY, **{"renderer.sampler": sampler}),
-                        budget=60.0, methods=["area"], samples=2, max_passes=32, log=lambda m: None)
+    report = run_report(course_twin(GRID + "grid_analytic.toml"), TINY, budget=60.0, methods=["area"],
+                        samples=2, max_passes=32, log=lambda m: None, samplers=(sampler,))
     assert report["reference"]["kind"] == "closed form"
     (entry,) = report["estimators"]
     assert entry["overrides"]["renderer.pixelJitter"] is False
@@ -178,10 +178,14 @@ def test_command_writes_json_csv_plot_and_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "area_solidAngle" in text and "left out: controlVariates" in text
     report = json.loads((out / "report.json").read_text())
-    assert report["film"] == [24, 16] and len(report["estimators"]) == 2
+    # Every estimator with both samplers (the --samplers default).
+    assert report["film"] == [24, 16] and len(report["estimators"]) == 4
     assert all("image" not in e for e in report["estimators"])
     rows = list(csv.DictReader((out / "report.csv").open()))
-    assert {r["estimator"] for r in rows} == {"area", "area_solidAngle"}
+    assert {r["estimator"] for r in rows} == {"area", "area_solidAngle", "area_independent",
+                                              "area_solidAngle_independent"}
+    assert all(e["overrides"]["renderer.sampler"] == ("independent" if e["name"].endswith("_independent")
+                                                      else "sobol") for e in report["estimators"])
     assert all(float(r["relmse"]) > 0 for r in rows)
     assert (out / "error_vs_time.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     mode = 0o666 & ~_umask()

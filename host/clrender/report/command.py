@@ -33,6 +33,12 @@ def cmd_report(args):
     if args.methods:
         methods = [m.strip() for part in args.methods for m in part.split(",") if m.strip()]
     overrides = parse_overrides(args.set)
+    from ..scene.settings import SAMPLERS
+    samplers = [name.strip() for name in args.samplers.split(",") if name.strip()]
+    unknown = [name for name in samplers if name not in SAMPLERS]
+    if unknown or not samplers:
+        raise ClrenderError(f"expected samplers among {', '.join(SAMPLERS)}, got {args.samplers!r}",
+                            key="--samplers")
     log = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     spec = cluster_spec(args.cluster)
     with Cluster(spec) if spec else contextlib.nullcontext() as cluster:
@@ -42,7 +48,7 @@ def cmd_report(args):
                             reference_samples=args.reference_samples, cache_dir=args.cache_dir,
                             refresh_reference=args.refresh_reference, device=args.device, log=log,
                             keep_images=args.images, baseline=args.baseline, progress=not args.quiet,
-                            cluster=cluster, peer=args.peer)
+                            cluster=cluster, peer=args.peer, samplers=samplers)
     # The table first: a failure to write the files below must not lose it.
     print(format_table(report))
     try:
@@ -96,6 +102,9 @@ def add_parser(subparsers):
     p.add_argument("--refresh-reference", action="store_true", help="re-render a cached reference")
     p.add_argument("--images", action="store_true", help="also write each estimator's final image (EXR)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    p.add_argument("--samplers", default="sobol,independent",
+                   help="every estimator with each of these samplers (default sobol,independent; the "
+                        "first keeps the estimator's name, the others add theirs)")
     p.add_argument("--peer", choices=["mitsuba"],
                    help="also time Mitsuba 3 (every sampler, warmed) on the same scene, reference and "
                         "metric, drawn on the same axes (pip install \".[peer]\")")

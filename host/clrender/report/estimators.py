@@ -120,14 +120,22 @@ def _direct_plan(desc, samples):
     return Plan("direct", estimators, skipped, reference, False, problem, common)
 
 
-def plan_for(desc, samples=4):
+def plan_for(desc, samples=4, samplers=("sobol",)):
+    """Every estimator with each of `samplers`; the first keeps the plain
+    name, the others add theirs (area, area_independent, ...)."""
     kind = desc.renderer["type"]
     if kind == "polygonal":
-        return _polygonal_plan(desc, samples)
-    if kind == "direct":
-        return _direct_plan(desc, samples)
-    from ..errors import ClrenderError
-    raise ClrenderError(f"no error report for renderer type {kind!r}", desc.path, "renderer.type")
+        plan = _polygonal_plan(desc, samples)
+    elif kind == "direct":
+        plan = _direct_plan(desc, samples)
+    else:
+        from ..errors import ClrenderError
+        raise ClrenderError(f"no error report for renderer type {kind!r}", desc.path, "renderer.type")
+    plan.estimators = [Estimator(e.name if i == 0 else f"{e.name}_{sampler}",
+                                 dict(e.overrides, **{"renderer.sampler": sampler}),
+                                 f"{e.description}, {sampler} sampler")
+                       for e in plan.estimators for i, sampler in enumerate(samplers)]
+    return plan
 
 
 def select(plan, methods):

@@ -41,7 +41,7 @@ def _summarise(entry, target, floor):
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
                max_passes=None, reference_passes=DEFAULT_PASSES, reference_samples=DEFAULT_SAMPLES,
                cache_dir=None, refresh_reference=False, device=None, log=None, keep_images=False,
-               baseline=None, progress=False, cluster=None, peer=None):
+               baseline=None, progress=False, cluster=None, peer=None, samplers=("sobol",)):
     """Returns the report as a dict (see docs/report.md)."""
     # Several Scene objects share one cached program; pyopencl warns when
     # each retrieves its kernel.  Harmless here.
@@ -49,19 +49,19 @@ def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4,
         warnings.filterwarnings("ignore", message=".*has been retrieved more than once.*")
         return _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                            reference_passes, reference_samples, cache_dir, refresh_reference,
-                           device, log, keep_images, baseline, progress, cluster, peer)
+                           device, log, keep_images, baseline, progress, cluster, peer, samplers)
 
 
 def _run_report(scene_path, overrides, budget, methods, samples, target, max_passes,
                 reference_passes, reference_samples, cache_dir, refresh_reference, device, log,
-                keep_images, baseline, progress, cluster, peer):
+                keep_images, baseline, progress, cluster, peer, samplers):
     log = log or (lambda message: print(message, file=sys.stderr))
     overrides = dict(overrides or {})
     load_start = _load()
     # Read once: the reference and every estimator derive their scenes from it.
     base = load_scene(scene_path, overrides, device=device)
     desc = base.desc
-    plan = est.select(est.plan_for(desc, samples), methods)
+    plan = est.select(est.plan_for(desc, samples, samplers), methods)
     if peer == "mitsuba":
         from .peer_mitsuba import check_convertible, import_mitsuba
         if plan.kind != "polygonal" or plan.closed_form:
