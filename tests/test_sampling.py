@@ -661,7 +661,17 @@ def test_triangle_from_point(prog, tri, draw):
     d1, d2 = v1 - v0, v2 - v0
     gram = np.array([[d1 @ d1, d1 @ d2], [d1 @ d2, d2 @ d2]])
     bary = np.linalg.solve(gram, np.stack([(q - v0) @ d1, (q - v0) @ d2]))
-    assert np.all(bary >= -1e-4) and np.all(bary.sum(axis=0) <= 1 + 1e-4), "a sample left the triangle"
+    # Inside the spherical triangle to 1e-4 rad: each direction on the inner
+    # side of the three planes through p and an edge.  (Barycentrics of the
+    # points are no measure at grazing incidence, where float32's angular
+    # error moves a point by eps32 r^2 / h.)
+    dirs = unit(q - p)
+    corners = [unit(v - p) for v in (v0, v1, v2)]
+    centre = unit(sum(corners))
+    for k in range(3):
+        plane = unit(np.cross(corners[k], corners[(k + 1) % 3]))
+        plane = plane if plane @ centre > 0 else -plane
+        assert np.all(dirs @ plane >= -1e-4), "a sample left the spherical triangle"
     m = 6
     cell = sub_cell(bary[0], bary[1], m)
     i, j, upper = np.divmod(np.arange(2 * m * m) // 2, m) + (np.arange(2 * m * m) % 2,)
