@@ -23,6 +23,7 @@ def test_sliced_pass_equals_one_launch(tmp_path, monkeypatch):
 def test_render_shows_a_bar_within_its_pass(tmp_path, monkeypatch, capsys):
     scene = clrender.load_scene(write_scene(tmp_path), {"renderer.spp": 1})
     monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(progress, "MIN_INTERVAL_S", 0.0)     # draw every update
     monkeypatch.setattr(api, "FIRST_SLICE_PIXELS", 1)
     monkeypatch.setattr(api, "SLICE_SECONDS", 0.0)
     clrender.render(scene, progress=True)
