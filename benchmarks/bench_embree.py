@@ -70,11 +70,14 @@ class ClrenderTracer:
     def __init__(self, tris):
         import pyopencl as cl
         from clrender.accel.bvh import build_bvh
+        from clrender.accel.wide_bvh import collapse
         from clrender.runtime import opencl
         self.cl = cl
         tris32 = np.asarray(tris, dtype=np.float32)
         start = time.perf_counter()
         self.bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
+        shapes = np.zeros(len(tris32), np.int32)
+        self.nodes = collapse(self.bvh, tris32[self.bvh.order], shapes)
         self.build_s = time.perf_counter() - start
         self.context, self.queue = opencl.get_context()
         verts = np.zeros((len(tris32) * 3, 4), np.float32)
@@ -82,7 +85,7 @@ class ClrenderTracer:
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         buf = lambda a: cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(a))
         dummy4 = np.zeros((4, 4), np.float32)
-        self.scene_args = [buf(self.bvh.nodes), buf(verts), buf(verts), buf(np.zeros(len(tris32), np.int32)),
+        self.scene_args = [buf(self.nodes), buf(verts), buf(verts), buf(shapes),
                            buf(np.zeros(1, np.int32)), buf(np.full(1, -1, np.int32)), buf(dummy4), buf(dummy4),
                            buf(np.ones(1, np.float32)), buf(dummy4), np.int32(0)]
         source = opencl.assemble(["common.h", "bvh.cl"], {"NEED_OCCLUSION": 1}) + KERNEL
