@@ -1349,20 +1349,6 @@ def test_translated_scenes_render_as_at_the_origin(name, tmp_path):
     assert max(worst.values()) <= 1e-5, {k: v for k, v in worst.items() if v > 1e-5}
 
 
-@pytest.fixture(scope="module")
-def gl_context():
-    """An offscreen (EGL) OpenGL context, or skip where none can be had."""
-    pytest.importorskip("moderngl")
-    from clrender.errors import ClrenderError
-    from clrender.realtime.viewer import create_offscreen_context
-    try:
-        ctx = create_offscreen_context()
-    except ClrenderError as exc:
-        pytest.skip(str(exc))
-    yield ctx
-    ctx.release()
-
-
 def _hybrid(path, ctx, passes, overrides=None):
     from clrender.realtime.viewer import render_hybrid
     from clrender.scene.loader import load_description
@@ -1372,7 +1358,7 @@ def _hybrid(path, ctx, passes, overrides=None):
 
 
 @pytest.mark.parametrize("name", ["grid", "glossy"])
-def test_translated_scenes_in_the_raster_pass(name, tmp_path, gl_context):
+def test_translated_scenes_in_the_raster_pass(name, tmp_path, gl):
     """The real-time hybrid (raster alpha G, and raster plus one residual
     pass; the glossy raster for bonus = true) of the translated copies within
     1e-5 relative of the untranslated one."""
@@ -1380,10 +1366,10 @@ def test_translated_scenes_in_the_raster_pass(name, tmp_path, gl_context):
     worst = {}
     for variant, overrides in (("raster", {}), ("raster_bonus", {"renderer.bonus": True})):
         for passes in (0, 1):
-            reference = _hybrid(paths[0.0], gl_context, passes, overrides)
+            reference = _hybrid(paths[0.0], gl, passes, overrides)
             assert reference.max() > 0
             for t in TRANSLATIONS:
-                diff = translation_difference(_hybrid(paths[t], gl_context, passes, overrides), reference)
+                diff = translation_difference(_hybrid(paths[t], gl, passes, overrides), reference)
                 worst[(variant, passes, t)] = float(diff.max())
     assert max(worst.values()) <= 1e-5, {k: v for k, v in worst.items() if v > 1e-5}
 
