@@ -24,7 +24,3 @@ def write_png8(path, rgb8):
     with atomic_paths(path) as (tmp,):
         save_png8(tmp, rgb8)
 
-
-def write_png(path, rgb):
-    """The sRGB preview of a linear image."""
-    write_png8(path, srgb8(rgb))
