@@ -159,12 +159,17 @@ def long_render():
     return mean_and_error(images)
 
 
+def assert_converges(path, keys, sampler, reference):
+    """Renders of `keys` with `sampler` agree with the long render per pixel."""
+    ref_mean, ref_err = reference
+    mean, err = mean_and_error(renders(path, {**keys, "renderer.sampler": sampler}))
+    assert max_z(mean, err, ref_mean, ref_err) < Z_MAX
+
+
 @pytest.mark.parametrize("sampler", SAMPLERS)
 @pytest.mark.parametrize("variant", sorted(SHADOWED))
 def test_shadowed_estimators_converge_to_the_long_render(long_render, variant, sampler):
-    ref_mean, ref_err = long_render
-    mean, err = mean_and_error(renders(STAR, {**SHADOWED[variant], "renderer.sampler": sampler}))
-    assert max_z(mean, err, ref_mean, ref_err) < Z_MAX
+    assert_converges(STAR, SHADOWED[variant], sampler, long_render)
 
 
 # ---------------------------------------------------------------- direct illumination
@@ -192,6 +197,4 @@ def direct_long_render():
 @pytest.mark.parametrize("sampler", SAMPLERS)
 @pytest.mark.parametrize("variant", sorted(DIRECT))
 def test_direct_strategies_converge_to_the_long_render(direct_long_render, variant, sampler):
-    ref_mean, ref_err = direct_long_render
-    mean, err = mean_and_error(renders(MIS, {**DIRECT[variant], "renderer.sampler": sampler}))
-    assert max_z(mean, err, ref_mean, ref_err) < Z_MAX
+    assert_converges(MIS, DIRECT[variant], sampler, direct_long_render)
