@@ -13,43 +13,6 @@
 // Sample indices are 32-bit: the host refuses renders that would exceed 2^32
 // (host/clrender/integrators/base.py, check_sample_indices).
 
-typedef struct {
-    uint seed;      // the render's seed
-    uint pixel;
-    uint index;     // sample index within the pixel
-    uint dim;       // next dimension (pair) to draw
-} Sampler;
-
-// The sampler of sample `index` of pixel `pixel`, at dimension 0.
-Sampler sampler_start_pixel_sample(uint seed, uint pixel, uint index)
-{
-    Sampler s;
-    s.seed = seed;
-    s.pixel = pixel;
-    s.index = index;
-    s.dim = 0u;
-    return s;
-}
-
-// Inner sample i of the `count` that camera sample `camera` draws (light
-// samples, BSDF samples): sample index camera.index * count + i, so that pass
-// k of n inner samples takes indices [k n, (k + 1) n) and all of them
-// stratify together; its dimensions start at first_dim, which keeps each
-// kind of inner sample on dimensions of its own.
-Sampler sampler_inner(const Sampler* camera, int count, int i, uint first_dim)
-{
-    Sampler s = *camera;
-    s.index = camera->index * (uint)count + (uint)i;
-    s.dim = first_dim;
-    return s;
-}
-
-// 24 random bits as a float in [0, 1): 1 is never returned.
-float sampler_bits_to_float(uint bits)
-{
-    return (float)(bits >> 8) * (1.0f / 16777216.0f);
-}
-
 #ifdef SAMPLER_SOBOL
 uint reverse_bits32(uint x)
 {
@@ -80,6 +43,52 @@ uint hash_combine(uint key, uint value)
     return hash_u32(value ^ hash_u32(key + 0x9E3779B9u));
 }
 
+#endif
+
+typedef struct {
+    uint seed;      // the render's seed
+    uint pixel;
+    uint pixel_key; // Sobol: the scramble key of (seed, pixel), hashed once
+    uint index;     // sample index within the pixel
+    uint dim;       // next dimension (pair) to draw
+} Sampler;
+
+// The sampler of sample `index` of pixel `pixel`, at dimension 0.
+Sampler sampler_start_pixel_sample(uint seed, uint pixel, uint index)
+{
+    Sampler s;
+    s.seed = seed;
+    s.pixel = pixel;
+#ifdef SAMPLER_SOBOL
+    s.pixel_key = hash_combine(seed, pixel);
+#else
+    s.pixel_key = 0u;
+#endif
+    s.index = index;
+    s.dim = 0u;
+    return s;
+}
+
+// Inner sample i of the `count` that camera sample `camera` draws (light
+// samples, BSDF samples): sample index camera.index * count + i, so that pass
+// k of n inner samples takes indices [k n, (k + 1) n) and all of them
+// stratify together; its dimensions start at first_dim, which keeps each
+// kind of inner sample on dimensions of its own.
+Sampler sampler_inner(const Sampler* camera, int count, int i, uint first_dim)
+{
+    Sampler s = *camera;
+    s.index = camera->index * (uint)count + (uint)i;
+    s.dim = first_dim;
+    return s;
+}
+
+// 24 random bits as a float in [0, 1): 1 is never returned.
+float sampler_bits_to_float(uint bits)
+{
+    return (float)(bits >> 8) * (1.0f / 16777216.0f);
+}
+
+#ifdef SAMPLER_SOBOL
 // Burley's Laine-Karras style permutation: each output bit depends only on
 // the input bits below it (addition and multiplication by even constants
 // carry upwards only), so on reversed bits it is a nested uniform (Owen)
@@ -100,34 +109,40 @@ uint nested_uniform_scramble(uint x, uint seed)
 }
 
 // Sobol dimension 1 (dimension 0 is the van der Corput sequence,
-// reverse_bits32(index)): the generator matrix is Pascal's triangle mod 2.
-uint sobol_dimension1(uint index)
+// reverse_bits32(index)), with its bits reversed.  The generator matrix is
+// Pascal's triangle mod 2: by Lucas' theorem output bit p (counted from the
+// top) is the XOR of the index bits k with p a submask of k, a superset sum
+// over GF(2) that five shift-and-mask steps compute (a loop over the index
+// bits would take 32 data-dependent branches).
+uint sobol_dimension1_reversed(uint index)
 {
-    uint result = 0u;
-    for (uint v = 1u << 31; index != 0u; index >>= 1, v ^= v >> 1) {
-        if (index & 1u) {
-            result ^= v;
-        }
-    }
-    return result;
+    uint z = index;
+    z ^= (z >> 1) & 0x55555555u;
+    z ^= (z >> 2) & 0x33333333u;
+    z ^= (z >> 4) & 0x0F0F0F0Fu;
+    z ^= (z >> 8) & 0x00FF00FFu;
+    z ^= (z >> 16) & 0x0000FFFFu;
+    return z;
 }
 
 // The scrambled (x, y) bits of dimension pair `dim` of a sample.  The
 // shuffle is itself a nested uniform scramble of the index, so the 2^m
 // points of an aligned index block [k 2^m, (k + 1) 2^m) stay an aligned block
-// of the Sobol sequence: a (0, m, 2)-net, which the scramble keeps.
-uint2 sobol_pair_bits(uint seed, uint pixel, uint index, uint dim)
+// of the Sobol sequence: a (0, m, 2)-net, which the scramble keeps.  A nested
+// uniform scramble is reverse(permutation(reverse(.))); the reversals of the
+// two Sobol dimensions cancel against it, so only the outer ones remain.
+uint2 sobol_pair_bits(uint pixel_key, uint index, uint dim)
 {
-    uint key = hash_combine(hash_combine(seed, pixel), dim);
+    uint key = hash_combine(pixel_key, dim);
     uint i = nested_uniform_scramble(index, key);
-    uint x = nested_uniform_scramble(reverse_bits32(i), hash_combine(key, 1u));
-    uint y = nested_uniform_scramble(sobol_dimension1(i), hash_combine(key, 2u));
+    uint x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, 1u)));
+    uint y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), hash_combine(key, 2u)));
     return (uint2)(x, y);
 }
 
 uint2 sampler_pair_bits(const Sampler* s)
 {
-    return sobol_pair_bits(s->seed, s->pixel, s->index, s->dim);
+    return sobol_pair_bits(s->pixel_key, s->index, s->dim);
 }
 #endif  // SAMPLER_SOBOL
 

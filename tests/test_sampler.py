@@ -222,7 +222,7 @@ def test_sample_index_overflow_is_refused():
 
 
 @pytest.mark.parametrize("sampler,absent", [("sobol", "philox4x32((uint4)(0u), (uint2)(0u))"),
-                                            ("independent", "sobol_dimension1(0u)")])
+                                            ("independent", "sobol_dimension1_reversed(0u)")])
 def test_programs_hold_only_their_sampler(sampler, absent):
     """A Sobol program has no Philox and an independent one no Sobol code:
     calling the other sampler's functions does not compile."""
