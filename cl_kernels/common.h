@@ -4,6 +4,68 @@
 
 #define INV_TWO_PI_F (0.5f * M_1_PI_F)
 
+// Packets: a work-item of the packet kernels carries PACKET_WIDTH samples in
+// structure-of-arrays vector types (floatP, intP, uintP), since PoCL
+// vectorizes across work-items only for straight-line kernels
+// (docs/performance.md).  Every other program is built with width 1, where
+// the packet types are the scalar ones and the same sources are scalar code.
+#ifndef PACKET_WIDTH
+#define PACKET_WIDTH 1
+#endif
+#if PACKET_WIDTH == 1
+typedef float floatP;
+typedef int intP;
+typedef uint uintP;
+#define CONVERT_FLOATP(v) ((float)(v))
+#define CONVERT_INTP(v) ((int)(v))
+#define CONVERT_UINTP(v) ((uint)(v))
+#define LANE_IDS ((intP)(0))
+#elif PACKET_WIDTH == 4
+typedef float4 floatP;
+typedef int4 intP;
+typedef uint4 uintP;
+#define CONVERT_FLOATP convert_float4
+#define CONVERT_INTP convert_int4
+#define CONVERT_UINTP convert_uint4
+#define LANE_IDS ((intP)(0, 1, 2, 3))
+#elif PACKET_WIDTH == 8
+typedef float8 floatP;
+typedef int8 intP;
+typedef uint8 uintP;
+#define CONVERT_FLOATP convert_float8
+#define CONVERT_INTP convert_int8
+#define CONVERT_UINTP convert_uint8
+#define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7))
+#elif PACKET_WIDTH == 16
+typedef float16 floatP;
+typedef int16 intP;
+typedef uint16 uintP;
+#define CONVERT_FLOATP convert_float16
+#define CONVERT_INTP convert_int16
+#define CONVERT_UINTP convert_uint16
+#define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#else
+#error "PACKET_WIDTH must be 1, 4, 8 or 16"
+#endif
+
+// Lane l of a private packet value, to read or to write (gathers, scatters
+// and the scalar code a lane falls back to).
+#define LANE_F(v, l) (((float*)&(v))[l])
+#define LANE_I(v, l) (((int*)&(v))[l])
+#define LANE_U(v, l) (((uint*)&(v))[l])
+
+// A mask is an intP from a comparison: all bits set (vectors) or 1
+// (width 1) in the lanes where it holds.
+bool any_lane(intP mask)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(mask, l) != 0) {
+            return true;
+        }
+    }
+    return false;
+}
+
 // Scene geometry and materials on the device (see host/clrender/runtime/device_scene.py
 // for the layouts).
 #define SCENE_PARAMS \

@@ -14,7 +14,7 @@
 // (host/clrender/integrators/base.py, check_sample_indices).
 
 #ifdef SAMPLER_SOBOL
-uint reverse_bits32(uint x)
+uintP reverse_bits32(uintP x)
 {
     x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);
     x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);
@@ -24,7 +24,7 @@ uint reverse_bits32(uint x)
 }
 
 // A 32-bit integer hash (the "lowbias32" finalizer of C. Wellons).
-uint hash_u32(uint x)
+uintP hash_u32(uintP x)
 {
     x ^= x >> 16;
     x *= 0x7FEB352Du;
@@ -38,23 +38,24 @@ uint hash_u32(uint x)
 // key distinct values never share a result, and two keys collide only by
 // chance (an additive mix such as key ^ (value + (key << 6) + ...) repeats
 // the key of (s, p) at (s + 1, p + 65): correlated renders for nearby seeds).
-uint hash_combine(uint key, uint value)
+uintP hash_combine(uintP key, uint value)
 {
     return hash_u32(value ^ hash_u32(key + 0x9E3779B9u));
 }
 
 #endif
 
+// One sample of each pixel of a packet (PACKET_WIDTH pixels, common.h).
 typedef struct {
-    uint seed;      // the render's seed
-    uint pixel;
-    uint pixel_key; // Sobol: the scramble key of (seed, pixel), hashed once
-    uint index;     // sample index within the pixel
-    uint dim;       // next dimension (pair) to draw
+    uint seed;       // the render's seed
+    uintP pixel;
+    uintP pixel_key; // Sobol: the scramble key of (seed, pixel), hashed once
+    uintP index;     // sample index within the pixel
+    uint dim;        // next dimension (pair) to draw
 } Sampler;
 
 // The sampler of sample `index` of pixel `pixel`, at dimension 0.
-Sampler sampler_start_pixel_sample(uint seed, uint pixel, uint index)
+Sampler sampler_start_pixel_sample(uint seed, uintP pixel, uintP index)
 {
     Sampler s;
     s.seed = seed;
@@ -62,7 +63,7 @@ Sampler sampler_start_pixel_sample(uint seed, uint pixel, uint index)
 #ifdef SAMPLER_SOBOL
     s.pixel_key = hash_combine(seed, pixel);
 #else
-    s.pixel_key = 0u;
+    s.pixel_key = (uintP)(0u);
 #endif
     s.index = index;
     s.dim = 0u;
@@ -83,9 +84,9 @@ Sampler sampler_inner(const Sampler* camera, int count, int i, uint first_dim)
 }
 
 // 24 random bits as a float in [0, 1): 1 is never returned.
-float sampler_bits_to_float(uint bits)
+floatP sampler_bits_to_float(uintP bits)
 {
-    return (float)(bits >> 8) * (1.0f / 16777216.0f);
+    return CONVERT_FLOATP(bits >> 8) * (1.0f / 16777216.0f);
 }
 
 #ifdef SAMPLER_SOBOL
@@ -93,7 +94,7 @@ float sampler_bits_to_float(uint bits)
 // the input bits below it (addition and multiplication by even constants
 // carry upwards only), so on reversed bits it is a nested uniform (Owen)
 // scramble.
-uint laine_karras_permutation(uint x, uint seed)
+uintP laine_karras_permutation(uintP x, uintP seed)
 {
     x += seed;
     x ^= x * 0x6C50B47Cu;
@@ -103,7 +104,7 @@ uint laine_karras_permutation(uint x, uint seed)
     return x;
 }
 
-uint nested_uniform_scramble(uint x, uint seed)
+uintP nested_uniform_scramble(uintP x, uintP seed)
 {
     return reverse_bits32(laine_karras_permutation(reverse_bits32(x), seed));
 }
@@ -114,9 +115,9 @@ uint nested_uniform_scramble(uint x, uint seed)
 // top) is the XOR of the index bits k with p a submask of k, a superset sum
 // over GF(2) that five shift-and-mask steps compute (a loop over the index
 // bits would take 32 data-dependent branches).
-uint sobol_dimension1_reversed(uint index)
+uintP sobol_dimension1_reversed(uintP index)
 {
-    uint z = index;
+    uintP z = index;
     z ^= (z >> 1) & 0x55555555u;
     z ^= (z >> 2) & 0x33333333u;
     z ^= (z >> 4) & 0x0F0F0F0Fu;
@@ -131,39 +132,48 @@ uint sobol_dimension1_reversed(uint index)
 // of the Sobol sequence: a (0, m, 2)-net, which the scramble keeps.  A nested
 // uniform scramble is reverse(permutation(reverse(.))); the reversals of the
 // two Sobol dimensions cancel against it, so only the outer ones remain.
-uint2 sobol_pair_bits(uint pixel_key, uint index, uint dim)
+void sobol_pair_bits(uintP pixel_key, uintP index, uint dim, uintP* x, uintP* y)
 {
-    uint key = hash_combine(pixel_key, dim);
-    uint i = nested_uniform_scramble(index, key);
-    uint x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, 1u)));
-    uint y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), hash_combine(key, 2u)));
-    return (uint2)(x, y);
+    uintP key = hash_combine(pixel_key, dim);
+    uintP i = nested_uniform_scramble(index, key);
+    *x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, 1u)));
+    *y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), hash_combine(key, 2u)));
 }
 
-uint2 sampler_pair_bits(const Sampler* s)
+void sampler_pair_bits(const Sampler* s, uintP* x, uintP* y)
 {
-    return sobol_pair_bits(s->pixel_key, s->index, s->dim);
+    sobol_pair_bits(s->pixel_key, s->index, s->dim, x, y);
 }
 #endif  // SAMPLER_SOBOL
 
 #ifdef SAMPLER_INDEPENDENT
-uint2 sampler_pair_bits(const Sampler* s)
+void sampler_pair_bits(const Sampler* s, uintP* x, uintP* y)
 {
-    uint4 block = philox4x32((uint4)(s->dim, s->index, 0u, 0x5EEDu), (uint2)(s->seed, s->pixel));
-    return block.xy;
+    philox4x32_xy((uintP)(s->dim), s->index, (uintP)(0u), (uintP)(0x5EEDu), (uintP)(s->seed), s->pixel, x, y);
 }
 #endif
 
+// The next dimension pair of every lane, as floats in [0, 1).
+void sampler_next_pair(Sampler* s, floatP* u0, floatP* u1)
+{
+    uintP x, y;
+    sampler_pair_bits(s, &x, &y);
+    s->dim += 1u;
+    *u0 = sampler_bits_to_float(x);
+    *u1 = sampler_bits_to_float(y);
+}
+
+#if PACKET_WIDTH == 1
 float2 sampler_get2d(Sampler* s)
 {
-    uint2 bits = sampler_pair_bits(s);
-    s->dim += 1u;
-    return (float2)(sampler_bits_to_float(bits.x), sampler_bits_to_float(bits.y));
+    float u0, u1;
+    sampler_next_pair(s, &u0, &u1);
+    return (float2)(u0, u1);
 }
 
 float sampler_get1d(Sampler* s)
 {
-    uint2 bits = sampler_pair_bits(s);
-    s->dim += 1u;
-    return sampler_bits_to_float(bits.x);
+    float2 u = sampler_get2d(s);
+    return u.x;
 }
+#endif

@@ -221,7 +221,7 @@ def test_sample_index_overflow_is_refused():
     scene.integrator.check_passes(2 ** 12 - 1)
 
 
-@pytest.mark.parametrize("sampler,absent", [("sobol", "philox4x32((uint4)(0u), (uint2)(0u))"),
+@pytest.mark.parametrize("sampler,absent", [("sobol", "philox_round(0, 0, 0, 0, 0u, 0u)"),
                                             ("independent", "sobol_dimension1_reversed(0u)")])
 def test_programs_hold_only_their_sampler(sampler, absent):
     """A Sobol program has no Philox and an independent one no Sobol code:
