@@ -32,6 +32,7 @@ float3 camera_ray_dir(const Camera* c, int x, int y, float2 jitter)
     return normalize(c->forward + sx * c->right + sy * c->up);
 }
 
+#if PACKET_WIDTH == 1
 // The camera ray of pixel (x, y): jittered inside the pixel, or through its
 // centre when the host leaves PIXEL_JITTER undefined.
 Ray camera_ray(const Camera* c, int x, int y, Sampler* sampler)
@@ -55,6 +56,26 @@ bool camera_hit(const Scene* s, const Camera* c, int x, int y, Sampler* sampler,
     *sh = surface_at(s, ray, &hit);
     return true;
 }
+
+#endif
+
+#ifdef PACKET_TRAVERSAL
+// The camera rays of pixels (x, y) of a packet (camera_ray on every lane).
+RayP camera_ray_packet(const Camera* c, intP x, int y, Sampler* sampler)
+{
+#ifdef PIXEL_JITTER
+    floatP jitter_x, jitter_y;
+    sampler_next_pair(sampler, &jitter_x, &jitter_y);
+#else
+    floatP jitter_x = (floatP)(0.5f), jitter_y = (floatP)(0.5f);
+#endif
+    floatP sx = 2.0f * (CONVERT_FLOATP(x) + jitter_x) / (float)c->width - 1.0f;
+    floatP sy = 1.0f - 2.0f * ((float)y + jitter_y) / (float)c->height;
+    float3P dir = f3p_normalize(f3p_add(f3p_splat(c->forward),
+                                        f3p_add(f3p_scale(f3p_splat(c->right), sx), f3p_scale(f3p_splat(c->up), sy))));
+    return make_ray_packet(f3p_splat(c->origin), dir, (floatP)(0.0f), (floatP)(INFINITY));
+}
+#endif
 
 #define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
     int width, int height

@@ -1,98 +1,288 @@
 // type = "polygonal": one of METHOD_ANALYTIC, METHOD_AREA, METHOD_CONTROL_VARIATES,
-// METHOD_RATIO is defined by the host.
+// METHOD_RATIO is defined by the host.  A work-item renders a packet of
+// PACKET_WIDTH neighbouring pixels of one row (common.h): the sampler, the
+// camera and shadow rays, the diffuse shading and the estimators are packet
+// arithmetic; per-lane scalar code remains for the choice of light point,
+// the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
+// and the spherical-triangle sampling.
+
+// The material of each lane: the diffuse albedo as a packet, the material
+// index for the scalar lobes.
+typedef struct {
+    float3P kd;
+    intP material;
+} BsdfP;
+
+BsdfP bsdf_of_packet(const Scene* s, intP shape)
+{
+    BsdfP b;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int m = s->shape_material[LANE_I(shape, l)];
+        LANE_I(b.material, l) = m;
+        f3p_set_lane(&b.kd, l, s->materials[3 * m].xyz);
+    }
+    return b;
+}
+
+// f cos of each lane (polygonal_shading of polygonal_lights.cl).
+float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, float3P wi)
+{
+#ifdef BONUS
+    float3P f;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        Bsdf one = bsdf_of(s, LANE_I(b->material, l));
+        f3p_set_lane(&f, l, polygonal_shading(&one, f3p_lane(sh->n, l), f3p_lane(wo, l), f3p_lane(wi, l)));
+    }
+    return f;
+#else
+    floatP cos_i = f3p_dot(sh->n, wi);
+    return f3p_scale(b->kd, M_1_PI_F * (cos_i > 0.0f ? cos_i : 0.0f));
+#endif
+}
+
+#ifdef NEED_ANALYTIC
+// G of each lane in closed form (polygonal_analytic, per lane).
+float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
+{
+    float3P G = f3p_splat((float3)(0.0f));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(shaded, l) != 0) {
+            Bsdf one = bsdf_of(s, LANE_I(b->material, l));
+            SurfaceHit hit = surface_lane(sh, l);
+            f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
+        }
+    }
+    return G;
+}
+#endif
+
+#ifdef NEED_LIGHT_SAMPLES
+// One light sample on every lane (polygonal_light_sample of
+// polygonal_lights.cl): g, the unshadowed integrand over its pdf, 0 where
+// the sample is wasted or the lane is not shaded.
+typedef struct {
+    float3P g;
+    float3P p;       // the light point, for the shadow ray
+    intP shape;      // the emitter's shape (ignored by the shadow ray)
+} LightSampleP;
+
+LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo,
+                                           intP shaded, Sampler* sampler)
+{
+    LightSampleP ls;
+    floatP u0, u1;
+    sampler_next_pair(sampler, &u0, &u1);
+    float3P radiance, n_light;
+    floatP inv_pdf;   // 1 / the light point's pdf (area or solid angle), 0 for no sample
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        float u_e = LANE_F(u0, l);
+        int e = sample_uniform_index(s->num_emitters, &u_e);
+        float2 u = (float2)(u_e, LANE_F(u1, l));
+        LANE_I(ls.shape, l) = emitter_shape(s, e);
+        f3p_set_lane(&radiance, l, emitter_radiance(s, e) * (float)s->num_emitters);
+        bool lane_shaded = LANE_I(shaded, l) != 0;
+#ifdef LIGHT_SOLID_ANGLE
+        float3 point = (float3)(0.0f);
+        float pdf_sa = 0.0f;
+        bool found = lane_shaded && emitter_sample_solid_angle(s, e, f3p_lane(sh->p, l), u, &point, &pdf_sa);
+        f3p_set_lane(&ls.p, l, point);
+        f3p_set_lane(&n_light, l, (float3)(0.0f));
+        LANE_F(inv_pdf, l) = found ? 1.0f / pdf_sa : 0.0f;
+#else
+        AreaSample as = emitter_sample_area(s, e, u);
+        f3p_set_lane(&ls.p, l, as.p);
+        f3p_set_lane(&n_light, l, as.n);
+        LANE_F(inv_pdf, l) = lane_shaded ? 1.0f / as.pdf_area : 0.0f;
+#endif
+    }
+    float3P d = f3p_sub(ls.p, sh->p);
+    floatP dist2 = f3p_dot(d, d);
+    float3P wi = f3p_scale(d, rsqrt(dist2));
+#ifdef LIGHT_SOLID_ANGLE
+    intP valid = inv_pdf > 0.0f;
+    floatP weight = inv_pdf;
+#else
+    floatP cos_l = -f3p_dot(wi, n_light);
+    intP valid = (inv_pdf > 0.0f) & (cos_l > 0.0f) & (dist2 > 0.0f);
+    floatP weight = cos_l * inv_pdf / dist2;
+#endif
+    float3P f = polygonal_shading_packet(s, b, sh, wo, wi);
+    float3P g = f3p_mul(f, radiance);
+    ls.g = f3p_select(valid, f3p_scale(g, weight), f3p_splat((float3)(0.0f)));
+    return ls;
+}
+
+intP light_sample_counts(const LightSampleP* ls)
+{
+    return (ls->g.x > 0.0f) | (ls->g.y > 0.0f) | (ls->g.z > 0.0f);
+}
+
+#ifdef NEED_OCCLUSION
+// 1 where the light point of a lane of `active` is visible, else 0.
+floatP light_visibility_packet(const Scene* s, const SurfaceP* sh, const LightSampleP* ls, intP active)
+{
+    float3P origin = offset_origin_packet(sh, f3p_sub(ls->p, sh->p));
+    float3P d = f3p_sub(ls->p, origin);
+    floatP dist = sqrt(f3p_dot(d, d));
+    RayP shadow = make_ray_packet(origin, f3p_scale(d, 1.0f / dist), (floatP)(0.0f), dist * (1.0f - 1e-4f));
+    intP blocked = packet_occluded(s, &shadow, active, ls->shape);
+    return blocked ? (floatP)(0.0f) : (floatP)(1.0f);
+}
+#endif
+
+// Sums over `count` light samples of h = V g and of g (and of the products
+// that a per-pixel regression coefficient needs), each over its pdf.
+typedef struct {
+    float3P h, g, hg, gg;
+    int n;
+} SampleSumsP;
+
+SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo,
+                                         intP shaded, const Sampler* camera, int count, uint first_dim)
+{
+    SampleSumsP sums;
+    sums.h = sums.g = sums.hg = sums.gg = f3p_splat((float3)(0.0f));
+    sums.n = count;
+    for (int i = 0; i < count; ++i) {
+        Sampler sampler = sampler_inner(camera, count, i, first_dim);
+        LightSampleP ls = polygonal_light_sample_packet(s, sh, b, wo, shaded, &sampler);
+        float3P h = ls.g;
+#ifdef TRACE_SHADOWS
+        intP counts = light_sample_counts(&ls);
+        if (any_lane(counts)) {
+            h = f3p_scale(ls.g, light_visibility_packet(s, sh, &ls, counts));
+        }
+#endif
+        sums.h = f3p_add(sums.h, h);
+        sums.g = f3p_add(sums.g, ls.g);
+        sums.hg = f3p_add(sums.hg, f3p_mul(h, ls.g));
+        sums.gg = f3p_add(sums.gg, f3p_mul(ls.g, ls.g));
+    }
+    return sums;
+}
+#endif  // NEED_LIGHT_SAMPLES
 
 #ifdef ALPHA_AUTO
 // Regression-optimal alpha = Cov(h, g) / Var(g) from one set of samples,
 // clamped to [0, 1] (with few samples the estimate has heavy tails, and
 // V in {0, 1} puts the optimum there in all but contrived cases); 1 when the
 // set is too small to estimate a variance.
-float3 regression_alpha(const SampleSums* sums)
+floatP regression_alpha_channel(floatP h, floatP g, floatP hg, floatP gg, int count)
 {
-    float3 a = (float3)(1.0f);
-    if (sums->n > 1) {
-        float n = (float)sums->n;
-        float3 var_g = sums->gg - sums->g * sums->g / n;
-        float3 cov = sums->hg - sums->h * sums->g / n;
-        a = select(a, clamp(cov / var_g, 0.0f, 1.0f), isgreater(var_g, 1e-12f * sums->gg));
+    float n = (float)count;
+    floatP var_g = gg - g * g / n;
+    floatP cov = hg - h * g / n;
+    floatP a = cov / var_g;
+    a = a < 0.0f ? (floatP)(0.0f) : (a > 1.0f ? (floatP)(1.0f) : a);
+    return var_g > 1e-12f * gg ? a : (floatP)(1.0f);
+}
+
+float3P regression_alpha(const SampleSumsP* sums)
+{
+    if (sums->n <= 1) {
+        return f3p_splat((float3)(1.0f));
     }
-    return a;
+    return f3p(regression_alpha_channel(sums->h.x, sums->g.x, sums->hg.x, sums->gg.x, sums->n),
+               regression_alpha_channel(sums->h.y, sums->g.y, sums->hg.y, sums->gg.y, sums->n),
+               regression_alpha_channel(sums->h.z, sums->g.z, sums->hg.z, sums->gg.z, sums->n));
+}
+
+// alpha G + <h - alpha g> with the alpha of the other half (f3p form of
+// one half's corrected estimate).
+float3P corrected_half(float3P alpha, float3P G, const SampleSumsP* part)
+{
+    float inv_n = 1.0f / (float)part->n;
+    return f3p_add(f3p_mul(alpha, G), f3p_scale(f3p_sub(part->h, f3p_mul(alpha, part->g)), (floatP)(inv_n)));
 }
 
 // Control variates with alpha estimated by cross-fitting: the samples are
 // two halves on independently scrambled dimensions, and each half is
 // corrected with the alpha of the other.  alpha and the sums it multiplies
 // are then independent, so the estimate is unbiased (docs/sampling.md).
-float3 control_variates_auto(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                             const Sampler* camera, int samples, float3 G)
+float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+                              const Sampler* camera, int samples, float3P G)
 {
     int n_a = samples / 2;
     int n_b = samples - n_a;
     if (n_a == 0) {
-        SampleSums all = polygonal_sample_sums(s, sh, b, wo, camera, n_b, DIM_LIGHT);
-        return G + (all.h - all.g) / (float)n_b;
+        SampleSumsP all = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_b, DIM_LIGHT);
+        return corrected_half(f3p_splat((float3)(1.0f)), G, &all);
     }
-    SampleSums first = polygonal_sample_sums(s, sh, b, wo, camera, n_a, DIM_LIGHT);
-    SampleSums second = polygonal_sample_sums(s, sh, b, wo, camera, n_b, DIM_LIGHT_SECOND_HALF);
-    float3 a_first = regression_alpha(&first), a_second = regression_alpha(&second);
-    float3 corrected_first = a_second * G + (first.h - a_second * first.g) / (float)n_a;
-    float3 corrected_second = a_first * G + (second.h - a_first * second.g) / (float)n_b;
-    return ((float)n_a * corrected_first + (float)n_b * corrected_second) / (float)samples;
+    SampleSumsP first = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_a, DIM_LIGHT);
+    SampleSumsP second = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_b,
+                                                      DIM_LIGHT_SECOND_HALF);
+    float3P a_first = regression_alpha(&first), a_second = regression_alpha(&second);
+    float3P corrected_first = corrected_half(a_second, G, &first);
+    float3P corrected_second = corrected_half(a_first, G, &second);
+    return f3p_scale(f3p_add(f3p_scale(corrected_first, (floatP)((float)n_a)),
+                             f3p_scale(corrected_second, (floatP)((float)n_b))),
+                     (floatP)(1.0f / (float)samples));
 }
 #endif
 
-float3 polygonal_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, const Sampler* camera, int samples,
-                          float alpha)
+float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded,
+                                  const Sampler* camera, int samples, float alpha)
 {
-    Bsdf b = bsdf_of(s, s->shape_material[sh->shape]);
+    BsdfP b = bsdf_of_packet(s, sh->shape);
 #if defined(METHOD_ANALYTIC)
-    return polygonal_analytic(s, sh, &b, wo);
+    return polygonal_analytic_packet(s, &b, sh, wo, shaded);
 #elif defined(METHOD_AREA)
-    float3 sum = (float3)(0.0f);
-    for (int i = 0; i < samples; ++i) {
-        LightSample ls = polygonal_light_sample_at(s, sh, &b, wo, camera, samples, i, DIM_LIGHT);
-#ifdef TRACE_SHADOWS
-        if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
-            sum += ls.g * light_visibility(s, sh, &ls);
-        }
-#else
-        sum += ls.g;
-#endif
-    }
-    return sum / (float)samples;
+    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
+    return f3p_scale(sums.h, (floatP)(1.0f / (float)samples));
 #elif defined(METHOD_CONTROL_VARIATES)
-    float3 G = polygonal_analytic(s, sh, &b, wo);
+    float3P G = polygonal_analytic_packet(s, &b, sh, wo, shaded);
 #ifdef ALPHA_AUTO
-    return control_variates_auto(s, sh, &b, wo, camera, samples, G);
+    return control_variates_auto(s, sh, &b, wo, shaded, camera, samples, G);
 #else
-    return alpha * G + polygonal_residual(s, sh, &b, wo, camera, samples, alpha);
+    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
+    float3P residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(alpha))), (floatP)(1.0f / (float)samples));
+    return f3p_add(f3p_scale(G, (floatP)(alpha)), residual);
 #endif
 #elif defined(METHOD_RATIO)
     // Heitz et al. 2018: G * sum(h/p) / sum(g/p) with the same samples.
-    float3 G = polygonal_analytic(s, sh, &b, wo);
-    SampleSums sums = polygonal_sample_sums(s, sh, &b, wo, camera, samples, DIM_LIGHT);
-    float3 ratio = select((float3)(1.0f), sums.h / sums.g, isgreater(sums.g, 0.0f));
-    return G * ratio;
+    float3P G = polygonal_analytic_packet(s, &b, sh, wo, shaded);
+    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
+    float3P ratio = f3p(sums.g.x > 0.0f ? sums.h.x / sums.g.x : (floatP)(1.0f),
+                        sums.g.y > 0.0f ? sums.h.y / sums.g.y : (floatP)(1.0f),
+                        sums.g.z > 0.0f ? sums.h.z / sums.g.z : (floatP)(1.0f));
+    return f3p_mul(G, ratio);
 #endif
 }
 
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {
-    int x = get_global_id(0);
+    int x0 = get_global_id(0) * PACKET_WIDTH;
     int y = get_global_id(1);
-    if (x >= width || y >= height) {
+    if (x0 >= width || y >= height) {
         return;
     }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler = sampler_start_pixel_sample(seed, (uint)(y * width + x), pass);
-    Ray ray;
-    SurfaceHit sh;
-    float3 radiance = (float3)(0.0f);
-    if (camera_hit(&s, &cam, x, y, &sampler, &ray, &sh)) {
-        int e = s.shape_emitter[sh.shape];
-        radiance = e >= 0 ? emitter_radiance(&s, e)
-                          : polygonal_radiance(&s, &sh, -ray.dir, &sampler, samples, alpha);
+    intP x = x0 + LANE_IDS;
+    intP in_film = x < width;
+    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(y * width + x), (uintP)(pass));
+    RayP ray = camera_ray_packet(&cam, x, y, &sampler);
+    HitP hit;
+    packet_closest(&s, &ray, in_film, &hit);
+    SurfaceP sh = surface_at_packet(&s, &ray, &hit);
+    intP emitter;
+    float3P emitted = f3p_splat((float3)(0.0f));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int e = LANE_I(hit.tri, l) >= 0 ? s.shape_emitter[LANE_I(sh.shape, l)] : -1;
+        LANE_I(emitter, l) = e;
+        if (e >= 0) {
+            f3p_set_lane(&emitted, l, emitter_radiance(&s, e));
+        }
     }
-    out[y * width + x] = film_sample(radiance);
+    intP shaded = (hit.tri >= 0) & (emitter < 0);
+    float3P radiance = f3p_splat((float3)(0.0f));
+    if (any_lane(shaded)) {
+        float3P wo = f3p_scale(ray.dir, (floatP)(-1.0f));
+        radiance = polygonal_radiance_packet(&s, &sh, wo, shaded, &sampler, samples, alpha);
+    }
+    radiance = f3p_select(shaded, radiance, emitted);
+    for (int l = 0; l < PACKET_WIDTH && x0 + l < width; ++l) {
+        out[y * width + x0 + l] = film_sample(f3p_lane(radiance, l));
+    }
 }

@@ -105,6 +105,9 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float
 }
 #endif
 
+// The scalar light samples of the real-time residual pass (the offline
+// integrator draws them in packets, integrator_polygonal.cl).
+#if PACKET_WIDTH == 1
 // One light sample: emitter uniformly, then a point on it, all from one
 // stratified 2D point of `sampler`.
 LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
@@ -196,4 +199,5 @@ float3 polygonal_residual(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
     return (sums.h - alpha * sums.g) / (float)samples;
 }
 #endif
+#endif  // PACKET_WIDTH == 1
 #endif  // NEED_LIGHT_SAMPLES

@@ -38,7 +38,7 @@ uintP hash_u32(uintP x)
 // key distinct values never share a result, and two keys collide only by
 // chance (an additive mix such as key ^ (value + (key << 6) + ...) repeats
 // the key of (s, p) at (s + 1, p + 65): correlated renders for nearby seeds).
-uintP hash_combine(uintP key, uint value)
+uintP hash_combine(uintP key, uintP value)
 {
     return hash_u32(value ^ hash_u32(key + 0x9E3779B9u));
 }
@@ -61,7 +61,7 @@ Sampler sampler_start_pixel_sample(uint seed, uintP pixel, uintP index)
     s.seed = seed;
     s.pixel = pixel;
 #ifdef SAMPLER_SOBOL
-    s.pixel_key = hash_combine(seed, pixel);
+    s.pixel_key = hash_combine((uintP)(seed), pixel);
 #else
     s.pixel_key = (uintP)(0u);
 #endif
@@ -134,10 +134,10 @@ uintP sobol_dimension1_reversed(uintP index)
 // two Sobol dimensions cancel against it, so only the outer ones remain.
 void sobol_pair_bits(uintP pixel_key, uintP index, uint dim, uintP* x, uintP* y)
 {
-    uintP key = hash_combine(pixel_key, dim);
+    uintP key = hash_combine(pixel_key, (uintP)(dim));
     uintP i = nested_uniform_scramble(index, key);
-    *x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, 1u)));
-    *y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), hash_combine(key, 2u)));
+    *x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, (uintP)(1u))));
+    *y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), hash_combine(key, (uintP)(2u))));
 }
 
 void sampler_pair_bits(const Sampler* s, uintP* x, uintP* y)

@@ -21,10 +21,13 @@ from .scene.loader import load_description
 
 
 class Scene:
-    def __init__(self, desc, device=None):
+    def __init__(self, desc, device=None, packet_width=None):
+        """`packet_width`: pixels per work-item of a packet kernel (1, 4, 8
+        or 16); None picks the device's native float vector width."""
         self.desc = desc
         self.device = device
         self.integrator = make_integrator(desc)
+        self._packet_width = packet_width
         self._arrays = None
         self._device_scene = None
         self._kernel = None
@@ -34,7 +37,7 @@ class Scene:
         estimator: no file is read again, and the BVH and device buffers are
         shared while the camera (their origin) stays the same."""
         desc = self.desc.with_overrides(overrides)
-        scene = Scene(desc, device=self.device)
+        scene = Scene(desc, device=self.device, packet_width=self._packet_width)
         if desc.camera == self.desc.camera:
             scene._arrays, scene._device_scene = self.arrays, self.device_scene
         return scene
@@ -80,8 +83,24 @@ class Scene:
         h.update(json.dumps(desc.settings, sort_keys=True, default=str).encode())
         return h.hexdigest()
 
+    @property
+    def packet_width(self):
+        """Pixels per work-item: 1 unless the integrator's kernel renders packets."""
+        if not self.integrator.packets:
+            return 1
+        if self._packet_width is None:
+            self._packet_width = opencl.packet_width(self.context[0].devices[0])
+        return self._packet_width
+
     def program_source(self):
-        return opencl.assemble(self.integrator.files(), self.integrator.defines())
+        defines = self.integrator.defines()
+        if self.integrator.packets:
+            defines["PACKET_WIDTH"] = self.packet_width
+        return opencl.assemble(self.integrator.files(), defines)
+
+    def global_size(self, rows):
+        """The launch size of `rows` film rows: a work-item per packet."""
+        return (-(-self.width // self.packet_width), rows)
 
     def kernel(self):
         import pyopencl as cl
@@ -92,13 +111,13 @@ class Scene:
         return self._kernel
 
 
-def load_scene(path, overrides=None, device=None):
+def load_scene(path, overrides=None, device=None, packet_width=None):
     """Read and check a TinyRender TOML scene; overrides use `--set` keys,
     e.g. {"renderer.spp": 64, "film.width": 300}.  `path` may be a Scene:
     then it is not read again (Scene.with_overrides)."""
     if isinstance(path, Scene):
         return path.with_overrides(overrides or {})
-    return Scene(load_description(path, overrides), device=device)
+    return Scene(load_description(path, overrides), device=device, packet_width=packet_width)
 
 
 SEED_LIMIT = 2 ** 32
@@ -144,7 +163,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
         while row < height:
             rows = min(_launch_rows(width, height, seconds_per_row), height - row)
             start = time.perf_counter()
-            kernel(queue, (width, rows), None, *args, global_offset=(0, row))
+            kernel(queue, scene.global_size(rows), None, *args, global_offset=(0, row))
             queue.finish()
             seconds_per_row = (time.perf_counter() - start) / rows
             row += rows

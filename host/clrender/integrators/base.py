@@ -10,9 +10,10 @@ SAMPLER_DEFINES = {"sobol": "SAMPLER_SOBOL", "independent": "SAMPLER_INDEPENDENT
 MAX_SAMPLE_INDEX = 2 ** 32   # sample indices are 32-bit in the kernels (sampler.cl)
 
 
-def base_files(sampler):
-    """common.h, the sampler, the BVH and the camera: what every program starts with."""
-    return ["common.h"] + SAMPLER_FILES[sampler] + ["bvh.cl", "camera.cl"]
+def base_files(sampler, packets=False):
+    """common.h, the sampler, the BVH (and its packet traversal) and the
+    camera: what every program starts with."""
+    return ["common.h"] + SAMPLER_FILES[sampler] + ["bvh.cl"] + (["bvh_packet.cl"] if packets else []) + ["camera.cl"]
 
 
 def sampler_defines(sampler):
@@ -30,6 +31,8 @@ def check_sample_indices(last_pass, inner_samples, path=None):
 
 class Integrator:
     kernel_name = None
+    # Whether the kernel renders a packet of PACKET_WIDTH pixels per work-item.
+    packets = False
 
     def __init__(self, desc):
         self.desc = desc
@@ -39,11 +42,13 @@ class Integrator:
         raise NotImplementedError
 
     def base_files(self):
-        return base_files(self.renderer["sampler"])
+        return base_files(self.renderer["sampler"], self.packets)
 
     def defines(self):
         """Feature switches; each one compiles in code the scene needs."""
         defines = sampler_defines(self.renderer["sampler"])
+        if self.packets:
+            defines["PACKET_TRAVERSAL"] = 1
         if self.renderer["pixelJitter"]:
             defines["PIXEL_JITTER"] = 1
         return defines

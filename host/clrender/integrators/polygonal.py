@@ -13,6 +13,7 @@ METHOD_DEFINES = {
 
 class PolygonalIntegrator(Integrator):
     kernel_name = "render_polygonal"
+    packets = True
 
     def __init__(self, desc):
         super().__init__(desc)

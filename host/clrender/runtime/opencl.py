@@ -82,6 +82,16 @@ def get_context(spec=None):
     return _contexts[key]
 
 
+PACKET_WIDTHS = (1, 4, 8, 16)
+
+
+def packet_width(device):
+    """Pixels per work-item of the packet kernels: the device's native float
+    vector width (16 with AVX-512, 8 with AVX2), within PACKET_WIDTHS."""
+    native = device.native_vector_width_float
+    return max(w for w in PACKET_WIDTHS if w <= max(native, 1))
+
+
 def kernel_source(name):
     return read_source("cl_kernels", name)
 

@@ -1,0 +1,358 @@
+// Packets of PACKET_WIDTH rays (common.h) through the 8-wide BVH of bvh.cl:
+// one box or triangle test covers every lane, so the traversal's control
+// (stack, ordering, leaf loop) is paid once per packet instead of once per
+// ray.  Lanes are neighbouring pixels: camera rays and the shadow rays of
+// one light sample index are coherent, and a node is visited when any
+// active lane enters it.
+
+typedef struct {
+    floatP x, y, z;
+} float3P;
+
+float3P f3p(floatP x, floatP y, floatP z)
+{
+    float3P v;
+    v.x = x;
+    v.y = y;
+    v.z = z;
+    return v;
+}
+
+float3P f3p_splat(float3 v)
+{
+    return f3p((floatP)(v.x), (floatP)(v.y), (floatP)(v.z));
+}
+
+float3P f3p_add(float3P a, float3P b)
+{
+    return f3p(a.x + b.x, a.y + b.y, a.z + b.z);
+}
+
+float3P f3p_sub(float3P a, float3P b)
+{
+    return f3p(a.x - b.x, a.y - b.y, a.z - b.z);
+}
+
+float3P f3p_scale(float3P a, floatP k)
+{
+    return f3p(a.x * k, a.y * k, a.z * k);
+}
+
+float3P f3p_mul(float3P a, float3P b)
+{
+    return f3p(a.x * b.x, a.y * b.y, a.z * b.z);
+}
+
+floatP f3p_dot(float3P a, float3P b)
+{
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+
+float3P f3p_cross(float3P a, float3P b)
+{
+    return f3p(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
+}
+
+float3P f3p_normalize(float3P a)
+{
+    return f3p_scale(a, rsqrt(f3p_dot(a, a)));
+}
+
+float3P f3p_select(intP mask, float3P a, float3P b)
+{
+    return f3p(mask ? a.x : b.x, mask ? a.y : b.y, mask ? a.z : b.z);
+}
+
+float3 f3p_lane(float3P v, int l)
+{
+    return (float3)(LANE_F(v.x, l), LANE_F(v.y, l), LANE_F(v.z, l));
+}
+
+void f3p_set_lane(float3P* v, int l, float3 value)
+{
+    LANE_F(v->x, l) = value.x;
+    LANE_F(v->y, l) = value.y;
+    LANE_F(v->z, l) = value.z;
+}
+
+// x, y or z by a per-lane axis index.
+floatP axis_select(intP k, floatP x, floatP y, floatP z)
+{
+    return k == 0 ? x : (k == 1 ? y : z);
+}
+
+typedef struct {
+    float3P origin;
+    float3P dir;
+    float3P inv_dir;        // finite: +-FLT_MAX for a zero component (as make_ray)
+    intP kx, ky, kz;        // the watertight test's axes, per lane (make_ray)
+    float3P shear;
+    float3P origin_k;       // the origin along kx, ky, kz
+    floatP tmin, tmax;
+} RayP;
+
+RayP make_ray_packet(float3P origin, float3P dir, floatP tmin, floatP tmax)
+{
+    RayP r;
+    r.origin = origin;
+    r.dir = dir;
+    float3P inv = f3p(1.0f / dir.x, 1.0f / dir.y, 1.0f / dir.z);
+    r.inv_dir = f3p(isinf(inv.x) ? copysign((floatP)(FLT_MAX), inv.x) : inv.x,
+                    isinf(inv.y) ? copysign((floatP)(FLT_MAX), inv.y) : inv.y,
+                    isinf(inv.z) ? copysign((floatP)(FLT_MAX), inv.z) : inv.z);
+    floatP ax = dir.x < 0.0f ? -dir.x : dir.x;
+    floatP ay = dir.y < 0.0f ? -dir.y : dir.y;
+    floatP az = dir.z < 0.0f ? -dir.z : dir.z;
+    intP kz = ax > ay ? (ax > az ? (intP)(0) : (intP)(2)) : (ay > az ? (intP)(1) : (intP)(2));
+    intP kx = kz == 2 ? (intP)(0) : kz + 1;
+    intP ky = kx == 2 ? (intP)(0) : kx + 1;
+    floatP dz = axis_select(kz, dir.x, dir.y, dir.z);
+    intP swap = dz < 0.0f;
+    intP swapped_x = swap ? ky : kx;
+    ky = swap ? kx : ky;
+    kx = swapped_x;
+    r.kx = kx;
+    r.ky = ky;
+    r.kz = kz;
+    r.shear = f3p(axis_select(kx, dir.x, dir.y, dir.z) / dz, axis_select(ky, dir.x, dir.y, dir.z) / dz, 1.0f / dz);
+    r.origin_k = f3p(axis_select(kx, origin.x, origin.y, origin.z), axis_select(ky, origin.x, origin.y, origin.z),
+                     axis_select(kz, origin.x, origin.y, origin.z));
+    r.tmin = tmin;
+    r.tmax = tmax;
+    return r;
+}
+
+typedef struct {
+    floatP t, b1, b2;
+    intP tri;           // -1 where no triangle was hit
+} HitP;
+
+// Entry distance of every lane into box `c` of a wide node, INFINITY where
+// it misses (the slab test of ray_boxes, per lane; tmax < tmin for lanes
+// that are done).
+floatP packet_box(const RayP* r, __global const WideNode* node, int c, floatP tmax)
+{
+    __global const float* lo_x = (__global const float*)&node->lo_x;
+    __global const float* lo_y = (__global const float*)&node->lo_y;
+    __global const float* lo_z = (__global const float*)&node->lo_z;
+    __global const float* hi_x = (__global const float*)&node->hi_x;
+    __global const float* hi_y = (__global const float*)&node->hi_y;
+    __global const float* hi_z = (__global const float*)&node->hi_z;
+    floatP t0x = (lo_x[c] - r->origin.x) * r->inv_dir.x, t1x = (hi_x[c] - r->origin.x) * r->inv_dir.x;
+    floatP t0y = (lo_y[c] - r->origin.y) * r->inv_dir.y, t1y = (hi_y[c] - r->origin.y) * r->inv_dir.y;
+    floatP t0z = (lo_z[c] - r->origin.z) * r->inv_dir.z, t1z = (hi_z[c] - r->origin.z) * r->inv_dir.z;
+    floatP near_x = t0x < t1x ? t0x : t1x, far_x = t0x < t1x ? t1x : t0x;
+    floatP near_y = t0y < t1y ? t0y : t1y, far_y = t0y < t1y ? t1y : t0y;
+    floatP near_z = t0z < t1z ? t0z : t1z, far_z = t0z < t1z ? t1z : t0z;
+    floatP enter = near_x > near_y ? near_x : near_y;
+    enter = enter > near_z ? enter : near_z;
+    enter = enter > r->tmin ? enter : r->tmin;
+    floatP leave = far_x < far_y ? far_x : far_y;
+    leave = leave < far_z ? leave : far_z;
+    leave = leave < tmax ? leave : tmax;
+    return enter <= leave * 1.0000004f ? enter : (floatP)(INFINITY);
+}
+
+// The watertight test (as ray_pack) of triangle k of a pack on every lane:
+// the hit distance in (tmin, tmax), else INFINITY.
+floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, floatP tmax, floatP* b1, floatP* b2)
+{
+    __global const float* v = (__global const float*)&p->v0_x;   // nine float8 planes
+    floatP ax = axis_select(r->kx, v[k], v[8 + k], v[16 + k]) - r->origin_k.x;
+    floatP ay = axis_select(r->ky, v[k], v[8 + k], v[16 + k]) - r->origin_k.y;
+    floatP az = axis_select(r->kz, v[k], v[8 + k], v[16 + k]) - r->origin_k.z;
+    floatP bx = axis_select(r->kx, v[24 + k], v[32 + k], v[40 + k]) - r->origin_k.x;
+    floatP by = axis_select(r->ky, v[24 + k], v[32 + k], v[40 + k]) - r->origin_k.y;
+    floatP bz = axis_select(r->kz, v[24 + k], v[32 + k], v[40 + k]) - r->origin_k.z;
+    floatP cx = axis_select(r->kx, v[48 + k], v[56 + k], v[64 + k]) - r->origin_k.x;
+    floatP cy = axis_select(r->ky, v[48 + k], v[56 + k], v[64 + k]) - r->origin_k.y;
+    floatP cz = axis_select(r->kz, v[48 + k], v[56 + k], v[64 + k]) - r->origin_k.z;
+    ax -= r->shear.x * az; ay -= r->shear.y * az;
+    bx -= r->shear.x * bz; by -= r->shear.y * bz;
+    cx -= r->shear.x * cz; cy -= r->shear.y * cz;
+    floatP u = cx * by - cy * bx;
+    floatP w_v = ax * cy - ay * cx;
+    floatP w = bx * ay - by * ax;
+    floatP det = u + w_v + w;
+    floatP inv_det = 1.0f / det;
+    floatP dist = (u * az + w_v * bz + w * cz) * r->shear.z * inv_det;
+    intP inside = ((u >= 0.0f) & (w_v >= 0.0f) & (w >= 0.0f)) | ((u <= 0.0f) & (w_v <= 0.0f) & (w <= 0.0f));
+    intP hit = inside & (det != 0.0f) & (dist > r->tmin) & (dist < tmax);
+    *b1 = w_v * inv_det;
+    *b2 = w * inv_det;
+    return hit ? dist : (floatP)(INFINITY);
+}
+
+float lanes_min(floatP v)
+{
+    float m = LANE_F(v, 0);
+    for (int l = 1; l < PACKET_WIDTH; ++l) {
+        m = LANE_F(v, l) < m ? LANE_F(v, l) : m;
+    }
+    return m;
+}
+
+float lanes_max(floatP v)
+{
+    float m = LANE_F(v, 0);
+    for (int l = 1; l < PACKET_WIDTH; ++l) {
+        m = LANE_F(v, l) > m ? LANE_F(v, l) : m;
+    }
+    return m;
+}
+
+// Closest hit of every lane of `active`, nearest children first (by the
+// nearest lane's entry); a popped entry is skipped when every lane has a
+// closer hit.
+void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
+{
+    __global const WideNode* nodes = bvh_wide_nodes(s);
+    __global const TrianglePack* packs = bvh_packs(s);
+    int stack[BVH_STACK_SIZE];
+    float stack_t[BVH_STACK_SIZE];
+    int sp = 0;
+    floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
+    hit->tri = (intP)(-1);
+    hit->t = hit->b1 = hit->b2 = (floatP)(0.0f);
+    stack[sp] = 0;
+    stack_t[sp++] = lanes_min(r->tmin);
+    float farthest = lanes_max(tmax);
+    while (sp > 0) {
+        int entry = stack[--sp];
+        if (stack_t[sp] > farthest) {
+            continue;
+        }
+        if (entry < 0) {
+            __global const TrianglePack* p = packs + ~entry;
+            int count = p->info.s1, first = p->info.s0;
+            for (int k = 0; k < count; ++k) {
+                floatP b1, b2;
+                floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
+                intP closer = t < tmax;
+                tmax = closer ? t : tmax;
+                hit->t = closer ? t : hit->t;
+                hit->b1 = closer ? b1 : hit->b1;
+                hit->b2 = closer ? b2 : hit->b2;
+                hit->tri = closer ? (intP)(first + k) : hit->tri;
+            }
+            farthest = lanes_max(tmax);
+            continue;
+        }
+        __global const WideNode* node = nodes + entry;
+        __global const int* child = (__global const int*)&node->child;
+        // Push the children entered, farthest first, so the nearest is popped next.
+        int first = sp;
+        for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
+            float t = lanes_min(packet_box(r, node, c, tmax));
+            if (t != INFINITY) {
+                int at = sp++;
+                while (at > first && stack_t[at - 1] < t) {
+                    stack[at] = stack[at - 1];
+                    stack_t[at] = stack_t[at - 1];
+                    at--;
+                }
+                stack[at] = child[c];
+                stack_t[at] = t;
+            }
+        }
+    }
+}
+
+#ifdef NEED_OCCLUSION
+// Which lanes of `active` hit anything in (tmin, tmax), ignoring the
+// triangles of each lane's shape `ignore_shape` (-1 ignores none).  A lane
+// stops at its first hit; the packet stops when no lane is left.
+intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)
+{
+    __global const WideNode* nodes = bvh_wide_nodes(s);
+    __global const TrianglePack* packs = bvh_packs(s);
+    int stack[BVH_STACK_SIZE];
+    int sp = 0;
+    intP occluded = (intP)(0);
+    floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
+    stack[sp++] = 0;
+    while (sp > 0) {
+        int entry = stack[--sp];
+        if (entry < 0) {
+            __global const TrianglePack* p = packs + ~entry;
+            __global const int* shape = (__global const int*)&p->shape;
+            for (int k = 0; k < p->info.s1; ++k) {
+                floatP b1, b2;
+                floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
+                intP blocked = (t != INFINITY) & (ignore_shape != shape[k]);
+                occluded |= blocked;
+                tmax = blocked ? (floatP)(-INFINITY) : tmax;
+            }
+            if (!any_lane(tmax >= r->tmin)) {
+                break;
+            }
+            continue;
+        }
+        __global const WideNode* node = nodes + entry;
+        __global const int* child = (__global const int*)&node->child;
+        for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
+            if (any_lane(packet_box(r, node, c, tmax) != INFINITY)) {
+                stack[sp++] = child[c];
+            }
+        }
+    }
+    return occluded;
+}
+#endif
+
+// Surface data at each lane's hit (as surface_at); lanes without a hit get
+// the data of triangle 0, which the caller ignores.
+typedef struct {
+    float3P p;
+    float3P n;     // interpolated shading normal
+    float3P ng;    // geometric normal, facing the incoming ray
+    intP shape;
+} SurfaceP;
+
+SurfaceP surface_at_packet(const Scene* s, const RayP* r, const HitP* h)
+{
+    float3P v0, v1, v2, n0, n1, n2;
+    SurfaceP sh;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int i = LANE_I(h->tri, l) < 0 ? 0 : LANE_I(h->tri, l);
+        f3p_set_lane(&v0, l, s->tri_verts[3 * i].xyz);
+        f3p_set_lane(&v1, l, s->tri_verts[3 * i + 1].xyz);
+        f3p_set_lane(&v2, l, s->tri_verts[3 * i + 2].xyz);
+        f3p_set_lane(&n0, l, s->tri_normals[3 * i].xyz);
+        f3p_set_lane(&n1, l, s->tri_normals[3 * i + 1].xyz);
+        f3p_set_lane(&n2, l, s->tri_normals[3 * i + 2].xyz);
+        LANE_I(sh.shape, l) = s->tri_shape[i];
+    }
+    floatP b0 = 1.0f - h->b1 - h->b2;
+    sh.p = f3p_add(f3p_add(f3p_scale(v0, b0), f3p_scale(v1, h->b1)), f3p_scale(v2, h->b2));
+    sh.n = f3p_normalize(f3p_add(f3p_add(f3p_scale(n0, b0), f3p_scale(n1, h->b1)), f3p_scale(n2, h->b2)));
+    float3P ng = f3p_normalize(f3p_cross(f3p_sub(v1, v0), f3p_sub(v2, v0)));
+    intP facing_away = f3p_dot(ng, r->dir) > 0.0f;
+    sh.ng = f3p_select(facing_away, f3p_scale(ng, (floatP)(-1.0f)), ng);
+    return sh;
+}
+
+// Lane l as the scalar SurfaceHit of bvh.cl, for the scalar code a lane
+// falls back to (closed forms, solid-angle sampling, the Phong lobe).
+SurfaceHit surface_lane(const SurfaceP* sh, int l)
+{
+    SurfaceHit one;
+    one.p = f3p_lane(sh->p, l);
+    one.n = f3p_lane(sh->n, l);
+    one.ng = f3p_lane(sh->ng, l);
+    one.shape = LANE_I(sh->shape, l);
+    return one;
+}
+
+// offset_origin on every lane.
+float3P offset_origin_packet(const SurfaceP* sh, float3P dir)
+{
+    floatP ax = sh->p.x < 0.0f ? -sh->p.x : sh->p.x;
+    floatP ay = sh->p.y < 0.0f ? -sh->p.y : sh->p.y;
+    floatP az = sh->p.z < 0.0f ? -sh->p.z : sh->p.z;
+    floatP largest = ax > ay ? ax : ay;
+    largest = largest > az ? largest : az;
+    floatP scale = 1e-5f * (1.0f + largest);
+    floatP side = f3p_dot(dir, sh->ng) >= 0.0f ? scale : -scale;
+    return f3p_add(sh->p, f3p_scale(sh->ng, side));
+}
