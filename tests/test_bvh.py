@@ -1,4 +1,5 @@
-"""BVH closest hit and any hit against brute force over every triangle."""
+"""BVH closest hit and any hit against brute force over every triangle:
+single rays (bvh.cl) and packets of 1, 4, 8 and 16 rays (bvh_packet.cl)."""
 
 import numpy as np
 import pytest
@@ -26,6 +27,36 @@ __kernel void trace(__global const float4* nodes, __global const float4* verts, 
     out[i] = (float4)(hit ? h.t : -1.0f, as_float(hit ? h.tri : -1), occluded ? 1.0f : 0.0f, 0.0f);
 }
 """
+
+PACKET_KERNEL = """
+__kernel void trace(__global const float4* nodes, __global const float4* verts, __global const int* shapes,
+                    __global const float4* origins, __global const float4* dirs, __global float4* out)
+{
+    int first = get_global_id(0) * PACKET_WIDTH;
+    Scene s;
+    s.bvh_nodes = nodes;
+    s.tri_verts = verts;
+    s.tri_shape = shapes;
+    float3P o, d;
+    floatP tmax;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(&o, l, origins[first + l].xyz);
+        f3p_set_lane(&d, l, dirs[first + l].xyz);
+        LANE_F(tmax, l) = origins[first + l].w;
+    }
+    RayP r = make_ray_packet(o, d, (floatP)(0.0f), tmax);
+    intP every_lane = LANE_IDS >= 0;
+    HitP h;
+    packet_closest(&s, &r, every_lane, &h);
+    intP occluded = packet_occluded(&s, &r, every_lane, (intP)(-1));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        bool hit = LANE_I(h.tri, l) >= 0;
+        out[first + l] = (float4)(hit ? LANE_F(h.t, l) : -1.0f, as_float(hit ? LANE_I(h.tri, l) : -1),
+                                  LANE_I(occluded, l) != 0 ? 1.0f : 0.0f, 0.0f);
+    }
+}
+"""
+PACKET_WIDTHS = (1, 4, 8, 16)
 
 
 def brute_force(tris, origins, dirs, tmax):
@@ -55,36 +86,57 @@ def brute_force(tris, origins, dirs, tmax):
     return best_t, best_i
 
 
+def traverse(tris32, bvh, origins, dirs, tmax, packet_width=None):
+    """(t, triangle in BVH order, occluded) of every ray from the single-ray
+    kernel, or from the packet kernel of `packet_width` lanes."""
+    ordered = tris32[bvh.order]
+    shapes = np.zeros(len(tris32), np.int32)
+    rays = np.concatenate([origins, tmax[:, None]], axis=1).astype(np.float32)
+    directions = float4(dirs)
+    count = len(rays)
+    if packet_width is None:
+        program, context, queue = build(["common.h", "bvh.cl"], KERNEL, {"NEED_OCCLUSION": 1})
+        items = count
+    else:
+        program, context, queue = build(["common.h", "bvh.cl", "bvh_packet.cl"], PACKET_KERNEL,
+                                        {"NEED_OCCLUSION": 1, "PACKET_WIDTH": packet_width})
+        items = -(-count // packet_width)
+        padding = items * packet_width - count
+        rays = np.concatenate([rays, np.repeat(rays[-1:], padding, axis=0)])
+        directions = np.concatenate([directions, np.repeat(directions[-1:], padding, axis=0)])
+    out = run(program, context, queue, "trace", items,
+              [collapse(bvh, ordered, shapes), float4(ordered.reshape(-1, 3)), shapes,
+               rays, directions], (len(rays), 4))[:count]
+    return out[:, 0], out[:, 1].view(np.int32), out[:, 2] > 0
+
+
 def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2):
     tris32 = tris.astype(np.float32)
     bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
-    ordered = tris32[bvh.order]
-    shapes = np.zeros(len(tris), np.int32)
-    program, context, queue = build(["common.h", "bvh.cl"], KERNEL, {"NEED_OCCLUSION": 1})
-    rays = np.concatenate([origins, tmax[:, None]], axis=1).astype(np.float32)
-    out = run(program, context, queue, "trace", len(origins),
-              [collapse(bvh, ordered, shapes), float4(ordered.reshape(-1, 3)), shapes,
-               rays, float4(dirs)], (len(origins), 4))
-    t_gpu = out[:, 0]
-    tri_gpu = out[:, 1].view(np.int32)
-    occluded = out[:, 2] > 0
     # Brute force on the same float32 data the kernel sees.
     t_ref, i_ref = brute_force(tris32.astype(np.float64), origins.astype(np.float32).astype(np.float64),
                                dirs.astype(np.float32).astype(np.float64), tmax)
     hit_ref = np.isfinite(t_ref)
-    hit = tri_gpu >= 0
-    # Rays that graze an edge within float tolerance may legitimately differ.
-    assert np.mean(hit != hit_ref) <= 1e-3
-    both = hit & hit_ref
-    assert both.sum() >= max(1, min_hit_fraction * len(origins))
-    np.testing.assert_allclose(t_gpu[both], t_ref[both], rtol=1e-4, atol=1e-5)
-    mapped = bvh.order[tri_gpu[both]]
-    same = mapped == i_ref[both]
-    # A different triangle is fine only at an exact tie in distance.
-    ties = np.isclose(t_ref[both], t_gpu[both], rtol=1e-5)
-    assert np.all(same | ties)
-    assert np.mean(same) > 0.99
-    assert np.mean(occluded != hit_ref) <= 1e-3
+    single = traverse(tris32, bvh, origins, dirs, tmax)
+    for width in (None,) + PACKET_WIDTHS:
+        t_gpu, tri_gpu, occluded = single if width is None else traverse(tris32, bvh, origins, dirs, tmax, width)
+        hit = tri_gpu >= 0
+        # Rays that graze an edge within float tolerance may legitimately differ.
+        assert np.mean(hit != hit_ref) <= 1e-3, width
+        both = hit & hit_ref
+        assert both.sum() >= max(1, min_hit_fraction * len(origins))
+        np.testing.assert_allclose(t_gpu[both], t_ref[both], rtol=1e-4, atol=1e-5)
+        mapped = bvh.order[tri_gpu[both]]
+        same = mapped == i_ref[both]
+        # A different triangle is fine only at an exact tie in distance.
+        ties = np.isclose(t_ref[both], t_gpu[both], rtol=1e-5)
+        assert np.all(same | ties), width
+        assert np.mean(same) > 0.99
+        assert np.mean(occluded != hit_ref) <= 1e-3, width
+        if width is not None:
+            # The packet test is the single-ray test, lane by lane.
+            np.testing.assert_array_equal(tri_gpu, single[1])
+            np.testing.assert_array_equal(occluded, single[2])
     return bvh
 
 
@@ -188,6 +240,9 @@ def test_wide_bvh_covers_every_triangle_once_within_its_bounds():
         np.testing.assert_array_equal(shapes[p, :count], np.arange(first, first + count))
         assert np.all(shapes[p, count:] == -1)
     assert np.all(seen == 1)
+    # Empty child slots come last: the packet traversal stops at the first.
+    empty = child == wide_bvh.EMPTY
+    assert np.all(np.sort(empty, axis=1) == empty)
     parents = {}
     for w in range(n_nodes):
         for lane in range(8):

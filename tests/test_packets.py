@@ -1,0 +1,46 @@
+"""Packet kernels: a work-item renders PACKET_WIDTH neighbouring pixels in
+vector types.  Each lane runs the operations a width-1 build runs on one
+pixel, so with a fixed seed every width gives the same image, bit for bit;
+a film width that is no multiple of the packet leaves a partial last packet."""
+
+import numpy as np
+import pytest
+
+import clrender
+from clrender.runtime import opencl
+
+from conftest import SCENES, course_twin
+
+SMALL = {"film.width": 123, "film.height": 40}
+CASES = {
+    "area shadowed": (course_twin("a4/grid/tinyrender/grid_area.toml"), {}),
+    "area unshadowed": (course_twin("a4/grid/tinyrender/grid_area.toml"), {"renderer.traceShadows": False}),
+    "analytic": (course_twin("a4/grid/tinyrender/grid_analytic.toml"), {}),
+    "ratio": (SCENES / "star" / "star.toml", {"renderer.method": "ratio", "renderer.visSamples": 3}),
+    "cv auto": (SCENES / "star" / "star.toml",
+                {"renderer.method": "controlVariates", "renderer.alpha": "auto", "renderer.visSamples": 4}),
+    "cv solid angle": (SCENES / "star" / "star.toml",
+                       {"renderer.method": "controlVariates", "renderer.alpha": 0.7,
+                        "renderer.lightSampling": "solidAngle"}),
+    "bonus (Phong lobe)": (SCENES / "showcase" / "showcase.toml", {}),
+    "independent sampler": (SCENES / "star" / "star.toml", {"renderer.sampler": "independent"}),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_every_packet_width_renders_the_same_image(case):
+    path, overrides = CASES[case]
+    images = {w: clrender.render(clrender.load_scene(path, {**overrides, **SMALL}, packet_width=w), seed=5, passes=2)
+              for w in opencl.PACKET_WIDTHS}
+    assert np.abs(images[1]).max() > 0
+    for width, image in images.items():
+        np.testing.assert_array_equal(image, images[1], err_msg=f"width {width}")
+
+
+def test_polygonal_scenes_render_in_packets_of_the_device_width():
+    scene = clrender.load_scene(SCENES / "star" / "star.toml", SMALL)
+    device = scene.context[0].devices[0]
+    assert scene.packet_width == opencl.packet_width(device)
+    assert scene.packet_width in opencl.PACKET_WIDTHS
+    assert f"#define PACKET_WIDTH {scene.packet_width}" in scene.program_source()
+    assert scene.global_size(7) == (-(-123 // scene.packet_width), 7)
