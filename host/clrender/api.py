@@ -28,6 +28,8 @@ class Scene:
         self.device = device
         self.integrator = make_integrator(desc)
         self._packet_width = packet_width
+        self._output_buffer = None
+        self.seconds_per_row = None    # measured by render_pass_sum
         self._arrays = None
         self._device_scene = None
         self._kernel = None
@@ -98,6 +100,13 @@ class Scene:
             defines["PACKET_WIDTH"] = self.packet_width
         return opencl.assemble(self.integrator.files(), defines)
 
+    def output_buffer(self):
+        """The device buffer a pass writes (H * W float4), kept between passes."""
+        import pyopencl as cl
+        if self._output_buffer is None:
+            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 16 * self.width * self.height)
+        return self._output_buffer
+
     def global_size(self, rows):
         """The launch size of `rows` film rows: a work-item per packet."""
         return (-(-self.width // self.packet_width), rows)
@@ -153,19 +162,20 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     kernel = scene.kernel()
     width, height = scene.width, scene.height
     out = np.empty((height * width, 4), dtype=np.float32)
-    out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)
+    out_buf = scene.output_buffer()
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
     total = np.zeros((height * width, 4), dtype=np.float64)
-    seconds_per_row = None
     for index in range(first, first + count):
         args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
         row = 0
         while row < height:
-            rows = min(_launch_rows(width, height, seconds_per_row), height - row)
+            # The speed measured on earlier launches of this scene sizes the
+            # slices: one launch per pass where a pass takes under SLICE_SECONDS.
+            rows = min(_launch_rows(width, height, scene.seconds_per_row), height - row)
             start = time.perf_counter()
             kernel(queue, scene.global_size(rows), None, *args, global_offset=(0, row))
             queue.finish()
-            seconds_per_row = (time.perf_counter() - start) / rows
+            scene.seconds_per_row = (time.perf_counter() - start) / rows
             row += rows
             if bar is not None:
                 bar.update(rows / height)
