@@ -1,22 +1,28 @@
-"""Closest-hit and shadow-ray throughput: clrender's BVH traversal
-(cl_kernels/bvh.cl: bvh_closest, bvh_occluded, launched through a small test
-kernel on the PoCL CPU device) against Embree through `embreex`, on the same
-ray arrays, in the same run; median of several runs.
+"""Closest-hit and shadow-ray throughput: clrender's BVH traversal, single
+rays (cl_kernels/bvh.cl: bvh_closest, bvh_occluded) and packets of the
+device's width (cl_kernels/bvh_packet.cl: packet_closest, packet_occluded;
+consecutive rays form a packet), launched through small test kernels on the
+PoCL CPU device, against Embree through `embreex`, on the same ray arrays,
+in the same run; median of several runs.
 
     python benchmarks/bench_embree.py [--runs 5] [--triangles 1000000]
         [--width 600 --height 400] [--json out.json]
 
 Meshes: the Veach scene (course file) and a generated bumpy torus of about
-one million triangles.  Rays: camera rays of a pinhole camera over the whole
-film (closest hit), then from every hit point one shadow ray towards a
-random point of a light box above the scene, with tmax = distance (any hit).
+one million triangles.  Rays, in pixel order: camera rays of a pinhole
+camera over the whole film (coherent, closest hit); from every hit point one
+shadow ray towards a random point of a light box above the scene, with tmax
+= distance (coherent origins, any hit); and one diffuse bounce per hit, a
+cosine-distributed direction about the hit's normal (incoherent, closest
+hit).  Per core: clrender runs on every compute unit of the device and
+Embree's binding on one thread, so the per-core ratio divides by the units.
 clrender's time is the kernel launch until the queue finishes, buffers on
 the device already (`kernel`), and with the upload of the rays and the
 read-back of the results (`with transfers`); Embree's is `scene.run` (its
 Python binding traces rays one by one in one thread).  Both also report the
 agreement of the results (hit flags; t and triangle for hits).
-Target (issue 2): clrender's closest-hit throughput on the Veach scene at
-least equal to Embree's on the same rays.
+Targets (issue 13): per core, at least 2x Embree on incoherent rays and 4x
+on coherent ones.
 """
 
 import argparse
@@ -61,6 +67,46 @@ __kernel void t_occluded(SCENE_PARAMS, __global const float4* org, __global cons
     Ray r = make_ray(org[i].xyz, dir[i].xyz, 0.0f, dir[i].w);
     out[i] = bvh_occluded(&s, &r, -1) ? 1 : 0;
 }
+
+// Packets of PACKET_WIDTH consecutive rays; the ray count is a multiple of it.
+RayP load_packet(__global const float4* org, __global const float4* dir, int first, float no_tmax)
+{
+    float3P o, d;
+    floatP tmax;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(&o, l, org[first + l].xyz);
+        f3p_set_lane(&d, l, dir[first + l].xyz);
+        LANE_F(tmax, l) = dir[first + l].w > 0.0f ? dir[first + l].w : no_tmax;
+    }
+    return make_ray_packet(o, d, (floatP)(0.0f), tmax);
+}
+
+__kernel void t_closest_packet(SCENE_PARAMS, __global const float4* org, __global const float4* dir,
+                               __global float* t_out, __global int* tri_out)
+{
+    int first = get_global_id(0) * PACKET_WIDTH;
+    Scene s = make_scene(SCENE_ARGS);
+    RayP r = load_packet(org, dir, first, INFINITY);
+    HitP h;
+    packet_closest(&s, &r, LANE_IDS >= 0, &h);
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        bool hit = LANE_I(h.tri, l) >= 0;
+        t_out[first + l] = hit ? LANE_F(h.t, l) : INFINITY;
+        tri_out[first + l] = LANE_I(h.tri, l);
+    }
+}
+
+__kernel void t_occluded_packet(SCENE_PARAMS, __global const float4* org, __global const float4* dir,
+                                __global int* out)
+{
+    int first = get_global_id(0) * PACKET_WIDTH;
+    Scene s = make_scene(SCENE_ARGS);
+    RayP r = load_packet(org, dir, first, 0.0f);
+    intP occluded = packet_occluded(&s, &r, LANE_IDS >= 0, (intP)(-1));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        out[first + l] = LANE_I(occluded, l) != 0 ? 1 : 0;
+    }
+}
 """
 
 
@@ -88,29 +134,41 @@ class ClrenderTracer:
         self.scene_args = [buf(self.nodes), buf(verts), buf(verts), buf(shapes),
                            buf(np.zeros(1, np.int32)), buf(np.full(1, -1, np.int32)), buf(dummy4), buf(dummy4),
                            buf(np.ones(1, np.float32)), buf(dummy4), np.int32(0)]
-        source = opencl.assemble(["common.h", "bvh.cl"], {"NEED_OCCLUSION": 1}) + KERNEL
+        device = self.context.devices[0]
+        self.units = device.max_compute_units
+        self.width = opencl.packet_width(device)
+        source = opencl.assemble(["common.h", "bvh.cl", "bvh_packet.cl"],
+                                 {"NEED_OCCLUSION": 1, "PACKET_WIDTH": self.width}) + KERNEL
         program = opencl.build_program(self.context, source, "bench_embree kernel")
-        self.k_closest = cl.Kernel(program, "t_closest")
-        self.k_occluded = cl.Kernel(program, "t_occluded")
+        self.kernels = {False: (cl.Kernel(program, "t_closest"), cl.Kernel(program, "t_occluded")),
+                        True: (cl.Kernel(program, "t_closest_packet"), cl.Kernel(program, "t_occluded_packet"))}
+        self.packets = False
 
     def upload(self, org, dirs, tmax):
+        """Ray buffers, padded to whole packets by repeating the last ray."""
         cl = self.cl
-        o4 = np.zeros((len(org), 4), np.float32)
-        d4 = np.zeros((len(org), 4), np.float32)
-        o4[:, :3] = org
-        d4[:, :3] = dirs
-        d4[:, 3] = np.where(np.isfinite(tmax), tmax, 0.0)
+        n = -(-len(org) // self.width) * self.width
+        o4 = np.zeros((n, 4), np.float32)
+        d4 = np.zeros((n, 4), np.float32)
+        o4[:len(org), :3] = org
+        d4[:len(org), :3] = dirs
+        d4[:len(org), 3] = np.where(np.isfinite(tmax), tmax, 0.0)
+        o4[len(org):], d4[len(org):] = o4[len(org) - 1], d4[len(org) - 1]
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         return (cl.Buffer(self.context, flags, hostbuf=o4), cl.Buffer(self.context, flags, hostbuf=d4), len(org))
+
+    def items(self, n):
+        return (-(-n // self.width),) if self.packets else (n,)
 
     def closest(self, rays, transfers=False, host=None):
         cl = self.cl
         if transfers:
             rays = self.upload(*host)
         o, d, n = rays
-        t_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * n)
-        i_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * n)
-        self.k_closest(self.queue, (n,), None, *self.scene_args, o, d, t_buf, i_buf)
+        padded = -(-n // self.width) * self.width
+        t_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * padded)
+        i_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * padded)
+        self.kernels[self.packets][0](self.queue, self.items(n), None, *self.scene_args, o, d, t_buf, i_buf)
         self.queue.finish()
         if not (transfers or host is None):
             return None
@@ -128,8 +186,8 @@ class ClrenderTracer:
         if transfers:
             rays = self.upload(*host)
         o, d, n = rays
-        out_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * n)
-        self.k_occluded(self.queue, (n,), None, *self.scene_args, o, d, out_buf)
+        out_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * -(-n // self.width) * self.width)
+        self.kernels[self.packets][1](self.queue, self.items(n), None, *self.scene_args, o, d, out_buf)
         self.queue.finish()
         if not (transfers or host is None):
             return None
@@ -198,6 +256,26 @@ def shadow_rays(org, dirs, t, lo, hi, rng):
     return p.astype(np.float32), (d / dist[:, None]).astype(np.float32), dist.astype(np.float32)
 
 
+def bounce_rays(org, dirs, t, tri, tris, rng):
+    """From each hit point (pushed off along the facing normal), one
+    cosine-distributed direction about the geometric normal: incoherent."""
+    hit = np.isfinite(t)
+    v = tris[tri[hit]]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where((np.einsum("ij,ij->i", n, dirs[hit]) > 0)[:, None], -n, n)
+    p = org[hit] + dirs[hit] * t[hit, None] + n * 1e-4 * (1 + np.abs(org[hit]).max(axis=1, keepdims=True))
+    u1, u2 = rng.random(len(p)), rng.random(len(p))
+    r, phi = np.sqrt(u1), 2 * np.pi * u2
+    a = np.where(np.abs(n[:, :1]) > 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    tangent = np.cross(n, a)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    bitangent = np.cross(n, tangent)
+    d = (r * np.cos(phi))[:, None] * tangent + (r * np.sin(phi))[:, None] * bitangent + np.sqrt(1 - u1)[:, None] * n
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return p.astype(np.float32), d.astype(np.float32)
+
+
 def agreement(t_a, tri_a, t_b, tri_b):
     hit_a, hit_b = np.isfinite(t_a), np.isfinite(t_b)
     both = hit_a & hit_b
@@ -207,43 +285,59 @@ def agreement(t_a, tri_a, t_b, tri_b):
             "t_rel_diff_p99": float(np.percentile(rel, 99)) if both.any() else 0.0}
 
 
+def timed(function, *args, **kwargs):
+    start = time.perf_counter()
+    result = function(*args, **kwargs)
+    return time.perf_counter() - start, result
+
+
 def bench_mesh(name, tris, rays_eye, runs, width, height, rng):
     lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
     cl_tracer = ClrenderTracer(tris)
     em = EmbreeTracer(tris)
     org, dirs = camera_rays(lo, hi, width, height, **rays_eye)
     tmax_inf = np.full(len(org), np.inf, np.float32)
-    dev = cl_tracer.upload(org, dirs, tmax_inf)
-    cl_tracer.closest(dev)                                  # warm-up (kernel build)
-    em.closest(org, dirs)
+    em.closest(org, dirs)                                   # warm-up
     t_e, tri_e = em.closest(org, dirs)
     s_org, s_dir, s_tmax = shadow_rays(org, dirs, t_e, lo, hi, rng)
-    s_dev = cl_tracer.upload(s_org, s_dir, s_tmax)
-    cl_tracer.occluded(s_dev)
-    times = {k: [] for k in ("cl_closest", "cl_closest_io", "em_closest", "cl_shadow", "cl_shadow_io", "em_shadow")}
-    for _ in range(runs):                                  # interleaved
-        start = time.perf_counter(); cl_tracer.closest(dev, host=(org, dirs, tmax_inf)); times["cl_closest"].append(time.perf_counter() - start)
-        start = time.perf_counter(); t_c, tri_c = cl_tracer.closest(None, transfers=True, host=(org, dirs, tmax_inf)); times["cl_closest_io"].append(time.perf_counter() - start)
-        start = time.perf_counter(); em.closest(org, dirs); times["em_closest"].append(time.perf_counter() - start)
-        start = time.perf_counter(); cl_tracer.occluded(s_dev, host=(s_org, s_dir, s_tmax)); times["cl_shadow"].append(time.perf_counter() - start)
-        start = time.perf_counter(); occ_c = cl_tracer.occluded(None, transfers=True, host=(s_org, s_dir, s_tmax)); times["cl_shadow_io"].append(time.perf_counter() - start)
-        start = time.perf_counter(); occ_e = em.occluded(s_org, s_dir, s_tmax); times["em_shadow"].append(time.perf_counter() - start)
-    med = {k: statistics.median(v) for k, v in times.items()}
-    n_cam, n_sh = len(org), len(s_org)
-    return {
-        "mesh": name, "triangles": int(len(tris)), "camera_rays": n_cam, "shadow_rays": n_sh,
-        "camera_hit_fraction": float(np.isfinite(t_e).mean()),
-        "shadow_occluded_fraction": float(occ_e.mean()),
-        "build_s": {"clrender": cl_tracer.build_s, "embree": em.build_s},
-        "mrays_per_s": {k: (n_cam if "closest" in k else n_sh) / v / 1e6 for k, v in med.items()},
-        "median_s": med,
-        "ratio_closest": med["em_closest"] / med["cl_closest"],
-        "ratio_closest_io": med["em_closest"] / med["cl_closest_io"],
-        "ratio_shadow": med["em_shadow"] / med["cl_shadow"],
-        "ratio_shadow_io": med["em_shadow"] / med["cl_shadow_io"],
-        "closest_agreement": agreement(t_c, cl_tracer.original_triangle(tri_c), t_e, tri_e),
-        "shadow_flags_agree": float(np.mean((occ_c != 0) == occ_e)),
-    }
+    b_org, b_dir = bounce_rays(org, dirs, t_e, tri_e, np.asarray(tris, np.float64), rng)
+    sets = {"camera": ("closest", org, dirs, tmax_inf), "shadow": ("occluded", s_org, s_dir, s_tmax),
+            "bounce": ("closest", b_org, b_dir, np.full(len(b_org), np.inf, np.float32))}
+    modes = ("single", "packet")
+    devices = {k: cl_tracer.upload(o, d, tm) for k, (_, o, d, tm) in sets.items()}
+    for packets in (False, True):                           # warm-up (kernel builds)
+        cl_tracer.packets = packets
+        for key, (query, o, d, tm) in sets.items():
+            getattr(cl_tracer, query)(devices[key])
+    times = {(key, who): [] for key in sets for who in modes + ("embree",)}
+    results = {}
+    for _ in range(runs):                                   # interleaved
+        for key, (query, o, d, tm) in sets.items():
+            for mode in modes:
+                cl_tracer.packets = mode == "packet"
+                # Kernel time only: the rays are on the device, nothing is read back.
+                seconds, _ = timed(getattr(cl_tracer, query), devices[key], host=(o, d, tm))
+                times[(key, mode)].append(seconds)
+                results[(key, mode)] = getattr(cl_tracer, query)(devices[key])
+            em_args = (o, d, tm) if query == "occluded" else (o, d)
+            seconds, results[(key, "embree")] = timed(getattr(em, query), *em_args)
+            times[(key, "embree")].append(seconds)
+    rows = []
+    for key, (query, o, d, tm) in sets.items():
+        reference = results[(key, "embree")]
+        for mode in modes:
+            mine = results[(key, mode)]
+            if query == "closest":
+                agree = agreement(mine[0], cl_tracer.original_triangle(mine[1]), *reference)
+            else:
+                agree = {"hit_flags_agree": float(np.mean((mine != 0) == reference))}
+            cl_s, em_s = statistics.median(times[(key, mode)]), statistics.median(times[(key, "embree")])
+            rows.append({"rays": key, "query": query, "traversal": mode, "count": len(o),
+                         "clrender_mrays_per_s": len(o) / cl_s / 1e6, "embree_mrays_per_s": len(o) / em_s / 1e6,
+                         "ratio": em_s / cl_s, "ratio_per_core": em_s / cl_s / cl_tracer.units, "agreement": agree})
+    return {"mesh": name, "triangles": int(len(tris)), "packet_width": cl_tracer.width, "units": cl_tracer.units,
+            "camera_hit_fraction": float(np.isfinite(t_e).mean()),
+            "build_s": {"clrender": cl_tracer.build_s, "embree": em.build_s}, "rows": rows}
 
 
 def main(argv=None):
@@ -279,21 +373,18 @@ def main(argv=None):
             results.append(bench_mesh("bumpy torus", tris, {}, args.runs, args.width, args.height, rng))
     from clrender.runtime import opencl
     device = opencl.select_device().name.strip()
-    print(f"ray throughput, median of {args.runs}, {args.width}x{args.height} camera rays + one shadow ray per hit; "
-          f"clrender on {device}; load average {load:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    print(f"{'mesh':12s} {'tris':>8s} {'query':8s} {'rays':>7s} {'clrender Mray/s':>16s} {'(+transfers)':>13s} "
-          f"{'embree Mray/s':>14s} {'clrender/embree':>16s} {'(+transfers)':>13s} {'agree':>7s}")
+    print(f"ray throughput, median of {args.runs}, {args.width}x{args.height} camera rays, one shadow ray and one "
+          f"diffuse bounce per hit; clrender on {device}; load average {load:.2f} -> {os.getloadavg()[0]:.2f} "
+          f"on {os.cpu_count()} CPUs")
+    print(f"{'mesh':12s} {'tris':>8s} {'rays':8s} {'query':9s} {'traversal':10s} {'count':>7s} "
+          f"{'clrender Mray/s':>16s} {'embree Mray/s':>14s} {'ratio':>6s} {'per core':>9s} {'agree':>7s}")
     for r in results:
-        m = r["mrays_per_s"]
-        a = r["closest_agreement"]
-        print(f"{r['mesh']:12s} {r['triangles']:8d} {'closest':8s} {r['camera_rays']:7d} {m['cl_closest']:16.2f} "
-              f"{m['cl_closest_io']:13.2f} {m['em_closest']:14.2f} {r['ratio_closest']:16.2f} "
-              f"{r['ratio_closest_io']:13.2f} {a['hit_flags_agree']:7.4f}")
-        print(f"{'':12s} {'':8s} {'shadow':8s} {r['shadow_rays']:7d} {m['cl_shadow']:16.2f} {m['cl_shadow_io']:13.2f} "
-              f"{m['em_shadow']:14.2f} {r['ratio_shadow']:16.2f} {r['ratio_shadow_io']:13.2f} "
-              f"{r['shadow_flags_agree']:7.4f}")
-        print(f"{'':12s} build: clrender {r['build_s']['clrender']:.2f} s, embree {r['build_s']['embree']:.2f} s; "
-              f"same triangle on {a['same_triangle']:.4f} of common hits, t p99 rel diff {a['t_rel_diff_p99']:.2g}")
+        for row in r["rows"]:
+            print(f"{r['mesh']:12s} {r['triangles']:8d} {row['rays']:8s} {row['query']:9s} {row['traversal']:10s} "
+                  f"{row['count']:7d} {row['clrender_mrays_per_s']:16.2f} {row['embree_mrays_per_s']:14.2f} "
+                  f"{row['ratio']:6.2f} {row['ratio_per_core']:9.2f} {row['agreement']['hit_flags_agree']:7.4f}")
+        print(f"{'':12s} packets of {r['packet_width']}, {r['units']} compute units; build: clrender "
+              f"{r['build_s']['clrender']:.2f} s, embree {r['build_s']['embree']:.2f} s")
     if args.json:
         Path(args.json).write_text(json.dumps({"device": device, "load_average": load, "cpu_count": os.cpu_count(),
                                                "runs": args.runs, "results": results}, indent=1))

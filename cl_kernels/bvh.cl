@@ -160,8 +160,9 @@ float8 ray_pack(const Ray* r, __global const TrianglePack* p, float tmax, float8
     return hit ? dist : (float8)(INFINITY);
 }
 
-// Closest hit, nearest children first.
-bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
+// Closest hit in (tmin, tmax) below BVH entry `start` (0: the root), nearest
+// children first.
+bool bvh_closest_from(const Scene* s, const Ray* r, int start, Hit* hit)
 {
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
@@ -170,7 +171,7 @@ bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
     int sp = 0;
     float tmax = r->tmax;
     hit->tri = -1;
-    stack[sp] = 0;
+    stack[sp] = start;
     stack_t[sp++] = r->tmin;
     while (sp > 0) {
         int entry = stack[--sp];
@@ -215,16 +216,22 @@ bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
     return hit->tri >= 0;
 }
 
+bool bvh_closest(const Scene* s, const Ray* r, Hit* hit)
+{
+    return bvh_closest_from(s, r, 0, hit);
+}
+
 #ifdef NEED_OCCLUSION
-// Any hit in (tmin, tmax), ignoring the triangles of shape `ignore_shape`
-// (the emitter a shadow ray aims at; -1 ignores none).
-bool bvh_occluded(const Scene* s, const Ray* r, int ignore_shape)
+// Any hit in (tmin, tmax) below BVH entry `start` (0: the root), ignoring the
+// triangles of shape `ignore_shape` (the emitter a shadow ray aims at; -1
+// ignores none).
+bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape)
 {
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
     int sp = 0;
-    stack[sp++] = 0;
+    stack[sp++] = start;
     while (sp > 0) {
         int entry = stack[--sp];
         if (entry < 0) {
@@ -253,6 +260,11 @@ bool bvh_occluded(const Scene* s, const Ray* r, int ignore_shape)
         }
     }
     return false;
+}
+
+bool bvh_occluded(const Scene* s, const Ray* r, int ignore_shape)
+{
+    return bvh_occluded_from(s, r, 0, ignore_shape);
 }
 #endif
 

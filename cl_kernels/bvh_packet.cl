@@ -183,22 +183,105 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
     return hit ? dist : (floatP)(INFINITY);
 }
 
+// A packet visits the union of its lanes' nodes at the cost of every lane,
+// which pays while the rays stay close (camera rays, shadow rays towards a
+// light).  Below a node that fewer than PACKET_SPLIT_LANES lanes entered,
+// the rays have diverged: the lanes go on one by one (single-ray traversal of
+// that subtree, bvh.cl) and the packet with the rest of its stack.  Stack
+// entries carry the bit mask of the lanes that entered them, complemented
+// (negative) below the split count.
+#define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
+#define ALL_LANES ((1 << PACKET_WIDTH) - 1)
+
+// Horizontal minimum, maximum and bitwise or of a packet, by halving (a lane loop
+// would be scalar code with a branch per lane).
+#if PACKET_WIDTH == 1
+#define HALVE_MIN(v) (v)
+#define HALVE_MAX(v) (v)
+#define HALVE_OR(v) (v)
+#else
+#define HALVE_MIN(v) ((v).lo < (v).hi ? (v).lo : (v).hi)
+#define HALVE_MAX(v) ((v).lo > (v).hi ? (v).lo : (v).hi)
+#define HALVE_OR(v) ((v).lo | (v).hi)
+#endif
+
 float lanes_min(floatP v)
 {
-    float m = LANE_F(v, 0);
-    for (int l = 1; l < PACKET_WIDTH; ++l) {
-        m = LANE_F(v, l) < m ? LANE_F(v, l) : m;
-    }
-    return m;
+#if PACKET_WIDTH == 16
+    float8 v8 = HALVE_MIN(v);
+#elif PACKET_WIDTH == 8
+    float8 v8 = v;
+#endif
+#if PACKET_WIDTH >= 8
+    float4 v4 = HALVE_MIN(v8);
+#elif PACKET_WIDTH == 4
+    float4 v4 = v;
+#endif
+#if PACKET_WIDTH >= 4
+    float2 v2 = HALVE_MIN(v4);
+    return HALVE_MIN(v2);
+#else
+    return v;
+#endif
 }
 
 float lanes_max(floatP v)
 {
-    float m = LANE_F(v, 0);
-    for (int l = 1; l < PACKET_WIDTH; ++l) {
-        m = LANE_F(v, l) > m ? LANE_F(v, l) : m;
+#if PACKET_WIDTH == 16
+    float8 v8 = HALVE_MAX(v);
+#elif PACKET_WIDTH == 8
+    float8 v8 = v;
+#endif
+#if PACKET_WIDTH >= 8
+    float4 v4 = HALVE_MAX(v8);
+#elif PACKET_WIDTH == 4
+    float4 v4 = v;
+#endif
+#if PACKET_WIDTH >= 4
+    float2 v2 = HALVE_MAX(v4);
+    return HALVE_MAX(v2);
+#else
+    return v;
+#endif
+}
+
+int lanes_or(intP v)
+{
+#if PACKET_WIDTH == 16
+    int8 v8 = HALVE_OR(v);
+#elif PACKET_WIDTH == 8
+    int8 v8 = v;
+#endif
+#if PACKET_WIDTH >= 8
+    int4 v4 = HALVE_OR(v8);
+#elif PACKET_WIDTH == 4
+    int4 v4 = v;
+#endif
+#if PACKET_WIDTH >= 4
+    int2 v2 = HALVE_OR(v4);
+    return HALVE_OR(v2);
+#else
+    return v;
+#endif
+}
+
+// The smallest entry over the lanes; *lanes: the mask of the lanes that
+// enter (finite entries), complemented when fewer than PACKET_SPLIT_LANES do.
+float lanes_entry(floatP enter, int* lanes)
+{
+    int mask = lanes_or((enter != INFINITY) ? (intP)(1) << LANE_IDS : (intP)(0));
+    int fewer = mask;   // zero after clearing PACKET_SPLIT_LANES - 1 lowest bits: fewer lanes
+    for (int k = 0; k < PACKET_SPLIT_LANES - 1; ++k) {
+        fewer &= fewer - 1;
     }
-    return m;
+    *lanes = fewer == 0 ? ~mask : mask;
+    return lanes_min(enter);
+}
+
+// Lane l as the single ray of bvh.cl.
+Ray ray_lane(const RayP* r, int l)
+{
+    return make_ray(f3p_lane(r->origin, l), f3p_lane(r->dir, l), LANE_F(r->tmin, l), LANE_F(r->tmax, l));
 }
 
 // Closest hit of every lane of `active`, nearest children first (by the
@@ -210,16 +293,34 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
     float stack_t[BVH_STACK_SIZE];
+    int stack_lanes[BVH_STACK_SIZE];
     int sp = 0;
     floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
     hit->tri = (intP)(-1);
     hit->t = hit->b1 = hit->b2 = (floatP)(0.0f);
     stack[sp] = 0;
-    stack_t[sp++] = lanes_min(r->tmin);
+    stack_t[sp] = lanes_min(r->tmin);
+    stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     float farthest = lanes_max(tmax);
     while (sp > 0) {
         int entry = stack[--sp];
         if (stack_t[sp] > farthest) {
+            continue;
+        }
+        if (entry >= 0 && stack_lanes[sp] < 0) {
+            for (int l = 0; l < PACKET_WIDTH; ++l) {
+                Ray one = ray_lane(r, l);
+                one.tmax = LANE_F(tmax, l);
+                Hit h;
+                if ((~stack_lanes[sp] >> l & 1) && one.tmax >= one.tmin && bvh_closest_from(s, &one, entry, &h)) {
+                    LANE_F(tmax, l) = h.t;
+                    LANE_F(hit->t, l) = h.t;
+                    LANE_F(hit->b1, l) = h.b1;
+                    LANE_F(hit->b2, l) = h.b2;
+                    LANE_I(hit->tri, l) = h.tri;
+                }
+            }
+            farthest = lanes_max(tmax);
             continue;
         }
         if (entry < 0) {
@@ -243,16 +344,19 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         // Push the children entered, farthest first, so the nearest is popped next.
         int first = sp;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
-            float t = lanes_min(packet_box(r, node, c, tmax));
+            int lanes;
+            float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
             if (t != INFINITY) {
                 int at = sp++;
                 while (at > first && stack_t[at - 1] < t) {
                     stack[at] = stack[at - 1];
                     stack_t[at] = stack_t[at - 1];
+                    stack_lanes[at] = stack_lanes[at - 1];
                     at--;
                 }
                 stack[at] = child[c];
                 stack_t[at] = t;
+                stack_lanes[at] = lanes;
             }
         }
     }
@@ -264,15 +368,32 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
 // stops at its first hit; the packet stops when no lane is left.
 intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)
 {
+    intP occluded = (intP)(0);
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
+    int stack_lanes[BVH_STACK_SIZE];
     int sp = 0;
-    intP occluded = (intP)(0);
     floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
-    stack[sp++] = 0;
+    stack[sp] = 0;
+    stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     while (sp > 0) {
         int entry = stack[--sp];
+        if (entry >= 0 && stack_lanes[sp] < 0) {
+            // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
+            for (int l = 0; l < PACKET_WIDTH; ++l) {
+                Ray one = ray_lane(r, l);
+                if ((~stack_lanes[sp] >> l & 1) && LANE_F(tmax, l) >= one.tmin
+                    && bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
+                    LANE_I(occluded, l) = LANE_I(active, l);
+                    LANE_F(tmax, l) = -INFINITY;
+                }
+            }
+            if (!any_lane(tmax >= r->tmin)) {
+                break;
+            }
+            continue;
+        }
         if (entry < 0) {
             __global const TrianglePack* p = packs + ~entry;
             __global const int* shape = (__global const int*)&p->shape;
@@ -291,8 +412,10 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         __global const WideNode* node = nodes + entry;
         __global const int* child = (__global const int*)&node->child;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
-            if (any_lane(packet_box(r, node, c, tmax) != INFINITY)) {
-                stack[sp++] = child[c];
+            int lanes;
+            if (lanes_entry(packet_box(r, node, c, tmax), &lanes) != INFINITY) {
+                stack[sp] = child[c];
+                stack_lanes[sp++] = lanes;
             }
         }
     }
