@@ -61,7 +61,7 @@ bool camera_hit(const Scene* s, const Camera* c, int x, int y, Sampler* sampler,
 
 #ifdef PACKET_TRAVERSAL
 // The camera rays of pixels (x, y) of a packet (camera_ray on every lane).
-RayP camera_ray_packet(const Camera* c, intP x, int y, Sampler* sampler)
+RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
 {
 #ifdef PIXEL_JITTER
     floatP jitter_x, jitter_y;
@@ -70,7 +70,7 @@ RayP camera_ray_packet(const Camera* c, intP x, int y, Sampler* sampler)
     floatP jitter_x = (floatP)(0.5f), jitter_y = (floatP)(0.5f);
 #endif
     floatP sx = 2.0f * (CONVERT_FLOATP(x) + jitter_x) / (float)c->width - 1.0f;
-    floatP sy = 1.0f - 2.0f * ((float)y + jitter_y) / (float)c->height;
+    floatP sy = 1.0f - 2.0f * (CONVERT_FLOATP(y) + jitter_y) / (float)c->height;
     float3P dir = f3p_normalize(f3p_add(f3p_splat(c->forward),
                                         f3p_add(f3p_scale(f3p_splat(c->right), sx), f3p_scale(f3p_splat(c->up), sy))));
     return make_ray_packet(f3p_splat(c->origin), dir, (floatP)(0.0f), (floatP)(INFINITY));

@@ -12,6 +12,15 @@
 #ifndef PACKET_WIDTH
 #define PACKET_WIDTH 1
 #endif
+// A packet of pixels is a tile of PACKET_TILE_X x PACKET_TILE_Y, lane l at
+// (l % PACKET_TILE_X, l / PACKET_TILE_X); the host picks it square-ish
+// (host/clrender/runtime/opencl.py, packet_tile), so that its rays stay close
+// where triangles are small on screen.
+#ifndef PACKET_TILE_X
+#define PACKET_TILE_X 1
+#endif
+#define PACKET_TILE_Y (PACKET_WIDTH / PACKET_TILE_X)
+
 #if PACKET_WIDTH == 1
 typedef float floatP;
 typedef int intP;

@@ -1,6 +1,6 @@
 // type = "polygonal": one of METHOD_ANALYTIC, METHOD_AREA, METHOD_CONTROL_VARIATES,
 // METHOD_RATIO is defined by the host.  A work-item renders a packet of
-// PACKET_WIDTH neighbouring pixels of one row (common.h): the sampler, the
+// PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
 // arithmetic; per-lane scalar code remains for the choice of light point,
 // the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
@@ -252,15 +252,16 @@ float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {
-    int x0 = get_global_id(0) * PACKET_WIDTH;
-    int y = get_global_id(1);
-    if (x0 >= width || y >= height) {
+    int x0 = get_global_id(0) * PACKET_TILE_X;
+    int y0 = get_global_id(1) * PACKET_TILE_Y;
+    if (x0 >= width || y0 >= height) {
         return;
     }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    intP x = x0 + LANE_IDS;
-    intP in_film = x < width;
+    intP x = x0 + LANE_IDS % PACKET_TILE_X;
+    intP y = y0 + LANE_IDS / PACKET_TILE_X;
+    intP in_film = (x < width) & (y < height);
     Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(y * width + x), (uintP)(pass));
     RayP ray = camera_ray_packet(&cam, x, y, &sampler);
     HitP hit;
@@ -282,7 +283,9 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
         radiance = polygonal_radiance_packet(&s, &sh, wo, shaded, &sampler, samples, alpha);
     }
     radiance = f3p_select(shaded, radiance, emitted);
-    for (int l = 0; l < PACKET_WIDTH && x0 + l < width; ++l) {
-        out[y * width + x0 + l] = film_sample(f3p_lane(radiance, l));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(in_film, l) != 0) {
+            out[LANE_I(y, l) * width + LANE_I(x, l)] = film_sample(f3p_lane(radiance, l));
+        }
     }
 }

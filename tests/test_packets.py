@@ -1,7 +1,7 @@
 """Packet kernels: a work-item renders PACKET_WIDTH neighbouring pixels in
 vector types.  Each lane runs the operations a width-1 build runs on one
 pixel, so with a fixed seed every width gives the same image, bit for bit;
-a film width that is no multiple of the packet leaves a partial last packet."""
+a film that is no multiple of the packet's tile leaves partial tiles."""
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ from clrender.runtime import opencl
 
 from conftest import SCENES, course_twin
 
-SMALL = {"film.width": 123, "film.height": 40}
+SMALL = {"film.width": 123, "film.height": 41}
 CASES = {
     "area shadowed": (course_twin("a4/grid/tinyrender/grid_area.toml"), {}),
     "area unshadowed": (course_twin("a4/grid/tinyrender/grid_area.toml"), {"renderer.traceShadows": False}),
@@ -43,4 +43,11 @@ def test_polygonal_scenes_render_in_packets_of_the_device_width():
     assert scene.packet_width == opencl.packet_width(device)
     assert scene.packet_width in opencl.PACKET_WIDTHS
     assert f"#define PACKET_WIDTH {scene.packet_width}" in scene.program_source()
-    assert scene.global_size(7) == (-(-123 // scene.packet_width), 7)
+    tile_x, tile_y = scene.packet_tile
+    assert tile_x * tile_y == scene.packet_width and tile_x >= tile_y
+    assert scene.global_size(7) == (-(-123 // tile_x), -(-7 // tile_y))
+
+
+@pytest.mark.parametrize("width,tile", [(1, (1, 1)), (4, (2, 2)), (8, (4, 2)), (16, (4, 4))])
+def test_packet_tiles_are_square_ish(width, tile):
+    assert opencl.packet_tile(width) == tile

@@ -98,7 +98,13 @@ class Scene:
         defines = self.integrator.defines()
         if self.integrator.packets:
             defines["PACKET_WIDTH"] = self.packet_width
+            defines["PACKET_TILE_X"] = self.packet_tile[0]
         return opencl.assemble(self.integrator.files(), defines)
+
+    @property
+    def packet_tile(self):
+        """(x, y) pixels of the tile one work-item renders."""
+        return opencl.packet_tile(self.packet_width)
 
     def output_buffer(self):
         """The device buffer a pass writes (H * W float4), kept between passes."""
@@ -108,8 +114,9 @@ class Scene:
         return self._output_buffer
 
     def global_size(self, rows):
-        """The launch size of `rows` film rows: a work-item per packet."""
-        return (-(-self.width // self.packet_width), rows)
+        """The launch size of `rows` film rows: a work-item per packet tile."""
+        tile_x, tile_y = self.packet_tile
+        return (-(-self.width // tile_x), -(-rows // tile_y))
 
     def kernel(self):
         import pyopencl as cl
@@ -171,9 +178,10 @@ def render_pass_sum(scene, seed, first, count, bar=None):
         while row < height:
             # The speed measured on earlier launches of this scene sizes the
             # slices: one launch per pass where a pass takes under SLICE_SECONDS.
-            rows = min(_launch_rows(width, height, scene.seconds_per_row), height - row)
+            tile_y = scene.packet_tile[1]
+            rows = min(-(-_launch_rows(width, height, scene.seconds_per_row) // tile_y) * tile_y, height - row)
             start = time.perf_counter()
-            kernel(queue, scene.global_size(rows), None, *args, global_offset=(0, row))
+            kernel(queue, scene.global_size(rows), None, *args, global_offset=(0, row // tile_y))
             queue.finish()
             scene.seconds_per_row = (time.perf_counter() - start) / rows
             row += rows

@@ -92,6 +92,15 @@ def packet_width(device):
     return max(w for w in PACKET_WIDTHS if w <= max(native, 1))
 
 
+def packet_tile(width):
+    """(x, y) extent of the pixel tile a packet of `width` lanes covers:
+    square-ish, x >= y (common.h, PACKET_TILE_X)."""
+    x = 1
+    while x * x < width:
+        x *= 2
+    return x, width // x
+
+
 def kernel_source(name):
     return read_source("cl_kernels", name)
 
