@@ -27,8 +27,10 @@ import pyopencl as cl
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "host"))
 
 import test_polygon_phong as cases  # noqa: E402
+from clrender.runtime import opencl  # noqa: E402
 
 EXPONENTS = (0, 1, 2, 3, 10, 50, 64, 65, 100, 1000, 10000)  # timed; 64 | 65 is the switch
 
@@ -76,9 +78,8 @@ def random_inputs(count, seed=1):
 
 
 def build(context, recurrence_max=None):
-    source = "".join((ROOT / "cl_kernels" / name).read_text() for name in ("polygon.cl", "polygon_phong.cl"))
-    if recurrence_max is not None:
-        source = f"#define PHONG_RECURRENCE_MAX {recurrence_max}\n" + source
+    defines = {} if recurrence_max is None else {"PHONG_RECURRENCE_MAX": recurrence_max}
+    source = opencl.assemble(["polygon.cl", "polygon_phong.cl"], defines)
     return cl.Program(context, source + BENCH_KERNEL).build()
 
 

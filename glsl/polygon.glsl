@@ -1,15 +1,37 @@
-// Lambert/Arvo polygon irradiance for the raster pass: a port of
-// cl_kernels/polygon.cl (triangle_form_factor, polygon_edge_term), which
-// stays the one source of truth; tests/test_glsl_polygon.py checks this file
-// against it and against a float64 reference.  Included into fragment shaders by the host
-// (host/clrender/realtime/shaders.py), after the #version line.
+// The polygon closed forms in GLSL 3.30, for the raster pass: the dialect of
+// ../cl_kernels/shared/polygon_forms.h (where the formulas are, once for
+// OpenCL and GLSL), then that header.  Included by fragment shaders first,
+// right after the #version line (for the #extension); tests/test_glsl_polygon.py
+// checks the result against the OpenCL build and a float64 reference.
 
 // `precise` (GLSL 4.00, or this extension to 3.30) for the exact products
-// of polygon_cross and two_sum; without it they are the plain ones.
+// of difference_of_products and two_sum; without it they are the plain ones.
 #extension GL_ARB_gpu_shader5 : enable
 
-#define POLYGON_SMALL_RATIO 0.1
+#define float2 vec2
+#define float3 vec3
+#define FLOAT2(x, y) vec2(x, y)
+#define FLOAT3(x, y, z) vec3(x, y, z)
+#define TO_FLOAT(x) float(x)
+#define OUT(type) out type
+#define DEREF(x) x
+#define ADDR(x) x
+#define DECLARE_STRUCT(name)
+#ifdef GL_ARB_gpu_shader5
+#define PRECISE precise
+#else
+#define PRECISE
+#endif
+#define fmin min
+#define fmax max
+#define fabs abs
+#define rsqrt inversesqrt
 #define POLYGON_INV_PI 0.31830988618379067
+#define M_1_PI_F POLYGON_INV_PI
+#define POLYGON_UNROLLED_CLIP
+
+// Below: the functions GLSL lacks (log1p, sincos, ilogb) or whose Mesa
+// (llvmpipe) versions are not accurate enough for the closed forms.
 
 // atan2(y, x) for y >= 0, in [0, pi], to 2 float32 ulps (1 ulp for small
 // angles, where the edge sums of small lights cancel most).  GLSL's atan is
@@ -18,7 +40,7 @@
 // atan2 is within 6 ulps.  One division to t = min / max in [0, 1], then
 // t + t z Q(z), z = t^2, Q of degree 7 fitted to atan's relative error
 // (1.7e-8 in exact arithmetic).
-float polygon_atan2(float y, float x)
+float polygon_atan2_upper(float y, float x)
 {
     float ax = abs(x);
     float hi = max(y, ax);
@@ -35,6 +57,74 @@ float polygon_atan2(float y, float x)
     float r = t + (t * z) * q;
     r = y > ax ? 1.5707963267948966 - r : r;
     return x < 0.0 ? 3.1415926535897932 - r : r;
+}
+
+// atan2(y, x) for any y, by symmetry; +pi for y = -0, x < 0.
+float polygon_atan2(float y, float x)
+{
+    float r = polygon_atan2_upper(abs(y), x);
+    return y < 0.0 ? -r : r;
+}
+
+// acos as an atan2: llvmpipe's acos is off by 1.5e-4 rad.
+float polygon_acos(float x)
+{
+    return polygon_atan2_upper(sqrt((1.0 - x) * (1.0 + x)), x);
+}
+
+float polygon_tan(float x)
+{
+    return sin(x) / cos(x);
+}
+
+float polygon_sincos(float x, out float c)
+{
+    c = cos(x);
+    return sin(x);
+}
+
+// 2 atanh(s) = log((1 + s) / (1 - s)) for |s| < 0.172: series to s^11
+// (truncation below 5e-11 relative).
+float polygon_atanh2(float s)
+{
+    float z = s * s;
+    float p = 1.0 / 11.0;
+    p = p * z + 1.0 / 9.0;
+    p = p * z + 1.0 / 7.0;
+    p = p * z + 1.0 / 5.0;
+    p = p * z + 1.0 / 3.0;
+    return 2.0 * s + (2.0 * s) * (z * p);
+}
+
+// log u for a normal u > 0, to a few float32 ulps of the result (or of
+// ln 2 * exponent): GLSL's log is only specified to an absolute 2^-21 near 1,
+// and f^n = exp(n/2 log(1 - q)) at n = 1e4 would turn that into 5e-3
+// relative.  Exponent and mantissa from the bits (no frexp in 3.30), the
+// mantissa brought to [sqrt(1/2), sqrt(2)).
+float polygon_log(float u)
+{
+    int bits = floatBitsToInt(u);
+    int e = ((bits >> 23) & 0xff) - 127;
+    float m = intBitsToFloat((bits & 0x007fffff) | 0x3f800000);   // [1, 2)
+    if (m > 1.4142135) {
+        m *= 0.5;
+        e += 1;
+    }
+    return float(e) * 0.69314718 + polygon_atanh2((m - 1.0) / (m + 1.0));
+}
+
+// log1p(x) for x in [-1, 0] (a huge negative number at x = -1, where OpenCL
+// gives -inf: exp of either times n / 2 is 0).  Small |x|: the series in
+// s = x / (2 + x), no rounded 1 + x (Kahan's log(u) x / (u - 1) does not
+// survive Mesa's float reassociation, which folds (1 + x) - 1 to x);
+// x <= -0.25: log of 1 + x, rounded by at most 3e-8 of |log| >= 0.29.
+float polygon_log1p(float x)
+{
+    float q = -x;
+    if (q < 0.25) {
+        return polygon_atanh2(-q / (2.0 - q));
+    }
+    return q < 1.0 ? polygon_log(1.0 - q) : -1e20;
 }
 
 // x y exactly as hi + lo (Dekker's product with Veltkamp's split: llvmpipe
@@ -54,7 +144,7 @@ vec2 exact_product(float x, float y)
     return vec2(hi, lo);
 }
 
-// x y - z w to about 2 ulps (polygon.cl uses Kahan's algorithm with fma).
+// x y - z w to about 2 ulps (OpenCL uses Kahan's algorithm with fma).
 float difference_of_products(float x, float y, float z, float w)
 {
     vec2 xy = exact_product(x, y);
@@ -69,33 +159,8 @@ float difference_of_products(float x, float y, float z, float w)
 }
 #endif
 
-// a x e, each component to about 1.5 ulps of itself (polygon.cl,
-// polygon_cross: the edge two triangles of a huge light share passes close
-// to the shading points under it).
-vec3 polygon_cross(vec3 a, vec3 e)
-{
-    return vec3(difference_of_products(a.y, e.z, a.z, e.y),
-                difference_of_products(a.z, e.x, a.x, e.z),
-                difference_of_products(a.x, e.y, a.y, e.x));
-}
-
-// x + y = s + t exactly (Knuth's TwoSum), componentwise; returns s.
-vec3 two_sum(vec3 x, vec3 y, out vec3 t)
-{
-#ifdef GL_ARB_gpu_shader5
-    precise vec3 s = x + y;
-    precise vec3 y_part = s - x;
-    precise vec3 low = (x - (s - y_part)) + (y - y_part);
-    t = low;
-    return s;
-#else
-    t = vec3(0.0);
-    return x + y;
-#endif
-}
-
-// 2^-k with 2^k <= x < 2^(k+1): an exact rescaling (polygon.cl uses ldexp
-// and ilogb).
+// 2^-k with 2^k <= x < 2^(k+1): an exact rescaling to unit size (OpenCL
+// uses ldexp and ilogb; frexp and ldexp need the extension).
 float polygon_inverse_scale(float x)
 {
 #ifdef GL_ARB_gpu_shader5
@@ -107,44 +172,20 @@ float polygon_inverse_scale(float x)
 #endif
 }
 
-// Theta_e (Gamma_e . axis) of the edge from a to b whose plane has the
-// normal c = a x b (polygon.cl, polygon_plane_term).
-float polygon_plane_term(vec3 c, vec3 a, vec3 b, vec3 axis)
-{
-    float cn = length(c);
-    return cn > 0.0 ? polygon_atan2(cn, dot(a, b)) * (dot(c, axis) / cn) : 0.0;
-}
+#include "../cl_kernels/shared/polygon_forms.h"
 
-// The same for the edge from a to b = a + e (b passed as computed by the
-// clip, as polygon.cl stores it): c = a x e.
-float polygon_edge_term(vec3 a, vec3 e, vec3 b, vec3 axis)
-{
-    return polygon_plane_term(polygon_cross(a, e), a, b, axis);
-}
-
-// Where the edge from a (exact edge vector e, plane normal c = a x e) meets
-// dot(x, plane) = 0, at a + t e: the better of that sum and the point on the
-// line of the two planes at the line's distance (polygon.cl,
-// polygon_crossing; the sum loses eps |a| of a point much nearer than a).
-vec3 polygon_crossing(vec3 a, vec3 e, vec3 c, vec3 plane, float t)
-{
-    vec3 sum = a + t * e;
-    vec3 g = cross(c, plane);
-    vec3 q = cross(e, c) / dot(e, e);
-    float gq = dot(g, q);
-    vec3 on_line = g * (dot(q, q) / gq);
-    float g_len = length(g);
-    float line_error = length(on_line) * (g_len * length(q) / abs(gq) + length(c) / g_len);
-    float sum_error = length(a) + length(t * e);
-    return line_error < sum_error ? on_line : sum;
-}
+// The one separate GLSL form, for llvmpipe (Mesa's software rasterizer):
+// the loops of polygon_clip over arrays indexed at run time make its raster
+// frames several times slower, even where no fragment takes them
+// (docs/architecture.md).  A triangle cut by one plane has at most one exit
+// and one entry point, so here the two clips of polygon_forms.h are unrolled
+// with selects, branch-free: software rasterizers run both sides of a branch
+// that diverges within a block of fragments anyway.
 
 // The part of edge a -> b (exact edge vector e, plane normal c = a x b,
 // signed plane distances da, db) inside dot(x, plane) >= 0, as polygon_clip
-// of polygon.cl cuts it: the piece keeps the edge's plane; records where the
-// boundary leaves (exit) or re-enters (entry) the half-space.  Branch-free:
-// software rasterizers run both sides of a branch that diverges within a
-// block of fragments anyway.
+// cuts it: the piece keeps the edge's plane; records where the boundary
+// leaves (exit) or re-enters (entry) the half-space.
 float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, vec3 c, float da, float db, vec3 axis,
                            inout vec3 exit_point, inout vec3 entry_point)
 {
@@ -160,116 +201,78 @@ float polygon_clipped_edge(vec3 a, vec3 e, vec3 b, vec3 c, float da, float db, v
     return (a_in || b_in) ? polygon_plane_term(share * c, start, end, axis) : 0.0;
 }
 
-// Radon's 7-point rule of degree 5 for a small triangle wholly above the
-// horizon (as polygon.cl): nodes as barycentric weights (b1, b2), weight.
-const vec3 RADON_NODES[7] = vec3[7](
-    vec3(0.33333333, 0.33333333, 0.225),
-    vec3(0.10128651, 0.10128651, 0.12593918),
-    vec3(0.79742699, 0.10128651, 0.12593918),
-    vec3(0.10128651, 0.79742699, 0.12593918),
-    vec3(0.47014206, 0.47014206, 0.13239415),
-    vec3(0.05971587, 0.47014206, 0.13239415),
-    vec3(0.47014206, 0.05971587, 0.13239415));
-
-float triangle_form_factor_radon(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
+float triangle_clipped_form_factor(Polygon tri, vec3 n)
 {
-    float sum = 0.0;
-    for (int k = 0; k < 7; ++k) {
-        vec3 x = a0 + (RADON_NODES[k].x + RADON_NODES[k].y) * e0 + RADON_NODES[k].y * e1;
-        float inv_len = inversesqrt(dot(x, x));
-        vec3 u = x * inv_len;
-        sum += RADON_NODES[k].z * max(0.0, dot(n, u)) * max(0.0, -dot(n_light, u)) * (inv_len * inv_len);
-    }
-    return 0.5 * length(cross(e0, e1)) * sum * POLYGON_INV_PI;
-}
-
-// A small triangle crossing the horizon (polygon.cl): clipped to it as in
-// polygon_clip, keeping exact edge pieces, then the rule on a fan over the
-// clipped part.  Rare, so the run-time indexed arrays cost little.
-float small_clipped_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
-{
-    vec3 tv[3] = vec3[3](a0, a0 + e0, a0 + e0 + e1);
-    vec3 te[3] = vec3[3](e0, e1, -(e0 + e1));
-    vec3 pv[4];
-    vec3 pe[4];
-    bool pending[4] = bool[4](false, false, false, false);
-    int m = 0;
-    for (int i = 0; i < 3; ++i) {
-        vec3 a = tv[i];
-        vec3 e = te[i];
-        float da = dot(a, n);
-        float db = dot(tv[(i + 1) % 3], n);
-        if (da >= 0.0 && db >= 0.0) {
-            pv[m] = a; pe[m] = e; m++;
-        } else if (da >= 0.0) {
-            float t = da / (da - db);
-            pv[m] = a; pe[m] = t * e; m++;
-            pv[m] = a + t * e; pending[m] = true; m++;
-        } else if (db >= 0.0) {
-            float t = da / (da - db);
-            pv[m] = a + t * e; pe[m] = (1.0 - t) * e; m++;
-        }
-    }
-    for (int k = 0; k < m; ++k) {
-        if (pending[k]) {
-            pe[k] = pv[(k + 1) % m] - pv[k];
-        }
-    }
-    float sum = 0.0;
-    vec3 spoke = pe[0];
-    for (int k = 1; k + 1 < m; ++k) {
-        sum += triangle_form_factor_radon(pv[0], spoke, pe[k], n_light, n);
-        spoke += pe[k];
-    }
-    return sum;
-}
-
-// Form factor of a uniformly emitting triangle (vertex a0 relative to the
-// shading point, edges e0, e1, counter-clockwise around n_light) seen from a
-// point with normal n: one-sided, clipped to the horizon.  polygon.cl clips
-// a general polygon held in arrays; a triangle cut by one plane has at most
-// one exit and one entry point, so here the clip is unrolled into the three
-// edges plus the one new edge along the horizon (arrays indexed at run time
-// are slow on software rasterizers).
-float triangle_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
-{
-    if (dot(a0, n_light) >= 0.0) {
-        return 0.0;
-    }
-    vec3 a1 = a0 + e0;
-    vec3 a2 = a1 + e1;
-    float d_min = min(length(a0), min(length(a1), length(a2)));
-    float h_max = max(length(e0), max(length(e1), length(e0 + e1)));
-    if (h_max < POLYGON_SMALL_RATIO * d_min) {
-        bool above = dot(a0, n) >= 0.0 && dot(a1, n) >= 0.0 && dot(a2, n) >= 0.0;
-        return above ? triangle_form_factor_radon(a0, e0, e1, n_light, n)
-                     : small_clipped_form_factor(a0, e0, e1, n_light, n);
-    }
-    // Exact rescaling, and the planes of the exact triangle's edges
-    // (polygon.cl, polygon_triangle).
-    float inv_scale = polygon_inverse_scale(d_min);
-    vec3 v0 = a0 * inv_scale;
-    vec3 f0 = e0 * inv_scale;
-    vec3 f1 = e1 * inv_scale;
-    vec3 v1_low, f01_low;
-    vec3 v1 = two_sum(v0, f0, v1_low);
-    vec3 f01 = two_sum(f0, f1, f01_low);
-    vec3 v2 = v1 + f1;
-    vec3 c0 = polygon_cross(v0, f0);
-    vec3 c1 = polygon_cross(v1, f1) + cross(v1_low, f1);
-    vec3 c2 = -(polygon_cross(v0, f01) + cross(v0, f01_low));
-    float d0 = dot(v0, n), d1 = dot(v1, n), d2 = dot(v2, n);
+    float d0 = dot(tri.v[0], n);
+    float d1 = dot(tri.v[1], n);
+    float d2 = dot(tri.v[2], n);
     if (max(d0, max(d1, d2)) <= 0.0) {
         return 0.0;
     }
-    vec3 exit_point = vec3(0.0), entry_point = vec3(0.0);
-    float sum = polygon_clipped_edge(v0, f0, v1, c0, d0, d1, n, exit_point, entry_point);
-    sum += polygon_clipped_edge(v1, f1, v2, c1, d1, d2, n, exit_point, entry_point);
-    sum += polygon_clipped_edge(v2, -f01, v0, c2, d2, d0, n, exit_point, entry_point);
+    vec3 exit_point = vec3(0.0);
+    vec3 entry_point = vec3(0.0);
+    float sum = polygon_clipped_edge(tri.v[0], tri.e[0], tri.v[1], tri.c[0], d0, d1, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(tri.v[1], tri.e[1], tri.v[2], tri.c[1], d1, d2, n, exit_point, entry_point);
+    sum += polygon_clipped_edge(tri.v[2], tri.e[2], tri.v[0], tri.c[2], d2, d0, n, exit_point, entry_point);
     if (min(d0, min(d1, d2)) < 0.0) {
-        // The plane from the two points (polygon.cl, polygon_clip).
+        // The plane from the two points (polygon_clip).
         sum += polygon_plane_term(polygon_cross(exit_point, entry_point), exit_point, entry_point, n);
     }
     // Counter-clockwise around n_light seen from its front gives a negative sum.
     return max(0.0, -sum * (0.5 * POLYGON_INV_PI));
+}
+
+vec3 polygon_pick(int k, vec3 x0, vec3 x1, vec3 x2, vec3 x3)
+{
+    return k == 0 ? x0 : (k == 1 ? x1 : (k == 2 ? x2 : x3));
+}
+
+// small_crossing_form_factor of polygon_forms.h.  Let A be the vertex above
+// the horizon that follows one below, then B, C (C below).  The part above
+// is, cyclically, P, A, B, Q or P, A, Q (P where the boundary re-enters the
+// half-space, on C -> A; Q where it leaves it), with polygon_clip's edge
+// pieces; it is fanned from the vertex polygon_clip would list first, so
+// that the rule sums the same triangles.  The crossings are a + t e: the
+// points of a small triangle all lie at about the same distance.
+float small_crossing_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n)
+{
+    vec3 v1 = a0 + e0;
+    vec3 v2 = v1 + e1;
+    vec3 e2 = -(e0 + e1);
+    bool in0 = dot(a0, n) >= 0.0;
+    bool in1 = dot(v1, n) >= 0.0;
+    bool in2 = dot(v2, n) >= 0.0;
+    int r = (in0 && !in2) ? 0 : ((in1 && !in0) ? 1 : 2);
+    vec3 a = polygon_pick(r, a0, v1, v2, a0);
+    vec3 b = polygon_pick(r, v1, v2, a0, v1);
+    vec3 c = polygon_pick(r, v2, a0, v1, v2);
+    vec3 ea = polygon_pick(r, e0, e1, e2, e0);
+    vec3 eb = polygon_pick(r, e1, e2, e0, e1);
+    vec3 ec = polygon_pick(r, e2, e0, e1, e2);
+    float da = dot(a, n);
+    float db = dot(b, n);
+    float dc = dot(c, n);
+    bool quad = db >= 0.0;
+    float tp = dc / (dc - da);
+    vec3 p = c + tp * ec;
+    float tq = quad ? db / (db - dc) : da / (da - db);
+    vec3 q = quad ? b + tq * eb : a + tq * ea;
+    int m = quad ? 4 : 3;
+    // polygon_clip starts at vertex 0 when it is above, else at the first
+    // crossing or vertex that edge 0 or 1 contributes.
+    int first = r == 0 ? 1 : ((quad && r == 2) ? 2 : 0);
+    vec3 w2 = quad ? b : q;
+    vec3 f0 = (1.0 - tp) * ec;
+    vec3 f1 = quad ? ea : tq * ea;
+    vec3 f2 = quad ? tq * eb : p - q;
+    vec3 f3 = p - q;
+    vec3 origin = polygon_pick(first, p, a, w2, q);
+    vec3 g0 = polygon_pick(first, f0, f1, f2, f3);
+    vec3 g1 = polygon_pick((first + 1) % m, f0, f1, f2, f3);
+    float sum = triangle_form_factor_radon(origin, g0, g1, n_light, n);
+    if (quad) {
+        vec3 g2 = polygon_pick((first + 2) % m, f0, f1, f2, f3);
+        sum += triangle_form_factor_radon(origin, g0 + g1, g2, n_light, n);
+    }
+    return sum;
 }

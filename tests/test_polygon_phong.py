@@ -4,15 +4,13 @@ seeded random sweep for every exponent, evaluated in one kernel launch on the
 PoCL CPU device; I(0) against the Lambert code; the references against closed
 forms, each other and Monte Carlo."""
 
-from pathlib import Path
-
 import numpy as np
 import pyopencl as cl
 import pytest
 
 import phong_reference as ref
+from clrender.runtime import opencl
 
-KERNELS = Path(__file__).resolve().parents[1] / "cl_kernels"
 EXPONENTS = (0, 1, 2, 3, 10, 50, 100, 1000, 10000)
 REL_TOL = 1e-3
 
@@ -181,7 +179,7 @@ def kernel_moments(cases):
                np.array([r[3] for r in rows], dtype=np.int32)]
     context = pocl_context()
     queue = cl.CommandQueue(context)
-    source = "".join((KERNELS / name).read_text() for name in ("polygon.cl", "polygon_phong.cl"))
+    source = opencl.assemble(["polygon.cl", "polygon_phong.cl"], {})
     program = cl.Program(context, source + TEST_KERNEL).build()
     flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
     buffers = [cl.Buffer(context, flags, hostbuf=a) for a in inputs]

@@ -1,18 +1,15 @@
 """GLSL sources of glsl/, assembled with feature #defines and includes.
 
-GLSL has no #include: the host expands `#include "file"` lines (and
-`#include_if NAME "file"`, taken only when NAME is defined) and inserts the
-feature #defines after the #version line, as opencl.assemble does for the
-kernels.  `#line L S` directives keep compiler messages pointing at the
-right file: source string S is the S-th file of `files` in the result.
+GLSL has no #include: runtime/includes.py expands `#include "file"` lines
+(and `#include_if NAME "file"`, taken only when NAME is defined), the one
+expander opencl.assemble uses too, and the feature #defines go right after
+the #version line.  `#line L S` directives keep compiler messages pointing
+at the right file: source string S is the S-th file of `files`.
 """
 
-import re
-
 from ..errors import ClrenderError
-from ..resources import read_source, source_dir
-
-_INCLUDE = re.compile(r'^\s*#include(?:_if\s+(\w+))?\s+"([^"]+)"\s*$')
+from ..resources import source_dir
+from ..runtime.includes import Expander
 
 
 def glsl_exists(name):
@@ -23,32 +20,18 @@ class ShaderSource:
     def __init__(self, name, defines=None, text=None):
         """glsl/`name`, or `text` (its includes still read from glsl/) named `name`."""
         self.defines = dict(defines or {})
-        self.files = []
-        lines = (read_source("glsl", name) if text is None else text).splitlines()
+        if text is None:
+            if not glsl_exists(name):
+                raise ClrenderError("no such shader", f"glsl/{name}")
+            text = source_dir("glsl").joinpath(name).read_text()
+        lines = text.splitlines()
         if not lines or not lines[0].startswith("#version"):
             raise ClrenderError("a shader must start with #version", f"glsl/{name}")
         head = [lines[0]] + [f"#define {k} {v}" for k, v in sorted(self.defines.items())]
-        self.text = "\n".join(head + self._expand(name, lines[1:], 2, set())) + "\n"
-
-    def _expand(self, name, lines, first_line, seen):
-        if name in seen:
-            raise ClrenderError("recursive #include", f"glsl/{name}")
-        seen = seen | {name}
-        index = len(self.files)
-        self.files.append(name)
-        out = [f"#line {first_line} {index}"]
-        for number, line in enumerate(lines, first_line):
-            match = _INCLUDE.match(line)
-            if not match:
-                out.append(line)
-                continue
-            condition, included = match.groups()
-            if condition is None or condition in self.defines:
-                if not glsl_exists(included):
-                    raise ClrenderError(f"#include of missing file {included!r}", f"glsl/{name}")
-                out += self._expand(included, read_source("glsl", included).splitlines(), 1, seen)
-            out.append(f"#line {number + 1} {index}")
-        return out
+        expander = Expander(source_dir("glsl"), "glsl", self.defines)
+        body = expander.expand(name, "\n".join(lines[1:]), first_line=2)
+        self.files = expander.files
+        self.text = "\n".join(head + body) + "\n"
 
 
 def shader_source(name, defines=None):

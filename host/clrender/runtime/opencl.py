@@ -13,7 +13,8 @@ import sys
 import tempfile
 
 from ..errors import ClrenderError
-from ..resources import read_source
+from ..resources import source_dir
+from .includes import Expander
 
 DEVICE_ENV = "CLRENDER_DEVICE"
 _contexts = {}
@@ -82,16 +83,13 @@ def get_context(spec=None):
     return _contexts[key]
 
 
-def kernel_source(name):
-    return read_source("cl_kernels", name)
-
-
 def assemble(files, defines):
-    """Feature #defines, then the named kernel files in order."""
+    """Feature #defines, then the named kernel files in order, each file's
+    #includes expanded in place, once per program (runtime/includes.py)."""
     lines = [f"#define {name} {value}" for name, value in sorted(defines.items())]
+    expander = Expander(source_dir("cl_kernels"), "opencl", defines)
     for name in files:
-        lines.append(f'#line 1 "{name}"')
-        lines.append(kernel_source(name))
+        lines += expander.expand(name)
     return "\n".join(lines) + "\n"
 
 
