@@ -357,7 +357,8 @@ def test_glossy_path_only_when_needed(gl):
         assert not diffuse.glossy and "GLOSSY" not in diffuse.raster.defines
         assert not diffuse.residual.glossy
         # Compiled without the glossy path: no Phong source, no eye uniform.
-        assert ShaderSource("analytic.frag").files == ["analytic.frag", "polygon.glsl"]
+        files = ShaderSource("analytic.frag").files
+        assert files[:2] == ["analytic.frag", "polygon.glsl"] and not any("phong" in f for f in files)
         assert "eye" not in diffuse.raster.surface_program
         assert "#define BONUS" not in diffuse.residual.program_source()
     finally:
