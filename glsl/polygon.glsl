@@ -242,6 +242,9 @@ float small_crossing_form_factor(vec3 a0, vec3 e0, vec3 e1, vec3 n_light, vec3 n
     bool in0 = dot(a0, n) >= 0.0;
     bool in1 = dot(v1, n) >= 0.0;
     bool in2 = dot(v2, n) >= 0.0;
+    if (!(in0 || in1 || in2)) {
+        return 0.0;
+    }
     int r = (in0 && !in2) ? 0 : ((in1 && !in0) ? 1 : 2);
     vec3 a = polygon_pick(r, a0, v1, v2, a0);
     vec3 b = polygon_pick(r, v1, v2, a0, v1);

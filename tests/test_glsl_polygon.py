@@ -294,3 +294,27 @@ def test_triangles_of_huge_lights(gl):
     for values in (glsl_form_factors(gl, cases), opencl_form_factors(cases)):
         rel = np.abs(values - ref)[sound] / ref[sound]
         assert np.median(rel) <= 1e-6 and rel.max() <= 1e-5, (np.median(rel), rel.max())
+
+
+def test_small_triangles_below_the_horizon_are_zero(gl):
+    """Lights of edge/distance < 0.1 wholly below the horizon, in front of
+    their emitting face: zero in both ports (the small-light branch must not
+    divide by the heights of edges that do not cross it)."""
+    rng = np.random.default_rng(12)
+    n = np.array([0.0, 1.0, 0.0])
+    cases = []
+    for _ in range(64):
+        distance = np.exp(rng.uniform(np.log(0.5), np.log(1e3)))
+        center = distance * _unit(np.array([rng.normal(), -rng.uniform(0.1, 1.0), rng.normal()]))
+        corners = center + distance * rng.uniform(0.002, 0.02) * rng.normal(size=(3, 3))
+        corners[:, 1] = np.minimum(corners[:, 1], -1e-3 * distance)
+        if rng.uniform() < 0.5:
+            corners[1, 1] = corners[0, 1]            # an edge parallel to the horizon
+        if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ center > 0:
+            corners = corners[[0, 2, 1]]
+        e0, e1 = corners[1] - corners[0], corners[2] - corners[1]
+        cases.append([corners[0], e0, e1, _unit(np.cross(e0, e1)), n])
+    cases = np.array(cases, dtype=np.float32)
+    assert np.all(cases[:, 0] @ n < 0)
+    assert np.array_equal(glsl_form_factors(gl, cases), np.zeros(len(cases)))
+    assert np.array_equal(opencl_form_factors(cases), np.zeros(len(cases)))
