@@ -77,8 +77,9 @@ float emitter_form_factor(int e, vec3 p, vec3 n)
         vec3 to_center = r2.xyz - p;
         float radius = r1.w;
         float dist = length(to_center);
-        // Not small: its edge sum keeps its digits (polygon.cl switches to
-        // Radon's rule below edge / distance = POLYGON_SMALL_RATIO).
+        // Not small: its edge sum keeps its digits (triangle_form_factor,
+        // cl_kernels/shared/polygon_forms.h, switches to Radon's 7-point
+        // rule below edge / distance = POLYGON_SMALL_RATIO).
         if (2.0 * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
             vec3 start = fetch(index.z).xyz - p;
             if (dot(start, r1.xyz) >= 0.0) {
