@@ -178,9 +178,9 @@ float polygon_inverse_scale(float x)
 // the loops of polygon_clip over arrays indexed at run time make its raster
 // frames several times slower, even where no fragment takes them
 // (docs/architecture.md).  A triangle cut by one plane has at most one exit
-// and one entry point, so here the two clips of polygon_forms.h are unrolled
-// with selects, branch-free: software rasterizers run both sides of a branch
-// that diverges within a block of fragments anyway.
+// and one entry point, so here the two clips of polygon_forms.h are unrolled,
+// with selects where a branch would diverge: software rasterizers run both
+// sides of such a branch within a block of fragments anyway.
 
 // The part of edge a -> b (exact edge vector e, plane normal c = a x b,
 // signed plane distances da, db) inside dot(x, plane) >= 0, as polygon_clip
