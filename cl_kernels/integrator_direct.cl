@@ -8,6 +8,11 @@
 // and HAS_SPHERE_EMITTERS / HAS_MESH_EMITTERS for the emitter kinds the scene
 // has (mesh emitters are sampled by triangle area, emitters.cl).
 //
+// A work-item renders a packet of PACKET_WIDTH pixels (a tile, common.h):
+// the sampler, the camera rays and every ray a sample traces (shadow rays,
+// BSDF rays) are packets; each lane draws its samples, evaluates the BSDF and
+// weighs the strategies with the scalar routines below.
+//
 // Sampler dimensions: 0 for the pixel jitter (camera.cl), DIM_EMITTER for the
 // light samples, DIM_BSDF on for the BSDF samples, each kind of inner sample
 // on consecutive sample indices (sampler_inner), so that mis with one count
@@ -22,19 +27,31 @@
 #define DIRECT_BSDF_SAMPLES
 #endif
 
+// A sample of either strategy before its ray is traced: the direction and
+// its pdf, f cos, and what the ray must find.
 typedef struct {
-    float3 value;   // Ke * f cos when the sample reaches the light, else 0
+    float3 f;       // f cos along wi (0: nothing to trace)
     float3 wi;
     float pdf;      // solid-angle pdf of the strategy that drew it (light selection included)
-} DirectSample;
+    float3 point;   // TRACE_TO_POINT: the light point a shadow ray aims at
+    int emitter;    // the emitter the sample aims at (-1: any, for BSDF samples)
+    int trace;      // TRACE_NONE, TRACE_TO_POINT (shadow ray) or TRACE_FIRST_HIT
+} DirectProposal;
 
-DirectSample direct_sample_none(void)
+#define TRACE_NONE 0
+#define TRACE_TO_POINT 1
+#define TRACE_FIRST_HIT 2
+
+DirectProposal direct_proposal_none(void)
 {
-    DirectSample ds;
-    ds.value = (float3)(0.0f);
-    ds.wi = (float3)(0.0f, 0.0f, 1.0f);
-    ds.pdf = 0.0f;
-    return ds;
+    DirectProposal dp;
+    dp.f = (float3)(0.0f);
+    dp.wi = (float3)(0.0f, 0.0f, 1.0f);
+    dp.pdf = 0.0f;
+    dp.point = (float3)(0.0f);
+    dp.emitter = -1;
+    dp.trace = TRACE_NONE;
+    return dp;
 }
 
 bool any_positive(float3 v)
@@ -49,30 +66,17 @@ float3 emitted_along(const Scene* s, const SurfaceHit* hit, float3 dir, int e)
     return dot(dir, hit->n) < 0.0f ? emitter_radiance(s, e) : (float3)(0.0f);
 }
 
-// Trace wi from the shading point; the emitter of the closest hit (-1 if none).
-int trace_to_emitter(const Scene* s, const SurfaceHit* sh, float3 wi, SurfaceHit* light)
-{
-    Ray ray = make_ray(offset_origin(sh, wi), wi, 0.0f, INFINITY);
-    Hit hit;
-    if (!bvh_closest(s, &ray, &hit)) {
-        return -1;
-    }
-    *light = surface_at(s, &ray, &hit);
-    return s->shape_emitter[light->shape];
-}
-
 #ifdef DIRECT_EMITTER_SAMPLES
 // One light sample: an emitter uniformly, then a direction to it, from one
 // 2D point (u.x picks the emitter and, rescaled, the point with u.y).
-DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                                   Sampler* sampler)
+DirectProposal direct_emitter_proposal(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, float2 u)
 {
-    DirectSample ds = direct_sample_none();
-    float2 u = sampler_get2d(sampler);
+    DirectProposal dp = direct_proposal_none();
     float u_e = u.x;
     int e = sample_uniform_index(s->num_emitters, &u_e);
     u.x = u_e;
     float select = 1.0f / (float)s->num_emitters;
+    dp.emitter = e;
 #ifdef HAS_SPHERE_EMITTERS
     if (emitter_is_sphere(s, e)) {
         float3 center = emitter_sphere_center(s, e);
@@ -87,27 +91,21 @@ DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const B
         wi = d * rsqrt(dist2);
         float cos_l = -dot(wi, n_light);
         if (!(cos_l > 0.0f) || !(dist2 > 0.0f)) {
-            return ds;
+            return dp;
         }
         pdf = pdf_sphere_surface(radius) * dist2 / cos_l;
 #else
         if (!sample_sphere_cone(center, radius, sh->p, u, &wi, &pdf)) {
-            return ds;
+            return dp;
         }
 #endif
-        ds.wi = wi;
-        ds.pdf = pdf * select;
-        float3 f = bsdf_eval_cos(b, sh->n, wo, wi);
-        if (!any_positive(f)) {
-            return ds;
-        }
+        dp.wi = wi;
+        dp.pdf = pdf * select;
+        dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
         // The ray counts when its closest hit is this emitter's mesh (the
         // mesh lies inside TinyRender's sphere; rays past its silhouette miss).
-        SurfaceHit light;
-        if (trace_to_emitter(s, sh, wi, &light) == e) {
-            ds.value = emitted_along(s, &light, wi, e) * f;
-        }
-        return ds;
+        dp.trace = any_positive(dp.f) ? TRACE_FIRST_HIT : TRACE_NONE;
+        return dp;
     }
 #endif
 #ifdef HAS_MESH_EMITTERS
@@ -117,23 +115,15 @@ DirectSample direct_emitter_sample(const Scene* s, const SurfaceHit* sh, const B
     float3 wi = d * rsqrt(dist2);
     float cos_l = -dot(wi, as.n);
     if (!(cos_l > 0.0f) || !(dist2 > 0.0f)) {
-        return ds;
+        return dp;
     }
-    ds.wi = wi;
-    ds.pdf = select * as.pdf_area * dist2 / cos_l;
-    float3 f = bsdf_eval_cos(b, sh->n, wo, wi);
-    if (!any_positive(f)) {
-        return ds;
-    }
-    float3 origin = offset_origin(sh, wi);
-    float3 to_light = as.p - origin;
-    float dist = length(to_light);
-    Ray shadow = make_ray(origin, to_light / dist, 0.0f, dist * (1.0f - 1e-4f));
-    if (!bvh_occluded(s, &shadow, -1)) {
-        ds.value = emitter_radiance(s, e) * f;
-    }
+    dp.wi = wi;
+    dp.pdf = select * as.pdf_area * dist2 / cos_l;
+    dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
+    dp.point = as.p;
+    dp.trace = any_positive(dp.f) ? TRACE_TO_POINT : TRACE_NONE;
 #endif
-    return ds;
+    return dp;
 }
 #endif
 
@@ -165,15 +155,11 @@ float mis_weight(float a, float b)
 #endif
 
 #ifdef DIRECT_BSDF_SAMPLES
-// One direction from the BSDF (or the cosine hemisphere); *emitter_pdf is
-// the light-sampling pdf of that direction (MIS only).
-DirectSample direct_bsdf_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                                Sampler* sampler, float* emitter_pdf)
+// One direction from the BSDF (or the cosine hemisphere), from u = (2D
+// direction, lobe choice).
+DirectProposal direct_bsdf_proposal(const SurfaceHit* sh, const Bsdf* b, float3 wo, float3 u)
 {
-    DirectSample ds = direct_sample_none();
-    *emitter_pdf = 0.0f;
-    float2 u_dir = sampler_get2d(sampler);
-    float3 u = (float3)(u_dir, sampler_get1d(sampler));   // direction, then lobe
+    DirectProposal dp = direct_proposal_none();
 #ifdef STRATEGY_COSINE
     float3 lv = sample_cosine_hemisphere(u.xy);
     float3 t, bt;
@@ -184,99 +170,197 @@ DirectSample direct_bsdf_sample(const Scene* s, const SurfaceHit* sh, const Bsdf
     float3 wi = bsdf_sample(b, sh->n, wo, u);
     float pdf = bsdf_pdf(b, sh->n, wo, wi);
 #endif
-    ds.wi = wi;
-    ds.pdf = pdf;
-    float3 f = bsdf_eval_cos(b, sh->n, wo, wi);
-    if (!(pdf > 0.0f) || !any_positive(f)) {
-        return ds;
-    }
-    SurfaceHit light;
-    int e = trace_to_emitter(s, sh, wi, &light);
-    if (e >= 0) {
-        ds.value = emitted_along(s, &light, wi, e) * f;
-#ifdef STRATEGY_MIS
-        if (any_positive(ds.value)) {
-            *emitter_pdf = direct_emitter_pdf(s, sh, wi, &light, e);
-        }
-#endif
-    }
-    return ds;
+    dp.wi = wi;
+    dp.pdf = pdf;
+    dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
+    dp.trace = pdf > 0.0f && any_positive(dp.f) ? TRACE_FIRST_HIT : TRACE_NONE;
+    return dp;
 }
 #endif
 
-float3 direct_radiance(const Scene* s, const SurfaceHit* sh, float3 wo, const Sampler* camera,
-                       int emitter_samples, int bsdf_samples)
+// The proposals of one sample index on every lane, traced as packets: what
+// each lane's ray reaches.  *value: Ke f cos of the emitter reached (0 if
+// none), *hit_emitter the emitter that a first-hit ray found (-1 if none),
+// *light the point it hit there (for the MIS pdf).
+void trace_proposals(const Scene* s, const SurfaceP* sh, const DirectProposal* dp, float3P* value,
+                     intP* hit_emitter, SurfaceP* light)
 {
-    if (s->num_emitters <= 0) {
-        return (float3)(0.0f);
+    float3P wi, origin, to_point;
+    floatP dist;
+    intP shadow_lanes, first_hit_lanes;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        SurfaceHit one = surface_lane(sh, l);
+        float3 o = offset_origin(&one, dp[l].wi);
+        float3 d = dp[l].point - o;
+        float length_d = length(d);
+        f3p_set_lane(&origin, l, o);
+        f3p_set_lane(&wi, l, dp[l].wi);
+        f3p_set_lane(&to_point, l, dp[l].trace == TRACE_TO_POINT ? d / length_d : dp[l].wi);
+        LANE_F(dist, l) = dp[l].trace == TRACE_TO_POINT ? length_d * (1.0f - 1e-4f) : INFINITY;
+        LANE_I(shadow_lanes, l) = dp[l].trace == TRACE_TO_POINT ? -1 : 0;
+        LANE_I(first_hit_lanes, l) = dp[l].trace == TRACE_FIRST_HIT ? -1 : 0;
     }
-    Bsdf b = bsdf_of(s, s->shape_material[sh->shape]);
-    float3 total = (float3)(0.0f);
-#ifdef STRATEGY_MIS
-    float n_e = (float)emitter_samples, n_b = (float)bsdf_samples;
-    for (int i = 0; i < emitter_samples; ++i) {
-        Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
-        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, &sampler);
-        if (ds.pdf > 0.0f && any_positive(ds.value)) {
-            float p_b = bsdf_samples > 0 ? bsdf_pdf(&b, sh->n, wo, ds.wi) : 0.0f;
-            float a = n_e * ds.pdf;
-            total += ds.value * (mis_weight(a, n_b * p_b) / a);
+    shadow_lanes = shadow_lanes != 0;          // masks in this width's representation
+    first_hit_lanes = first_hit_lanes != 0;
+    *value = f3p_splat((float3)(0.0f));
+    *hit_emitter = (intP)(-1);
+#ifdef NEED_OCCLUSION
+    if (any_lane(shadow_lanes)) {
+        RayP shadow = make_ray_packet(origin, to_point, (floatP)(0.0f), dist);
+        intP visible = shadow_lanes & ~packet_occluded(s, &shadow, shadow_lanes, (intP)(-1));
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            if (LANE_I(visible, l) != 0) {
+                f3p_set_lane(value, l, emitter_radiance(s, dp[l].emitter) * dp[l].f);
+            }
         }
     }
-    for (int i = 0; i < bsdf_samples; ++i) {
-        float p_e;
-        Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
-        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, &sampler, &p_e);
-        if (ds.pdf > 0.0f && any_positive(ds.value)) {
-            float a = n_b * ds.pdf;
-            total += ds.value * (mis_weight(a, n_e * p_e) / a);
-        }
-    }
-#elif defined(DIRECT_EMITTER_SAMPLES)
-    for (int i = 0; i < emitter_samples; ++i) {
-        Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
-        DirectSample ds = direct_emitter_sample(s, sh, &b, wo, &sampler);
-        if (ds.pdf > 0.0f && any_positive(ds.value)) {
-            total += ds.value / ds.pdf;
-        }
-    }
-    total = emitter_samples > 0 ? total / (float)emitter_samples : total;
-#else
-    for (int i = 0; i < bsdf_samples; ++i) {
-        float p_e;
-        Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
-        DirectSample ds = direct_bsdf_sample(s, sh, &b, wo, &sampler, &p_e);
-        if (ds.pdf > 0.0f && any_positive(ds.value)) {
-            total += ds.value / ds.pdf;
-        }
-    }
-    total = bsdf_samples > 0 ? total / (float)bsdf_samples : total;
 #endif
-    return total;
+    if (any_lane(first_hit_lanes)) {
+        RayP ray = make_ray_packet(origin, wi, (floatP)(0.0f), (floatP)(INFINITY));
+        HitP hit;
+        packet_closest(s, &ray, first_hit_lanes, &hit);
+        *light = surface_at_packet(s, &ray, &hit);
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            if (LANE_I(first_hit_lanes, l) == 0 || LANE_I(hit.tri, l) < 0) {
+                continue;
+            }
+            int e = s->shape_emitter[LANE_I(light->shape, l)];
+            // A light sample counts only when it reaches the emitter it aimed at.
+            if (e < 0 || (dp[l].emitter >= 0 && e != dp[l].emitter)) {
+                continue;
+            }
+            SurfaceHit at = surface_lane(light, l);
+            LANE_I(*hit_emitter, l) = e;
+            f3p_set_lane(value, l, emitted_along(s, &at, dp[l].wi, e) * dp[l].f);
+        }
+    }
+}
+
+// The lanes' estimates of direct illumination at the shading points `sh`.
+float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded, const Sampler* camera,
+                               int emitter_samples, int bsdf_samples)
+{
+    Bsdf b[PACKET_WIDTH];
+    SurfaceHit point[PACKET_WIDTH];
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        point[l] = surface_lane(sh, l);
+        b[l] = bsdf_of(s, s->shape_material[point[l].shape]);
+    }
+    float3 total[PACKET_WIDTH];
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        total[l] = (float3)(0.0f);
+    }
+    DirectProposal dp[PACKET_WIDTH];
+    float3P value;
+    intP hit_emitter;
+    SurfaceP light;
+#ifdef DIRECT_EMITTER_SAMPLES
+    for (int i = 0; i < emitter_samples; ++i) {
+        Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
+        floatP u0, u1;
+        sampler_next_pair(&sampler, &u0, &u1);
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            dp[l] = LANE_I(shaded, l) != 0
+                ? direct_emitter_proposal(s, &point[l], &b[l], f3p_lane(wo, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)))
+                : direct_proposal_none();
+        }
+        trace_proposals(s, sh, dp, &value, &hit_emitter, &light);
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            float3 v = f3p_lane(value, l);
+            if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
+                continue;
+            }
+#ifdef STRATEGY_MIS
+            float p_b = bsdf_samples > 0 ? bsdf_pdf(&b[l], point[l].n, f3p_lane(wo, l), dp[l].wi) : 0.0f;
+            float a = (float)emitter_samples * dp[l].pdf;
+            total[l] += v * (mis_weight(a, (float)bsdf_samples * p_b) / a);
+#else
+            total[l] += v / dp[l].pdf;
+#endif
+        }
+    }
+#ifndef STRATEGY_MIS
+    for (int l = 0; l < PACKET_WIDTH && emitter_samples > 0; ++l) {
+        total[l] /= (float)emitter_samples;
+    }
+#endif
+#endif
+#ifdef DIRECT_BSDF_SAMPLES
+    for (int i = 0; i < bsdf_samples; ++i) {
+        Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
+        floatP u0, u1, u2, unused;
+        sampler_next_pair(&sampler, &u0, &u1);      // direction
+        sampler_next_pair(&sampler, &u2, &unused);  // lobe
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            float3 u = (float3)(LANE_F(u0, l), LANE_F(u1, l), LANE_F(u2, l));
+            dp[l] = LANE_I(shaded, l) != 0 ? direct_bsdf_proposal(&point[l], &b[l], f3p_lane(wo, l), u)
+                                           : direct_proposal_none();
+        }
+        trace_proposals(s, sh, dp, &value, &hit_emitter, &light);
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            float3 v = f3p_lane(value, l);
+            if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
+                continue;
+            }
+#ifdef STRATEGY_MIS
+            SurfaceHit at = surface_lane(&light, l);
+            float p_e = direct_emitter_pdf(s, &point[l], dp[l].wi, &at, LANE_I(hit_emitter, l));
+            float a = (float)bsdf_samples * dp[l].pdf;
+            total[l] += v * (mis_weight(a, (float)emitter_samples * p_e) / a);
+#else
+            total[l] += v / dp[l].pdf;
+#endif
+        }
+    }
+#ifndef STRATEGY_MIS
+    for (int l = 0; l < PACKET_WIDTH && bsdf_samples > 0; ++l) {
+        total[l] /= (float)bsdf_samples;
+    }
+#endif
+#endif
+    float3P radiance;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(&radiance, l, total[l]);
+    }
+    return radiance;
 }
 
 __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int emitter_samples,
                             int bsdf_samples, __global float4* out)
 {
-    int x = get_global_id(0);
-    int y = get_global_id(1);
-    if (x >= width || y >= height) {
+    int x0 = get_global_id(0) * PACKET_TILE_X;
+    int y0 = get_global_id(1) * PACKET_TILE_Y;
+    if (x0 >= width || y0 >= height) {
         return;
     }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    uint pixel = (uint)(y * width + x);
-    Sampler sampler = sampler_start_pixel_sample(seed, pixel, pass);
-    Ray ray;
-    SurfaceHit sh;
-    float3 radiance = (float3)(0.0f);
-    if (camera_hit(&s, &cam, x, y, &sampler, &ray, &sh)) {
-        int e = s.shape_emitter[sh.shape];
+    intP x = x0 + LANE_IDS % PACKET_TILE_X;
+    intP y = y0 + LANE_IDS / PACKET_TILE_X;
+    intP in_film = (x < width) & (y < height);
+    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(y * width + x), (uintP)(pass));
+    RayP ray = camera_ray_packet(&cam, x, y, &sampler);
+    HitP hit;
+    packet_closest(&s, &ray, in_film, &hit);
+    SurfaceP sh = surface_at_packet(&s, &ray, &hit);
+    float3P radiance = f3p_splat((float3)(0.0f));
+    intP shaded;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int e = LANE_I(hit.tri, l) >= 0 ? s.shape_emitter[LANE_I(sh.shape, l)] : -1;
         if (e >= 0) {
-            radiance = emitter_radiance(&s, e);
-        } else {
-            radiance = direct_radiance(&s, &sh, -ray.dir, &sampler, emitter_samples, bsdf_samples);
+            f3p_set_lane(&radiance, l, emitter_radiance(&s, e));
+        }
+        LANE_I(shaded, l) = LANE_I(hit.tri, l) >= 0 && e < 0 ? -1 : 0;
+    }
+    shaded = shaded != 0;
+    if (any_lane(shaded) && s.num_emitters > 0) {
+        float3P direct = direct_radiance_packet(&s, &sh, f3p_scale(ray.dir, (floatP)(-1.0f)), shaded, &sampler,
+                                                emitter_samples, bsdf_samples);
+        radiance = f3p_select(shaded, direct, radiance);
+    }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(in_film, l) != 0) {
+            out[LANE_I(y, l) * width + LANE_I(x, l)] = film_sample(f3p_lane(radiance, l));
         }
     }
-    out[y * width + x] = film_sample(radiance);
 }

@@ -24,6 +24,16 @@ CASES = {
                         "renderer.lightSampling": "solidAngle"}),
     "bonus (Phong lobe)": (SCENES / "showcase" / "showcase.toml", {}),
     "independent sampler": (SCENES / "star" / "star.toml", {"renderer.sampler": "independent"}),
+    "direct mis": (SCENES / "mis" / "mis.toml", {}),
+    "direct mis power": (SCENES / "mis" / "mis_power.toml", {}),
+    "direct bsdf": (SCENES / "mis" / "mis_bsdf.toml", {}),
+    "direct sphere area": (course_twin("a3/sphere/tinyrender/sphere_area.toml"), {}),
+    "direct sphere solid angle": (course_twin("a3/sphere/tinyrender/sphere_area.toml"),
+                                  {"renderer.samplingStrategy": "solidAngle"}),
+    "direct sphere mis": (course_twin("a3/sphere/tinyrender/sphere_area.toml"),
+                          {"renderer.samplingStrategy": "mis", "renderer.bsdfSamples": 1}),
+    "direct cosine": (course_twin("a3/sphere/tinyrender/sphere_area.toml"),
+                      {"renderer.samplingStrategy": "cosineHemisphere", "renderer.bsdfSamples": 2}),
 }
 
 
@@ -37,7 +47,7 @@ def test_every_packet_width_renders_the_same_image(case):
         np.testing.assert_array_equal(image, images[1], err_msg=f"width {width}")
 
 
-def test_polygonal_scenes_render_in_packets_of_the_device_width():
+def test_scenes_render_in_packets_of_the_device_width():
     scene = clrender.load_scene(SCENES / "star" / "star.toml", SMALL)
     device = scene.context[0].devices[0]
     assert scene.packet_width == opencl.packet_width(device)

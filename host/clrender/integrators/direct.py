@@ -25,6 +25,7 @@ BSDF_STRATEGIES = ("cosineHemisphere", "bsdf", "mis")
 
 class DirectIntegrator(Integrator):
     kernel_name = "render_direct"
+    packets = True
 
     def __init__(self, desc):
         super().__init__(desc)
