@@ -61,3 +61,21 @@ def test_scenes_render_in_packets_of_the_device_width():
 @pytest.mark.parametrize("width,tile", [(1, (1, 1)), (4, (2, 2)), (8, (4, 2)), (16, (4, 4))])
 def test_packet_tiles_are_square_ish(width, tile):
     assert opencl.packet_tile(width) == tile
+
+
+def test_launch_slices_of_any_size_run(tmp_path):
+    """Slices of 100, 192 and 256 rows of the showcase film: with the
+    work-groups PoCL picks itself, such launches overflowed a worker
+    thread's stack (a segfault, so in a child process)."""
+    import subprocess
+    import sys
+    script = tmp_path / "slices.py"
+    script.write_text(
+        "import clrender\n"
+        "from clrender import api\n"
+        f"scene = clrender.load_scene({str(SCENES / 'showcase' / 'showcase.toml')!r})\n"
+        "for rows in (100, 192, 256):\n"
+        "    scene.seconds_per_row = api.SLICE_SECONDS / rows\n"
+        "    api.render_pass_sum(scene, 0, 0, 1)\n")
+    result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]

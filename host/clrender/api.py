@@ -113,6 +113,14 @@ class Scene:
             self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 16 * self.width * self.height)
         return self._output_buffer
 
+    @property
+    def local_size(self):
+        """Work-groups of one work-item for packet kernels: PoCL cannot
+        vectorize their loops across work-items anyway, and the work-groups
+        it picks itself keep every work-item's private arrays at once, which
+        overflows a worker thread's stack for large groups (a crash)."""
+        return (1, 1) if self.integrator.packets else None
+
     def global_size(self, rows):
         """The launch size of `rows` film rows: a work-item per packet tile."""
         tile_x, tile_y = self.packet_tile
@@ -181,7 +189,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
             tile_y = scene.packet_tile[1]
             rows = min(-(-_launch_rows(width, height, scene.seconds_per_row) // tile_y) * tile_y, height - row)
             start = time.perf_counter()
-            kernel(queue, scene.global_size(rows), None, *args, global_offset=(0, row // tile_y))
+            kernel(queue, scene.global_size(rows), scene.local_size, *args, global_offset=(0, row // tile_y))
             queue.finish()
             scene.seconds_per_row = (time.perf_counter() - start) / rows
             row += rows
