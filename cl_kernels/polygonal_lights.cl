@@ -2,7 +2,10 @@
 // form G, and light samples giving the unshadowed integrand g and the
 // shadowed h = V g, shared by the offline integrator and the real-time
 // residual pass.  The shading is Lambertian (the diffuse part of the
-// material) unless BONUS adds the analytic Phong lobe (Arvo 1995).
+// material) unless BONUS adds the analytic Phong lobe (Arvo 1995), or with
+// GLOSSY_LTC its linearly transformed cosine proxy (ltc.cl): then G and g
+// shade the lobe by the proxy, h by the true lobe, and the residual carries
+// the proxy's error along with the shadows.
 
 float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
@@ -18,25 +21,30 @@ float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo)
 {
     float3 total = (float3)(0.0f);
-#ifdef BONUS
+#if defined(BONUS) && defined(GLOSSY_LTC)
+    Ltc m = ltc_at(b->exponent, sh->n, wo);
+#elif defined(BONUS)
     float3 wr = reflect_about(wo, sh->n);
     int exponent = (int)b->exponent;
 #endif
     for (int e = 0; e < s->num_emitters; ++e) {
         int first = emitter_first_tri(s, e);
         float form_factor = emitter_form_factor(s, first, emitter_tri_count(s, e), sh->p, sh->n);
-#ifdef BONUS
+#if defined(BONUS) && defined(GLOSSY_LTC)
+        float lobe = b->phong ? ltc_emitter_integral(s, first, emitter_tri_count(s, e), sh->p, &m) : 0.0f;
+#elif defined(BONUS)
         float moment = 0.0f;
         for (int t = first; b->phong && t < first + emitter_tri_count(s, e); ++t) {
             float3 a0 = s->emitter_tris[4 * t].xyz - sh->p;
             moment += triangle_phong_moment(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz,
                                             s->emitter_tris[4 * t + 3].xyz, sh->n, wr, exponent);
         }
+        float lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;
 #endif
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
         float3 value = b->kd * form_factor;
 #ifdef BONUS
-        value += b->ks * ((b->exponent + 2.0f) * INV_TWO_PI_F * moment);
+        value += b->ks * lobe;
 #endif
         total += emitter_radiance(s, e) * value;
     }
@@ -47,6 +55,9 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
 #ifdef NEED_LIGHT_SAMPLES
 typedef struct {
     float3 g;        // unshadowed integrand over its pdf
+#ifdef GLOSSY_LTC
+    float3 g_proxy;  // the same with the lobe's LTC proxy: the control variate
+#endif
     float3 p;        // the light point, for the shadow ray
     int shape;       // the emitter's shape (ignored by the shadow ray)
 } LightSample;
@@ -105,6 +116,19 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float
 }
 #endif
 
+#ifdef GLOSSY_LTC
+// The proxy of polygonal_shading: Lambert plus the lobe's LTC proxy.
+float3 polygonal_proxy_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
+{
+    float3 value = bsdf_diffuse_eval_cos(b, n, wi);
+    if (b->phong) {
+        Ltc m = ltc_at(b->exponent, n, wo);
+        value += b->ks * ltc_lobe_value(&m, wi);
+    }
+    return value;
+}
+#endif
+
 // One light sample: emitter uniformly, then a point on it, all from one
 // stratified 2D point of `sampler`.
 LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
@@ -112,6 +136,9 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
 {
     LightSample ls;
     ls.g = (float3)(0.0f);
+#ifdef GLOSSY_LTC
+    ls.g_proxy = (float3)(0.0f);
+#endif
     float2 u = sampler_get2d(sampler);
     float u_e = u.x;
     int e = sample_uniform_index(s->num_emitters, &u_e);
@@ -125,6 +152,9 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     }
     float3 wi = normalize(ls.p - sh->p);
     ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
+#ifdef GLOSSY_LTC
+    ls.g_proxy = polygonal_proxy_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
+#endif
 #else
     AreaSample as = emitter_sample_area(s, e, u);
     ls.p = as.p;
@@ -134,6 +164,9 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     float cos_l = -dot(wi, as.n);
     if (cos_l > 0.0f && dist2 > 0.0f) {
         ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
+#ifdef GLOSSY_LTC
+        ls.g_proxy = polygonal_proxy_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
+#endif
     }
 #endif
     return ls;
@@ -176,12 +209,18 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
     sums.n = count;
     for (int i = 0; i < count; ++i) {
         LightSample ls = polygonal_light_sample_at(s, sh, b, wo, camera, count, i, first_dim);
+#ifdef GLOSSY_LTC
+        float3 g = ls.g_proxy;
+        if (any(isgreater(ls.g, 0.0f)) || any(isgreater(g, 0.0f))) {
+#else
+        float3 g = ls.g;
         if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
+#endif
             float3 h = ls.g * light_visibility(s, sh, &ls);
             sums.h += h;
-            sums.g += ls.g;
-            sums.hg += h * ls.g;
-            sums.gg += ls.g * ls.g;
+            sums.g += g;
+            sums.hg += h * g;
+            sums.gg += g * g;
         }
     }
     return sums;

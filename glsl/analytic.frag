@@ -15,10 +15,14 @@
 // NO_BOUNDARY_EDGES, the triangles are clipped and summed one by one.
 //
 // GLOSSY (defined by the host only when a material is Phong and the scene
-// asks for bonus = true) adds the analytic Phong lobe, triangle by triangle.
+// asks for bonus = true) adds the analytic Phong lobe, triangle by triangle;
+// GLOSSY_LTC (glossyAnalytic = "ltc") instead its linearly transformed
+// cosine proxy (ltc.glsl), at the cost of one more Lambert evaluation, with
+// the boundary-edge shortcut in the transformed space.
 
 #include "polygon.glsl"
 #include_if GLOSSY "polygon_phong.glsl"
+#include_if GLOSSY_LTC "ltc.glsl"
 
 // Scene data, vec4 records (host/clrender/realtime/raster.py, pack_emitters):
 //   emitter e at 4 e:  (Ke, planar), (plane normal, bounding radius),
@@ -26,6 +30,8 @@
 //                      triangle count, first edge record, edge count)
 //   triangle record:   (v0), (v1 - v0), (v2 - v1), (unit emitting normal)
 //   boundary edge:     (start), (exact edge vector)
+//   GLOSSY_LTC, from LTC_BASE: LTC_SIZE texels (a, b, c, A) per exponent of
+//                      LTC_EXPONENTS (cl_kernels/ltc.cl)
 #ifdef DATA_IN_TEXTURE
 uniform sampler2D scene_data;
 uniform int data_width;
@@ -44,7 +50,7 @@ vec4 fetch(int i)
 #endif
 
 uniform float alpha;
-#ifdef GLOSSY
+#if defined(GLOSSY) || defined(GLOSSY_LTC)
 uniform vec3 eye;
 #endif
 
@@ -102,6 +108,65 @@ float emitter_form_factor(int e, vec3 p, vec3 n)
     return triangles_form_factor(index.x, index.y, p, n);
 }
 
+#ifdef GLOSSY_LTC
+const float ltc_exponents[LTC_ROWS] = LTC_EXPONENTS;
+
+// The LTC row of this fragment's exponent, interpolated at its view angle.
+Ltc fragment_ltc(vec3 n, vec3 wo, float exponent)
+{
+    int row = 0;
+    for (int k = 1; k < LTC_ROWS; ++k) {
+        row = ltc_exponents[k] == exponent ? k : row;
+    }
+    int i;
+    float f = ltc_view_position(n, wo, i);
+    int texel = LTC_BASE + row * LTC_SIZE + i;
+    return ltc_make(fetch(texel), fetch(texel + 1), f, n, wo);
+}
+
+// The proxy's closed form A F(T P) over emitter e: emitter_form_factor in
+// the transformed space, where the horizon is still z' = N . v and the face
+// test dot(start, normal) keeps its sign (det T > 0).  The small-light test
+// takes the emitter's radius times the transform's least stretch.
+float ltc_emitter_integral(int e, vec3 p, Ltc m, float stretch)
+{
+    vec4 r0 = fetch(4 * e);
+    vec4 r1 = fetch(4 * e + 1);
+    vec4 r2 = fetch(4 * e + 2);
+    ivec4 index = ivec4(fetch(4 * e + 3));
+#ifndef NO_BOUNDARY_EDGES
+    if (r0.w > 0.5) {
+        float radius = stretch * r1.w;
+        float dist = length(ltc_transform(m, r2.xyz - p));
+        if (2.0 * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
+            vec3 start = fetch(index.z).xyz - p;
+            if (dot(start, r1.xyz) >= 0.0) {
+                return 0.0;                      // behind the emitting face
+            }
+            float inv_scale = polygon_inverse_scale(length(ltc_transform(m, start)));
+            float sum = 0.0;
+            float lowest = 1.0;
+            for (int k = 0; k < index.w; ++k) {
+                vec3 a = ltc_transform(m, fetch(index.z + 2 * k).xyz - p) * inv_scale;
+                vec3 edge = ltc_transform(m, fetch(index.z + 2 * k + 1).xyz) * inv_scale;
+                lowest = min(lowest, a.z);
+                sum += polygon_edge_term(a, edge, a + edge, vec3(0.0, 0.0, 1.0));
+            }
+            if (lowest >= 0.0) {
+                return m.amplitude * max(0.0, -sum * (0.5 * POLYGON_INV_PI));
+            }
+        }
+    }
+#endif
+    float sum = 0.0;
+    for (int k = 0; k < index.y; ++k) {
+        int r = index.x + 4 * k;
+        sum += ltc_triangle_integral(m, fetch(r).xyz - p, fetch(r + 1).xyz, fetch(r + 2).xyz, fetch(r + 3).xyz);
+    }
+    return sum;
+}
+#endif
+
 void main()
 {
 #ifdef DEBUG_POSITION
@@ -114,6 +179,10 @@ void main()
     vec3 wr = 2.0 * dot(n, wo) * n - wo;
     int exponent = int(v_ks.w);
     bool phong = dot(v_ks.xyz, vec3(1.0)) > 0.0;
+#elif defined(GLOSSY_LTC)
+    bool phong = dot(v_ks.xyz, vec3(1.0)) > 0.0;
+    Ltc m = fragment_ltc(n, normalize(eye - p), v_ks.w);
+    float stretch = ltc_min_stretch(m);
 #endif
     vec3 total = vec3(0.0);
     for (int e = 0; e < NUM_EMITTERS; ++e) {
@@ -129,6 +198,10 @@ void main()
                                                 fetch(r + 3).xyz, n, wr, exponent);
             }
             value += v_ks.xyz * ((v_ks.w + 2.0) * (0.5 * POLYGON_INV_PI) * moment);
+        }
+#elif defined(GLOSSY_LTC)
+        if (phong) {
+            value += v_ks.xyz * ltc_emitter_integral(e, p, m, stretch);
         }
 #endif
         total += fetch(4 * e).xyz * value;

@@ -43,6 +43,13 @@ class PolygonalIntegrator(Integrator):
     def bonus(self):
         return self.renderer["bonus"] and self.has_phong
 
+    @property
+    def ltc(self):
+        """The lobe's closed form by its LTC proxy (glossyAnalytic = "ltc"):
+        G and the control variate g by the proxy, h by the true lobe."""
+        from ..realtime.ltc import glossy_analytic
+        return self.bonus and self.method != "area" and glossy_analytic(self.desc, realtime=False) == "ltc"
+
     def files(self):
         files = self.base_files()
         if self.monte_carlo:
@@ -50,7 +57,9 @@ class PolygonalIntegrator(Integrator):
         files += ["bsdf.cl", "emitters.cl"]
         if self.method != "area":
             files.append("polygon.cl")
-            if self.bonus:
+            if self.ltc:
+                files.append("ltc.cl")
+            elif self.bonus:
                 files.append("polygon_phong.cl")
         return files + ["polygonal_lights.cl", "integrator_polygonal.cl"]
 
@@ -69,6 +78,9 @@ class PolygonalIntegrator(Integrator):
         if self.bonus:
             defines["BONUS"] = 1
             defines["HAS_PHONG"] = 1
+        if self.ltc:
+            from ..realtime.ltc import cl_defines
+            defines.update(cl_defines(self.desc))
         if self.renderer["alpha"] == "auto":
             defines["ALPHA_AUTO"] = 1
         return defines
@@ -85,7 +97,9 @@ class PolygonalIntegrator(Integrator):
             parts.append("no shadows (traceShadows = false)")
         else:
             parts.append("no shadows (closed form)")
-        if self.bonus:
+        if self.ltc:
+            parts.append("Phong lobe by its LTC proxy (bonus, glossyAnalytic ltc)")
+        elif self.bonus:
             parts.append("analytic Phong lobe (bonus)")
         return ", ".join(parts)
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..camera import camera_vectors
 from ..runtime.device_scene import camera_relative, emitter_outlines, material_records
+from .ltc import scene_rows
 from .shaders import build_program, glsl_exists
 
 TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
@@ -56,6 +57,12 @@ def pack_emitters(desc, relative):
     if len(records) >= 2 ** 24:
         raise ValueError("too many emitter triangles for float-coded indices")
     return records.astype(np.float32)
+
+
+def glsl_float_array(values):
+    """A GLSL float array constructor whose literals read back as the given
+    float32 values (repr: the shortest decimal of the exact value)."""
+    return f"float[{len(values)}](" + ", ".join(repr(float(v)) for v in values) + ")"
 
 
 def has_phong(desc):
@@ -126,11 +133,17 @@ class RasterScene:
         self.emitter_vertices = np.ascontiguousarray(vertices[per_corner])
 
         self.records = pack_emitters(desc, relative)
+        self.has_phong = has_phong(desc)
+        self._desc = desc
         self.num_emitters = len(desc.emitters)
         self.tri_count = len(desc.emitter_tris.area)
 
         positions = relative.positions.reshape(-1, 3)
         self.bounds = (positions.min(axis=0), positions.max(axis=0))
+
+    def ltc_rows(self):
+        """(exponents (K,), rows (K, V, 4)) of the LTC proxy (ltc.py)."""
+        return scene_rows(self._desc)
 
     def depth_range(self, vectors):
         """(near, far) enclosing the scene's bounding box along the view axis."""
@@ -147,19 +160,29 @@ class Raster:
     """GL objects of the raster and composite passes at a fixed film size."""
 
     def __init__(self, ctx, scene, width, height, alpha=1.0, glossy=False, data_in_texture=None,
-                 boundary_edges=True):
+                 boundary_edges=True, glossy_analytic="arvo"):
+        """glossy: shade the Phong lobe, by Arvo's moment (glossy_analytic =
+        "arvo") or by its LTC proxy ("ltc")."""
         import moderngl
         self.ctx = ctx
         self.scene = scene
         self.width, self.height = width, height
         self.alpha = float(alpha)
         self.glossy = bool(glossy)
-        if data_in_texture is None:
-            data_in_texture = 16 * len(scene.records) > ctx.info["GL_MAX_UNIFORM_BLOCK_SIZE"]
+        self.glossy_analytic = glossy_analytic if self.glossy else None
+        records = scene.records
         self.defines = {"NUM_EMITTERS": scene.num_emitters}
-        self.defines.update({"DATA_IN_TEXTURE": 1} if data_in_texture else {"DATA_SIZE": len(scene.records)})
-        if self.glossy:
+        if self.glossy_analytic == "ltc":
+            exponents, rows = scene.ltc_rows()
+            self.defines.update(GLOSSY_LTC=1, LTC_BASE=len(records), LTC_SIZE=rows.shape[1],
+                                LTC_ROWS=len(exponents),
+                                LTC_EXPONENTS=glsl_float_array(exponents))
+            records = np.concatenate([records, rows.reshape(-1, 4)]).astype(np.float32)
+        elif self.glossy:
             self.defines["GLOSSY"] = 1
+        if data_in_texture is None:
+            data_in_texture = 16 * len(records) > ctx.info["GL_MAX_UNIFORM_BLOCK_SIZE"]
+        self.defines.update({"DATA_IN_TEXTURE": 1} if data_in_texture else {"DATA_SIZE": len(records)})
         if not boundary_edges:
             self.defines["NO_BOUNDARY_EDGES"] = 1
         self.surface_program = build_program(ctx, "scene.vert", "analytic.frag", self.defines)
@@ -168,7 +191,6 @@ class Raster:
         self._debug_programs = None
         self.drawn_camera = None      # the camera of the image in self.color
 
-        records = scene.records
         self.data_in_texture = bool(data_in_texture)
         if self.data_in_texture:
             data_width = min(len(records), TEXTURE_WIDTH)

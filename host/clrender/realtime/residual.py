@@ -16,24 +16,30 @@ import numpy as np
 
 from ..camera import camera_args
 from ..integrators.base import base_files, check_sample_indices, sampler_defines, scalar_args
+from .ltc import cl_defines as ltc_defines
 
 RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_residual.cl"]
 
 
-def residual_files(desc):
-    """The offline programs' sampler, BVH and camera, then the residual pass."""
-    return base_files(desc.renderer["sampler"]) + RESIDUAL_FILES
+def residual_files(desc, glossy_analytic=None):
+    """The offline programs' sampler, BVH and camera, then the residual pass
+    (with the LTC proxy's g for glossy_analytic = "ltc")."""
+    files = list(RESIDUAL_FILES)
+    if glossy_analytic == "ltc":
+        files.insert(files.index("polygonal_lights.cl"), "ltc.cl")
+    return base_files(desc.renderer["sampler"]) + files
 
 
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
 
 
-def residual_defines(desc, glossy=False, debug=None):
+def residual_defines(desc, glossy=False, debug=None, glossy_analytic="arvo"):
     """What render_residual needs for this scene: light samples, shadow rays,
     the light-sampling technique, and the Phong lobe only when the raster
-    pass shades it too (G and <h - alpha g> must use the same BSDF), and the
-    scene's sampler, so that pass k takes light sample indices [k n, (k+1) n)
-    as the offline passes do."""
+    pass shades it too (G and <h - alpha g> must use the same BSDF; with
+    glossy_analytic = "ltc" g shades the lobe by the same LTC proxy as the
+    raster's G, h by the true lobe), and the scene's sampler, so that pass k
+    takes light sample indices [k n, (k+1) n) as the offline passes do."""
     defines = sampler_defines(desc.renderer["sampler"])
     defines.update({"NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1})
     if desc.renderer["lightSampling"] == "solidAngle":
@@ -41,6 +47,8 @@ def residual_defines(desc, glossy=False, debug=None):
     if glossy:
         defines["BONUS"] = 1
         defines["HAS_PHONG"] = 1
+        if glossy_analytic == "ltc":
+            defines.update(ltc_defines(desc))
     if debug is not None:
         defines[DEBUG_DEFINES[debug]] = 1
     return defines
@@ -49,13 +57,14 @@ def residual_defines(desc, glossy=False, debug=None):
 class ResidualRenderer:
     """render_residual for one scene; context, BVH and program on first use."""
 
-    def __init__(self, desc, device=None, seed=0, samples=1, alpha=1.0, glossy=False):
+    def __init__(self, desc, device=None, seed=0, samples=1, alpha=1.0, glossy=False, glossy_analytic="arvo"):
         self.desc = desc
         self.device = device
         self.seed = int(seed)
         self.samples = int(samples)
         self.alpha = float(alpha)
         self.glossy = bool(glossy)
+        self.glossy_analytic = glossy_analytic if self.glossy else None
         self._scene = None
         self._kernels = {}
         self._out = {}
@@ -75,7 +84,8 @@ class ResidualRenderer:
 
     def program_source(self, debug=None):
         from ..runtime import opencl
-        return opencl.assemble(residual_files(self.desc), residual_defines(self.desc, self.glossy, debug))
+        return opencl.assemble(residual_files(self.desc, self.glossy_analytic),
+                               residual_defines(self.desc, self.glossy, debug, self.glossy_analytic))
 
     def _kernel(self, debug=None):
         if debug not in self._kernels:

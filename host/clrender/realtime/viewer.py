@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import ClrenderError
 from ..io.png import write_png8
+from .ltc import glossy_analytic
 from .raster import Raster, RasterScene, glossy_raster_available, wants_glossy
 from .residual import ResidualAccumulator, ResidualRenderer, ResidualWorker
 
@@ -119,10 +120,13 @@ class HybridView:
                        "fov": cam["fov"]}
         self.alpha = float(desc.renderer["alpha"])
         self.glossy = glossy_mode(desc, warn)
+        # Real time: the LTC proxy unless the scene asks for Arvo's moment.
+        self.glossy_analytic = glossy_analytic(desc, realtime=True) if self.glossy else None
         self.scene = RasterScene(desc)
-        self.raster = Raster(ctx, self.scene, self.width, self.height, self.alpha, self.glossy)
+        self.raster = Raster(ctx, self.scene, self.width, self.height, self.alpha, self.glossy,
+                             glossy_analytic=self.glossy_analytic)
         self.residual = ResidualRenderer(desc, device=device, seed=seed, samples=1, alpha=self.alpha,
-                                         glossy=self.glossy)
+                                         glossy=self.glossy, glossy_analytic=self.glossy_analytic)
         self.accum = ResidualAccumulator(self.width, self.height)
         self._worker = None
         self.next_pass_index = 0      # sample-sequence pass of the next residual pass of this view

@@ -1,0 +1,102 @@
+// The linearly transformed cosine (LTC, Heitz et al. 2016) proxy of the
+// Phong lobe (n + 2) / (2 pi) max(0, wr . w)^n cos_i, the control variate g of
+// glossyAnalytic = "ltc": A D(w), with D the clamped cosine of w' = T w / |T w|
+// as a density of w, T = Minv F (F the shading frame: x toward wo in the
+// tangent plane, z = N), Minv = [[a, 0, b], [0, c, 0], [0, 0, 1]]:
+//
+//     D(w) = a c max(0, N . w) / (pi |T w|^4),
+//
+// and its closed form over a triangle, A F(T P): the Lambert form factor of
+// the transformed triangle with the horizon z' = N . w (Minv keeps it), by
+// triangle_form_factor of polygon.cl.  So g integrates to G exactly, and
+// alpha G + <h - alpha g> stays unbiased for the true lobe in h.
+// glsl/ltc.glsl is the same formula for the raster pass.
+//
+// (a, b, c, A) come from the fitted table (host/clrender/realtime/ltc_fit.py),
+// interpolated by the host to each exponent of the scene (LTC_ROWS rows
+// of LTC_SIZE texels over x = sqrt(1 - cos_view)), then here linearly in x.
+
+__constant float ltc_exponents[LTC_ROWS] = LTC_EXPONENTS;
+__constant float4 ltc_table[LTC_ROWS * LTC_SIZE] = LTC_TABLE;
+
+typedef struct {
+    float3 x, y, n;      // shading frame
+    float a, b, c;       // Minv
+    float amplitude;     // A: the lobe's integral over the hemisphere
+} Ltc;
+
+Ltc ltc_at(float exponent, float3 n, float3 wo)
+{
+    int row = 0;
+    for (int k = 1; k < LTC_ROWS; ++k) {
+        row = ltc_exponents[k] == exponent ? k : row;
+    }
+    float cos_view = dot(n, wo);
+    float t = sqrt(1.0f - clamp(cos_view, 0.0f, 1.0f)) * (float)(LTC_SIZE - 1);
+    int i = min((int)t, LTC_SIZE - 2);
+    float f = t - (float)i;
+    float4 lo = ltc_table[row * LTC_SIZE + i];
+    float4 hi = ltc_table[row * LTC_SIZE + i + 1];
+    float4 v = lo + f * (hi - lo);
+    float3 tangent = wo - n * cos_view;
+    float len = length(tangent);
+    if (!(len > 1e-6f)) {
+        // Viewed along N: the lobe is symmetric (b = 0, a = c), any tangent does.
+        tangent = cross(fabs(n.x) < 0.6f ? (float3)(1.0f, 0.0f, 0.0f) : (float3)(0.0f, 1.0f, 0.0f), n);
+        len = length(tangent);
+    }
+    Ltc m;
+    m.x = tangent / len;
+    m.y = cross(n, m.x);
+    m.n = n;
+    m.a = v.x;
+    m.b = v.y;
+    m.c = v.z;
+    m.amplitude = v.w;
+    return m;
+}
+
+float3 ltc_transform(const Ltc* m, float3 v)
+{
+    float z = dot(v, m->n);
+    return (float3)(m->a * dot(v, m->x) + m->b * z, m->c * dot(v, m->y), z);
+}
+
+// A D(wi), wi unit.
+float ltc_lobe_value(const Ltc* m, float3 wi)
+{
+    float3 w = ltc_transform(m, wi);
+    float len2 = dot(w, w);
+    return m->amplitude * m->a * m->c * fmax(0.0f, w.z) * M_1_PI_F / (len2 * len2);
+}
+
+#ifdef NEED_ANALYTIC
+// The unit emitting normal of the transformed triangle: normals go by the
+// inverse transpose, Minv^-T, here times a c > 0.
+float3 ltc_normal(const Ltc* m, float3 n_light)
+{
+    float lx = dot(n_light, m->x);
+    float ly = dot(n_light, m->y);
+    float lz = dot(n_light, m->n);
+    return normalize((float3)(m->c * lx, m->a * ly, m->a * m->c * lz - m->b * m->c * lx));
+}
+
+// A times the integral of D over a triangle (a0 relative to the point,
+// edges e0, e1, one-sided around n_light, as triangle_form_factor).
+float ltc_triangle_integral(const Ltc* m, float3 a0, float3 e0, float3 e1, float3 n_light)
+{
+    return m->amplitude * triangle_form_factor(ltc_transform(m, a0), ltc_transform(m, e0), ltc_transform(m, e1),
+                                               ltc_normal(m, n_light), (float3)(0.0f, 0.0f, 1.0f));
+}
+
+// The same over the triangles first .. first + count - 1 of emitter_tris.
+float ltc_emitter_integral(const Scene* s, int first, int count, float3 p, const Ltc* m)
+{
+    float sum = 0.0f;
+    for (int t = first; t < first + count; ++t) {
+        sum += ltc_triangle_integral(m, s->emitter_tris[4 * t].xyz - p, s->emitter_tris[4 * t + 1].xyz,
+                                     s->emitter_tris[4 * t + 2].xyz, s->emitter_tris[4 * t + 3].xyz);
+    }
+    return sum;
+}
+#endif
