@@ -1,16 +1,25 @@
 """Real-time hybrid mode: raster frame time (software OpenGL, llvmpipe through
 EGL) and residual pass time (OpenCL, PoCL CPU) at 600x400.
 
-    python benchmarks/bench_realtime.py [--frames 40] [--passes 12] [--json out.json]
+    python benchmarks/bench_realtime.py [--frames 40] [--passes 12] [--json out.json] [--only NAME ...]
 
 A raster frame is the raster pass (alpha * G per fragment from every emitter
 triangle) plus the composite, finished on the GL side (ctx.finish).  A
 residual pass is one 1-spp launch of render_residual, its read-back, the
 running-mean update and the texture upload; the first pass (BVH, program
 build) is timed apart as "first pass".  Medians.  Scenes: the course's star
-(diffuse, and bonus = true: the glossy raster path, Phong n = 100) and polygon scenes (no occluders: the residual is zero, the pass still traces
+(diffuse, and bonus = true: the glossy raster path, Phong n = 100, with the
+lobe by its LTC proxy and by Arvo's moment, renderer.glossyAnalytic) and
+polygon scenes (no occluders: the residual is zero, the pass still traces
 every ray) and grid scene (shadows), and the project's 48-triangle logo light
 (scenes/logo); without it, a generated 32-triangle star light stands in.
+
+Time to a fixed error (glossy star, both closed forms): the hybrid is
+unbiased (tests/test_realtime_ltc.py), so its expected squared error after K
+passes is the per-pixel variance of one pass over K.  That variance is
+measured from the passes' spread (pixels off the emitters), and the error
+target is 1 % of the RMS of the image there: K = variance / target^2 passes,
+time = first raster frame + K residual passes.
 """
 
 import argparse
@@ -26,7 +35,9 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "tinyrender"
 sys.path.insert(0, str(REPO / "host"))
 
-TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0, "star bonus": 16.0}
+TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0, "star bonus ltc": 33.0,
+                    "star bonus arvo": 33.0}
+RELATIVE_ERROR_TARGET = 0.01
 TARGET_RASTER_MANY_MS = 33.0        # a 30+-triangle light
 TARGET_RESIDUAL_MS = 100.0
 
@@ -73,22 +84,25 @@ def scenes(workdir):
     from clrender.catalog import shipped_scenes
     shipped = shipped_scenes()
     found = []
-    for name, rel in (("star", "a4/star/tinyrender/star_analytic_realtime.toml"),
-                      ("star bonus", "a4/star/tinyrender/star_analytic_realtime_bonus.toml"),
-                      ("polygon", "a4/polygon/tinyrender/polygon_analytic_realtime.toml"),
-                      ("grid", "a4/grid/tinyrender/grid_cv_realtime.toml")):
+    bonus = "a4/star/tinyrender/star_analytic_realtime_bonus.toml"
+    for name, rel, overrides in (
+            ("star", "a4/star/tinyrender/star_analytic_realtime.toml", {}),
+            ("star bonus ltc", bonus, {"renderer.glossyAnalytic": "ltc"}),
+            ("star bonus arvo", bonus, {"renderer.glossyAnalytic": "arvo"}),
+            ("polygon", "a4/polygon/tinyrender/polygon_analytic_realtime.toml", {}),
+            ("grid", "a4/grid/tinyrender/grid_cv_realtime.toml", {})):
         twin = shipped.get(Path(rel).stem)
         if (SHARED / rel).is_file():
-            found.append((name, SHARED / rel))
+            found.append((name, SHARED / rel, overrides))
         elif twin is not None:
-            found.append((f"{name} (twin)", twin))
+            found.append((f"{name} (twin)", twin, overrides))
         else:
             print(f"skipping {name}: {SHARED / rel} not found", file=sys.stderr)
     logo = REPO / "scenes" / "logo" / "logo.toml"
     if logo.is_file():
-        found.append(("logo", logo))
+        found.append(("logo", logo, {}))
     else:
-        found.append(("star32", star_light_scene(workdir)))
+        found.append(("star32", star_light_scene(workdir), {}))
     return found
 
 
@@ -110,10 +124,27 @@ def moving_frames(ctx, view, frames):
     return statistics.median(times[frames:]), statistics.median(scales[frames:])
 
 
-def bench_scene(ctx, path, frames, passes):
+def time_to_error(view, images, raster_ms, pass_ms):
+    """Passes and seconds to an RMS error of RELATIVE_ERROR_TARGET times the
+    image's RMS, off the emitters (see the module docstring)."""
+    import numpy as np
+    stack = np.stack(images)
+    positions = view.raster.draw_positions(view.camera)
+    emitters = [e.shape for e in view.desc.emitters]
+    surface = (positions[..., 3] >= 0) & ~np.isin(positions[..., 3], emitters)
+    view.raster.draw(view.camera)
+    image = view.raster.read_raster().astype(np.float64) + stack.mean(axis=0)
+    variance = float(stack.var(axis=0, ddof=1)[surface].mean())
+    target = RELATIVE_ERROR_TARGET * float(np.sqrt(np.mean(image[surface] ** 2)))
+    passes = variance / target ** 2
+    return {"pass_variance": variance, "error_target": target, "passes_to_error": passes,
+            "seconds_to_error": 1e-3 * (raster_ms + math.ceil(passes) * pass_ms)}
+
+
+def bench_scene(ctx, path, frames, passes, overrides=None):
     from clrender.scene.loader import load_description
     from clrender.realtime.viewer import HybridView
-    desc = load_description(path, {"film.width": 600, "film.height": 400}, warn=False)
+    desc = load_description(path, dict(overrides or {}, **{"film.width": 600, "film.height": 400}), warn=False)
     view = HybridView(ctx, desc, warn=False)
     try:
         for _ in range(3):
@@ -123,14 +154,20 @@ def bench_scene(ctx, path, frames, passes):
         start = time.perf_counter()
         view.run_pass()
         first = 1e3 * (time.perf_counter() - start)
-        times = []
+        times, images = [], []
         for _ in range(passes):
+            before = view.accum.sum.copy() if view.glossy else None
             start = time.perf_counter()
             view.run_pass()
             times.append(1e3 * (time.perf_counter() - start))
-        return {"emitter_triangles": len(desc.emitter_tris.area),
-                "raster_ms": statistics.median(raster), "moving_ms": moving, "moving_scale": scale,
-                "residual_ms": statistics.median(times), "first_pass_ms": first}
+            if view.glossy:
+                images.append(view.accum.sum - before)     # this pass's residual
+        result = {"emitter_triangles": len(desc.emitter_tris.area),
+                  "raster_ms": statistics.median(raster), "moving_ms": moving, "moving_scale": scale,
+                  "residual_ms": statistics.median(times), "first_pass_ms": first}
+        if view.glossy:
+            result.update(time_to_error(view, images, result["raster_ms"], result["residual_ms"]))
+        return result
     finally:
         view.close()
 
@@ -149,10 +186,10 @@ def main(argv=None):
     cl_name = opencl.select_device().name.strip()
     results = {}
     with tempfile.TemporaryDirectory() as workdir:
-        for name, path in scenes(workdir):
+        for name, path, overrides in scenes(workdir):
             if args.only and name not in args.only:
                 continue
-            results[name] = bench_scene(ctx, path, args.frames, args.passes)
+            results[name] = bench_scene(ctx, path, args.frames, args.passes, overrides)
             print(f"{name}: {results[name]}", file=sys.stderr)
     ctx.release()
     print(f"600x400; raster: {gl_name} (EGL); residual: {cl_name}; medians of {args.frames} frames "
@@ -165,6 +202,14 @@ def main(argv=None):
         print(f"| {name} | {r['emitter_triangles']} | {r['raster_ms']:.1f} | {r['moving_ms']:.1f} | "
               f"{r['moving_scale']:.2f} | {target:.0f} | {r['residual_ms']:.0f} | {TARGET_RESIDUAL_MS:.0f} | "
               f"{r['first_pass_ms']:.0f} |")
+    glossy = {name: r for name, r in results.items() if "passes_to_error" in r}
+    if glossy:
+        print(f"\nTime to an RMS error of {100 * RELATIVE_ERROR_TARGET:g} % of the image's RMS (surfaces):\n")
+        print("| scene | variance of one pass | passes | raster frame + passes (s) |")
+        print("|---|---|---|---|")
+        for name, r in glossy.items():
+            print(f"| {name} | {r['pass_variance']:.3g} | {r['passes_to_error']:.0f} | "
+                  f"{r['seconds_to_error']:.1f} |")
     if args.json:
         Path(args.json).write_text(json.dumps({"gl": gl_name, "cl": cl_name, "results": results}, indent=2))
     return 0

@@ -67,8 +67,12 @@ def scene_rows(desc):
 
 
 def cl_defines(desc):
-    """The rows as OpenCL constant-array initialisers (hex floats: exact)."""
-    exponents, rows = scene_rows(desc)
+    """The rows of the scene as OpenCL constant-array initialisers."""
+    return table_defines(*scene_rows(desc))
+
+
+def table_defines(exponents, rows):
+    """ltc.cl's defines for rows (K, V, 4) of exponents (K,) (hex floats: exact)."""
     hexf = lambda v: float(v).hex() + "f"  # noqa: E731
     return {
         "GLOSSY_LTC": 1,
