@@ -86,14 +86,34 @@ def _children(tris):
                            ((v0, m01, m20), (m01, v1, m12), (m20, m12, v2), (m01, m12, m20))])
 
 
-def triangle_integral(f, a0, e0, e1, n_light, abs_tol, max_rounds=14):
+def triangle_integral(f, a0, e0, e1, n_light, abs_tol, horizon=None, max_rounds=14):
     """Integral of f(unit directions) over the triangle a0, a0 + e0, a0 + e0 + e1
-    (relative to the point) in solid angle, one-sided around n_light."""
+    (relative to the point) in solid angle, one-sided around n_light.  With
+    `horizon` (a normal) the triangle is first clipped to dot(x, horizon) >= 0
+    and the pieces integrated apart: f's kink there is then on their edges."""
     a0, e0, e1, n_light = (np.asarray(v, dtype=np.float64) for v in (a0, e0, e1, n_light))
     if np.dot(a0, n_light) >= 0.0:
         return 0.0
-    tris = np.array([[a0, a0 + e0, a0 + e0 + e1]])
-    total_area = 0.5 * np.linalg.norm(np.cross(e0, e1))
+    corners = [a0, a0 + e0, a0 + e0 + e1]
+    if horizon is not None:
+        clipped = []
+        for i in range(3):
+            a, b = corners[i], corners[(i + 1) % 3]
+            da, db = np.dot(a, horizon), np.dot(b, horizon)
+            if da >= 0.0:
+                clipped.append(a)
+            if (da >= 0.0) != (db >= 0.0):
+                clipped.append(a + da / (da - db) * (b - a))
+        pieces = [(clipped[0], clipped[k], clipped[k + 1]) for k in range(1, len(clipped) - 1)]
+        return sum(_adaptive(f, np.array([piece]), n_light, abs_tol, max_rounds) for piece in pieces)
+    return _adaptive(f, np.array([corners]), n_light, abs_tol, max_rounds)
+
+
+def _adaptive(f, tris, n_light, abs_tol, max_rounds):
+    v0, v1, v2 = tris[0]
+    total_area = 0.5 * np.linalg.norm(np.cross(v1 - v0, v2 - v0))
+    if total_area == 0.0:
+        return 0.0
     coarse, _ = _rule(f, tris, n_light)
     total = 0.0
     for _ in range(max_rounds):
