@@ -14,7 +14,8 @@
 //
 // (a, b, c, A) come from the fitted table (host/clrender/realtime/ltc_fit.py),
 // interpolated by the host to each exponent of the scene (LTC_ROWS rows
-// of LTC_SIZE texels over x = sqrt(1 - cos_view)), then here linearly in x.
+// of LTC_SIZE texels over u = x / (x + y), x = sqrt(1 - cos_view),
+// y = sqrt(cos_view): dense at grazing views), then here linearly in u.
 
 __constant float ltc_exponents[LTC_ROWS] = LTC_EXPONENTS;
 __constant float4 ltc_table[LTC_ROWS * LTC_SIZE] = LTC_TABLE;
@@ -32,7 +33,9 @@ Ltc ltc_at(float exponent, float3 n, float3 wo)
         row = ltc_exponents[k] == exponent ? k : row;
     }
     float cos_view = dot(n, wo);
-    float t = sqrt(1.0f - clamp(cos_view, 0.0f, 1.0f)) * (float)(LTC_SIZE - 1);
+    float c = clamp(cos_view, 0.0f, 1.0f);
+    float x = sqrt(1.0f - c);
+    float t = x / (x + sqrt(c)) * (float)(LTC_SIZE - 1);
     int i = min((int)t, LTC_SIZE - 2);
     float f = t - (float)i;
     float4 lo = ltc_table[row * LTC_SIZE + i];

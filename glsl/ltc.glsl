@@ -13,10 +13,13 @@ struct Ltc {
 };
 
 // Texel index i (of a row) and weight f of the view cosine dot(n, wo) on the
-// axis x = sqrt(1 - cos_view) of LTC_SIZE texels.
+// axis u = x / (x + y), x = sqrt(1 - cos_view), y = sqrt(cos_view), of
+// LTC_SIZE texels.
 float ltc_view_position(vec3 n, vec3 wo, out int i)
 {
-    float t = sqrt(1.0 - clamp(dot(n, wo), 0.0, 1.0)) * float(LTC_SIZE - 1);
+    float c = clamp(dot(n, wo), 0.0, 1.0);
+    float x = sqrt(1.0 - c);
+    float t = x / (x + sqrt(c)) * float(LTC_SIZE - 1);
     i = min(int(t), LTC_SIZE - 2);
     return t - float(i);
 }

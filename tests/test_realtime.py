@@ -23,6 +23,7 @@ LOGO = "logo/logo.toml"          # the project's 48-triangle light (boundary-edg
 HORIZON = "horizon/horizon.toml"  # a light through the floor (horizon clipping, triangle sums)
 STAR_BONUS = "a4/star/tinyrender/star_analytic_realtime_bonus.toml"   # Phong n = 100 (glossy raster)
 GLOSSY = "glossy/glossy.toml"     # bonus = true, Phong n = 10 ... 5000 and shadows
+ARVO = {"renderer.glossyAnalytic": "arvo"}   # the offline default (real time: the LTC proxy)
 
 
 def scene_path(name):
@@ -73,7 +74,7 @@ def interior_mask(normals):
 def test_zero_passes_equals_offline_analytic(gl, scene):
     from clrender.realtime.viewer import render_hybrid
     path = scene_path(scene)
-    desc = load_description(path, warn=False)
+    desc = load_description(path, ARVO, warn=False)
     reference = offline(path, method="analytic", spp=1)
     hybrid = render_hybrid(desc, passes=0, ctx=gl, warn=False)
     normals = hit_image(desc, debug="normal")
@@ -362,7 +363,7 @@ def test_glossy_path_only_when_needed(gl):
         assert "#define BONUS" not in diffuse.residual.program_source()
     finally:
         diffuse.close()
-    bonus = HybridView(gl, load_description(course_twin(STAR_BONUS)), warn=False)
+    bonus = HybridView(gl, load_description(course_twin(STAR_BONUS), ARVO), warn=False)
     try:
         # Raster and residual shade the same BSDF, the full Phong one.
         assert glossy_raster_available()

@@ -1,6 +1,7 @@
 """The LTC proxy of the Phong lobe (ltc_fit.py) for one scene: the shipped
 table interpolated, in float64, to each Phong exponent the scene uses, as
-rows of (a, b, c, A) over the view axis x = sqrt(1 - cos t) that both the
+rows of (a, b, c, A) over the view axis u = x / (x + y), x = sqrt(1 - cos t),
+y = sqrt(cos t) (ltc_fit.py) that both the
 raster (glsl/ltc.glsl) and the ray-traced passes (cl_kernels/ltc.cl) read in
 the same float32 values and interpolate along x by the same formula; and
 numpy versions of that formula for the tests.
@@ -89,8 +90,9 @@ def table_defines(exponents, rows):
 def interpolate_row(row, cos_view):
     """(a, b, c, A) at view cosine `cos_view` from a (V, 4) row."""
     row = np.asarray(row, dtype=np.float64)
-    x = np.sqrt(max(0.0, 1.0 - min(max(cos_view, 0.0), 1.0)))
-    t = x * (len(row) - 1)
+    c = min(max(cos_view, 0.0), 1.0)
+    x, y = np.sqrt(1.0 - c), np.sqrt(c)
+    t = x / (x + y) * (len(row) - 1)
     i = min(int(t), len(row) - 2)
     f = t - i
     return row[i] + f * (row[i + 1] - row[i])

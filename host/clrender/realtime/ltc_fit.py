@@ -24,12 +24,18 @@ Fit: for each exponent and view angle, (a, b, c) minimise the L1 distance
 E = integral |D - L / A| (which bounds the error of the proxy's integral over
 any polygon by A E), Nelder-Mead from the neighbouring node's solution.
 Since both integrate to 1, E = 2 integral (L / A - D)+, supported where L is:
-a fixed polar product rule around wr, Gauss-Legendre in the angle from wr up
-to where cos^n < 1e-9, Gauss-Legendre in azimuth on [0, pi] (the lobe is
-symmetric in y).  Deterministic: no random numbers.
+a fixed polar rule around wr, Gauss-Legendre in the angle from wr up to where
+cos^n < 1e-9 or to the horizon, Gauss-Legendre in azimuth on [0, pi] (the
+lobe is symmetric in y).  Deterministic: no random numbers.
 
 Table axes (ltc.py interpolates them): s = log(n + 2), uniform from log 2
-(n = 0) to log(N_MAX + 2), and x = sqrt(1 - cos t), uniform on [0, 1].
+(n = 0) to log(N_MAX + 2), and u = x / (x + y), x = sqrt(1 - cos t),
+y = sqrt(cos t), uniform on [0, 1]: about t / (1 + t) near the normal,
+where the lobe's tilt b grows like t, and 1 - sqrt(cos t) at grazing views,
+where the horizon cuts the lobe and its shape changes within a lobe width
+of elevation (1.5 degrees at n = 10^4 for the 5th node from the horizon of
+32).  u needs only square roots and a division, which the raster and the
+kernels round alike (an acos would not: llvmpipe's is off by 1.5e-4 rad).
 Stored per node: (a r, b r, c r, A) with r = sqrt(2 / (n + 2)), the lobe's
 width: a, b, c grow like 1 / r, so the stored values stay bounded and
 interpolate smoothly.
@@ -57,27 +63,34 @@ def axes(size_n, size_view):
     and their widths r."""
     n = np.exp(np.linspace(np.log(2.0), np.log(N_MAX + 2.0), size_n)) - 2.0
     n[0] = 0.0
-    x = np.linspace(0.0, 1.0, size_view)
-    return n, 1.0 - x * x, width_of(n)
+    return n, view_cosines(size_view), width_of(n)
+
+
+def view_cosines(size):
+    """cos t at the view nodes, uniform in u (module docstring)."""
+    u = np.linspace(0.0, 1.0, size)
+    return (1.0 - u) ** 2 / (u * u + (1.0 - u) ** 2)
 
 
 def lobe_rule(n, cos_view, angle_nodes=64, azimuth_nodes=96):
-    """Directions (K, 3) and weights (K,) of the polar rule around wr, and wr."""
+    """Directions (K, 3) and weights (K,) of the polar rule around wr, and wr.
+    In each azimuth the angle from wr runs up to the lobe's cut or the
+    horizon, whichever comes first: the horizon's kink is never inside."""
     sin_view = np.sqrt(max(0.0, 1.0 - cos_view * cos_view))
     wr = np.array([-sin_view, 0.0, cos_view])
     t1 = np.array([cos_view, 0.0, sin_view])
     t2 = np.array([0.0, 1.0, 0.0])
     top = 0.5 * np.pi if n < 1.0 else min(0.5 * np.pi, float(np.arccos(np.exp(np.log(LOBE_CUT) / n))))
-    ga, wa = np.polynomial.legendre.leggauss(angle_nodes)
-    alpha = 0.5 * top * (ga + 1.0)
-    walpha = 0.5 * top * wa * np.sin(alpha)
     gp, wp = np.polynomial.legendre.leggauss(azimuth_nodes)
     phi = 0.5 * np.pi * (gp + 1.0)
     wphi = 0.5 * np.pi * wp * 2.0           # both halves, y -> -y
-    ca, sa = np.cos(alpha)[:, None], np.sin(alpha)[:, None]
-    dirs = (ca[..., None] * wr + sa[..., None] * (np.cos(phi)[None, :, None] * t1
-                                                  + np.sin(phi)[None, :, None] * t2))
-    weights = walpha[:, None] * wphi[None, :]
+    # cos(alpha) cos_view + sin(alpha) cos(phi) sin_view = 0 at the horizon.
+    limit = np.minimum(top, np.arctan2(cos_view, -np.cos(phi) * sin_view))
+    ga, wa = np.polynomial.legendre.leggauss(angle_nodes)
+    alpha = 0.5 * limit[None, :] * (ga[:, None] + 1.0)
+    weights = 0.5 * limit[None, :] * wa[:, None] * np.sin(alpha) * wphi[None, :]
+    ca, sa = np.cos(alpha)[..., None], np.sin(alpha)[..., None]
+    dirs = ca * wr + sa * (np.cos(phi)[None, :, None] * t1 + np.sin(phi)[None, :, None] * t2)
     return dirs.reshape(-1, 3), weights.reshape(-1), wr
 
 
