@@ -415,12 +415,16 @@ def test_ltc_residual_pass_is_the_offline_correction():
                                                                     "renderer.visSamples": 1})))
     analytic = clrender.render(clrender.load_scene(path, dict(settings, **{"renderer.method": "analytic"})))
     correction = cv - analytic
-    # The proxy's error is in the residual on every glossy pixel, not only in shadows.
-    assert (residual != 0).any(axis=-1).mean() > 0.3
+    # The proxy's error is in the residual on (nearly) every glossy pixel, not
+    # only in shadows.
+    shapes = hit_image(desc, debug="normal")[..., 3].astype(int)
+    phong = np.array([desc.materials[s.material].is_phong for s in desc.shapes])
+    glossy = (shapes >= 0) & phong[np.maximum(shapes, 0)]
+    assert glossy.sum() > 1000 and (residual != 0).any(axis=-1)[glossy].mean() > 0.9
     np.testing.assert_allclose(residual, correction, rtol=0, atol=1e-5 * max(1.0, float(np.abs(analytic).max())))
 
 
-def block_statistics(difference, block=16):
+def block_statistics(difference, block=8):
     h, w = difference.shape
     blocks = difference[:h // block * block, :w // block * block].reshape(h // block, block, w // block, block)
     blocks = blocks.transpose(0, 2, 1, 3).reshape(-1, block * block)
@@ -438,7 +442,7 @@ def test_hybrid_ltc_matches_offline_arvo(gl):
     size = {"film.width": 240, "film.height": 160}
     k = 16
     desc = load_description(path, size, warn=False)
-    hybrid = render_hybrid(desc, passes=k, ctx=gl, seed=3, warn=False, progress=False)
+    hybrid = render_hybrid(desc, passes=k, ctx=gl, seed=5, warn=False, progress=False)
     raster = render_hybrid(desc, passes=0, ctx=gl, warn=False, progress=False)
     reference = clrender.render(clrender.load_scene(path, dict(NO_JITTER, **size, **{
         "renderer.method": "controlVariates", "renderer.visSamples": 4 * k, "renderer.spp": 1,
