@@ -12,7 +12,8 @@ build) is timed apart as "first pass".  Medians.  Scenes: the course's star
 lobe by its LTC proxy and by Arvo's moment, renderer.glossyAnalytic) and
 polygon scenes (no occluders: the residual is zero, the pass still traces
 every ray) and grid scene (shadows), and the project's 48-triangle logo light
-(scenes/logo); without it, a generated 32-triangle star light stands in.
+(scenes/logo); without it, a generated 32-triangle star light stands in; and
+scenes/glossy (Phong n = 10 ... 5000 spheres, shadows) by both closed forms.
 
 Time to a fixed error (glossy star, both closed forms): the hybrid is
 unbiased (tests/test_realtime_ltc.py), so its expected squared error after K
@@ -36,7 +37,7 @@ SHARED = REPO.parent / "shared" / "tinyrender"
 sys.path.insert(0, str(REPO / "host"))
 
 TARGET_RASTER_MS = {"star": 16.0, "polygon": 16.0, "grid": 16.0, "star bonus ltc": 33.0,
-                    "star bonus arvo": 33.0}
+                    "star bonus arvo": 33.0, "glossy ltc": 33.0, "glossy arvo": 33.0}
 RELATIVE_ERROR_TARGET = 0.01
 TARGET_RASTER_MANY_MS = 33.0        # a 30+-triangle light
 TARGET_RESIDUAL_MS = 100.0
@@ -98,6 +99,9 @@ def scenes(workdir):
             found.append((f"{name} (twin)", twin, overrides))
         else:
             print(f"skipping {name}: {SHARED / rel} not found", file=sys.stderr)
+    glossy = REPO / "scenes" / "glossy" / "glossy.toml"
+    for name, choice in (("glossy ltc", "ltc"), ("glossy arvo", "arvo")):
+        found.append((name, glossy, {"renderer.glossyAnalytic": choice}))
     logo = REPO / "scenes" / "logo" / "logo.toml"
     if logo.is_file():
         found.append(("logo", logo, {}))
