@@ -470,8 +470,9 @@ def test_glossy_analytic_setting():
     with pytest.raises(ClrenderError) as info:
         load_description(path, {"renderer.glossyAnalytic": "ggx"}, warn=False)
     message = str(info.value)
-    assert "renderer.glossyAnalytic" in message and "'arvo', 'ltc'" in message and "\n" not in message
+    assert "renderer.glossyAnalytic" in message and "'auto', 'arvo', 'ltc'" in message and "\n" not in message
     desc = load_description(path, warn=False)
+    assert desc.renderer["glossyAnalytic"] == "auto"
     assert ltc.glossy_analytic(desc, realtime=False) == "arvo"
     assert ltc.glossy_analytic(desc, realtime=True) == "ltc"
     chosen = load_description(path, {"renderer.glossyAnalytic": "arvo"}, warn=False)
@@ -504,3 +505,27 @@ def test_programs_take_the_chosen_closed_form(gl):
     assert offline.defines()["GLOSSY_LTC"] == 1
     default = PolygonalIntegrator(load_description(path, {"renderer.method": "controlVariates"}, warn=False))
     assert "polygon_phong.cl" in default.files() and "GLOSSY_LTC" not in default.defines()
+
+
+@pytest.mark.parametrize("scene", [STAR_BONUS, GLOSSY])
+def test_ltc_raster_data_paths_agree(gl, scene):
+    """The LTC raster with its rows in a texture against a uniform block
+    (bit for bit), and the transformed boundary-edge sum against the
+    transformed triangles one by one (NO_BOUNDARY_EDGES)."""
+    from clrender.realtime.raster import Raster, RasterScene
+    desc = load_description(scene_path(scene), warn=False)
+    scene_data = RasterScene(desc)
+    images = {}
+    for key, options in (("block", {}), ("texture", {"data_in_texture": True}),
+                         ("triangles", {"boundary_edges": False})):
+        raster = Raster(gl, scene_data, 300, 200, glossy=True, glossy_analytic="ltc", **options)
+        try:
+            assert raster.defines["GLOSSY_LTC"] == 1 and ("DATA_IN_TEXTURE" in raster.defines) == (key == "texture")
+            raster.draw(desc.camera)
+            images[key] = raster.read_raster()
+        finally:
+            raster.release()
+    np.testing.assert_array_equal(images["texture"], images["block"])
+    assert (images["triangles"] > 1e-3 * images["triangles"].max()).mean() > 0.2
+    error = np.abs(images["block"] - images["triangles"])
+    assert np.all(error <= 1e-4 * images["triangles"] + 1e-6)

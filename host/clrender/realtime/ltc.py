@@ -7,7 +7,8 @@ the same float32 values and interpolate along x by the same formula; and
 numpy versions of that formula for the tests.
 
 `glossy_analytic(desc, realtime)`: which closed form shades the lobe,
-renderer.glossyAnalytic or its default ("arvo" offline, "ltc" in real time).
+renderer.glossyAnalytic, its default "auto" being "arvo" offline and "ltc"
+in real time.
 """
 
 from functools import lru_cache
@@ -19,8 +20,8 @@ TABLE_FILE = "ltc_phong.npz"
 
 
 def glossy_analytic(desc, realtime):
-    choice = desc.renderer.get("glossyAnalytic")
-    if choice is None:
+    choice = desc.renderer["glossyAnalytic"]
+    if choice == "auto":
         return "ltc" if realtime else "arvo"
     return choice
 

@@ -18,8 +18,8 @@ MIS_HEURISTICS = ("balance", "power")
 LIGHT_SAMPLING = ("area", "solidAngle")
 SAMPLERS = ("sobol", "independent")
 # The closed form of the glossy lobe (bonus = true): Arvo's exact moment, or
-# the LTC proxy (docs/realtime.md).  Unset: "arvo" offline, "ltc" in real time.
-GLOSSY_ANALYTIC = ("arvo", "ltc")
+# the LTC proxy (docs/realtime.md); "auto": "arvo" offline, "ltc" in real time.
+GLOSSY_ANALYTIC = ("auto", "arvo", "ltc")
 
 # key -> (kind, default, choices); kinds: vec3, float, int, bool, str, alpha
 SCHEMA = {
@@ -50,7 +50,7 @@ SCHEMA = {
         "lightSampling": ("str", "area", LIGHT_SAMPLING),
         "pixelJitter": ("bool", True, None),
         "sampler": ("str", "sobol", SAMPLERS),
-        "glossyAnalytic": ("str", None, GLOSSY_ANALYTIC),
+        "glossyAnalytic": ("str", "auto", GLOSSY_ANALYTIC),
     },
 }
 REQUIRED = {("camera", "eye"), ("camera", "at"), ("camera", "up"), ("renderer", "type")}
