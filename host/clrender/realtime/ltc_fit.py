@@ -1,7 +1,7 @@
 """Offline fit of the linearly transformed cosine (LTC) proxy of TinyRender's
 Phong lobe (Heitz et al. 2016), written to host/clrender/realtime/ltc_phong.npz:
 
-    python -m clrender.realtime.ltc_fit [--size-n 32] [--size-view 32] [-o PATH]
+    python -m clrender.realtime.ltc_fit [--size-n 32] [--size-view 32] [-o PATH]   (needs scipy: the test extra)
 
 The lobe, in the shading frame (N = z, wo = (sin t, 0, cos t) toward the eye,
 wr = (-sin t, 0, cos t)), is the glossy part of bsdf_eval_cos
