@@ -73,6 +73,40 @@ float ltc_lobe_value(const Ltc* m, float3 wi)
     return m->amplitude * m->a * m->c * fmax(0.0f, w.z) * M_1_PI_F / (len2 * len2);
 }
 
+#ifdef NEED_LIGHT_SAMPLES
+// A direction with density D: a cosine sample mapped back by T^-1.
+float3 ltc_sample(const Ltc* m, float2 u)
+{
+    float3 c = sample_cosine_hemisphere(u);
+    float3 frame = (float3)((c.x - m->b * c.z) / m->a, c.y / m->c, c.z);
+    return normalize(frame.x * m->x + frame.y * m->y + frame.z * m->n);
+}
+
+// Distance along the unit direction w from p to the front (emitting) face
+// of emitter triangle t, or 0 if the ray misses it (Moller-Trumbore).
+float emitter_triangle_distance(const Scene* s, int t, float3 p, float3 w)
+{
+    float3 a0 = s->emitter_tris[4 * t].xyz - p;
+    float3 e0 = s->emitter_tris[4 * t + 1].xyz;
+    float3 e2 = e0 + s->emitter_tris[4 * t + 2].xyz;
+    if (dot(w, s->emitter_tris[4 * t + 3].xyz) >= 0.0f) {
+        return 0.0f;
+    }
+    float3 q = cross(w, e2);
+    float det = dot(e0, q);
+    if (det == 0.0f) {
+        return 0.0f;
+    }
+    float inv = 1.0f / det;
+    float3 o = -a0;
+    float u = dot(o, q) * inv;
+    float3 r = cross(o, e0);
+    float v = dot(w, r) * inv;
+    float d = dot(e2, r) * inv;
+    return (u >= 0.0f && v >= 0.0f && u + v <= 1.0f && d > 0.0f) ? d : 0.0f;
+}
+#endif
+
 #ifdef NEED_ANALYTIC
 // The unit emitting normal of the transformed triangle: normals go by the
 // inverse transpose, Minv^-T, here times a c > 0.

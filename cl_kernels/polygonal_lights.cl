@@ -5,11 +5,15 @@
 // material) unless BONUS adds the analytic Phong lobe (Arvo 1995), or with
 // GLOSSY_LTC its linearly transformed cosine proxy (ltc.cl): then G and g
 // shade the lobe by the proxy, h by the true lobe, and the residual carries
-// the proxy's error along with the shadows.
+// the proxy's error along with the shadows.  Under GLOSSY_LTC the lobe's h
+// and g are sampled twice per light sample, by the light sample and by a
+// direction drawn from the proxy, weighted by the balance heuristic
+// (ltc_lobe_sums): light sampling suits broad lobes under small lights,
+// proxy sampling narrow lobes under large ones.
 
 float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
-#ifdef BONUS
+#if defined(BONUS) && !defined(GLOSSY_LTC)
     return bsdf_eval_cos(b, n, wo, wi);
 #else
     return bsdf_diffuse_eval_cos(b, n, wi);
@@ -55,11 +59,12 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
 #ifdef NEED_LIGHT_SAMPLES
 typedef struct {
     float3 g;        // unshadowed integrand over its pdf
-#ifdef GLOSSY_LTC
-    float3 g_proxy;  // the same with the lobe's LTC proxy: the control variate
-#endif
     float3 p;        // the light point, for the shadow ray
     int shape;       // the emitter's shape (ignored by the shadow ray)
+#ifdef GLOSSY_LTC
+    float3 radiance; // the emitter's Ke
+    float pdf;       // solid-angle pdf of the direction, emitter choice included (0: none)
+#endif
 } LightSample;
 
 // Dimension of the light samples' 2D point (one per light sample): the
@@ -67,6 +72,8 @@ typedef struct {
 #define DIM_LIGHT 1u
 // The second, independently scrambled half of the samples of alpha = "auto".
 #define DIM_LIGHT_SECOND_HALF 2u
+// GLOSSY_LTC: the lobe samples' dimensions, this far above their light samples'.
+#define DIM_LTC_LOBE_OFFSET 2u
 
 #ifdef LIGHT_SOLID_ANGLE
 // Triangle by its solid angle, then a direction uniform in its spherical
@@ -116,19 +123,6 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float
 }
 #endif
 
-#ifdef GLOSSY_LTC
-// The proxy of polygonal_shading: Lambert plus the lobe's LTC proxy.
-float3 polygonal_proxy_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
-{
-    float3 value = bsdf_diffuse_eval_cos(b, n, wi);
-    if (b->phong) {
-        Ltc m = ltc_at(b->exponent, n, wo);
-        value += b->ks * ltc_lobe_value(&m, wi);
-    }
-    return value;
-}
-#endif
-
 // One light sample: emitter uniformly, then a point on it, all from one
 // stratified 2D point of `sampler`.
 LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
@@ -137,7 +131,7 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     LightSample ls;
     ls.g = (float3)(0.0f);
 #ifdef GLOSSY_LTC
-    ls.g_proxy = (float3)(0.0f);
+    ls.pdf = 0.0f;
 #endif
     float2 u = sampler_get2d(sampler);
     float u_e = u.x;
@@ -153,7 +147,8 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     float3 wi = normalize(ls.p - sh->p);
     ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
 #ifdef GLOSSY_LTC
-    ls.g_proxy = polygonal_proxy_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
+    ls.radiance = emitter_radiance(s, e);
+    ls.pdf = pdf_sa / (float)s->num_emitters;
 #endif
 #else
     AreaSample as = emitter_sample_area(s, e, u);
@@ -165,7 +160,8 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     if (cos_l > 0.0f && dist2 > 0.0f) {
         ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
 #ifdef GLOSSY_LTC
-        ls.g_proxy = polygonal_proxy_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
+        ls.radiance = emitter_radiance(s, e);
+        ls.pdf = dist2 * as.pdf_area / (cos_l * (float)s->num_emitters);
 #endif
     }
 #endif
@@ -191,6 +187,65 @@ float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* 
     return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
 }
 
+#ifdef GLOSSY_LTC
+// The solid-angle pdf with which polygonal_light_sample draws direction w
+// from p as a point of emitter e, triangle t, at distance d.
+float light_sample_pdf(const Scene* s, int e, int t, float3 p, float3 w, float d)
+{
+#ifdef LIGHT_SOLID_ANGLE
+    float total = 0.0f;
+    int first = emitter_first_tri(s, e);
+    for (int k = first; k < first + emitter_tri_count(s, e); ++k) {
+        float3 a0 = s->emitter_tris[4 * k].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * k + 3].xyz) < 0.0f) {
+            total += triangle_solid_angle(a0, s->emitter_tris[4 * k + 1].xyz, s->emitter_tris[4 * k + 2].xyz);
+        }
+    }
+    return total > 0.0f ? 1.0f / (total * (float)s->num_emitters) : 0.0f;
+#else
+    float cos_l = -dot(w, s->emitter_tris[4 * t + 3].xyz);
+    return d * d / (cos_l * emitter_area(s, e) * (float)s->num_emitters);
+#endif
+}
+
+// The lobe's h and g from one light sample (pdf p1, its visibility known)
+// and one direction drawn from the proxy (pdf p2 = D), by the balance
+// heuristic: each sampled (direction, emitter) adds f / (p1 + p2), with
+// f = Ks L Le V for h (the true lobe L of bsdf.cl) and Ks A D Le for g.
+void ltc_lobe_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, const Ltc* m,
+                   const LightSample* ls, float visibility, float2 u, float3* h, float3* g)
+{
+    if (ls->pdf > 0.0f) {
+        float3 w = normalize(ls->p - sh->p);
+        float proxy = ltc_lobe_value(m, w);
+        float weight = 1.0f / (ls->pdf + proxy / m->amplitude);
+        *h += bsdf_phong_lobe_eval_cos(b, sh->n, wo, w) * ls->radiance * (visibility * weight);
+        *g += b->ks * ls->radiance * (proxy * weight);
+    }
+    float3 w = ltc_sample(m, u);
+    float proxy = ltc_lobe_value(m, w);
+    if (!(proxy > 0.0f)) {
+        return;
+    }
+    float3 lobe = bsdf_phong_lobe_eval_cos(b, sh->n, wo, w);
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+            float d = emitter_triangle_distance(s, t, sh->p, w);
+            if (d > 0.0f) {
+                LightSample hit;
+                hit.p = sh->p + d * w;
+                hit.shape = emitter_shape(s, e);
+                float3 radiance = emitter_radiance(s, e);
+                float weight = 1.0f / (light_sample_pdf(s, e, t, sh->p, w, d) + proxy / m->amplitude);
+                *h += lobe * radiance * (light_visibility(s, sh, &hit) * weight);
+                *g += b->ks * radiance * (proxy * weight);
+            }
+        }
+    }
+}
+#endif
+
 // Sums over `count` light samples of h = V g and of g (and of the products
 // that a per-pixel regression coefficient needs), each over its pdf.
 typedef struct {
@@ -207,21 +262,34 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
     SampleSums sums;
     sums.h = sums.g = sums.hg = sums.gg = (float3)(0.0f);
     sums.n = count;
+#ifdef GLOSSY_LTC
+    Ltc m = ltc_at(b->exponent, sh->n, wo);
+#endif
     for (int i = 0; i < count; ++i) {
         LightSample ls = polygonal_light_sample_at(s, sh, b, wo, camera, count, i, first_dim);
 #ifdef GLOSSY_LTC
-        float3 g = ls.g_proxy;
-        if (any(isgreater(ls.g, 0.0f)) || any(isgreater(g, 0.0f))) {
+        // The diffuse part by the light sample alone, the lobe by both.
+        float3 h = (float3)(0.0f), g = ls.g;
+        bool lit = ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f || (b->phong && ls.pdf > 0.0f);
+        float visibility = lit ? light_visibility(s, sh, &ls) : 0.0f;
+        h = ls.g * visibility;
+        if (b->phong) {
+            Sampler lobe = sampler_inner(camera, count, i, first_dim + DIM_LTC_LOBE_OFFSET);
+            ltc_lobe_sums(s, sh, b, wo, &m, &ls, visibility, sampler_get2d(&lobe), &h, &g);
+        }
+        sums.h += h;
+        sums.g += g;
+        sums.hg += h * g;
+        sums.gg += g * g;
 #else
-        float3 g = ls.g;
         if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
-#endif
             float3 h = ls.g * light_visibility(s, sh, &ls);
             sums.h += h;
-            sums.g += g;
-            sums.hg += h * g;
-            sums.gg += g * g;
+            sums.g += ls.g;
+            sums.hg += h * ls.g;
+            sums.gg += ls.g * ls.g;
         }
+#endif
     }
     return sums;
 }
