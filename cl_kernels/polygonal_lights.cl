@@ -2,11 +2,18 @@
 // form G, and light samples giving the unshadowed integrand g and the
 // shadowed h = V g, shared by the offline integrator and the real-time
 // residual pass.  The shading is Lambertian (the diffuse part of the
-// material) unless BONUS adds the analytic Phong lobe (Arvo 1995).
+// material) unless BONUS adds the analytic Phong lobe (Arvo 1995), or with
+// GLOSSY_LTC its linearly transformed cosine proxy (ltc.cl): then G and g
+// shade the lobe by the proxy, h by the true lobe, and the residual carries
+// the proxy's error along with the shadows.  Under GLOSSY_LTC the lobe's h
+// and g are sampled twice per light sample, by the light sample and by a
+// direction drawn from the proxy, weighted by the balance heuristic
+// (ltc_lobe_sums): light sampling suits broad lobes under small lights,
+// proxy sampling narrow lobes under large ones.
 
 float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
-#ifdef BONUS
+#if defined(BONUS) && !defined(GLOSSY_LTC)
     return bsdf_eval_cos(b, n, wo, wi);
 #else
     return bsdf_diffuse_eval_cos(b, n, wi);
@@ -18,25 +25,30 @@ float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo)
 {
     float3 total = (float3)(0.0f);
-#ifdef BONUS
+#if defined(BONUS) && defined(GLOSSY_LTC)
+    Ltc m = ltc_at(b->exponent, sh->n, wo);
+#elif defined(BONUS)
     float3 wr = reflect_about(wo, sh->n);
     int exponent = (int)b->exponent;
 #endif
     for (int e = 0; e < s->num_emitters; ++e) {
         int first = emitter_first_tri(s, e);
         float form_factor = emitter_form_factor(s, first, emitter_tri_count(s, e), sh->p, sh->n);
-#ifdef BONUS
+#if defined(BONUS) && defined(GLOSSY_LTC)
+        float lobe = b->phong ? ltc_emitter_integral(s, first, emitter_tri_count(s, e), sh->p, &m) : 0.0f;
+#elif defined(BONUS)
         float moment = 0.0f;
         for (int t = first; b->phong && t < first + emitter_tri_count(s, e); ++t) {
             float3 a0 = s->emitter_tris[4 * t].xyz - sh->p;
             moment += triangle_phong_moment(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz,
                                             s->emitter_tris[4 * t + 3].xyz, sh->n, wr, exponent);
         }
+        float lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;
 #endif
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
         float3 value = b->kd * form_factor;
 #ifdef BONUS
-        value += b->ks * ((b->exponent + 2.0f) * INV_TWO_PI_F * moment);
+        value += b->ks * lobe;
 #endif
         total += emitter_radiance(s, e) * value;
     }
@@ -49,6 +61,10 @@ typedef struct {
     float3 g;        // unshadowed integrand over its pdf
     float3 p;        // the light point, for the shadow ray
     int shape;       // the emitter's shape (ignored by the shadow ray)
+#ifdef GLOSSY_LTC
+    float3 radiance; // the emitter's Ke
+    float pdf;       // solid-angle pdf of the direction, emitter choice included (0: none)
+#endif
 } LightSample;
 
 // Dimension of the light samples' 2D point (one per light sample): the
@@ -56,6 +72,8 @@ typedef struct {
 #define DIM_LIGHT 1u
 // The second, independently scrambled half of the samples of alpha = "auto".
 #define DIM_LIGHT_SECOND_HALF 2u
+// GLOSSY_LTC: the lobe samples' dimensions, this far above their light samples'.
+#define DIM_LTC_LOBE_OFFSET 2u
 
 #ifdef LIGHT_SOLID_ANGLE
 // Triangle by its solid angle, then a direction uniform in its spherical
@@ -115,6 +133,9 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
 {
     LightSample ls;
     ls.g = (float3)(0.0f);
+#ifdef GLOSSY_LTC
+    ls.pdf = 0.0f;
+#endif
     float2 u = sampler_get2d(sampler);
     float u_e = u.x;
     int e = sample_uniform_index(s->num_emitters, &u_e);
@@ -128,6 +149,10 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     }
     float3 wi = normalize(ls.p - sh->p);
     ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
+#ifdef GLOSSY_LTC
+    ls.radiance = emitter_radiance(s, e);
+    ls.pdf = pdf_sa / (float)s->num_emitters;
+#endif
 #else
     AreaSample as = emitter_sample_area(s, e, u);
     ls.p = as.p;
@@ -137,6 +162,10 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     float cos_l = -dot(wi, as.n);
     if (cos_l > 0.0f && dist2 > 0.0f) {
         ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
+#ifdef GLOSSY_LTC
+        ls.radiance = emitter_radiance(s, e);
+        ls.pdf = dist2 * as.pdf_area / (cos_l * (float)s->num_emitters);
+#endif
     }
 #endif
     return ls;
@@ -161,6 +190,65 @@ float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* 
     return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
 }
 
+#ifdef GLOSSY_LTC
+// The solid-angle pdf with which polygonal_light_sample draws direction w
+// from p as a point of emitter e, triangle t, at distance d.
+float light_sample_pdf(const Scene* s, int e, int t, float3 p, float3 w, float d)
+{
+#ifdef LIGHT_SOLID_ANGLE
+    float total = 0.0f;
+    int first = emitter_first_tri(s, e);
+    for (int k = first; k < first + emitter_tri_count(s, e); ++k) {
+        float3 a0 = s->emitter_tris[4 * k].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * k + 3].xyz) < 0.0f) {
+            total += triangle_solid_angle(a0, s->emitter_tris[4 * k + 1].xyz, s->emitter_tris[4 * k + 2].xyz);
+        }
+    }
+    return total > 0.0f ? 1.0f / (total * (float)s->num_emitters) : 0.0f;
+#else
+    float cos_l = -dot(w, s->emitter_tris[4 * t + 3].xyz);
+    return d * d / (cos_l * emitter_area(s, e) * (float)s->num_emitters);
+#endif
+}
+
+// The lobe's h and g from one light sample (pdf p1, its visibility known)
+// and one direction drawn from the proxy (pdf p2 = D), by the balance
+// heuristic: each sampled (direction, emitter) adds f / (p1 + p2), with
+// f = Ks L Le V for h (the true lobe L of bsdf.cl) and Ks A D Le for g.
+void ltc_lobe_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, const Ltc* m,
+                   const LightSample* ls, float visibility, float2 u, float3* h, float3* g)
+{
+    if (ls->pdf > 0.0f) {
+        float3 w = normalize(ls->p - sh->p);
+        float proxy = ltc_lobe_value(m, w);
+        float weight = 1.0f / (ls->pdf + proxy / m->amplitude);
+        *h += bsdf_phong_lobe_eval_cos(b, sh->n, wo, w) * ls->radiance * (visibility * weight);
+        *g += b->ks * ls->radiance * (proxy * weight);
+    }
+    float3 w = ltc_sample(m, u);
+    float proxy = ltc_lobe_value(m, w);
+    if (!(proxy > 0.0f)) {
+        return;
+    }
+    float3 lobe = bsdf_phong_lobe_eval_cos(b, sh->n, wo, w);
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+            float d = emitter_triangle_distance(s, t, sh->p, w);
+            if (d > 0.0f) {
+                LightSample hit;
+                hit.p = sh->p + d * w;
+                hit.shape = emitter_shape(s, e);
+                float3 radiance = emitter_radiance(s, e);
+                float weight = 1.0f / (light_sample_pdf(s, e, t, sh->p, w, d) + proxy / m->amplitude);
+                *h += lobe * radiance * (light_visibility(s, sh, &hit) * weight);
+                *g += b->ks * radiance * (proxy * weight);
+            }
+        }
+    }
+}
+#endif
+
 // Sums over `count` light samples of h = V g and of g (and of the products
 // that a per-pixel regression coefficient needs), each over its pdf.
 typedef struct {
@@ -177,8 +265,26 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
     SampleSums sums;
     sums.h = sums.g = sums.hg = sums.gg = (float3)(0.0f);
     sums.n = count;
+#ifdef GLOSSY_LTC
+    Ltc m = ltc_at(b->exponent, sh->n, wo);
+#endif
     for (int i = 0; i < count; ++i) {
         LightSample ls = polygonal_light_sample_at(s, sh, b, wo, camera, count, i, first_dim);
+#ifdef GLOSSY_LTC
+        // The diffuse part by the light sample alone, the lobe by both.
+        float3 h = (float3)(0.0f), g = ls.g;
+        bool lit = ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f || (b->phong && ls.pdf > 0.0f);
+        float visibility = lit ? light_visibility(s, sh, &ls) : 0.0f;
+        h = ls.g * visibility;
+        if (b->phong) {
+            Sampler lobe = sampler_inner(camera, count, i, first_dim + DIM_LTC_LOBE_OFFSET);
+            ltc_lobe_sums(s, sh, b, wo, &m, &ls, visibility, sampler_get2d(&lobe), &h, &g);
+        }
+        sums.h += h;
+        sums.g += g;
+        sums.hg += h * g;
+        sums.gg += g * g;
+#else
         if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
             float3 h = ls.g * light_visibility(s, sh, &ls);
             sums.h += h;
@@ -186,6 +292,7 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
             sums.hg += h * ls.g;
             sums.gg += ls.g * ls.g;
         }
+#endif
     }
     return sums;
 }
