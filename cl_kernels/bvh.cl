@@ -268,29 +268,13 @@ bool bvh_occluded(const Scene* s, const Ray* r, int ignore_shape)
 }
 #endif
 
-// Surface data at a hit.
+// Surface data at a hit (bvh_packet.cl, surface_at_packet).
 typedef struct {
     float3 p;
     float3 n;     // interpolated shading normal
     float3 ng;    // geometric normal, facing the incoming ray
     int shape;
 } SurfaceHit;
-
-SurfaceHit surface_at(const Scene* s, const Ray* r, const Hit* h)
-{
-    SurfaceHit sh;
-    int i = h->tri;
-    float b0 = 1.0f - h->b1 - h->b2;
-    float3 v0 = s->tri_verts[3 * i].xyz, v1 = s->tri_verts[3 * i + 1].xyz, v2 = s->tri_verts[3 * i + 2].xyz;
-    sh.p = b0 * v0 + h->b1 * v1 + h->b2 * v2;
-    float3 ns = b0 * s->tri_normals[3 * i].xyz + h->b1 * s->tri_normals[3 * i + 1].xyz
-              + h->b2 * s->tri_normals[3 * i + 2].xyz;
-    float3 ng = normalize(cross(v1 - v0, v2 - v0));
-    sh.n = normalize(ns);
-    sh.ng = dot(ng, r->dir) > 0.0f ? -ng : ng;
-    sh.shape = s->tri_shape[i];
-    return sh;
-}
 
 // Origin for a ray leaving the surface on the side of `dir`: pushed along the
 // geometric normal by an offset that grows with the coordinates' magnitude,

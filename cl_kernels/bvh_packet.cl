@@ -423,7 +423,7 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
 }
 #endif
 
-// Surface data at each lane's hit (as surface_at); lanes without a hit get
+// Surface data at each lane's hit; lanes without a hit get
 // the data of triangle 0, which the caller ignores.
 typedef struct {
     float3P p;

@@ -24,43 +24,9 @@ Camera make_camera(float4 origin, float4 forward, float4 right, float4 up, int w
     return c;
 }
 
-// Direction through film position (x + jitter.x, y + jitter.y) in pixels.
-float3 camera_ray_dir(const Camera* c, int x, int y, float2 jitter)
-{
-    float sx = 2.0f * ((float)x + jitter.x) / (float)c->width - 1.0f;
-    float sy = 1.0f - 2.0f * ((float)y + jitter.y) / (float)c->height;
-    return normalize(c->forward + sx * c->right + sy * c->up);
-}
-
-#if PACKET_WIDTH == 1
-// The camera ray of pixel (x, y): jittered inside the pixel, or through its
-// centre when the host leaves PIXEL_JITTER undefined.
-Ray camera_ray(const Camera* c, int x, int y, Sampler* sampler)
-{
-#ifdef PIXEL_JITTER
-    float2 jitter = sampler_get2d(sampler);
-#else
-    float2 jitter = (float2)(0.5f);
-#endif
-    return make_ray(c->origin, camera_ray_dir(c, x, y, jitter), 0.0f, INFINITY);
-}
-
-// The first surface seen through pixel (x, y); false on a miss.
-bool camera_hit(const Scene* s, const Camera* c, int x, int y, Sampler* sampler, Ray* ray, SurfaceHit* sh)
-{
-    *ray = camera_ray(c, x, y, sampler);
-    Hit hit;
-    if (!bvh_closest(s, ray, &hit)) {
-        return false;
-    }
-    *sh = surface_at(s, ray, &hit);
-    return true;
-}
-
-#endif
-
 #ifdef PACKET_TRAVERSAL
-// The camera rays of pixels (x, y) of a packet (camera_ray on every lane).
+// The camera rays of pixels (x, y) of a packet: jittered inside the pixel,
+// or through its centre when the host leaves PIXEL_JITTER undefined.
 RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
 {
 #ifdef PIXEL_JITTER
@@ -71,8 +37,8 @@ RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
 #endif
     floatP sx = 2.0f * (CONVERT_FLOATP(x) + jitter_x) / (float)c->width - 1.0f;
     floatP sy = 1.0f - 2.0f * (CONVERT_FLOATP(y) + jitter_y) / (float)c->height;
-    float3P dir = f3p_normalize(f3p_add(f3p_splat(c->forward),
-                                        f3p_add(f3p_scale(f3p_splat(c->right), sx), f3p_scale(f3p_splat(c->up), sy))));
+    float3P dir = f3p_normalize(f3p_add(f3p_add(f3p_splat(c->forward), f3p_scale(f3p_splat(c->right), sx)),
+                                        f3p_scale(f3p_splat(c->up), sy)));
     return make_ray_packet(f3p_splat(c->origin), dir, (floatP)(0.0f), (floatP)(INFINITY));
 }
 #endif

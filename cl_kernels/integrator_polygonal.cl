@@ -1,10 +1,15 @@
 // type = "polygonal": one of METHOD_ANALYTIC, METHOD_AREA, METHOD_CONTROL_VARIATES,
-// METHOD_RATIO is defined by the host.  A work-item renders a packet of
+// METHOD_RATIO is defined by the host, or RESIDUAL_PASS for the real-time
+// mode's residual kernel.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
 // arithmetic; per-lane scalar code remains for the choice of light point,
 // the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
 // and the spherical-triangle sampling.
+
+#if defined(GLOSSY_LTC) && PACKET_WIDTH != 1
+#error "glossyAnalytic = ltc renders one pixel per work-item"
+#endif
 
 // The material of each lane: the diffuse albedo as a packet, the material
 // index for the scalar lobes.
@@ -143,6 +148,20 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
     SampleSumsP sums;
     sums.h = sums.g = sums.hg = sums.gg = f3p_splat((float3)(0.0f));
     sums.n = count;
+#ifdef GLOSSY_LTC
+    // The LTC proxy's lobe samples are scalar code (polygonal_lights.cl); the
+    // host builds such programs one pixel wide.
+    if (shaded) {
+        Bsdf one = bsdf_of(s, b->material);
+        SurfaceHit hit = surface_lane(sh, 0);
+        SampleSums scalar = polygonal_sample_sums(s, &hit, &one, f3p_lane(wo, 0), camera, count, first_dim);
+        sums.h = f3p_splat(scalar.h);
+        sums.g = f3p_splat(scalar.g);
+        sums.hg = f3p_splat(scalar.hg);
+        sums.gg = f3p_splat(scalar.gg);
+    }
+    return sums;
+#endif
     for (int i = 0; i < count; ++i) {
         Sampler sampler = sampler_inner(camera, count, i, first_dim);
         LightSampleP ls = polygonal_light_sample_packet(s, sh, b, wo, shaded, &sampler);
@@ -220,6 +239,7 @@ float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b
 }
 #endif
 
+#ifndef RESIDUAL_PASS
 float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded,
                                   const Sampler* camera, int samples, float alpha)
 {
@@ -248,7 +268,34 @@ float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo
     return f3p_mul(G, ratio);
 #endif
 }
+#endif
 
+// The first surface each pixel of the work-item's packet tile sees.
+typedef struct {
+    intP x, y;
+    intP in_film;
+    RayP ray;
+    HitP hit;
+    SurfaceP sh;
+    intP emitter;      // the emitter of the hit shape, -1 for none or a miss
+} PixelPacket;
+
+PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int x0, int y0, Sampler* sampler)
+{
+    PixelPacket px;
+    px.x = x0 + LANE_IDS % PACKET_TILE_X;
+    px.y = y0 + LANE_IDS / PACKET_TILE_X;
+    px.in_film = (px.x < cam->width) & (px.y < cam->height);
+    px.ray = camera_ray_packet(cam, px.x, px.y, sampler);
+    packet_closest(s, &px.ray, px.in_film, &px.hit);
+    px.sh = surface_at_packet(s, &px.ray, &px.hit);
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(px.emitter, l) = LANE_I(px.hit.tri, l) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, l)] : -1;
+    }
+    return px;
+}
+
+#ifndef RESIDUAL_PASS
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {
@@ -259,33 +306,83 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
     }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    intP x = x0 + LANE_IDS % PACKET_TILE_X;
-    intP y = y0 + LANE_IDS / PACKET_TILE_X;
-    intP in_film = (x < width) & (y < height);
-    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(y * width + x), (uintP)(pass));
-    RayP ray = camera_ray_packet(&cam, x, y, &sampler);
-    HitP hit;
-    packet_closest(&s, &ray, in_film, &hit);
-    SurfaceP sh = surface_at_packet(&s, &ray, &hit);
-    intP emitter;
+    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP((y0 + LANE_IDS / PACKET_TILE_X) * width
+                                                                     + x0 + LANE_IDS % PACKET_TILE_X), (uintP)(pass));
+    PixelPacket px = pixel_packet_hits(&s, &cam, x0, y0, &sampler);
     float3P emitted = f3p_splat((float3)(0.0f));
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int e = LANE_I(hit.tri, l) >= 0 ? s.shape_emitter[LANE_I(sh.shape, l)] : -1;
-        LANE_I(emitter, l) = e;
-        if (e >= 0) {
-            f3p_set_lane(&emitted, l, emitter_radiance(&s, e));
+        if (LANE_I(px.emitter, l) >= 0) {
+            f3p_set_lane(&emitted, l, emitter_radiance(&s, LANE_I(px.emitter, l)));
         }
     }
-    intP shaded = (hit.tri >= 0) & (emitter < 0);
+    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
     float3P radiance = f3p_splat((float3)(0.0f));
     if (any_lane(shaded)) {
-        float3P wo = f3p_scale(ray.dir, (floatP)(-1.0f));
-        radiance = polygonal_radiance_packet(&s, &sh, wo, shaded, &sampler, samples, alpha);
+        float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
+        radiance = polygonal_radiance_packet(&s, &px.sh, wo, shaded, &sampler, samples, alpha);
     }
     radiance = f3p_select(shaded, radiance, emitted);
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(in_film, l) != 0) {
-            out[LANE_I(y, l) * width + LANE_I(x, l)] = film_sample(f3p_lane(radiance, l));
+        if (LANE_I(px.in_film, l) != 0) {
+            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = film_sample(f3p_lane(radiance, l));
         }
     }
 }
+#else
+// Real-time residual pass: one estimate of the control-variate correction
+// <h - alpha g> per pixel (the sums the offline controlVariates method adds
+// to alpha G), for the raster pass of the real-time mode to add to its
+// alpha G.  Same arguments as render_polygonal.  The host leaves
+// PIXEL_JITTER undefined so that the rays go through pixel centers, where
+// the raster pass shades its fragments.  Emitters and misses get 0: the
+// raster pass shows them exactly.  For bonus = true scenes with a Phong
+// material the host defines BONUS and HAS_PHONG (as the offline integrator
+// does), so h and g use the full Phong BSDF, as the glossy raster pass shades G.
+//
+// RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit
+// shape (-1 on a miss) instead, to check that ray (x, y) hits the point that
+// fragment (x, y) shades; RESIDUAL_DEBUG_NORMAL the geometric normal facing
+// the camera (0 on a miss), to find creases.
+__kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
+                              float alpha, __global float4* out)
+{
+    int x0 = get_global_id(0) * PACKET_TILE_X;
+    int y0 = get_global_id(1) * PACKET_TILE_Y;
+    if (x0 >= width || y0 >= height) {
+        return;
+    }
+    Scene s = make_scene(SCENE_ARGS);
+    Camera cam = make_camera(CAMERA_ARGS);
+    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP((y0 + LANE_IDS / PACKET_TILE_X) * width
+                                                                     + x0 + LANE_IDS % PACKET_TILE_X), (uintP)(pass));
+    PixelPacket px = pixel_packet_hits(&s, &cam, x0, y0, &sampler);
+#if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(px.in_film, l) != 0) {
+            bool found = LANE_I(px.hit.tri, l) >= 0;
+#ifdef RESIDUAL_DEBUG_POSITION
+            float3 v = found ? f3p_lane(px.sh.p, l) : (float3)(0.0f);
+#else
+            float3 v = found ? f3p_lane(px.sh.ng, l) : (float3)(0.0f);
+#endif
+            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = (float4)(v, found ? (float)LANE_I(px.sh.shape, l) : -1.0f);
+        }
+    }
+#else
+    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+    float3P residual = f3p_splat((float3)(0.0f));
+    if (any_lane(shaded)) {
+        BsdfP b = bsdf_of_packet(&s, px.sh.shape);
+        float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
+        SampleSumsP sums = polygonal_sample_sums_packet(&s, &px.sh, &b, wo, shaded, &sampler, samples, DIM_LIGHT);
+        residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(alpha))), (floatP)(1.0f / (float)samples));
+        residual = f3p_select(shaded, residual, f3p_splat((float3)(0.0f)));
+    }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(px.in_film, l) != 0) {
+            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = film_sample(f3p_lane(residual, l));
+        }
+    }
+#endif
+}
+#endif

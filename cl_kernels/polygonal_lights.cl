@@ -57,16 +57,6 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
 #endif
 
 #ifdef NEED_LIGHT_SAMPLES
-typedef struct {
-    float3 g;        // unshadowed integrand over its pdf
-    float3 p;        // the light point, for the shadow ray
-    int shape;       // the emitter's shape (ignored by the shadow ray)
-#ifdef GLOSSY_LTC
-    float3 radiance; // the emitter's Ke
-    float pdf;       // solid-angle pdf of the direction, emitter choice included (0: none)
-#endif
-} LightSample;
-
 // Dimension of the light samples' 2D point (one per light sample): the
 // emitter, its triangle and the point on it all come from it.
 #define DIM_LIGHT 1u
@@ -123,9 +113,18 @@ bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float
 }
 #endif
 
-// The scalar light samples of the real-time residual pass (the offline
-// integrator draws them in packets, integrator_polygonal.cl).
-#if PACKET_WIDTH == 1
+// The scalar light samples of the LTC proxy (glossyAnalytic = "ltc", whose
+// programs are one pixel wide); every other program draws its light samples
+// in packets (integrator_polygonal.cl).
+#ifdef GLOSSY_LTC
+typedef struct {
+    float3 g;        // unshadowed integrand over its pdf
+    float3 p;        // the light point, for the shadow ray
+    int shape;       // the emitter's shape (ignored by the shadow ray)
+    float3 radiance; // the emitter's Ke
+    float pdf;       // solid-angle pdf of the direction, emitter choice included (0: none)
+} LightSample;
+
 // One light sample: emitter uniformly, then a point on it, all from one
 // stratified 2D point of `sampler`.
 LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
@@ -133,9 +132,7 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
 {
     LightSample ls;
     ls.g = (float3)(0.0f);
-#ifdef GLOSSY_LTC
     ls.pdf = 0.0f;
-#endif
     float2 u = sampler_get2d(sampler);
     float u_e = u.x;
     int e = sample_uniform_index(s->num_emitters, &u_e);
@@ -149,10 +146,8 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     }
     float3 wi = normalize(ls.p - sh->p);
     ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
-#ifdef GLOSSY_LTC
     ls.radiance = emitter_radiance(s, e);
     ls.pdf = pdf_sa / (float)s->num_emitters;
-#endif
 #else
     AreaSample as = emitter_sample_area(s, e, u);
     ls.p = as.p;
@@ -162,10 +157,8 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     float cos_l = -dot(wi, as.n);
     if (cos_l > 0.0f && dist2 > 0.0f) {
         ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance * (cos_l / (dist2 * as.pdf_area));
-#ifdef GLOSSY_LTC
         ls.radiance = emitter_radiance(s, e);
         ls.pdf = dist2 * as.pdf_area / (cos_l * (float)s->num_emitters);
-#endif
     }
 #endif
     return ls;
@@ -190,7 +183,6 @@ float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* 
     return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
 }
 
-#ifdef GLOSSY_LTC
 // The solid-angle pdf with which polygonal_light_sample draws direction w
 // from p as a point of emitter e, triangle t, at distance d.
 float light_sample_pdf(const Scene* s, int e, int t, float3 p, float3 w, float d)
@@ -247,7 +239,6 @@ void ltc_lobe_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 w
         }
     }
 }
-#endif
 
 // Sums over `count` light samples of h = V g and of g (and of the products
 // that a per-pixel regression coefficient needs), each over its pdf.
@@ -265,12 +256,9 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
     SampleSums sums;
     sums.h = sums.g = sums.hg = sums.gg = (float3)(0.0f);
     sums.n = count;
-#ifdef GLOSSY_LTC
     Ltc m = ltc_at(b->exponent, sh->n, wo);
-#endif
     for (int i = 0; i < count; ++i) {
         LightSample ls = polygonal_light_sample_at(s, sh, b, wo, camera, count, i, first_dim);
-#ifdef GLOSSY_LTC
         // The diffuse part by the light sample alone, the lobe by both.
         float3 h = (float3)(0.0f), g = ls.g;
         bool lit = ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f || (b->phong && ls.pdf > 0.0f);
@@ -284,27 +272,10 @@ SampleSums polygonal_sample_sums(const Scene* s, const SurfaceHit* sh, const Bsd
         sums.g += g;
         sums.hg += h * g;
         sums.gg += g * g;
-#else
-        if (ls.g.x > 0.0f || ls.g.y > 0.0f || ls.g.z > 0.0f) {
-            float3 h = ls.g * light_visibility(s, sh, &ls);
-            sums.h += h;
-            sums.g += ls.g;
-            sums.hg += h * ls.g;
-            sums.gg += ls.g * ls.g;
-        }
-#endif
     }
     return sums;
 }
 
-// <h - alpha g>: the control-variate correction that the offline
-// controlVariates method and each real-time residual pass add to alpha G.
-float3 polygonal_residual(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo,
-                          const Sampler* camera, int samples, float alpha)
-{
-    SampleSums sums = polygonal_sample_sums(s, sh, b, wo, camera, samples, DIM_LIGHT);
-    return (sums.h - alpha * sums.g) / (float)samples;
-}
 #endif
-#endif  // PACKET_WIDTH == 1
+#endif  // GLOSSY_LTC
 #endif  // NEED_LIGHT_SAMPLES

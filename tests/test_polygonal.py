@@ -126,18 +126,23 @@ def test_analytic_has_no_shadow_or_sampling_code():
     source = scene.program_source()
     context, _ = scene.context
     opencl.build_program(context, source, "analytic")
-    for call in ("bvh_occluded(0, 0, 0)", "polygonal_light_sample(0, 0, 0, (float3)(0), 0)",
-                 "bsdf_phong_lobe_eval_cos(0, (float3)(0), (float3)(0), (float3)(0))"):
-        probe = source + f"__kernel void probe(void) {{ {call}; }}\n"
+    shadowed = clrender.load_scene(course_twin("a4/grid/tinyrender/grid_area.toml")).program_source()
+    for call in ("packet_occluded(0, 0, (intP)(0), (intP)(0))",
+                 "polygonal_light_sample_packet(0, 0, 0, f3p_splat((float3)(0)), (intP)(0), 0)"):
+        probe = f"__kernel void probe(void) {{ {call}; }}\n"
+        opencl.build_program(context, shadowed + probe, "probe")    # a valid call where the code is
         with pytest.raises(clrender.ClrenderError):
-            opencl.build_program(context, probe, "probe")
+            opencl.build_program(context, source + probe, "probe")
+    probe = "__kernel void probe(void) { bsdf_phong_lobe_eval_cos(0, (float3)(0), (float3)(0), (float3)(0)); }\n"
+    with pytest.raises(clrender.ClrenderError):
+        opencl.build_program(context, source + probe, "probe")
 
 
 def test_unshadowed_area_builds_no_shadow_rays():
     scene = clrender.load_scene(course_twin("a4/grid/tinyrender/grid_area.toml"),
                                 {"renderer.traceShadows": False})
     context, _ = scene.context
-    probe = scene.program_source() + "__kernel void probe(void) { bvh_occluded(0, 0, 0); }\n"
+    probe = scene.program_source() + "__kernel void probe(void) { packet_occluded(0, 0, (intP)(0), (intP)(0)); }\n"
     with pytest.raises(clrender.ClrenderError):
         opencl.build_program(context, probe, "probe")
 

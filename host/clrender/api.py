@@ -92,7 +92,8 @@ class Scene:
             return 1
         if self._packet_width is None:
             self._packet_width = opencl.packet_width(self.context[0].devices[0])
-        return self._packet_width
+        widest = self.integrator.max_packet_width
+        return self._packet_width if widest is None else min(self._packet_width, widest)
 
     def program_source(self):
         defines = self.integrator.defines()

@@ -33,6 +33,8 @@ class Integrator:
     kernel_name = None
     # Whether the kernel renders a packet of PACKET_WIDTH pixels per work-item.
     packets = False
+    # The widest packet the program supports (None: the device's width).
+    max_packet_width = None
 
     def __init__(self, desc):
         self.desc = desc

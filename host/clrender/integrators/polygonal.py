@@ -51,6 +51,11 @@ class PolygonalIntegrator(Integrator):
         from ..realtime.ltc import glossy_analytic
         return self.bonus and self.method != "area" and glossy_analytic(self.desc, realtime=False) == "ltc"
 
+    @property
+    def max_packet_width(self):
+        """The LTC proxy's lobe samples are scalar code: one pixel wide."""
+        return 1 if self.ltc else None
+
     def files(self):
         files = self.base_files()
         if self.monte_carlo:

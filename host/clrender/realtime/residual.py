@@ -1,5 +1,6 @@
 """The ray-traced half of the hybrid: 1-spp launches of render_residual
-(cl_kernels/integrator_residual.cl) estimating <h - alpha g> per pixel, their
+(cl_kernels/integrator_polygonal.cl, RESIDUAL_PASS: the offline integrator's
+packets and light sample sums) estimating <h - alpha g> per pixel, their
 exact running mean, and a worker thread that keeps the launches off the
 window's event loop.
 
@@ -18,7 +19,7 @@ from ..camera import camera_args
 from ..integrators.base import base_files, check_sample_indices, sampler_defines, scalar_args
 from .ltc import cl_defines as ltc_defines
 
-RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_residual.cl"]
+RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_polygonal.cl"]
 
 
 def residual_files(desc, glossy_analytic=None):
@@ -27,21 +28,24 @@ def residual_files(desc, glossy_analytic=None):
     files = list(RESIDUAL_FILES)
     if glossy_analytic == "ltc":
         files.insert(files.index("polygonal_lights.cl"), "ltc.cl")
-    return base_files(desc.renderer["sampler"]) + files
+    return base_files(desc.renderer["sampler"], packets=True) + files
 
 
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
 
 
-def residual_defines(desc, glossy=False, debug=None, glossy_analytic="arvo"):
+def residual_defines(desc, glossy=False, debug=None, glossy_analytic="arvo", packet_width=1):
     """What render_residual needs for this scene: light samples, shadow rays,
     the light-sampling technique, and the Phong lobe only when the raster
     pass shades it too (G and <h - alpha g> must use the same BSDF; with
     glossy_analytic = "ltc" g shades the lobe by the same LTC proxy as the
     raster's G, h by the true lobe), and the scene's sampler, so that pass k
     takes light sample indices [k n, (k+1) n) as the offline passes do."""
+    from ..runtime.opencl import packet_tile
     defines = sampler_defines(desc.renderer["sampler"])
-    defines.update({"NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1})
+    defines.update({"RESIDUAL_PASS": 1, "PACKET_TRAVERSAL": 1, "PACKET_WIDTH": packet_width,
+                    "PACKET_TILE_X": packet_tile(packet_width)[0],
+                    "NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1})
     if desc.renderer["lightSampling"] == "solidAngle":
         defines["LIGHT_SOLID_ANGLE"] = 1
     if glossy:
@@ -82,10 +86,19 @@ class ResidualRenderer:
             self._scene = scene
         return self._scene
 
+    @property
+    def packet_width(self):
+        """The device's packet width; one pixel for the LTC proxy's scalar lobe samples."""
+        from ..runtime import opencl
+        if self.glossy_analytic == "ltc":
+            return 1
+        return opencl.packet_width(self._ensure().context[0].devices[0])
+
     def program_source(self, debug=None):
         from ..runtime import opencl
         return opencl.assemble(residual_files(self.desc, self.glossy_analytic),
-                               residual_defines(self.desc, self.glossy, debug, self.glossy_analytic))
+                               residual_defines(self.desc, self.glossy, debug, self.glossy_analytic,
+                                                self.packet_width))
 
     def _kernel(self, debug=None):
         if debug not in self._kernels:
@@ -114,7 +127,10 @@ class ResidualRenderer:
         args = (scene.device_scene.args + camera_args(camera, width, height, scene.arrays.origin)
                 + [np.uint32(self.seed), np.uint32(pass_index)]
                 + scalar_args(self.samples, self.alpha) + [out_buf])
-        kernel(queue_, (width, height), None, *args)
+        from ..runtime.opencl import packet_tile
+        tile_x, tile_y = packet_tile(self.packet_width)
+        # Work-groups of one work-item, as api.Scene.local_size says why.
+        kernel(queue_, (-(-width // tile_x), -(-height // tile_y)), (1, 1), *args)
         out = np.empty((height, width, 4), dtype=np.float32)
         cl.enqueue_copy(queue_, out, out_buf)
         if debug is None:
