@@ -29,6 +29,7 @@ class Scene:
         self.integrator = make_integrator(desc)
         self._packet_width = packet_width
         self._output_buffer = None
+        self._host_output = None
         self.seconds_per_row = None    # measured by render_pass_sum
         self._arrays = None
         self._device_scene = None
@@ -107,6 +108,12 @@ class Scene:
         """(x, y) pixels of the tile one work-item renders."""
         return opencl.packet_tile(self.packet_width)
 
+    def host_output(self):
+        """The host array a pass is read into (H * W, 4 float32), kept between passes."""
+        if self._host_output is None:
+            self._host_output = np.empty((self.height * self.width, 4), dtype=np.float32)
+        return self._host_output
+
     def output_buffer(self):
         """The device buffer a pass writes (H * W float4), kept between passes."""
         import pyopencl as cl
@@ -177,10 +184,10 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     context, queue = scene.context
     kernel = scene.kernel()
     width, height = scene.width, scene.height
-    out = np.empty((height * width, 4), dtype=np.float32)
+    out = scene.host_output()
     out_buf = scene.output_buffer()
     fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
-    total = np.zeros((height * width, 4), dtype=np.float64)
+    total = None
     for index in range(first, first + count):
         args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
         row = 0
@@ -197,7 +204,11 @@ def render_pass_sum(scene, seed, first, count, bar=None):
             if bar is not None:
                 bar.update(rows / height)
         cl.enqueue_copy(queue, out, out_buf)
-        total += out
+        # 0 + out is out exactly: the first pass is converted, not added.
+        if total is None:
+            total = out.astype(np.float64)
+        else:
+            total += out
     return total
 
 
@@ -220,7 +231,7 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=
     total = scene.integrator.passes() if passes is None else passes
     scene.integrator.check_passes(first_pass + total - 1)
     chunks = pass_chunks(total, first_pass)
-    accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
+    accum = None
     with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
         if cluster is not None:
             from .cluster import render_on_cluster
@@ -228,9 +239,13 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=
         else:
             sums = (render_pass_sum(scene, seed, first, count, bar) for first, count in chunks)
         for chunk_sum in sums:
-            accum += chunk_sum
+            # The first chunk is the sum so far, exactly (0 + x = x).
+            accum = chunk_sum if accum is None else accum + chunk_sum
+    if accum is None:
+        accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
     warn_nonfinite(scene, accum[:, 3])
-    return (accum[:, :3] / max(total, 1)).reshape(scene.height, scene.width, 3).astype(np.float32)
+    mean = accum[:, :3] if total <= 1 else accum[:, :3] / total
+    return mean.astype(np.float32).reshape(scene.height, scene.width, 3)
 
 
 def warn_nonfinite(scene, counts):
