@@ -55,4 +55,68 @@ AreaSample emitter_sample_area(const Scene* s, int e, float2 u)
     as.pdf_area = 1.0f / emitter_area(s, e);
     return as;
 }
+
+#ifdef PACKET_TRAVERSAL
+// emitter_sample_area on every lane of a packet, emitter e per lane: the
+// same arithmetic as the scalar routines (sample_discrete_cdf,
+// remap_to_unit, sample_triangle_barycentrics) in packet form; only the
+// loads of each lane's emitter and triangle are per lane.  pdf 1 / area.
+typedef struct {
+    float3P p;
+    float3P n;
+    floatP pdf_area;
+} AreaSampleP;
+
+floatP remap_to_unit_packet(floatP u, floatP lo, floatP hi)
+{
+    floatP r = (u - lo) / (hi - lo);
+    r = r < 0.0f ? (floatP)(0.0f) : (r > 0.99999994f ? (floatP)(0.99999994f) : r);
+    return hi > lo ? r : (floatP)(0.0f);
+}
+
+AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)
+{
+    intP first, count;
+    floatP area;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(first, l) = emitter_first_tri(s, LANE_I(e, l));
+        LANE_I(count, l) = emitter_tri_count(s, LANE_I(e, l));
+        LANE_F(area, l) = emitter_area(s, LANE_I(e, l));
+    }
+    // The triangle by the cdf (sample_discrete_cdf), all lanes' bisections at once.
+    intP lo = (intP)(0), hi = count - 1;
+    while (any_lane(lo < hi)) {
+        intP mid = (lo + hi) / 2;
+        floatP at_mid;
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_F(at_mid, l) = s->emitter_tri_cdf[LANE_I(first, l) + LANE_I(mid, l)];
+        }
+        intP searching = lo < hi;
+        intP below = u0 < at_mid;
+        hi = searching & below ? mid : hi;
+        lo = searching & ~below ? mid + 1 : lo;
+    }
+    floatP cdf_lo, cdf_hi;
+    AreaSampleP as;
+    float3P v0, e0, e1;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int k = LANE_I(lo, l);
+        __global const float* cdf = s->emitter_tri_cdf + LANE_I(first, l);
+        LANE_F(cdf_lo, l) = k > 0 ? cdf[k - 1] : 0.0f;
+        LANE_F(cdf_hi, l) = cdf[k];
+        int t = LANE_I(first, l) + k;
+        f3p_set_lane(&v0, l, s->emitter_tris[4 * t].xyz);
+        f3p_set_lane(&e0, l, s->emitter_tris[4 * t + 1].xyz);
+        f3p_set_lane(&e1, l, s->emitter_tris[4 * t + 2].xyz);
+        f3p_set_lane(&as.n, l, s->emitter_tris[4 * t + 3].xyz);
+    }
+    floatP u_tri = remap_to_unit_packet(u0, cdf_lo, cdf_hi);
+    // sample_triangle_barycentrics
+    floatP su = sqrt(u_tri);
+    floatP b1 = su * (1.0f - u1), b2 = su * u1;
+    as.p = f3p_add(f3p_add(v0, f3p_scale(e0, b1 + b2)), f3p_scale(e1, b2));
+    as.pdf_area = 1.0f / area;
+    return as;
+}
+#endif
 #endif

@@ -77,29 +77,35 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     LightSampleP ls;
     floatP u0, u1;
     sampler_next_pair(sampler, &u0, &u1);
+    // The emitter uniformly (sample_uniform_index on every lane).
+    float n = (float)s->num_emitters;
+    intP e = CONVERT_INTP(u0 * n);
+    e = e < s->num_emitters - 1 ? e : (intP)(s->num_emitters - 1);
+    floatP e_f = CONVERT_FLOATP(e);
+    u0 = remap_to_unit_packet(u0, e_f / n, (e_f + 1.0f) / n);
     float3P radiance, n_light;
     floatP inv_pdf;   // 1 / the light point's pdf (area or solid angle), 0 for no sample
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        float u_e = LANE_F(u0, l);
-        int e = sample_uniform_index(s->num_emitters, &u_e);
-        float2 u = (float2)(u_e, LANE_F(u1, l));
-        LANE_I(ls.shape, l) = emitter_shape(s, e);
-        f3p_set_lane(&radiance, l, emitter_radiance(s, e) * (float)s->num_emitters);
-        bool lane_shaded = LANE_I(shaded, l) != 0;
+        LANE_I(ls.shape, l) = emitter_shape(s, LANE_I(e, l));
+        f3p_set_lane(&radiance, l, emitter_radiance(s, LANE_I(e, l)) * n);
+    }
 #ifdef LIGHT_SOLID_ANGLE
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
         float3 point = (float3)(0.0f);
         float pdf_sa = 0.0f;
-        bool found = lane_shaded && emitter_sample_solid_angle(s, e, f3p_lane(sh->p, l), u, &point, &pdf_sa);
+        bool found = LANE_I(shaded, l) != 0
+            && emitter_sample_solid_angle(s, LANE_I(e, l), f3p_lane(sh->p, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)),
+                                          &point, &pdf_sa);
         f3p_set_lane(&ls.p, l, point);
         f3p_set_lane(&n_light, l, (float3)(0.0f));
         LANE_F(inv_pdf, l) = found ? 1.0f / pdf_sa : 0.0f;
-#else
-        AreaSample as = emitter_sample_area(s, e, u);
-        f3p_set_lane(&ls.p, l, as.p);
-        f3p_set_lane(&n_light, l, as.n);
-        LANE_F(inv_pdf, l) = lane_shaded ? 1.0f / as.pdf_area : 0.0f;
-#endif
     }
+#else
+    AreaSampleP as = emitter_sample_area_packet(s, e, u0, u1);
+    ls.p = as.p;
+    n_light = as.n;
+    inv_pdf = shaded ? 1.0f / as.pdf_area : (floatP)(0.0f);
+#endif
     float3P d = f3p_sub(ls.p, sh->p);
     floatP dist2 = f3p_dot(d, d);
     float3P wi = f3p_scale(d, rsqrt(dist2));
