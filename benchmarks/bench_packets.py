@@ -29,7 +29,7 @@ CONFIGS = {
     "grid area, 1 shadowed light sample": (GRID, {"renderer.emitterSamples": 1}),
     "grid area, 4 shadowed light samples": (GRID, {"renderer.emitterSamples": 4}),
     "grid ratio, 4 light samples": (GRID, {"renderer.method": "ratio", "renderer.visSamples": 4}),
-    "mis plates, MIS 1 + 1": (MIS, {}),
+    "mis plates, MIS 1 + 1": (MIS, {"renderer.emitterSamples": 1, "renderer.bsdfSamples": 1}),
 }
 
 

@@ -153,8 +153,9 @@ floatP packet_box(const RayP* r, __global const WideNode* node, int c, floatP tm
     return enter <= leave * 1.0000004f ? enter : (floatP)(INFINITY);
 }
 
-// The watertight test (as ray_pack) of triangle k of a pack on every lane:
-// the hit distance in (tmin, tmax), else INFINITY.
+// The watertight test of ray_pack (bvh.cl), there 8 triangles against one
+// ray, here triangle k of a pack against every lane: the hit distance in
+// (tmin, tmax), else INFINITY.
 floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, floatP tmax, floatP* b1, floatP* b2)
 {
     __global const float* v = (__global const float*)&p->v0_x;   // nine float8 planes
@@ -193,15 +194,13 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 #define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
 #define ALL_LANES ((1 << PACKET_WIDTH) - 1)
 
-// Horizontal minimum, maximum and bitwise or of a packet, by halving (a lane loop
+// Horizontal minimum and bitwise or of a packet, by halving (a lane loop
 // would be scalar code with a branch per lane).
 #if PACKET_WIDTH == 1
 #define HALVE_MIN(v) (v)
-#define HALVE_MAX(v) (v)
 #define HALVE_OR(v) (v)
 #else
 #define HALVE_MIN(v) ((v).lo < (v).hi ? (v).lo : (v).hi)
-#define HALVE_MAX(v) ((v).lo > (v).hi ? (v).lo : (v).hi)
 #define HALVE_OR(v) ((v).lo | (v).hi)
 #endif
 
@@ -227,24 +226,10 @@ float lanes_min(floatP v)
 
 float lanes_max(floatP v)
 {
-#if PACKET_WIDTH == 16
-    float8 v8 = HALVE_MAX(v);
-#elif PACKET_WIDTH == 8
-    float8 v8 = v;
-#endif
-#if PACKET_WIDTH >= 8
-    float4 v4 = HALVE_MAX(v8);
-#elif PACKET_WIDTH == 4
-    float4 v4 = v;
-#endif
-#if PACKET_WIDTH >= 4
-    float2 v2 = HALVE_MAX(v4);
-    return HALVE_MAX(v2);
-#else
-    return v;
-#endif
+    return -lanes_min(-v);
 }
 
+// The halving of lanes_min, for the integer or of lane masks.
 int lanes_or(intP v)
 {
 #if PACKET_WIDTH == 16

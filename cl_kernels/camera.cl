@@ -46,3 +46,43 @@ RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
 #define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
     int width, int height
 #define CAMERA_ARGS cam_origin, cam_forward, cam_right, cam_up, width, height
+
+#ifdef PACKET_TRAVERSAL
+// The first surface each pixel of the work-item's packet tile sees (lane l
+// at (l % PACKET_TILE_X, l / PACKET_TILE_X) of the tile), and the sampler of
+// their camera samples.  Lanes outside the film are inactive.
+typedef struct {
+    intP x, y;
+    intP in_film;
+    RayP ray;
+    HitP hit;
+    SurfaceP sh;
+    intP emitter;      // the emitter of the hit shape, -1 for none or a miss
+} PixelPacket;
+
+PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, uint seed, uint pass, Sampler* sampler)
+{
+    PixelPacket px;
+    px.x = (int)get_global_id(0) * PACKET_TILE_X + LANE_IDS % PACKET_TILE_X;
+    px.y = (int)get_global_id(1) * PACKET_TILE_Y + LANE_IDS / PACKET_TILE_X;
+    px.in_film = (px.x < cam->width) & (px.y < cam->height);
+    *sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(px.y * cam->width + px.x), (uintP)(pass));
+    px.ray = camera_ray_packet(cam, px.x, px.y, sampler);
+    packet_closest(s, &px.ray, px.in_film, &px.hit);
+    px.sh = surface_at_packet(s, &px.ray, &px.hit);
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(px.emitter, l) = LANE_I(px.hit.tri, l) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, l)] : -1;
+    }
+    return px;
+}
+
+// The radiance of each lane in the film (film_sample: NaN and Inf flagged).
+void write_film(const PixelPacket* px, float3P radiance, int width, __global float4* out)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(px->in_film, l) != 0) {
+            out[LANE_I(px->y, l) * width + LANE_I(px->x, l)] = film_sample(f3p_lane(radiance, l));
+        }
+    }
+}
+#endif

@@ -154,6 +154,18 @@ float mis_weight(float a, float b)
 }
 #endif
 
+// A sample's share of the estimate: v over n_self times its pdf, weighted
+// against the other strategy (n_other samples, pdf_other) when both draw.
+float3 weighted_sample(float3 v, float n_self, float pdf, float n_other, float pdf_other)
+{
+    float a = n_self * pdf;
+#ifdef STRATEGY_MIS
+    return v * (mis_weight(a, n_other * pdf_other) / a);
+#else
+    return v / a;
+#endif
+}
+
 #ifdef DIRECT_BSDF_SAMPLES
 // One direction from the BSDF (or the cosine hemisphere), from u = (2D
 // direction, lobe choice).
@@ -272,18 +284,12 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
             }
 #ifdef STRATEGY_MIS
             float p_b = bsdf_samples > 0 ? bsdf_pdf(&b[l], point[l].n, f3p_lane(wo, l), dp[l].wi) : 0.0f;
-            float a = (float)emitter_samples * dp[l].pdf;
-            total[l] += v * (mis_weight(a, (float)bsdf_samples * p_b) / a);
 #else
-            total[l] += v / dp[l].pdf;
+            float p_b = 0.0f;
 #endif
+            total[l] += weighted_sample(v, (float)emitter_samples, dp[l].pdf, (float)bsdf_samples, p_b);
         }
     }
-#ifndef STRATEGY_MIS
-    for (int l = 0; l < PACKET_WIDTH && emitter_samples > 0; ++l) {
-        total[l] /= (float)emitter_samples;
-    }
-#endif
 #endif
 #ifdef DIRECT_BSDF_SAMPLES
     for (int i = 0; i < bsdf_samples; ++i) {
@@ -305,18 +311,12 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
 #ifdef STRATEGY_MIS
             SurfaceHit at = surface_lane(&light, l);
             float p_e = direct_emitter_pdf(s, &point[l], dp[l].wi, &at, LANE_I(hit_emitter, l));
-            float a = (float)bsdf_samples * dp[l].pdf;
-            total[l] += v * (mis_weight(a, (float)emitter_samples * p_e) / a);
 #else
-            total[l] += v / dp[l].pdf;
+            float p_e = 0.0f;
 #endif
+            total[l] += weighted_sample(v, (float)bsdf_samples, dp[l].pdf, (float)emitter_samples, p_e);
         }
     }
-#ifndef STRATEGY_MIS
-    for (int l = 0; l < PACKET_WIDTH && bsdf_samples > 0; ++l) {
-        total[l] /= (float)bsdf_samples;
-    }
-#endif
 #endif
     float3P radiance;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
@@ -328,39 +328,21 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
 __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int emitter_samples,
                             int bsdf_samples, __global float4* out)
 {
-    int x0 = get_global_id(0) * PACKET_TILE_X;
-    int y0 = get_global_id(1) * PACKET_TILE_Y;
-    if (x0 >= width || y0 >= height) {
-        return;
-    }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    intP x = x0 + LANE_IDS % PACKET_TILE_X;
-    intP y = y0 + LANE_IDS / PACKET_TILE_X;
-    intP in_film = (x < width) & (y < height);
-    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(y * width + x), (uintP)(pass));
-    RayP ray = camera_ray_packet(&cam, x, y, &sampler);
-    HitP hit;
-    packet_closest(&s, &ray, in_film, &hit);
-    SurfaceP sh = surface_at_packet(&s, &ray, &hit);
+    Sampler sampler;
+    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
     float3P radiance = f3p_splat((float3)(0.0f));
-    intP shaded;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int e = LANE_I(hit.tri, l) >= 0 ? s.shape_emitter[LANE_I(sh.shape, l)] : -1;
-        if (e >= 0) {
-            f3p_set_lane(&radiance, l, emitter_radiance(&s, e));
+        if (LANE_I(px.emitter, l) >= 0) {
+            f3p_set_lane(&radiance, l, emitter_radiance(&s, LANE_I(px.emitter, l)));
         }
-        LANE_I(shaded, l) = LANE_I(hit.tri, l) >= 0 && e < 0 ? -1 : 0;
     }
-    shaded = shaded != 0;
+    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
     if (any_lane(shaded) && s.num_emitters > 0) {
-        float3P direct = direct_radiance_packet(&s, &sh, f3p_scale(ray.dir, (floatP)(-1.0f)), shaded, &sampler,
+        float3P direct = direct_radiance_packet(&s, &px.sh, f3p_scale(px.ray.dir, (floatP)(-1.0f)), shaded, &sampler,
                                                 emitter_samples, bsdf_samples);
         radiance = f3p_select(shaded, direct, radiance);
     }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(in_film, l) != 0) {
-            out[LANE_I(y, l) * width + LANE_I(x, l)] = film_sample(f3p_lane(radiance, l));
-        }
-    }
+    write_film(&px, radiance, width, out);
 }

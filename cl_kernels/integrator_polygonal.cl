@@ -276,45 +276,14 @@ float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo
 }
 #endif
 
-// The first surface each pixel of the work-item's packet tile sees.
-typedef struct {
-    intP x, y;
-    intP in_film;
-    RayP ray;
-    HitP hit;
-    SurfaceP sh;
-    intP emitter;      // the emitter of the hit shape, -1 for none or a miss
-} PixelPacket;
-
-PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int x0, int y0, Sampler* sampler)
-{
-    PixelPacket px;
-    px.x = x0 + LANE_IDS % PACKET_TILE_X;
-    px.y = y0 + LANE_IDS / PACKET_TILE_X;
-    px.in_film = (px.x < cam->width) & (px.y < cam->height);
-    px.ray = camera_ray_packet(cam, px.x, px.y, sampler);
-    packet_closest(s, &px.ray, px.in_film, &px.hit);
-    px.sh = surface_at_packet(s, &px.ray, &px.hit);
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_I(px.emitter, l) = LANE_I(px.hit.tri, l) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, l)] : -1;
-    }
-    return px;
-}
-
 #ifndef RESIDUAL_PASS
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {
-    int x0 = get_global_id(0) * PACKET_TILE_X;
-    int y0 = get_global_id(1) * PACKET_TILE_Y;
-    if (x0 >= width || y0 >= height) {
-        return;
-    }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP((y0 + LANE_IDS / PACKET_TILE_X) * width
-                                                                     + x0 + LANE_IDS % PACKET_TILE_X), (uintP)(pass));
-    PixelPacket px = pixel_packet_hits(&s, &cam, x0, y0, &sampler);
+    Sampler sampler;
+    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
     float3P emitted = f3p_splat((float3)(0.0f));
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(px.emitter, l) >= 0) {
@@ -327,12 +296,7 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
         float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
         radiance = polygonal_radiance_packet(&s, &px.sh, wo, shaded, &sampler, samples, alpha);
     }
-    radiance = f3p_select(shaded, radiance, emitted);
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.in_film, l) != 0) {
-            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = film_sample(f3p_lane(radiance, l));
-        }
-    }
+    write_film(&px, f3p_select(shaded, radiance, emitted), width, out);
 }
 #else
 // Real-time residual pass: one estimate of the control-variate correction
@@ -352,16 +316,10 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
 __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                               float alpha, __global float4* out)
 {
-    int x0 = get_global_id(0) * PACKET_TILE_X;
-    int y0 = get_global_id(1) * PACKET_TILE_Y;
-    if (x0 >= width || y0 >= height) {
-        return;
-    }
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP((y0 + LANE_IDS / PACKET_TILE_X) * width
-                                                                     + x0 + LANE_IDS % PACKET_TILE_X), (uintP)(pass));
-    PixelPacket px = pixel_packet_hits(&s, &cam, x0, y0, &sampler);
+    Sampler sampler;
+    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(px.in_film, l) != 0) {
@@ -384,11 +342,7 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
         residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(alpha))), (floatP)(1.0f / (float)samples));
         residual = f3p_select(shaded, residual, f3p_splat((float3)(0.0f)));
     }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.in_film, l) != 0) {
-            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = film_sample(f3p_lane(residual, l));
-        }
-    }
+    write_film(&px, residual, width, out);
 #endif
 }
 #endif
