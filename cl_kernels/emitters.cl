@@ -30,6 +30,21 @@ int emitter_shape(const Scene* s, int e)
     return as_int(s->emitters[3 * e + 2].z);
 }
 
+#ifdef PACKET_TRAVERSAL
+// Ke of the emitter each lane sees, 0 elsewhere.
+float3P emitted_radiance(const Scene* s, const PixelPacket* px)
+{
+    float3P emitted = f3p_splat((float3)(0.0f));
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(px->emitter, l) >= 0) {
+            f3p_set_lane(&emitted, l, emitter_radiance(s, LANE_I(px->emitter, l)));
+        }
+    }
+    return emitted;
+}
+
+#endif
+
 #ifdef NEED_LIGHT_SAMPLES
 typedef struct {
     float3 p;

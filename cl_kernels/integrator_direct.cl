@@ -332,12 +332,7 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, i
     Camera cam = make_camera(CAMERA_ARGS);
     Sampler sampler;
     PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
-    float3P radiance = f3p_splat((float3)(0.0f));
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.emitter, l) >= 0) {
-            f3p_set_lane(&radiance, l, emitter_radiance(&s, LANE_I(px.emitter, l)));
-        }
-    }
+    float3P radiance = emitted_radiance(&s, &px);
     intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
     if (any_lane(shaded) && s.num_emitters > 0) {
         float3P direct = direct_radiance_packet(&s, &px.sh, f3p_scale(px.ray.dir, (floatP)(-1.0f)), shaded, &sampler,

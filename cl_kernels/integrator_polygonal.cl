@@ -284,12 +284,7 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
     Camera cam = make_camera(CAMERA_ARGS);
     Sampler sampler;
     PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
-    float3P emitted = f3p_splat((float3)(0.0f));
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.emitter, l) >= 0) {
-            f3p_set_lane(&emitted, l, emitter_radiance(&s, LANE_I(px.emitter, l)));
-        }
-    }
+    float3P emitted = emitted_radiance(&s, &px);
     intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
     float3P radiance = f3p_splat((float3)(0.0f));
     if (any_lane(shaded)) {
