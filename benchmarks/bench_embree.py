@@ -9,7 +9,7 @@ in the same run; median of several runs.
         [--width 600 --height 400] [--json out.json]
 
 Meshes: the Veach scene (course file) and a generated bumpy torus of about
-one million triangles.  Rays, in pixel order: camera rays of a pinhole
+one million triangles.  Rays, in 4x4 pixel tiles (the renderer's packets): camera rays of a pinhole
 camera over the whole film (coherent, closest hit); from every hit point one
 shadow ray towards a random point of a light box above the scene, with tmax
 = distance (coherent origins, any hit); and one diffuse bounce per hit, a
@@ -236,6 +236,8 @@ def camera_rays(lo, hi, width, height, eye=None, at=None, fov=35.0):
     sy = (1 - 2 * (ys + 0.5) / height) * half
     d = forward + sx[..., None] * right + sy[..., None] * up
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    # In 4x4 pixel tiles, the order in which the renderer's packets take them.
+    d = d.reshape(height // 4, 4, width // 4, 4, 3).transpose(0, 2, 1, 3, 4)
     d = d.reshape(-1, 3).astype(np.float32)
     o = np.broadcast_to(eye.astype(np.float32), d.shape).copy()
     return o, d
