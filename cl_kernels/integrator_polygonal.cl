@@ -123,7 +123,8 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     return ls;
 }
 
-intP light_sample_counts(const LightSampleP* ls)
+// The lanes whose sample has a non-zero g: only those trace a shadow ray.
+intP light_sample_nonzero(const LightSampleP* ls)
 {
     return (ls->g.x > 0.0f) | (ls->g.y > 0.0f) | (ls->g.z > 0.0f);
 }
@@ -173,9 +174,9 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
         LightSampleP ls = polygonal_light_sample_packet(s, sh, b, wo, shaded, &sampler);
         float3P h = ls.g;
 #ifdef TRACE_SHADOWS
-        intP counts = light_sample_counts(&ls);
-        if (any_lane(counts)) {
-            h = f3p_scale(ls.g, light_visibility_packet(s, sh, &ls, counts));
+        intP nonzero = light_sample_nonzero(&ls);
+        if (any_lane(nonzero)) {
+            h = f3p_scale(ls.g, light_visibility_packet(s, sh, &ls, nonzero));
         }
 #endif
         sums.h = f3p_add(sums.h, h);
