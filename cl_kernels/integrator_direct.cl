@@ -190,19 +190,18 @@ DirectProposal direct_bsdf_proposal(const SurfaceHit* sh, const Bsdf* b, float3 
 }
 #endif
 
-// The proposals of one sample index on every lane, traced as packets: what
-// each lane's ray reaches.  *value: Ke f cos of the emitter reached (0 if
+// The proposals of one sample index on every lane (from the shading points
+// `point`, one per lane), traced as packets: what each lane's ray reaches.  *value: Ke f cos of the emitter reached (0 if
 // none), *hit_emitter the emitter that a first-hit ray found (-1 if none),
 // *light the point it hit there (for the MIS pdf).
-void trace_proposals(const Scene* s, const SurfaceP* sh, const DirectProposal* dp, float3P* value,
+void trace_proposals(const Scene* s, const SurfaceHit* point, const DirectProposal* dp, float3P* value,
                      intP* hit_emitter, SurfaceP* light)
 {
     float3P wi, origin, to_point;
     floatP dist;
     intP shadow_lanes, first_hit_lanes;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        SurfaceHit one = surface_lane(sh, l);
-        float3 o = offset_origin(&one, dp[l].wi);
+        float3 o = offset_origin(&point[l], dp[l].wi);
         float3 d = dp[l].point - o;
         float length_d = length(d);
         f3p_set_lane(&origin, l, o);
@@ -276,7 +275,7 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
                 ? direct_emitter_proposal(s, &point[l], &b[l], f3p_lane(wo, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)))
                 : direct_proposal_none();
         }
-        trace_proposals(s, sh, dp, &value, &hit_emitter, &light);
+        trace_proposals(s, point, dp, &value, &hit_emitter, &light);
         for (int l = 0; l < PACKET_WIDTH; ++l) {
             float3 v = f3p_lane(value, l);
             if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
@@ -302,7 +301,7 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
             dp[l] = LANE_I(shaded, l) != 0 ? direct_bsdf_proposal(&point[l], &b[l], f3p_lane(wo, l), u)
                                            : direct_proposal_none();
         }
-        trace_proposals(s, sh, dp, &value, &hit_emitter, &light);
+        trace_proposals(s, point, dp, &value, &hit_emitter, &light);
         for (int l = 0; l < PACKET_WIDTH; ++l) {
             float3 v = f3p_lane(value, l);
             if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
