@@ -5,6 +5,9 @@
 //   [2] = (Ke, specular sampling weight Ls / (Ld + Ls))
 // where scale = 0.99 / max_channel(Kd + Ks) when that exceeds 1 (TinyRender).
 
+#include "common.h"
+#include_if NEED_BSDF_SAMPLING "sampling.cl"
+
 typedef struct {
     float3 kd;
     float3 ks;

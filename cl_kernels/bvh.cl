@@ -1,6 +1,8 @@
 // Rays and BVH traversal.  Triangles are reordered on the host so that every
 // leaf references a contiguous range.
 
+#include "common.h"
+
 // PoCL calls fmin, fmax, fabs and shuffle as functions and then leaves the
 // whole kernel scalar (docs/performance.md); the traversal uses plain
 // comparisons instead.  They propagate NaN differently from fmin, so the

@@ -5,6 +5,8 @@
 // one light sample index are coherent, and a node is visited when any
 // active lane enters it.
 
+#include "bvh.cl"
+
 typedef struct {
     floatP x, y, z;
 } float3P;

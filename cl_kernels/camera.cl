@@ -3,6 +3,10 @@
 // tan(fov / 2) (times the aspect ratio for right), so that the raster camera
 // of the real-time mode can use the very same numbers.
 
+#include "common.h"
+#include_if PACKET_TRAVERSAL "sampler.cl"
+#include_if PACKET_TRAVERSAL "bvh_packet.cl"
+
 typedef struct {
     float3 origin;
     float3 forward;
@@ -42,10 +46,6 @@ RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
     return make_ray_packet(f3p_splat(c->origin), dir, (floatP)(0.0f), (floatP)(INFINITY));
 }
 #endif
-
-#define CAMERA_PARAMS float4 cam_origin, float4 cam_forward, float4 cam_right, float4 cam_up, \
-    int width, int height
-#define CAMERA_ARGS cam_origin, cam_forward, cam_right, cam_up, width, height
 
 #ifdef PACKET_TRAVERSAL
 // The first surface each pixel of the work-item's packet tile sees (lane l

@@ -1,6 +1,7 @@
 // Shared definitions for every clrender kernel program.  The host assembles a
-// program by concatenating the kernel files a scene needs, after a block of
-// feature #defines (see host/clrender/runtime/opencl.py, assemble).
+// program from its entry file, each file #including what it needs, after a
+// block of feature #defines (host/clrender/runtime/opencl.py, assemble;
+// the features: host/clrender/runtime/features.py).
 
 #define INV_TWO_PI_F (0.5f * M_1_PI_F)
 
@@ -76,54 +77,10 @@ bool any_lane(intP mask)
 }
 
 // Scene geometry and materials on the device (see host/clrender/runtime/device_scene.py
-// for the layouts).
-#define SCENE_PARAMS \
-    __global const float4* bvh_nodes, \
-    __global const float4* tri_verts, \
-    __global const float4* tri_normals, \
-    __global const int* tri_shape, \
-    __global const int* shape_material, \
-    __global const int* shape_emitter, \
-    __global const float4* materials, \
-    __global const float4* emitter_tris, \
-    __global const float* emitter_tri_cdf, \
-    __global const float4* emitters, \
-    int num_emitters
-
-#define SCENE_ARGS \
-    bvh_nodes, tri_verts, tri_normals, tri_shape, shape_material, shape_emitter, \
-    materials, emitter_tris, emitter_tri_cdf, emitters, num_emitters
-
-typedef struct {
-    __global const float4* bvh_nodes;
-    __global const float4* tri_verts;
-    __global const float4* tri_normals;
-    __global const int* tri_shape;
-    __global const int* shape_material;
-    __global const int* shape_emitter;
-    __global const float4* materials;
-    __global const float4* emitter_tris;
-    __global const float* emitter_tri_cdf;
-    __global const float4* emitters;
-    int num_emitters;
-} Scene;
-
-Scene make_scene(SCENE_PARAMS)
-{
-    Scene s;
-    s.bvh_nodes = bvh_nodes;
-    s.tri_verts = tri_verts;
-    s.tri_normals = tri_normals;
-    s.tri_shape = tri_shape;
-    s.shape_material = shape_material;
-    s.shape_emitter = shape_emitter;
-    s.materials = materials;
-    s.emitter_tris = emitter_tris;
-    s.emitter_tri_cdf = emitter_tri_cdf;
-    s.emitters = emitters;
-    s.num_emitters = num_emitters;
-    return s;
-}
+// for the layouts): SCENE_PARAMS / SCENE_ARGS, the Scene struct and make_scene,
+// and CAMERA_PARAMS / CAMERA_ARGS, generated from the host's one list of the
+// kernels' arguments (host/clrender/runtime/kernel_args.py).
+#include "kernel_args.h"
 
 // What a kernel writes for a pixel: the radiance in xyz, w = 0; a NaN or Inf
 // sample never reaches the film but is reported, not hidden: it is written as

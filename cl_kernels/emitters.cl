@@ -5,6 +5,10 @@
 //   emitter_tris[4t .. 4t+3] = (v0, as_float(emitter)), (v1 - v0), (v2 - v1), (unit normal, area)
 // Triangle windings are counter-clockwise around the emitting normal.
 
+#include "common.h"
+#include_if EMITTER_AREA_SAMPLING "sampling.cl"
+#include_if PACKET_TRAVERSAL "camera.cl"
+
 float3 emitter_radiance(const Scene* s, int e)
 {
     return s->emitters[3 * e].xyz;
@@ -45,7 +49,7 @@ float3P emitted_radiance(const Scene* s, const PixelPacket* px)
 
 #endif
 
-#ifdef NEED_LIGHT_SAMPLES
+#ifdef EMITTER_AREA_SAMPLING
 typedef struct {
     float3 p;
     float3 n;

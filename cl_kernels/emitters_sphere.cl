@@ -3,6 +3,9 @@
 // aabb.max.x - center.x) that the host stores in emitters[3e + 1]; the
 // shape's mesh is what rays hit.  Needs sampling.cl.
 
+#include "sampling.cl"
+#include "emitters.cl"
+
 bool emitter_is_sphere(const Scene* s, int e)
 {
     return as_int(s->emitters[3 * e + 2].w) != 0;

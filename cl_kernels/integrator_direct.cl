@@ -17,6 +17,13 @@
 // light samples, DIM_BSDF on for the BSDF samples, each kind of inner sample
 // on consecutive sample indices (sampler_inner), so that mis with one count
 // at 0 draws exactly the samples of the matching single-strategy estimator.
+
+#include "camera.cl"
+#include "sampling.cl"
+#include "bsdf.cl"
+#include "emitters.cl"
+#include_if HAS_SPHERE_EMITTERS "emitters_sphere.cl"
+
 #define DIM_EMITTER 1u
 #define DIM_BSDF 2u
 

@@ -1,11 +1,20 @@
-// type = "polygonal": one of METHOD_ANALYTIC, METHOD_AREA, METHOD_CONTROL_VARIATES,
-// METHOD_RATIO is defined by the host, or RESIDUAL_PASS for the real-time
-// mode's residual kernel.  A work-item renders a packet of
+// type = "polygonal": what every estimator of polygonal lights shares (the
+// material, light samples and their sums, in packets) and the kernel
+// render_polygonal.  Each estimator defines polygonal_estimate in its own
+// file, cl_kernels/estimators/polygonal_*.cl, the entry file of its program;
+// the real-time residual kernel (estimators/polygonal_residual.cl,
+// RESIDUAL_PASS) takes the same light sample sums.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
 // arithmetic; per-lane scalar code remains for the choice of light point,
 // the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
 // and the spherical-triangle sampling.
+
+#include "camera.cl"
+#include_if NEED_LIGHT_SAMPLES "sampling.cl"
+#include "bsdf.cl"
+#include "emitters.cl"
+#include "polygonal_lights.cl"
 
 #if defined(GLOSSY_LTC) && PACKET_WIDTH != 1
 #error "glossyAnalytic = ltc renders one pixel per work-item"
@@ -188,96 +197,14 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
 }
 #endif  // NEED_LIGHT_SAMPLES
 
-#ifdef ALPHA_AUTO
-// Regression-optimal alpha = Cov(h, g) / Var(g) from one set of samples,
-// clamped to [0, 1] (with few samples the estimate has heavy tails, and
-// V in {0, 1} puts the optimum there in all but contrived cases); 1 when the
-// set is too small to estimate a variance.
-floatP regression_alpha_channel(floatP h, floatP g, floatP hg, floatP gg, int count)
-{
-    float n = (float)count;
-    floatP var_g = gg - g * g / n;
-    floatP cov = hg - h * g / n;
-    floatP a = cov / var_g;
-    a = a < 0.0f ? (floatP)(0.0f) : (a > 1.0f ? (floatP)(1.0f) : a);
-    return var_g > 1e-12f * gg ? a : (floatP)(1.0f);
-}
-
-float3P regression_alpha(const SampleSumsP* sums)
-{
-    if (sums->n <= 1) {
-        return f3p_splat((float3)(1.0f));
-    }
-    return f3p(regression_alpha_channel(sums->h.x, sums->g.x, sums->hg.x, sums->gg.x, sums->n),
-               regression_alpha_channel(sums->h.y, sums->g.y, sums->hg.y, sums->gg.y, sums->n),
-               regression_alpha_channel(sums->h.z, sums->g.z, sums->hg.z, sums->gg.z, sums->n));
-}
-
-// alpha G + <h - alpha g> with the alpha of the other half (f3p form of
-// one half's corrected estimate).
-float3P corrected_half(float3P alpha, float3P G, const SampleSumsP* part)
-{
-    float inv_n = 1.0f / (float)part->n;
-    return f3p_add(f3p_mul(alpha, G), f3p_scale(f3p_sub(part->h, f3p_mul(alpha, part->g)), (floatP)(inv_n)));
-}
-
-// Control variates with alpha estimated by cross-fitting: the samples are
-// two halves on independently scrambled dimensions, and each half is
-// corrected with the alpha of the other.  alpha and the sums it multiplies
-// are then independent, so the estimate is unbiased (docs/sampling.md).
-float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
-                              const Sampler* camera, int samples, float3P G)
-{
-    int n_a = samples / 2;
-    int n_b = samples - n_a;
-    if (n_a == 0) {
-        SampleSumsP all = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_b, DIM_LIGHT);
-        return corrected_half(f3p_splat((float3)(1.0f)), G, &all);
-    }
-    SampleSumsP first = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_a, DIM_LIGHT);
-    SampleSumsP second = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, n_b,
-                                                      DIM_LIGHT_SECOND_HALF);
-    float3P a_first = regression_alpha(&first), a_second = regression_alpha(&second);
-    float3P corrected_first = corrected_half(a_second, G, &first);
-    float3P corrected_second = corrected_half(a_first, G, &second);
-    return f3p_scale(f3p_add(f3p_scale(corrected_first, (floatP)((float)n_a)),
-                             f3p_scale(corrected_second, (floatP)((float)n_b))),
-                     (floatP)(1.0f / (float)samples));
-}
-#endif
-
 #ifndef RESIDUAL_PASS
-float3P polygonal_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded,
-                                  const Sampler* camera, int samples, float alpha)
-{
-    BsdfP b = bsdf_of_packet(s, sh->shape);
-#if defined(METHOD_ANALYTIC)
-    return polygonal_analytic_packet(s, &b, sh, wo, shaded);
-#elif defined(METHOD_AREA)
-    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
-    return f3p_scale(sums.h, (floatP)(1.0f / (float)samples));
-#elif defined(METHOD_CONTROL_VARIATES)
-    float3P G = polygonal_analytic_packet(s, &b, sh, wo, shaded);
-#ifdef ALPHA_AUTO
-    return control_variates_auto(s, sh, &b, wo, shaded, camera, samples, G);
-#else
-    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
-    float3P residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(alpha))), (floatP)(1.0f / (float)samples));
-    return f3p_add(f3p_scale(G, (floatP)(alpha)), residual);
-#endif
-#elif defined(METHOD_RATIO)
-    // Heitz et al. 2018: G * sum(h/p) / sum(g/p) with the same samples.
-    float3P G = polygonal_analytic_packet(s, &b, sh, wo, shaded);
-    SampleSumsP sums = polygonal_sample_sums_packet(s, sh, &b, wo, shaded, camera, samples, DIM_LIGHT);
-    float3P ratio = f3p(sums.g.x > 0.0f ? sums.h.x / sums.g.x : (floatP)(1.0f),
-                        sums.g.y > 0.0f ? sums.h.y / sums.g.y : (floatP)(1.0f),
-                        sums.g.z > 0.0f ? sums.h.z / sums.g.z : (floatP)(1.0f));
-    return f3p_mul(G, ratio);
-#endif
-}
-#endif
+// The estimate of every shaded lane.  Each estimator of polygonal lights
+// defines it in its own file, cl_kernels/estimators/polygonal_*.cl, which
+// includes this one and is the entry file of its program (its registry
+// entry: host/clrender/integrators/registry.py).
+float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+                           const Sampler* camera, int samples, float alpha);
 
-#ifndef RESIDUAL_PASS
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {
@@ -290,55 +217,9 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass
     float3P radiance = f3p_splat((float3)(0.0f));
     if (any_lane(shaded)) {
         float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
-        radiance = polygonal_radiance_packet(&s, &px.sh, wo, shaded, &sampler, samples, alpha);
+        BsdfP b = bsdf_of_packet(&s, px.sh.shape);
+        radiance = polygonal_estimate(&s, &px.sh, &b, wo, shaded, &sampler, samples, alpha);
     }
     write_film(&px, f3p_select(shaded, radiance, emitted), width, out);
-}
-#else
-// Real-time residual pass: one estimate of the control-variate correction
-// <h - alpha g> per pixel (the sums the offline controlVariates method adds
-// to alpha G), for the raster pass of the real-time mode to add to its
-// alpha G.  Same arguments as render_polygonal.  The host leaves
-// PIXEL_JITTER undefined so that the rays go through pixel centers, where
-// the raster pass shades its fragments.  Emitters and misses get 0: the
-// raster pass shows them exactly.  For bonus = true scenes with a Phong
-// material the host defines BONUS and HAS_PHONG (as the offline integrator
-// does), so h and g use the full Phong BSDF, as the glossy raster pass shades G.
-//
-// RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit
-// shape (-1 on a miss) instead, to check that ray (x, y) hits the point that
-// fragment (x, y) shades; RESIDUAL_DEBUG_NORMAL the geometric normal facing
-// the camera (0 on a miss), to find creases.
-__kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
-                              float alpha, __global float4* out)
-{
-    Scene s = make_scene(SCENE_ARGS);
-    Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler;
-    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
-#if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.in_film, l) != 0) {
-            bool found = LANE_I(px.hit.tri, l) >= 0;
-#ifdef RESIDUAL_DEBUG_POSITION
-            float3 v = found ? f3p_lane(px.sh.p, l) : (float3)(0.0f);
-#else
-            float3 v = found ? f3p_lane(px.sh.ng, l) : (float3)(0.0f);
-#endif
-            out[LANE_I(px.y, l) * width + LANE_I(px.x, l)] = (float4)(v, found ? (float)LANE_I(px.sh.shape, l) : -1.0f);
-        }
-    }
-#else
-    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
-    float3P residual = f3p_splat((float3)(0.0f));
-    if (any_lane(shaded)) {
-        BsdfP b = bsdf_of_packet(&s, px.sh.shape);
-        float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
-        SampleSumsP sums = polygonal_sample_sums_packet(&s, &px.sh, &b, wo, shaded, &sampler, samples, DIM_LIGHT);
-        residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(alpha))), (floatP)(1.0f / (float)samples));
-        residual = f3p_select(shaded, residual, f3p_splat((float3)(0.0f)));
-    }
-    write_film(&px, residual, width, out);
-#endif
 }
 #endif

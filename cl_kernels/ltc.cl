@@ -17,6 +17,10 @@
 // of LTC_SIZE texels over u = x / (x + y), x = sqrt(1 - cos_view),
 // y = sqrt(cos_view): dense at grazing views), then here linearly in u.
 
+#include "common.h"
+#include_if NEED_LIGHT_SAMPLES "sampling.cl"
+#include_if NEED_ANALYTIC "polygon.cl"
+
 __constant float ltc_exponents[LTC_ROWS] = LTC_EXPONENTS;
 __constant float4 ltc_table[LTC_ROWS * LTC_SIZE] = LTC_TABLE;
 

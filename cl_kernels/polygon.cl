@@ -2,6 +2,8 @@
 // shared/polygon_forms.h (where the formulas are, once for OpenCL and GLSL),
 // then the form factor of a whole emitter of the scene's buffers.
 
+#include_if NEED_ANALYTIC "common.h"
+
 #define FLOAT2(x, y) ((float2)((x), (y)))
 #define FLOAT3(x, y, z) ((float3)((x), (y), (z)))
 #define TO_FLOAT(x) ((float)(x))

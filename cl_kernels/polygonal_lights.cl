@@ -11,6 +11,15 @@
 // (ltc_lobe_sums): light sampling suits broad lobes under small lights,
 // proxy sampling narrow lobes under large ones.
 
+#include "sampler.cl"
+#include "bvh.cl"
+#include_if NEED_LIGHT_SAMPLES "sampling.cl"
+#include "bsdf.cl"
+#include "emitters.cl"
+#include_if NEED_ANALYTIC "polygon.cl"
+#include_if GLOSSY_LTC "ltc.cl"
+#include_if NEED_ANALYTIC && BONUS && !GLOSSY_LTC "polygon_phong.cl"
+
 float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
 #if defined(BONUS) && !defined(GLOSSY_LTC)

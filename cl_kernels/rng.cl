@@ -3,6 +3,8 @@
 // (dimension, sample index), so every draw is reproducible and no state is
 // stored between launches.
 
+#include "common.h"
+
 // One round on every lane of a packet: counter (c0, c1, c2, c3), key (k0, k1).
 void philox_round(uintP* c0, uintP* c1, uintP* c2, uintP* c3, uintP k0, uintP k1)
 {

@@ -13,6 +13,9 @@
 // Sample indices are 32-bit: the host refuses renders that would exceed 2^32
 // (host/clrender/integrators/base.py, check_sample_indices).
 
+#include "common.h"
+#include_if SAMPLER_INDEPENDENT "rng.cl"
+
 #ifdef SAMPLER_SOBOL
 uintP reverse_bits32(uintP x)
 {

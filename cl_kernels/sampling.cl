@@ -1,6 +1,8 @@
 // Sampling routines as pure functions, each with its pdf beside it
 // (solid-angle pdfs unless the name says area).
 
+#include "common.h"
+
 // Uniform point on a triangle: barycentrics (b1, b2) of vertices 1 and 2.
 // The square-root warp of Turk 1990; pdf 1 / area.
 float2 sample_triangle_barycentrics(float2 u)

@@ -14,12 +14,13 @@ import pytest
 from scipy.stats import chi2
 
 from clrender.runtime.device_scene import HostArrays
+from clrender.runtime.kernel_args import SCENE
 from clrender.scene.loader import load_description
 
 import cltest
 
 FILES = ["common.h", "sampler.cl", "sampling.cl", "bsdf.cl", "emitters.cl", "emitters_sphere.cl"]
-DEFINES = {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "NEED_LIGHT_SAMPLES": 1}
+DEFINES = {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "EMITTER_AREA_SAMPLING": 1}
 P_MIN = 1e-4          # fixed seeds: a deterministic pass/fail at this level
 N = 120_000
 
@@ -479,8 +480,8 @@ def test_emitter_area_sampling(prog, tmp_path, emitter, draw):
     desc = load_description(tmp_path / "m.toml")
     arrays = HostArrays(desc)
     program, context, queue = prog
-    scene_args = [cltest.to_device(context, getattr(arrays, name)) for name in HostArrays.NAMES]
-    scene_args.append(arrays.num_emitters)
+    scene_args = SCENE.values(**{p.name: cltest.to_device(context, getattr(arrays, p.name)) if p.is_buffer
+                                 else getattr(arrays, p.name) for p in SCENE})
     u = draw(51 + emitter)
     out = np.empty((2 * N, 4), np.float32)
     out_buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, out.nbytes)

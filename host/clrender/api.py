@@ -101,7 +101,7 @@ class Scene:
         if self.integrator.packets:
             defines["PACKET_WIDTH"] = self.packet_width
             defines["PACKET_TILE_X"] = self.packet_tile[0]
-        return opencl.assemble(self.integrator.files(), defines)
+        return opencl.assemble(self.integrator.entry_file(), defines)
 
     @property
     def packet_tile(self):

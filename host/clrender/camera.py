@@ -28,6 +28,8 @@ def camera_vectors(camera, width, height, origin):
 
 
 def camera_args(camera, width, height, origin):
-    vectors = camera_vectors(camera, width, height, origin)
-    args = [np.array([*v, 0.0], dtype=np.float32) for v in vectors]
-    return args + [np.int32(width), np.int32(height)]
+    """The kernels' camera arguments (runtime/kernel_args.py, CAMERA)."""
+    from .runtime.kernel_args import CAMERA
+    eye, forward, right, up = camera_vectors(camera, width, height, origin)
+    return CAMERA.values(cam_origin=eye, cam_forward=forward, cam_right=right, cam_up=up,
+                         width=width, height=height)

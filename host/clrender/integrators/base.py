@@ -1,19 +1,13 @@
-"""What every integrator tells the host: the kernel files it needs, the
-feature defines for this scene, and how many passes to launch."""
-
-import numpy as np
+"""What every integrator tells the host: the entry file of its program
+(its estimator's, integrators/registry.py), the feature defines for this
+scene, its kernel's own parameters and how many passes to launch."""
 
 from ..errors import ClrenderError
+from ..runtime.kernel_args import ParamList
+from . import registry
 
-SAMPLER_FILES = {"sobol": ["sampler.cl"], "independent": ["rng.cl", "sampler.cl"]}
 SAMPLER_DEFINES = {"sobol": "SAMPLER_SOBOL", "independent": "SAMPLER_INDEPENDENT"}
 MAX_SAMPLE_INDEX = 2 ** 32   # sample indices are 32-bit in the kernels (sampler.cl)
-
-
-def base_files(sampler, packets=False):
-    """common.h, the sampler, the BVH (and its packet traversal) and the
-    camera: what every program starts with."""
-    return ["common.h"] + SAMPLER_FILES[sampler] + ["bvh.cl"] + (["bvh_packet.cl"] if packets else []) + ["camera.cl"]
 
 
 def sampler_defines(sampler):
@@ -31,6 +25,10 @@ def check_sample_indices(last_pass, inner_samples, path=None):
 
 class Integrator:
     kernel_name = None
+    # The renderer key naming the estimator (its registry entry).
+    estimator_key = None
+    # The kernel's parameters after (seed, pass), before the film (runtime/kernel_args.py).
+    params = ParamList()
     # Whether the kernel renders a packet of PACKET_WIDTH pixels per work-item.
     packets = False
     # The widest packet the program supports (None: the device's width).
@@ -40,11 +38,14 @@ class Integrator:
         self.desc = desc
         self.renderer = desc.renderer
 
-    def files(self):
-        raise NotImplementedError
+    @property
+    def estimator(self):
+        """The registry entry of the estimator the scene chose."""
+        return registry.lookup(self.renderer["type"], self.renderer[self.estimator_key])
 
-    def base_files(self):
-        return base_files(self.renderer["sampler"], self.packets)
+    def entry_file(self):
+        """The program's entry file under cl_kernels/: it #includes the rest."""
+        return self.estimator.kernel_file
 
     def defines(self):
         """Feature switches; each one compiles in code the scene needs."""
@@ -67,13 +68,9 @@ class Integrator:
         check_sample_indices(last_pass, self.inner_samples(), self.desc.path)
 
     def extra_args(self):
-        """Kernel arguments after (seed, pass) and before the output buffer."""
-        return []
+        """The values of `params`, each in its OpenCL type."""
+        return self.params.values()
 
     @property
     def has_phong(self):
         return any(m.is_phong for m in self.desc.materials if not m.is_emitter)
-
-
-def scalar_args(*values):
-    return [np.int32(v) if isinstance(v, (int, np.integer)) else np.float32(v) for v in values]

@@ -10,21 +10,14 @@ samplingStrategy picks the estimator (see docs/direct.md):
 """
 
 from ..errors import ClrenderError
-from .base import Integrator, scalar_args
-
-STRATEGY_DEFINES = {
-    "area": "STRATEGY_AREA",
-    "solidAngle": "STRATEGY_SOLID_ANGLE",
-    "cosineHemisphere": "STRATEGY_COSINE",
-    "bsdf": "STRATEGY_BSDF",
-    "mis": "STRATEGY_MIS",
-}
-EMITTER_STRATEGIES = ("area", "solidAngle", "mis")
-BSDF_STRATEGIES = ("cosineHemisphere", "bsdf", "mis")
+from ..runtime.kernel_args import Param, ParamList
+from .base import Integrator
 
 
 class DirectIntegrator(Integrator):
     kernel_name = "render_direct"
+    estimator_key = "samplingStrategy"
+    params = ParamList(Param("emitter_samples", "int"), Param("bsdf_samples", "int"))
     packets = True
 
     def __init__(self, desc):
@@ -52,7 +45,7 @@ class DirectIntegrator(Integrator):
 
     @property
     def samples_emitters(self):
-        return self.strategy in EMITTER_STRATEGIES
+        return self.estimator.samples_emitters
 
     @property
     def has_sphere_emitters(self):
@@ -62,27 +55,16 @@ class DirectIntegrator(Integrator):
     def has_mesh_emitters(self):
         return any(not e.is_sphere for e in self.desc.emitters)
 
-    def files(self):
-        files = self.base_files() + ["sampling.cl", "bsdf.cl", "emitters.cl"]
-        # MIS needs the cone pdf of a BSDF ray that hits a sphere light.
-        if self.samples_emitters and self.has_sphere_emitters:
-            files.append("emitters_sphere.cl")
-        return files + ["integrator_direct.cl"]
-
     def defines(self):
         defines = super().defines()
-        defines[STRATEGY_DEFINES[self.strategy]] = 1
+        defines[self.estimator.define] = 1
         if self.has_phong:
             defines["HAS_PHONG"] = 1
-        if self.strategy in ("bsdf", "mis"):
-            defines["NEED_BSDF_SAMPLING"] = 1
         if self.samples_emitters:
             if self.has_sphere_emitters:
                 defines["HAS_SPHERE_EMITTERS"] = 1
             if self.has_mesh_emitters:
                 defines["HAS_MESH_EMITTERS"] = 1
-                defines["NEED_LIGHT_SAMPLES"] = 1
-                defines["NEED_OCCLUSION"] = 1
         if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1
         return defines
@@ -91,7 +73,7 @@ class DirectIntegrator(Integrator):
         counts = []
         if self.samples_emitters:
             counts.append(f"{self.renderer['emitterSamples']} emitter")
-        if self.strategy in BSDF_STRATEGIES:
+        if self.estimator.samples_bsdf:
             counts.append(f"{self.renderer['bsdfSamples']} BSDF")
         heuristic = f" ({self.renderer['misHeuristic']} heuristic)" if self.strategy == "mis" else ""
         return (f"direct, samplingStrategy {self.strategy}{heuristic}, "
@@ -101,4 +83,5 @@ class DirectIntegrator(Integrator):
         return max(self.renderer["emitterSamples"], self.renderer["bsdfSamples"], 1)
 
     def extra_args(self):
-        return scalar_args(self.renderer["emitterSamples"], self.renderer["bsdfSamples"])
+        return self.params.values(emitter_samples=self.renderer["emitterSamples"],
+                                  bsdf_samples=self.renderer["bsdfSamples"])

@@ -1,18 +1,18 @@
-"""type = "polygonal": polygonal area lights (TinyRender assignment 4, extended)."""
+"""type = "polygonal": polygonal area lights (TinyRender assignment 4, extended).
+
+renderer.method picks the estimator: its registry entry (registry.py) names
+its kernel file, the program's entry (cl_kernels/estimators/polygonal_*.cl),
+and the features it compiles in."""
 
 from ..errors import ClrenderError
-from .base import Integrator, scalar_args
-
-METHOD_DEFINES = {
-    "analytic": "METHOD_ANALYTIC",
-    "area": "METHOD_AREA",
-    "controlVariates": "METHOD_CONTROL_VARIATES",
-    "ratio": "METHOD_RATIO",
-}
+from ..runtime.kernel_args import Param, ParamList
+from .base import Integrator
 
 
 class PolygonalIntegrator(Integrator):
     kernel_name = "render_polygonal"
+    estimator_key = "method"
+    params = ParamList(Param("samples", "int"), Param("alpha", "float"))
     packets = True
 
     def __init__(self, desc):
@@ -33,12 +33,12 @@ class PolygonalIntegrator(Integrator):
 
     @property
     def monte_carlo(self):
-        return self.method != "analytic"
+        return not self.estimator.closed_form
 
     @property
     def shadowed(self):
-        return self.method in ("controlVariates", "ratio") or (
-            self.method == "area" and self.renderer["traceShadows"])
+        return self.estimator.always_shadowed or (
+            "traceShadows" in self.estimator.keys and self.renderer["traceShadows"])
 
     @property
     def bonus(self):
@@ -49,41 +49,23 @@ class PolygonalIntegrator(Integrator):
         """The lobe's closed form by its LTC proxy (glossyAnalytic = "ltc"):
         G and the control variate g by the proxy, h by the true lobe."""
         from ..realtime.ltc import glossy_analytic
-        return self.bonus and self.method != "area" and glossy_analytic(self.desc, realtime=False) == "ltc"
+        return (self.bonus and "NEED_ANALYTIC" in self.estimator.features
+                and glossy_analytic(self.desc, realtime=False) == "ltc")
 
     @property
     def max_packet_width(self):
         """The LTC proxy's lobe samples are scalar code: one pixel wide."""
         return 1 if self.ltc else None
 
-    def files(self):
-        files = self.base_files()
-        if self.monte_carlo:
-            files.append("sampling.cl")
-        files += ["bsdf.cl", "emitters.cl"]
-        if self.method != "area":
-            files.append("polygon.cl")
-            if self.ltc:
-                files.append("ltc.cl")
-            elif self.bonus:
-                files.append("polygon_phong.cl")
-        return files + ["polygonal_lights.cl", "integrator_polygonal.cl"]
-
     def defines(self):
         defines = super().defines()
-        defines[METHOD_DEFINES[self.method]] = 1
-        if self.method != "area":
-            defines["NEED_ANALYTIC"] = 1
-        if self.monte_carlo:
-            defines["NEED_LIGHT_SAMPLES"] = 1
-            if self.renderer["lightSampling"] == "solidAngle":
-                defines["LIGHT_SOLID_ANGLE"] = 1
+        defines.update(dict.fromkeys(self.estimator.features, 1))
+        if self.renderer["lightSampling"] == "solidAngle" and "lightSampling" in self.estimator.keys:
+            defines["LIGHT_SOLID_ANGLE"] = 1
         if self.shadowed:
-            defines["NEED_OCCLUSION"] = 1
             defines["TRACE_SHADOWS"] = 1
         if self.bonus:
             defines["BONUS"] = 1
-            defines["HAS_PHONG"] = 1
         if self.ltc:
             from ..realtime.ltc import cl_defines
             defines.update(cl_defines(self.desc))
@@ -94,12 +76,11 @@ class PolygonalIntegrator(Integrator):
     def summary(self):
         parts = [f"polygonal, method {self.method}"]
         if self.monte_carlo:
-            key = "emitterSamples" if self.method == "area" else "visSamples"
-            parts.append(f"{self.samples()} light samples per camera sample ({key}), "
+            parts.append(f"{self.samples()} light samples per camera sample ({self.estimator.samples_key}), "
                          f"lightSampling {self.renderer['lightSampling']}")
         if self.shadowed:
             parts.append("shadows traced")
-        elif self.method == "area":
+        elif "traceShadows" in self.estimator.keys:
             parts.append("no shadows (traceShadows = false)")
         else:
             parts.append("no shadows (closed form)")
@@ -110,13 +91,12 @@ class PolygonalIntegrator(Integrator):
         return ", ".join(parts)
 
     def samples(self):
-        if self.method == "area":
-            return self.renderer["emitterSamples"]
-        return self.renderer["visSamples"]
+        key = self.estimator.samples_key
+        return self.renderer[key] if key else 0
 
     def inner_samples(self):
         return max(self.samples(), 1)
 
     def extra_args(self):
         alpha = self.renderer["alpha"]
-        return scalar_args(max(self.samples(), 1), 1.0 if alpha == "auto" else alpha)
+        return self.params.values(samples=max(self.samples(), 1), alpha=1.0 if alpha == "auto" else alpha)

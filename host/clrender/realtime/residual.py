@@ -1,6 +1,6 @@
 """The ray-traced half of the hybrid: 1-spp launches of render_residual
-(cl_kernels/integrator_polygonal.cl, RESIDUAL_PASS: the offline integrator's
-packets and light sample sums) estimating <h - alpha g> per pixel, their
+(cl_kernels/estimators/polygonal_residual.cl, the registry's "residual"
+entry: the offline integrator's packets and light sample sums) estimating <h - alpha g> per pixel, their
 exact running mean, and a worker thread that keeps the launches off the
 window's event loop.
 
@@ -16,19 +16,16 @@ import time
 import numpy as np
 
 from ..camera import camera_args
-from ..integrators.base import base_files, check_sample_indices, sampler_defines, scalar_args
+from ..integrators.base import check_sample_indices, sampler_defines
+from ..integrators.polygonal import PolygonalIntegrator
+from ..integrators.registry import lookup
 from .ltc import cl_defines as ltc_defines
 
-RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_polygonal.cl"]
-
-
-def residual_files(desc, glossy_analytic=None):
-    """The offline programs' sampler, BVH and camera, then the residual pass
-    (with the LTC proxy's g for glossy_analytic = "ltc")."""
-    files = list(RESIDUAL_FILES)
-    if glossy_analytic == "ltc":
-        files.insert(files.index("polygonal_lights.cl"), "ltc.cl")
-    return base_files(desc.renderer["sampler"], packets=True) + files
+# The estimator of the residual pass: its program's entry file and features.
+RESIDUAL = lookup("realtime", "residual")
+RESIDUAL_KERNEL = "render_residual"
+# render_residual takes render_polygonal's arguments.
+RESIDUAL_PARAMS = PolygonalIntegrator.params
 
 
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
@@ -43,14 +40,13 @@ def residual_defines(desc, glossy=False, debug=None, glossy_analytic="arvo", pac
     takes light sample indices [k n, (k+1) n) as the offline passes do."""
     from ..runtime.opencl import packet_tile
     defines = sampler_defines(desc.renderer["sampler"])
-    defines.update({"RESIDUAL_PASS": 1, "PACKET_TRAVERSAL": 1, "PACKET_WIDTH": packet_width,
-                    "PACKET_TILE_X": packet_tile(packet_width)[0],
-                    "NEED_LIGHT_SAMPLES": 1, "NEED_OCCLUSION": 1, "TRACE_SHADOWS": 1})
+    defines.update(dict.fromkeys(RESIDUAL.features, 1))
+    defines.update({"PACKET_TRAVERSAL": 1, "PACKET_WIDTH": packet_width,
+                    "PACKET_TILE_X": packet_tile(packet_width)[0]})
     if desc.renderer["lightSampling"] == "solidAngle":
         defines["LIGHT_SOLID_ANGLE"] = 1
     if glossy:
         defines["BONUS"] = 1
-        defines["HAS_PHONG"] = 1
         if glossy_analytic == "ltc":
             defines.update(ltc_defines(desc))
     if debug is not None:
@@ -96,7 +92,7 @@ class ResidualRenderer:
 
     def program_source(self, debug=None):
         from ..runtime import opencl
-        return opencl.assemble(residual_files(self.desc, self.glossy_analytic),
+        return opencl.assemble(RESIDUAL.kernel_file,
                                residual_defines(self.desc, self.glossy, debug, self.glossy_analytic,
                                                 self.packet_width))
 
@@ -107,7 +103,7 @@ class ResidualRenderer:
             program = opencl.build_program(scene.context[0], self.program_source(debug),
                                            f"{self.desc.path}: real-time residual pass")
             import pyopencl as cl
-            self._kernels[debug] = cl.Kernel(program, "render_residual")
+            self._kernels[debug] = cl.Kernel(program, RESIDUAL_KERNEL)
         return self._kernels[debug]
 
     def render(self, camera, width, height, pass_index, debug=None):
@@ -126,7 +122,7 @@ class ResidualRenderer:
         out_buf = self._out[key]
         args = (scene.device_scene.args + camera_args(camera, width, height, scene.arrays.origin)
                 + [np.uint32(self.seed), np.uint32(pass_index)]
-                + scalar_args(self.samples, self.alpha) + [out_buf])
+                + RESIDUAL_PARAMS.values(samples=self.samples, alpha=self.alpha) + [out_buf])
         from ..runtime.opencl import packet_tile
         tile_x, tile_y = packet_tile(self.packet_width)
         # Work-groups of one work-item, as api.Scene.local_size says why.

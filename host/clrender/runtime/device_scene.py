@@ -15,6 +15,7 @@ import numpy as np
 
 from ..accel.bvh import build_bvh
 from ..accel.wide_bvh import collapse
+from .kernel_args import SCENE
 
 # Rec. 709 luminance, as TinyRender's getLuminance.
 LUMINANCE = np.array([0.212671, 0.715160, 0.072169])
@@ -195,18 +196,16 @@ class HostArrays:
             records[3 * i + 1, 3] = e.radius
             records[3 * i + 2] = (_int_bits(e.tri_count), e.area, _int_bits(e.shape), _int_bits(int(e.is_sphere)))
         self.emitters = records
-        self.num_emitters = np.int32(len(desc.emitters))
-
-    NAMES = ("bvh_nodes", "tri_verts", "tri_normals", "tri_shape", "shape_material", "shape_emitter",
-             "materials", "emitter_tris", "emitter_tri_cdf", "emitters")
+        self.num_emitters = len(desc.emitters)
 
 
 class DeviceScene:
-    """OpenCL buffers of HostArrays, in SCENE_PARAMS order."""
+    """OpenCL buffers of HostArrays, and the kernels' scene arguments
+    (runtime/kernel_args.py, SCENE: a buffer per array of the same name)."""
 
     def __init__(self, context, arrays):
         import pyopencl as cl
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
-        self.buffers = [cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(getattr(arrays, name)))
-                        for name in HostArrays.NAMES]
-        self.args = self.buffers + [arrays.num_emitters]
+        self.buffers = {p.name: cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(getattr(arrays, p.name)))
+                        for p in SCENE if p.is_buffer}
+        self.args = SCENE.values(**{p.name: self.buffers.get(p.name, getattr(arrays, p.name)) for p in SCENE})

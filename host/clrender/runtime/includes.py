@@ -1,14 +1,16 @@
 """One `#include` expander for the OpenCL kernels and the GLSL shaders.
 
 Neither PoCL (given one source string) nor GLSL resolves includes, so the
-host expands them: `#include "file"` (and `#include_if NAME "file"`, taken
-only when NAME is a feature #define), the path relative to the including
-file as in C (glsl/ reaches the shared headers as ../cl_kernels/shared/).
-Each file is expanded once per program, at its first include (once-only, as
-`#pragma once`), so a file may include whatever it needs and an integrator's
-file list may name a file that another already includes.  The one generated
-file, closed_form_constants.h, is answered from closed_form_constants.py in
-the language being assembled.
+host expands them: `#include "file"`, and `#include_if CONDITION "file"`,
+taken only when CONDITION holds: feature #defines joined by `&&`, each one
+defined or, after `!`, not defined (`#include_if BONUS && !GLOSSY_LTC "f"`).
+Paths are relative to the including file as in C (glsl/ reaches the shared
+headers as ../cl_kernels/shared/).  Each file is expanded once per program,
+at its first include (once-only, as `#pragma once`), so every file includes
+what it needs and a program is named by its entry file alone.  The generated
+files are answered from the host in the language being assembled:
+closed_form_constants.h (closed_form_constants.py) and, for OpenCL,
+kernel_args.h (runtime/kernel_args.py).
 
 Line markers keep compiler messages pointing at the file and line:
 OpenCL `#line L "file"`; GLSL `#line L S`, S the source-string number of the
@@ -22,9 +24,27 @@ from pathlib import Path
 from .. import closed_form_constants
 from ..errors import ClrenderError
 
-_INCLUDE = re.compile(r'^\s*#include(?:_if\s+(\w+))?\s+"([^"]+)"\s*(?://.*)?$')
+_INCLUDE = re.compile(r'^\s*#include(?:_if\s+(!?\w+(?:\s*&&\s*!?\w+)*))?\s+"([^"]+)"\s*(?://.*)?$')
 
 LANGUAGES = ("opencl", "glsl")
+
+
+def _generated():
+    """Name -> source(language) of the files the host writes."""
+    from . import kernel_args
+    return {closed_form_constants.GENERATED_NAME: closed_form_constants.source,
+            kernel_args.GENERATED_NAME: kernel_args.source}
+
+
+def condition_names(condition):
+    """The feature names an #include_if condition tests."""
+    return [term.strip().lstrip("!") for term in condition.split("&&")]
+
+
+def condition_holds(condition, defines):
+    """Whether every term of an #include_if condition holds under `defines`."""
+    return all((term.strip()[1:] not in defines) if term.strip().startswith("!") else (term.strip() in defines)
+               for term in condition.split("&&"))
 
 
 class Expander:
@@ -57,14 +77,15 @@ class Expander:
         return self._expand(key, display, text, first_line)
 
     def _resolve(self, included, base):
-        if included == closed_form_constants.GENERATED_NAME:
+        if included in _generated():
             return included, included
         path = Path(os.path.normpath(base / included))
         return path, Path(os.path.relpath(path, self.root)).as_posix()
 
     def _read(self, key, display, includer):
-        if key == closed_form_constants.GENERATED_NAME:
-            return closed_form_constants.source(self.language)
+        generated = _generated()
+        if key in generated:
+            return generated[key](self.language)
         if not key.is_file():
             where = includer or display
             raise ClrenderError(f"#include of missing file {display!r}", f"{self.root.name}/{where}")
@@ -83,7 +104,7 @@ class Expander:
                 out.append(line)
                 continue
             condition, included = match.groups()
-            if condition is None or condition in self.defines:
+            if condition is None or condition_holds(condition, self.defines):
                 child_key, child_display = self._resolve(included, base)
                 child_text = None if child_key in self._done else self._read(child_key, child_display, display)
                 out += self._expand(child_key, child_display, child_text, 1)

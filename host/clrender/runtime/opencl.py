@@ -14,6 +14,7 @@ import tempfile
 
 from ..errors import ClrenderError
 from ..resources import source_dir
+from . import features
 from .includes import Expander
 
 DEVICE_ENV = "CLRENDER_DEVICE"
@@ -102,14 +103,26 @@ def packet_tile(width):
     return x, width // x
 
 
-def assemble(files, defines):
-    """Feature #defines, then the named kernel files in order, each file's
-    #includes expanded in place, once per program (runtime/includes.py)."""
+def _expand(entries, defines):
+    defines = features.complete(defines)
     lines = [f"#define {name} {value}" for name, value in sorted(defines.items())]
     expander = Expander(source_dir("cl_kernels"), "opencl", defines)
-    for name in files:
+    for name in [entries] if isinstance(entries, str) else entries:
         lines += expander.expand(name)
-    return "\n".join(lines) + "\n"
+    return lines, expander.files
+
+
+def assemble(entries, defines):
+    """The program of entry file `entries` (or of several, in order): the
+    feature #defines with what they imply (runtime/features.py), then the
+    entry with its #includes expanded in place, each file once per program
+    (runtime/includes.py)."""
+    return "\n".join(_expand(entries, defines)[0]) + "\n"
+
+
+def program_files(entries, defines):
+    """The files of assemble's program, in the order they are pulled in."""
+    return _expand(entries, defines)[1]
 
 
 @contextlib.contextmanager

@@ -10,10 +10,12 @@ import os
 import tomllib
 
 from ..errors import ClrenderError
+from ..integrators.registry import choices
 
 RENDERER_TYPES = ("direct", "polygonal")
-SAMPLING_STRATEGIES = ("area", "solidAngle", "cosineHemisphere", "bsdf", "mis")
-POLYGONAL_METHODS = ("analytic", "area", "controlVariates", "ratio")
+# The estimators' registry entries (integrators/registry.py).
+SAMPLING_STRATEGIES = choices("direct")
+POLYGONAL_METHODS = choices("polygonal")
 MIS_HEURISTICS = ("balance", "power")
 LIGHT_SAMPLING = ("area", "solidAngle")
 SAMPLERS = ("sobol", "independent")

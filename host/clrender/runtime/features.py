@@ -1,0 +1,131 @@
+"""The feature #defines of the OpenCL programs: one table of what each means,
+what it implies or requires, and which kernel files read it.
+
+A program is built with only the features its scene uses.  The host names
+the ones it chooses (Integrator.defines, realtime/residual.py); `complete`,
+called by opencl.assemble, adds what they imply (STRATEGY_MIS compiles in
+the BSDF's sampling, BONUS the Phong lobe) and refuses a program whose
+defines do not make sense: a name not in the table, a flag with a value
+other than 1, two of one group (two samplers), a feature without one it
+requires (LIGHT_SOLID_ANGLE without light samples, GLOSSY_LTC without its
+tables).  Implied features are added rather than demanded so that each
+integrator states its choices once.
+
+The estimators' features come from their registry entries
+(integrators/registry.py); the direct strategies' defines are the entries'
+`define`s.  tests/test_features.py holds the table to the sources: every
+name the kernels test is here, and `readers` lists exactly the files that
+test it (or, for a value, use it).
+"""
+
+from dataclasses import dataclass
+
+from ..errors import ClrenderError
+
+
+@dataclass(frozen=True)
+class Feature:
+    name: str
+    meaning: str
+    readers: tuple                  # files under cl_kernels/ (or generated) that read it
+    implies: tuple = ()             # added by complete()
+    requires: tuple = ()            # must be given: an error otherwise
+    group: str = None               # at most one define of a group
+    value: bool = False             # a value (a number, a table), not a flag
+
+
+def _static():
+    return (
+        Feature("PACKET_WIDTH", "samples (pixels) per work-item, 1, 4, 8 or 16; 1 when undefined",
+                ("common.h", "bvh_packet.cl", "integrator_polygonal.cl"), value=True),
+        Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
+                ("common.h",), requires=("PACKET_WIDTH",), value=True),
+        Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile",
+                ("camera.cl", "emitters.cl")),
+        Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)",
+                ("camera.cl",)),
+        Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", ("sampler.cl",), group="sampler"),
+        Feature("SAMPLER_INDEPENDENT", "Philox-4x32-10 counter-based random numbers (rng.cl)",
+                ("sampler.cl",), group="sampler"),
+        Feature("NEED_OCCLUSION", "shadow-ray (any-hit) traversal", ("bvh.cl", "bvh_packet.cl",
+                "integrator_direct.cl", "integrator_polygonal.cl", "polygonal_lights.cl")),
+        Feature("HAS_PHONG", "the Phong lobe of the BSDF (a scene material is Phong)", ("bsdf.cl",)),
+        Feature("NEED_BSDF_SAMPLING", "sampling the BSDF and its pdf", ("bsdf.cl",)),
+        Feature("EMITTER_AREA_SAMPLING", "points on mesh emitters by area (emitter_sample_area)",
+                ("emitters.cl",)),
+        Feature("NEED_ANALYTIC", "polygonal lights: the closed form G of the unshadowed light",
+                ("integrator_polygonal.cl", "ltc.cl", "polygon.cl", "polygonal_lights.cl")),
+        Feature("NEED_LIGHT_SAMPLES", "polygonal lights: light samples, the sums of g and h = V g",
+                ("integrator_polygonal.cl", "ltc.cl", "polygonal_lights.cl"),
+                implies=("EMITTER_AREA_SAMPLING",)),
+        Feature("LIGHT_SOLID_ANGLE", "polygonal light samples by solid angle (lightSampling)",
+                ("integrator_polygonal.cl", "polygonal_lights.cl"), requires=("NEED_LIGHT_SAMPLES",)),
+        Feature("TRACE_SHADOWS", "polygonal light samples trace their shadow rays (h = V g)",
+                ("integrator_polygonal.cl",), implies=("NEED_OCCLUSION",), requires=("NEED_LIGHT_SAMPLES",)),
+        Feature("BONUS", "polygonal lights shade the Phong lobe too (renderer.bonus)",
+                ("integrator_polygonal.cl", "polygonal_lights.cl"), implies=("HAS_PHONG",)),
+        Feature("GLOSSY_LTC", "the lobe's closed form by its LTC proxy (glossyAnalytic = ltc); one pixel wide",
+                ("integrator_polygonal.cl", "polygonal_lights.cl"), implies=("BONUS",),
+                requires=("LTC_SIZE", "LTC_ROWS", "LTC_EXPONENTS", "LTC_TABLE")),
+        Feature("LTC_SIZE", "texels per exponent row of the LTC table", ("ltc.cl",), value=True),
+        Feature("LTC_ROWS", "exponent rows of the LTC table", ("ltc.cl",), value=True),
+        Feature("LTC_EXPONENTS", "the rows' exponents (initialiser)", ("ltc.cl",), value=True),
+        Feature("LTC_TABLE", "the rows' (a, b, c, A) texels (initialiser)", ("ltc.cl",), value=True),
+        Feature("ALPHA_AUTO", "controlVariates: per-pixel regression alpha by cross-fitting",
+                ("estimators/polygonal_control_variates.cl",), requires=("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES")),
+        Feature("RESIDUAL_PASS", "the real-time residual program (render_residual, no render_polygonal)",
+                ("integrator_polygonal.cl",), requires=("NEED_LIGHT_SAMPLES",)),
+        Feature("RESIDUAL_DEBUG_POSITION", "tests: the residual pass writes hit points",
+                ("estimators/polygonal_residual.cl",), requires=("RESIDUAL_PASS",), group="residual debug"),
+        Feature("RESIDUAL_DEBUG_NORMAL", "tests: the residual pass writes geometric normals",
+                ("estimators/polygonal_residual.cl",), requires=("RESIDUAL_PASS",), group="residual debug"),
+        Feature("HAS_SPHERE_EMITTERS", "direct: sphere emitters are sampled (by area or cone)",
+                ("integrator_direct.cl",)),
+        Feature("HAS_MESH_EMITTERS", "direct: mesh emitters are sampled by area",
+                ("integrator_direct.cl",), implies=("EMITTER_AREA_SAMPLING", "NEED_OCCLUSION")),
+        Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)", ("integrator_direct.cl",),
+                requires=("STRATEGY_MIS",)),
+        Feature("PHONG_RECURRENCE_MAX", "overrides the Phong recurrence's exponent limit (benchmarks)",
+                ("closed_form_constants.h",), value=True),
+    )
+
+
+def _strategies():
+    from ..integrators.registry import estimators
+    return tuple(Feature(e.define, f'direct, samplingStrategy = "{e.name}"', (e.kernel_file,),
+                         implies=e.features, group="strategy")
+                 for e in estimators("direct"))
+
+
+def table():
+    """name -> Feature."""
+    return {f.name: f for f in _static() + _strategies()}
+
+
+def complete(defines, where="kernel program"):
+    """`defines` with every implied feature added (value 1), checked."""
+    known = table()
+    out = dict(defines)
+    unknown = sorted(set(out) - set(known))
+    if unknown:
+        raise ClrenderError(f"unknown feature define(s) {', '.join(unknown)} (runtime/features.py)", key=where)
+    pending = list(out)
+    while pending:
+        for implied in known[pending.pop()].implies:
+            if implied not in out:
+                out[implied] = 1
+                pending.append(implied)
+    groups = {}
+    for name, value in out.items():
+        feature = known[name]
+        if not feature.value and str(value) != "1":
+            raise ClrenderError(f"feature {name} is a flag; got the value {value!r}", key=where)
+        missing = [r for r in feature.requires if r not in out]
+        if missing:
+            raise ClrenderError(f"feature {name} requires {', '.join(missing)}", key=where)
+        if feature.group:
+            groups.setdefault(feature.group, []).append(name)
+    for group, names in groups.items():
+        if len(names) > 1:
+            raise ClrenderError(f"one {group} at most, got {', '.join(sorted(names))}", key=where)
+    return out
