@@ -47,6 +47,11 @@ class Integrator:
         """The program's entry file under cl_kernels/: it #includes the rest."""
         return self.estimator.kernel_file
 
+    def files(self):
+        """The kernel files of the program, as its entry's #includes pull them in."""
+        from ..runtime.opencl import program_files
+        return program_files(self.entry_file(), self.defines())
+
     def defines(self):
         """Feature switches; each one compiles in code the scene needs."""
         defines = sampler_defines(self.renderer["sampler"])

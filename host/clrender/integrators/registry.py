@@ -18,13 +18,15 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class ReportVariant:
-    """One estimator of the report: the entry with `keys` set (a function
-    of the plan's context, see report/estimators.py), named entry name +
-    suffix, described by `description` formatted with the same context."""
+    """One estimator of the report: the entry with `keys` set (a function of
+    the plan's context: samples, shadowed, alpha, sampling; report/estimators.py),
+    named entry name + suffix, described by `description` formatted with the
+    same context."""
     suffix: str = ""
     keys: object = None                 # context -> {renderer key: value}
     description: str = ""
-    min_samples: int = 1                # fewer samples per pass: left out, with why
+    min_samples: int = 1                # fewer samples per pass: left out, `few_samples` says why
+    few_samples: str = ""
     needs_glossy: str = ""              # without a glossy material: left out, this says why
 
 
@@ -61,7 +63,8 @@ ESTIMATORS = (
               report=(ReportVariant("", _alpha, "alpha = {alpha:g}, {sampling} sampling, {samples} samples/pass"),
                       ReportVariant("_auto", lambda c: {"alpha": "auto"},
                                     "per-pixel regression alpha, {sampling} sampling, {samples} samples/pass",
-                                    min_samples=2))),
+                                    min_samples=2,
+                                    few_samples="alpha = auto needs at least 2 samples per pass (--samples)"))),
     Estimator("polygonal", "ratio", "estimators/polygonal_ratio.cl",
               ("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"),
               keys=("visSamples", "lightSampling"), samples_key="visSamples", always_shadowed=True,

@@ -9,9 +9,12 @@ Every estimator estimates the same image: the scene's own problem.
   (controlVariates and ratio always trace shadows).
 - type = "direct": every sampling strategy; there is no closed form, so the
   reference is a long render (MIS), made once and cached.
+The estimators and their variants are the registry's (integrators/registry.py).
 """
 
 from dataclasses import dataclass, field
+
+from ..integrators import registry
 
 
 @dataclass
@@ -36,9 +39,29 @@ def _has_phong(desc):
     return any(m.is_phong for m in desc.materials if not m.is_emitter)
 
 
+@dataclass
+class _Context:
+    """What a report variant's keys and description are made from."""
+    samples: object                 # per pass: a count, or "n + n" in a description
+    shadowed: bool = False
+    alpha: float = 1.0
+    sampling: str = "area"
+
+    @property
+    def shadows(self):
+        return ", shadow rays" if self.shadowed else ", unshadowed"
+
+
+def _estimator(entry, variant, context, keys, suffix=""):
+    keys = dict(keys, **(variant.keys(context) if variant.keys else {}))
+    return Estimator(entry.name + variant.suffix + suffix,
+                     {"renderer." + k: v for k, v in keys.items()},
+                     variant.description.format(**vars(context), shadows=context.shadows))
+
+
 def _polygonal_plan(desc, samples):
     r = desc.renderer
-    shadowed = bool(r["traceShadows"]) or r["method"] in ("controlVariates", "ratio")
+    shadowed = bool(r["traceShadows"]) or registry.lookup("polygonal", r["method"]).always_shadowed
     bonus = bool(r["bonus"]) and _has_phong(desc)
     alpha = r["alpha"] if r["alpha"] != "auto" else 1.0
     common = {"renderer.type": "polygonal", "renderer.realtime": False, "renderer.test": False,
@@ -49,42 +72,29 @@ def _polygonal_plan(desc, samples):
     shading = "diffuse + analytic Phong" if bonus else "diffuse"
     estimators = []
     skipped = []
-
-    def add(name, description, **keys):
-        estimators.append(Estimator(name, {f"renderer.{k}": v for k, v in keys.items()}, description))
-
-    for sampling, suffix in (("area", ""), ("solidAngle", "_solidAngle")):
-        add("area" + suffix, f"{sampling} light sampling, {samples} samples/pass"
-            + (", shadow rays" if shadowed else ", unshadowed"),
-            method="area", traceShadows=shadowed, emitterSamples=samples, lightSampling=sampling)
+    for entry in registry.estimators("polygonal"):
+        for variant in entry.report:
+            for sampling, suffix in (("area", ""), ("solidAngle", "_solidAngle")):
+                name = entry.name + variant.suffix + suffix
+                if entry.always_shadowed and not shadowed:
+                    skipped.append((name, "traces shadows, but this scene's image is unshadowed "
+                                          "(renderer.traceShadows = false)"))
+                elif samples < variant.min_samples:
+                    skipped.append((name, variant.few_samples))
+                else:
+                    keys = {"method": entry.name, entry.samples_key: samples, "lightSampling": sampling}
+                    estimators.append(_estimator(entry, variant, _Context(samples, shadowed, alpha, sampling),
+                                                 keys, suffix))
+    closed_form = not shadowed
+    exact = next(e for e in registry.estimators("polygonal") if e.closed_form)
     if shadowed:
-        for sampling, suffix in (("area", ""), ("solidAngle", "_solidAngle")):
-            add("controlVariates" + suffix, f"alpha = {alpha:g}, {sampling} sampling, {samples} samples/pass",
-                method="controlVariates", alpha=alpha, visSamples=samples, lightSampling=sampling)
-        for sampling, suffix in (("area", ""), ("solidAngle", "_solidAngle")):
-            if samples >= 2:
-                add("controlVariates_auto" + suffix,
-                    f"per-pixel regression alpha, {sampling} sampling, {samples} samples/pass",
-                    method="controlVariates", alpha="auto", visSamples=samples, lightSampling=sampling)
-            else:
-                skipped.append(("controlVariates_auto" + suffix,
-                                "alpha = auto needs at least 2 samples per pass (--samples)"))
-        for sampling, suffix in (("area", ""), ("solidAngle", "_solidAngle")):
-            add("ratio" + suffix, f"Heitz et al. 2018 ratio, {sampling} sampling, {samples} samples/pass",
-                method="ratio", visSamples=samples, lightSampling=sampling)
         reference = {"renderer.method": "controlVariates", "renderer.alpha": 1.0,
                      "renderer.lightSampling": "area"}
         problem = f"shadowed direct light from polygonal emitters ({shading})"
-        closed_form = False
     else:
-        for name in ("controlVariates", "controlVariates_solidAngle", "controlVariates_auto",
-                     "ratio", "ratio_solidAngle"):
-            skipped.append((name, "traces shadows, but this scene's image is unshadowed "
-                                  "(renderer.traceShadows = false)"))
-        reference = {"renderer.method": "analytic"}
+        reference = {"renderer.method": exact.name}
         problem = f"unshadowed direct light from polygonal emitters ({shading})"
-        closed_form = True
-    skipped.append(("analytic", "closed form: the reference" if closed_form
+    skipped.append((exact.name, "closed form: the reference" if closed_form
                     else "closed form ignores shadows: not an estimator of this image"))
     return Plan("polygonal", estimators, skipped, reference, closed_form, problem, common)
 
@@ -95,26 +105,16 @@ def _direct_plan(desc, samples):
               "renderer.spp": 1}
     estimators = []
     skipped = []
-    light = {"renderer.emitterSamples": samples, "renderer.bsdfSamples": 0}
-    bsdf = {"renderer.emitterSamples": 0, "renderer.bsdfSamples": samples}
-    both = {"renderer.emitterSamples": samples, "renderer.bsdfSamples": samples}
-    for strategy, counts, what in (("area", light, "emitter area sampling"),
-                                   ("solidAngle", light, "emitter solid-angle (cone) sampling"),
-                                   ("cosineHemisphere", bsdf, "cosine-hemisphere sampling"),
-                                   ("bsdf", bsdf, "BSDF sampling"),
-                                   ("mis", both, "balance-heuristic MIS, solid angle + BSDF")):
-        if strategy == "bsdf" and not glossy:
-            skipped.append(("bsdf", "no glossy material: BSDF sampling is cosine-hemisphere sampling"))
-            continue
-        n = f"{samples} + {samples}" if strategy == "mis" else f"{samples}"
-        estimators.append(Estimator(strategy, {"renderer.samplingStrategy": strategy, **counts},
-                                    f"{what}, {n} samples/pass"))
-    if glossy:
-        estimators.append(Estimator("mis_power", {"renderer.samplingStrategy": "mis",
-                                                  "renderer.misHeuristic": "power", **both},
-                                    f"power-heuristic MIS, {samples} + {samples} samples/pass"))
-    else:
-        skipped.append(("mis_power", "no glossy material: heuristics differ little"))
+    for entry in registry.estimators("direct"):
+        counts = {"emitterSamples": samples if entry.samples_emitters else 0,
+                  "bsdfSamples": samples if entry.samples_bsdf else 0}
+        per_pass = f"{samples} + {samples}" if entry.samples_emitters and entry.samples_bsdf else samples
+        for variant in entry.report:
+            if variant.needs_glossy and not glossy:
+                skipped.append((entry.name + variant.suffix, variant.needs_glossy))
+            else:
+                estimators.append(_estimator(entry, variant, _Context(per_pass),
+                                             {"samplingStrategy": entry.name, **counts}))
     reference = {"renderer.samplingStrategy": "mis", "renderer.misHeuristic": "balance"}
     problem = "direct illumination (" + ("diffuse + Phong" if glossy else "diffuse") + ")"
     return Plan("direct", estimators, skipped, reference, False, problem, common)
