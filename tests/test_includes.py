@@ -70,6 +70,13 @@ def test_include_if_and_missing_files(tmp_path):
     assert "nowhere.h" in str(info.value) and "bad.cl" in str(info.value)
 
 
+@pytest.mark.parametrize("defines, taken", [
+    ({}, False), ({"BONUS": 1}, True), ({"BONUS": 1, "GLOSSY_LTC": 1}, False), ({"GLOSSY_LTC": 1}, False)])
+def test_include_if_conditions_join_defined_and_undefined_names(tmp_path, defines, taken):
+    write(tmp_path, {"a.cl": '#include_if BONUS && !GLOSSY_LTC "b.cl"  // why\nbody\n', "b.cl": "phong\n"})
+    assert ("phong" in Expander(tmp_path, "opencl", defines).expand("a.cl")) == taken
+
+
 def test_opencl_build_error_names_the_included_file_and_line(tmp_path):
     write(tmp_path, {"kernel.cl": '#include "shared/broken.h"\n__kernel void k(void) { f(); }\n',
                      "shared/broken.h": "// fine\n// fine\nvoid f(void) { undefined_call(); }\n"})
@@ -80,9 +87,9 @@ def test_opencl_build_error_names_the_included_file_and_line(tmp_path):
     assert "shared/broken.h:3" in info.value.build_log
 
 
-def test_integrator_file_lists_may_name_an_included_file():
-    """The polygonal integrator lists polygon.cl and polygon_phong.cl, which
-    includes polygon.cl: each formula is compiled once."""
+def test_a_list_may_name_an_included_file():
+    """polygon_phong.cl includes polygon.cl: named again, each formula is
+    still compiled once."""
     source = opencl.assemble(["common.h", "polygon.cl", "polygon_phong.cl"], {})
     for definition in ("float triangle_form_factor(", "float polygon_edge_sum(",
                        "float triangle_phong_moment(", "__constant float3 RADON_NODES["):

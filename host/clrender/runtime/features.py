@@ -37,9 +37,10 @@ class Feature:
 def _static():
     return (
         Feature("PACKET_WIDTH", "samples (pixels) per work-item, 1, 4, 8 or 16; 1 when undefined",
-                ("common.h", "bvh_packet.cl", "integrator_polygonal.cl"), value=True),
+                ("bvh_packet.cl", "camera.cl", "common.h", "emitters.cl", "estimators/polygonal_residual.cl",
+                 "integrator_direct.cl", "integrator_polygonal.cl", "sampler.cl"), value=True),
         Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
-                ("common.h",), requires=("PACKET_WIDTH",), value=True),
+                ("camera.cl", "common.h"), requires=("PACKET_WIDTH",), value=True),
         Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile",
                 ("camera.cl", "emitters.cl")),
         Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)",
@@ -86,7 +87,7 @@ def _static():
         Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)", ("integrator_direct.cl",),
                 requires=("STRATEGY_MIS",)),
         Feature("PHONG_RECURRENCE_MAX", "overrides the Phong recurrence's exponent limit (benchmarks)",
-                ("closed_form_constants.h",), value=True),
+                ("closed_form_constants.h", "shared/phong_forms.h"), value=True),
     )
 
 
