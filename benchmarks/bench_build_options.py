@@ -41,14 +41,14 @@ def main():
                for name, options in option_sets.items()}
     width, height = scene.width, scene.height
     out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 16)
-    call = scene.device_scene.args + camera_args(scene.desc.camera, width, height)
+    call = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
     call += [np.uint32(0), np.uint32(0)] + scene.integrator.extra_args() + [out]
     times = {name: [] for name in kernels}
     images = {}
     for _ in range(args.repeats):
         for name, kernel in kernels.items():
             start = time.perf_counter()
-            kernel(queue, (width, height), None, *call)
+            kernel(queue, scene.global_size(height), scene.local_size, *call)
             queue.finish()
             times[name].append(time.perf_counter() - start)
             image = np.empty((width * height, 4), np.float32)

@@ -118,6 +118,7 @@ class ClrenderTracer:
         from clrender.accel.bvh import build_bvh
         from clrender.accel.wide_bvh import collapse
         from clrender.runtime import opencl
+        from clrender.runtime.kernel_args import SCENE
         self.cl = cl
         tris32 = np.asarray(tris, dtype=np.float32)
         start = time.perf_counter()
@@ -131,13 +132,15 @@ class ClrenderTracer:
         flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
         buf = lambda a: cl.Buffer(self.context, flags, hostbuf=np.ascontiguousarray(a))
         dummy4 = np.zeros((4, 4), np.float32)
-        self.scene_args = [buf(self.nodes), buf(verts), buf(verts), buf(shapes),
-                           buf(np.zeros(1, np.int32)), buf(np.full(1, -1, np.int32)), buf(dummy4), buf(dummy4),
-                           buf(np.ones(1, np.float32)), buf(dummy4), np.int32(0)]
+        self.scene_args = SCENE.values(
+            bvh_nodes=buf(self.nodes), tri_verts=buf(verts), tri_normals=buf(verts), tri_shape=buf(shapes),
+            shape_material=buf(np.zeros(1, np.int32)), shape_emitter=buf(np.full(1, -1, np.int32)),
+            materials=buf(dummy4), emitter_tris=buf(dummy4), emitter_tri_cdf=buf(np.ones(1, np.float32)),
+            emitters=buf(dummy4), num_emitters=0)
         device = self.context.devices[0]
         self.units = device.max_compute_units
         self.width = opencl.packet_width(device)
-        source = opencl.assemble(["common.h", "bvh.cl", "bvh_packet.cl"],
+        source = opencl.assemble("bvh_packet.cl",
                                  {"NEED_OCCLUSION": 1, "PACKET_WIDTH": self.width}) + KERNEL
         program = opencl.build_program(self.context, source, "bench_embree kernel")
         self.kernels = {False: (cl.Kernel(program, "t_closest"), cl.Kernel(program, "t_occluded")),

@@ -79,7 +79,7 @@ def random_inputs(count, seed=1):
 
 def build(context, recurrence_max=None):
     defines = {} if recurrence_max is None else {"PHONG_RECURRENCE_MAX": recurrence_max}
-    source = opencl.assemble(["polygon.cl", "polygon_phong.cl"], defines)
+    source = opencl.assemble("polygon_phong.cl", defines)
     return cl.Program(context, source + BENCH_KERNEL).build()
 
 
