@@ -73,17 +73,6 @@ class ParamList(tuple):
             raise ClrenderError(f"kernel arguments {sorted(named)} do not match parameters {self.names}")
         return [p.value(named[p.name]) for p in self]
 
-    def dtypes(self):
-        """For pyopencl's Kernel.set_scalar_arg_dtypes: None for a buffer."""
-        out = []
-        for p in self:
-            if p.is_buffer:
-                out.append(None)
-            else:
-                dtype, lanes = _VALUE_TYPES[p.type]
-                out.append(np.dtype(dtype) if lanes == 1 else np.dtype((np.void, 4 * lanes)))
-        return out
-
     def declarations(self):
         return ", ".join(p.declaration for p in self)
 
