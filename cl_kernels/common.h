@@ -28,6 +28,8 @@ typedef uint uintP;
 #define CONVERT_FLOATP(v) ((float)(v))
 #define CONVERT_INTP(v) ((int)(v))
 #define CONVERT_UINTP(v) ((uint)(v))
+#define AS_INTP as_int
+#define AS_FLOATP as_float
 #define LANE_IDS ((intP)(0))
 #elif PACKET_WIDTH == 4
 typedef float4 floatP;
@@ -36,6 +38,8 @@ typedef uint4 uintP;
 #define CONVERT_FLOATP convert_float4
 #define CONVERT_INTP convert_int4
 #define CONVERT_UINTP convert_uint4
+#define AS_INTP as_int4
+#define AS_FLOATP as_float4
 #define LANE_IDS ((intP)(0, 1, 2, 3))
 #elif PACKET_WIDTH == 8
 typedef float8 floatP;
@@ -44,6 +48,8 @@ typedef uint8 uintP;
 #define CONVERT_FLOATP convert_float8
 #define CONVERT_INTP convert_int8
 #define CONVERT_UINTP convert_uint8
+#define AS_INTP as_int8
+#define AS_FLOATP as_float8
 #define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7))
 #elif PACKET_WIDTH == 16
 typedef float16 floatP;
@@ -52,6 +58,8 @@ typedef uint16 uintP;
 #define CONVERT_FLOATP convert_float16
 #define CONVERT_INTP convert_int16
 #define CONVERT_UINTP convert_uint16
+#define AS_INTP as_int16
+#define AS_FLOATP as_float16
 #define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #else
 #error "PACKET_WIDTH must be 1, 4, 8 or 16"

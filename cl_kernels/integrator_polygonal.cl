@@ -3,9 +3,9 @@
 // mode's residual kernel.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
-// arithmetic; per-lane scalar code remains for the choice of light point,
-// the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
-// and the spherical-triangle sampling.
+// arithmetic, and so is the closed form G of large planar lights above the
+// horizon; per-lane scalar code remains for the rest of G and, with BONUS
+// or LIGHT_SOLID_ANGLE, the Phong lobe and the spherical-triangle sampling.
 
 #if defined(GLOSSY_LTC) && PACKET_WIDTH != 1
 #error "glossyAnalytic = ltc renders one pixel per work-item"
@@ -46,10 +46,18 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 }
 
 #ifdef NEED_ANALYTIC
-// G of each lane in closed form (polygonal_analytic, per lane).
+// G of each lane in closed form (polygonal_analytic): the form factors as
+// packets; with BONUS, per lane.
 float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
+#ifndef BONUS
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);
+        G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), f3p_scale(b->kd, form_factor)));
+    }
+#else
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(shaded, l) != 0) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
@@ -57,6 +65,7 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
         }
     }
+#endif
     return G;
 }
 #endif

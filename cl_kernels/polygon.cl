@@ -1,6 +1,7 @@
 // The polygon closed forms in OpenCL C: the dialect of
 // shared/polygon_forms.h (where the formulas are, once for OpenCL and GLSL),
-// then the form factor of a whole emitter of the scene's buffers.
+// then the form factor of a whole emitter of the scene's buffers, per point
+// and, in packet programs, per packet of points.
 
 #define FLOAT2(x, y) ((float2)((x), (y)))
 #define FLOAT3(x, y, z) ((float3)((x), (y), (z)))
@@ -82,4 +83,92 @@ float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3
     }
     return sum;
 }
+
+#ifdef PACKET_TRAVERSAL
+#define ATAN_REAL floatP
+#include "shared/atan2_forms.h"
+
+floatP f3p_length(float3P a)
+{
+    return sqrt(f3p_dot(a, a));
+}
+
+// The packet forms of difference_of_products, polygon_cross and
+// polygon_edge_term (for an edge's angle, y = |c| >= 0).
+floatP difference_of_products_packet(floatP x, floatP y, floatP z, floatP w)
+{
+    floatP zw = z * w;
+    floatP error = fma(-z, w, zw);
+    return fma(x, y, -zw) + error;
+}
+
+float3P polygon_cross_packet(float3P a, float3P e)
+{
+    return f3p(difference_of_products_packet(a.y, e.z, a.z, e.y),
+               difference_of_products_packet(a.z, e.x, a.x, e.z),
+               difference_of_products_packet(a.x, e.y, a.y, e.x));
+}
+
+floatP polygon_edge_term_packet(float3P a, float3P e, float3P b, float3P axis)
+{
+    float3P c = polygon_cross_packet(a, e);
+    floatP cn = f3p_length(c);
+    return cn > 0.0f ? polygon_atan2_upper(cn, f3p_dot(a, b)) * (f3p_dot(c, axis) / cn) : 0.0f;
+}
+
+// polygon_inverse_scale of each lane for normal x, from the exponent bits;
+// `normal` is 0 where x is 0, subnormal, infinite or NaN.
+floatP polygon_inverse_scale_packet(floatP x, intP* normal)
+{
+    intP biased = (AS_INTP(x) >> 23) & 0xff;
+    *normal = (biased > 0) & (biased < 254);
+    return AS_FLOATP((254 - biased) << 23);
+}
+
+// emitter_form_factor of each lane of `active` (0 elsewhere).  The common
+// case, a large planar emitter wholly above the horizon, is packet
+// arithmetic, with the edge terms of polygon_edge_term; every other lane
+// takes the scalar path.
+floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, intP active)
+{
+    floatP form_factor = 0.0f;
+    intP scalar_lanes = active;
+    int block = as_int(s->emitter_tris[4 * first + 1].w);
+    if (block >= 0) {
+        float4 bounds = s->emitter_tris[block];
+        float4 plane = s->emitter_tris[block + 1];
+        float radius = bounds.w;
+        intP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
+        float3P start = f3p_sub(f3p_splat(s->emitter_tris[block + 2].xyz), p);
+        intP behind = active & large & (f3p_dot(start, f3p_splat(plane.xyz)) >= 0.0f);
+        intP normal;
+        floatP inv_scale = polygon_inverse_scale_packet(f3p_length(start), &normal);
+        intP boundary = active & large & ~behind & normal;
+        if (any_lane(boundary)) {
+            floatP sum = 0.0f;
+            floatP lowest = 1.0f;
+            int edges = as_int(plane.w);
+            for (int k = 0; k < edges; ++k) {
+                float3P a = f3p_scale(f3p_sub(f3p_splat(s->emitter_tris[block + 2 + 2 * k].xyz), p), inv_scale);
+                float3P e = f3p_scale(f3p_splat(s->emitter_tris[block + 3 + 2 * k].xyz), inv_scale);
+                floatP height = f3p_dot(a, n);
+                lowest = height < lowest ? height : lowest;
+                sum += polygon_edge_term_packet(a, e, f3p_add(a, e), n);
+            }
+            intP done = boundary & (lowest >= 0.0f);
+            floatP value = -sum * (0.5f * M_1_PI_F);
+            form_factor = done ? (value > 0.0f ? value : 0.0f) : form_factor;
+            scalar_lanes = active & ~behind & ~done;
+        } else {
+            scalar_lanes = active & ~behind;
+        }
+    }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(scalar_lanes, l) != 0) {
+            LANE_F(form_factor, l) = emitter_form_factor(s, first, count, f3p_lane(p, l), f3p_lane(n, l));
+        }
+    }
+    return form_factor;
+}
+#endif
 #endif

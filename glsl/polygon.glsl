@@ -33,31 +33,10 @@
 // Below: the functions GLSL lacks (log1p, sincos, ilogb) or whose Mesa
 // (llvmpipe) versions are not accurate enough for the closed forms.
 
-// atan2(y, x) for y >= 0, in [0, pi], to 2 float32 ulps (1 ulp for small
-// angles, where the edge sums of small lights cancel most).  GLSL's atan is
-// not good enough: Mesa's (llvmpipe's) has a relative error of 2e-5, which
-// the edge sum turns into errors of that order in the irradiance; OpenCL's
-// atan2 is within 6 ulps.  One division to t = min / max in [0, 1], then
-// t + t z Q(z), z = t^2, Q of degree 7 fitted to atan's relative error
-// (1.7e-8 in exact arithmetic).
-float polygon_atan2_upper(float y, float x)
-{
-    float ax = abs(x);
-    float hi = max(y, ax);
-    float t = hi > 0.0 ? min(y, ax) / hi : 0.0;
-    float z = t * t;
-    float q = 0.0029162755480745817;
-    q = q * z - 0.016351714555224307;
-    q = q * z + 0.04318806871935009;
-    q = q * z - 0.07550437567948282;
-    q = q * z + 0.10665294945701599;
-    q = q * z - 0.14210910286238282;
-    q = q * z + 0.19993759949728662;
-    q = q * z - 0.3333315243086469;
-    float r = t + (t * z) * q;
-    r = y > ax ? 1.5707963267948966 - r : r;
-    return x < 0.0 ? 3.1415926535897932 - r : r;
-}
+// atan2 for y >= 0 in plain arithmetic (GLSL's atan is not accurate enough;
+// the header says why).
+#define ATAN_REAL float
+#include "../cl_kernels/shared/atan2_forms.h"
 
 // atan2(y, x) for any y, by symmetry; +pi for y = -0, x < 0.
 float polygon_atan2(float y, float x)
