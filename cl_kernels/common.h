@@ -83,6 +83,12 @@ bool any_lane(intP mask)
     return false;
 }
 
+// Whether every lane of v holds the same value (then it is lane 0's).
+bool lanes_uniform(intP v)
+{
+    return !any_lane(v != LANE_I(v, 0));
+}
+
 // Scene geometry and materials on the device (see host/clrender/runtime/device_scene.py
 // for the layouts).
 #define SCENE_PARAMS \

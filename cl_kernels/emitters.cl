@@ -89,8 +89,56 @@ floatP remap_to_unit_packet(floatP u, floatP lo, floatP hi)
     return hi > lo ? r : (floatP)(0.0f);
 }
 
+// The point of sample_triangle_barycentrics on triangle (v0, v0 + e0, v0 + e0 + e1).
+float3P triangle_point_packet(float3P v0, float3P e0, float3P e1, floatP u_tri, floatP u1)
+{
+    floatP su = sqrt(u_tri);
+    floatP b1 = su * (1.0f - u1), b2 = su * u1;
+    return f3p_add(f3p_add(v0, f3p_scale(e0, b1 + b2)), f3p_scale(e1, b2));
+}
+
+// A light of at most this many triangles, the same on every lane, has its
+// triangle found by a scan of its cdf and selects instead of a bisection and
+// per-lane loads.
+#define AREA_SAMPLE_SCAN_TRIS 16
+
+// The triangle index into the emitter's cdf, its cdf interval and its
+// vertex, edges and normal, by the scan: k counts the cdf values <= u0,
+// the smallest k with u0 < cdf[k] that the bisection finds.
+AreaSampleP emitter_sample_area_uniform(const Scene* s, int e, floatP u0, floatP u1)
+{
+    int first = emitter_first_tri(s, e);
+    int count = emitter_tri_count(s, e);
+    __global const float* cdf = s->emitter_tri_cdf + first;
+    intP k = (intP)(0);
+    for (int j = 0; j + 1 < count; ++j) {
+        k = u0 >= cdf[j] ? k + 1 : k;
+    }
+    floatP cdf_lo = 0.0f, cdf_hi = 0.0f;
+    AreaSampleP as;
+    float3P v0, e0, e1;
+    v0 = e0 = e1 = as.n = f3p_splat((float3)(0.0f));
+    for (int j = 0; j < count; ++j) {
+        intP chosen = k == j;
+        int t = first + j;
+        cdf_lo = k == j + 1 ? (floatP)(cdf[j]) : cdf_lo;
+        cdf_hi = chosen ? (floatP)(cdf[j]) : cdf_hi;
+        v0 = f3p_select(chosen, f3p_splat(s->emitter_tris[4 * t].xyz), v0);
+        e0 = f3p_select(chosen, f3p_splat(s->emitter_tris[4 * t + 1].xyz), e0);
+        e1 = f3p_select(chosen, f3p_splat(s->emitter_tris[4 * t + 2].xyz), e1);
+        as.n = f3p_select(chosen, f3p_splat(s->emitter_tris[4 * t + 3].xyz), as.n);
+    }
+    floatP u_tri = remap_to_unit_packet(u0, cdf_lo, cdf_hi);
+    as.p = triangle_point_packet(v0, e0, e1, u_tri, u1);
+    as.pdf_area = (floatP)(1.0f / emitter_area(s, e));
+    return as;
+}
+
 AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)
 {
+    if (lanes_uniform(e) && emitter_tri_count(s, LANE_I(e, 0)) <= AREA_SAMPLE_SCAN_TRIS) {
+        return emitter_sample_area_uniform(s, LANE_I(e, 0), u0, u1);
+    }
     intP first, count;
     floatP area;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
@@ -126,10 +174,7 @@ AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP
         f3p_set_lane(&as.n, l, s->emitter_tris[4 * t + 3].xyz);
     }
     floatP u_tri = remap_to_unit_packet(u0, cdf_lo, cdf_hi);
-    // sample_triangle_barycentrics
-    floatP su = sqrt(u_tri);
-    floatP b1 = su * (1.0f - u1), b2 = su * u1;
-    as.p = f3p_add(f3p_add(v0, f3p_scale(e0, b1 + b2)), f3p_scale(e1, b2));
+    as.p = triangle_point_packet(v0, e0, e1, u_tri, u1);
     as.pdf_area = 1.0f / area;
     return as;
 }

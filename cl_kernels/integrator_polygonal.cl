@@ -94,9 +94,14 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     u0 = remap_to_unit_packet(u0, e_f / n, (e_f + 1.0f) / n);
     float3P radiance, n_light;
     floatP inv_pdf;   // 1 / the light point's pdf (area or solid angle), 0 for no sample
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_I(ls.shape, l) = emitter_shape(s, LANE_I(e, l));
-        f3p_set_lane(&radiance, l, emitter_radiance(s, LANE_I(e, l)) * n);
+    if (lanes_uniform(e)) {
+        ls.shape = (intP)(emitter_shape(s, LANE_I(e, 0)));
+        radiance = f3p_splat(emitter_radiance(s, LANE_I(e, 0)) * n);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_I(ls.shape, l) = emitter_shape(s, LANE_I(e, l));
+            f3p_set_lane(&radiance, l, emitter_radiance(s, LANE_I(e, l)) * n);
+        }
     }
 #ifdef LIGHT_SOLID_ANGLE
     for (int l = 0; l < PACKET_WIDTH; ++l) {
