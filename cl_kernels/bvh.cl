@@ -7,6 +7,8 @@
 // ray keeps every slab product finite (see make_ray).
 #define MAX_F(a, b) ((a) > (b) ? (a) : (b))
 #define ABS_F(a) ((a) < 0.0f ? -(a) : (a))
+// +-inf to +-FLT_MAX, anything else (NaN too) unchanged.
+#define CLAMP_FLT_MAX(a) ((a) > FLT_MAX ? FLT_MAX : ((a) < -FLT_MAX ? -FLT_MAX : (a)))
 
 typedef struct {
     float3 origin;
@@ -41,10 +43,9 @@ Ray make_ray(float3 origin, float3 dir, float tmin, float tmax)
     r.dir = dir;
     // A zero direction component gives an infinite reciprocal, and 0 * inf
     // a NaN in the slab test; FLT_MAX keeps the products finite or +-inf.
+    // Clamped by comparisons: isinf and copysign are library calls in PoCL.
     float3 inv = 1.0f / dir;
-    r.inv_dir = (float3)(isinf(inv.x) ? copysign(FLT_MAX, inv.x) : inv.x,
-                         isinf(inv.y) ? copysign(FLT_MAX, inv.y) : inv.y,
-                         isinf(inv.z) ? copysign(FLT_MAX, inv.z) : inv.z);
+    r.inv_dir = (float3)(CLAMP_FLT_MAX(inv.x), CLAMP_FLT_MAX(inv.y), CLAMP_FLT_MAX(inv.z));
     float3 ad = (float3)(ABS_F(dir.x), ABS_F(dir.y), ABS_F(dir.z));
     uint kz = (ad.x > ad.y) ? ((ad.x > ad.z) ? 0u : 2u) : ((ad.y > ad.z) ? 1u : 2u);
     uint kx = (kz + 1u) % 3u;

@@ -97,9 +97,7 @@ RayP make_ray_packet(float3P origin, float3P dir, floatP tmin, floatP tmax)
     r.origin = origin;
     r.dir = dir;
     float3P inv = f3p(1.0f / dir.x, 1.0f / dir.y, 1.0f / dir.z);
-    r.inv_dir = f3p(isinf(inv.x) ? copysign((floatP)(FLT_MAX), inv.x) : inv.x,
-                    isinf(inv.y) ? copysign((floatP)(FLT_MAX), inv.y) : inv.y,
-                    isinf(inv.z) ? copysign((floatP)(FLT_MAX), inv.z) : inv.z);
+    r.inv_dir = f3p(CLAMP_FLT_MAX(inv.x), CLAMP_FLT_MAX(inv.y), CLAMP_FLT_MAX(inv.z));
     floatP ax = dir.x < 0.0f ? -dir.x : dir.x;
     floatP ay = dir.y < 0.0f ? -dir.y : dir.y;
     floatP az = dir.z < 0.0f ? -dir.z : dir.z;
@@ -263,10 +261,21 @@ float lanes_entry(floatP enter, int* lanes)
     return lanes_min(enter);
 }
 
-// Lane l as the single ray of bvh.cl.
+// Lane l as the single ray of bvh.cl: make_ray_packet computed what
+// make_ray would, so the lane's fields are copied, not recomputed.
 Ray ray_lane(const RayP* r, int l)
 {
-    return make_ray(f3p_lane(r->origin, l), f3p_lane(r->dir, l), LANE_F(r->tmin, l), LANE_F(r->tmax, l));
+    Ray one;
+    one.origin = f3p_lane(r->origin, l);
+    one.dir = f3p_lane(r->dir, l);
+    one.inv_dir = f3p_lane(r->inv_dir, l);
+    one.kx = (uint)LANE_I(r->kx, l);
+    one.ky = (uint)LANE_I(r->ky, l);
+    one.kz = (uint)LANE_I(r->kz, l);
+    one.shear = f3p_lane(r->shear, l);
+    one.tmin = LANE_F(r->tmin, l);
+    one.tmax = LANE_F(r->tmax, l);
+    return one;
 }
 
 // Closest hit of every lane of `active`, nearest children first (by the
@@ -294,10 +303,13 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         }
         if (entry >= 0 && stack_lanes[sp] < 0) {
             for (int l = 0; l < PACKET_WIDTH; ++l) {
+                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+                    continue;
+                }
                 Ray one = ray_lane(r, l);
                 one.tmax = LANE_F(tmax, l);
                 Hit h;
-                if ((~stack_lanes[sp] >> l & 1) && one.tmax >= one.tmin && bvh_closest_from(s, &one, entry, &h)) {
+                if (bvh_closest_from(s, &one, entry, &h)) {
                     LANE_F(tmax, l) = h.t;
                     LANE_F(hit->t, l) = h.t;
                     LANE_F(hit->b1, l) = h.b1;
@@ -367,9 +379,11 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         if (entry >= 0 && stack_lanes[sp] < 0) {
             // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
             for (int l = 0; l < PACKET_WIDTH; ++l) {
+                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+                    continue;
+                }
                 Ray one = ray_lane(r, l);
-                if ((~stack_lanes[sp] >> l & 1) && LANE_F(tmax, l) >= one.tmin
-                    && bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
+                if (bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
                     LANE_I(occluded, l) = LANE_I(active, l);
                     LANE_F(tmax, l) = -INFINITY;
                 }

@@ -144,7 +144,10 @@ Scene make_scene(SCENE_PARAMS)
 // 0 with w = 1, and the host counts and names such pixels.
 float4 film_sample(float3 v)
 {
-    return (isfinite(v.x) && isfinite(v.y) && isfinite(v.z)) ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
+    // Comparisons, since isfinite is a library call in PoCL; NaN fails both.
+    bool finite = v.x >= -FLT_MAX && v.x <= FLT_MAX && v.y >= -FLT_MAX && v.y <= FLT_MAX
+                  && v.z >= -FLT_MAX && v.z <= FLT_MAX;
+    return finite ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
 }
 
 // Orthonormal basis around a unit vector (Duff et al. 2017).
