@@ -435,15 +435,27 @@ SurfaceP surface_at_packet(const Scene* s, const RayP* r, const HitP* h)
 {
     float3P v0, v1, v2, n0, n1, n2;
     SurfaceP sh;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int i = LANE_I(h->tri, l) < 0 ? 0 : LANE_I(h->tri, l);
-        f3p_set_lane(&v0, l, s->tri_verts[3 * i].xyz);
-        f3p_set_lane(&v1, l, s->tri_verts[3 * i + 1].xyz);
-        f3p_set_lane(&v2, l, s->tri_verts[3 * i + 2].xyz);
-        f3p_set_lane(&n0, l, s->tri_normals[3 * i].xyz);
-        f3p_set_lane(&n1, l, s->tri_normals[3 * i + 1].xyz);
-        f3p_set_lane(&n2, l, s->tri_normals[3 * i + 2].xyz);
-        LANE_I(sh.shape, l) = s->tri_shape[i];
+    if (lanes_uniform(h->tri)) {
+        // A tile on one large triangle: its records once.
+        int i = LANE_I(h->tri, 0) < 0 ? 0 : LANE_I(h->tri, 0);
+        v0 = f3p_splat(s->tri_verts[3 * i].xyz);
+        v1 = f3p_splat(s->tri_verts[3 * i + 1].xyz);
+        v2 = f3p_splat(s->tri_verts[3 * i + 2].xyz);
+        n0 = f3p_splat(s->tri_normals[3 * i].xyz);
+        n1 = f3p_splat(s->tri_normals[3 * i + 1].xyz);
+        n2 = f3p_splat(s->tri_normals[3 * i + 2].xyz);
+        sh.shape = (intP)(s->tri_shape[i]);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            int i = LANE_I(h->tri, l) < 0 ? 0 : LANE_I(h->tri, l);
+            f3p_set_lane(&v0, l, s->tri_verts[3 * i].xyz);
+            f3p_set_lane(&v1, l, s->tri_verts[3 * i + 1].xyz);
+            f3p_set_lane(&v2, l, s->tri_verts[3 * i + 2].xyz);
+            f3p_set_lane(&n0, l, s->tri_normals[3 * i].xyz);
+            f3p_set_lane(&n1, l, s->tri_normals[3 * i + 1].xyz);
+            f3p_set_lane(&n2, l, s->tri_normals[3 * i + 2].xyz);
+            LANE_I(sh.shape, l) = s->tri_shape[i];
+        }
     }
     floatP b0 = 1.0f - h->b1 - h->b2;
     sh.p = f3p_add(f3p_add(f3p_scale(v0, b0), f3p_scale(v1, h->b1)), f3p_scale(v2, h->b2));

@@ -70,8 +70,12 @@ PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, uint seed, uint
     px.ray = camera_ray_packet(cam, px.x, px.y, sampler);
     packet_closest(s, &px.ray, px.in_film, &px.hit);
     px.sh = surface_at_packet(s, &px.ray, &px.hit);
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_I(px.emitter, l) = LANE_I(px.hit.tri, l) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, l)] : -1;
+    if (lanes_uniform(px.hit.tri)) {
+        px.emitter = (intP)(LANE_I(px.hit.tri, 0) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, 0)] : -1);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_I(px.emitter, l) = LANE_I(px.hit.tri, l) >= 0 ? s->shape_emitter[LANE_I(px.sh.shape, l)] : -1;
+        }
     }
     return px;
 }

@@ -21,6 +21,12 @@ typedef struct {
 BsdfP bsdf_of_packet(const Scene* s, intP shape)
 {
     BsdfP b;
+    if (lanes_uniform(shape)) {
+        int m = s->shape_material[LANE_I(shape, 0)];
+        b.material = (intP)(m);
+        b.kd = f3p_splat(s->materials[3 * m].xyz);
+        return b;
+    }
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         int m = s->shape_material[LANE_I(shape, l)];
         LANE_I(b.material, l) = m;
