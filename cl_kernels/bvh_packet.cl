@@ -99,9 +99,7 @@ RayP make_ray_packet(float3P origin, float3P dir, floatP tmin, floatP tmax)
     r.origin = origin;
     r.dir = dir;
     float3P inv = f3p(1.0f / dir.x, 1.0f / dir.y, 1.0f / dir.z);
-    r.inv_dir = f3p(isinf(inv.x) ? copysign((floatP)(FLT_MAX), inv.x) : inv.x,
-                    isinf(inv.y) ? copysign((floatP)(FLT_MAX), inv.y) : inv.y,
-                    isinf(inv.z) ? copysign((floatP)(FLT_MAX), inv.z) : inv.z);
+    r.inv_dir = f3p(CLAMP_FLT_MAX(inv.x), CLAMP_FLT_MAX(inv.y), CLAMP_FLT_MAX(inv.z));
     floatP ax = dir.x < 0.0f ? -dir.x : dir.x;
     floatP ay = dir.y < 0.0f ? -dir.y : dir.y;
     floatP az = dir.z < 0.0f ? -dir.z : dir.z;
@@ -265,10 +263,21 @@ float lanes_entry(floatP enter, int* lanes)
     return lanes_min(enter);
 }
 
-// Lane l as the single ray of bvh.cl.
+// Lane l as the single ray of bvh.cl: make_ray_packet computed what
+// make_ray would, so the lane's fields are copied, not recomputed.
 Ray ray_lane(const RayP* r, int l)
 {
-    return make_ray(f3p_lane(r->origin, l), f3p_lane(r->dir, l), LANE_F(r->tmin, l), LANE_F(r->tmax, l));
+    Ray one;
+    one.origin = f3p_lane(r->origin, l);
+    one.dir = f3p_lane(r->dir, l);
+    one.inv_dir = f3p_lane(r->inv_dir, l);
+    one.kx = (uint)LANE_I(r->kx, l);
+    one.ky = (uint)LANE_I(r->ky, l);
+    one.kz = (uint)LANE_I(r->kz, l);
+    one.shear = f3p_lane(r->shear, l);
+    one.tmin = LANE_F(r->tmin, l);
+    one.tmax = LANE_F(r->tmax, l);
+    return one;
 }
 
 // Closest hit of every lane of `active`, nearest children first (by the
@@ -296,10 +305,13 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         }
         if (entry >= 0 && stack_lanes[sp] < 0) {
             for (int l = 0; l < PACKET_WIDTH; ++l) {
+                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+                    continue;
+                }
                 Ray one = ray_lane(r, l);
                 one.tmax = LANE_F(tmax, l);
                 Hit h;
-                if ((~stack_lanes[sp] >> l & 1) && one.tmax >= one.tmin && bvh_closest_from(s, &one, entry, &h)) {
+                if (bvh_closest_from(s, &one, entry, &h)) {
                     LANE_F(tmax, l) = h.t;
                     LANE_F(hit->t, l) = h.t;
                     LANE_F(hit->b1, l) = h.b1;
@@ -369,9 +381,11 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         if (entry >= 0 && stack_lanes[sp] < 0) {
             // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
             for (int l = 0; l < PACKET_WIDTH; ++l) {
+                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+                    continue;
+                }
                 Ray one = ray_lane(r, l);
-                if ((~stack_lanes[sp] >> l & 1) && LANE_F(tmax, l) >= one.tmin
-                    && bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
+                if (bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
                     LANE_I(occluded, l) = LANE_I(active, l);
                     LANE_F(tmax, l) = -INFINITY;
                 }
@@ -423,15 +437,27 @@ SurfaceP surface_at_packet(const Scene* s, const RayP* r, const HitP* h)
 {
     float3P v0, v1, v2, n0, n1, n2;
     SurfaceP sh;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int i = LANE_I(h->tri, l) < 0 ? 0 : LANE_I(h->tri, l);
-        f3p_set_lane(&v0, l, s->tri_verts[3 * i].xyz);
-        f3p_set_lane(&v1, l, s->tri_verts[3 * i + 1].xyz);
-        f3p_set_lane(&v2, l, s->tri_verts[3 * i + 2].xyz);
-        f3p_set_lane(&n0, l, s->tri_normals[3 * i].xyz);
-        f3p_set_lane(&n1, l, s->tri_normals[3 * i + 1].xyz);
-        f3p_set_lane(&n2, l, s->tri_normals[3 * i + 2].xyz);
-        LANE_I(sh.shape, l) = s->tri_shape[i];
+    if (lanes_uniform(h->tri)) {
+        // A tile on one large triangle: its records once.
+        int i = LANE_I(h->tri, 0) < 0 ? 0 : LANE_I(h->tri, 0);
+        v0 = f3p_splat(s->tri_verts[3 * i].xyz);
+        v1 = f3p_splat(s->tri_verts[3 * i + 1].xyz);
+        v2 = f3p_splat(s->tri_verts[3 * i + 2].xyz);
+        n0 = f3p_splat(s->tri_normals[3 * i].xyz);
+        n1 = f3p_splat(s->tri_normals[3 * i + 1].xyz);
+        n2 = f3p_splat(s->tri_normals[3 * i + 2].xyz);
+        sh.shape = (intP)(s->tri_shape[i]);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            int i = LANE_I(h->tri, l) < 0 ? 0 : LANE_I(h->tri, l);
+            f3p_set_lane(&v0, l, s->tri_verts[3 * i].xyz);
+            f3p_set_lane(&v1, l, s->tri_verts[3 * i + 1].xyz);
+            f3p_set_lane(&v2, l, s->tri_verts[3 * i + 2].xyz);
+            f3p_set_lane(&n0, l, s->tri_normals[3 * i].xyz);
+            f3p_set_lane(&n1, l, s->tri_normals[3 * i + 1].xyz);
+            f3p_set_lane(&n2, l, s->tri_normals[3 * i + 2].xyz);
+            LANE_I(sh.shape, l) = s->tri_shape[i];
+        }
     }
     floatP b0 = 1.0f - h->b1 - h->b2;
     sh.p = f3p_add(f3p_add(f3p_scale(v0, b0), f3p_scale(v1, h->b1)), f3p_scale(v2, h->b2));

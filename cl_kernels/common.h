@@ -29,6 +29,8 @@ typedef uint uintP;
 #define CONVERT_FLOATP(v) ((float)(v))
 #define CONVERT_INTP(v) ((int)(v))
 #define CONVERT_UINTP(v) ((uint)(v))
+#define AS_INTP as_int
+#define AS_FLOATP as_float
 #define LANE_IDS ((intP)(0))
 #elif PACKET_WIDTH == 4
 typedef float4 floatP;
@@ -37,6 +39,8 @@ typedef uint4 uintP;
 #define CONVERT_FLOATP convert_float4
 #define CONVERT_INTP convert_int4
 #define CONVERT_UINTP convert_uint4
+#define AS_INTP as_int4
+#define AS_FLOATP as_float4
 #define LANE_IDS ((intP)(0, 1, 2, 3))
 #elif PACKET_WIDTH == 8
 typedef float8 floatP;
@@ -45,6 +49,8 @@ typedef uint8 uintP;
 #define CONVERT_FLOATP convert_float8
 #define CONVERT_INTP convert_int8
 #define CONVERT_UINTP convert_uint8
+#define AS_INTP as_int8
+#define AS_FLOATP as_float8
 #define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7))
 #elif PACKET_WIDTH == 16
 typedef float16 floatP;
@@ -53,6 +59,8 @@ typedef uint16 uintP;
 #define CONVERT_FLOATP convert_float16
 #define CONVERT_INTP convert_int16
 #define CONVERT_UINTP convert_uint16
+#define AS_INTP as_int16
+#define AS_FLOATP as_float16
 #define LANE_IDS ((intP)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #else
 #error "PACKET_WIDTH must be 1, 4, 8 or 16"
@@ -76,6 +84,12 @@ bool any_lane(intP mask)
     return false;
 }
 
+// Whether every lane of v holds the same value (then it is lane 0's).
+bool lanes_uniform(intP v)
+{
+    return !any_lane(v != LANE_I(v, 0));
+}
+
 // Scene geometry and materials on the device (see host/clrender/runtime/device_scene.py
 // for the layouts): SCENE_PARAMS / SCENE_ARGS, the Scene struct and make_scene,
 // and CAMERA_PARAMS / CAMERA_ARGS, generated from the host's one list of the
@@ -87,7 +101,10 @@ bool any_lane(intP mask)
 // 0 with w = 1, and the host counts and names such pixels.
 float4 film_sample(float3 v)
 {
-    return (isfinite(v.x) && isfinite(v.y) && isfinite(v.z)) ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
+    // Comparisons, since isfinite is a library call in PoCL; NaN fails both.
+    bool finite = v.x >= -FLT_MAX && v.x <= FLT_MAX && v.y >= -FLT_MAX && v.y <= FLT_MAX
+                  && v.z >= -FLT_MAX && v.z <= FLT_MAX;
+    return finite ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
 }
 
 // Orthonormal basis around a unit vector (Duff et al. 2017).

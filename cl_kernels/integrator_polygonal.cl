@@ -6,9 +6,9 @@
 // RESIDUAL_PASS) takes the same light sample sums.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
-// arithmetic; per-lane scalar code remains for the choice of light point,
-// the closed form G and, with BONUS or LIGHT_SOLID_ANGLE, the Phong lobe
-// and the spherical-triangle sampling.
+// arithmetic, and so is the closed form G of large planar lights above the
+// horizon; per-lane scalar code remains for the rest of G and, with BONUS
+// or LIGHT_SOLID_ANGLE, the Phong lobe and the spherical-triangle sampling.
 
 #include "camera.cl"
 #include_if NEED_LIGHT_SAMPLES "sampling.cl"
@@ -30,6 +30,12 @@ typedef struct {
 BsdfP bsdf_of_packet(const Scene* s, intP shape)
 {
     BsdfP b;
+    if (lanes_uniform(shape)) {
+        int m = s->shape_material[LANE_I(shape, 0)];
+        b.material = (intP)(m);
+        b.kd = f3p_splat(s->materials[3 * m].xyz);
+        return b;
+    }
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         int m = s->shape_material[LANE_I(shape, l)];
         LANE_I(b.material, l) = m;
@@ -55,10 +61,18 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 }
 
 #ifdef NEED_ANALYTIC
-// G of each lane in closed form (polygonal_analytic, per lane).
+// G of each lane in closed form (polygonal_analytic): the form factors as
+// packets; with BONUS, per lane.
 float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
+#ifndef BONUS
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);
+        G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), f3p_scale(b->kd, form_factor)));
+    }
+#else
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(shaded, l) != 0) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
@@ -66,6 +80,7 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
         }
     }
+#endif
     return G;
 }
 #endif
@@ -94,9 +109,14 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     u0 = remap_to_unit_packet(u0, e_f / n, (e_f + 1.0f) / n);
     float3P radiance, n_light;
     floatP inv_pdf;   // 1 / the light point's pdf (area or solid angle), 0 for no sample
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_I(ls.shape, l) = emitter_shape(s, LANE_I(e, l));
-        f3p_set_lane(&radiance, l, emitter_radiance(s, LANE_I(e, l)) * n);
+    if (lanes_uniform(e)) {
+        ls.shape = (intP)(emitter_shape(s, LANE_I(e, 0)));
+        radiance = f3p_splat(emitter_radiance(s, LANE_I(e, 0)) * n);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_I(ls.shape, l) = emitter_shape(s, LANE_I(e, l));
+            f3p_set_lane(&radiance, l, emitter_radiance(s, LANE_I(e, l)) * n);
+        }
     }
 #ifdef LIGHT_SOLID_ANGLE
     for (int l = 0; l < PACKET_WIDTH; ++l) {
