@@ -18,6 +18,13 @@ def to_device(context, array):
     return cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(array))
 
 
+def scene_args(context, arrays):
+    """The SCENE_PARAMS launch arguments of HostArrays `arrays`."""
+    from clrender.runtime.kernel_args import SCENE
+    return SCENE.values(**{p.name: to_device(context, getattr(arrays, p.name)) if p.is_buffer
+                           else getattr(arrays, p.name) for p in SCENE})
+
+
 def float4(xyz):
     xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
     return np.concatenate([xyz, np.zeros((len(xyz), 1), np.float32)], axis=1)

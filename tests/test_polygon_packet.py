@@ -83,7 +83,7 @@ def form_factors(scene, width, emitter, p, n):
                                                            "PACKET_TRAVERSAL": 1, "NEED_ANALYTIC": 1})
     count = len(p)
     e = desc.emitters[emitter]
-    args = [cltest.to_device(context, getattr(arrays, name)) for name in HostArrays.NAMES] + [arrays.num_emitters]
+    args = cltest.scene_args(context, arrays)
     args += [cltest.to_device(context, cltest.float4(p - arrays.origin)), cltest.to_device(context, cltest.float4(n)),
              np.int32(e.first_tri), np.int32(e.tri_count)]
     outs = [np.empty(count, np.float32) for _ in range(2)]
