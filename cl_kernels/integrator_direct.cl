@@ -5,8 +5,10 @@
 //   STRATEGY_COSINE        bsdfSamples cosine-hemisphere directions
 //   STRATEGY_BSDF          bsdfSamples BSDF directions
 //   STRATEGY_MIS           both (cone / mesh area, BSDF), balance heuristic or MIS_POWER
-// and HAS_SPHERE_EMITTERS / HAS_MESH_EMITTERS for the emitter kinds the scene
-// has (mesh emitters are sampled by triangle area, emitters.cl).
+// and, for light samples, HAS_SPHERE_EMITTERS / HAS_MESH_EMITTERS for the
+// emitter kinds the scene has, whose routines emitters/dispatch.cl calls
+// (sphere lights by their cone, or by surface area under SPHERE_LIGHTS_BY_AREA;
+// mesh lights by triangle area).
 //
 // A work-item renders a packet of PACKET_WIDTH pixels (a tile, common.h):
 // the sampler, the camera rays and every ray a sample traces (shadow rays,
@@ -34,6 +36,7 @@ typedef struct {
     float3 wi;
     float pdf;      // solid-angle pdf of the strategy that drew it (light selection included)
     float3 point;   // TRACE_TO_POINT: the light point a shadow ray aims at
+    float3 radiance; // TRACE_TO_POINT: the Ke it receives when the point is visible
     int emitter;    // the emitter the sample aims at (-1: any, for BSDF samples)
     int trace;      // TRACE_NONE, TRACE_TO_POINT (shadow ray) or TRACE_FIRST_HIT
 } DirectProposal;
@@ -49,6 +52,7 @@ DirectProposal direct_proposal_none(void)
     dp.wi = (float3)(0.0f, 0.0f, 1.0f);
     dp.pdf = 0.0f;
     dp.point = (float3)(0.0f);
+    dp.radiance = (float3)(0.0f);
     dp.emitter = -1;
     dp.trace = TRACE_NONE;
     return dp;
@@ -59,70 +63,26 @@ bool any_positive(float3 v)
     return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f;
 }
 
-// Radiance that emitter e sends along dir from `hit`, a point of its mesh:
-// one-sided, about the interpolated normal.
-float3 emitted_along(const Scene* s, const SurfaceHit* hit, float3 dir, int e)
-{
-    return dot(dir, hit->n) < 0.0f ? emitter_radiance(s, e) : (float3)(0.0f);
-}
-
 #ifdef DIRECT_EMITTER_SAMPLES
-// One light sample: an emitter uniformly, then a direction to it, from one
-// 2D point (u.x picks the emitter and, rescaled, the point with u.y).
+// One light sample: an emitter uniformly, then a direction to it by its
+// kind's routine (emitters/), from one 2D point (u.x picks the emitter and,
+// rescaled, the point with u.y).
 DirectProposal direct_emitter_proposal(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, float2 u)
 {
     DirectProposal dp = direct_proposal_none();
     float u_e = u.x;
-    int e = sample_uniform_index(s->num_emitters, &u_e);
+    dp.emitter = light_select(s, &u_e);
     u.x = u_e;
-    float select = 1.0f / (float)s->num_emitters;
-    dp.emitter = e;
-#ifdef HAS_SPHERE_EMITTERS
-    if (emitter_is_sphere(s, e)) {
-        float3 center = emitter_sphere_center(s, e);
-        float radius = emitter_sphere_radius(s, e);
-        float3 wi;
-        float pdf;
-#ifdef STRATEGY_AREA
-        float3 n_light;
-        float3 q = sample_sphere_surface(center, radius, u, &n_light);
-        float3 d = q - sh->p;
-        float dist2 = dot(d, d);
-        wi = d * rsqrt(dist2);
-        float cos_l = -dot(wi, n_light);
-        if (!(cos_l > 0.0f) || !(dist2 > 0.0f)) {
-            return dp;
-        }
-        pdf = pdf_sphere_surface(radius) * dist2 / cos_l;
-#else
-        if (!sample_sphere_cone(center, radius, sh->p, u, &wi, &pdf)) {
-            return dp;
-        }
-#endif
-        dp.wi = wi;
-        dp.pdf = pdf * select;
-        dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
-        // The ray counts when its closest hit is this emitter's mesh (the
-        // mesh lies inside TinyRender's sphere; rays past its silhouette miss).
-        dp.trace = any_positive(dp.f) ? TRACE_FIRST_HIT : TRACE_NONE;
+    DirectionSample ds = emitter_sample_direction(s, dp.emitter, sh->p, u);
+    if (!(ds.pdf > 0.0f)) {
         return dp;
     }
-#endif
-#ifdef HAS_MESH_EMITTERS
-    AreaSample as = emitter_sample_area(s, e, u);
-    float3 d = as.p - sh->p;
-    float dist2 = dot(d, d);
-    float3 wi = d * rsqrt(dist2);
-    float cos_l = -dot(wi, as.n);
-    if (!(cos_l > 0.0f) || !(dist2 > 0.0f)) {
-        return dp;
-    }
-    dp.wi = wi;
-    dp.pdf = select * as.pdf_area * dist2 / cos_l;
-    dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
-    dp.point = as.p;
-    dp.trace = any_positive(dp.f) ? TRACE_TO_POINT : TRACE_NONE;
-#endif
+    dp.wi = ds.wi;
+    dp.pdf = ds.pdf * light_pmf(s);
+    dp.f = bsdf_eval_cos(b, sh->n, wo, ds.wi);
+    dp.radiance = ds.radiance;
+    dp.point = ds.p;
+    dp.trace = !any_positive(dp.f) ? TRACE_NONE : (isinf(ds.dist) ? TRACE_FIRST_HIT : TRACE_TO_POINT);
     return dp;
 }
 #endif
@@ -131,15 +91,8 @@ DirectProposal direct_emitter_proposal(const Scene* s, const SurfaceHit* sh, con
 // The light-sampling pdf of direction wi that reaches `light`, a point of emitter e.
 float direct_emitter_pdf(const Scene* s, const SurfaceHit* sh, float3 wi, const SurfaceHit* light, int e)
 {
-    float select = 1.0f / (float)s->num_emitters;
-#ifdef HAS_SPHERE_EMITTERS
-    if (emitter_is_sphere(s, e)) {
-        return select * pdf_sphere_cone(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), sh->p, wi);
-    }
-#endif
-    float3 d = light->p - sh->p;
-    float cos_l = fabs(dot(wi, light->ng));
-    return cos_l > 0.0f ? select * dot(d, d) / (cos_l * emitter_area(s, e)) : 0.0f;
+    DirectionSample ds = direction_sample_to(sh->p, light->p, light->ng, wi);
+    return light_pmf(s) * emitter_pdf_direction(s, e, sh->p, &ds);
 }
 
 // MIS weight of a sample of technique a = n_a p_a against b = n_b p_b.
@@ -221,7 +174,7 @@ void trace_proposals(const Scene* s, const SurfaceHit* point, const DirectPropos
         intP visible = shadow_lanes & ~packet_occluded(s, &shadow, shadow_lanes, (intP)(-1));
         for (int l = 0; l < PACKET_WIDTH; ++l) {
             if (LANE_I(visible, l) != 0) {
-                f3p_set_lane(value, l, emitter_radiance(s, dp[l].emitter) * dp[l].f);
+                f3p_set_lane(value, l, dp[l].radiance * dp[l].f);
             }
         }
     }
@@ -242,7 +195,7 @@ void trace_proposals(const Scene* s, const SurfaceHit* point, const DirectPropos
             }
             SurfaceHit at = surface_lane(light, l);
             LANE_I(*hit_emitter, l) = e;
-            f3p_set_lane(value, l, emitted_along(s, &at, dp[l].wi, e) * dp[l].f);
+            f3p_set_lane(value, l, emitter_eval(s, e, &at, dp[l].wi) * dp[l].f);
         }
     }
 }

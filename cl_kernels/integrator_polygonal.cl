@@ -77,12 +77,8 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     LightSampleP ls;
     floatP u0, u1;
     sampler_next_pair(sampler, &u0, &u1);
-    // The emitter uniformly (sample_uniform_index on every lane).
+    intP e = light_select_packet(s, &u0);
     float n = (float)s->num_emitters;
-    intP e = CONVERT_INTP(u0 * n);
-    e = e < s->num_emitters - 1 ? e : (intP)(s->num_emitters - 1);
-    floatP e_f = CONVERT_FLOATP(e);
-    u0 = remap_to_unit_packet(u0, e_f / n, (e_f + 1.0f) / n);
     float3P radiance, n_light;
     floatP inv_pdf;   // 1 / the light point's pdf (area or solid angle), 0 for no sample
     for (int l = 0; l < PACKET_WIDTH; ++l) {
@@ -91,14 +87,12 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     }
 #ifdef LIGHT_SOLID_ANGLE
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        float3 point = (float3)(0.0f);
-        float pdf_sa = 0.0f;
-        bool found = LANE_I(shaded, l) != 0
-            && emitter_sample_solid_angle(s, LANE_I(e, l), f3p_lane(sh->p, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)),
-                                          &point, &pdf_sa);
-        f3p_set_lane(&ls.p, l, point);
+        DirectionSample ds = LANE_I(shaded, l) != 0
+            ? triangle_mesh_sample_solid_angle(s, LANE_I(e, l), f3p_lane(sh->p, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)))
+            : direction_sample_none();
+        f3p_set_lane(&ls.p, l, ds.p);
         f3p_set_lane(&n_light, l, (float3)(0.0f));
-        LANE_F(inv_pdf, l) = found ? 1.0f / pdf_sa : 0.0f;
+        LANE_F(inv_pdf, l) = ds.pdf > 0.0f ? 1.0f / ds.pdf : 0.0f;
     }
 #else
     AreaSampleP as = emitter_sample_area_packet(s, e, u0, u1);

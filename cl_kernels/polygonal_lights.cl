@@ -65,54 +65,6 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
 // GLOSSY_LTC: the lobe samples' dimensions, this far above their light samples'.
 #define DIM_LTC_LOBE_OFFSET 2u
 
-#ifdef LIGHT_SOLID_ANGLE
-// Triangle by its solid angle, then a direction uniform in its spherical
-// triangle; back-facing triangles are never chosen.  u.x picks the triangle
-// and, rescaled, the direction with u.y.
-bool emitter_sample_solid_angle(const Scene* s, int e, float3 p, float2 u, float3* point, float* pdf_sa)
-{
-    int first = emitter_first_tri(s, e);
-    int count = emitter_tri_count(s, e);
-    float total = 0.0f;
-    for (int t = first; t < first + count; ++t) {
-        float3 a0 = s->emitter_tris[4 * t].xyz - p;
-        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
-            total += triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
-        }
-    }
-    if (!(total > 0.0f)) {
-        return false;
-    }
-    float target = u.x * total;
-    float below = 0.0f, omega = 0.0f;
-    int chosen = -1;
-    for (int t = first; t < first + count && chosen < 0; ++t) {
-        float3 a0 = s->emitter_tris[4 * t].xyz - p;
-        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
-            omega = triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
-            if (target < below + omega || t == first + count - 1) {
-                chosen = t;
-            } else {
-                below += omega;
-            }
-        }
-    }
-    if (chosen < 0 || !(omega > 0.0f)) {
-        return false;
-    }
-    float3 v0 = s->emitter_tris[4 * chosen].xyz;
-    float3 e0 = s->emitter_tris[4 * chosen + 1].xyz;
-    float3 e1 = s->emitter_tris[4 * chosen + 2].xyz;
-    float3 n_light = s->emitter_tris[4 * chosen + 3].xyz;
-    float2 u_in = (float2)(remap_to_unit(target, below, below + omega), u.y);
-    if (!sample_triangle_from_point(p, v0, e0, e1, n_light, omega, u_in, point, pdf_sa)) {
-        return false;
-    }
-    *pdf_sa *= omega / total;
-    return true;
-}
-#endif
-
 // The scalar light samples of the LTC proxy (glossyAnalytic = "ltc", whose
 // programs are one pixel wide); every other program draws its light samples
 // in packets (integrator_polygonal.cl).
@@ -140,10 +92,12 @@ LightSample polygonal_light_sample(const Scene* s, const SurfaceHit* sh, const B
     ls.shape = emitter_shape(s, e);
     float3 radiance = emitter_radiance(s, e) * (float)s->num_emitters;
 #ifdef LIGHT_SOLID_ANGLE
-    float pdf_sa;
-    if (!emitter_sample_solid_angle(s, e, sh->p, u, &ls.p, &pdf_sa)) {
+    DirectionSample ds = triangle_mesh_sample_solid_angle(s, e, sh->p, u);
+    if (!(ds.pdf > 0.0f)) {
         return ls;
     }
+    ls.p = ds.p;
+    float pdf_sa = ds.pdf;
     float3 wi = normalize(ls.p - sh->p);
     ls.g = polygonal_shading(b, sh->n, wo, wi) * radiance / pdf_sa;
     ls.radiance = emitter_radiance(s, e);
@@ -183,26 +137,6 @@ float light_visibility(const Scene* s, const SurfaceHit* sh, const LightSample* 
     return bvh_occluded(s, &shadow, ls->shape) ? 0.0f : 1.0f;
 }
 
-// The solid-angle pdf with which polygonal_light_sample draws direction w
-// from p as a point of emitter e, triangle t, at distance d.
-float light_sample_pdf(const Scene* s, int e, int t, float3 p, float3 w, float d)
-{
-#ifdef LIGHT_SOLID_ANGLE
-    float total = 0.0f;
-    int first = emitter_first_tri(s, e);
-    for (int k = first; k < first + emitter_tri_count(s, e); ++k) {
-        float3 a0 = s->emitter_tris[4 * k].xyz - p;
-        if (dot(a0, s->emitter_tris[4 * k + 3].xyz) < 0.0f) {
-            total += triangle_solid_angle(a0, s->emitter_tris[4 * k + 1].xyz, s->emitter_tris[4 * k + 2].xyz);
-        }
-    }
-    return total > 0.0f ? 1.0f / (total * (float)s->num_emitters) : 0.0f;
-#else
-    float cos_l = -dot(w, s->emitter_tris[4 * t + 3].xyz);
-    return d * d / (cos_l * emitter_area(s, e) * (float)s->num_emitters);
-#endif
-}
-
 // The lobe's h and g from one light sample (pdf p1, its visibility known)
 // and one direction drawn from the proxy (pdf p2 = D), by the balance
 // heuristic: each sampled (direction, emitter) adds f / (p1 + p2), with
@@ -232,7 +166,9 @@ void ltc_lobe_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 w
                 hit.p = sh->p + d * w;
                 hit.shape = emitter_shape(s, e);
                 float3 radiance = emitter_radiance(s, e);
-                float weight = 1.0f / (light_sample_pdf(s, e, t, sh->p, w, d) + proxy / m->amplitude);
+                DirectionSample at = direction_sample_to(sh->p, hit.p, s->emitter_tris[4 * t + 3].xyz, w);
+                float light_pdf = triangle_mesh_pdf_direction(s, e, sh->p, &at) * light_pmf(s);
+                float weight = 1.0f / (light_pdf + proxy / m->amplitude);
                 *h += lobe * radiance * (light_visibility(s, sh, &hit) * weight);
                 *g += b->ks * radiance * (proxy * weight);
             }

@@ -25,6 +25,31 @@ int sample_uniform_index(int n, float* u)
     return i;
 }
 
+float pmf_uniform_index(int n)
+{
+    return 1.0f / (float)n;
+}
+
+#ifdef PACKET_TRAVERSAL
+// remap_to_unit and sample_uniform_index on every lane, with the same arithmetic.
+floatP remap_to_unit_packet(floatP u, floatP lo, floatP hi)
+{
+    floatP r = (u - lo) / (hi - lo);
+    r = r < 0.0f ? (floatP)(0.0f) : (r > 0.99999994f ? (floatP)(0.99999994f) : r);
+    return hi > lo ? r : (floatP)(0.0f);
+}
+
+intP sample_uniform_index_packet(int n, floatP* u)
+{
+    float count = (float)n;
+    intP i = CONVERT_INTP(*u * count);
+    i = i < n - 1 ? i : (intP)(n - 1);
+    floatP i_f = CONVERT_FLOATP(i);
+    *u = remap_to_unit_packet(*u, i_f / count, (i_f + 1.0f) / count);
+    return i;
+}
+#endif
+
 // Index i with probability cdf[i] - cdf[i - 1] over cdf[0 .. n-1] (cdf[n-1] = 1);
 // *u is rescaled to [0, 1) within i's share.
 int sample_discrete_cdf(__global const float* cdf, int n, float* u)

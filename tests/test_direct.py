@@ -478,11 +478,17 @@ def test_programs_hold_only_what_the_scene_needs():
                                                                 "renderer.bsdfSamples": 1})
     source = diffuse.program_source()
     assert "HAS_PHONG" not in source.split('#line 1 "common.h"')[0]
-    assert "emitters_sphere.cl" not in diffuse.integrator.files()
+    assert '"emitters/sphere.cl"' not in source and '"emitters/dispatch.cl"' not in source
     cone = clrender.load_scene(course_twin(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "solidAngle"})
-    assert "emitters_sphere.cl" in cone.integrator.files()
-    assert "HAS_MESH_EMITTERS" not in cone.integrator.defines()
+    cone_source = cone.program_source()
+    assert '#line 1 "emitters/sphere.cl"' in cone_source
+    assert '"emitters/triangle_mesh.cl"' not in cone_source and "HAS_MESH_EMITTERS" not in cone.integrator.defines()
+    assert "SPHERE_LIGHTS_BY_AREA" not in cone.integrator.defines()
+    by_area = clrender.load_scene(course_twin(SPHERE_DIFFUSE), {"renderer.samplingStrategy": "area"})
+    assert "SPHERE_LIGHTS_BY_AREA" in by_area.integrator.defines()
     own = clrender.load_scene(OWN_MIS)
     assert {"HAS_MESH_EMITTERS", "HAS_SPHERE_EMITTERS", "HAS_PHONG", "STRATEGY_MIS"} <= set(own.integrator.defines())
+    assert '#line 1 "emitters/sphere.cl"' in own.program_source()
+    assert '#line 1 "emitters/triangle_mesh.cl"' in own.program_source()
     power = clrender.load_scene(OWN_MIS, {"renderer.misHeuristic": "power"})
     assert "MIS_POWER" in power.integrator.defines()

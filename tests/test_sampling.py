@@ -18,7 +18,7 @@ from clrender.scene.loader import load_description
 
 import cltest
 
-FILES = ["common.h", "sampler.cl", "sampling.cl", "bsdf.cl", "emitters.cl", "emitters_sphere.cl"]
+FILES = ["common.h", "sampler.cl", "sampling.cl", "bvh.cl", "bsdf.cl", "emitters/sphere.cl", "emitters/triangle_mesh.cl"]
 DEFINES = {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "NEED_LIGHT_SAMPLES": 1}
 P_MIN = 1e-4          # fixed seeds: a deterministic pass/fail at this level
 N = 120_000
@@ -694,3 +694,224 @@ def test_triangle_from_point(prog, tri, draw):
     assert abs(cell_sa.sum() - omega) < 1e-6 * omega
     assert abs(prob.sum() - 1.0) < 1e-5
     assert chi_square_pvalue(counts, N * prob) > P_MIN
+
+
+# ---------------------------------------------------------------- the emitter interface
+# One harness for every (sample routine, pdf routine) pair of emitters/: the
+# routine draws N directions from a shading point p towards one emitter of a
+# test scene; their histogram in (theta, phi) bins about the direction to the
+# emitter is compared with the pdf routine integrated over each bin, the
+# samples it refuses (pdf 0) with one more bin expecting N (1 - that sum).  The
+# pdf of a direction sums the pdf routine over the emitter's points along it
+# (the front-facing triangles it crosses; a sphere's routines need only the
+# direction).  The pdf beside each sample must equal the pdf routine at it.
+# A new routine is tested by one line.
+EMITTER_PAIRS = [
+    # (sample routine, pdf routine, scene, emitter, shading point p (world))
+    ("sphere_sample_cone_direction", "sphere_pdf_cone_direction", "sphere", 0, (0.3, -0.4, 3.0)),
+    ("sphere_sample_cone_direction", "sphere_pdf_cone_direction", "sphere", 0, (1.1, 0.2, 0.5)),  # near: 70 degrees
+    ("sphere_sample_surface_direction", "sphere_pdf_surface_direction", "sphere", 0, (0.3, -0.4, 3.0)),
+    ("sphere_sample_surface_direction", "sphere_pdf_surface_direction", "sphere", 0, (1.1, 0.2, 0.5)),
+    ("triangle_mesh_sample_area_direction", "triangle_mesh_pdf_area_direction", "mesh", 0, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_area_direction", "triangle_mesh_pdf_area_direction", "mesh", 1, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 0, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.1, 3.2, 0.1)),  # inside the lamp
+]
+
+# A pair that does not belong together must fail the same harness: the
+# cone's directions against the surface sampler's density.
+WRONG_PAIR = ("sphere_sample_cone_direction", "sphere_pdf_surface_direction", "sphere", 0, (1.1, 0.2, 0.5))
+ALL_PAIRS = EMITTER_PAIRS + [WRONG_PAIR]
+
+EMITTER_KERNELS = r"""
+// Distance along w from p to emitter triangle t when w crosses it from its
+// emitting side, else 0 (Moller-Trumbore).
+float test_front_distance(const Scene* s, int t, float3 p, float3 w)
+{
+    float3 v0 = s->emitter_tris[4 * t].xyz;
+    float3 e0 = s->emitter_tris[4 * t + 1].xyz;
+    float3 e1 = e0 + s->emitter_tris[4 * t + 2].xyz;
+    if (dot(w, s->emitter_tris[4 * t + 3].xyz) >= 0.0f) {
+        return 0.0f;
+    }
+    float3 q = cross(w, e1);
+    float inv = 1.0f / dot(e0, q);
+    float3 o = p - v0;
+    float b1 = dot(o, q) * inv;
+    float3 r = cross(o, e0);
+    float b2 = dot(w, r) * inv;
+    float d = dot(e1, r) * inv;
+    return b1 >= 0.0f && b2 >= 0.0f && b1 + b2 <= 1.0f && d > 0.0f ? d : 0.0f;
+}
+"""
+
+EMITTER_TEMPLATE = r"""
+// (wi, pdf), (the pdf routine at the sample, 1 if dist is finite, 0, 0)
+__kernel void t_sample_{row}(__global const float4* u, int e, float4 p, SCENE_PARAMS, __global float4* out)
+{
+    int i = get_global_id(0);
+    Scene s = make_scene(SCENE_ARGS);
+    DirectionSample ds = {sample}(&s, e, p.xyz, u[i].xy);
+    out[2 * i] = (float4)(ds.wi, ds.pdf);
+    out[2 * i + 1] = (float4)(ds.pdf > 0.0f ? {pdf}(&s, e, p.xyz, &ds) : 0.0f, isinf(ds.dist) ? 0.0f : 1.0f, 0.0f, 0.0f);
+}
+
+__kernel void t_pdf_{row}(__global const float4* d, int e, float4 p, SCENE_PARAMS, __global float* out)
+{
+    int i = get_global_id(0);
+    Scene s = make_scene(SCENE_ARGS);
+    float3 w = d[i].xyz;
+    float total = 0.0f;
+#if {mesh}
+    for (int t = emitter_first_tri(&s, e); t < emitter_first_tri(&s, e) + emitter_tri_count(&s, e); ++t) {
+        float dist = test_front_distance(&s, t, p.xyz, w);
+        if (dist > 0.0f) {
+            DirectionSample at = direction_sample_to(p.xyz, p.xyz + dist * w, s.emitter_tris[4 * t + 3].xyz, w);
+            total += {pdf}(&s, e, p.xyz, &at);
+        }
+    }
+#else
+    DirectionSample along = direction_sample_to(p.xyz, p.xyz + w, (float3)(0.0f), w);
+    total = {pdf}(&s, e, p.xyz, &along);
+#endif
+    out[i] = total;
+}
+"""
+
+
+def octahedron_sphere(levels=2):
+    """Unit-sphere triangles, counter-clockwise outwards: an octahedron's
+    faces split `levels` times (symmetric, so TinyRender's center is 0 and
+    its radius 1)."""
+    tris = []
+    for sx in (1, -1):
+        for sy in (1, -1):
+            for sz in (1, -1):
+                a, b, c = np.array([sx, 0, 0.0]), np.array([0, sy, 0.0]), np.array([0, 0, sz * 1.0])
+                tris.append((a, b, c) if sx * sy * sz > 0 else (a, c, b))
+    for _ in range(levels):
+        tris = [kid for t in tris for kid in midpoint_children(*t)]
+    return tris
+
+
+def sphere_obj(center, radius):
+    lines = ["mtllib m.mtl", "o lamp", "usemtl glow"]
+    tris = octahedron_sphere()
+    for t in tris:
+        lines += ["v %.9f %.9f %.9f" % tuple(center + radius * v) for v in t]
+    lines += [f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}" for k in range(len(tris))]
+    return "\n".join(lines) + "\n"
+
+
+SPHERE_CENTER, SPHERE_RADIUS = np.array([0.5, -0.2, 1.2]), 0.6
+EMITTER_SCENES = {"sphere": sphere_obj(SPHERE_CENTER, SPHERE_RADIUS), "mesh": MESH_OBJ}
+
+
+@pytest.fixture(scope="module")
+def emitter_prog():
+    source = EMITTER_KERNELS + "".join(
+        EMITTER_TEMPLATE.replace("{row}", str(k)).replace("{sample}", sample).replace("{pdf}", pdf)
+        .replace("{mesh}", "1" if scene == "mesh" else "0")
+        for k, (sample, pdf, scene, _, _) in enumerate(ALL_PAIRS))
+    return cltest.build(FILES, source, DEFINES)
+
+
+@pytest.fixture(scope="module")
+def emitter_scenes(tmp_path_factory):
+    scenes = {}
+    for name, obj in EMITTER_SCENES.items():
+        folder = tmp_path_factory.mktemp(name)
+        (folder / "m.obj").write_text(obj)
+        (folder / "m.mtl").write_text(MESH_MTL)
+        (folder / "m.toml").write_text(MESH_TOML)
+        desc = load_description(folder / "m.toml")
+        scenes[name] = (desc, HostArrays(desc))
+    return scenes
+
+
+def emitter_cone(desc, emitter, p):
+    """A unit axis from p towards the emitter and a half-angle holding it."""
+    e = desc.emitters[emitter]
+    if e.is_sphere:
+        d = np.asarray(e.center, float) - p
+        return d / np.linalg.norm(d), np.arcsin(e.radius / np.linalg.norm(d))
+    shape = desc.shapes[e.shape]
+    corners = desc.geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count].reshape(-1, 3) - p
+    dirs = unit(corners)
+    axis = unit(dirs.mean(axis=0))
+    angle = float(np.arccos(np.clip(dirs @ axis, -1.0, 1.0)).max())
+    # A cone wider than a hemisphere need not hold the spherical triangles of its corners.
+    return axis, angle if angle < 0.5 * np.pi else np.pi
+
+
+def cone_bins(pdf_of, axes, top, rings=12, sectors=12, fine=128, seed=3):
+    """Expected probability of each of rings x sectors equal-solid-angle bins
+    of the cone of half-angle `top` about `axes`: the pdf summed over a
+    (rings fine) x (sectors fine) grid of equal cells, at one jittered point
+    per cell (stratified: the cells that an edge of the pdf cuts add random,
+    not systematic, errors; a few 1e-6 of the total)."""
+    n_u, n_phi = rings * fine, sectors * fine
+    u_top = 1.0 - np.cos(top)
+    jitter = np.random.default_rng(seed).random((2, n_u, n_phi))
+    u = (np.arange(n_u)[:, None] + jitter[0]) * (u_top / n_u)
+    phi = (np.arange(n_phi)[None, :] + jitter[1]) * (2.0 * np.pi / n_phi)
+    sin_t = np.sqrt(u * (2.0 - u))
+    t, b, z = axes
+    dirs = (sin_t * np.cos(phi))[..., None] * t + (sin_t * np.sin(phi))[..., None] * b + (1.0 - u)[..., None] * z
+    pdf = pdf_of(cltest.float4(dirs.reshape(-1, 3))).reshape(rings, fine, sectors, fine).astype(float)
+    cell = u_top / n_u * 2.0 * np.pi / n_phi
+    return pdf.sum(axis=(1, 3)) * cell, np.arccos(1.0 - np.linspace(0.0, u_top, rings + 1)), \
+        np.linspace(0.0, 2.0 * np.pi, sectors + 1)
+
+
+_expected_cache = {}
+
+
+def emitter_pvalue(emitter_prog, emitter_scenes, row, draw):
+    """Chi-square p-value of row `row` of ALL_PAIRS, after checking the pdf
+    beside each sample against the pdf routine (for the right pairs)."""
+    sample, pdf, scene, emitter, p = ALL_PAIRS[row]
+    desc, arrays = emitter_scenes[scene]
+    assert desc.emitters[emitter].is_sphere == (scene == "sphere")
+    program, context, queue = emitter_prog
+    p = np.asarray(p, float)
+    scene_args = [cltest.to_device(context, getattr(arrays, name)) for name in HostArrays.NAMES]
+    args = (np.int32(emitter), vec4(p - arrays.origin), *scene_args, arrays.num_emitters)
+    out = run(emitter_prog, f"t_sample_{row}", [draw(81 + row)], 2, scalars=args)
+    samples, extra = out[0::2], out[1::2]
+    assert np.all(np.isfinite(out))
+    taken = samples[:, 3] > 0
+    assert taken.sum() > N / 10
+    if ALL_PAIRS[row] != WRONG_PAIR:
+        # The pdf beside each sample is the pdf routine's at it, but for the 10%
+        # of largest pdfs: surface sampling's 1 / cos grows without bound at a
+        # sphere's silhouette and amplifies float32 rounding there (both are
+        # within 2e-5 of float64 below that quantile, 2e-3 at the 99th).
+        beside, routine = samples[taken, 3], extra[taken, 0]
+        regular = beside <= np.quantile(beside, 0.9)
+        assert np.allclose(beside[regular], routine[regular], rtol=2e-4)
+        assert np.mean(routine > 0) > 0.999
+    axis, half_angle = emitter_cone(desc, emitter, p)
+    axes = frame(axis)
+    top = min(half_angle * 1.02 + 1e-3, np.pi)
+    if row not in _expected_cache:
+        _expected_cache[row] = cone_bins(lambda flat: run(emitter_prog, f"t_pdf_{row}", [flat], 1, scalars=args,
+                                                          width=1), axes, top)
+    prob, theta_edges, phi_edges = _expected_cache[row]
+    theta, phi = to_polar(samples[taken], axes)
+    assert theta.max() <= top
+    assert prob.sum() <= 1.0 + 1e-3
+    refused = N * max(1.0 - prob.sum(), 0.0)
+    counts = np.append(histogram(theta, phi, theta_edges, phi_edges).ravel(), N - taken.sum())
+    return chi_square_pvalue(counts, np.append(N * prob.ravel(), refused))
+
+
+@pytest.mark.parametrize("row", range(len(EMITTER_PAIRS)),
+                         ids=[f"{sample}-{scene}{e}-{k}" for k, (sample, _, scene, e, _) in enumerate(EMITTER_PAIRS)])
+def test_emitter_direction_sampling(emitter_prog, emitter_scenes, row, draw):
+    assert emitter_pvalue(emitter_prog, emitter_scenes, row, draw) > P_MIN
+
+
+def test_emitter_harness_detects_a_wrong_pair(emitter_prog, emitter_scenes, draw):
+    assert emitter_pvalue(emitter_prog, emitter_scenes, len(EMITTER_PAIRS), draw) < 1e-8

@@ -1,12 +1,11 @@
 // Sphere emitters of the direct integrator.  TinyRender treats an emitter
 // shape as the sphere (center = mean of its face corners, radius =
 // aabb.max.x - center.x) that the host stores in emitters[3e + 1]; the
-// shape's mesh is what rays hit.  Needs sampling.cl.
+// shape's mesh is what rays hit.  A direction by the cone the sphere
+// subtends, or by a point uniform on its surface, each with its pdf.
 
-bool emitter_is_sphere(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e + 2].w) != 0;
-}
+#include "emitter.cl"
+#include "../sampling.cl"
 
 float3 emitter_sphere_center(const Scene* s, int e)
 {
@@ -76,3 +75,86 @@ float pdf_sphere_surface(float radius)
 {
     return 1.0f / (4.0f * M_PI_F * radius * radius);
 }
+
+#ifdef NEED_LIGHT_SAMPLES
+// Both directions count when the closest hit along them is the emitter's
+// mesh (it lies inside TinyRender's sphere; rays past its silhouette miss):
+// dist = INFINITY.
+DirectionSample sphere_sample_cone_direction(const Scene* s, int e, float3 p, float2 u)
+{
+    DirectionSample ds = direction_sample_none();
+    if (sample_sphere_cone(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), p, u, &ds.wi, &ds.pdf)) {
+        ds.dist = INFINITY;
+        ds.radiance = emitter_radiance(s, e);
+    }
+    return ds;
+}
+
+float sphere_pdf_cone_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+    return pdf_sphere_cone(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), p, ds->wi);
+}
+
+// A point uniform on the surface; no sample when it faces away from p.
+DirectionSample sphere_sample_surface_direction(const Scene* s, int e, float3 p, float2 u)
+{
+    DirectionSample ds = direction_sample_none();
+    float3 n_light;
+    float3 q = sample_sphere_surface(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), u, &n_light);
+    float3 d = q - p;
+    float dist2 = dot(d, d);
+    if (!(dist2 > 0.0f)) {
+        return ds;
+    }
+    float3 wi = d * rsqrt(dist2);
+    float pdf = pdf_area_to_solid_angle(pdf_sphere_surface(emitter_sphere_radius(s, e)), dist2, -dot(wi, n_light));
+    if (pdf > 0.0f) {
+        ds.p = q;
+        ds.n = n_light;
+        ds.wi = wi;
+        ds.dist = INFINITY;
+        ds.pdf = pdf;
+        ds.radiance = emitter_radiance(s, e);
+    }
+    return ds;
+}
+
+// Its density along ds->wi: the near intersection with the sphere, at
+// t = (|c|^2 - r^2) / (b + root) with c the center from p, b = wi . c and
+// root = sqrt(r^2 - |c - b wi|^2) (no cancellation of the large b^2 and
+// |c|^2), faces p with cosine root / r; the far one faces away.  0 for
+// directions that miss and from inside.
+float sphere_pdf_surface_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+    float radius = emitter_sphere_radius(s, e);
+    float3 c = emitter_sphere_center(s, e) - p;
+    float b = dot(ds->wi, c);
+    float outside = dot(c, c) - radius * radius;
+    float miss = length(c - b * ds->wi);
+    if (!(outside > 0.0f) || !(b > 0.0f) || !(miss < radius)) {
+        return 0.0f;
+    }
+    float root = sqrt((radius - miss) * (radius + miss));
+    float t = outside / (b + root);
+    return pdf_area_to_solid_angle(pdf_sphere_surface(radius), t * t, root / radius);
+}
+
+// The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone.
+DirectionSample sphere_sample_direction(const Scene* s, int e, float3 p, float2 u)
+{
+#ifdef SPHERE_LIGHTS_BY_AREA
+    return sphere_sample_surface_direction(s, e, p, u);
+#else
+    return sphere_sample_cone_direction(s, e, p, u);
+#endif
+}
+
+float sphere_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+#ifdef SPHERE_LIGHTS_BY_AREA
+    return sphere_pdf_surface_direction(s, e, p, ds);
+#else
+    return sphere_pdf_cone_direction(s, e, p, ds);
+#endif
+}
+#endif

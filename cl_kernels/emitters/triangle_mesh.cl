@@ -1,14 +1,9 @@
-// Emitters.  Layout (host/clrender/runtime/device_scene.py):
-//   emitters[3e]     = (Ke, as_float(first emitter triangle))
-//   emitters[3e + 1] = (TinyRender sphere center, radius)
-//   emitters[3e + 2] = (as_float(triangle count), area, as_float(shape), as_float(is sphere))
-//   emitter_tris[4t .. 4t+3] = (v0, as_float(emitter)), (v1 - v0), (v2 - v1), (unit normal, area)
-// Triangle windings are counter-clockwise around the emitting normal.
+// Triangle-mesh emitters: their triangles, a point by area (scalar and
+// packet form) and a direction by solid angle, each with its pdf.  The
+// emitter's triangles are emitter_tris[first .. first + count - 1]
+// (emitter.cl); emitter_tri_cdf holds their cumulative area shares.
 
-float3 emitter_radiance(const Scene* s, int e)
-{
-    return s->emitters[3 * e].xyz;
-}
+#include "emitter.cl"
 
 int emitter_first_tri(const Scene* s, int e)
 {
@@ -25,32 +20,17 @@ float emitter_area(const Scene* s, int e)
     return s->emitters[3 * e + 2].y;
 }
 
-int emitter_shape(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e + 2].z);
-}
-
-#ifdef PACKET_TRAVERSAL
-// Ke of the emitter each lane sees, 0 elsewhere.
-float3P emitted_radiance(const Scene* s, const PixelPacket* px)
-{
-    float3P emitted = f3p_splat((float3)(0.0f));
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px->emitter, l) >= 0) {
-            f3p_set_lane(&emitted, l, emitter_radiance(s, LANE_I(px->emitter, l)));
-        }
-    }
-    return emitted;
-}
-
-#endif
-
 #ifdef NEED_LIGHT_SAMPLES
 typedef struct {
     float3 p;
     float3 n;
     float pdf_area;
 } AreaSample;
+
+float emitter_pdf_area(const Scene* s, int e)
+{
+    return 1.0f / emitter_area(s, e);
+}
 
 // Triangle by area, then a uniform point on it: pdf 1 / emitter area.  u.x
 // picks the triangle and, rescaled, the point with u.y, so that stratified
@@ -67,7 +47,7 @@ AreaSample emitter_sample_area(const Scene* s, int e, float2 u)
     AreaSample as;
     as.p = v0 + (b.x + b.y) * e0 + b.y * e1;
     as.n = s->emitter_tris[4 * t + 3].xyz;
-    as.pdf_area = 1.0f / emitter_area(s, e);
+    as.pdf_area = emitter_pdf_area(s, e);
     return as;
 }
 
@@ -81,13 +61,6 @@ typedef struct {
     float3P n;
     floatP pdf_area;
 } AreaSampleP;
-
-floatP remap_to_unit_packet(floatP u, floatP lo, floatP hi)
-{
-    floatP r = (u - lo) / (hi - lo);
-    r = r < 0.0f ? (floatP)(0.0f) : (r > 0.99999994f ? (floatP)(0.99999994f) : r);
-    return hi > lo ? r : (floatP)(0.0f);
-}
 
 AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)
 {
@@ -134,4 +107,125 @@ AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP
     return as;
 }
 #endif
+
+// A direction towards a point by area (emitter_sample_area), its pdf
+// converted to solid angle; no sample when the point faces away from p.
+DirectionSample triangle_mesh_sample_area_direction(const Scene* s, int e, float3 p, float2 u)
+{
+    DirectionSample ds = direction_sample_none();
+    AreaSample as = emitter_sample_area(s, e, u);
+    float3 d = as.p - p;
+    float dist2 = dot(d, d);
+    if (!(dist2 > 0.0f)) {
+        return ds;
+    }
+    ds.wi = d * rsqrt(dist2);
+    ds.pdf = pdf_area_to_solid_angle(as.pdf_area, dist2, -dot(ds.wi, as.n));
+    if (ds.pdf > 0.0f) {
+        ds.p = as.p;
+        ds.n = as.n;
+        ds.dist = sqrt(dist2);
+        ds.radiance = emitter_radiance(s, e);
+    }
+    return ds;
+}
+
+// Its density at ds->p, seen from p along ds->wi.
+float triangle_mesh_pdf_area_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+    float3 d = ds->p - p;
+    return pdf_area_to_solid_angle(emitter_pdf_area(s, e), dot(d, d), fabs(dot(ds->wi, ds->n)));
+}
+
+// The solid angle of emitter e's triangles that face p.
+float triangle_mesh_front_solid_angle(const Scene* s, int e, float3 p)
+{
+    int first = emitter_first_tri(s, e);
+    float total = 0.0f;
+    for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+        float3 a0 = s->emitter_tris[4 * t].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
+            total += triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
+        }
+    }
+    return total;
+}
+
+// Triangle by its solid angle, then a direction uniform in its spherical
+// triangle (sample_triangle_from_point); back-facing triangles are never
+// chosen.  u.x picks the triangle and, rescaled, the direction with u.y.
+DirectionSample triangle_mesh_sample_solid_angle(const Scene* s, int e, float3 p, float2 u)
+{
+    DirectionSample ds = direction_sample_none();
+    int first = emitter_first_tri(s, e);
+    int count = emitter_tri_count(s, e);
+    float total = triangle_mesh_front_solid_angle(s, e, p);
+    if (!(total > 0.0f)) {
+        return ds;
+    }
+    float target = u.x * total;
+    float below = 0.0f, omega = 0.0f;
+    int chosen = -1;
+    for (int t = first; t < first + count && chosen < 0; ++t) {
+        float3 a0 = s->emitter_tris[4 * t].xyz - p;
+        if (dot(a0, s->emitter_tris[4 * t + 3].xyz) < 0.0f) {
+            omega = triangle_solid_angle(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz);
+            if (target < below + omega || t == first + count - 1) {
+                chosen = t;
+            } else {
+                below += omega;
+            }
+        }
+    }
+    if (chosen < 0 || !(omega > 0.0f)) {
+        return ds;
+    }
+    float3 v0 = s->emitter_tris[4 * chosen].xyz;
+    float3 e0 = s->emitter_tris[4 * chosen + 1].xyz;
+    float3 e1 = s->emitter_tris[4 * chosen + 2].xyz;
+    float3 n_light = s->emitter_tris[4 * chosen + 3].xyz;
+    float2 u_in = (float2)(remap_to_unit(target, below, below + omega), u.y);
+    float3 point;
+    float pdf_sa;
+    if (!sample_triangle_from_point(p, v0, e0, e1, n_light, omega, u_in, &point, &pdf_sa)) {
+        return ds;
+    }
+    float3 d = point - p;
+    float dist2 = dot(d, d);
+    ds.p = point;
+    ds.n = n_light;
+    ds.wi = d * rsqrt(dist2);
+    ds.dist = sqrt(dist2);
+    ds.pdf = pdf_sa * (omega / total);
+    ds.radiance = emitter_radiance(s, e);
+    return ds;
+}
+
+// Its density at any point ds of the emitter: 1 / the front-facing solid
+// angle (triangles below SPHERICAL_SAMPLING_MIN_SOLID_ANGLE, drawn by area,
+// have nearly that density too).
+float triangle_mesh_pdf_solid_angle(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+    float total = triangle_mesh_front_solid_angle(s, e, p);
+    return total > 0.0f ? 1.0f / total : 0.0f;
+}
+
+// The mesh's sampling routine: by solid angle under LIGHT_SOLID_ANGLE, else by area.
+DirectionSample triangle_mesh_sample_direction(const Scene* s, int e, float3 p, float2 u)
+{
+#ifdef LIGHT_SOLID_ANGLE
+    return triangle_mesh_sample_solid_angle(s, e, p, u);
+#else
+    return triangle_mesh_sample_area_direction(s, e, p, u);
+#endif
+}
+
+float triangle_mesh_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+{
+#ifdef LIGHT_SOLID_ANGLE
+    return triangle_mesh_pdf_solid_angle(s, e, p, ds);
+#else
+    return triangle_mesh_pdf_area_direction(s, e, p, ds);
+#endif
+}
 #endif

@@ -63,11 +63,11 @@ class DirectIntegrator(Integrator):
         return any(not e.is_sphere for e in self.desc.emitters)
 
     def files(self):
-        files = self.base_files() + ["sampling.cl", "bsdf.cl", "emitters.cl"]
-        # MIS needs the cone pdf of a BSDF ray that hits a sphere light.
-        if self.samples_emitters and self.has_sphere_emitters:
-            files.append("emitters_sphere.cl")
-        return files + ["integrator_direct.cl"]
+        # Light samples call the emitter interface over the kinds the scene
+        # has (emitters/dispatch.cl, by HAS_*_EMITTERS); BSDF samples need
+        # only the emitters' records.
+        emitters = "emitters/dispatch.cl" if self.samples_emitters else "emitters/emitter.cl"
+        return self.base_files() + ["sampling.cl", "bsdf.cl", emitters, "integrator_direct.cl"]
 
     def defines(self):
         defines = super().defines()
@@ -77,11 +77,13 @@ class DirectIntegrator(Integrator):
         if self.strategy in ("bsdf", "mis"):
             defines["NEED_BSDF_SAMPLING"] = 1
         if self.samples_emitters:
+            defines["NEED_LIGHT_SAMPLES"] = 1
             if self.has_sphere_emitters:
                 defines["HAS_SPHERE_EMITTERS"] = 1
+                if self.strategy == "area":
+                    defines["SPHERE_LIGHTS_BY_AREA"] = 1
             if self.has_mesh_emitters:
                 defines["HAS_MESH_EMITTERS"] = 1
-                defines["NEED_LIGHT_SAMPLES"] = 1
                 defines["NEED_OCCLUSION"] = 1
         if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1

@@ -60,7 +60,7 @@ class PolygonalIntegrator(Integrator):
         files = self.base_files()
         if self.monte_carlo:
             files.append("sampling.cl")
-        files += ["bsdf.cl", "emitters.cl"]
+        files += ["bsdf.cl", "emitters/triangle_mesh.cl"]
         if self.method != "area":
             files.append("polygon.cl")
             if self.ltc:

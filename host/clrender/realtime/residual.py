@@ -19,7 +19,7 @@ from ..camera import camera_args
 from ..integrators.base import base_files, check_sample_indices, sampler_defines, scalar_args
 from .ltc import cl_defines as ltc_defines
 
-RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters.cl", "polygonal_lights.cl", "integrator_polygonal.cl"]
+RESIDUAL_FILES = ["sampling.cl", "bsdf.cl", "emitters/triangle_mesh.cl", "polygonal_lights.cl", "integrator_polygonal.cl"]
 
 
 def residual_files(desc, glossy_analytic=None):
