@@ -139,7 +139,8 @@ float sphere_pdf_surface_direction(const Scene* s, int e, float3 p, const Direct
     return pdf_area_to_solid_angle(pdf_sphere_surface(radius), t * t, root / radius);
 }
 
-// The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone.
+// The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone
+// (each kind picks one of its routines so: the shape of triangle_mesh.cl's pick).
 DirectionSample sphere_sample_direction(const Scene* s, int e, float3 p, float2 u)
 {
 #ifdef SPHERE_LIGHTS_BY_AREA

@@ -210,7 +210,8 @@ float triangle_mesh_pdf_solid_angle(const Scene* s, int e, float3 p, const Direc
     return total > 0.0f ? 1.0f / total : 0.0f;
 }
 
-// The mesh's sampling routine: by solid angle under LIGHT_SOLID_ANGLE, else by area.
+// The mesh's sampling routine: by solid angle under LIGHT_SOLID_ANGLE, else by area
+// (each kind picks one of its routines so: the shape of sphere.cl's pick).
 DirectionSample triangle_mesh_sample_direction(const Scene* s, int e, float3 p, float2 u)
 {
 #ifdef LIGHT_SOLID_ANGLE
