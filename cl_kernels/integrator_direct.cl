@@ -126,10 +126,7 @@ DirectProposal direct_bsdf_proposal(const SurfaceHit* sh, const Bsdf* b, float3 
 {
     DirectProposal dp = direct_proposal_none();
 #ifdef STRATEGY_COSINE
-    float3 lv = sample_cosine_hemisphere(u.xy);
-    float3 t, bt;
-    make_frame(sh->n, &t, &bt);
-    float3 wi = normalize(lv.x * t + lv.y * bt + lv.z * sh->n);
+    float3 wi = frame_to_world(sample_cosine_hemisphere(u.xy), sh->n);
     float pdf = pdf_cosine_hemisphere(dot(sh->n, wi));
 #else
     float3 wi = bsdf_sample(b, sh->n, wo, u);

@@ -63,6 +63,15 @@ int sample_discrete_cdf(__global const float* cdf, int n, float* u)
     return lo;
 }
 
+// Direction lv, given in the frame about the unit vector axis (make_frame),
+// in world coordinates: how the warps below, drawn about +z, are aimed.
+float3 frame_to_world(float3 lv, float3 axis)
+{
+    float3 t, b;
+    make_frame(axis, &t, &b);
+    return normalize(lv.x * t + lv.y * b + lv.z * axis);
+}
+
 // Cosine-weighted hemisphere around +z (Malley's method).
 float3 sample_cosine_hemisphere(float2 u)
 {

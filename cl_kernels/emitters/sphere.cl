@@ -42,10 +42,7 @@ bool sample_sphere_cone(float3 center, float radius, float3 p, float2 u, float3*
     if (!sphere_cone(center, radius, p, &axis, &h)) {
         return false;
     }
-    float3 lv = sample_uniform_cone_h(u, h);
-    float3 t, b;
-    make_frame(axis, &t, &b);
-    *dir = normalize(lv.x * t + lv.y * b + lv.z * axis);
+    *dir = frame_to_world(sample_uniform_cone_h(u, h), axis);
     *pdf = pdf_uniform_cone_h(h);
     return true;
 }
