@@ -87,7 +87,7 @@ def test_implied_features_are_added_transitively():
     done = features.complete({"STRATEGY_MIS": 1, "GLOSSY_LTC": 1, "LTC_SIZE": 4, "LTC_ROWS": 1,
                               "LTC_EXPONENTS": "{1.0f}", "LTC_TABLE": "{}", "TRACE_SHADOWS": 1,
                               "NEED_LIGHT_SAMPLES": 1})
-    assert {"NEED_BSDF_SAMPLING", "BONUS", "HAS_PHONG", "NEED_OCCLUSION", "EMITTER_AREA_SAMPLING"} <= set(done)
+    assert {"NEED_BSDF_SAMPLING", "BONUS", "HAS_PHONG", "NEED_OCCLUSION", "EMITTER_SAMPLING"} <= set(done)
     assert done["LTC_SIZE"] == 4
 
 

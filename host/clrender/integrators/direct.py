@@ -61,8 +61,11 @@ class DirectIntegrator(Integrator):
         if self.has_phong:
             defines["HAS_PHONG"] = 1
         if self.samples_emitters:
+            defines["EMITTER_SAMPLING"] = 1
             if self.has_sphere_emitters:
                 defines["HAS_SPHERE_EMITTERS"] = 1
+                if self.strategy == "area":
+                    defines["SPHERE_LIGHTS_BY_AREA"] = 1
             if self.has_mesh_emitters:
                 defines["HAS_MESH_EMITTERS"] = 1
         if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
