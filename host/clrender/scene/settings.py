@@ -10,12 +10,12 @@ import os
 import tomllib
 
 from ..errors import ClrenderError
-from ..integrators.registry import choices
+from ..integrators import registry
 
 RENDERER_TYPES = ("direct", "polygonal")
 # The estimators' registry entries (integrators/registry.py).
-SAMPLING_STRATEGIES = choices("direct")
-POLYGONAL_METHODS = choices("polygonal")
+SAMPLING_STRATEGIES = registry.choices("direct")
+POLYGONAL_METHODS = registry.choices("polygonal")
 MIS_HEURISTICS = ("balance", "power")
 LIGHT_SAMPLING = ("area", "solidAngle")
 SAMPLERS = ("sobol", "independent")
