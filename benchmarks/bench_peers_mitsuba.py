@@ -30,6 +30,11 @@ the candidates ranks them by efficiency and the best --keep go on.
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
 a key today's clrender does not know is reported and dropped.
 
+Samples per second, in the same run: Mitsuba's largest spp in one warmed
+mi.render call (every sampler; the fastest is the peer) against clrender's
+area estimator with one shadowed light sample, the same spp in one
+render(scene) call.
+
 Metric: relMSE as `clrender report` computes it (metrics.errors), against one
 reference for both renderers: a long Mitsuba render with its best sampler
 (cached); its noise floor is printed.  The check that both renderers
@@ -219,6 +224,11 @@ class ClrenderRun:
                 return self.records
 
 
+# Samples per second: clrender's area estimator with one light sample, the
+# work of Mitsuba's `direct` with one emitter sample per camera sample.
+THROUGHPUT_CONFIG = "area/1"
+
+
 def time_to(records, target, clock="seconds"):
     from clrender.report.metrics import time_to_reach
     return time_to_reach([r[clock] for r in records], [r["relmse"] for r in records], target)
@@ -228,6 +238,7 @@ def time_to(records, target, clock="seconds"):
 
 
 def measure_scene(args, mi, path):
+    from clrender.api import render
     from clrender.report import peer_mitsuba
     from clrender.report import estimators as est
     from clrender.report.metrics import efficiency
@@ -278,6 +289,9 @@ def measure_scene(args, mi, path):
 
     mitsuba_runs = {s: [] for s in samplers}
     clrender_runs = {c: [] for c in configs}
+    throughput_scene = ClrenderRun(path, {**overrides, **config_overrides(THROUGHPUT_CONFIG), **clrender_set},
+                                   reference, 1).scene
+    throughput_seconds = []
     load = [os.getloadavg()[0]]
     for repeat in range(args.repeats):
         def mitsuba_turn():
@@ -287,6 +301,10 @@ def measure_scene(args, mi, path):
                 mitsuba_runs[s].append(rows[s])
 
         def clrender_turn():
+            # Samples per second: the largest Mitsuba spp in one render call, as mi.render does it.
+            start = time.perf_counter()
+            render(throughput_scene, seed=1 + repeat, passes=max(spps))
+            throughput_seconds.append(time.perf_counter() - start)
             for config in configs:
                 run = ClrenderRun(path, {**overrides, **config_overrides(config), **clrender_set}, reference,
                                   1 + 100000 * (repeat + 1))
@@ -339,7 +357,14 @@ def measure_scene(args, mi, path):
             row["clrender"][config] = entry
         row["best_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["seconds"])
         levels.append(row)
-    return {"scene": str(path), "overrides": overrides, "clrender_set": clrender_set,
+    pixels = desc.film["width"] * desc.film["height"]
+    mitsuba_rates = {s: rows[-1]["spp"] * pixels / rows[-1]["seconds"] for s, rows in per_sampler.items()}
+    fastest = max(mitsuba_rates, key=mitsuba_rates.get)
+    clrender_rate = max(spps) * pixels / statistics.median(throughput_seconds)
+    throughput = {"spp": max(spps), "clrender_config": THROUGHPUT_CONFIG, "clrender_samples_per_second": clrender_rate,
+                  "mitsuba_sampler": fastest, "mitsuba_samples_per_second": mitsuba_rates[fastest],
+                  "mitsuba_per_sampler": mitsuba_rates, "ratio": clrender_rate / mitsuba_rates[fastest]}
+    return {"scene": str(path), "overrides": overrides, "clrender_set": clrender_set, "throughput": throughput,
             "film": [desc.film["width"], desc.film["height"]],
             "reference": {"sampler": args.reference_sampler, "spp": args.reference_spp, "noise_floor_relmse": floor,
                           "seconds": ref_seconds},
@@ -380,6 +405,12 @@ def print_scene(result):
                   f"({row['mitsuba_cpu_seconds']:.2f}) | {mark}{config}{mark} | {c['seconds']:.2f}{star} "
                   f"({c['cpu_seconds']:.2f}) | {mark}{c['ratio']:.2f}{mark} | {c['cpu_ratio']:.2f} |")
     print("* extrapolated beyond clrender's run (relMSE proportional to 1 / time)")
+    t = result["throughput"]
+    print(f"\nsamples per second at {t['spp']} spp, one shadowed light sample per camera sample (medians): "
+          f"clrender {t['clrender_config']} {t['clrender_samples_per_second'] / 1e6:.2f} M/s, Mitsuba "
+          f"{t['mitsuba_sampler']} {t['mitsuba_samples_per_second'] / 1e6:.2f} M/s (every sampler: "
+          + ", ".join(f"{k} {v / 1e6:.2f}" for k, v in t["mitsuba_per_sampler"].items())
+          + f"); clrender / Mitsuba {t['ratio']:.2f}")
     from clrender.report.metrics import loglog_slope
     for config, runs in result["clrender_runs"].items():
         last = [r[-1] for r in runs]
