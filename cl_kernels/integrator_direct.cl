@@ -248,6 +248,7 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
     }
 #endif
 #ifdef DIRECT_BSDF_SAMPLES
+    // The light samples' loop with the other proposal and the other technique's pdf.
     for (int i = 0; i < bsdf_samples; ++i) {
         Sampler sampler = sampler_inner(camera, bsdf_samples, i, DIM_BSDF);
         floatP u0, u1, u2, unused;
@@ -281,6 +282,7 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
     return radiance;
 }
 
+// The opening every packet kernel shares: scene, camera, the tile's first hits.
 __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int emitter_samples,
                             int bsdf_samples, __global float4* out)
 {

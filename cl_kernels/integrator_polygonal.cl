@@ -219,6 +219,7 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
 float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
                            const Sampler* camera, int samples, float alpha);
 
+// The opening every packet kernel shares: scene, camera, the tile's first hits.
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
                                float alpha, __global float4* out)
 {

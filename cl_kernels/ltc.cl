@@ -20,47 +20,23 @@
 #include "common.h"
 #include_if NEED_LIGHT_SAMPLES "sampling.cl"
 #include_if NEED_ANALYTIC "polygon.cl"
+#include "dialect.h"
+#include "shared/ltc_forms.h"
 
 __constant float ltc_exponents[LTC_ROWS] = LTC_EXPONENTS;
 __constant float4 ltc_table[LTC_ROWS * LTC_SIZE] = LTC_TABLE;
 
-typedef struct {
-    float3 x, y, n;      // shading frame
-    float a, b, c;       // Minv
-    float amplitude;     // A: the lobe's integral over the hemisphere
-} Ltc;
-
+// The frame for the scene's exponent row (the host's rows are the scene's
+// exponents).
 Ltc ltc_at(float exponent, float3 n, float3 wo)
 {
     int row = 0;
     for (int k = 1; k < LTC_ROWS; ++k) {
         row = ltc_exponents[k] == exponent ? k : row;
     }
-    float cos_view = dot(n, wo);
-    float c = clamp(cos_view, 0.0f, 1.0f);
-    float x = sqrt(1.0f - c);
-    float t = x / (x + sqrt(c)) * (float)(LTC_SIZE - 1);
-    int i = min((int)t, LTC_SIZE - 2);
-    float f = t - (float)i;
-    float4 lo = ltc_table[row * LTC_SIZE + i];
-    float4 hi = ltc_table[row * LTC_SIZE + i + 1];
-    float4 v = lo + f * (hi - lo);
-    float3 tangent = wo - n * cos_view;
-    float len = length(tangent);
-    if (!(len > 1e-6f)) {
-        // Viewed along N: the lobe is symmetric (b = 0, a = c), any tangent does.
-        tangent = cross(fabs(n.x) < 0.6f ? (float3)(1.0f, 0.0f, 0.0f) : (float3)(0.0f, 1.0f, 0.0f), n);
-        len = length(tangent);
-    }
-    Ltc m;
-    m.x = tangent / len;
-    m.y = cross(n, m.x);
-    m.n = n;
-    m.a = v.x;
-    m.b = v.y;
-    m.c = v.z;
-    m.amplitude = v.w;
-    return m;
+    int i;
+    float f = ltc_view_position(n, wo, &i);
+    return ltc_make(ltc_table[row * LTC_SIZE + i], ltc_table[row * LTC_SIZE + i + 1], f, n, wo);
 }
 
 float3 ltc_transform(const Ltc* m, float3 v)

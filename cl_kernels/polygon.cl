@@ -1,18 +1,12 @@
 // The polygon closed forms in OpenCL C: the dialect of
-// shared/polygon_forms.h (where the formulas are, once for OpenCL and GLSL),
+// shared/polygon_forms.h (where the formulas are, once for OpenCL and GLSL;
+// dialect.h, and here the math functions),
 // then the form factor of a whole emitter of the scene's buffers, per point
 // and, in packet programs, per packet of points.
 
 #include_if NEED_ANALYTIC "common.h"
+#include "dialect.h"
 
-#define FLOAT2(x, y) ((float2)((x), (y)))
-#define FLOAT3(x, y, z) ((float3)((x), (y), (z)))
-#define TO_FLOAT(x) ((float)(x))
-#define OUT(type) type*
-#define DEREF(p) (*(p))
-#define ADDR(x) (&(x))
-#define DECLARE_STRUCT(name) typedef struct name name;
-#define PRECISE
 // OpenCL's builtins are accurate enough (atan2 within 6 ulps); GLSL's are not.
 #define polygon_atan2 atan2
 #define polygon_acos acos

@@ -6,44 +6,7 @@
 // appends the rows of (a, b, c, A) to the scene data (raster.py); the
 // fragment shader fetches the two texels around its view angle.
 
-struct Ltc {
-    vec3 x, y, n;        // shading frame
-    float a, b, c;       // Minv = [[a, 0, b], [0, c, 0], [0, 0, 1]]
-    float amplitude;     // A
-};
-
-// Texel index i (of a row) and weight f of the view cosine dot(n, wo) on the
-// axis u = x / (x + y), x = sqrt(1 - cos_view), y = sqrt(cos_view), of
-// LTC_SIZE texels.
-float ltc_view_position(vec3 n, vec3 wo, out int i)
-{
-    float c = clamp(dot(n, wo), 0.0, 1.0);
-    float x = sqrt(1.0 - c);
-    float t = x / (x + sqrt(c)) * float(LTC_SIZE - 1);
-    i = min(int(t), LTC_SIZE - 2);
-    return t - float(i);
-}
-
-Ltc ltc_make(vec4 lo, vec4 hi, float f, vec3 n, vec3 wo)
-{
-    vec4 v = lo + f * (hi - lo);
-    vec3 tangent = wo - n * dot(n, wo);
-    float len = length(tangent);
-    if (!(len > 1e-6)) {
-        // Viewed along N: the lobe is symmetric (b = 0, a = c), any tangent does.
-        tangent = cross(abs(n.x) < 0.6 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0), n);
-        len = length(tangent);
-    }
-    Ltc m;
-    m.x = tangent / len;
-    m.y = cross(n, m.x);
-    m.n = n;
-    m.a = v.x;
-    m.b = v.y;
-    m.c = v.z;
-    m.amplitude = v.w;
-    return m;
-}
+#include "../cl_kernels/shared/ltc_forms.h"
 
 vec3 ltc_transform(Ltc m, vec3 v)
 {

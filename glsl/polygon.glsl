@@ -10,9 +10,11 @@
 
 #define float2 vec2
 #define float3 vec3
+#define float4 vec4
 #define FLOAT2(x, y) vec2(x, y)
 #define FLOAT3(x, y, z) vec3(x, y, z)
 #define TO_FLOAT(x) float(x)
+#define TO_INT(x) int(x)
 #define OUT(type) out type
 #define DEREF(x) x
 #define ADDR(x) x
