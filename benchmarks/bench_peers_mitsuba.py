@@ -24,8 +24,9 @@ not used for Mitsuba).
 
 clrender: each configuration ("method/lightSamples[/lightSampling]", light
 samples = visSamples or emitterSamples per camera sample) renders one camera
-sample per pixel per pass (`render(scene, seed, passes=1, first_pass=k)`, running mean),
-as `render(scene)` does spp passes; with no --configs, a short search over
+sample per pixel per pass, the passes between two error checks in one
+`render(scene, seed, passes=n, first_pass=k)` call (as `render(scene)` runs
+its spp passes), running mean; with no --configs, a short search over
 the candidates ranks them by efficiency and the best --keep go on.
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
 a key today's clrender does not know is reported and dropped.
@@ -208,14 +209,15 @@ class ClrenderRun:
         from clrender.report.metrics import errors
         next_check = 1
         while True:
+            count = next_check - self.passes
+            if self.passes:   # within the budget, at the speed so far
+                count = max(1, min(count, int((budget - self.seconds) * self.passes / self.seconds)))
             start, cpu = time.perf_counter(), time.process_time()
-            # Pass k of one sample sequence, as `render(scene)` runs its passes.
-            self.accum += self.render(self.scene, seed=self.seed, passes=1, first_pass=self.passes)
+            # Passes k .. k + count - 1 of one sample sequence in one call, as `render(scene)` runs them.
+            self.accum += count * self.render(self.scene, seed=self.seed, passes=count, first_pass=self.passes)
             self.seconds += time.perf_counter() - start
             self.cpu_seconds += time.process_time() - cpu
-            self.passes += 1
-            if self.passes < next_check and self.seconds < budget:
-                continue
+            self.passes += count
             next_check = max(self.passes + 1, math.ceil(self.passes * 1.08))
             e = errors(self.accum / self.passes, self.reference)
             self.records.append({"passes": self.passes, "seconds": self.seconds,

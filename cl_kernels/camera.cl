@@ -89,4 +89,30 @@ void write_film(const PixelPacket* px, float3P radiance, int width, __global flo
         }
     }
 }
+
+// The float64 sums of a work-item's passes per lane, as the host summed
+// passes before: the first pass converted, each later one converted and
+// added, in pass order.  One launch and one read-back per chunk of passes
+// instead of per pass.
+typedef struct {
+    double4 sum[PACKET_WIDTH];
+} FilmSums;
+
+void film_sums_add(FilmSums* film, float3P radiance, uint k)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        float4 v = film_sample(f3p_lane(radiance, l));
+        double4 d = (double4)((double)v.x, (double)v.y, (double)v.z, (double)v.w);
+        film->sum[l] = k == 0 ? d : film->sum[l] + d;
+    }
+}
+
+void write_film_sums(const PixelPacket* px, const FilmSums* film, int width, __global double4* sums)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        if (LANE_I(px->in_film, l) != 0) {
+            sums[LANE_I(px->y, l) * width + LANE_I(px->x, l)] = film->sum[l];
+        }
+    }
+}
 #endif

@@ -282,20 +282,26 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
     return radiance;
 }
 
-// The opening every packet kernel shares: scene, camera, the tile's first hits.
-__kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int emitter_samples,
-                            int bsdf_samples, __global float4* out)
+// Passes first_pass .. first_pass + passes - 1, summed per pixel in float64
+// (render_polygonal's loop).
+__kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes,
+                            int emitter_samples, int bsdf_samples, __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler;
-    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
-    float3P radiance = emitted_radiance(&s, &px);
-    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
-    if (any_lane(shaded) && s.num_emitters > 0) {
-        float3P direct = direct_radiance_packet(&s, &px.sh, f3p_scale(px.ray.dir, (floatP)(-1.0f)), shaded, &sampler,
-                                                emitter_samples, bsdf_samples);
-        radiance = f3p_select(shaded, direct, radiance);
+    FilmSums film;
+    PixelPacket px;
+    for (uint k = 0; k < passes; ++k) {
+        Sampler sampler;
+        px = pixel_packet_hits(&s, &cam, seed, first_pass + k, &sampler);
+        float3P radiance = emitted_radiance(&s, &px);
+        intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+        if (any_lane(shaded) && s.num_emitters > 0) {
+            float3P direct = direct_radiance_packet(&s, &px.sh, f3p_scale(px.ray.dir, (floatP)(-1.0f)), shaded,
+                                                    &sampler, emitter_samples, bsdf_samples);
+            radiance = f3p_select(shaded, direct, radiance);
+        }
+        film_sums_add(&film, radiance, k);
     }
-    write_film(&px, radiance, width, out);
+    write_film_sums(&px, &film, width, sums);
 }

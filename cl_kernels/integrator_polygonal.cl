@@ -219,22 +219,27 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
 float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
                            const Sampler* camera, int samples, float alpha);
 
-// The opening every packet kernel shares: scene, camera, the tile's first hits.
-__kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass, int samples,
-                               float alpha, __global float4* out)
+// Passes first_pass .. first_pass + passes - 1, summed per pixel in float64.
+__kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes, int samples,
+                               float alpha, __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
-    Sampler sampler;
-    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
-    float3P emitted = emitted_radiance(&s, &px);
-    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
-    float3P radiance = f3p_splat((float3)(0.0f));
-    if (any_lane(shaded)) {
-        float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
-        BsdfP b = bsdf_of_packet(&s, px.sh.shape);
-        radiance = polygonal_estimate(&s, &px.sh, &b, wo, shaded, &sampler, samples, alpha);
+    FilmSums film;
+    PixelPacket px;
+    for (uint k = 0; k < passes; ++k) {
+        Sampler sampler;
+        px = pixel_packet_hits(&s, &cam, seed, first_pass + k, &sampler);
+        float3P emitted = emitted_radiance(&s, &px);
+        intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+        float3P radiance = f3p_splat((float3)(0.0f));
+        if (any_lane(shaded)) {
+            float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
+            BsdfP b = bsdf_of_packet(&s, px.sh.shape);
+            radiance = polygonal_estimate(&s, &px.sh, &b, wo, shaded, &sampler, samples, alpha);
+        }
+        film_sums_add(&film, f3p_select(shaded, radiance, emitted), k);
     }
-    write_film(&px, f3p_select(shaded, radiance, emitted), width, out);
+    write_film_sums(&px, &film, width, sums);
 }
 #endif

@@ -137,14 +137,14 @@ def _declared(source, kernel):
     return [" ".join(p.split()) for p in params.split(",")]
 
 
-@pytest.mark.parametrize("entry, kernel, own", [
-    ("estimators/polygonal_area.cl", PolygonalIntegrator.kernel_name, PolygonalIntegrator.params),
-    ("integrator_direct.cl", DirectIntegrator.kernel_name, DirectIntegrator.params),
-    (residual.RESIDUAL.kernel_file, residual.RESIDUAL_KERNEL, residual.RESIDUAL_PARAMS),
+@pytest.mark.parametrize("entry, kernel, own, passes", [
+    ("estimators/polygonal_area.cl", PolygonalIntegrator.kernel_name, PolygonalIntegrator.params, True),
+    ("integrator_direct.cl", DirectIntegrator.kernel_name, DirectIntegrator.params, True),
+    (residual.RESIDUAL.kernel_file, residual.RESIDUAL_KERNEL, residual.RESIDUAL_PARAMS, False),
 ])
-def test_kernels_declare_the_parameters_of_the_host_spec(entry, kernel, own):
+def test_kernels_declare_the_parameters_of_the_host_spec(entry, kernel, own, passes):
     source = opencl.assemble(entry, {"RESIDUAL_PASS": 1, "NEED_LIGHT_SAMPLES": 1} if "residual" in entry else {})
-    expected = [" ".join(p.declaration.split()) for p in kernel_args.kernel_params(own)]
+    expected = [" ".join(p.declaration.split()) for p in kernel_args.kernel_params(own, passes)]
     assert _declared(source, kernel) == expected
 
 

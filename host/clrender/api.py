@@ -17,6 +17,7 @@ from .errors import ClrenderError
 from .progress import progress_bar
 from .runtime import opencl
 from .runtime.device_scene import DeviceScene, HostArrays
+from .runtime.kernel_args import PASSES
 from .scene.loader import load_description
 
 
@@ -29,7 +30,6 @@ class Scene:
         self.integrator = make_integrator(desc)
         self._packet_width = packet_width
         self._output_buffer = None
-        self._host_output = None
         self.seconds_per_row = None    # measured by render_pass_sum
         self._arrays = None
         self._device_scene = None
@@ -108,17 +108,11 @@ class Scene:
         """(x, y) pixels of the tile one work-item renders."""
         return opencl.packet_tile(self.packet_width)
 
-    def host_output(self):
-        """The host array a pass is read into (H * W, 4 float32), kept between passes."""
-        if self._host_output is None:
-            self._host_output = np.empty((self.height * self.width, 4), dtype=np.float32)
-        return self._host_output
-
     def output_buffer(self):
-        """The device buffer a pass writes (H * W float4), kept between passes."""
+        """The device buffer of a run of passes' sums (H * W double4), kept between runs."""
         import pyopencl as cl
         if self._output_buffer is None:
-            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 16 * self.width * self.height)
+            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 32 * self.width * self.height)
         return self._output_buffer
 
     @property
@@ -179,37 +173,34 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     """The float64 (H * W, 4) sum of passes [first, first + count): radiance
     in the first three columns, in the fourth the number of non-finite
     samples (written as 0 by the kernels); the unit of work of a render, in
-    this process or on a cluster worker."""
+    this process or on a cluster worker.  The kernel sums the passes of
+    each pixel itself, in float64 and pass order, so one launch per slice
+    of rows covers them all."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
     width, height = scene.width, scene.height
-    out = scene.host_output()
-    out_buf = scene.output_buffer()
-    fixed = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
-    total = None
-    for index in range(first, first + count):
-        args = fixed + [np.uint32(seed), np.uint32(index)] + scene.integrator.extra_args() + [out_buf]
-        row = 0
-        while row < height:
-            # The speed measured on earlier launches of this scene sizes the
-            # slices: one launch per pass where a pass takes under SLICE_SECONDS.
-            tile_y = scene.packet_tile[1]
-            rows = min(-(-_launch_rows(width, height, scene.seconds_per_row) // tile_y) * tile_y, height - row)
-            start = time.perf_counter()
-            kernel(queue, scene.global_size(rows), scene.local_size, *args, global_offset=(0, row // tile_y))
-            queue.finish()
-            scene.seconds_per_row = (time.perf_counter() - start) / rows
-            row += rows
-            if bar is not None:
-                bar.update(rows / height)
-        cl.enqueue_copy(queue, out, out_buf)
-        # 0 + out is out exactly: the first pass is converted, not added.
-        if total is None:
-            total = out.astype(np.float64)
-        else:
-            total += out
-    return total
+    sums_buf = scene.output_buffer()
+    args = (scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
+            + PASSES.values(seed=seed, first_pass=first, passes=count) + scene.integrator.extra_args()
+            + [sums_buf])
+    row = 0
+    while row < height:
+        # The speed measured on earlier launches of this scene sizes the
+        # slices: one launch per run of passes where it takes under SLICE_SECONDS.
+        tile_y = scene.packet_tile[1]
+        per_row = None if scene.seconds_per_row is None else scene.seconds_per_row * count
+        rows = min(-(-_launch_rows(width, height, per_row) // tile_y) * tile_y, height - row)
+        start = time.perf_counter()
+        kernel(queue, scene.global_size(rows), scene.local_size, *args, global_offset=(0, row // tile_y))
+        queue.finish()
+        scene.seconds_per_row = (time.perf_counter() - start) / (rows * count)
+        row += rows
+        if bar is not None:
+            bar.update(count * rows / height)
+    sums = np.empty((height * width, 4), dtype=np.float64)
+    cl.enqueue_copy(queue, sums, sums_buf)
+    return sums
 
 
 def pass_chunks(total, first_pass=0):
