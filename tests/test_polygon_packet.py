@@ -39,16 +39,18 @@ WIDE_WIDTH, WIDE_HEIGHT = 1000.0, 1.0
 UP = np.array([0.0, 1.0, 0.0])
 
 
-def write_scene(folder):
-    """A five-pointed star (10 triangles) in the plane y = 2 and a square of
-    width 1000 (2 triangles) in y = 1, both emitting downwards."""
-    star = star_triangles(np.array([0.0, STAR_HEIGHT, 0.0]), -UP, 1.0, 0.4)
+def write_scene(folder, star_normal=-UP):
+    """A five-pointed star (10 triangles) through (0, 2, 0) emitting along
+    `star_normal` and a square of width 1000 (2 triangles) in y = 1
+    emitting downwards."""
+    star = star_triangles(np.array([0.0, STAR_HEIGHT, 0.0]), star_normal, 1.0, 0.4)
     w = 0.5 * WIDE_WIDTH
     square = np.array([[-w, WIDE_HEIGHT, -w], [w, WIDE_HEIGHT, -w], [w, WIDE_HEIGHT, w], [-w, WIDE_HEIGHT, w]])
     lines = ["mtllib s.mtl", "o star", "usemtl glow"]
-    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in star.reshape(-1, 3)]
+    # Six decimals, as scenes/make_polygonal_scenes.py writes its OBJs.
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in star.reshape(-1, 3)]
     lines += [f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}" for k in range(len(star))]
-    lines += ["o wide", "usemtl glow"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in square]
+    lines += ["o wide", "usemtl glow"] + [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in square]
     base = 3 * len(star)
     lines += [f"f {base + 1} {base + 2} {base + 3}", f"f {base + 1} {base + 3} {base + 4}"]
     (folder / "s.obj").write_text("\n".join(lines) + "\n")
@@ -68,12 +70,15 @@ def receivers(rng, count, plane, heights, spread):
     return p, n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-@pytest.fixture(scope="module")
-def scene(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("packet_ff")
-    star, square = write_scene(folder)
+def make_scene(folder, **kwargs):
+    star, square = write_scene(folder, **kwargs)
     desc = load_description(folder / "s.toml")
     return desc, HostArrays(desc), star, square
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return make_scene(tmp_path_factory.mktemp("packet_ff"))
 
 
 def form_factors(scene, width, emitter, p, n):
@@ -176,3 +181,17 @@ def test_wide_square_light(scene):
     exact = np.array([parallel_rectangle_form_factor((x, z), (-half, half), (-half, half), WIDE_HEIGHT - y)
                       for x, y, z in p[up]])
     np.testing.assert_allclose(packet[up], exact, rtol=1e-5)
+
+
+def test_tilted_star_takes_the_boundary_sum(tmp_path):
+    """A tilted star as the project's OBJs store it (six decimals): its
+    triangles' normals scatter by more than 1e-6, yet it is planar to its
+    vertices' rounding, so it gets a boundary block (the packet path), and
+    the lanes match float64 as the axis-aligned star does."""
+    tilt = np.array([0.2, -1.0, 0.1])
+    desc, arrays, _, _ = built = make_scene(tmp_path, star_normal=tilt / np.linalg.norm(tilt))
+    first = desc.emitters[0].first_tri
+    assert arrays.emitter_tris[4 * first + 1].view(np.int32)[3] >= 0
+    rng = np.random.default_rng(6)
+    p, n = receivers(rng, 128, STAR_HEIGHT, rng.uniform(0.3, 3.0, 128), spread=1.5)
+    check(built, 0, p, n)

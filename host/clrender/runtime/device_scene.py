@@ -67,7 +67,11 @@ def camera_relative(desc):
                              centers - origin)
 
 
-PLANAR_TOLERANCE = 1e-6           # relative: normals and vertex offsets from the plane
+# Relative to the emitter's diameter: how far a vertex may lie off the plane
+# of a planar emitter.  Only the vertices count, not the triangles' own
+# normals: those of small triangles of a tilted light, from float32
+# vertices, scatter by several 1e-6 (the star of scenes/star by 2.4e-6).
+PLANAR_TOLERANCE = 1e-6
 
 
 def boundary_edges(starts, vectors):
@@ -97,7 +101,7 @@ class EmitterOutline:
     """What the boundary shortcut of the closed form needs of one emitter."""
     center: np.ndarray          # (3,) bounding-box centre (camera-relative)
     radius: float               # half the bounding-box diagonal
-    normal: np.ndarray          # (3,) emitting normal of its first triangle
+    normal: np.ndarray          # (3,) emitting normal (area-weighted mean of its triangles')
     planar: bool
     starts: np.ndarray          # (K, 3) boundary edges of a planar emitter (camera-relative)
     vectors: np.ndarray         # (K, 3) their exact edge vectors
@@ -119,9 +123,13 @@ def emitter_outlines(desc, relative):
         corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1).reshape(-1, 3)
         lo, hi = corners.min(axis=0), corners.max(axis=0)
         center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-        n0 = normal[0]
+        # The plane: the area-weighted mean normal (the triangles' normals
+        # are unit, their areas in emitter_tris), through the first vertex.
+        weighted = (normal * et.area[sl, None]).sum(axis=0)
+        length = float(np.linalg.norm(weighted))
+        n0 = weighted / length if length > 0.0 else normal[0]
         offsets = (corners - v0[0]) @ n0
-        planar = bool(np.all(np.abs(normal - n0) <= PLANAR_TOLERANCE)
+        planar = bool(np.all(normal @ n0 > 0.0)
                       and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
         starts = vectors = np.zeros((0, 3))
         if planar:
