@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from clrender import closed_form_constants as table
-from clrender.runtime import opencl
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOAT_SCALARS = [name for name, value, _, _ in table.SCALARS if isinstance(value, float)]
