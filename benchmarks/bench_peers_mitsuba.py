@@ -27,7 +27,12 @@ samples = visSamples or emitterSamples per camera sample) renders one camera
 sample per pixel per pass, the passes between two error checks in one
 `render(scene, seed, passes=n, first_pass=k)` call (as `render(scene)` runs
 its spp passes), running mean; with no --configs, a short search over
-the candidates ranks them by efficiency and the best --keep go on.
+the candidates ranks them by efficiency and the best --keep go on.  Then,
+as a user renders n spp: n = the passes at which those runs cross a
+level's target (median), rendered in one `render(scene, passes=n)` call
+(median of --repeats), the time Mitsuba's one mi.render call per spp is
+set against ("one render call"; the progressive runs' error checks stop
+clrender's kernels some 16-50 times, which a user's render never does).
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
 a key today's clrender does not know is reported and dropped.
 
@@ -226,6 +231,41 @@ class ClrenderRun:
                 return self.records
 
 
+def one_call_times(args, path, overrides, clrender_set, reference, levels, clrender_runs, load):
+    """Time to error as a user renders: the passes at which a configuration's
+    progressive runs cross a level's target (median over the runs), then one
+    render(scene, passes=n) call of that many passes, timed `repeats` times
+    (median), the way each Mitsuba spp is one mi.render call.  The
+    progressive runs stop the kernels at every error check (about 16 calls
+    for 16 passes, 50 for 256), which costs a launch, a read-back and the
+    host's mean each time; one call renders its chunks back to back.  Adds
+    one_call_* entries to every level's configurations and the level's
+    best_one_call_config; the error of each timed image is kept as a check
+    that it reaches the target (the same passes of the same sequences)."""
+    from clrender.report.metrics import errors
+    runs_by_config = {}
+    for config in clrender_runs:
+        runs_by_config[config] = ClrenderRun(path, {**overrides, **config_overrides(config), **clrender_set},
+                                             reference, 1)
+    for row in levels:
+        for config, entry in row["clrender"].items():
+            reached = [time_to(r, row["target_relmse"], "passes") for r in clrender_runs[config]]
+            passes = math.ceil(statistics.median(t for t, _ in reached))
+            scene, seconds, relmse = runs_by_config[config].scene, [], []
+            for repeat in range(args.repeats):
+                start = time.perf_counter()
+                image = runs_by_config[config].render(scene, seed=7 + 100000 * repeat, passes=passes)
+                seconds.append(time.perf_counter() - start)
+                relmse.append(errors(image, reference)["relmse"])
+            entry["one_call_passes"] = passes
+            entry["one_call_passes_how"] = "/".join(sorted({how for _, how in reached}))
+            entry["one_call_seconds"] = statistics.median(seconds)
+            entry["one_call_relmse"] = statistics.median(relmse)
+            entry["one_call_ratio"] = entry["one_call_seconds"] / row["mitsuba_seconds"]
+        row["best_one_call_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["one_call_seconds"])
+    load.append(os.getloadavg()[0])
+
+
 # Samples per second: clrender's area estimator with one light sample, the
 # work of Mitsuba's `direct` with one emitter sample per camera sample.
 THROUGHPUT_CONFIG = "area/1"
@@ -359,6 +399,7 @@ def measure_scene(args, mi, path):
             row["clrender"][config] = entry
         row["best_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["seconds"])
         levels.append(row)
+    one_call_times(args, path, overrides, clrender_set, reference, levels, clrender_runs, load)
     pixels = desc.film["width"] * desc.film["height"]
     mitsuba_rates = {s: rows[-1]["spp"] * pixels / rows[-1]["seconds"] for s, rows in per_sampler.items()}
     fastest = max(mitsuba_rates, key=mitsuba_rates.get)
@@ -407,6 +448,17 @@ def print_scene(result):
                   f"({row['mitsuba_cpu_seconds']:.2f}) | {mark}{config}{mark} | {c['seconds']:.2f}{star} "
                   f"({c['cpu_seconds']:.2f}) | {mark}{c['ratio']:.2f}{mark} | {c['cpu_ratio']:.2f} |")
     print("* extrapolated beyond clrender's run (relMSE proportional to 1 / time)")
+    print("\nOne render call (as a user renders n spp; n = the passes at which the runs above cross the target, "
+          "median):\n")
+    print("| Mitsuba spp | relMSE target | Mitsuba s | clrender config | passes | clrender s | relMSE of the image "
+          "| ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row in result["levels"]:
+        for config, c in row["clrender"].items():
+            mark = "**" if config == row["best_one_call_config"] else ""
+            print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {mark}{config}{mark} "
+                  f"| {c['one_call_passes']} | {c['one_call_seconds']:.3f} | {c['one_call_relmse']:.3g} "
+                  f"| {mark}{c['one_call_ratio']:.2f}{mark} |")
     t = result["throughput"]
     print(f"\nsamples per second at {t['spp']} spp, one shadowed light sample per camera sample (medians): "
           f"clrender {t['clrender_config']} {t['clrender_samples_per_second'] / 1e6:.2f} M/s, Mitsuba "

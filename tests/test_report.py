@@ -124,14 +124,17 @@ def test_closed_form_report_converges(tmp_path, sampler):
     (entry,) = report["estimators"]
     assert entry["overrides"]["renderer.pixelJitter"] is False
     rec = entry["records"]
-    assert len(rec) == 32 and rec[-1]["passes"] == 32
+    # Checks after passes 1 .. 10, then about 10 % apart, the last at max_passes.
+    passes = [r["passes"] for r in rec]
+    assert passes[:10] == list(range(1, 11)) and passes[-1] == 32
+    assert all(a < b <= max(a + 1, math.ceil(1.1 * a)) for a, b in zip(passes, passes[1:]))
     assert all(b["seconds"] > a["seconds"] for a, b in zip(rec, rec[1:]))
     ratio = rec[0]["relmse"] / rec[-1]["relmse"]
     if sampler == "independent":
         assert 16 < ratio < 64          # 32 expected
     else:
         assert ratio > 128              # better than 1 / passes by 4x at least
-    assert entry["nonfinite_passes"] == 0
+    assert entry["nonfinite_samples"] == 0
     assert entry["speedup_vs_baseline"] == pytest.approx(1.0)
     assert report["target_relmse"] == rec[-1]["relmse"]
 

@@ -217,7 +217,16 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=
     sequence: with the same seed, renders of consecutive pass ranges
     continue one another.  `cluster`: a dask cluster spec ("local:N",
     "tcp://host:port") or a clrender.cluster.Cluster to render the passes
-    on; the image is the same, bit for bit."""
+    on; the image is the same, bit for bit.  Non-finite samples (set to 0)
+    are reported by a RuntimeWarning."""
+    image, counts = render_counting_nonfinite(scene, seed, progress, passes, cluster, first_pass)
+    warn_nonfinite(scene, counts)
+    return image
+
+
+def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):
+    """render() without its warning: (image, the number of non-finite
+    samples per pixel as a float64 (H * W,) array)."""
     seed = check_seed(seed)
     total = scene.integrator.passes() if passes is None else passes
     scene.integrator.check_passes(first_pass + total - 1)
@@ -234,16 +243,15 @@ def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=
             accum = chunk_sum if accum is None else accum + chunk_sum
     if accum is None:
         accum = np.zeros((scene.height * scene.width, 4), dtype=np.float64)
-    warn_nonfinite(scene, accum[:, 3])
     mean = accum[:, :3] if total <= 1 else accum[:, :3] / total
-    return mean.astype(np.float32).reshape(scene.height, scene.width, 3)
+    return mean.astype(np.float32).reshape(scene.height, scene.width, 3), accum[:, 3]
 
 
 def warn_nonfinite(scene, counts):
     """A RuntimeWarning naming how many samples and pixels were NaN or Inf
     (the kernels wrote them as 0), and the first such pixel."""
-    bad = np.flatnonzero(counts)
-    if len(bad):
+    if counts.any():
+        bad = np.flatnonzero(counts)
         y, x = divmod(int(bad[0]), scene.width)
         warnings.warn(f"{scene.path}: {int(counts.sum())} non-finite samples in {len(bad)} pixels "
                       f"(first at x={x}, y={y}) were set to 0", RuntimeWarning)

@@ -85,8 +85,8 @@ def format_table(report):
         lines.append("~ crossed the target more than once: timed from the last crossing, after which "
                      "the error stays below it")
     for e in report["estimators"]:
-        if e["nonfinite_passes"]:
-            lines.append(f"! {e['name']}: {e['nonfinite_passes']} passes had non-finite samples (set to 0)")
+        if e["nonfinite_samples"]:
+            lines.append(f"! {e['name']}: {e['nonfinite_samples']} non-finite samples (set to 0)")
         if not e["above_floor"]:
             lines.append(f"! {e['name']}: final relMSE within 3x of the reference's noise floor")
     for name, points in report.get("peers", {}).items():

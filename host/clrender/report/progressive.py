@@ -1,72 +1,84 @@
-"""Progressive rendering: one-pass images, pass k of one sample sequence
-(the same seed, first_pass = k), their running mean, and the error after
-each pass against the reference.
+"""Progressive rendering: runs of passes of one sample sequence (the same
+seed, first_pass = the passes so far), their running mean, and the error
+after each run against the reference.
 
-Estimators take their passes in turn (round robin), so that a change in the
-machine's load during the run weighs on all of them alike.  Each clock
-covers that estimator's passes only (launch, kernel, read-back and the
-accumulation); the kernel build, the BVH and a warm-up pass come first and
-are reported apart as setup time.  Computing the errors is not timed.
+Errors are checked after passes 1, 2, ..., 10, then on a geometric schedule
+(each check after about CHECK_GROWTH times the passes of the one before),
+the passes between two checks rendered in one call, as render(scene) runs
+a scene's passes: a call per pass would time its launch and read-back with
+the estimator (about as long again as a pass of the course grid scene).
+Estimators take their runs in turn (round robin), each run at most
+STEP_SECONDS long, so that a change in the machine's load during the report
+weighs on all of them alike.  Each clock covers that estimator's runs only
+(launch, kernel, read-back and the accumulation); the kernel build, the BVH
+and a warm-up pass come first and are reported apart as setup time.
+Computing the errors is not timed.
 """
 
+import math
 import time
-import warnings
 
 import numpy as np
 
-from ..api import load_scene, render
+from ..api import load_scene, render_counting_nonfinite
 from ..errors import ClrenderError
 from ..progress import progress_bar
 from .metrics import errors
 
 WARMUP_SEED = 0x7FFF0000
 FIRST_SEED = 1
-
-
-def quiet_render(scene, seed, passes=1, first_pass=0):
-    """render(), counting (not printing) its non-finite-sample warnings."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        image = render(scene, seed=seed, passes=passes, first_pass=first_pass)
-    bad = sum(1 for w in caught if issubclass(w.category, RuntimeWarning) and "non-finite" in str(w.message))
-    return image, bad
+CHECK_GROWTH = 1.1
+STEP_SECONDS = 0.5
 
 
 class Progressive:
-    """One estimator's scene, running sum and per-pass records."""
+    """One estimator's scene, running sum and records (one per check)."""
 
     def __init__(self, name, path, overrides, reference, device=None, first_seed=FIRST_SEED):
         self.name = name
         t0 = time.perf_counter()
         self.scene = load_scene(path, overrides, device=device)
-        quiet_render(self.scene, WARMUP_SEED)       # builds BVH, buffers and kernel
+        render_counting_nonfinite(self.scene, WARMUP_SEED, passes=1)   # builds BVH, buffers and kernel
         self.setup = time.perf_counter() - t0
         self.reference = reference
         self.accum = np.zeros(reference.shape, dtype=np.float64)
         self.first_seed = first_seed
         self.records = []
+        self.passes = 0
         self.elapsed = 0.0
         self.nonfinite = 0
 
-    @property
-    def passes(self):
-        return len(self.records)
+    def next_run(self, max_passes=None, budget=None):
+        """How many passes the next run renders: up to the next check, no
+        longer than STEP_SECONDS nor past the budget at the speed so far,
+        and not past max_passes."""
+        count = max(self.passes + 1, math.ceil(self.passes * CHECK_GROWTH)) - self.passes
+        if self.passes:
+            per_pass = self.elapsed / self.passes
+            count = min(count, max(1, int(STEP_SECONDS / per_pass)))
+            if budget is not None:
+                count = min(count, max(1, math.ceil((budget - self.elapsed) / per_pass)))
+        if max_passes is not None:
+            count = min(count, max(1, max_passes - self.passes))
+        return count
 
-    def step(self):
+    def step(self, max_passes=None, budget=None):
+        count = self.next_run(max_passes, budget)
         start = time.perf_counter()
-        # Pass k of one sample sequence: the running mean of k passes is a
-        # render of k passes, stratified across them by the Sobol sampler.
-        image, bad = quiet_render(self.scene, self.first_seed, first_pass=self.passes)
-        self.accum += image
+        # Passes k .. k + count - 1 of one sample sequence: the running mean of
+        # k passes is a render of k passes, stratified across them by the Sobol sampler.
+        image, counts = render_counting_nonfinite(self.scene, self.first_seed, passes=count,
+                                                  first_pass=self.passes)
+        self.accum += count * image.astype(np.float64)
         self.elapsed += time.perf_counter() - start
-        self.nonfinite += bad
-        k = self.passes + 1
-        rec = {"passes": k, "seconds": self.elapsed}
-        rec.update(errors(self.accum / k, self.reference))
+        self.nonfinite += int(counts.sum())
+        self.passes += count
+        rec = {"passes": self.passes, "seconds": self.elapsed}
+        rec.update(errors(self.accum / self.passes, self.reference))
         self.records.append(rec)
 
     def result(self, keep_image=False):
-        out = {"setup_seconds": self.setup, "records": self.records, "nonfinite_passes": self.nonfinite,
+        out = {"setup_seconds": self.setup, "records": self.records, "nonfinite_samples": self.nonfinite,
                "width": self.scene.width, "height": self.scene.height}
         if keep_image:
             out["image"] = (self.accum / max(self.passes, 1)).astype(np.float32)
@@ -98,7 +110,7 @@ def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, devi
         while active:
             for run in active:
                 before = run.elapsed
-                run.step()
+                run.step(max_passes, budget)
                 bar.update(min(run.elapsed, budget) - min(before, budget))
             finished = [run for run in active if done(run)]
             for run in finished:
