@@ -7,8 +7,9 @@
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the diffuse shading and the estimators are packet
 // arithmetic, and so is the closed form G of large planar lights above the
-// horizon; per-lane scalar code remains for the rest of G and, with BONUS
-// or LIGHT_SOLID_ANGLE, the Phong lobe and the spherical-triangle sampling.
+// horizon and the Phong lobe's moments of unclipped triangles; per-lane
+// scalar code remains for the rest of G, the Phong lobe's f cos (BONUS) and
+// the spherical-triangle sampling (LIGHT_SOLID_ANGLE).
 
 #include "camera.cl"
 #include_if NEED_LIGHT_SAMPLES "sampling.cl"
@@ -44,6 +45,30 @@ BsdfP bsdf_of_packet(const Scene* s, intP shape)
     return b;
 }
 
+#if defined(BONUS) && !defined(GLOSSY_LTC) && defined(NEED_ANALYTIC)
+// The Phong lobe of each lane's material (bsdf_of): Ks, the exponent, and
+// whether it has one.
+void phong_lobes_of_packet(const Scene* s, const BsdfP* b, float3P* ks, floatP* exponent, intP* phong)
+{
+    if (lanes_uniform(b->material)) {
+        int m = LANE_I(b->material, 0);
+        float4 m1 = s->materials[3 * m + 1];
+        *ks = f3p_splat(m1.xyz);
+        *exponent = (floatP)(m1.w);
+        *phong = (intP)(s->materials[3 * m].w > 0.5f ? -1 : 0) != 0;
+        return;
+    }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int m = LANE_I(b->material, l);
+        float4 m1 = s->materials[3 * m + 1];
+        f3p_set_lane(ks, l, m1.xyz);
+        LANE_F(*exponent, l) = m1.w;
+        LANE_I(*phong, l) = s->materials[3 * m].w > 0.5f ? -1 : 0;
+    }
+    *phong = *phong != 0;   // a mask in this width's representation
+}
+#endif
+
 // f cos of each lane (polygonal_shading of polygonal_lights.cl).
 float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, float3P wi)
 {
@@ -61,8 +86,9 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 }
 
 #ifdef NEED_ANALYTIC
-// G of each lane in closed form (polygonal_analytic): the form factors as
-// packets; with BONUS, per lane.
+// G of each lane in closed form (polygonal_analytic): the form factors and
+// the Phong lobe's moments as packets (per lane with GLOSSY_LTC, whose
+// programs are one pixel wide).
 float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
@@ -72,13 +98,57 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
         floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);
         G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), f3p_scale(b->kd, form_factor)));
     }
-#else
+#elif defined(GLOSSY_LTC)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(shaded, l) != 0) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
             SurfaceHit hit = surface_lane(sh, l);
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
         }
+    }
+#else
+    // polygonal_analytic's steps on packets: the lobe's moments by
+    // triangle_phong_moment_packet, the lanes of one exponent at a time.
+    float3P ks;
+    floatP exponent;
+    intP phong;
+    phong_lobes_of_packet(s, b, &ks, &exponent, &phong);
+    intP exponent_int = CONVERT_INTP(exponent);
+    float3P wr = f3p_sub(f3p_scale(sh->n, 2.0f * f3p_dot(sh->n, wo)), wo);   // reflect_about
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        int count = emitter_tri_count(s, e);
+        floatP form_factor = emitter_form_factor_packet(s, first, count, sh->p, sh->n, shaded);
+        floatP moment = 0.0f;
+        intP pending = shaded & phong;
+        while (any_lane(pending)) {
+            int k = 0;
+            for (int l = PACKET_WIDTH - 1; l >= 0; --l) {
+                k = LANE_I(pending, l) != 0 ? LANE_I(exponent_int, l) : k;
+            }
+            intP group = pending & (exponent_int == k);
+            for (int t = first; t < first + count; ++t) {
+                float3 v0 = s->emitter_tris[4 * t].xyz;
+                float3 e0 = s->emitter_tris[4 * t + 1].xyz;
+                float3 e1 = s->emitter_tris[4 * t + 2].xyz;
+                float3 n_light = s->emitter_tris[4 * t + 3].xyz;
+                intP done;
+                floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(v0), sh->p), f3p_splat(e0), f3p_splat(e1),
+                                                        f3p_splat(n_light), sh->n, wr, k, group, &done);
+                intP scalar_lanes = group & ~done;
+                for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_lanes); ++l) {
+                    if (LANE_I(scalar_lanes, l) != 0) {
+                        LANE_F(m, l) = triangle_phong_moment(v0 - f3p_lane(sh->p, l), e0, e1, n_light,
+                                                             f3p_lane(sh->n, l), f3p_lane(wr, l), k);
+                    }
+                }
+                moment = group ? moment + m : moment;
+            }
+            pending &= ~group;
+        }
+        floatP lobe = (exponent + 2.0f) * INV_TWO_PI_F * moment;
+        float3P value = f3p_add(f3p_scale(b->kd, form_factor), f3p_scale(ks, lobe));
+        G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), value));
     }
 #endif
     return G;

@@ -4,7 +4,7 @@
 // then the form factor of a whole emitter of the scene's buffers, per point
 // and, in packet programs, per packet of points.
 
-#include_if NEED_ANALYTIC "common.h"
+#include "common.h"
 #include "dialect.h"
 
 // OpenCL's builtins are accurate enough (atan2 within 6 ulps); GLSL's are not.
@@ -31,6 +31,11 @@ float polygon_inverse_scale(float x)
 }
 
 #include "shared/polygon_forms.h"
+
+// atan2 in plain arithmetic on packets (shared/atan2_forms.h says why), for
+// the packet form factor below and the Phong-lobe series (polygon_phong.cl).
+#define ATAN_REAL floatP
+#include "shared/atan2_forms.h"
 
 #ifdef NEED_ANALYTIC
 // F of one emitter (triangles first .. first + count - 1 of emitter_tris).
@@ -81,9 +86,6 @@ float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3
 }
 
 #ifdef PACKET_TRAVERSAL
-#define ATAN_REAL floatP
-#include "shared/atan2_forms.h"
-
 floatP f3p_length(float3P a)
 {
     return sqrt(f3p_dot(a, a));

@@ -5,4 +5,9 @@
 // checks the result against the OpenCL build and tests/phong_reference.py.
 
 #include "polygon.glsl"
+
+#define PHONG_REAL float
+#define TO_PHONG_REAL(x) (x)
+#define PHONG_LANE0(v) (v)
+#define phong_atan2 polygon_atan2
 #include "../cl_kernels/shared/phong_forms.h"

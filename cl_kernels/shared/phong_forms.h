@@ -34,10 +34,21 @@ float phong_azimuth(float s, float a, float b)
     return polygon_atan2(s * sin(b - a), s * s * cos(a) * cos(b) + sin(a) * sin(b));
 }
 
-// (E, D) of the edge from u0 to u1 (unit; du = u1 - u0, angle theta,
-// conormal nh) for 1 <= n <= PHONG_RECURRENCE_MAX, with Arvo's recurrence in
-// the arc length t from u0: f = a cos t + b sin t, g = -df/dt, Q_j = f^(j-1) g,
-//     E^j = ([Q_j]_0^theta + (j - 1) c^2 E^(j-2)) / j.
+// tan(theta / 2) of an edge's angle theta from |v0 x v1| = |v0| |v1| sin
+// (cross_len), |v0| |v1| (lengths) and v0.v1 (dot): sin / (1 + cos) where
+// cos >= 0, (1 - cos) / sin where it is negative, so that neither cancels.
+PHONG_REAL phong_half_angle_tan(PHONG_REAL cross_len, PHONG_REAL lengths, PHONG_REAL dot_v)
+{
+    return dot_v >= 0.0f ? cross_len / (lengths + dot_v) : (lengths - dot_v) / cross_len;
+}
+
+// The series of (E, D) for 1 <= n <= PHONG_RECURRENCE_MAX, Arvo's recurrence
+// in the arc length t from the edge's start u0: with f = a cos t + b sin t,
+// g = -df/dt, Q_j = f^(j-1) g,
+//     E^j = ([Q_j]_0^theta + (j - 1) c^2 E^(j-2)) / j,
+// from the edge's scalars: s = wr.nh, f0 = wr.u0, f1 = wr.u1, g0 = nw.u0,
+// df = wr.du, dg = nw.du, c2 = nw.nw (nw = nh x wr, du = u1 - u0), theta,
+// one_minus_a = 1 - wr.u0 and tau = tan(theta / 2).  Returns D, *e_out = E.
 // The boundary term is carried as a difference, [Q_(j+2)] = f1^2 [Q_j] +
 // (f1^2 - f0^2) Q_j(0) with f1^2 - f0^2 = (wr.du)(f0 + f1): Q_j(theta) - Q_j(0)
 // computed as such loses all digits on a short edge, and a small polygon
@@ -46,39 +57,53 @@ float phong_azimuth(float s, float a, float b)
 // (j - 1) c^2 / j < 1 and f1^2 <= 1: the absolute error of E^j stays below
 // ~(j/2) eps theta c^j (relative to E^j it grows where the edge keeps away
 // from wr's foot, the minimal-solution case, which the cap n <= 64 bounds).
-float2 phong_edge_recurrence(float3 u0, float3 u1, float3 du, float theta, float3 nh, float3 wr, int n)
+// In PHONG_REAL, float or (OpenCL) the packet type floatP, one shading point
+// a lane: the packets (polygon_phong.cl) and the scalar path (lane 0) run
+// this one body, so every packet width rounds alike.
+PHONG_REAL phong_edge_series(PHONG_REAL s, PHONG_REAL f0, PHONG_REAL f1, PHONG_REAL g0, PHONG_REAL df,
+                             PHONG_REAL dg, PHONG_REAL c2, PHONG_REAL theta, PHONG_REAL one_minus_a,
+                             PHONG_REAL tau, int n, OUT(PHONG_REAL) e_out)
 {
-    float s = dot(wr, nh);
-    float3 nw = cross(nh, wr);
-    float f0 = dot(wr, u0);
-    float f1 = dot(wr, u1);
-    float g0 = dot(nw, u0);
-    float df = dot(wr, du);
-    float dg = dot(nw, du);
-    float c2 = dot(nw, nw);
-    float step = df * (f0 + f1);       // f1^2 - f0^2
+    PHONG_REAL step = df * (f0 + f1);       // f1^2 - f0^2
     bool odd = (n & 1) != 0;
-    float e = odd ? dg : theta;        // E^1 or E^0
-    float q0 = odd ? f0 * f0 * g0 : f0 * g0;                  // Q_j(0), first j
-    float dq = odd ? f1 * f1 * dg + step * g0 : f1 * dg + df * g0;  // [Q_j]
-    float sum = 0.0f;                  // E^(n-2) + E^(n-4) + ... down to E^odd
+    PHONG_REAL e = odd ? dg : theta;        // E^1 or E^0
+    PHONG_REAL q0 = odd ? f0 * f0 * g0 : f0 * g0;                  // Q_j(0), first j
+    PHONG_REAL dq = odd ? f1 * f1 * dg + step * g0 : f1 * dg + df * g0;  // [Q_j]
+    PHONG_REAL sum = TO_PHONG_REAL(0.0f);   // E^(n-2) + E^(n-4) + ... down to E^odd
     for (int j = odd ? 3 : 2; j <= n; j += 2) {
         sum += e;
         e = (dq + TO_FLOAT(j - 1) * c2 * e) / TO_FLOAT(j);
         dq = f1 * f1 * dq + step * q0;
         q0 *= f0 * f0;
     }
-    float d = s * sum;
+    PHONG_REAL d = s * sum;
     if (odd) {
         // s int_0^theta dt / (1 + f) in closed form (tangent half-angle
-        // substitution), written as one atan2; 1 - a = |u0 - wr|^2 / 2 exactly.
-        float3 dw = u0 - wr;
-        float one_minus_a = 0.5f * dot(dw, dw);
-        float b = -g0;
-        float tau = polygon_tan(0.5f * theta);
-        d += 2.0f * polygon_atan2(s * one_minus_a * tau, s * s + b * (one_minus_a * tau + b));
+        // substitution), written as one atan2; b = -g0.
+        d += 2.0f * phong_atan2(s * one_minus_a * tau, s * s - g0 * (one_minus_a * tau - g0));
     }
-    return FLOAT2(e, d);
+    DEREF(e_out) = e;
+    return d;
+}
+
+// (E, D) of the edge from u0 to u1 (unit; du = u1 - u0, angle theta, the
+// cross_len, lengths and dot_v of phong_half_angle_tan, conormal nh) for
+// 1 <= n <= PHONG_RECURRENCE_MAX: phong_edge_series of the edge's scalars.
+// 1 - a = |u0 - wr|^2 / 2 exactly.
+float2 phong_edge_recurrence(float3 u0, float3 u1, float3 du, float theta, float cross_len, float lengths,
+                             float dot_v, float3 nh, float3 wr, int n)
+{
+    float3 nw = cross(nh, wr);
+    float3 dw = u0 - wr;
+    PHONG_REAL e;
+    PHONG_REAL d = phong_edge_series(TO_PHONG_REAL(dot(wr, nh)), TO_PHONG_REAL(dot(wr, u0)),
+                                     TO_PHONG_REAL(dot(wr, u1)), TO_PHONG_REAL(dot(nw, u0)),
+                                     TO_PHONG_REAL(dot(wr, du)), TO_PHONG_REAL(dot(nw, du)),
+                                     TO_PHONG_REAL(dot(nw, nw)), TO_PHONG_REAL(theta),
+                                     TO_PHONG_REAL(0.5f * dot(dw, dw)),
+                                     phong_half_angle_tan(TO_PHONG_REAL(cross_len), TO_PHONG_REAL(lengths),
+                                                          TO_PHONG_REAL(dot_v)), n, ADDR(e));
+    return FLOAT2(PHONG_LANE0(e), PHONG_LANE0(d));
 }
 
 // (E, D) for n > PHONG_RECURRENCE_MAX.  With x the edge angle from the foot of
@@ -205,7 +230,8 @@ float triangle_phong_moment(float3 a0, float3 e0, float3 e1, float3 n_light, flo
             continue;
         }
         float3 nh = cr / crn;
-        float theta = polygon_atan2(crn, dot(poly.v[i], poly.v[j]));
+        float dot_v = dot(poly.v[i], poly.v[j]);
+        float theta = polygon_atan2(crn, dot_v);
         float2 ed = FLOAT2(theta, 0.0f);
         float l0 = length(poly.v[i]);
         float l1 = length(poly.v[j]);
@@ -217,7 +243,8 @@ float triangle_phong_moment(float3 a0, float3 e0, float3 e1, float3 n_light, flo
             // u1 - u0 from the exact edge vector: e / l1 + v0 (1 / l1 - 1 / l0).
             float3 e = poly.e[i];
             float inv_diff = -(2.0f * dot(poly.v[i], e) + dot(e, e)) / (l0 * l1 * (l0 + l1));
-            ed = phong_edge_recurrence(u0, u1, e / l1 + poly.v[i] * inv_diff, theta, nh, wr, k);
+            ed = phong_edge_recurrence(u0, u1, e / l1 + poly.v[i] * inv_diff, theta, crn, l0 * l1, dot_v,
+                                       nh, wr, k);
         }
         lateral += dot(n, nh) * ed.x;
         azimuth += ed.y;

@@ -43,8 +43,9 @@ def _static():
         Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
                 ("camera.cl", "common.h"), requires=("PACKET_WIDTH",), value=True),
         Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile, the "
-                "form factors of a tile",
-                ("camera.cl", "emitters/emitter.cl", "emitters/triangle_mesh.cl", "polygon.cl", "sampling.cl")),
+                "form factors and Phong-lobe moments of a tile",
+                ("camera.cl", "emitters/emitter.cl", "emitters/triangle_mesh.cl", "polygon.cl", "polygon_phong.cl",
+                 "sampling.cl")),
         Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)",
                 ("camera.cl",)),
         Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", ("sampler.cl",), group="sampler"),
@@ -57,7 +58,7 @@ def _static():
         Feature("EMITTER_SAMPLING", "the emitter interface's sampling routines and pdfs (cl_kernels/emitters/)",
                 ("emitters/emitter.cl", "emitters/sphere.cl", "emitters/triangle_mesh.cl", "integrator_direct.cl")),
         Feature("NEED_ANALYTIC", "polygonal lights: the closed form G of the unshadowed light",
-                ("integrator_polygonal.cl", "ltc.cl", "polygon.cl", "polygonal_lights.cl")),
+                ("integrator_polygonal.cl", "ltc.cl", "polygon.cl", "polygon_phong.cl", "polygonal_lights.cl")),
         Feature("NEED_LIGHT_SAMPLES", "polygonal lights: light samples, the sums of g and h = V g",
                 ("integrator_polygonal.cl", "ltc.cl", "polygonal_lights.cl"),
                 implies=("EMITTER_SAMPLING",)),
@@ -93,7 +94,7 @@ def _static():
         Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)", ("integrator_direct.cl",),
                 requires=("STRATEGY_MIS",)),
         Feature("PHONG_RECURRENCE_MAX", "overrides the Phong recurrence's exponent limit (benchmarks)",
-                ("closed_form_constants.h", "shared/phong_forms.h"), value=True),
+                ("closed_form_constants.h", "polygon_phong.cl", "shared/phong_forms.h"), value=True),
     )
 
 
