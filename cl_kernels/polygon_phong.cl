@@ -38,8 +38,8 @@ float3P two_sum_packet(float3P x, float3P y, float3P* low)
 // case: a triangle that faces the point, is not small (Radon's rule), lies
 // wholly above the horizon and the lobe's plane (nothing to clip), and
 // 1 <= k <= PHONG_RECURRENCE_MAX, one exponent for the packet.  The lanes it
-// computed (0 for those behind the light) are set in *done; the others take
-// the scalar path.  The same steps as the scalar code, on packets, with the
+// computed (0 for those behind the light or wholly below the horizon or the
+// lobe's plane) are set in *done; the others take the scalar path.  The same steps as the scalar code, on packets, with the
 // same series (phong_edge_series).
 floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, float3P wr,
                                     int k, intP active, intP* done)
@@ -78,12 +78,18 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     c[0] = polygon_cross_packet(a0, e0);
     c[1] = f3p_add(polygon_cross_packet(v[1], e1), f3p_cross(a1_low, e1));
     c[2] = f3p_scale(f3p_add(polygon_cross_packet(a0, e01), f3p_cross(a0, e01_low)), -1.0f);
-    intP unclipped = (intP)(-1);
+    // Wholly above both planes, or wholly below one of them (then clipping
+    // leaves nothing: 0, as on the scalar path).
+    intP unclipped = (intP)(-1), under_horizon = (intP)(-1), under_lobe = (intP)(-1);
     for (int i = 0; i < 3; ++i) {
-        unclipped &= (f3p_dot(v[i], n) >= 0.0f) & (f3p_dot(v[i], wr) >= 0.0f);
+        floatP height = f3p_dot(v[i], n), lobe_height = f3p_dot(v[i], wr);
+        unclipped &= (height >= 0.0f) & (lobe_height >= 0.0f);
+        under_horizon &= height < 0.0f;
+        under_lobe &= lobe_height < 0.0f;
     }
-    intP fast = active & ~behind & normal & ~small & unclipped;
-    *done = behind | fast;
+    intP computed = active & ~behind & normal & ~small;
+    intP fast = computed & unclipped;
+    *done = behind | fast | (computed & (under_horizon | under_lobe));
     if (!any_lane(fast)) {
         return 0.0f;
     }
