@@ -91,8 +91,14 @@ floatP f3p_length(float3P a)
     return sqrt(f3p_dot(a, a));
 }
 
-// The packet forms of difference_of_products, polygon_cross and
-// polygon_edge_term (for an edge's angle, y = |c| >= 0).
+float3P f3p_divide(float3P a, floatP d)
+{
+    return f3p(a.x / d, a.y / d, a.z / d);
+}
+
+// The packet forms of difference_of_products, polygon_cross, two_sum,
+// polygon_triangle, polygon_plane_term and polygon_edge_term (for an edge's
+// angle, y = |c| >= 0), their steps lane by lane.
 floatP difference_of_products_packet(floatP x, floatP y, floatP z, floatP w)
 {
     floatP zw = z * w;
@@ -107,11 +113,60 @@ float3P polygon_cross_packet(float3P a, float3P e)
                difference_of_products_packet(a.x, e.y, a.y, e.x));
 }
 
-floatP polygon_edge_term_packet(float3P a, float3P e, float3P b, float3P axis)
+float3P two_sum_packet(float3P x, float3P y, float3P* low)
 {
-    float3P c = polygon_cross_packet(a, e);
+    float3P s = f3p_add(x, y);
+    float3P y_part = f3p_sub(s, x);
+    *low = f3p_add(f3p_sub(x, f3p_sub(s, y_part)), f3p_sub(y, y_part));
+    return s;
+}
+
+typedef struct {
+    float3P v[3];   // the vertices, relative to the shading points
+    float3P e[3];   // the edge from vertex i to vertex i + 1
+    float3P c[3];   // v[i] x v[i + 1]
+} TriangleP;
+
+TriangleP polygon_triangle_packet(float3P a0, float3P e0, float3P e1)
+{
+    TriangleP tri;
+    float3P a1_low, e01_low;
+    tri.v[0] = a0;
+    tri.v[1] = two_sum_packet(a0, e0, &a1_low);
+    float3P e01 = two_sum_packet(e0, e1, &e01_low);
+    tri.v[2] = f3p_add(tri.v[1], e1);
+    tri.e[0] = e0;
+    tri.e[1] = e1;
+    tri.e[2] = f3p_scale(e01, -1.0f);
+    tri.c[0] = polygon_cross_packet(a0, e0);
+    tri.c[1] = f3p_add(polygon_cross_packet(tri.v[1], e1), f3p_cross(a1_low, e1));
+    tri.c[2] = f3p_scale(f3p_add(polygon_cross_packet(a0, e01), f3p_cross(a0, e01_low)), -1.0f);
+    return tri;
+}
+
+floatP polygon_plane_term_packet(float3P c, float3P a, float3P b, float3P axis)
+{
     floatP cn = f3p_length(c);
     return cn > 0.0f ? polygon_atan2_upper(cn, f3p_dot(a, b)) * (f3p_dot(c, axis) / cn) : 0.0f;
+}
+
+floatP polygon_edge_term_packet(float3P a, float3P e, float3P b, float3P axis)
+{
+    return polygon_plane_term_packet(polygon_cross_packet(a, e), a, b, axis);
+}
+
+// The smallest distance to a vertex and the longest edge of triangles
+// (a0, a0 + e0, a0 + e0 + e1), as triangle_form_factor measures them.
+void triangle_extent_packet(float3P a0, float3P e0, float3P e1, floatP* d_min, floatP* h_max)
+{
+    float3P a1 = f3p_add(a0, e0);
+    float3P a2 = f3p_add(a1, e1);
+    floatP l_a0 = f3p_length(a0), l_a1 = f3p_length(a1), l_a2 = f3p_length(a2);
+    floatP d = l_a1 < l_a2 ? l_a1 : l_a2;
+    *d_min = l_a0 < d ? l_a0 : d;
+    floatP l_e0 = f3p_length(e0), l_e1 = f3p_length(e1), l_e01 = f3p_length(f3p_add(e0, e1));
+    floatP h = l_e1 > l_e01 ? l_e1 : l_e01;
+    *h_max = l_e0 > h ? l_e0 : h;
 }
 
 // polygon_inverse_scale of each lane for normal x, from the exponent bits;
@@ -123,10 +178,68 @@ floatP polygon_inverse_scale_packet(floatP x, intP* normal)
     return AS_FLOATP((254 - biased) << 23);
 }
 
-// emitter_form_factor of each lane of `active` (0 elsewhere).  The common
-// case, a large planar emitter wholly above the horizon, is packet
-// arithmetic, with the edge terms of polygon_edge_term; every other lane
-// takes the scalar path.
+// triangle_form_factor_radon on packets (Radon's rule, no lobe).
+floatP triangle_form_factor_radon_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n)
+{
+    floatP sum = 0.0f;
+    for (int k = 0; k < RADON_POINTS; ++k) {
+        float3P x = f3p_add(f3p_add(a0, f3p_scale(e0, (floatP)(RADON_NODES[k].x + RADON_NODES[k].y))),
+                            f3p_scale(e1, (floatP)(RADON_NODES[k].y)));
+        floatP inv_len = rsqrt(f3p_dot(x, x));
+        float3P u = f3p_scale(x, inv_len);
+        floatP cos_r = f3p_dot(n, u), cos_l = -f3p_dot(n_light, u);
+        sum += RADON_NODES[k].z * (cos_r > 0.0f ? cos_r : 0.0f) * (cos_l > 0.0f ? cos_l : 0.0f) *
+               (inv_len * inv_len);
+    }
+    return 0.5f * f3p_length(f3p_cross(e0, e1)) * sum * M_1_PI_F;
+}
+
+// triangle_form_factor of every lane of `active` at once where it needs no
+// clipping: a small triangle above the horizon (Radon's rule), or a larger
+// one wholly above or below it.  The lanes it computed (0 behind the light
+// or below the horizon) are set in *done; the others take the scalar path.
+floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, intP active,
+                                   intP* done)
+{
+    intP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
+    floatP d_min, h_max;
+    triangle_extent_packet(a0, e0, e1, &d_min, &h_max);
+    float3P a1 = f3p_add(a0, e0);
+    float3P a2 = f3p_add(a1, e1);
+    intP small = h_max < POLYGON_SMALL_RATIO * d_min;
+    intP small_above = active & ~behind & small & (f3p_dot(a0, n) >= 0.0f) & (f3p_dot(a1, n) >= 0.0f) &
+                       (f3p_dot(a2, n) >= 0.0f);
+    floatP form_factor = 0.0f;
+    if (any_lane(small_above)) {
+        floatP radon = triangle_form_factor_radon_packet(a0, e0, e1, n_light, n);
+        form_factor = small_above ? radon : form_factor;
+    }
+    intP normal;
+    floatP inv_scale = polygon_inverse_scale_packet(d_min, &normal);
+    intP large = active & ~behind & ~small & normal;
+    *done = behind | small_above;
+    if (!any_lane(large)) {
+        return form_factor;
+    }
+    TriangleP tri = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
+                                            f3p_scale(e1, inv_scale));
+    floatP h0 = f3p_dot(tri.v[0], n), h1 = f3p_dot(tri.v[1], n), h2 = f3p_dot(tri.v[2], n);
+    intP above = large & (h0 >= 0.0f) & (h1 >= 0.0f) & (h2 >= 0.0f);
+    intP below = large & (h0 <= 0.0f) & (h1 <= 0.0f) & (h2 <= 0.0f) & ~above;
+    floatP sum = 0.0f;
+    for (int i = 0; i < 3; ++i) {
+        sum += polygon_plane_term_packet(tri.c[i], tri.v[i], tri.v[i == 2 ? 0 : i + 1], n);
+    }
+    floatP value = -sum * (0.5f * M_1_PI_F);
+    form_factor = above ? (value > 0.0f ? value : 0.0f) : form_factor;
+    *done |= above | below;
+    return form_factor;
+}
+
+// emitter_form_factor of each lane of `active` (0 elsewhere), its steps on
+// packets: the boundary sum of a large planar emitter wholly above the
+// horizon, else triangle by triangle (triangle_form_factor_packet), where
+// only the triangles to clip take the scalar path.
 floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, intP active)
 {
     floatP form_factor = 0.0f;
@@ -161,12 +274,28 @@ floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P 
             scalar_lanes = active & ~behind;
         }
     }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(scalar_lanes, l) != 0) {
-            LANE_F(form_factor, l) = emitter_form_factor(s, first, count, f3p_lane(p, l), f3p_lane(n, l));
-        }
+    if (!any_lane(scalar_lanes)) {
+        return form_factor;
     }
-    return form_factor;
+    // Triangle by triangle: on packets where no clipping is needed, else per lane.
+    floatP sum = 0.0f;
+    for (int t = first; t < first + count; ++t) {
+        float3 v0 = s->emitter_tris[4 * t].xyz;
+        float3 e0 = s->emitter_tris[4 * t + 1].xyz;
+        float3 e1 = s->emitter_tris[4 * t + 2].xyz;
+        float3 n_light = s->emitter_tris[4 * t + 3].xyz;
+        intP done;
+        floatP f = triangle_form_factor_packet(f3p_sub(f3p_splat(v0), p), f3p_splat(e0), f3p_splat(e1),
+                                               f3p_splat(n_light), n, scalar_lanes, &done);
+        intP clipped = scalar_lanes & ~done;
+        for (int l = 0; l < PACKET_WIDTH && any_lane(clipped); ++l) {
+            if (LANE_I(clipped, l) != 0) {
+                LANE_F(f, l) = triangle_form_factor(v0 - f3p_lane(p, l), e0, e1, n_light, f3p_lane(n, l));
+            }
+        }
+        sum = scalar_lanes ? sum + f : sum;
+    }
+    return scalar_lanes ? sum : form_factor;
 }
 #endif
 #endif

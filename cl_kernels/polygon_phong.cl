@@ -20,20 +20,6 @@ floatP phong_atan2(floatP y, floatP x)
 #include "shared/phong_forms.h"
 
 #if defined(PACKET_TRAVERSAL) && defined(NEED_ANALYTIC)
-float3P f3p_divide(float3P a, floatP d)
-{
-    return f3p(a.x / d, a.y / d, a.z / d);
-}
-
-// two_sum of polygon_forms.h, componentwise on packets.
-float3P two_sum_packet(float3P x, float3P y, float3P* low)
-{
-    float3P s = f3p_add(x, y);
-    float3P y_part = f3p_sub(s, x);
-    *low = f3p_add(f3p_sub(x, f3p_sub(s, y_part)), f3p_sub(y, y_part));
-    return s;
-}
-
 // triangle_phong_moment of every lane of `active` at once, for the common
 // case: a triangle that faces the point, is not small (Radon's rule), lies
 // wholly above the horizon and the lobe's plane (nothing to clip), and
@@ -50,14 +36,8 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     }
     intP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
     wr = f3p_divide(wr, f3p_length(wr));
-    float3P a1 = f3p_add(a0, e0);
-    float3P a2 = f3p_add(a1, e1);
-    floatP l_a0 = f3p_length(a0), l_a1 = f3p_length(a1), l_a2 = f3p_length(a2);
-    floatP d_min = l_a1 < l_a2 ? l_a1 : l_a2;
-    d_min = l_a0 < d_min ? l_a0 : d_min;
-    floatP l_e0 = f3p_length(e0), l_e1 = f3p_length(e1), l_e01 = f3p_length(f3p_add(e0, e1));
-    floatP h_max = l_e1 > l_e01 ? l_e1 : l_e01;
-    h_max = l_e0 > h_max ? l_e0 : h_max;
+    floatP d_min, h_max;
+    triangle_extent_packet(a0, e0, e1, &d_min, &h_max);
     intP normal;
     floatP inv_scale = polygon_inverse_scale_packet(d_min, &normal);
     a0 = f3p_scale(a0, inv_scale);
@@ -65,24 +45,12 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     e1 = f3p_scale(e1, inv_scale);
     floatP ratio = h_max * inv_scale;
     intP small = (ratio < POLYGON_SMALL_RATIO) & (ratio * sqrt((float)k) < PHONG_SMALL_LOBE);
-    // polygon_triangle
-    float3P a1_low, e01_low;
-    float3P v[3], edge[3], c[3];
-    v[0] = a0;
-    v[1] = two_sum_packet(a0, e0, &a1_low);
-    float3P e01 = two_sum_packet(e0, e1, &e01_low);
-    v[2] = f3p_add(v[1], e1);
-    edge[0] = e0;
-    edge[1] = e1;
-    edge[2] = f3p_scale(e01, -1.0f);
-    c[0] = polygon_cross_packet(a0, e0);
-    c[1] = f3p_add(polygon_cross_packet(v[1], e1), f3p_cross(a1_low, e1));
-    c[2] = f3p_scale(f3p_add(polygon_cross_packet(a0, e01), f3p_cross(a0, e01_low)), -1.0f);
+    TriangleP tri = polygon_triangle_packet(a0, e0, e1);
     // Wholly above both planes, or wholly below one of them (then clipping
     // leaves nothing: 0, as on the scalar path).
     intP unclipped = (intP)(-1), under_horizon = (intP)(-1), under_lobe = (intP)(-1);
     for (int i = 0; i < 3; ++i) {
-        floatP height = f3p_dot(v[i], n), lobe_height = f3p_dot(v[i], wr);
+        floatP height = f3p_dot(tri.v[i], n), lobe_height = f3p_dot(tri.v[i], wr);
         unclipped &= (height >= 0.0f) & (lobe_height >= 0.0f);
         under_horizon &= height < 0.0f;
         under_lobe &= lobe_height < 0.0f;
@@ -96,17 +64,18 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     floatP azimuth = 0.0f;   // sum_i D_i
     floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
     for (int i = 0; i < 3; ++i) {
-        float3P vi = v[i], vj = v[i == 2 ? 0 : i + 1];
-        floatP crn = f3p_length(c[i]);
-        float3P nh = f3p_divide(c[i], crn);
+        float3P vi = tri.v[i], vj = tri.v[i == 2 ? 0 : i + 1];
+        float3P edge = tri.e[i];
+        floatP crn = f3p_length(tri.c[i]);
+        float3P nh = f3p_divide(tri.c[i], crn);
         floatP dot_v = f3p_dot(vi, vj);
         floatP theta = polygon_atan2_upper(crn, dot_v);
         floatP l0 = f3p_length(vi), l1 = f3p_length(vj);
         float3P u0 = f3p_divide(vi, l0);
         float3P u1 = f3p_divide(vj, l1);
         // u1 - u0 from the exact edge vector, as the scalar code.
-        floatP inv_diff = -(2.0f * f3p_dot(vi, edge[i]) + f3p_dot(edge[i], edge[i])) / (l0 * l1 * (l0 + l1));
-        float3P du = f3p_add(f3p_divide(edge[i], l1), f3p_scale(vi, inv_diff));
+        floatP inv_diff = -(2.0f * f3p_dot(vi, edge) + f3p_dot(edge, edge)) / (l0 * l1 * (l0 + l1));
+        float3P du = f3p_add(f3p_divide(edge, l1), f3p_scale(vi, inv_diff));
         float3P nw = f3p_cross(nh, wr);
         float3P dw = f3p_sub(u0, wr);
         floatP e_value;

@@ -1,7 +1,8 @@
 """The packet form of the form factor of a whole emitter
 (emitter_form_factor_packet, polygon.cl): the boundary sum of a large
-planar light above the horizon runs as packet arithmetic, every other lane
-on the scalar path.  Checked lane by lane against float64 closed forms
+planar light above the horizon runs as packet arithmetic, and so do the
+triangles that need no clipping (wholly above or below the horizon; small
+ones above it by Radon's rule); clipped triangles take the scalar path.  Checked lane by lane against float64 closed forms
 (edge64 of test_stability per triangle; the parallel-rectangle formula),
 against the scalar emitter_form_factor, and across packet widths."""
 
@@ -153,12 +154,16 @@ def check(scene, emitter, p, n, target=True):
 def test_star(scene):
     """Receivers 0.05-3 below the star and up to twice its radius aside,
     facing up (the boundary sum) or tilted (some lights cross their
-    horizon: the scalar path), and far away (a small light: Radon's rule)."""
+    horizon: triangle by triangle, the clipped ones on the scalar path), and
+    far away (a small light: Radon's rule, on packets)."""
     rng = np.random.default_rng(3)
     p, n = receivers(rng, 256, STAR_HEIGHT, rng.uniform(0.05, 3.0, 256), spread=2.0)
     far, n_far = receivers(rng, 32, STAR_HEIGHT, rng.uniform(30.0, 60.0, 32), spread=5.0)
-    F, _ = check(scene, 0, np.concatenate([p, far]), np.concatenate([n, n_far]))
-    assert np.any(F[256:] > 0)
+    F, packet = check(scene, 0, np.concatenate([p, far]), np.concatenate([n, n_far]))
+    lit = F[256:] > 0
+    assert lit.sum() >= 8
+    # Radon's rule, O((h/d)^6) ~ 1e-9 here, on packets: float32 rounding.
+    np.testing.assert_allclose(packet[256:][lit], F[256:][lit], rtol=2e-6)
 
 
 def test_points_above_the_star_see_nothing(scene):
