@@ -121,16 +121,22 @@ float3P two_sum_packet(float3P x, float3P y, float3P* low)
     return s;
 }
 
+// A polygon per lane: polygon_forms.h's Polygon with a vertex count per
+// lane; slots from n on are unused.
 typedef struct {
-    float3P v[3];   // the vertices, relative to the shading points
-    float3P e[3];   // the edge from vertex i to vertex i + 1
-    float3P c[3];   // v[i] x v[i + 1]
-} TriangleP;
+    float3P v[POLYGON_MAX_VERTS];
+    float3P e[POLYGON_MAX_VERTS];
+    float3P c[POLYGON_MAX_VERTS];
+    intP n;
+    int max_n;      // the largest n of any lane (a bound: loops stop there)
+} PolygonP;
 
-TriangleP polygon_triangle_packet(float3P a0, float3P e0, float3P e1)
+PolygonP polygon_triangle_packet(float3P a0, float3P e0, float3P e1)
 {
-    TriangleP tri;
+    PolygonP tri;
     float3P a1_low, e01_low;
+    tri.n = (intP)(3);
+    tri.max_n = 3;
     tri.v[0] = a0;
     tri.v[1] = two_sum_packet(a0, e0, &a1_low);
     float3P e01 = two_sum_packet(e0, e1, &e01_low);
@@ -144,6 +150,115 @@ TriangleP polygon_triangle_packet(float3P a0, float3P e0, float3P e1)
     return tri;
 }
 
+// The vertex after slot i of each lane's polygon: slot i + 1, or 0 at its last.
+float3P polygon_next_vertex_packet(const PolygonP* poly, int i)
+{
+    return i + 1 < POLYGON_MAX_VERTS ? f3p_select(poly->n == i + 1, poly->v[0], poly->v[i + 1]) : poly->v[0];
+}
+
+// Each lane's polygon from `a` where mask is set, else from `b`.
+PolygonP polygon_select_packet(intP mask, const PolygonP* a, const PolygonP* b)
+{
+    PolygonP out;
+    for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
+        out.v[k] = f3p_select(mask, a->v[k], b->v[k]);
+        out.e[k] = f3p_select(mask, a->e[k], b->e[k]);
+        out.c[k] = f3p_select(mask, a->c[k], b->c[k]);
+    }
+    out.n = mask ? a->n : b->n;
+    out.max_n = a->max_n > b->max_n ? a->max_n : b->max_n;
+    return out;
+}
+
+// The lanes whose polygon has a vertex below the plane dot(x, plane) = 0.
+intP polygon_dips_below_packet(const PolygonP* poly, float3P plane)
+{
+    intP below = (intP)(0);
+    for (int i = 0; i < poly->max_n; ++i) {
+        below |= (poly->n > i) & (f3p_dot(poly->v[i], plane) < 0.0f);
+    }
+    return below;
+}
+
+// polygon_crossing on packets.
+float3P polygon_crossing_packet(float3P a, float3P e, float3P c, float3P plane, floatP t)
+{
+    float3P sum = f3p_add(a, f3p_scale(e, t));
+    float3P g = f3p_cross(c, plane);
+    float3P q = f3p_divide(f3p_cross(e, c), f3p_dot(e, e));
+    floatP gq = f3p_dot(g, q);
+    float3P on_line = f3p_scale(g, f3p_dot(q, q) / gq);
+    floatP sum_error = f3p_length(a) + f3p_length(f3p_scale(e, t));
+    floatP g_len = f3p_length(g);
+    floatP line_error = f3p_length(on_line) * (g_len * f3p_length(q) / (gq < 0.0f ? -gq : gq) + f3p_length(c) / g_len);
+    return f3p_select(line_error < sum_error, on_line, sum);
+}
+
+// Vertex v with its edge (e, c) into the next slot of the lanes of `mask`.
+void polygon_append_packet(PolygonP* poly, intP mask, float3P v, float3P e, float3P c)
+{
+    for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
+        intP here = mask & (poly->n == k);
+        poly->v[k] = f3p_select(here, v, poly->v[k]);
+        poly->e[k] = f3p_select(here, e, poly->e[k]);
+        poly->c[k] = f3p_select(here, c, poly->c[k]);
+    }
+    poly->n = mask ? poly->n + 1 : poly->n;
+}
+
+// polygon_clip on packets: each lane's polygon clipped to the half-space
+// dot(x, plane) >= 0, with polygon_clip's edge vectors and planes.
+PolygonP polygon_clip_packet(const PolygonP* poly, float3P plane)
+{
+    PolygonP clipped;
+    clipped.n = (intP)(0);
+    clipped.max_n = poly->max_n < POLYGON_MAX_VERTS ? poly->max_n + 1 : POLYGON_MAX_VERTS;
+    intP pending[POLYGON_MAX_VERTS];
+    for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
+        clipped.v[k] = clipped.e[k] = clipped.c[k] = f3p_splat((float3)(0.0f));
+        pending[k] = (intP)(0);
+    }
+    for (int i = 0; i < poly->max_n; ++i) {
+        intP valid = poly->n > i;
+        float3P a = poly->v[i], e = poly->e[i], c = poly->c[i];
+        floatP da = f3p_dot(a, plane);
+        floatP db = f3p_dot(polygon_next_vertex_packet(poly, i), plane);
+        intP a_in = da >= 0.0f, b_in = db >= 0.0f;
+        floatP t = da / (da - db);
+        float3P crossing = polygon_crossing_packet(a, e, c, plane, t);
+        // The vertex each edge keeps or gains first, then the crossing where it leaves.
+        floatP share = a_in ? (b_in ? (floatP)(1.0f) : t) : 1.0f - t;
+        intP first = valid & (a_in | b_in);
+        polygon_append_packet(&clipped, first, f3p_select(a_in, a, crossing), f3p_scale(e, share),
+                              f3p_scale(c, share));
+        intP leaving = valid & a_in & ~b_in;
+        for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
+            pending[k] |= leaving & (clipped.n == k);
+        }
+        polygon_append_packet(&clipped, leaving, crossing, crossing, crossing);
+    }
+    for (int k = 0; k < clipped.max_n; ++k) {
+        if (any_lane(pending[k])) {
+            // From the two points, not the rounded difference (polygon_clip).
+            float3P next = polygon_next_vertex_packet(&clipped, k);
+            clipped.e[k] = f3p_select(pending[k], f3p_sub(next, clipped.v[k]), clipped.e[k]);
+            clipped.c[k] = f3p_select(pending[k], polygon_cross_packet(clipped.v[k], next), clipped.c[k]);
+        }
+    }
+    return clipped;
+}
+
+// polygon_clip_packet for the lanes of `mask` only (clipping a polygon
+// wholly above the plane copies it unchanged).
+PolygonP polygon_clip_lanes_packet(const PolygonP* poly, float3P plane, intP mask)
+{
+    if (!any_lane(mask)) {
+        return *poly;
+    }
+    PolygonP clipped = polygon_clip_packet(poly, plane);
+    return polygon_select_packet(mask, &clipped, poly);
+}
+
 floatP polygon_plane_term_packet(float3P c, float3P a, float3P b, float3P axis)
 {
     floatP cn = f3p_length(c);
@@ -153,6 +268,16 @@ floatP polygon_plane_term_packet(float3P c, float3P a, float3P b, float3P axis)
 floatP polygon_edge_term_packet(float3P a, float3P e, float3P b, float3P axis)
 {
     return polygon_plane_term_packet(polygon_cross_packet(a, e), a, b, axis);
+}
+
+floatP polygon_edge_sum_packet(const PolygonP* poly, float3P axis)
+{
+    floatP sum = 0.0f;
+    for (int i = 0; i < poly->max_n; ++i) {
+        floatP term = polygon_plane_term_packet(poly->c[i], poly->v[i], polygon_next_vertex_packet(poly, i), axis);
+        sum = poly->n > i ? sum + term : sum;
+    }
+    return sum;
 }
 
 // The smallest distance to a vertex and the longest edge of triangles
@@ -194,10 +319,10 @@ floatP triangle_form_factor_radon_packet(float3P a0, float3P e0, float3P e1, flo
     return 0.5f * f3p_length(f3p_cross(e0, e1)) * sum * M_1_PI_F;
 }
 
-// triangle_form_factor of every lane of `active` at once where it needs no
-// clipping: a small triangle above the horizon (Radon's rule), or a larger
-// one wholly above or below it.  The lanes it computed (0 behind the light
-// or below the horizon) are set in *done; the others take the scalar path.
+// triangle_form_factor of every lane of `active` at once, but for small
+// triangles that cross the horizon (Radon's rule on the clipped fan): the
+// lanes it computed (0 behind the light or below the horizon) are set in
+// *done; the others take the scalar path.
 floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, intP active,
                                    intP* done)
 {
@@ -221,25 +346,27 @@ floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n
     if (!any_lane(large)) {
         return form_factor;
     }
-    TriangleP tri = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
-                                            f3p_scale(e1, inv_scale));
+    PolygonP tri = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
+                                           f3p_scale(e1, inv_scale));
     floatP h0 = f3p_dot(tri.v[0], n), h1 = f3p_dot(tri.v[1], n), h2 = f3p_dot(tri.v[2], n);
     intP above = large & (h0 >= 0.0f) & (h1 >= 0.0f) & (h2 >= 0.0f);
     intP below = large & (h0 <= 0.0f) & (h1 <= 0.0f) & (h2 <= 0.0f) & ~above;
-    floatP sum = 0.0f;
-    for (int i = 0; i < 3; ++i) {
-        sum += polygon_plane_term_packet(tri.c[i], tri.v[i], tri.v[i == 2 ? 0 : i + 1], n);
+    intP crossing = large & ~above & ~below;
+    floatP sum = polygon_edge_sum_packet(&tri, n);
+    if (any_lane(crossing)) {
+        PolygonP clipped = polygon_clip_packet(&tri, n);
+        sum = crossing ? polygon_edge_sum_packet(&clipped, n) : sum;
     }
     floatP value = -sum * (0.5f * M_1_PI_F);
-    form_factor = above ? (value > 0.0f ? value : 0.0f) : form_factor;
-    *done |= above | below;
+    form_factor = (above | crossing) ? (value > 0.0f ? value : 0.0f) : form_factor;
+    *done |= large;
     return form_factor;
 }
 
 // emitter_form_factor of each lane of `active` (0 elsewhere), its steps on
 // packets: the boundary sum of a large planar emitter wholly above the
 // horizon, else triangle by triangle (triangle_form_factor_packet), where
-// only the triangles to clip take the scalar path.
+// only small triangles across the horizon take the scalar path.
 floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, intP active)
 {
     floatP form_factor = 0.0f;

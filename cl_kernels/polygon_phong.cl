@@ -20,13 +20,11 @@ floatP phong_atan2(floatP y, floatP x)
 #include "shared/phong_forms.h"
 
 #if defined(PACKET_TRAVERSAL) && defined(NEED_ANALYTIC)
-// triangle_phong_moment of every lane of `active` at once, for the common
-// case: a triangle that faces the point, is not small (Radon's rule), lies
-// wholly above the horizon and the lobe's plane (nothing to clip), and
-// 1 <= k <= PHONG_RECURRENCE_MAX, one exponent for the packet.  The lanes it
-// computed (0 for those behind the light or wholly below the horizon or the
-// lobe's plane) are set in *done; the others take the scalar path.  The same steps as the scalar code, on packets, with the
-// same series (phong_edge_series).
+// triangle_phong_moment of every lane of `active` at once for
+// 1 <= k <= PHONG_RECURRENCE_MAX, one exponent for the packet, but for small
+// triangles (Radon's rule): the lanes it computed (0 behind the light) are
+// set in *done; the others take the scalar path.  The scalar code's steps on
+// packets, with the same series (phong_edge_series).
 floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, float3P wr,
                                     int k, intP active, intP* done)
 {
@@ -40,34 +38,29 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     triangle_extent_packet(a0, e0, e1, &d_min, &h_max);
     intP normal;
     floatP inv_scale = polygon_inverse_scale_packet(d_min, &normal);
-    a0 = f3p_scale(a0, inv_scale);
-    e0 = f3p_scale(e0, inv_scale);
-    e1 = f3p_scale(e1, inv_scale);
     floatP ratio = h_max * inv_scale;
     intP small = (ratio < POLYGON_SMALL_RATIO) & (ratio * sqrt((float)k) < PHONG_SMALL_LOBE);
-    TriangleP tri = polygon_triangle_packet(a0, e0, e1);
-    // Wholly above both planes, or wholly below one of them (then clipping
-    // leaves nothing: 0, as on the scalar path).
-    intP unclipped = (intP)(-1), under_horizon = (intP)(-1), under_lobe = (intP)(-1);
-    for (int i = 0; i < 3; ++i) {
-        floatP height = f3p_dot(tri.v[i], n), lobe_height = f3p_dot(tri.v[i], wr);
-        unclipped &= (height >= 0.0f) & (lobe_height >= 0.0f);
-        under_horizon &= height < 0.0f;
-        under_lobe &= lobe_height < 0.0f;
-    }
     intP computed = active & ~behind & normal & ~small;
-    intP fast = computed & unclipped;
-    *done = behind | fast | (computed & (under_horizon | under_lobe));
-    if (!any_lane(fast)) {
+    *done = behind | computed;
+    if (!any_lane(computed)) {
+        return 0.0f;
+    }
+    PolygonP poly = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
+                                            f3p_scale(e1, inv_scale));
+    poly = polygon_clip_lanes_packet(&poly, n, computed & polygon_dips_below_packet(&poly, n));
+    intP kept = computed & (poly.n >= 3);
+    poly = polygon_clip_lanes_packet(&poly, wr, kept & polygon_dips_below_packet(&poly, wr));
+    kept &= poly.n >= 3;
+    if (!any_lane(kept)) {
         return 0.0f;
     }
     floatP azimuth = 0.0f;   // sum_i D_i
     floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
-    for (int i = 0; i < 3; ++i) {
-        float3P vi = tri.v[i], vj = tri.v[i == 2 ? 0 : i + 1];
-        float3P edge = tri.e[i];
-        floatP crn = f3p_length(tri.c[i]);
-        float3P nh = f3p_divide(tri.c[i], crn);
+    for (int i = 0; i < poly.max_n; ++i) {
+        float3P vi = poly.v[i], vj = polygon_next_vertex_packet(&poly, i);
+        float3P edge = poly.e[i];
+        floatP crn = f3p_length(poly.c[i]);
+        float3P nh = f3p_divide(poly.c[i], crn);
         floatP dot_v = f3p_dot(vi, vj);
         floatP theta = polygon_atan2_upper(crn, dot_v);
         floatP l0 = f3p_length(vi), l1 = f3p_length(vj);
@@ -83,11 +76,11 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
                                      f3p_dot(wr, du), f3p_dot(nw, du), f3p_dot(nw, nw), theta,
                                      0.5f * f3p_dot(dw, dw), phong_half_angle_tan(crn, l0 * l1, dot_v), k,
                                      &e_value);
-        intP has_edge = crn > 0.0f;
+        intP has_edge = (poly.n > i) & (crn > 0.0f);
         lateral = has_edge ? lateral + f3p_dot(n, nh) * e_value : lateral;
         azimuth = has_edge ? azimuth + d : azimuth;
     }
     floatP value = (-f3p_dot(n, wr) * azimuth - lateral) / (float)(k + 2);
-    return (fast & (value > 0.0f)) ? value : 0.0f;
+    return (kept & (value > 0.0f)) ? value : 0.0f;
 }
 #endif

@@ -1,6 +1,8 @@
 """The packet form of the Phong-lobe moment (triangle_phong_moment_packet,
-polygon_phong.cl): a triangle that faces the point, is not small and needs
-no clipping runs on all lanes at once, every other lane on the scalar path.
+polygon_phong.cl): the lanes of triangles that are not small (Radon's rule)
+run at once, clipped to the horizon and the lobe's plane on packets
+(polygon_clip_packet); small ones and exponents above 64 take the scalar
+path.
 Checked lane by lane against the float64 reference (tests/phong_reference.py)
 on the triangles of test_polygon_phong's stiff and random cases, against the
 scalar triangle_phong_moment, and across packet widths."""
@@ -103,7 +105,7 @@ def test_the_packets_take_the_common_case_and_nothing_else(results):
     vacuous); exponent 0 and those above PHONG_RECURRENCE_MAX never do."""
     for k, (rows, _, done, _) in results.items():
         if 1 <= k <= 64:
-            assert done.mean() > 0.3, (k, done.mean())
+            assert done.mean() > 0.75, (k, done.mean())
         else:
             assert not done.any(), k
 
