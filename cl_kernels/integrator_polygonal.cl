@@ -128,17 +128,15 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             }
             intP group = pending & (exponent_int == k);
             for (int t = first; t < first + count; ++t) {
-                float3 v0 = s->emitter_tris[4 * t].xyz;
-                float3 e0 = s->emitter_tris[4 * t + 1].xyz;
-                float3 e1 = s->emitter_tris[4 * t + 2].xyz;
-                float3 n_light = s->emitter_tris[4 * t + 3].xyz;
+                LightTriangle tri = light_triangle(s, t);
                 intP done;
-                floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(v0), sh->p), f3p_splat(e0), f3p_splat(e1),
-                                                        f3p_splat(n_light), sh->n, wr, k, group, &done);
-                intP scalar_lanes = group & ~done;
-                for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_lanes); ++l) {
-                    if (LANE_I(scalar_lanes, l) != 0) {
-                        LANE_F(m, l) = triangle_phong_moment(v0 - f3p_lane(sh->p, l), e0, e1, n_light,
+                floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(tri.v0), sh->p), f3p_splat(tri.e0),
+                                                        f3p_splat(tri.e1), f3p_splat(tri.n), sh->n, wr, k, group,
+                                                        &done);
+                intP scalar_path = group & ~done;
+                for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
+                    if (LANE_I(scalar_path, l) != 0) {
+                        LANE_F(m, l) = triangle_phong_moment(tri.v0 - f3p_lane(sh->p, l), tri.e0, tri.e1, tri.n,
                                                              f3p_lane(sh->n, l), f3p_lane(wr, l), k);
                     }
                 }

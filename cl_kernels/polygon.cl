@@ -38,6 +38,22 @@ float polygon_inverse_scale(float x)
 #include "shared/atan2_forms.h"
 
 #ifdef NEED_ANALYTIC
+// Emitter triangle t as emitter_tris stores it: its first vertex (relative
+// to the scene origin), its two exact edges and its emitting normal.
+typedef struct {
+    float3 v0, e0, e1, n;
+} LightTriangle;
+
+LightTriangle light_triangle(const Scene* s, int t)
+{
+    LightTriangle tri;
+    tri.v0 = s->emitter_tris[4 * t].xyz;
+    tri.e0 = s->emitter_tris[4 * t + 1].xyz;
+    tri.e1 = s->emitter_tris[4 * t + 2].xyz;
+    tri.n = s->emitter_tris[4 * t + 3].xyz;
+    return tri;
+}
+
 // F of one emitter (triangles first .. first + count - 1 of emitter_tris).
 // For a planar emitter the host adds a block of records (device_scene.py,
 // boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
@@ -404,20 +420,17 @@ floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P 
     if (!any_lane(scalar_lanes)) {
         return form_factor;
     }
-    // Triangle by triangle: on packets where no clipping is needed, else per lane.
+    // Triangle by triangle: on packets, but for small ones across the horizon.
     floatP sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
-        float3 v0 = s->emitter_tris[4 * t].xyz;
-        float3 e0 = s->emitter_tris[4 * t + 1].xyz;
-        float3 e1 = s->emitter_tris[4 * t + 2].xyz;
-        float3 n_light = s->emitter_tris[4 * t + 3].xyz;
+        LightTriangle tri = light_triangle(s, t);
         intP done;
-        floatP f = triangle_form_factor_packet(f3p_sub(f3p_splat(v0), p), f3p_splat(e0), f3p_splat(e1),
-                                               f3p_splat(n_light), n, scalar_lanes, &done);
-        intP clipped = scalar_lanes & ~done;
-        for (int l = 0; l < PACKET_WIDTH && any_lane(clipped); ++l) {
-            if (LANE_I(clipped, l) != 0) {
-                LANE_F(f, l) = triangle_form_factor(v0 - f3p_lane(p, l), e0, e1, n_light, f3p_lane(n, l));
+        floatP f = triangle_form_factor_packet(f3p_sub(f3p_splat(tri.v0), p), f3p_splat(tri.e0), f3p_splat(tri.e1),
+                                               f3p_splat(tri.n), n, scalar_lanes, &done);
+        intP scalar_path = scalar_lanes & ~done;
+        for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
+            if (LANE_I(scalar_path, l) != 0) {
+                LANE_F(f, l) = triangle_form_factor(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l));
             }
         }
         sum = scalar_lanes ? sum + f : sum;
