@@ -8,7 +8,9 @@ pass per launch, medians.  Every width renders the same image
 
 Configurations: the project's twin of the course grid scene (600x400,
 polygonal: area sampling with 1 and 4 shadowed light samples, the ratio
-estimator with 4), and the Veach-like MIS plates (direct, MIS, 1 + 1 samples).
+estimator with 4), the Veach-like MIS plates (direct, MIS, 1 + 1 samples)
+and the default scene (showcase: the ratio estimator with 8 light samples
+and the analytic Phong lobe).
 A camera sample is one pixel sample with all its light samples.
 """
 
@@ -25,11 +27,13 @@ sys.path.insert(0, str(REPO / "host"))
 
 GRID = REPO / "scenes" / "twins" / "grid" / "grid_area.toml"
 MIS = REPO / "scenes" / "mis" / "mis.toml"
+SHOWCASE = REPO / "scenes" / "showcase" / "showcase.toml"
 CONFIGS = {
     "grid area, 1 shadowed light sample": (GRID, {"renderer.emitterSamples": 1}),
     "grid area, 4 shadowed light samples": (GRID, {"renderer.emitterSamples": 4}),
     "grid ratio, 4 light samples": (GRID, {"renderer.method": "ratio", "renderer.visSamples": 4}),
     "mis plates, MIS 1 + 1": (MIS, {"renderer.emitterSamples": 1, "renderer.bsdfSamples": 1}),
+    "default scene (ratio 8, Phong lobe)": (SHOWCASE, {}),
 }
 
 
