@@ -92,26 +92,32 @@ void write_film(const PixelPacket* px, float3P radiance, int width, __global flo
 
 // The float64 sums of a work-item's passes per lane, as the host summed
 // passes before: the first pass converted, each later one converted and
-// added, in pass order.  One launch and one read-back per chunk of passes
-// instead of per pass.
+// added, in pass order (film_sample's policy on packets: a non-finite
+// sample adds 0 and counts 1 in w).  One launch and one read-back per chunk
+// of passes instead of per pass.
 typedef struct {
-    double4 sum[PACKET_WIDTH];
+    doubleP x, y, z, w;
 } FilmSums;
 
 void film_sums_add(FilmSums* film, float3P radiance, uint k)
 {
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        float4 v = film_sample(f3p_lane(radiance, l));
-        double4 d = (double4)((double)v.x, (double)v.y, (double)v.z, (double)v.w);
-        film->sum[l] = k == 0 ? d : film->sum[l] + d;
-    }
+    intP finite = FINITE_LANES(radiance.x) & FINITE_LANES(radiance.y) & FINITE_LANES(radiance.z);
+    doubleP x = CONVERT_DOUBLEP(finite ? radiance.x : 0.0f);
+    doubleP y = CONVERT_DOUBLEP(finite ? radiance.y : 0.0f);
+    doubleP z = CONVERT_DOUBLEP(finite ? radiance.z : 0.0f);
+    doubleP w = CONVERT_DOUBLEP(finite ? (floatP)(0.0f) : 1.0f);
+    film->x = k == 0 ? x : film->x + x;
+    film->y = k == 0 ? y : film->y + y;
+    film->z = k == 0 ? z : film->z + z;
+    film->w = k == 0 ? w : film->w + w;
 }
 
 void write_film_sums(const PixelPacket* px, const FilmSums* film, int width, __global double4* sums)
 {
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(px->in_film, l) != 0) {
-            sums[LANE_I(px->y, l) * width + LANE_I(px->x, l)] = film->sum[l];
+            sums[LANE_I(px->y, l) * width + LANE_I(px->x, l)] =
+                (double4)(LANE_D(film->x, l), LANE_D(film->y, l), LANE_D(film->z, l), LANE_D(film->w, l));
         }
     }
 }

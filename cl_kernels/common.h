@@ -26,6 +26,8 @@
 typedef float floatP;
 typedef int intP;
 typedef uint uintP;
+typedef double doubleP;
+#define CONVERT_DOUBLEP(v) ((double)(v))
 #define CONVERT_FLOATP(v) ((float)(v))
 #define CONVERT_INTP(v) ((int)(v))
 #define CONVERT_UINTP(v) ((uint)(v))
@@ -36,6 +38,8 @@ typedef uint uintP;
 typedef float4 floatP;
 typedef int4 intP;
 typedef uint4 uintP;
+typedef double4 doubleP;
+#define CONVERT_DOUBLEP convert_double4
 #define CONVERT_FLOATP convert_float4
 #define CONVERT_INTP convert_int4
 #define CONVERT_UINTP convert_uint4
@@ -46,6 +50,8 @@ typedef uint4 uintP;
 typedef float8 floatP;
 typedef int8 intP;
 typedef uint8 uintP;
+typedef double8 doubleP;
+#define CONVERT_DOUBLEP convert_double8
 #define CONVERT_FLOATP convert_float8
 #define CONVERT_INTP convert_int8
 #define CONVERT_UINTP convert_uint8
@@ -56,6 +62,8 @@ typedef uint8 uintP;
 typedef float16 floatP;
 typedef int16 intP;
 typedef uint16 uintP;
+typedef double16 doubleP;
+#define CONVERT_DOUBLEP convert_double16
 #define CONVERT_FLOATP convert_float16
 #define CONVERT_INTP convert_int16
 #define CONVERT_UINTP convert_uint16
@@ -71,6 +79,7 @@ typedef uint16 uintP;
 #define LANE_F(v, l) (((float*)&(v))[l])
 #define LANE_I(v, l) (((int*)&(v))[l])
 #define LANE_U(v, l) (((uint*)&(v))[l])
+#define LANE_D(v, l) (((double*)&(v))[l])
 
 // A mask is an intP from a comparison: all bits set (vectors) or 1
 // (width 1) in the lanes where it holds.
@@ -99,11 +108,13 @@ bool lanes_uniform(intP v)
 // What a kernel writes for a pixel: the radiance in xyz, w = 0; a NaN or Inf
 // sample never reaches the film but is reported, not hidden: it is written as
 // 0 with w = 1, and the host counts and names such pixels.
+// Whether x is finite, lane by lane for packets (a mask): comparisons,
+// since isfinite is a library call in PoCL; NaN fails both.
+#define FINITE_LANES(x) (((x) >= -FLT_MAX) & ((x) <= FLT_MAX))
+
 float4 film_sample(float3 v)
 {
-    // Comparisons, since isfinite is a library call in PoCL; NaN fails both.
-    bool finite = v.x >= -FLT_MAX && v.x <= FLT_MAX && v.y >= -FLT_MAX && v.y <= FLT_MAX
-                  && v.z >= -FLT_MAX && v.z <= FLT_MAX;
+    bool finite = FINITE_LANES(v.x) & FINITE_LANES(v.y) & FINITE_LANES(v.z);
     return finite ? (float4)(v, 0.0f) : (float4)(0.0f, 0.0f, 0.0f, 1.0f);
 }
 
