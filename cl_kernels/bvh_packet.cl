@@ -194,62 +194,6 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 #define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
 #define ALL_LANES ((1 << PACKET_WIDTH) - 1)
 
-// Horizontal minimum and bitwise or of a packet, by halving (a lane loop
-// would be scalar code with a branch per lane).
-#if PACKET_WIDTH == 1
-#define HALVE_MIN(v) (v)
-#define HALVE_OR(v) (v)
-#else
-#define HALVE_MIN(v) ((v).lo < (v).hi ? (v).lo : (v).hi)
-#define HALVE_OR(v) ((v).lo | (v).hi)
-#endif
-
-float lanes_min(floatP v)
-{
-#if PACKET_WIDTH == 16
-    float8 v8 = HALVE_MIN(v);
-#elif PACKET_WIDTH == 8
-    float8 v8 = v;
-#endif
-#if PACKET_WIDTH >= 8
-    float4 v4 = HALVE_MIN(v8);
-#elif PACKET_WIDTH == 4
-    float4 v4 = v;
-#endif
-#if PACKET_WIDTH >= 4
-    float2 v2 = HALVE_MIN(v4);
-    return HALVE_MIN(v2);
-#else
-    return v;
-#endif
-}
-
-float lanes_max(floatP v)
-{
-    return -lanes_min(-v);
-}
-
-// The halving of lanes_min, for the integer or of lane masks.
-int lanes_or(intP v)
-{
-#if PACKET_WIDTH == 16
-    int8 v8 = HALVE_OR(v);
-#elif PACKET_WIDTH == 8
-    int8 v8 = v;
-#endif
-#if PACKET_WIDTH >= 8
-    int4 v4 = HALVE_OR(v8);
-#elif PACKET_WIDTH == 4
-    int4 v4 = v;
-#endif
-#if PACKET_WIDTH >= 4
-    int2 v2 = HALVE_OR(v4);
-    return HALVE_OR(v2);
-#else
-    return v;
-#endif
-}
-
 // The smallest entry over the lanes; *lanes: the mask of the lanes that
 // enter (finite entries), complemented when fewer than PACKET_SPLIT_LANES do.
 float lanes_entry(floatP enter, int* lanes)

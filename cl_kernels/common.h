@@ -81,16 +81,67 @@ typedef double16 doubleP;
 #define LANE_U(v, l) (((uint*)&(v))[l])
 #define LANE_D(v, l) (((double*)&(v))[l])
 
+// Horizontal minimum and bitwise or of a packet, by halving (a lane loop
+// would be scalar code with a branch per lane).
+#if PACKET_WIDTH == 1
+#define HALVE_MIN(v) (v)
+#define HALVE_OR(v) (v)
+#else
+#define HALVE_MIN(v) ((v).lo < (v).hi ? (v).lo : (v).hi)
+#define HALVE_OR(v) ((v).lo | (v).hi)
+#endif
+
+float lanes_min(floatP v)
+{
+#if PACKET_WIDTH == 16
+    float8 v8 = HALVE_MIN(v);
+#elif PACKET_WIDTH == 8
+    float8 v8 = v;
+#endif
+#if PACKET_WIDTH >= 8
+    float4 v4 = HALVE_MIN(v8);
+#elif PACKET_WIDTH == 4
+    float4 v4 = v;
+#endif
+#if PACKET_WIDTH >= 4
+    float2 v2 = HALVE_MIN(v4);
+    return HALVE_MIN(v2);
+#else
+    return v;
+#endif
+}
+
+float lanes_max(floatP v)
+{
+    return -lanes_min(-v);
+}
+
+// The halving of lanes_min, for the integer or of lane masks.
+int lanes_or(intP v)
+{
+#if PACKET_WIDTH == 16
+    int8 v8 = HALVE_OR(v);
+#elif PACKET_WIDTH == 8
+    int8 v8 = v;
+#endif
+#if PACKET_WIDTH >= 8
+    int4 v4 = HALVE_OR(v8);
+#elif PACKET_WIDTH == 4
+    int4 v4 = v;
+#endif
+#if PACKET_WIDTH >= 4
+    int2 v2 = HALVE_OR(v4);
+    return HALVE_OR(v2);
+#else
+    return v;
+#endif
+}
+
 // A mask is an intP from a comparison: all bits set (vectors) or 1
 // (width 1) in the lanes where it holds.
 bool any_lane(intP mask)
 {
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(mask, l) != 0) {
-            return true;
-        }
-    }
-    return false;
+    return lanes_or(mask) != 0;
 }
 
 // Whether every lane of v holds the same value (then it is lane 0's).
