@@ -6,7 +6,7 @@
 // where scale = 0.99 / max_channel(Kd + Ks) when that exceeds 1 (TinyRender).
 
 #include "common.h"
-#include_if NEED_BSDF_SAMPLING "sampling.cl"
+#include_if PACKET_TRAVERSAL "sampling.cl"
 
 typedef struct {
     float3 kd;
@@ -80,38 +80,104 @@ float3 bsdf_eval_cos(const Bsdf* b, float3 n, float3 wo, float3 wi)
     return value;
 }
 
-#ifdef NEED_BSDF_SAMPLING
-// Mixture pdf of bsdf_sample: lobe with probability spec_weight, else cosine.
-float bsdf_pdf(const Bsdf* b, float3 n, float3 wo, float3 wi)
+#ifdef PACKET_TRAVERSAL
+// The material of each lane of a packet, and the BSDF routines above on
+// every lane (the direct integrator's; the polygonal estimators read kd and,
+// for their per-lane lobes, the material index).  The Phong lobe's cos^n is
+// power_cosine_h_packet (sampling.cl): plain arithmetic, the same at every
+// packet width.
+typedef struct {
+    float3P kd;
+    float3P ks;
+    floatP exponent;
+    floatP spec_weight;
+    intP phong;       // mask
+    intP material;
+} BsdfP;
+
+BsdfP bsdf_of_packet(const Scene* s, intP shape)
 {
-    float pdf = pdf_cosine_hemisphere(dot(n, wi));
+    BsdfP b;
+    if (lanes_uniform(shape)) {
+        Bsdf one = bsdf_of(s, s->shape_material[LANE_I(shape, 0)]);
+        b.material = (intP)(s->shape_material[LANE_I(shape, 0)]);
+        b.kd = f3p_splat(one.kd);
+        b.ks = f3p_splat(one.ks);
+        b.exponent = (floatP)(one.exponent);
+        b.spec_weight = (floatP)(one.spec_weight);
+        b.phong = (intP)(one.phong ? -1 : 0);
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            int m = s->shape_material[LANE_I(shape, l)];
+            Bsdf one = bsdf_of(s, m);
+            LANE_I(b.material, l) = m;
+            f3p_set_lane(&b.kd, l, one.kd);
+            f3p_set_lane(&b.ks, l, one.ks);
+            LANE_F(b.exponent, l) = one.exponent;
+            LANE_F(b.spec_weight, l) = one.spec_weight;
+            LANE_I(b.phong, l) = one.phong ? -1 : 0;
+        }
+    }
+    b.phong = b.phong != 0;        // a mask in this width's representation
+    return b;
+}
+
+float3P reflect_about_packet(float3P wo, float3P n)
+{
+    return f3p_sub(f3p_scale(n, 2.0f * f3p_dot(n, wo)), wo);
+}
+
+floatP one_minus_dot_unit_packet(float3P a, float3P b)
+{
+    float3P d = f3p_sub(a, b);
+    return 0.5f * f3p_dot(d, d);
+}
+
+// bsdf_eval_cos on every lane.
+float3P bsdf_eval_cos_packet(const BsdfP* b, float3P n, float3P wo, float3P wi)
+{
+    floatP cos_i = f3p_dot(n, wi);
+    floatP positive = cos_i > 0.0f ? cos_i : (floatP)(0.0f);
+    float3P value = f3p_scale(b->kd, M_1_PI_F * positive);
 #ifdef HAS_PHONG
-    if (b->phong) {
-        float h = one_minus_dot_unit(reflect_about(wo, n), wi);
-        float lobe = (b->exponent + 1.0f) * INV_TWO_PI_F * power_cosine_h(h, b->exponent);
-        pdf = b->spec_weight * lobe + (1.0f - b->spec_weight) * pdf;
+    if (any_lane(b->phong)) {
+        floatP h = one_minus_dot_unit_packet(reflect_about_packet(wo, n), wi);
+        floatP lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * power_cosine_h_packet(h, b->exponent) * positive;
+        value = f3p_add(value, f3p_scale(b->ks, b->phong ? lobe : (floatP)(0.0f)));
+    }
+#endif
+    return value;
+}
+
+#ifdef NEED_BSDF_SAMPLING
+// Mixture pdf of bsdf_sample_packet: lobe with probability spec_weight, else cosine.
+floatP bsdf_pdf_packet(const BsdfP* b, float3P n, float3P wo, float3P wi)
+{
+    floatP pdf = pdf_cosine_hemisphere_packet(f3p_dot(n, wi));
+#ifdef HAS_PHONG
+    if (any_lane(b->phong)) {
+        floatP h = one_minus_dot_unit_packet(reflect_about_packet(wo, n), wi);
+        floatP mixture = b->spec_weight * pdf_power_cosine_packet(h, b->exponent) + (1.0f - b->spec_weight) * pdf;
+        pdf = b->phong ? mixture : pdf;
     }
 #endif
     return pdf;
 }
 
-// Direction drawn from the mixture; the caller evaluates f cos and pdf
-// (directions below the surface have f cos = 0).
-float3 bsdf_sample(const Bsdf* b, float3 n, float3 wo, float3 u)
+// Direction drawn from the mixture, u0 u1 the direction, u2 the lobe; the
+// caller evaluates f cos and pdf (directions below the surface have f cos = 0).
+float3P bsdf_sample_packet(const BsdfP* b, float3P n, float3P wo, floatP u0, floatP u1, floatP u2)
 {
-    float3 axis = n;
-    float3 lv;
+    float3P axis = n;
+    float3P lv = sample_cosine_hemisphere_packet(u0, u1);
 #ifdef HAS_PHONG
-    if (b->phong && u.z < b->spec_weight) {
-        axis = reflect_about(wo, n);
-        lv = sample_power_cosine(u.xy, b->exponent);
-    } else
-#endif
-    {
-        lv = sample_cosine_hemisphere(u.xy);
+    intP lobe = b->phong & (u2 < b->spec_weight);
+    if (any_lane(lobe)) {
+        axis = f3p_select(lobe, reflect_about_packet(wo, n), n);
+        lv = f3p_select(lobe, sample_power_cosine_packet(u0, u1, b->exponent), lv);
     }
-    float3 t, bt;
-    make_frame(axis, &t, &bt);
-    return normalize(lv.x * t + lv.y * bt + lv.z * axis);
+#endif
+    return frame_to_world_packet(lv, axis);
 }
 #endif  // NEED_BSDF_SAMPLING
+#endif  // PACKET_TRAVERSAL

@@ -10,10 +10,14 @@
 // (sphere lights by their cone, or by surface area under SPHERE_LIGHTS_BY_AREA;
 // mesh lights by triangle area).
 //
-// A work-item renders a packet of PACKET_WIDTH pixels (a tile, common.h):
-// the sampler, the camera rays and every ray a sample traces (shadow rays,
-// BSDF rays) are packets; each lane draws its samples, evaluates the BSDF and
-// weighs the strategies with the scalar routines below.
+// A work-item renders a packet of PACKET_WIDTH pixels (a tile, common.h)
+// and every step of a sample is packet arithmetic with masks: the sampler,
+// the light and BSDF samples with their pdfs (emitters/, bsdf.cl,
+// sampling.cl), the rays they trace, the MIS weights and the sums.  Only
+// the loads of records that differ between lanes (materials, emitters) are
+// per lane.  PoCL's vector exp and log differ from its scalar ones in some
+// lanes, so the Phong lobe uses exp_log.cl's: every width renders the same
+// image (tests/test_packets.py).
 //
 // Sampler dimensions: 0 for the pixel jitter (camera.cl), DIM_EMITTER for the
 // light samples, DIM_BSDF on for the BSDF samples, each kind of inner sample
@@ -36,77 +40,69 @@
 #define DIRECT_BSDF_SAMPLES
 #endif
 
-// A sample of either strategy before its ray is traced: the direction and
-// its pdf, f cos, and what the ray must find.
+// A sample of either strategy on every lane, before its ray is traced: the
+// direction and its pdf, f cos, and what the ray must find.
 typedef struct {
-    float3 f;       // f cos along wi (0: nothing to trace)
-    float3 wi;
-    float pdf;      // solid-angle pdf of the strategy that drew it (light selection included)
-    float3 point;   // TRACE_TO_POINT: the light point a shadow ray aims at
-    float3 radiance; // TRACE_TO_POINT: the Ke it receives when the point is visible
-    int emitter;    // the emitter the sample aims at (-1: any, for BSDF samples)
-    int trace;      // TRACE_NONE, TRACE_TO_POINT (shadow ray) or TRACE_FIRST_HIT
-} DirectProposal;
+    float3P f;        // f cos along wi
+    float3P wi;
+    floatP pdf;       // solid-angle pdf of the strategy that drew it (light selection included); 0: no sample
+    float3P point;    // shadow lanes: the light point the ray aims at
+    float3P radiance; // shadow lanes: the Ke it receives when the point is visible
+    intP emitter;     // the emitter the sample aims at (-1: any, for BSDF samples)
+    intP to_point;    // mask: a shadow ray to point
+    intP first_hit;   // mask: the closest hit along wi decides
+} DirectProposalP;
 
-#define TRACE_NONE 0
-#define TRACE_TO_POINT 1
-#define TRACE_FIRST_HIT 2
-
-DirectProposal direct_proposal_none(void)
+intP any_positive_packet(float3P v)
 {
-    DirectProposal dp;
-    dp.f = (float3)(0.0f);
-    dp.wi = (float3)(0.0f, 0.0f, 1.0f);
-    dp.pdf = 0.0f;
-    dp.point = (float3)(0.0f);
-    dp.radiance = (float3)(0.0f);
-    dp.emitter = -1;
-    dp.trace = TRACE_NONE;
-    return dp;
-}
-
-bool any_positive(float3 v)
-{
-    return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f;
+    return (v.x > 0.0f) | (v.y > 0.0f) | (v.z > 0.0f);
 }
 
 #ifdef DIRECT_EMITTER_SAMPLES
-// One light sample: an emitter uniformly, then a direction to it by its
-// kind's routine (emitters/), from one 2D point (u.x picks the emitter and,
-// rescaled, the point with u.y).
-DirectProposal direct_emitter_proposal(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo, float2 u)
+// One light sample on every lane: an emitter uniformly, then a direction to
+// it by its kind's routine (emitters/), from one 2D point (u0 picks the
+// emitter and, rescaled, the point with u1).
+DirectProposalP direct_emitter_proposal(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+                                        floatP u0, floatP u1)
 {
-    DirectProposal dp = direct_proposal_none();
-    float u_e = u.x;
-    dp.emitter = light_select(s, &u_e);
-    u.x = u_e;
-    DirectionSample ds = emitter_sample_direction(s, dp.emitter, sh->p, u);
-    if (!(ds.pdf > 0.0f)) {
-        return dp;
-    }
-    dp.wi = ds.wi;
-    dp.pdf = ds.pdf * light_pmf(s);
-    dp.f = bsdf_eval_cos(b, sh->n, wo, ds.wi);
-    dp.radiance = ds.radiance;
-    dp.point = ds.p;
-    dp.trace = !any_positive(dp.f) ? TRACE_NONE : (isinf(ds.dist) ? TRACE_FIRST_HIT : TRACE_TO_POINT);
+    DirectProposalP dp;
+    dp.emitter = light_select_packet(s, &u0);
+    DirectionSampleP ds = emitter_sample_direction_packet(s, dp.emitter, sh->p, u0, u1);
+    intP valid = shaded & (ds.pdf > 0.0f);
+    float3P zero = f3p_splat((float3)(0.0f));
+    dp.wi = f3p_select(valid, ds.wi, f3p_splat((float3)(0.0f, 0.0f, 1.0f)));
+    dp.pdf = valid ? ds.pdf * light_pmf(s) : (floatP)(0.0f);
+    dp.f = f3p_select(valid, bsdf_eval_cos_packet(b, sh->n, wo, dp.wi), zero);
+    dp.point = f3p_select(valid, ds.p, zero);
+    dp.radiance = emitter_radiance_packet(s, dp.emitter);
+    intP traced = valid & any_positive_packet(dp.f);
+    intP at_infinity = ds.dist > FLT_MAX;
+    dp.first_hit = traced & at_infinity;
+    dp.to_point = traced & ~at_infinity;
     return dp;
 }
 #endif
 
 #ifdef STRATEGY_MIS
-// The light-sampling pdf of direction wi that reaches `light`, a point of emitter e.
-float direct_emitter_pdf(const Scene* s, const SurfaceHit* sh, float3 wi, const SurfaceHit* light, int e)
+// The light-sampling pdf of direction wi that reaches `light`, a point of
+// emitter e (>= 0 on the lanes that count).
+floatP direct_emitter_pdf(const Scene* s, const SurfaceP* sh, float3P wi, const SurfaceP* light, intP e)
 {
-    DirectionSample ds = direction_sample_to(sh->p, light->p, light->ng, wi);
-    return light_pmf(s) * emitter_pdf_direction(s, e, sh->p, &ds);
+    DirectionSampleP ds;
+    ds.p = light->p;
+    ds.n = light->ng;
+    ds.wi = wi;
+    float3P d = f3p_sub(light->p, sh->p);
+    ds.dist = sqrt(f3p_dot(d, d));
+    ds.pdf = (floatP)(0.0f);
+    return light_pmf(s) * emitter_pdf_direction_packet(s, e >= 0 ? e : (intP)(0), sh->p, &ds);
 }
 
 // MIS weight of a sample of technique a = n_a p_a against b = n_b p_b.
-float mis_weight(float a, float b)
+floatP mis_weight(floatP a, floatP b)
 {
 #ifdef MIS_POWER
-    float r = b / a;
+    floatP r = b / a;
     return 1.0f / (1.0f + r * r);
 #else
     return a / (a + b);
@@ -116,91 +112,76 @@ float mis_weight(float a, float b)
 
 // A sample's share of the estimate: v over n_self times its pdf, weighted
 // against the other strategy (n_other samples, pdf_other) when both draw.
-float3 weighted_sample(float3 v, float n_self, float pdf, float n_other, float pdf_other)
+float3P weighted_sample(float3P v, float n_self, floatP pdf, float n_other, floatP pdf_other)
 {
-    float a = n_self * pdf;
+    floatP a = n_self * pdf;
 #ifdef STRATEGY_MIS
-    return v * (mis_weight(a, n_other * pdf_other) / a);
+    return f3p_scale(v, mis_weight(a, n_other * pdf_other) / a);
 #else
-    return v / a;
+    return f3p_scale(v, 1.0f / a);
 #endif
 }
 
 #ifdef DIRECT_BSDF_SAMPLES
-// One direction from the BSDF (or the cosine hemisphere), from u = (2D
-// direction, lobe choice).
-DirectProposal direct_bsdf_proposal(const SurfaceHit* sh, const Bsdf* b, float3 wo, float3 u)
+// One direction from the BSDF (or the cosine hemisphere) on every lane,
+// from (u0, u1) the direction and u2 the lobe.
+DirectProposalP direct_bsdf_proposal(const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+                                     floatP u0, floatP u1, floatP u2)
 {
-    DirectProposal dp = direct_proposal_none();
+    DirectProposalP dp;
 #ifdef STRATEGY_COSINE
-    float3 wi = frame_to_world(sample_cosine_hemisphere(u.xy), sh->n);
-    float pdf = pdf_cosine_hemisphere(dot(sh->n, wi));
+    dp.wi = frame_to_world_packet(sample_cosine_hemisphere_packet(u0, u1), sh->n);
+    floatP pdf = pdf_cosine_hemisphere_packet(f3p_dot(sh->n, dp.wi));
 #else
-    float3 wi = bsdf_sample(b, sh->n, wo, u);
-    float pdf = bsdf_pdf(b, sh->n, wo, wi);
+    dp.wi = bsdf_sample_packet(b, sh->n, wo, u0, u1, u2);
+    floatP pdf = bsdf_pdf_packet(b, sh->n, wo, dp.wi);
 #endif
-    dp.wi = wi;
-    dp.pdf = pdf;
-    dp.f = bsdf_eval_cos(b, sh->n, wo, wi);
-    dp.trace = pdf > 0.0f && any_positive(dp.f) ? TRACE_FIRST_HIT : TRACE_NONE;
+    dp.pdf = shaded ? pdf : (floatP)(0.0f);
+    dp.f = bsdf_eval_cos_packet(b, sh->n, wo, dp.wi);
+    dp.point = dp.radiance = f3p_splat((float3)(0.0f));
+    dp.emitter = (intP)(-1);
+    dp.first_hit = (dp.pdf > 0.0f) & any_positive_packet(dp.f);
+    dp.to_point = (intP)(0);
     return dp;
 }
 #endif
 
-// The proposals of one sample index on every lane (from the shading points
-// `point`, one per lane), traced as packets: what each lane's ray reaches.  *value: Ke f cos of the emitter reached (0 if
-// none), *hit_emitter the emitter that a first-hit ray found (-1 if none),
-// *light the point it hit there (for the MIS pdf).
-void trace_proposals(const Scene* s, const SurfaceHit* point, const DirectProposal* dp, float3P* value,
+// The proposals of one sample index on every lane, from the shading points
+// sh, traced as packets: *value the Ke f cos of the emitter each lane's ray
+// reaches (0 if none), *hit_emitter the emitter a first-hit ray found (-1 if
+// none), *light the point it hit there (for the MIS pdf).
+void trace_proposals(const Scene* s, const SurfaceP* sh, const DirectProposalP* dp, float3P* value,
                      intP* hit_emitter, SurfaceP* light)
 {
-    float3P wi, origin, to_point;
-    floatP dist;
-    intP shadow_lanes, first_hit_lanes;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        float3 o = offset_origin(&point[l], dp[l].wi);
-        float3 d = dp[l].point - o;
-        float length_d = length(d);
-        f3p_set_lane(&origin, l, o);
-        f3p_set_lane(&wi, l, dp[l].wi);
-        f3p_set_lane(&to_point, l, dp[l].trace == TRACE_TO_POINT ? d / length_d : dp[l].wi);
-        LANE_F(dist, l) = dp[l].trace == TRACE_TO_POINT ? length_d * (1.0f - 1e-4f) : INFINITY;
-        LANE_I(shadow_lanes, l) = dp[l].trace == TRACE_TO_POINT ? -1 : 0;
-        LANE_I(first_hit_lanes, l) = dp[l].trace == TRACE_FIRST_HIT ? -1 : 0;
-    }
-    shadow_lanes = shadow_lanes != 0;          // masks in this width's representation
-    first_hit_lanes = first_hit_lanes != 0;
+    float3P origin = offset_origin_packet(sh, dp->wi);
     *value = f3p_splat((float3)(0.0f));
     *hit_emitter = (intP)(-1);
 #ifdef NEED_OCCLUSION
-    if (any_lane(shadow_lanes)) {
-        RayP shadow = make_ray_packet(origin, to_point, (floatP)(0.0f), dist);
-        intP visible = shadow_lanes & ~packet_occluded(s, &shadow, shadow_lanes, (intP)(-1));
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            if (LANE_I(visible, l) != 0) {
-                f3p_set_lane(value, l, dp[l].radiance * dp[l].f);
-            }
-        }
+    if (any_lane(dp->to_point)) {
+        float3P d = f3p_sub(dp->point, origin);
+        floatP length_d = sqrt(f3p_dot(d, d));
+        float3P dir = f3p_select(dp->to_point, f3p_scale(d, 1.0f / length_d), dp->wi);
+        floatP dist = dp->to_point ? length_d * (1.0f - 1e-4f) : (floatP)(INFINITY);
+        RayP shadow = make_ray_packet(origin, dir, (floatP)(0.0f), dist);
+        intP visible = dp->to_point & ~packet_occluded(s, &shadow, dp->to_point, (intP)(-1));
+        *value = f3p_select(visible, f3p_mul(dp->radiance, dp->f), *value);
     }
 #endif
-    if (any_lane(first_hit_lanes)) {
-        RayP ray = make_ray_packet(origin, wi, (floatP)(0.0f), (floatP)(INFINITY));
+    if (any_lane(dp->first_hit)) {
+        RayP ray = make_ray_packet(origin, dp->wi, (floatP)(0.0f), (floatP)(INFINITY));
         HitP hit;
-        packet_closest(s, &ray, first_hit_lanes, &hit);
+        packet_closest(s, &ray, dp->first_hit, &hit);
         *light = surface_at_packet(s, &ray, &hit);
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            if (LANE_I(first_hit_lanes, l) == 0 || LANE_I(hit.tri, l) < 0) {
-                continue;
-            }
-            int e = s->shape_emitter[LANE_I(light->shape, l)];
-            // A light sample counts only when it reaches the emitter it aimed at.
-            if (e < 0 || (dp[l].emitter >= 0 && e != dp[l].emitter)) {
-                continue;
-            }
-            SurfaceHit at = surface_lane(light, l);
-            LANE_I(*hit_emitter, l) = e;
-            f3p_set_lane(value, l, emitter_eval(s, e, &at, dp[l].wi) * dp[l].f);
-        }
+        intP e = shape_emitter_packet(s, light->shape);
+        // A light sample counts only when it reaches the emitter it aimed at.
+        intP counts = dp->first_hit & (hit.tri >= 0) & (e >= 0) & ((dp->emitter < 0) | (e == dp->emitter));
+        *hit_emitter = counts ? e : (intP)(-1);
+        // Emitters are one-sided, about the interpolated normal.  Rays find
+        // every kind as its shape's mesh (a sphere light's mesh lies inside
+        // TinyRender's sphere), so one evaluation serves all kinds.
+        intP facing = f3p_dot(dp->wi, light->n) < 0.0f;
+        float3P ke = emitter_radiance_packet(s, counts ? e : (intP)(0));
+        *value = f3p_select(counts & facing, f3p_mul(ke, dp->f), *value);
     }
 }
 
@@ -208,17 +189,8 @@ void trace_proposals(const Scene* s, const SurfaceHit* point, const DirectPropos
 float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded, const Sampler* camera,
                                int emitter_samples, int bsdf_samples)
 {
-    Bsdf b[PACKET_WIDTH];
-    SurfaceHit point[PACKET_WIDTH];
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        point[l] = surface_lane(sh, l);
-        b[l] = bsdf_of(s, s->shape_material[point[l].shape]);
-    }
-    float3 total[PACKET_WIDTH];
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        total[l] = (float3)(0.0f);
-    }
-    DirectProposal dp[PACKET_WIDTH];
+    BsdfP b = bsdf_of_packet(s, sh->shape);
+    float3P total = f3p_splat((float3)(0.0f));
     float3P value;
     intP hit_emitter;
     SurfaceP light;
@@ -227,24 +199,20 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
         Sampler sampler = sampler_inner(camera, emitter_samples, i, DIM_EMITTER);
         floatP u0, u1;
         sampler_next_pair(&sampler, &u0, &u1);
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            dp[l] = LANE_I(shaded, l) != 0
-                ? direct_emitter_proposal(s, &point[l], &b[l], f3p_lane(wo, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)))
-                : direct_proposal_none();
+        DirectProposalP dp = direct_emitter_proposal(s, sh, &b, wo, shaded, u0, u1);
+        trace_proposals(s, sh, &dp, &value, &hit_emitter, &light);
+        intP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
+        if (!any_lane(counted)) {
+            continue;
         }
-        trace_proposals(s, point, dp, &value, &hit_emitter, &light);
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            float3 v = f3p_lane(value, l);
-            if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
-                continue;
-            }
+        floatP p_b = (floatP)(0.0f);
 #ifdef STRATEGY_MIS
-            float p_b = bsdf_samples > 0 ? bsdf_pdf(&b[l], point[l].n, f3p_lane(wo, l), dp[l].wi) : 0.0f;
-#else
-            float p_b = 0.0f;
-#endif
-            total[l] += weighted_sample(v, (float)emitter_samples, dp[l].pdf, (float)bsdf_samples, p_b);
+        if (bsdf_samples > 0) {
+            p_b = bsdf_pdf_packet(&b, sh->n, wo, dp.wi);
         }
+#endif
+        float3P v = weighted_sample(value, (float)emitter_samples, dp.pdf, (float)bsdf_samples, p_b);
+        total = f3p_add(total, f3p_select(counted, v, f3p_splat((float3)(0.0f))));
     }
 #endif
 #ifdef DIRECT_BSDF_SAMPLES
@@ -254,32 +222,21 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
         floatP u0, u1, u2, unused;
         sampler_next_pair(&sampler, &u0, &u1);      // direction
         sampler_next_pair(&sampler, &u2, &unused);  // lobe
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            float3 u = (float3)(LANE_F(u0, l), LANE_F(u1, l), LANE_F(u2, l));
-            dp[l] = LANE_I(shaded, l) != 0 ? direct_bsdf_proposal(&point[l], &b[l], f3p_lane(wo, l), u)
-                                           : direct_proposal_none();
+        DirectProposalP dp = direct_bsdf_proposal(sh, &b, wo, shaded, u0, u1, u2);
+        trace_proposals(s, sh, &dp, &value, &hit_emitter, &light);
+        intP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
+        if (!any_lane(counted)) {
+            continue;
         }
-        trace_proposals(s, point, dp, &value, &hit_emitter, &light);
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            float3 v = f3p_lane(value, l);
-            if (!(dp[l].pdf > 0.0f) || !any_positive(v)) {
-                continue;
-            }
+        floatP p_e = (floatP)(0.0f);
 #ifdef STRATEGY_MIS
-            SurfaceHit at = surface_lane(&light, l);
-            float p_e = direct_emitter_pdf(s, &point[l], dp[l].wi, &at, LANE_I(hit_emitter, l));
-#else
-            float p_e = 0.0f;
+        p_e = direct_emitter_pdf(s, sh, dp.wi, &light, hit_emitter);
 #endif
-            total[l] += weighted_sample(v, (float)bsdf_samples, dp[l].pdf, (float)emitter_samples, p_e);
-        }
+        float3P v = weighted_sample(value, (float)bsdf_samples, dp.pdf, (float)emitter_samples, p_e);
+        total = f3p_add(total, f3p_select(counted, v, f3p_splat((float3)(0.0f))));
     }
 #endif
-    float3P radiance;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        f3p_set_lane(&radiance, l, total[l]);
-    }
-    return radiance;
+    return total;
 }
 
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64

@@ -20,30 +20,6 @@
 #error "glossyAnalytic = ltc renders one pixel per work-item"
 #endif
 
-// The material of each lane: the diffuse albedo as a packet, the material
-// index for the scalar lobes.
-typedef struct {
-    float3P kd;
-    intP material;
-} BsdfP;
-
-BsdfP bsdf_of_packet(const Scene* s, intP shape)
-{
-    BsdfP b;
-    if (lanes_uniform(shape)) {
-        int m = s->shape_material[LANE_I(shape, 0)];
-        b.material = (intP)(m);
-        b.kd = f3p_splat(s->materials[3 * m].xyz);
-        return b;
-    }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int m = s->shape_material[LANE_I(shape, l)];
-        LANE_I(b.material, l) = m;
-        f3p_set_lane(&b.kd, l, s->materials[3 * m].xyz);
-    }
-    return b;
-}
-
 // f cos of each lane (polygonal_shading of polygonal_lights.cl).
 float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, float3P wi)
 {

@@ -2,6 +2,8 @@
 // (solid-angle pdfs unless the name says area).
 
 #include "common.h"
+#include_if PACKET_TRAVERSAL "bvh_packet.cl"
+#include_if PACKET_TRAVERSAL "exp_log.cl"
 
 // Uniform point on a triangle: barycentrics (b1, b2) of vertices 1 and 2.
 // The square-root warp of Turk 1990; pdf 1 / area.
@@ -65,15 +67,6 @@ int sample_discrete_cdf(__global const float* cdf, int n, float* u)
     return lo;
 }
 
-// Direction lv, given in the frame about the unit vector axis (make_frame),
-// in world coordinates: how the warps below, drawn about +z, are aimed.
-float3 frame_to_world(float3 lv, float3 axis)
-{
-    float3 t, b;
-    make_frame(axis, &t, &b);
-    return normalize(lv.x * t + lv.y * b + lv.z * axis);
-}
-
 // Cosine-weighted hemisphere around +z (Malley's method).
 float3 sample_cosine_hemisphere(float2 u)
 {
@@ -85,20 +78,6 @@ float3 sample_cosine_hemisphere(float2 u)
 float pdf_cosine_hemisphere(float cos_theta)
 {
     return cos_theta > 0.0f ? cos_theta * M_1_PI_F : 0.0f;
-}
-
-// Uniform direction on the unit sphere.
-float3 sample_uniform_sphere(float2 u)
-{
-    float z = 1.0f - 2.0f * u.x;
-    float r = sqrt(fmax(0.0f, 1.0f - z * z));
-    float phi = 2.0f * M_PI_F * u.y;
-    return (float3)(r * cos(phi), r * sin(phi), z);
-}
-
-float pdf_uniform_sphere(void)
-{
-    return 0.25f * M_1_PI_F;
 }
 
 // Uniform direction in the cone cos(theta) >= cos_max around +z.
@@ -113,37 +92,6 @@ float3 sample_uniform_cone(float2 u, float cos_max)
 float pdf_uniform_cone(float cos_max)
 {
     return 1.0f / (2.0f * M_PI_F * (1.0f - cos_max));
-}
-
-// The same cone given by h = 1 - cos_max, which small cones (a far sphere
-// light: h ~ r^2 / 2 d^2 can be 1e-6) need: 1 - cos_t = u h is exact in
-// float32 where cos_t itself would round to 1, and sin_t follows from it.
-float3 sample_uniform_cone_h(float2 u, float h)
-{
-    float one_minus = u.x * h;
-    float sin_t = sqrt(fmax(0.0f, one_minus * (2.0f - one_minus)));
-    float phi = 2.0f * M_PI_F * u.y;
-    return (float3)(sin_t * cos(phi), sin_t * sin(phi), 1.0f - one_minus);
-}
-
-float pdf_uniform_cone_h(float h)
-{
-    return h > 0.0f ? 1.0f / (2.0f * M_PI_F * h) : 0.0f;
-}
-
-// Power-cosine lobe (n + 1) / (2 pi) cos^n around +z.  1 - cos = -expm1(log(u) / (n + 1))
-// keeps its digits for n = 10^4 (the lobe is ~0.01 rad wide) and sin follows from it.
-float3 sample_power_cosine(float2 u, float exponent)
-{
-    float one_minus = -expm1(log(fmax(u.x, 1e-30f)) / (exponent + 1.0f));
-    float sin_t = sqrt(fmax(0.0f, one_minus * (2.0f - one_minus)));
-    float phi = 2.0f * M_PI_F * u.y;
-    return (float3)(sin_t * cos(phi), sin_t * sin(phi), 1.0f - one_minus);
-}
-
-float pdf_power_cosine(float cos_t, float exponent)
-{
-    return cos_t > 0.0f ? (exponent + 1.0f) * INV_TWO_PI_F * pow(cos_t, exponent) : 0.0f;
 }
 
 // ---------------------------------------------------------------- spherical triangles
@@ -290,3 +238,98 @@ bool sample_triangle_from_point(float3 p, float3 v0, float3 e0, float3 e1, float
     *pdf_sa = dist2 / (cos_l * 0.5f * length(cross(e0, e1)));
     return true;
 }
+
+#ifdef PACKET_TRAVERSAL
+// ---------------------------------------------------------------- packets
+// The warps the direct integrator draws, on every lane of a packet, each
+// with its pdf: plain arithmetic and the built-ins whose vector and scalar
+// forms agree (sqrt, rsqrt, sin, cos), exp_log.cl for the others, so that
+// every packet width draws the same directions.
+
+// make_frame (common.h) on every lane.
+void make_frame_packet(float3P n, float3P* t, float3P* b)
+{
+    floatP sign = n.z >= 0.0f ? (floatP)(1.0f) : (floatP)(-1.0f);
+    floatP a = -1.0f / (sign + n.z);
+    floatP c = n.x * n.y * a;
+    *t = f3p(1.0f + sign * n.x * n.x * a, sign * c, -sign * n.x);
+    *b = f3p(c, sign + n.y * n.y * a, -n.y);
+}
+
+// Direction lv, given in the frame about the unit vector axis
+// (make_frame_packet), in world coordinates: how the warps below, drawn
+// about +z, are aimed.
+float3P frame_to_world_packet(float3P lv, float3P axis)
+{
+    float3P t, b;
+    make_frame_packet(axis, &t, &b);
+    return f3p_normalize(f3p_add(f3p_add(f3p_scale(t, lv.x), f3p_scale(b, lv.y)), f3p_scale(axis, lv.z)));
+}
+
+// (r cos phi, r sin phi, z) with phi = 2 pi u1.
+float3P direction_at_azimuth(floatP r, floatP z, floatP u1)
+{
+    floatP phi = 2.0f * M_PI_F * u1;
+    return f3p(r * cos(phi), r * sin(phi), z);
+}
+
+// Cosine-weighted hemisphere around +z (Malley's method), as
+// sample_cosine_hemisphere; pdf pdf_cosine_hemisphere_packet.
+float3P sample_cosine_hemisphere_packet(floatP u0, floatP u1)
+{
+    floatP rest = 1.0f - u0;
+    return direction_at_azimuth(sqrt(u0), sqrt(rest > 0.0f ? rest : (floatP)(0.0f)), u1);
+}
+
+floatP pdf_cosine_hemisphere_packet(floatP cos_theta)
+{
+    return cos_theta > 0.0f ? cos_theta * M_1_PI_F : (floatP)(0.0f);
+}
+
+// Uniform direction on the unit sphere; pdf 1 / (4 pi).
+float3P sample_uniform_sphere_packet(floatP u0, floatP u1)
+{
+    floatP z = 1.0f - 2.0f * u0;
+    floatP rest = 1.0f - z * z;
+    return direction_at_azimuth(sqrt(rest > 0.0f ? rest : (floatP)(0.0f)), z, u1);
+}
+
+// Uniform direction in the cone cos(theta) >= 1 - h around +z, the cone
+// given by h = 1 - cos_max, which small cones (a far sphere light:
+// h ~ r^2 / 2 d^2 can be 1e-6) need: 1 - cos_t = u h is exact in float32
+// where cos_t itself would round to 1, and sin_t follows from it.
+float3P sample_uniform_cone_h_packet(floatP u0, floatP u1, floatP h)
+{
+    floatP one_minus = u0 * h;
+    floatP sin2 = one_minus * (2.0f - one_minus);
+    return direction_at_azimuth(sqrt(sin2 > 0.0f ? sin2 : (floatP)(0.0f)), 1.0f - one_minus, u1);
+}
+
+floatP pdf_uniform_cone_h_packet(floatP h)
+{
+    return h > 0.0f ? 1.0f / (2.0f * M_PI_F * h) : (floatP)(0.0f);
+}
+
+// cos^n from h = 1 - cos: exp(n log1p(-h)), where pow(cos, n) would amplify
+// the rounding of cos n times.  0 at and beyond 90 degrees.
+floatP power_cosine_h_packet(floatP h, floatP exponent)
+{
+    return h < 1.0f ? exp_plain(exponent * log1p_plain(-h)) : (floatP)(0.0f);
+}
+
+// Power-cosine lobe (n + 1) / (2 pi) cos^n around +z.  1 - cos =
+// -expm1(log(u) / (n + 1)) keeps its digits for n = 10^4 (the lobe is
+// ~0.01 rad wide) and sin follows from it.
+float3P sample_power_cosine_packet(floatP u0, floatP u1, floatP exponent)
+{
+    floatP one_minus = -expm1_plain(log_plain(u0 > 1e-30f ? u0 : (floatP)(1e-30f)) / (exponent + 1.0f));
+    floatP sin2 = one_minus * (2.0f - one_minus);
+    return direction_at_azimuth(sqrt(sin2 > 0.0f ? sin2 : (floatP)(0.0f)), 1.0f - one_minus, u1);
+}
+
+// Its density at a direction h = 1 - cos theta from +z.
+floatP pdf_power_cosine_packet(floatP h, floatP exponent)
+{
+    return (exponent + 1.0f) * INV_TWO_PI_F * power_cosine_h_packet(h, exponent);
+}
+#endif

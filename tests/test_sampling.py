@@ -13,17 +13,29 @@ import pyopencl as cl
 import pytest
 from scipy.stats import chi2
 
+from clrender.runtime import opencl
 from clrender.runtime.device_scene import HostArrays
 from clrender.scene.loader import load_description
 
 import cltest
 
 FILES = ["common.h", "sampler.cl", "sampling.cl", "bvh.cl", "bsdf.cl", "emitters/sphere.cl", "emitters/triangle_mesh.cl"]
-DEFINES = {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "EMITTER_SAMPLING": 1}
+# The direct integrator's routines are packet code: the program is built at
+# the widest packet, whose kernels (tp_*) run PACKET lanes per work-item;
+# test_packet_warps_agree_across_widths holds width 1 to the same numbers.
+PACKET = max(opencl.PACKET_WIDTHS)
+
+
+def defines(width):
+    return {"SAMPLER_SOBOL": 1, "HAS_PHONG": 1, "NEED_BSDF_SAMPLING": 1, "EMITTER_SAMPLING": 1,
+            "PACKET_TRAVERSAL": 1, "PACKET_WIDTH": width, "PACKET_TILE_X": width}
+
+
+DEFINES = defines(PACKET)
 P_MIN = 1e-4          # fixed seeds: a deterministic pass/fail at this level
 N = 120_000
 
-SOURCE = r"""
+SOBOL_SOURCE = r"""
 // Sample i of pixel 0: (dimension pair 0, first half of pair 1, 0).
 __kernel void t_sobol_points(uint seed, __global float4* out)
 {
@@ -32,28 +44,122 @@ __kernel void t_sobol_points(uint seed, __global float4* out)
     float2 u = sampler_get2d(&s);
     out[i] = (float4)(u, sampler_get1d(&s), 0.0f);
 }
+"""
 
-Bsdf test_bsdf(float4 kd, float4 ks, float n, float sw)
+LANE_HELPERS = r"""
+// The lanes of work-item i of a packet kernel: items PACKET_WIDTH i + l.
+floatP lanes_x(__global const float4* v, int base)
 {
-    Bsdf b;
-    b.kd = kd.xyz;
-    b.ks = ks.xyz;
-    b.exponent = n;
-    b.spec_weight = sw;
-    b.phong = 1;
+    floatP r;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_F(r, l) = v[base + l].x;
+    }
+    return r;
+}
+
+floatP lanes_y(__global const float4* v, int base)
+{
+    floatP r;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_F(r, l) = v[base + l].y;
+    }
+    return r;
+}
+
+floatP lanes_z(__global const float4* v, int base)
+{
+    floatP r;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_F(r, l) = v[base + l].z;
+    }
+    return r;
+}
+
+float3P lanes_xyz(__global const float4* v, int base)
+{
+    float3P r;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(&r, l, v[base + l].xyz);
+    }
+    return r;
+}
+
+// out[rows (base + l) + row] = (v, w) of lane l
+void store_lanes(__global float4* out, int base, int rows, int row, float3P v, floatP w)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        out[rows * (base + l) + row] = (float4)(f3p_lane(v, l), LANE_F(w, l));
+    }
+}
+
+void store_lanes_f(__global float* out, int base, floatP v)
+{
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        out[base + l] = LANE_F(v, l);
+    }
+}
+
+"""
+
+SOURCE = LANE_HELPERS + r"""
+BsdfP test_bsdf(float4 kd, float4 ks, float n, float sw)
+{
+    BsdfP b;
+    b.kd = f3p_splat(kd.xyz);
+    b.ks = f3p_splat(ks.xyz);
+    b.exponent = (floatP)(n);
+    b.spec_weight = (floatP)(sw);
+    b.phong = (intP)(0) == 0;
+    b.material = (intP)(0);
     return b;
 }
 
-__kernel void t_power_cosine(__global const float4* u, float n, __global float4* out)
+__kernel void tp_power_cosine(__global const float4* u, float n, __global float4* out)
 {
-    int i = get_global_id(0);
-    out[i] = (float4)(sample_power_cosine(u[i].xy, n), 0.0f);
+    int base = get_global_id(0) * PACKET_WIDTH;
+    float3P d = sample_power_cosine_packet(lanes_x(u, base), lanes_y(u, base), (floatP)(n));
+    store_lanes(out, base, 1, 0, d, (floatP)(0.0f));
 }
 
-__kernel void t_pdf_power_cosine(__global const float4* d, float n, __global float* out)
+// The pdf at direction d, from h = 1 - d.z computed as |d - z|^2 / 2.
+__kernel void tp_pdf_power_cosine(__global const float4* d, float n, __global float* out)
 {
-    int i = get_global_id(0);
-    out[i] = pdf_power_cosine(d[i].z, n);
+    int base = get_global_id(0) * PACKET_WIDTH;
+    floatP h = one_minus_dot_unit_packet(lanes_xyz(d, base), f3p_splat((float3)(0.0f, 0.0f, 1.0f)));
+    store_lanes_f(out, base, pdf_power_cosine_packet(h, (floatP)(n)));
+}
+
+__kernel void tp_cosine(__global const float4* u, __global float4* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    store_lanes(out, base, 1, 0, sample_cosine_hemisphere_packet(lanes_x(u, base), lanes_y(u, base)),
+                (floatP)(0.0f));
+}
+
+__kernel void tp_pdf_cosine(__global const float4* d, __global float* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    store_lanes_f(out, base, pdf_cosine_hemisphere_packet(lanes_z(d, base)));
+}
+
+// (wi, pdf), (f cos, 0)
+__kernel void tp_bsdf_sample(__global const float4* u, float4 kd, float4 ks, float n, float sw,
+                             float4 nrm, float4 wo, __global float4* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    BsdfP b = test_bsdf(kd, ks, n, sw);
+    float3P normal = f3p_splat(nrm.xyz), out_dir = f3p_splat(wo.xyz);
+    float3P wi = bsdf_sample_packet(&b, normal, out_dir, lanes_x(u, base), lanes_y(u, base), lanes_z(u, base));
+    store_lanes(out, base, 2, 0, wi, bsdf_pdf_packet(&b, normal, out_dir, wi));
+    store_lanes(out, base, 2, 1, bsdf_eval_cos_packet(&b, normal, out_dir, wi), (floatP)(0.0f));
+}
+
+__kernel void tp_bsdf_pdf(__global const float4* d, float4 kd, float4 ks, float n, float sw,
+                          float4 nrm, float4 wo, __global float* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    BsdfP b = test_bsdf(kd, ks, n, sw);
+    store_lanes_f(out, base, bsdf_pdf_packet(&b, f3p_splat(nrm.xyz), f3p_splat(wo.xyz), lanes_xyz(d, base)));
 }
 
 __kernel void t_cosine(__global const float4* u, __global float4* out)
@@ -68,52 +174,34 @@ __kernel void t_pdf_cosine(__global const float4* d, __global float* out)
     out[i] = pdf_cosine_hemisphere(d[i].z);
 }
 
-// (wi, pdf), (f cos, 0)
-__kernel void t_bsdf_sample(__global const float4* u, float4 kd, float4 ks, float n, float sw,
-                            float4 nrm, float4 wo, __global float4* out)
+// (dir, pdf); pdf -1 where there is no sample
+__kernel void tp_sphere_cone(__global const float4* u, float4 center, float radius, float4 p,
+                             __global float4* out)
 {
-    int i = get_global_id(0);
-    Bsdf b = test_bsdf(kd, ks, n, sw);
-    float3 wi = bsdf_sample(&b, nrm.xyz, wo.xyz, u[i].xyz);
-    out[2 * i] = (float4)(wi, bsdf_pdf(&b, nrm.xyz, wo.xyz, wi));
-    out[2 * i + 1] = (float4)(bsdf_eval_cos(&b, nrm.xyz, wo.xyz, wi), 0.0f);
+    int base = get_global_id(0) * PACKET_WIDTH;
+    float3P dir;
+    floatP pdf;
+    intP valid = sample_sphere_cone_packet(f3p_splat(center.xyz), (floatP)(radius), f3p_splat(p.xyz),
+                                           lanes_x(u, base), lanes_y(u, base), &dir, &pdf);
+    store_lanes(out, base, 1, 0, f3p_select(valid, dir, f3p_splat((float3)(0.0f))), valid ? pdf : (floatP)(-1.0f));
 }
 
-__kernel void t_bsdf_pdf(__global const float4* d, float4 kd, float4 ks, float n, float sw,
-                         float4 nrm, float4 wo, __global float* out)
+__kernel void tp_pdf_sphere_cone(__global const float4* d, float4 center, float radius, float4 p,
+                                 __global float* out)
 {
-    int i = get_global_id(0);
-    Bsdf b = test_bsdf(kd, ks, n, sw);
-    out[i] = bsdf_pdf(&b, nrm.xyz, wo.xyz, d[i].xyz);
+    int base = get_global_id(0) * PACKET_WIDTH;
+    store_lanes_f(out, base, pdf_sphere_cone_packet(f3p_splat(center.xyz), (floatP)(radius), f3p_splat(p.xyz),
+                                                    lanes_xyz(d, base)));
 }
 
-__kernel void t_sphere_cone(__global const float4* u, float4 center, float radius, float4 p,
-                            __global float4* out)
+__kernel void tp_sphere_surface(__global const float4* u, float4 center, float radius, __global float4* out)
 {
-    int i = get_global_id(0);
-    float3 dir;
-    float pdf;
-    if (!sample_sphere_cone(center.xyz, radius, p.xyz, u[i].xy, &dir, &pdf)) {
-        dir = (float3)(0.0f);
-        pdf = -1.0f;
-    }
-    out[i] = (float4)(dir, pdf);
-}
-
-__kernel void t_pdf_sphere_cone(__global const float4* d, float4 center, float radius, float4 p,
-                                __global float* out)
-{
-    int i = get_global_id(0);
-    out[i] = pdf_sphere_cone(center.xyz, radius, p.xyz, d[i].xyz);
-}
-
-__kernel void t_sphere_surface(__global const float4* u, float4 center, float radius, __global float4* out)
-{
-    int i = get_global_id(0);
-    float3 normal;
-    float3 q = sample_sphere_surface(center.xyz, radius, u[i].xy, &normal);
-    out[2 * i] = (float4)(q, pdf_sphere_surface(radius));
-    out[2 * i + 1] = (float4)(normal, 0.0f);
+    int base = get_global_id(0) * PACKET_WIDTH;
+    float3P normal;
+    float3P q = sample_sphere_surface_packet(f3p_splat(center.xyz), (floatP)(radius), lanes_x(u, base),
+                                             lanes_y(u, base), &normal);
+    store_lanes(out, base, 2, 0, q, pdf_sphere_surface_packet((floatP)(radius)));
+    store_lanes(out, base, 2, 1, normal, (floatP)(0.0f));
 }
 
 // (direction, solid angle) for the spherical triangle of the planar triangle (a, b, c)
@@ -162,13 +250,14 @@ def uniforms(seed, count=N):
 
 
 @pytest.fixture(params=["random", "sobol"])
-def draw(request, prog):
+def draw(request):
     """Input points of a warp: numpy uniforms or the renderer's Sobol points."""
     if request.param == "random":
         return uniforms
 
+    program, context, queue = cltest.build(["common.h", "sampler.cl"], SOBOL_SOURCE, {"SAMPLER_SOBOL": 1})
+
     def sobol(seed, count=N):
-        program, context, queue = prog
         return cltest.run(program, context, queue, "t_sobol_points", count, [], (count, 4),
                           scalars=(np.uint32(seed),))
     return sobol
@@ -180,11 +269,19 @@ def vec4(v):
     return out
 
 
-def run(prog, name, inputs, rows, scalars=(), width=4):
+def run(prog, name, inputs, rows, scalars=(), width=4, lanes=None):
+    """Kernel `name` on the items of inputs[0]: one per work-item, or PACKET
+    (or `lanes`) per work-item for the packet kernels (tp_*, and the emitter
+    harness's packet rows), the items padded to whole packets."""
     program, context, queue = prog
     count = len(inputs[0])
-    shape = (count * rows, width) if width > 1 else (count * rows,)
-    return cltest.run(program, context, queue, name, count, inputs, shape, scalars=scalars)
+    if lanes is None:
+        lanes = PACKET if name.startswith("tp_") or name in PACKET_KERNELS else 1
+    padded = -(-count // lanes) * lanes
+    inputs = [np.concatenate([inputs[0], np.repeat(inputs[0][:1], padded - count, axis=0)])] + list(inputs[1:])
+    shape = (padded * rows, width) if width > 1 else (padded * rows,)
+    out = cltest.run(program, context, queue, name, padded // lanes, inputs, shape, scalars=scalars)
+    return out[:count * rows]
 
 
 def chi_square_pvalue(observed, expected, min_expected=5.0):
@@ -261,12 +358,12 @@ EXPONENTS = [1.0, 10.0, 100.0, 1e4]
 @pytest.mark.parametrize("exponent", EXPONENTS)
 def test_power_cosine_lobe(prog, exponent, draw):
     u = draw(11 + int(exponent))
-    dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(exponent),))
+    dirs = run(prog, "tp_power_cosine", [u], 1, scalars=(np.float32(exponent),))
     assert np.all(np.isfinite(dirs)) and np.all(dirs[:, 2] >= 0.0)
     assert np.allclose(np.linalg.norm(dirs[:, :3], axis=1), 1.0, atol=1e-5)
     axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     edges = lobe_edges(exponent, np.pi / 2)
-    prob, phi_edges = polar_bins(prog, "t_pdf_power_cosine", (np.float32(exponent),), axes, edges)
+    prob, phi_edges = polar_bins(prog, "tp_pdf_power_cosine", (np.float32(exponent),), axes, edges)
     assert abs(prob.sum() - 1.0) < 2e-3
     theta, phi = to_polar(dirs, axes)
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
@@ -275,10 +372,10 @@ def test_power_cosine_lobe(prog, exponent, draw):
 def test_chi_square_detects_a_wrong_lobe(prog, draw):
     """The test has power: samples of n = 100 against the pdf of n = 110 fail."""
     u = draw(5)
-    dirs = run(prog, "t_power_cosine", [u], 1, scalars=(np.float32(100.0),))
+    dirs = run(prog, "tp_power_cosine", [u], 1, scalars=(np.float32(100.0),))
     axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     edges = lobe_edges(100.0, np.pi / 2)
-    prob, phi_edges = polar_bins(prog, "t_pdf_power_cosine", (np.float32(110.0),), axes, edges)
+    prob, phi_edges = polar_bins(prog, "tp_pdf_power_cosine", (np.float32(110.0),), axes, edges)
     theta, phi = to_polar(dirs, axes)
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) < 1e-8
 
@@ -307,16 +404,16 @@ def phong_args(kd, ks, exponent, wo):
 @pytest.mark.parametrize("exponent", EXPONENTS)
 @pytest.mark.parametrize("angle", [0.0, 40.0, 75.0])
 def test_phong_mixture_sampling(prog, exponent, angle, draw):
-    """bsdf_sample against bsdf_pdf (lobe about wr with probability Ls / (Ld + Ls), else cosine)."""
+    """bsdf_sample_packet against bsdf_pdf_packet (lobe about wr with probability Ls / (Ld + Ls), else cosine)."""
     wo = view(NORMAL, angle)
     args = phong_args(np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]), exponent, wo)
     u = draw(100 + int(exponent) + int(angle))
-    out = run(prog, "t_bsdf_sample", [u], 2, scalars=args)
+    out = run(prog, "tp_bsdf_sample", [u], 2, scalars=args)
     samples, values = out[0::2], out[1::2]
     assert np.all(np.isfinite(out))
     axes = frame(reflect(wo, NORMAL))
     edges = lobe_edges(exponent, np.pi)
-    prob, phi_edges = polar_bins(prog, "t_bsdf_pdf", args, axes, edges)
+    prob, phi_edges = polar_bins(prog, "tp_bsdf_pdf", args, axes, edges)
     assert abs(prob.sum() - 1.0) < 2e-3
     theta, phi = to_polar(samples, axes)
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
@@ -345,13 +442,13 @@ def phong_albedo_quadrature(exponent, wo, normal, kd, ks):
 @pytest.mark.parametrize("exponent", [1.0, 50.0, 1000.0, 1e4])
 @pytest.mark.parametrize("angle", [0.0, 45.0, 80.0])
 def test_phong_energy(prog, exponent, angle, draw):
-    """E[f cos / pdf] over bsdf_sample equals the float64 quadrature of f cos:
+    """E[f cos / pdf] over bsdf_sample_packet equals the float64 quadrature of f cos:
     no NaN/Inf, no energy lost at any exponent (for Kd = 0, Ks = 1 at normal
     incidence the albedo is exactly 1)."""
     wo = view(NORMAL, angle)
     for kd, ks in ((np.zeros(3), np.ones(3)), (np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]))):
         args = phong_args(kd, ks, exponent, wo)
-        out = run(prog, "t_bsdf_sample", [draw(7 + int(angle))], 2, scalars=args)
+        out = run(prog, "tp_bsdf_sample", [draw(7 + int(angle))], 2, scalars=args)
         pdf, f = out[0::2, 3].astype(float), out[1::2, :3].astype(float)
         assert np.all(np.isfinite(out))
         ratio = np.where(pdf[:, None] > 0, f / np.where(pdf > 0, pdf, 1.0)[:, None], 0.0)
@@ -363,16 +460,40 @@ def test_phong_energy(prog, exponent, angle, draw):
             assert np.allclose(truth, 1.0, atol=1e-6)
 
 
-def test_cosine_hemisphere(prog, draw):
+@pytest.mark.parametrize("kernels", [("t_cosine", "t_pdf_cosine"), ("tp_cosine", "tp_pdf_cosine")],
+                         ids=["scalar", "packet"])
+def test_cosine_hemisphere(prog, kernels, draw):
     u = draw(21)
-    dirs = run(prog, "t_cosine", [u], 1)
+    dirs = run(prog, kernels[0], [u], 1)
     assert np.all(dirs[:, 2] > 0.0)
     axes = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     edges = np.arcsin(np.sqrt(np.linspace(0.0, 1.0, 13)))
-    prob, phi_edges = polar_bins(prog, "t_pdf_cosine", (), axes, edges)
+    prob, phi_edges = polar_bins(prog, kernels[1], (), axes, edges)
     assert abs(prob.sum() - 1.0) < 1e-4
     theta, phi = to_polar(dirs, axes)
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
+
+
+def test_packet_warps_agree_across_widths(prog):
+    """The packet kernels of the widest build and of the width-1 build (scalar
+    code from the same source) give the same numbers, bit for bit."""
+    scalar = cltest.build(FILES, SOURCE, defines(1))
+    u = uniforms(5, 4096)
+    d = cltest.float4(unit(np.random.default_rng(6).normal(size=(4096, 3))))
+    d[:64, :3] = cltest.float4(view(NORMAL, 3.0))[0, :3]       # near the lobes' axes
+    phong = phong_args(np.array([0.3, 0.25, 0.2]), np.array([0.5, 0.5, 0.5]), 100.0, view(NORMAL, 40.0))
+    cone = (vec4(np.array(CONES[1][0])), np.float32(CONES[1][1]), vec4(np.array(CONES[1][2])))
+    cases = [("tp_power_cosine", u, 1, (np.float32(100.0),)), ("tp_pdf_power_cosine", d, 1, (np.float32(100.0),)),
+             ("tp_cosine", u, 1, ()), ("tp_pdf_cosine", d, 1, ()),
+             ("tp_bsdf_sample", u, 2, phong), ("tp_bsdf_pdf", d, 1, phong),
+             ("tp_sphere_cone", u, 1, cone), ("tp_pdf_sphere_cone", d, 1, cone),
+             ("tp_sphere_surface", u, 2, (vec4(np.array([1.0, -2.0, 0.5])), np.float32(0.75)))]
+    for name, inputs, rows, args in cases:
+        width = 1 if name.startswith("tp_pdf") or name == "tp_bsdf_pdf" else 4
+        wide = run(prog, name, [inputs], rows, scalars=args, width=width)
+        np.testing.assert_array_equal(run(scalar, name, [inputs], rows, scalars=args, width=width, lanes=1), wide,
+                                      err_msg=name)
+        assert np.any(wide != 0)
 
 
 CONES = [
@@ -387,7 +508,7 @@ CONES = [
 def test_sphere_cone(prog, center, radius, p, draw):
     center, p = np.array(center), np.array(p)
     args = (vec4(center), np.float32(radius), vec4(p))
-    out = run(prog, "t_sphere_cone", [draw(31)], 1, scalars=args)
+    out = run(prog, "tp_sphere_cone", [draw(31)], 1, scalars=args)
     assert np.all(out[:, 3] > 0)
     d = center - p
     dist = np.linalg.norm(d)
@@ -402,17 +523,17 @@ def test_sphere_cone(prog, center, radius, p, draw):
     assert theta.max() >= theta_max * 0.999
     edges = 2.0 * np.arcsin(np.sqrt(np.linspace(0.0, 1.0, 11) * h / 2.0))
     edges[-1] = theta_max * (1.0 + 1e-4)
-    prob, phi_edges = polar_bins(prog, "t_pdf_sphere_cone", args, axes, edges)
+    prob, phi_edges = polar_bins(prog, "tp_pdf_sphere_cone", args, axes, edges)
     assert abs(prob.sum() - 1.0) < 2e-3
     assert chi_square_pvalue(histogram(theta, phi, edges, phi_edges), N * prob) > P_MIN
     # And the pdf vanishes outside the cone.
     outside = cltest.float4(np.cos(1.01 * theta_max) * axes[2] + np.sin(1.01 * theta_max) * axes[0])
-    assert run(prog, "t_pdf_sphere_cone", [outside], 1, scalars=args, width=1)[0] == 0.0
+    assert run(prog, "tp_pdf_sphere_cone", [outside], 1, scalars=args, width=1)[0] == 0.0
 
 
 def test_sphere_surface(prog, draw):
     center, radius = np.array([1.0, -2.0, 0.5]), 0.75
-    out = run(prog, "t_sphere_surface", [draw(41)], 2, scalars=(vec4(center), np.float32(radius)))
+    out = run(prog, "tp_sphere_surface", [draw(41)], 2, scalars=(vec4(center), np.float32(radius)))
     q, pdf, normal = out[0::2, :3].astype(float), out[0::2, 3].astype(float), out[1::2, :3].astype(float)
     local = (q - center) / radius
     assert np.allclose(np.linalg.norm(local, axis=1), 1.0, atol=1e-5)
@@ -707,12 +828,17 @@ def test_triangle_from_point(prog, tri, draw):
 # A new routine is tested by one line.
 EMITTER_PAIRS = [
     # (sample routine, pdf routine, scene, emitter, shading point p (world))
-    ("sphere_sample_cone_direction", "sphere_pdf_cone_direction", "sphere", 0, (0.3, -0.4, 3.0)),
-    ("sphere_sample_cone_direction", "sphere_pdf_cone_direction", "sphere", 0, (1.1, 0.2, 0.5)),  # near: 70 degrees
-    ("sphere_sample_surface_direction", "sphere_pdf_surface_direction", "sphere", 0, (0.3, -0.4, 3.0)),
-    ("sphere_sample_surface_direction", "sphere_pdf_surface_direction", "sphere", 0, (1.1, 0.2, 0.5)),
+    ("sphere_sample_cone_direction_packet", "sphere_pdf_cone_direction_packet", "sphere", 0, (0.3, -0.4, 3.0)),
+    ("sphere_sample_cone_direction_packet", "sphere_pdf_cone_direction_packet", "sphere", 0,
+     (1.1, 0.2, 0.5)),  # near: 70 degrees
+    ("sphere_sample_surface_direction_packet", "sphere_pdf_surface_direction_packet", "sphere", 0, (0.3, -0.4, 3.0)),
+    ("sphere_sample_surface_direction_packet", "sphere_pdf_surface_direction_packet", "sphere", 0, (1.1, 0.2, 0.5)),
     ("triangle_mesh_sample_area_direction", "triangle_mesh_pdf_area_direction", "mesh", 0, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_area_direction", "triangle_mesh_pdf_area_direction", "mesh", 1, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "mesh", 0,
+     (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "mesh", 1,
+     (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 0, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.1, 3.2, 0.1)),  # inside the lamp
@@ -720,8 +846,12 @@ EMITTER_PAIRS = [
 
 # A pair that does not belong together must fail the same harness: the
 # cone's directions against the surface sampler's density.
-WRONG_PAIR = ("sphere_sample_cone_direction", "sphere_pdf_surface_direction", "sphere", 0, (1.1, 0.2, 0.5))
+WRONG_PAIR = ("sphere_sample_cone_direction_packet", "sphere_pdf_surface_direction_packet", "sphere", 0,
+              (1.1, 0.2, 0.5))
 ALL_PAIRS = EMITTER_PAIRS + [WRONG_PAIR]
+# Rows of packet routines run PACKET_TEMPLATE, PACKET lanes per work-item.
+PACKET_ROWS = [k for k, (sample, _, _, _, _) in enumerate(ALL_PAIRS) if sample.endswith("_packet")]
+PACKET_KERNELS = {f"t_{kind}_{k}" for k in PACKET_ROWS for kind in ("sample", "pdf")}
 
 EMITTER_KERNELS = r"""
 // Distance along w from p to emitter triangle t when w crosses it from its
@@ -779,6 +909,54 @@ __kernel void t_pdf_{row}(__global const float4* d, int e, float4 p, SCENE_PARAM
 """
 
 
+PACKET_TEMPLATE = r"""
+__kernel void t_sample_{row}(__global const float4* u, int e, float4 p, SCENE_PARAMS, __global float4* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    Scene s = make_scene(SCENE_ARGS);
+    DirectionSampleP ds = {sample}(&s, (intP)(e), f3p_splat(p.xyz), lanes_x(u, base), lanes_y(u, base));
+    floatP at = {pdf}(&s, (intP)(e), f3p_splat(p.xyz), &ds);
+    store_lanes(out, base, 2, 0, ds.wi, ds.pdf);
+    store_lanes(out, base, 2, 1, f3p(ds.pdf > 0.0f ? at : (floatP)(0.0f), ds.dist > FLT_MAX ? (floatP)(0.0f) : 1.0f,
+                                     (floatP)(0.0f)), (floatP)(0.0f));
+}
+
+__kernel void t_pdf_{row}(__global const float4* d, int e, float4 p, SCENE_PARAMS, __global float* out)
+{
+    int base = get_global_id(0) * PACKET_WIDTH;
+    Scene s = make_scene(SCENE_ARGS);
+    float3P w = lanes_xyz(d, base);
+    float3P origin = f3p_splat(p.xyz);
+    floatP total = (floatP)(0.0f);
+#if {mesh}
+    for (int t = emitter_first_tri(&s, e); t < emitter_first_tri(&s, e) + emitter_tri_count(&s, e); ++t) {
+        floatP dist;
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_F(dist, l) = test_front_distance(&s, t, p.xyz, f3p_lane(w, l));
+        }
+        DirectionSampleP at;
+        at.p = f3p_add(origin, f3p_scale(w, dist));
+        at.n = f3p_splat(s.emitter_tris[4 * t + 3].xyz);
+        at.wi = w;
+        at.dist = dist;
+        at.pdf = (floatP)(0.0f);
+        floatP pdf = {pdf}(&s, (intP)(e), origin, &at);
+        total += dist > 0.0f ? pdf : (floatP)(0.0f);
+    }
+#else
+    DirectionSampleP along;
+    along.p = f3p_add(origin, w);
+    along.n = f3p_splat((float3)(0.0f));
+    along.wi = w;
+    along.dist = (floatP)(1.0f);
+    along.pdf = (floatP)(0.0f);
+    total = {pdf}(&s, (intP)(e), origin, &along);
+#endif
+    store_lanes_f(out, base, total);
+}
+"""
+
+
 def octahedron_sphere(levels=2):
     """Unit-sphere triangles, counter-clockwise outwards: an octahedron's
     faces split `levels` times (symmetric, so TinyRender's center is 0 and
@@ -809,8 +987,9 @@ EMITTER_SCENES = {"sphere": sphere_obj(SPHERE_CENTER, SPHERE_RADIUS), "mesh": ME
 
 @pytest.fixture(scope="module")
 def emitter_prog():
-    source = EMITTER_KERNELS + "".join(
-        EMITTER_TEMPLATE.replace("{row}", str(k)).replace("{sample}", sample).replace("{pdf}", pdf)
+    source = LANE_HELPERS + EMITTER_KERNELS + "".join(
+        (PACKET_TEMPLATE if k in PACKET_ROWS else EMITTER_TEMPLATE)
+        .replace("{row}", str(k)).replace("{sample}", sample).replace("{pdf}", pdf)
         .replace("{mesh}", "1" if scene == "mesh" else "0")
         for k, (sample, pdf, scene, _, _) in enumerate(ALL_PAIRS))
     return cltest.build(FILES, source, DEFINES)

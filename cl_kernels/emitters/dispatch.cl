@@ -1,28 +1,60 @@
-// The emitter interface over the kinds a scene has: the host defines
-// HAS_SPHERE_EMITTERS and HAS_MESH_EMITTERS for the kinds present
-// (integrators/direct.py), and only their files are compiled in.  A new kind
-// adds its file, its define and its arm below.
+// The emitter interface over the kinds a scene has, on every lane of a
+// packet (the direct integrator's): the host defines HAS_SPHERE_EMITTERS and
+// HAS_MESH_EMITTERS for the kinds present (integrators/direct.py), and only
+// their files are compiled in.  A new kind adds its file, its define and its
+// arm below.
 
 #include "emitter.cl"
 #include_if HAS_SPHERE_EMITTERS "sphere.cl"
 #include_if HAS_MESH_EMITTERS "triangle_mesh.cl"
 
-#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-#define EMITTER_KIND(s, e, sphere, mesh) (emitter_is_sphere(s, e) ? (sphere) : (mesh))
-#elif defined(HAS_SPHERE_EMITTERS)
-#define EMITTER_KIND(s, e, sphere, mesh) (sphere)
-#else
-#define EMITTER_KIND(s, e, sphere, mesh) (mesh)
-#endif
-
-// A direction from p towards emitter e by the kind's sampling routine.
-DirectionSample emitter_sample_direction(const Scene* s, int e, float3 p, float2 u)
+// Emitter e per lane.  Where the lanes' emitters are of both kinds, both
+// routines run on every lane (each kind's records are valid for any
+// emitter) and each lane keeps its own kind's.  Mesh lights go by area (the
+// direct integrator's only mesh routine).
+intP emitter_is_sphere_packet(const Scene* s, intP e)
 {
-    return EMITTER_KIND(s, e, sphere_sample_direction(s, e, p, u), triangle_mesh_sample_direction(s, e, p, u));
+    intP sphere;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(sphere, l) = emitter_is_sphere(s, LANE_I(e, l)) ? -1 : 0;
+    }
+    return sphere != 0;
 }
 
-// Its density at ds (a point of emitter e seen from p).
-float emitter_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
-    return EMITTER_KIND(s, e, sphere_pdf_direction(s, e, p, ds), triangle_mesh_pdf_direction(s, e, p, ds));
+#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
+    intP sphere = emitter_is_sphere_packet(s, e);
+    if (!any_lane(sphere)) {
+        return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
+    }
+    DirectionSampleP by_sphere = sphere_sample_direction_packet(s, e, p, u0, u1);
+    if (!any_lane(sphere == 0)) {
+        return by_sphere;
+    }
+    return direction_sample_select(sphere, by_sphere, triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1));
+#elif defined(HAS_SPHERE_EMITTERS)
+    return sphere_sample_direction_packet(s, e, p, u0, u1);
+#else
+    return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
+#endif
+}
+
+floatP emitter_pdf_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
+{
+#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
+    intP sphere = emitter_is_sphere_packet(s, e);
+    if (!any_lane(sphere)) {
+        return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+    }
+    floatP by_sphere = sphere_pdf_direction_packet(s, e, p, ds);
+    if (!any_lane(sphere == 0)) {
+        return by_sphere;
+    }
+    return sphere ? by_sphere : triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+#elif defined(HAS_SPHERE_EMITTERS)
+    return sphere_pdf_direction_packet(s, e, p, ds);
+#else
+    return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+#endif
 }

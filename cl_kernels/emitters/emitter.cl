@@ -29,15 +29,6 @@ bool emitter_is_sphere(const Scene* s, int e)
     return as_int(s->emitters[3 * e + 2].w) != 0;
 }
 
-// Radiance that emitter e sends along dir from `hit`, a point of its mesh:
-// one-sided, about the interpolated normal.  Rays find every kind as its
-// shape's mesh (a sphere light's mesh lies inside TinyRender's sphere), so
-// one evaluation serves all kinds.
-float3 emitter_eval(const Scene* s, int e, const SurfaceHit* hit, float3 dir)
-{
-    return dot(dir, hit->n) < 0.0f ? emitter_radiance(s, e) : (float3)(0.0f);
-}
-
 #ifdef PACKET_TRAVERSAL
 // Ke of the emitter each lane sees, 0 elsewhere.
 float3P emitted_radiance(const Scene* s, const PixelPacket* px)
@@ -49,6 +40,33 @@ float3P emitted_radiance(const Scene* s, const PixelPacket* px)
         }
     }
     return emitted;
+}
+
+// The records of each lane's emitter e (valid on every lane): one load
+// when the lanes share it.
+float3P emitter_radiance_packet(const Scene* s, intP e)
+{
+    if (lanes_uniform(e)) {
+        return f3p_splat(emitter_radiance(s, LANE_I(e, 0)));
+    }
+    float3P ke;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(&ke, l, emitter_radiance(s, LANE_I(e, l)));
+    }
+    return ke;
+}
+
+// The emitter of each lane's shape, -1 for none.
+intP shape_emitter_packet(const Scene* s, intP shape)
+{
+    if (lanes_uniform(shape)) {
+        return (intP)(s->shape_emitter[LANE_I(shape, 0)]);
+    }
+    intP e;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(e, l) = s->shape_emitter[LANE_I(shape, l)];
+    }
+    return e;
 }
 #endif
 
@@ -94,23 +112,46 @@ float pdf_area_to_solid_angle(float pdf_area, float dist2, float cos_l)
     return cos_l > 0.0f ? pdf_area * dist2 / cos_l : 0.0f;
 }
 
-// The emitter that a light sample aims at: uniformly, from u, which is
-// rescaled to [0, 1) within the emitter's share so that it draws the point
-// on it too.
-int light_select(const Scene* s, float* u)
-{
-    return sample_uniform_index(s->num_emitters, u);
-}
-
 float light_pmf(const Scene* s)
 {
     return pmf_uniform_index(s->num_emitters);
 }
 
 #ifdef PACKET_TRAVERSAL
+// The emitter that a light sample of each lane aims at: uniformly, from u,
+// which is rescaled to [0, 1) within the emitter's share so that it draws
+// the point on it too.
 intP light_select_packet(const Scene* s, floatP* u)
 {
     return sample_uniform_index_packet(s->num_emitters, u);
 }
+
+// DirectionSample on every lane of a packet, as the kinds'
+// X_sample_direction_packet draw it and their X_pdf_direction_packet read it.
+typedef struct {
+    float3P p;
+    float3P n;
+    float3P wi;
+    floatP dist;      // INFINITY: the closest hit along wi decides (sphere lights)
+    floatP pdf;       // 0: no sample
+} DirectionSampleP;
+
+DirectionSampleP direction_sample_select(intP mask, DirectionSampleP a, DirectionSampleP b)
+{
+    DirectionSampleP ds;
+    ds.p = f3p_select(mask, a.p, b.p);
+    ds.n = f3p_select(mask, a.n, b.n);
+    ds.wi = f3p_select(mask, a.wi, b.wi);
+    ds.dist = mask ? a.dist : b.dist;
+    ds.pdf = mask ? a.pdf : b.pdf;
+    return ds;
+}
+
+// pdf_area_to_solid_angle on every lane.
+floatP pdf_area_to_solid_angle_packet(floatP pdf_area, floatP dist2, floatP cos_l)
+{
+    return cos_l > 0.0f ? pdf_area * dist2 / cos_l : (floatP)(0.0f);
+}
+
 #endif
 #endif

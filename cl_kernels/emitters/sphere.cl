@@ -2,7 +2,11 @@
 // shape as the sphere (center = mean of its face corners, radius =
 // aabb.max.x - center.x) that the host stores in emitters[3e + 1]; the
 // shape's mesh is what rays hit.  A direction by the cone the sphere
-// subtends, or by a point uniform on its surface, each with its pdf.
+// subtends, or by a point uniform on its surface, each with its pdf, on
+// every lane of a packet (the direct integrator's packets; width 1 is the
+// scalar code): plain arithmetic and sampling.cl's packet warps, so that
+// every width draws the same directions; only the loads of each lane's
+// sphere are per lane (one when the lanes share it).
 
 #include "emitter.cl"
 #include "../sampling.cl"
@@ -17,58 +21,67 @@ float emitter_sphere_radius(const Scene* s, int e)
     return s->emitters[3 * e + 1].w;
 }
 
+void emitter_sphere_packet(const Scene* s, intP e, float3P* center, floatP* radius)
+{
+    if (lanes_uniform(e)) {
+        *center = f3p_splat(emitter_sphere_center(s, LANE_I(e, 0)));
+        *radius = (floatP)(emitter_sphere_radius(s, LANE_I(e, 0)));
+        return;
+    }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        f3p_set_lane(center, l, emitter_sphere_center(s, LANE_I(e, l)));
+        LANE_F(*radius, l) = emitter_sphere_radius(s, LANE_I(e, l));
+    }
+}
+
 // The cone that the sphere subtends from p: its unit axis and
 // h = 1 - cos_theta_max = 1 - sqrt(1 - r^2 / d^2), computed as
 // x / (1 + sqrt(1 - x)) with x = r^2 / d^2 so that a small far sphere keeps
-// its digits.  False when p is inside the sphere (no cone).
-bool sphere_cone(float3 center, float radius, float3 p, float3* axis, float* h)
+// its digits.  The mask of the lanes outside their sphere (a cone).
+intP sphere_cone_packet(float3P center, floatP radius, float3P p, float3P* axis, floatP* h)
 {
-    float3 d = center - p;
-    float dist2 = dot(d, d);
-    float x = radius * radius / dist2;
-    if (!(x < 1.0f) || !(dist2 > 0.0f)) {
-        return false;
-    }
-    *axis = d * rsqrt(dist2);
-    *h = x / (1.0f + sqrt(1.0f - x));
-    return *h > 0.0f;
+    float3P d = f3p_sub(center, p);
+    floatP dist2 = f3p_dot(d, d);
+    floatP x = radius * radius / dist2;
+    floatP rest = 1.0f - x;
+    *axis = f3p_scale(d, rsqrt(dist2));
+    *h = x / (1.0f + sqrt(rest > 0.0f ? rest : (floatP)(0.0f)));
+    return (x < 1.0f) & (dist2 > 0.0f) & (*h > 0.0f);
 }
 
-// A direction uniform in that cone; pdf 1 / (2 pi h).
-bool sample_sphere_cone(float3 center, float radius, float3 p, float2 u, float3* dir, float* pdf)
+// A direction uniform in that cone; pdf 1 / (2 pi h).  The mask of the
+// lanes with a sample.
+intP sample_sphere_cone_packet(float3P center, floatP radius, float3P p, floatP u0, floatP u1, float3P* dir,
+                               floatP* pdf)
 {
-    float3 axis;
-    float h;
-    if (!sphere_cone(center, radius, p, &axis, &h)) {
-        return false;
-    }
-    *dir = frame_to_world(sample_uniform_cone_h(u, h), axis);
-    *pdf = pdf_uniform_cone_h(h);
-    return true;
+    float3P axis;
+    floatP h;
+    intP valid = sphere_cone_packet(center, radius, p, &axis, &h);
+    *dir = frame_to_world_packet(sample_uniform_cone_h_packet(u0, u1, h), axis);
+    *pdf = valid ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
+    return valid;
 }
 
-// Density of sample_sphere_cone at dir (unit): 1 / (2 pi h) inside the cone, 0 outside.
-float pdf_sphere_cone(float3 center, float radius, float3 p, float3 dir)
+// Density of sample_sphere_cone_packet at dir (unit): 1 / (2 pi h) inside
+// the cone, 0 outside.
+floatP pdf_sphere_cone_packet(float3P center, floatP radius, float3P p, float3P dir)
 {
-    float3 axis;
-    float h;
-    if (!sphere_cone(center, radius, p, &axis, &h)) {
-        return 0.0f;
-    }
-    float3 d = dir - axis;
-    return 0.5f * dot(d, d) <= h ? pdf_uniform_cone_h(h) : 0.0f;
+    float3P axis;
+    floatP h;
+    intP valid = sphere_cone_packet(center, radius, p, &axis, &h);
+    float3P d = f3p_sub(dir, axis);
+    return valid & (0.5f * f3p_dot(d, d) <= h) ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
 }
 
 // A point uniform on the sphere's surface with its outward normal; pdf
 // 1 / (4 pi r^2) in the area measure.
-float3 sample_sphere_surface(float3 center, float radius, float2 u, float3* normal)
+float3P sample_sphere_surface_packet(float3P center, floatP radius, floatP u0, floatP u1, float3P* normal)
 {
-    float3 n = sample_uniform_sphere(u);
-    *normal = n;
-    return center + radius * n;
+    *normal = sample_uniform_sphere_packet(u0, u1);
+    return f3p_add(center, f3p_scale(*normal, radius));
 }
 
-float pdf_sphere_surface(float radius)
+floatP pdf_sphere_surface_packet(floatP radius)
 {
     return 1.0f / (4.0f * M_PI_F * radius * radius);
 }
@@ -77,42 +90,40 @@ float pdf_sphere_surface(float radius)
 // Both directions count when the closest hit along them is the emitter's
 // mesh (it lies inside TinyRender's sphere; rays past its silhouette miss):
 // dist = INFINITY.
-DirectionSample sphere_sample_cone_direction(const Scene* s, int e, float3 p, float2 u)
+DirectionSampleP sphere_sample_cone_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
-    DirectionSample ds = direction_sample_none();
-    if (sample_sphere_cone(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), p, u, &ds.wi, &ds.pdf)) {
-        ds.dist = INFINITY;
-        ds.radiance = emitter_radiance(s, e);
-    }
+    float3P center;
+    floatP radius;
+    emitter_sphere_packet(s, e, &center, &radius);
+    DirectionSampleP ds;
+    ds.p = ds.n = f3p_splat((float3)(0.0f));
+    sample_sphere_cone_packet(center, radius, p, u0, u1, &ds.wi, &ds.pdf);
+    ds.dist = (floatP)(INFINITY);
     return ds;
 }
 
-float sphere_pdf_cone_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+floatP sphere_pdf_cone_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
 {
-    return pdf_sphere_cone(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), p, ds->wi);
+    float3P center;
+    floatP radius;
+    emitter_sphere_packet(s, e, &center, &radius);
+    return pdf_sphere_cone_packet(center, radius, p, ds->wi);
 }
 
-// A point uniform on the surface; no sample when it faces away from p.
-DirectionSample sphere_sample_surface_direction(const Scene* s, int e, float3 p, float2 u)
+// A point uniform on the surface; no sample where it faces away from p.
+DirectionSampleP sphere_sample_surface_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
-    DirectionSample ds = direction_sample_none();
-    float3 n_light;
-    float3 q = sample_sphere_surface(emitter_sphere_center(s, e), emitter_sphere_radius(s, e), u, &n_light);
-    float3 d = q - p;
-    float dist2 = dot(d, d);
-    if (!(dist2 > 0.0f)) {
-        return ds;
-    }
-    float3 wi = d * rsqrt(dist2);
-    float pdf = pdf_area_to_solid_angle(pdf_sphere_surface(emitter_sphere_radius(s, e)), dist2, -dot(wi, n_light));
-    if (pdf > 0.0f) {
-        ds.p = q;
-        ds.n = n_light;
-        ds.wi = wi;
-        ds.dist = INFINITY;
-        ds.pdf = pdf;
-        ds.radiance = emitter_radiance(s, e);
-    }
+    float3P center;
+    floatP radius;
+    emitter_sphere_packet(s, e, &center, &radius);
+    DirectionSampleP ds;
+    ds.p = sample_sphere_surface_packet(center, radius, u0, u1, &ds.n);
+    float3P d = f3p_sub(ds.p, p);
+    floatP dist2 = f3p_dot(d, d);
+    ds.wi = f3p_scale(d, rsqrt(dist2));
+    ds.dist = (floatP)(INFINITY);
+    floatP pdf = pdf_area_to_solid_angle_packet(pdf_sphere_surface_packet(radius), dist2, -f3p_dot(ds.wi, ds.n));
+    ds.pdf = dist2 > 0.0f ? pdf : (floatP)(0.0f);
     return ds;
 }
 
@@ -121,38 +132,38 @@ DirectionSample sphere_sample_surface_direction(const Scene* s, int e, float3 p,
 // root = sqrt(r^2 - |c - b wi|^2) (no cancellation of the large b^2 and
 // |c|^2), faces p with cosine root / r; the far one faces away.  0 for
 // directions that miss and from inside.
-float sphere_pdf_surface_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+floatP sphere_pdf_surface_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
 {
-    float radius = emitter_sphere_radius(s, e);
-    float3 c = emitter_sphere_center(s, e) - p;
-    float b = dot(ds->wi, c);
-    float outside = dot(c, c) - radius * radius;
-    float miss = length(c - b * ds->wi);
-    if (!(outside > 0.0f) || !(b > 0.0f) || !(miss < radius)) {
-        return 0.0f;
-    }
-    float root = sqrt((radius - miss) * (radius + miss));
-    float t = outside / (b + root);
-    return pdf_area_to_solid_angle(pdf_sphere_surface(radius), t * t, root / radius);
+    float3P center;
+    floatP radius;
+    emitter_sphere_packet(s, e, &center, &radius);
+    float3P c = f3p_sub(center, p);
+    floatP b = f3p_dot(ds->wi, c);
+    floatP outside = f3p_dot(c, c) - radius * radius;
+    float3P off = f3p_sub(c, f3p_scale(ds->wi, b));
+    floatP miss = sqrt(f3p_dot(off, off));
+    floatP root = sqrt((radius - miss) * (radius + miss));
+    floatP t = outside / (b + root);
+    floatP pdf = pdf_area_to_solid_angle_packet(pdf_sphere_surface_packet(radius), t * t, root / radius);
+    return (outside > 0.0f) & (b > 0.0f) & (miss < radius) ? pdf : (floatP)(0.0f);
 }
 
-// The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone
-// (each kind picks one of its routines so: the shape of triangle_mesh.cl's pick).
-DirectionSample sphere_sample_direction(const Scene* s, int e, float3 p, float2 u)
+// The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone.
+DirectionSampleP sphere_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
 #ifdef SPHERE_LIGHTS_BY_AREA
-    return sphere_sample_surface_direction(s, e, p, u);
+    return sphere_sample_surface_direction_packet(s, e, p, u0, u1);
 #else
-    return sphere_sample_cone_direction(s, e, p, u);
+    return sphere_sample_cone_direction_packet(s, e, p, u0, u1);
 #endif
 }
 
-float sphere_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+floatP sphere_pdf_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
 {
 #ifdef SPHERE_LIGHTS_BY_AREA
-    return sphere_pdf_surface_direction(s, e, p, ds);
+    return sphere_pdf_surface_direction_packet(s, e, p, ds);
 #else
-    return sphere_pdf_cone_direction(s, e, p, ds);
+    return sphere_pdf_cone_direction_packet(s, e, p, ds);
 #endif
 }
 #endif

@@ -182,6 +182,40 @@ float triangle_mesh_pdf_area_direction(const Scene* s, int e, float3 p, const Di
     return pdf_area_to_solid_angle(emitter_pdf_area(s, e), dot(d, d), fabs(dot(ds->wi, ds->n)));
 }
 
+#ifdef PACKET_TRAVERSAL
+// triangle_mesh_sample_area_direction on every lane (emitter_sample_area_packet).
+DirectionSampleP triangle_mesh_sample_area_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
+{
+    AreaSampleP as = emitter_sample_area_packet(s, e, u0, u1);
+    DirectionSampleP ds;
+    float3P d = f3p_sub(as.p, p);
+    floatP dist2 = f3p_dot(d, d);
+    ds.p = as.p;
+    ds.n = as.n;
+    ds.wi = f3p_scale(d, rsqrt(dist2));
+    ds.dist = sqrt(dist2);
+    floatP pdf = pdf_area_to_solid_angle_packet(as.pdf_area, dist2, -f3p_dot(ds.wi, as.n));
+    ds.pdf = dist2 > 0.0f ? pdf : (floatP)(0.0f);
+    return ds;
+}
+
+// Its density at ds->p, seen from p along ds->wi.
+floatP triangle_mesh_pdf_area_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
+{
+    floatP pdf_area;
+    if (lanes_uniform(e)) {
+        pdf_area = (floatP)(emitter_pdf_area(s, LANE_I(e, 0)));
+    } else {
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_F(pdf_area, l) = emitter_pdf_area(s, LANE_I(e, l));
+        }
+    }
+    float3P d = f3p_sub(ds->p, p);
+    floatP cos_l = f3p_dot(ds->wi, ds->n);
+    return pdf_area_to_solid_angle_packet(pdf_area, f3p_dot(d, d), cos_l < 0.0f ? -cos_l : cos_l);
+}
+#endif
+
 // The solid angle of emitter e's triangles that face p.
 float triangle_mesh_front_solid_angle(const Scene* s, int e, float3 p)
 {

@@ -37,14 +37,15 @@ class Feature:
 def _static():
     return (
         Feature("PACKET_WIDTH", "samples (pixels) per work-item, 1, 4, 8 or 16; 1 when undefined",
-                ("bvh_packet.cl", "camera.cl", "common.h", "emitters/emitter.cl", "emitters/triangle_mesh.cl",
-                 "estimators/polygonal_residual.cl", "integrator_direct.cl", "integrator_polygonal.cl", "polygon.cl",
-                 "sampler.cl"), value=True),
+                ("bsdf.cl", "bvh_packet.cl", "camera.cl", "common.h", "emitters/dispatch.cl", "emitters/emitter.cl",
+                 "emitters/sphere.cl", "emitters/triangle_mesh.cl", "estimators/polygonal_residual.cl",
+                 "integrator_polygonal.cl", "polygon.cl", "sampler.cl"), value=True),
         Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
                 ("camera.cl", "common.h"), requires=("PACKET_WIDTH",), value=True),
         Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile, the "
                 "form factors of a tile",
-                ("camera.cl", "emitters/emitter.cl", "emitters/triangle_mesh.cl", "polygon.cl", "sampling.cl")),
+                ("bsdf.cl", "camera.cl", "emitters/emitter.cl", "emitters/triangle_mesh.cl", "polygon.cl",
+                 "sampling.cl")),
         Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)",
                 ("camera.cl",)),
         Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", ("sampler.cl",), group="sampler"),
