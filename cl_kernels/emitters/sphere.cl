@@ -70,7 +70,7 @@ floatP pdf_sphere_cone_packet(float3P center, floatP radius, float3P p, float3P 
     floatP h;
     intP valid = sphere_cone_packet(center, radius, p, &axis, &h);
     float3P d = f3p_sub(dir, axis);
-    return valid & (0.5f * f3p_dot(d, d) <= h) ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
+    return (valid & (0.5f * f3p_dot(d, d) <= h)) ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
 }
 
 // A point uniform on the sphere's surface with its outward normal; pdf
@@ -145,7 +145,7 @@ floatP sphere_pdf_surface_direction_packet(const Scene* s, intP e, float3P p, co
     floatP root = sqrt((radius - miss) * (radius + miss));
     floatP t = outside / (b + root);
     floatP pdf = pdf_area_to_solid_angle_packet(pdf_sphere_surface_packet(radius), t * t, root / radius);
-    return (outside > 0.0f) & (b > 0.0f) & (miss < radius) ? pdf : (floatP)(0.0f);
+    return ((outside > 0.0f) & (b > 0.0f) & (miss < radius)) ? pdf : (floatP)(0.0f);
 }
 
 // The sphere's sampling routine: by surface area under SPHERE_LIGHTS_BY_AREA, else by its cone.
