@@ -95,30 +95,39 @@ typedef struct {
     intP material;
 } BsdfP;
 
+// The Phong terms are loaded only when a material is Phong (HAS_PHONG): the
+// polygonal estimators without BONUS read kd alone.
 BsdfP bsdf_of_packet(const Scene* s, intP shape)
 {
     BsdfP b;
     if (lanes_uniform(shape)) {
-        Bsdf one = bsdf_of(s, s->shape_material[LANE_I(shape, 0)]);
-        b.material = (intP)(s->shape_material[LANE_I(shape, 0)]);
-        b.kd = f3p_splat(one.kd);
+        int m = s->shape_material[LANE_I(shape, 0)];
+        b.material = (intP)(m);
+        b.kd = f3p_splat(s->materials[3 * m].xyz);
+#ifdef HAS_PHONG
+        Bsdf one = bsdf_of(s, m);
         b.ks = f3p_splat(one.ks);
         b.exponent = (floatP)(one.exponent);
         b.spec_weight = (floatP)(one.spec_weight);
-        b.phong = (intP)(one.phong ? -1 : 0);
-    } else {
-        for (int l = 0; l < PACKET_WIDTH; ++l) {
-            int m = s->shape_material[LANE_I(shape, l)];
-            Bsdf one = bsdf_of(s, m);
-            LANE_I(b.material, l) = m;
-            f3p_set_lane(&b.kd, l, one.kd);
-            f3p_set_lane(&b.ks, l, one.ks);
-            LANE_F(b.exponent, l) = one.exponent;
-            LANE_F(b.spec_weight, l) = one.spec_weight;
-            LANE_I(b.phong, l) = one.phong ? -1 : 0;
-        }
+        b.phong = (intP)(one.phong ? -1 : 0) != 0;
+#endif
+        return b;
     }
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        int m = s->shape_material[LANE_I(shape, l)];
+        LANE_I(b.material, l) = m;
+        f3p_set_lane(&b.kd, l, s->materials[3 * m].xyz);
+#ifdef HAS_PHONG
+        Bsdf one = bsdf_of(s, m);
+        f3p_set_lane(&b.ks, l, one.ks);
+        LANE_F(b.exponent, l) = one.exponent;
+        LANE_F(b.spec_weight, l) = one.spec_weight;
+        LANE_I(b.phong, l) = one.phong ? -1 : 0;
+#endif
+    }
+#ifdef HAS_PHONG
     b.phong = b.phong != 0;        // a mask in this width's representation
+#endif
     return b;
 }
 

@@ -9,9 +9,11 @@
 #include_if HAS_MESH_EMITTERS "triangle_mesh.cl"
 
 // Emitter e per lane.  Where the lanes' emitters are of both kinds, both
-// routines run on every lane (each kind's records are valid for any
-// emitter) and each lane keeps its own kind's.  Mesh lights go by area (the
-// direct integrator's only mesh routine).
+// routines run on every lane and each lane keeps its own kind's; each
+// routine sees, on the other kind's lanes, the emitter of one of its own
+// lanes (of_kind), so that it never bisects a sphere's 500 triangles and
+// its lanes are more often uniform.  Mesh lights go by area (the direct
+// integrator's only mesh routine).
 intP emitter_is_sphere_packet(const Scene* s, intP e)
 {
     intP sphere;
@@ -21,6 +23,17 @@ intP emitter_is_sphere_packet(const Scene* s, intP e)
     return sphere != 0;
 }
 
+// e on the lanes of `kind`, elsewhere the emitter of the first lane of `kind`
+// (a mask with a lane set).
+intP of_kind(intP e, intP kind)
+{
+    int first = 0;
+    while (LANE_I(kind, first) == 0) {
+        ++first;
+    }
+    return kind ? e : (intP)(LANE_I(e, first));
+}
+
 DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
 #if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
@@ -28,11 +41,12 @@ DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P
     if (!any_lane(sphere)) {
         return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
     }
-    DirectionSampleP by_sphere = sphere_sample_direction_packet(s, e, p, u0, u1);
-    if (!any_lane(sphere == 0)) {
-        return by_sphere;
+    intP mesh = sphere == 0;
+    if (!any_lane(mesh)) {
+        return sphere_sample_direction_packet(s, e, p, u0, u1);
     }
-    return direction_sample_select(sphere, by_sphere, triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1));
+    return direction_sample_select(sphere, sphere_sample_direction_packet(s, of_kind(e, sphere), p, u0, u1),
+                                   triangle_mesh_sample_area_direction_packet(s, of_kind(e, mesh), p, u0, u1));
 #elif defined(HAS_SPHERE_EMITTERS)
     return sphere_sample_direction_packet(s, e, p, u0, u1);
 #else
@@ -47,11 +61,12 @@ floatP emitter_pdf_direction_packet(const Scene* s, intP e, float3P p, const Dir
     if (!any_lane(sphere)) {
         return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
     }
-    floatP by_sphere = sphere_pdf_direction_packet(s, e, p, ds);
-    if (!any_lane(sphere == 0)) {
-        return by_sphere;
+    intP mesh = sphere == 0;
+    if (!any_lane(mesh)) {
+        return sphere_pdf_direction_packet(s, e, p, ds);
     }
-    return sphere ? by_sphere : triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+    return sphere ? sphere_pdf_direction_packet(s, of_kind(e, sphere), p, ds)
+                  : triangle_mesh_pdf_area_direction_packet(s, of_kind(e, mesh), p, ds);
 #elif defined(HAS_SPHERE_EMITTERS)
     return sphere_pdf_direction_packet(s, e, p, ds);
 #else
