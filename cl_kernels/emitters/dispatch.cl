@@ -16,6 +16,9 @@
 // integrator's only mesh routine).
 intP emitter_is_sphere_packet(const Scene* s, intP e)
 {
+    if (lanes_uniform(e)) {
+        return (intP)(emitter_is_sphere(s, LANE_I(e, 0)) ? -1 : 0) != 0;
+    }
     intP sphere;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         LANE_I(sphere, l) = emitter_is_sphere(s, LANE_I(e, l)) ? -1 : 0;
