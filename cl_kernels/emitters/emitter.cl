@@ -152,6 +152,5 @@ floatP pdf_area_to_solid_angle_packet(floatP pdf_area, floatP dist2, floatP cos_
 {
     return cos_l > 0.0f ? pdf_area * dist2 / cos_l : (floatP)(0.0f);
 }
-
 #endif
 #endif
