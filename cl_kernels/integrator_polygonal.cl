@@ -5,11 +5,11 @@
 // the real-time residual kernel (estimators/polygonal_residual.cl,
 // RESIDUAL_PASS) takes the same light sample sums.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
-// camera and shadow rays, the diffuse shading and the estimators are packet
-// arithmetic, and so is the closed form G of large planar lights above the
-// horizon and the Phong lobe's moments of unclipped triangles; per-lane
-// scalar code remains for the rest of G, the Phong lobe's f cos (BONUS) and
-// the spherical-triangle sampling (LIGHT_SOLID_ANGLE).
+// camera and shadow rays, the shading (with BONUS the Phong lobe's f cos
+// too), the closed form G (polygon.cl, polygon_phong.cl) and the estimators
+// are packet arithmetic; per-lane scalar code remains for small triangles
+// across the horizon, the Phong moments of small triangles and of exponents
+// above 64, and the spherical-triangle sampling (LIGHT_SOLID_ANGLE).
 
 #include "camera.cl"
 #include_if NEED_LIGHT_SAMPLES "sampling.cl"
@@ -21,64 +21,11 @@
 #error "glossyAnalytic = ltc renders one pixel per work-item"
 #endif
 
-// The material of each lane: the diffuse albedo as a packet, the material
-// index for the scalar lobes.
-typedef struct {
-    float3P kd;
-    intP material;
-} BsdfP;
-
-BsdfP bsdf_of_packet(const Scene* s, intP shape)
-{
-    BsdfP b;
-    if (lanes_uniform(shape)) {
-        int m = s->shape_material[LANE_I(shape, 0)];
-        b.material = (intP)(m);
-        b.kd = f3p_splat(s->materials[3 * m].xyz);
-        return b;
-    }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int m = s->shape_material[LANE_I(shape, l)];
-        LANE_I(b.material, l) = m;
-        f3p_set_lane(&b.kd, l, s->materials[3 * m].xyz);
-    }
-    return b;
-}
-
-#if defined(BONUS) && !defined(GLOSSY_LTC) && defined(NEED_ANALYTIC)
-// The Phong lobe of each lane's material (bsdf_of): Ks, the exponent, and
-// whether it has one.
-void phong_lobes_of_packet(const Scene* s, const BsdfP* b, float3P* ks, floatP* exponent, intP* phong)
-{
-    if (lanes_uniform(b->material)) {
-        int m = LANE_I(b->material, 0);
-        float4 m1 = s->materials[3 * m + 1];
-        *ks = f3p_splat(m1.xyz);
-        *exponent = (floatP)(m1.w);
-        *phong = (intP)(s->materials[3 * m].w > 0.5f ? -1 : 0) != 0;
-        return;
-    }
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        int m = LANE_I(b->material, l);
-        float4 m1 = s->materials[3 * m + 1];
-        f3p_set_lane(ks, l, m1.xyz);
-        LANE_F(*exponent, l) = m1.w;
-        LANE_I(*phong, l) = s->materials[3 * m].w > 0.5f ? -1 : 0;
-    }
-    *phong = *phong != 0;   // a mask in this width's representation
-}
-#endif
-
 // f cos of each lane (polygonal_shading of polygonal_lights.cl).
 float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, float3P wi)
 {
-#ifdef BONUS
-    float3P f;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        Bsdf one = bsdf_of(s, LANE_I(b->material, l));
-        f3p_set_lane(&f, l, polygonal_shading(&one, f3p_lane(sh->n, l), f3p_lane(wo, l), f3p_lane(wi, l)));
-    }
-    return f;
+#if defined(BONUS) && !defined(GLOSSY_LTC)
+    return bsdf_eval_cos_packet(b, sh->n, wo, wi);
 #else
     floatP cos_i = f3p_dot(sh->n, wi);
     return f3p_scale(b->kd, M_1_PI_F * (cos_i > 0.0f ? cos_i : 0.0f));
@@ -92,13 +39,7 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
-#ifndef BONUS
-    for (int e = 0; e < s->num_emitters; ++e) {
-        int first = emitter_first_tri(s, e);
-        floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);
-        G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), f3p_scale(b->kd, form_factor)));
-    }
-#elif defined(GLOSSY_LTC)
+#if defined(BONUS) && defined(GLOSSY_LTC)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(shaded, l) != 0) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
@@ -106,21 +47,23 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
         }
     }
+#elif !defined(BONUS)
+    for (int e = 0; e < s->num_emitters; ++e) {
+        int first = emitter_first_tri(s, e);
+        floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);
+        G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), f3p_scale(b->kd, form_factor)));
+    }
 #else
     // polygonal_analytic's steps on packets: the lobe's moments by
     // triangle_phong_moment_packet, the lanes of one exponent at a time.
-    float3P ks;
-    floatP exponent;
-    intP phong;
-    phong_lobes_of_packet(s, b, &ks, &exponent, &phong);
-    intP exponent_int = CONVERT_INTP(exponent);
+    intP exponent_int = CONVERT_INTP(b->exponent);
     float3P wr = f3p_sub(f3p_scale(sh->n, 2.0f * f3p_dot(sh->n, wo)), wo);   // reflect_about
     for (int e = 0; e < s->num_emitters; ++e) {
         int first = emitter_first_tri(s, e);
         int count = emitter_tri_count(s, e);
         floatP form_factor = emitter_form_factor_packet(s, first, count, sh->p, sh->n, shaded);
         floatP moment = 0.0f;
-        intP pending = shaded & phong;
+        intP pending = shaded & b->phong;
         while (any_lane(pending)) {
             int k = 0;
             for (int l = PACKET_WIDTH - 1; l >= 0; --l) {
@@ -144,8 +87,8 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             }
             pending &= ~group;
         }
-        floatP lobe = (exponent + 2.0f) * INV_TWO_PI_F * moment;
-        float3P value = f3p_add(f3p_scale(b->kd, form_factor), f3p_scale(ks, lobe));
+        floatP lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;
+        float3P value = f3p_add(f3p_scale(b->kd, form_factor), f3p_scale(b->ks, lobe));
         G = f3p_add(G, f3p_mul(f3p_splat(emitter_radiance(s, e)), value));
     }
 #endif

@@ -1,28 +1,78 @@
-// The emitter interface over the kinds a scene has: the host defines
-// HAS_SPHERE_EMITTERS and HAS_MESH_EMITTERS for the kinds present
-// (integrators/direct.py), and only their files are compiled in.  A new kind
-// adds its file, its define and its arm below.
+// The emitter interface over the kinds a scene has, on every lane of a
+// packet (the direct integrator's): the host defines HAS_SPHERE_EMITTERS and
+// HAS_MESH_EMITTERS for the kinds present (integrators/direct.py), and only
+// their files are compiled in.  A new kind adds its file, its define and its
+// arm below.
 
 #include "emitter.cl"
 #include_if HAS_SPHERE_EMITTERS "sphere.cl"
 #include_if HAS_MESH_EMITTERS "triangle_mesh.cl"
 
-#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-#define EMITTER_KIND(s, e, sphere, mesh) (emitter_is_sphere(s, e) ? (sphere) : (mesh))
-#elif defined(HAS_SPHERE_EMITTERS)
-#define EMITTER_KIND(s, e, sphere, mesh) (sphere)
-#else
-#define EMITTER_KIND(s, e, sphere, mesh) (mesh)
-#endif
-
-// A direction from p towards emitter e by the kind's sampling routine.
-DirectionSample emitter_sample_direction(const Scene* s, int e, float3 p, float2 u)
+// Emitter e per lane.  Where the lanes' emitters are of both kinds, both
+// routines run on every lane and each lane keeps its own kind's; each
+// routine sees, on the other kind's lanes, the emitter of one of its own
+// lanes (of_kind), so that it never bisects a sphere's 500 triangles and
+// its lanes are more often uniform.  Mesh lights go by area (the direct
+// integrator's only mesh routine).
+intP emitter_is_sphere_packet(const Scene* s, intP e)
 {
-    return EMITTER_KIND(s, e, sphere_sample_direction(s, e, p, u), triangle_mesh_sample_direction(s, e, p, u));
+    if (lanes_uniform(e)) {
+        return (intP)(emitter_is_sphere(s, LANE_I(e, 0)) ? -1 : 0) != 0;
+    }
+    intP sphere;
+    for (int l = 0; l < PACKET_WIDTH; ++l) {
+        LANE_I(sphere, l) = emitter_is_sphere(s, LANE_I(e, l)) ? -1 : 0;
+    }
+    return sphere != 0;
 }
 
-// Its density at ds (a point of emitter e seen from p).
-float emitter_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
+// e on the lanes of `kind`, elsewhere the emitter of the first lane of `kind`
+// (a mask with a lane set).
+intP of_kind(intP e, intP kind)
 {
-    return EMITTER_KIND(s, e, sphere_pdf_direction(s, e, p, ds), triangle_mesh_pdf_direction(s, e, p, ds));
+    int first = 0;
+    while (LANE_I(kind, first) == 0) {
+        ++first;
+    }
+    return kind ? e : (intP)(LANE_I(e, first));
+}
+
+DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
+{
+#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
+    intP sphere = emitter_is_sphere_packet(s, e);
+    if (!any_lane(sphere)) {
+        return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
+    }
+    intP mesh = sphere == 0;
+    if (!any_lane(mesh)) {
+        return sphere_sample_direction_packet(s, e, p, u0, u1);
+    }
+    return direction_sample_select(sphere, sphere_sample_direction_packet(s, of_kind(e, sphere), p, u0, u1),
+                                   triangle_mesh_sample_area_direction_packet(s, of_kind(e, mesh), p, u0, u1));
+#elif defined(HAS_SPHERE_EMITTERS)
+    return sphere_sample_direction_packet(s, e, p, u0, u1);
+#else
+    return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
+#endif
+}
+
+floatP emitter_pdf_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
+{
+#if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
+    intP sphere = emitter_is_sphere_packet(s, e);
+    if (!any_lane(sphere)) {
+        return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+    }
+    intP mesh = sphere == 0;
+    if (!any_lane(mesh)) {
+        return sphere_pdf_direction_packet(s, e, p, ds);
+    }
+    return sphere ? sphere_pdf_direction_packet(s, of_kind(e, sphere), p, ds)
+                  : triangle_mesh_pdf_area_direction_packet(s, of_kind(e, mesh), p, ds);
+#elif defined(HAS_SPHERE_EMITTERS)
+    return sphere_pdf_direction_packet(s, e, p, ds);
+#else
+    return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
+#endif
 }
