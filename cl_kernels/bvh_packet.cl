@@ -60,6 +60,16 @@ float3P f3p_normalize(float3P a)
     return f3p_scale(a, rsqrt(f3p_dot(a, a)));
 }
 
+floatP f3p_length(float3P a)
+{
+    return sqrt(f3p_dot(a, a));
+}
+
+float3P f3p_divide(float3P a, floatP d)
+{
+    return f3p(a.x / d, a.y / d, a.z / d);
+}
+
 float3P f3p_select(intP mask, float3P a, float3P b)
 {
     return f3p(mask ? a.x : b.x, mask ? a.y : b.y, mask ? a.z : b.z);

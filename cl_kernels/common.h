@@ -144,6 +144,17 @@ bool any_lane(intP mask)
     return lanes_or(mask) != 0;
 }
 
+// v of the first lane of `lanes` (a non-empty mask): the loops that take
+// the lanes of one value (an emitter, an exponent) at a time.
+int first_lane_value(intP lanes, intP v)
+{
+    int value = 0;
+    for (int l = PACKET_WIDTH - 1; l >= 0; --l) {
+        value = LANE_I(lanes, l) != 0 ? LANE_I(v, l) : value;
+    }
+    return value;
+}
+
 // Whether every lane of v holds the same value (then it is lane 0's).
 bool lanes_uniform(intP v)
 {

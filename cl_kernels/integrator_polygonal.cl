@@ -6,10 +6,11 @@
 // RESIDUAL_PASS) takes the same light sample sums.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
 // camera and shadow rays, the shading (with BONUS the Phong lobe's f cos
-// too), the closed form G (polygon.cl, polygon_phong.cl) and the estimators
+// too), the closed form G (polygon.cl, polygon_phong.cl), the light samples
+// (by area, or by solid angle under LIGHT_SOLID_ANGLE) and the estimators
 // are packet arithmetic; per-lane scalar code remains for small triangles
-// across the horizon, the Phong moments of small triangles and of exponents
-// above 64, and the spherical-triangle sampling (LIGHT_SOLID_ANGLE).
+// across the horizon and the Phong moments of small triangles and of
+// exponents above 64.
 
 #include "camera.cl"
 #include_if NEED_LIGHT_SAMPLES "sampling.cl"
@@ -65,10 +66,7 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
         floatP moment = 0.0f;
         intP pending = shaded & b->phong;
         while (any_lane(pending)) {
-            int k = 0;
-            for (int l = PACKET_WIDTH - 1; l >= 0; --l) {
-                k = LANE_I(pending, l) != 0 ? LANE_I(exponent_int, l) : k;
-            }
+            int k = first_lane_value(pending, exponent_int);
             intP group = pending & (exponent_int == k);
             for (int t = first; t < first + count; ++t) {
                 LightTriangle tri = light_triangle(s, t);
@@ -126,14 +124,10 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
         }
     }
 #ifdef LIGHT_SOLID_ANGLE
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        DirectionSample ds = LANE_I(shaded, l) != 0
-            ? triangle_mesh_sample_solid_angle(s, LANE_I(e, l), f3p_lane(sh->p, l), (float2)(LANE_F(u0, l), LANE_F(u1, l)))
-            : direction_sample_none();
-        f3p_set_lane(&ls.p, l, ds.p);
-        f3p_set_lane(&n_light, l, (float3)(0.0f));
-        LANE_F(inv_pdf, l) = ds.pdf > 0.0f ? 1.0f / ds.pdf : 0.0f;
-    }
+    DirectionSampleP ds = triangle_mesh_sample_solid_angle_packet(s, e, sh->p, u0, u1);
+    ls.p = ds.p;
+    n_light = ds.n;
+    inv_pdf = (shaded & (ds.pdf > 0.0f)) ? 1.0f / ds.pdf : (floatP)(0.0f);
 #else
     AreaSampleP as = emitter_sample_area_packet(s, e, u0, u1);
     ls.p = as.p;

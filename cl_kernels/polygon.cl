@@ -102,16 +102,6 @@ float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3
 }
 
 #ifdef PACKET_TRAVERSAL
-floatP f3p_length(float3P a)
-{
-    return sqrt(f3p_dot(a, a));
-}
-
-float3P f3p_divide(float3P a, floatP d)
-{
-    return f3p(a.x / d, a.y / d, a.z / d);
-}
-
 // The packet forms of difference_of_products, polygon_cross, two_sum,
 // polygon_triangle, polygon_plane_term and polygon_edge_term (for an edge's
 // angle, y = |c| >= 0), their steps lane by lane.

@@ -4,6 +4,9 @@
 #include "common.h"
 #include_if PACKET_TRAVERSAL "bvh_packet.cl"
 #include_if PACKET_TRAVERSAL "exp_log.cl"
+// atan2 in plain arithmetic on packets (shared/atan2_forms.h says why).
+#define ATAN_REAL floatP
+#include_if PACKET_TRAVERSAL "shared/atan2_forms.h"
 
 // Uniform point on a triangle: barycentrics (b1, b2) of vertices 1 and 2.
 // The square-root warp of Turk 1990; pdf 1 / area.
@@ -331,5 +334,133 @@ float3P sample_power_cosine_packet(floatP u0, floatP u1, floatP exponent)
 floatP pdf_power_cosine_packet(floatP h, floatP exponent)
 {
     return (exponent + 1.0f) * INV_TWO_PI_F * power_cosine_h_packet(h, exponent);
+}
+
+// ---------------------------------------------------------------- spherical triangles on packets
+// spherical_triangle, sample_spherical_triangle and
+// sample_triangle_from_point on every lane: the same steps, asin as an atan2
+// in plain arithmetic (the argument stays below 0.71, where
+// sqrt((1 - x)(1 + x)) keeps its digits) and the selects of a lane's vertex
+// instead of array indices.
+
+floatP asin_packet(floatP x)
+{
+    return polygon_atan2_upper(x, sqrt((1.0f - x) * (1.0f + x)));
+}
+
+floatP angle_between_units_packet(float3P v1, float3P v2)
+{
+    floatP half_sum = 0.5f * f3p_length(f3p_add(v1, v2));
+    floatP half_diff = 0.5f * f3p_length(f3p_sub(v2, v1));
+    floatP obtuse = M_PI_F - 2.0f * asin_packet(half_sum < 1.0f ? half_sum : (floatP)(1.0f));
+    floatP acute = 2.0f * asin_packet(half_diff < 1.0f ? half_diff : (floatP)(1.0f));
+    return f3p_dot(v1, v2) < 0.0f ? obtuse : acute;
+}
+
+typedef struct {
+    float3P dir[3];
+    float3P normal[3];
+    floatP angle[3];
+    floatP solid_angle;
+} SphericalTriangleP;
+
+SphericalTriangleP spherical_triangle_packet(float3P a0, float3P e0, float3P e1)
+{
+    SphericalTriangleP st;
+    float3P v[3] = {a0, f3p_add(a0, e0), f3p_add(f3p_add(a0, e0), e1)};
+    float3P e[3] = {e0, e1, f3p_scale(f3p_add(e0, e1), -1.0f)};
+    floatP len[3];
+    for (int i = 0; i < 3; ++i) {
+        len[i] = f3p_length(v[i]);
+        st.dir[i] = f3p_divide(v[i], len[i]);
+        st.normal[i] = f3p_normalize(f3p_cross(v[i], e[i]));
+    }
+    for (int i = 0; i < 3; ++i) {
+        st.angle[i] = angle_between_units_packet(st.normal[i], f3p_scale(st.normal[(i + 2) % 3], -1.0f));
+    }
+    floatP triple = f3p_dot(a0, f3p_cross(e0, e1));
+    floatP num = (triple < 0.0f ? -triple : triple) / (len[0] * len[1] * len[2]);
+    floatP den = 1.0f + f3p_dot(st.dir[0], st.dir[1]) + f3p_dot(st.dir[1], st.dir[2]) + f3p_dot(st.dir[2], st.dir[0]);
+    floatP by_atan = 2.0f * polygon_atan2_upper(num, den);
+    floatP by_excess = st.angle[0] + st.angle[1] + st.angle[2] - M_PI_F;
+    st.solid_angle = by_atan > SOLID_ANGLE_BY_EXCESS_ABOVE ? by_excess : by_atan;
+    return st;
+}
+
+float3P sample_spherical_triangle_packet(const SphericalTriangleP* st, floatP u0, floatP u1)
+{
+    // The vertex whose angle is nearest a right angle, then its neighbours.
+    floatP sin_angle[3];
+    for (int i = 0; i < 3; ++i) {
+        sin_angle[i] = sin(st->angle[i]);
+    }
+    intP k1 = sin_angle[1] > sin_angle[0];
+    floatP best = k1 ? sin_angle[1] : sin_angle[0];
+    intP k2 = sin_angle[2] > best;
+    // Vertex k, next = k + 1 and prev = k + 2 (mod 3) of each lane.
+    float3P a = f3p_select(k2, st->dir[2], f3p_select(k1, st->dir[1], st->dir[0]));
+    float3P next = f3p_select(k2, st->dir[0], f3p_select(k1, st->dir[2], st->dir[1]));
+    float3P prev = f3p_select(k2, st->dir[1], f3p_select(k1, st->dir[0], st->dir[2]));
+    float3P normal_k = f3p_select(k2, st->normal[2], f3p_select(k1, st->normal[1], st->normal[0]));
+    float3P normal_prev = f3p_select(k2, st->normal[1], f3p_select(k1, st->normal[0], st->normal[2]));
+    floatP alpha = k2 ? st->angle[2] : (k1 ? st->angle[1] : st->angle[0]);
+    intP next_is_b = f3p_dot(a, next) >= f3p_dot(a, prev);
+    float3P b = f3p_select(next_is_b, next, prev);
+    float3P t_ac = f3p_normalize(f3p_select(next_is_b, f3p_cross(a, normal_prev), f3p_cross(normal_k, a)));
+    floatP cos_alpha = cos(alpha), sin_alpha = sin(alpha);
+    floatP phi = (M_PI_F - alpha) + u0 * st->solid_angle;
+    floatP sin_phi = sin(phi), cos_phi = cos(phi);
+    floatP k_1 = cos_phi + cos_alpha;
+    floatP k_2 = sin_phi - sin_alpha * f3p_dot(a, b);
+    floatP cos_bp = (k_2 + (k_2 * cos_phi - k_1 * sin_phi) * cos_alpha) / ((k_2 * sin_phi + k_1 * cos_phi) * sin_alpha);
+    cos_bp = cos_bp < -1.0f ? (floatP)(-1.0f) : (cos_bp > 1.0f ? (floatP)(1.0f) : cos_bp);
+    floatP sin_bp2 = 1.0f - cos_bp * cos_bp;
+    floatP sin_bp = sqrt(sin_bp2 > 0.0f ? sin_bp2 : (floatP)(0.0f));
+    float3P c_p = f3p_add(f3p_scale(a, cos_bp), f3p_scale(t_ac, sin_bp));
+    float3P d_cb = f3p_sub(c_p, b);
+    floatP one_minus = u1 * (0.5f * f3p_dot(d_cb, d_cb));
+    floatP sin_t2 = one_minus * (2.0f - one_minus);
+    floatP sin_t = sqrt(sin_t2 > 0.0f ? sin_t2 : (floatP)(0.0f));
+    float3P perp = f3p_sub(c_p, f3p_scale(b, f3p_dot(c_p, b)));
+    floatP perp_len = f3p_length(perp);
+    float3P dir = f3p_add(f3p_scale(b, 1.0f - one_minus),
+                          f3p_scale(perp, perp_len > 0.0f ? sin_t / perp_len : (floatP)(0.0f)));
+    return f3p_normalize(dir);
+}
+
+// sample_triangle_from_point on every lane of `active`; returns the lanes
+// whose sample is valid.
+intP sample_triangle_from_point_packet(float3P p, float3P v0, float3P e0, float3P e1, float3P n, floatP omega,
+                                       floatP u0, floatP u1, intP active, float3P* point, floatP* pdf_sa)
+{
+    float3P a0 = f3p_sub(v0, p);
+    intP spherical = active & (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE);
+    intP by_area = active & ~spherical;
+    intP valid = (intP)(0);
+    *point = p;
+    *pdf_sa = 0.0f;
+    if (any_lane(spherical)) {
+        SphericalTriangleP st = spherical_triangle_packet(a0, e0, e1);
+        float3P dir = sample_spherical_triangle_packet(&st, u0, u1);
+        floatP along = f3p_dot(dir, n);
+        intP ok = spherical & (along < 0.0f);
+        *point = f3p_select(ok, f3p_add(p, f3p_scale(dir, f3p_dot(a0, n) / along)), *point);
+        *pdf_sa = ok ? 1.0f / omega : *pdf_sa;
+        valid |= ok;
+    }
+    if (any_lane(by_area)) {
+        // sample_triangle_barycentrics
+        floatP r = sqrt(u0);
+        floatP b1 = r * (1.0f - u1), b2 = r * u1;
+        float3P x = f3p_add(f3p_add(v0, f3p_scale(e0, b1 + b2)), f3p_scale(e1, b2));
+        float3P d = f3p_sub(x, p);
+        floatP dist2 = f3p_dot(d, d);
+        floatP cos_l = -f3p_dot(d, n) * rsqrt(dist2);
+        intP ok = by_area & (cos_l > 0.0f);
+        *point = f3p_select(ok, x, *point);
+        *pdf_sa = ok ? dist2 / (cos_l * 0.5f * f3p_length(f3p_cross(e0, e1))) : *pdf_sa;
+        valid |= ok;
+    }
+    return valid;
 }
 #endif

@@ -842,6 +842,9 @@ EMITTER_PAIRS = [
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 0, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.1, 3.2, 0.1)),  # inside the lamp
+    ("triangle_mesh_sample_solid_angle_packet", "triangle_mesh_pdf_solid_angle_packet", "mesh", 0, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_solid_angle_packet", "triangle_mesh_pdf_solid_angle_packet", "mesh", 1, (0.5, 0.0, 0.5)),
+    ("triangle_mesh_sample_solid_angle_packet", "triangle_mesh_pdf_solid_angle_packet", "mesh", 1, (0.1, 3.2, 0.1)),
 ]
 
 # A pair that does not belong together must fail the same harness: the

@@ -289,6 +289,115 @@ float triangle_mesh_pdf_solid_angle(const Scene* s, int e, float3 p, const Direc
     return total > 0.0f ? 1.0f / total : 0.0f;
 }
 
+#ifdef PACKET_TRAVERSAL
+// The solid angle of emitter e's triangles that face p, on every lane of `active`.
+floatP triangle_mesh_front_solid_angle_packet(const Scene* s, int e, float3P p, intP active)
+{
+    int first = emitter_first_tri(s, e);
+    floatP total = 0.0f;
+    for (int t = first; t < first + emitter_tri_count(s, e); ++t) {
+        float3P a0 = f3p_sub(f3p_splat(s->emitter_tris[4 * t].xyz), p);
+        intP front = f3p_dot(a0, f3p_splat(s->emitter_tris[4 * t + 3].xyz)) < 0.0f;
+        if (any_lane(front & active)) {
+            SphericalTriangleP st = spherical_triangle_packet(a0, f3p_splat(s->emitter_tris[4 * t + 1].xyz),
+                                                              f3p_splat(s->emitter_tris[4 * t + 2].xyz));
+            total = front ? total + st.solid_angle : total;
+        }
+    }
+    return total;
+}
+
+// triangle_mesh_sample_solid_angle on the lanes of `active`, all of which
+// aim at emitter e: the front-facing triangles' solid angles as packets
+// (the total, then the pick), the spherical-triangle sample by
+// sample_triangle_from_point_packet.
+DirectionSampleP triangle_mesh_sample_solid_angle_one(const Scene* s, int e, float3P p, floatP u0, floatP u1,
+                                                      intP active)
+{
+    DirectionSampleP ds;
+    ds.p = ds.n = ds.wi = f3p_splat((float3)(0.0f));
+    ds.dist = ds.pdf = (floatP)(0.0f);
+    int first = emitter_first_tri(s, e);
+    int count = emitter_tri_count(s, e);
+    floatP total = triangle_mesh_front_solid_angle_packet(s, e, p, active);
+    active &= total > 0.0f;
+    if (!any_lane(active)) {
+        return ds;
+    }
+    // The pick: the first front triangle whose cumulative solid angle passes
+    // u0 total (or the last triangle), as the scalar loop.
+    floatP target = u0 * total;
+    floatP below = 0.0f, omega = 0.0f;
+    intP chosen = (intP)(0);
+    float3P v0, e0, e1, n_light;
+    v0 = e0 = e1 = n_light = f3p_splat((float3)(0.0f));
+    for (int t = first; t < first + count && any_lane(active & ~chosen); ++t) {
+        float3 tv0 = s->emitter_tris[4 * t].xyz;
+        float3P a0 = f3p_sub(f3p_splat(tv0), p);
+        intP front = active & ~chosen & (f3p_dot(a0, f3p_splat(s->emitter_tris[4 * t + 3].xyz)) < 0.0f);
+        if (!any_lane(front)) {
+            continue;
+        }
+        SphericalTriangleP st = spherical_triangle_packet(a0, f3p_splat(s->emitter_tris[4 * t + 1].xyz),
+                                                          f3p_splat(s->emitter_tris[4 * t + 2].xyz));
+        intP pick = front & ((target < below + st.solid_angle) | (intP)(t == first + count - 1 ? -1 : 0));
+        omega = pick ? st.solid_angle : omega;
+        below = (front & ~pick) ? below + st.solid_angle : below;
+        v0 = f3p_select(pick, f3p_splat(tv0), v0);
+        e0 = f3p_select(pick, f3p_splat(s->emitter_tris[4 * t + 1].xyz), e0);
+        e1 = f3p_select(pick, f3p_splat(s->emitter_tris[4 * t + 2].xyz), e1);
+        n_light = f3p_select(pick, f3p_splat(s->emitter_tris[4 * t + 3].xyz), n_light);
+        chosen |= pick;
+    }
+    active &= chosen & (omega > 0.0f);
+    float3P point;
+    floatP pdf_sa;
+    intP valid = sample_triangle_from_point_packet(p, v0, e0, e1, n_light, omega,
+                                                   remap_to_unit_packet(target, below, below + omega), u1, active,
+                                                   &point, &pdf_sa);
+    float3P d = f3p_sub(point, p);
+    floatP dist2 = f3p_dot(d, d);
+    ds.p = point;
+    ds.n = n_light;
+    ds.wi = f3p_scale(d, rsqrt(dist2));
+    ds.dist = sqrt(dist2);
+    ds.pdf = valid ? pdf_sa * (omega / total) : (floatP)(0.0f);
+    return ds;
+}
+
+// triangle_mesh_sample_solid_angle on every lane (each lane's emitter e).
+DirectionSampleP triangle_mesh_sample_solid_angle_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
+{
+    DirectionSampleP ds;
+    ds.p = ds.n = ds.wi = f3p_splat((float3)(0.0f));
+    ds.dist = ds.pdf = (floatP)(0.0f);
+    intP pending = (intP)(-1) != 0;
+    while (any_lane(pending)) {
+        int emitter = first_lane_value(pending, e);
+        intP group = pending & (e == emitter);
+        ds = direction_sample_select(group, triangle_mesh_sample_solid_angle_one(s, emitter, p, u0, u1, group), ds);
+        pending &= ~group;
+    }
+    return ds;
+}
+
+// Its density on every lane: 1 / the front-facing solid angle
+// (triangle_mesh_pdf_solid_angle).
+floatP triangle_mesh_pdf_solid_angle_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
+{
+    floatP pdf = 0.0f;
+    intP pending = (intP)(-1) != 0;
+    while (any_lane(pending)) {
+        int emitter = first_lane_value(pending, e);
+        intP group = pending & (e == emitter);
+        floatP total = triangle_mesh_front_solid_angle_packet(s, emitter, p, group);
+        pdf = (group & (total > 0.0f)) ? 1.0f / total : pdf;
+        pending &= ~group;
+    }
+    return pdf;
+}
+#endif
+
 // The mesh's sampling routine: by solid angle under LIGHT_SOLID_ANGLE, else by area
 // (each kind picks one of its routines so: the shape of sphere.cl's pick).
 DirectionSample triangle_mesh_sample_direction(const Scene* s, int e, float3 p, float2 u)
