@@ -48,33 +48,6 @@ __kernel void t_sobol_points(uint seed, __global float4* out)
 
 LANE_HELPERS = r"""
 // The lanes of work-item i of a packet kernel: items PACKET_WIDTH i + l.
-floatP lanes_x(__global const float4* v, int base)
-{
-    floatP r;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_F(r, l) = v[base + l].x;
-    }
-    return r;
-}
-
-floatP lanes_y(__global const float4* v, int base)
-{
-    floatP r;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_F(r, l) = v[base + l].y;
-    }
-    return r;
-}
-
-floatP lanes_z(__global const float4* v, int base)
-{
-    floatP r;
-    for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_F(r, l) = v[base + l].z;
-    }
-    return r;
-}
-
 float3P lanes_xyz(__global const float4* v, int base)
 {
     float3P r;
@@ -82,6 +55,21 @@ float3P lanes_xyz(__global const float4* v, int base)
         f3p_set_lane(&r, l, v[base + l].xyz);
     }
     return r;
+}
+
+floatP lanes_x(__global const float4* v, int base)
+{
+    return lanes_xyz(v, base).x;
+}
+
+floatP lanes_y(__global const float4* v, int base)
+{
+    return lanes_xyz(v, base).y;
+}
+
+floatP lanes_z(__global const float4* v, int base)
+{
+    return lanes_xyz(v, base).z;
 }
 
 // out[rows (base + l) + row] = (v, w) of lane l
