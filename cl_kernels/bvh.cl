@@ -106,26 +106,41 @@ __global const TrianglePack* bvh_packs(const Scene* s)
     return (__global const TrianglePack*)(s->bvh_nodes + 2 + 16 * node_count);
 }
 
-float8 axis_of(uint k, float8 x, float8 y, float8 z)
+// The least lane and the or of all lanes, by halving (a loop over the lanes
+// would branch on each).
+float min_of_lanes8(float8 v)
 {
-    return k == 0u ? x : (k == 1u ? y : z);
+    float4 v4 = v.lo < v.hi ? v.lo : v.hi;
+    float2 v2 = v4.lo < v4.hi ? v4.lo : v4.hi;
+    return v2.x < v2.y ? v2.x : v2.y;
+}
+
+int or_of_lanes8(int8 v)
+{
+    int4 v4 = v.lo | v.hi;
+    int2 v2 = v4.lo | v4.hi;
+    return v2.x | v2.y;
 }
 
 // Entry distances of the ray into the 8 child boxes: NaN-free (make_ray),
-// INFINITY where a box is missed or a slot is empty.
+// INFINITY where a box is missed or a slot is empty.  The direction's signs
+// pick each axis' near and far plane (a float8 row of the node), which
+// min/max of the two slab distances would give: the rounded products are
+// monotonic in the plane.
 float8 ray_boxes(const Ray* r, __global const WideNode* node, float tmax)
 {
-    float8 t0x = (node->lo_x - r->origin.x) * r->inv_dir.x, t1x = (node->hi_x - r->origin.x) * r->inv_dir.x;
-    float8 t0y = (node->lo_y - r->origin.y) * r->inv_dir.y, t1y = (node->hi_y - r->origin.y) * r->inv_dir.y;
-    float8 t0z = (node->lo_z - r->origin.z) * r->inv_dir.z, t1z = (node->hi_z - r->origin.z) * r->inv_dir.z;
-    float8 near_x = t0x < t1x ? t0x : t1x, far_x = t0x < t1x ? t1x : t0x;
-    float8 near_y = t0y < t1y ? t0y : t1y, far_y = t0y < t1y ? t1y : t0y;
-    float8 near_z = t0z < t1z ? t0z : t1z, far_z = t0z < t1z ? t1z : t0z;
-    float8 enter = near_x > near_y ? near_x : near_y;
-    enter = enter > near_z ? enter : near_z;
+    __global const float8* planes = &node->lo_x;      // lo x y z, hi x y z
+    int near_x = r->inv_dir.x >= 0.0f ? 0 : 3;
+    int near_y = r->inv_dir.y >= 0.0f ? 1 : 4;
+    int near_z = r->inv_dir.z >= 0.0f ? 2 : 5;
+    float8 t0x = (planes[near_x] - r->origin.x) * r->inv_dir.x, t1x = (planes[3 - near_x] - r->origin.x) * r->inv_dir.x;
+    float8 t0y = (planes[near_y] - r->origin.y) * r->inv_dir.y, t1y = (planes[5 - near_y] - r->origin.y) * r->inv_dir.y;
+    float8 t0z = (planes[near_z] - r->origin.z) * r->inv_dir.z, t1z = (planes[7 - near_z] - r->origin.z) * r->inv_dir.z;
+    float8 enter = t0x > t0y ? t0x : t0y;
+    enter = enter > t0z ? enter : t0z;
     enter = enter > (float8)(r->tmin) ? enter : (float8)(r->tmin);
-    float8 leave = far_x < far_y ? far_x : far_y;
-    leave = leave < far_z ? leave : far_z;
+    float8 leave = t1x < t1y ? t1x : t1y;
+    leave = leave < t1z ? leave : t1z;
     leave = leave < (float8)(tmax) ? leave : (float8)(tmax);
     // Scaling the exit by 1 + 2 gamma(3) keeps the test conservative (Ize 2013).
     int8 hit = (enter <= leave * 1.0000004f) & (node->child != (int8)(BVH_EMPTY));
@@ -137,15 +152,11 @@ float8 ray_boxes(const Ray* r, __global const WideNode* node, float tmax)
 // b1 and b2 the barycentrics of vertices 1 and 2.
 float8 ray_pack(const Ray* r, __global const TrianglePack* p, float tmax, float8* b1, float8* b2)
 {
-    float8 ax = axis_of(r->kx, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->kx);
-    float8 ay = axis_of(r->ky, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->ky);
-    float8 az = axis_of(r->kz, p->v0_x, p->v0_y, p->v0_z) - component(r->origin, r->kz);
-    float8 bx = axis_of(r->kx, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->kx);
-    float8 by = axis_of(r->ky, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->ky);
-    float8 bz = axis_of(r->kz, p->v1_x, p->v1_y, p->v1_z) - component(r->origin, r->kz);
-    float8 cx = axis_of(r->kx, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->kx);
-    float8 cy = axis_of(r->ky, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->ky);
-    float8 cz = axis_of(r->kz, p->v2_x, p->v2_y, p->v2_z) - component(r->origin, r->kz);
+    __global const float8* vert = &p->v0_x;            // v0 x y z, v1 x y z, v2 x y z
+    float ox = component(r->origin, r->kx), oy = component(r->origin, r->ky), oz = component(r->origin, r->kz);
+    float8 ax = vert[r->kx] - ox, ay = vert[r->ky] - oy, az = vert[r->kz] - oz;
+    float8 bx = vert[3 + r->kx] - ox, by = vert[3 + r->ky] - oy, bz = vert[3 + r->kz] - oz;
+    float8 cx = vert[6 + r->kx] - ox, cy = vert[6 + r->ky] - oy, cz = vert[6 + r->kz] - oz;
     ax -= r->shear.x * az; ay -= r->shear.y * az;
     bx -= r->shear.x * bz; by -= r->shear.y * bz;
     cx -= r->shear.x * cz; cy -= r->shear.y * cz;
@@ -185,6 +196,9 @@ bool bvh_closest_from(const Scene* s, const Ray* r, int start, Hit* hit)
             __global const TrianglePack* p = packs + ~entry;
             Float8Lanes t, u, v;
             t.v = ray_pack(r, p, tmax, &u.v, &v.v);
+            if (!(min_of_lanes8(t.v) < tmax)) {
+                continue;
+            }
             for (int k = 0; k < BVH_WIDTH; ++k) {
                 if (t.s[k] < tmax) {
                     tmax = t.s[k];
@@ -240,14 +254,9 @@ bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape
         if (entry < 0) {
             __global const TrianglePack* p = packs + ~entry;
             float8 b1, b2;
-            Float8Lanes t;
-            Int8Lanes shape;
-            t.v = ray_pack(r, p, r->tmax, &b1, &b2);
-            shape.v = p->shape;
-            for (int k = 0; k < BVH_WIDTH; ++k) {
-                if (t.s[k] != INFINITY && shape.s[k] != ignore_shape) {
-                    return true;
-                }
+            float8 t = ray_pack(r, p, r->tmax, &b1, &b2);
+            if (or_of_lanes8((t != INFINITY) & (p->shape != (int8)(ignore_shape)))) {
+                return true;
             }
             continue;
         }
@@ -256,10 +265,11 @@ bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape
         Int8Lanes child;
         t.v = ray_boxes(r, node, r->tmax);
         child.v = node->child;
+        // Without a branch per child (whether a ray enters a box is as good
+        // as random): each child is written on top, kept only if entered.
         for (int k = 0; k < BVH_WIDTH; ++k) {
-            if (t.s[k] != INFINITY) {
-                stack[sp++] = child.s[k];
-            }
+            stack[sp] = child.s[k];
+            sp += t.s[k] != INFINITY ? 1 : 0;
         }
     }
     return false;

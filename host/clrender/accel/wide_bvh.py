@@ -129,7 +129,9 @@ def collapse(bvh, tri_verts, tri_shape):
                 depth.append(depth[w] + 1)
                 todo.append((wide_count, c))
                 wide_count += 1
-    if (WIDTH - 1) * max(depth) + 1 > STACK_SIZE:
+    # The kernels' stacks: at most 7 entries a level, one for the root, and
+    # one slot above the top that the branchless push writes.
+    if (WIDTH - 1) * max(depth) + 2 > STACK_SIZE:
         raise ValueError(f"the 8-wide BVH is {max(depth)} levels deep: more than the "
                          f"traversal stack of {STACK_SIZE} entries holds")
 
