@@ -72,6 +72,7 @@ Ray make_ray(float3 origin, float3 dir, float tmin, float tmax)
 #define BVH_WIDTH 8
 #define BVH_EMPTY ((int)0x80000000)
 #define BVH_STACK_SIZE 192
+#define BVH_HEADER 4        // float4s before the nodes (wide_bvh.py)
 
 typedef struct {
     float8 lo_x, lo_y, lo_z, hi_x, hi_y, hi_z;
@@ -97,13 +98,13 @@ typedef union {
 
 __global const WideNode* bvh_wide_nodes(const Scene* s)
 {
-    return (__global const WideNode*)(s->bvh_nodes + 2);
+    return (__global const WideNode*)(s->bvh_nodes + BVH_HEADER);
 }
 
 __global const TrianglePack* bvh_packs(const Scene* s)
 {
     int node_count = as_int(s->bvh_nodes[0].x);
-    return (__global const TrianglePack*)(s->bvh_nodes + 2 + 16 * node_count);
+    return (__global const TrianglePack*)(s->bvh_nodes + BVH_HEADER + 16 * node_count);
 }
 
 // The least lane and the or of all lanes, by halving (a loop over the lanes
@@ -174,6 +175,28 @@ float8 ray_pack(const Ray* r, __global const TrianglePack* p, float tmax, float8
     return hit ? dist : (float8)(INFINITY);
 }
 
+// Pushes the children entered (t finite) farthest first, so that the
+// nearest is popped next; returns the new stack size.  (A branchless push
+// that sorted afterwards, and one that looped over the bits of the entered
+// mask, were slower on coherent rays, whose branches here predict well.)
+int push_entered(int* stack, float* stack_t, int sp, const Float8Lanes* t, const Int8Lanes* child)
+{
+    int first = sp;
+    for (int k = 0; k < BVH_WIDTH; ++k) {
+        if (t->s[k] != INFINITY) {
+            int at = sp++;
+            while (at > first && stack_t[at - 1] < t->s[k]) {
+                stack[at] = stack[at - 1];
+                stack_t[at] = stack_t[at - 1];
+                at--;
+            }
+            stack[at] = child->s[k];
+            stack_t[at] = t->s[k];
+        }
+    }
+    return sp;
+}
+
 // Closest hit in (tmin, tmax) below BVH entry `start` (0: the root), nearest
 // children first.
 bool bvh_closest_from(const Scene* s, const Ray* r, int start, Hit* hit)
@@ -215,20 +238,7 @@ bool bvh_closest_from(const Scene* s, const Ray* r, int start, Hit* hit)
         Int8Lanes child;
         t.v = ray_boxes(r, node, tmax);
         child.v = node->child;
-        // Push the children hit, farthest first, so the nearest is popped next.
-        int first = sp;
-        for (int k = 0; k < BVH_WIDTH; ++k) {
-            if (t.s[k] != INFINITY) {
-                int at = sp++;
-                while (at > first && stack_t[at - 1] < t.s[k]) {
-                    stack[at] = stack[at - 1];
-                    stack_t[at] = stack_t[at - 1];
-                    at--;
-                }
-                stack[at] = child.s[k];
-                stack_t[at] = t.s[k];
-            }
-        }
+        sp = push_entered(stack, stack_t, sp, &t, &child);
     }
     return hit->tri >= 0;
 }
@@ -246,7 +256,8 @@ bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape
 {
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
-    int stack[BVH_STACK_SIZE];
+    // One slot more than the bound of wide_bvh.py: the push writes above the top.
+    int stack[BVH_STACK_SIZE + 1];
     int sp = 0;
     stack[sp++] = start;
     while (sp > 0) {
@@ -265,8 +276,9 @@ bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape
         Int8Lanes child;
         t.v = ray_boxes(r, node, r->tmax);
         child.v = node->child;
-        // Without a branch per child (whether a ray enters a box is as good
-        // as random): each child is written on top, kept only if entered.
+        // Unordered, without a branch per child: each child is written on
+        // top and kept if entered.  (Nearest first would visit 9 % fewer
+        // nodes and packs on the torus' shadow rays, but no faster.)
         for (int k = 0; k < BVH_WIDTH; ++k) {
             stack[sp] = child.s[k];
             sp += t.s[k] != INFINITY ? 1 : 0;

@@ -280,6 +280,23 @@ Ray ray_lane(const RayP* r, int l)
     return one;
 }
 
+// Pushes entry `entry` at distance t among the entries pushed since `first`,
+// farthest first, so that the nearest is popped next; returns the new size.
+int push_sorted(int* stack, float* stack_t, int* stack_lanes, int first, int sp, int entry, float t, int lanes)
+{
+    int at = sp++;
+    while (at > first && stack_t[at - 1] < t) {
+        stack[at] = stack[at - 1];
+        stack_t[at] = stack_t[at - 1];
+        stack_lanes[at] = stack_lanes[at - 1];
+        at--;
+    }
+    stack[at] = entry;
+    stack_t[at] = t;
+    stack_lanes[at] = lanes;
+    return sp;
+}
+
 // Closest hit of every lane of `active`, nearest children first (by the
 // nearest lane's entry); a popped entry is skipped when every lane has a
 // closer hit.
@@ -346,16 +363,7 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
             int lanes;
             float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
             if (t != INFINITY) {
-                int at = sp++;
-                while (at > first && stack_t[at - 1] < t) {
-                    stack[at] = stack[at - 1];
-                    stack_t[at] = stack_t[at - 1];
-                    stack_lanes[at] = stack_lanes[at - 1];
-                    at--;
-                }
-                stack[at] = child[c];
-                stack_t[at] = t;
-                stack_lanes[at] = lanes;
+                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
             }
         }
     }
@@ -364,13 +372,17 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
 #ifdef NEED_OCCLUSION
 // Which lanes of `active` hit anything in (tmin, tmax), ignoring the
 // triangles of each lane's shape `ignore_shape` (-1 ignores none).  A lane
-// stops at its first hit; the packet stops when no lane is left.
+// stops at its first hit; the packet stops when no lane is left.  Nearest
+// children first, as in packet_closest: an occluder near the origins stops
+// the lanes sooner (torus shadow packets 1.05-1.12x; single rays gain
+// nothing from it, bvh_occluded_from).
 intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)
 {
     intP occluded = (intP)(0);
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
+    float stack_t[BVH_STACK_SIZE];
     int stack_lanes[BVH_STACK_SIZE];
     int sp = 0;
     floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
@@ -412,11 +424,12 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         }
         __global const WideNode* node = nodes + entry;
         __global const int* child = (__global const int*)&node->child;
+        int first = sp;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
             int lanes;
-            if (lanes_entry(packet_box(r, node, c, tmax), &lanes) != INFINITY) {
-                stack[sp] = child[c];
-                stack_lanes[sp++] = lanes;
+            float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
+            if (t != INFINITY) {
+                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
             }
         }
     }

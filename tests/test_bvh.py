@@ -227,8 +227,8 @@ def test_wide_bvh_covers_every_triangle_once_within_its_bounds():
     ordered = tris32[bvh.order]
     buffer = wide_bvh.collapse(bvh, ordered, np.arange(len(tris), dtype=np.int32))
     n_nodes, n_packs = buffer.view(np.int32)[0, :2]
-    nodes = buffer[2:2 + 16 * n_nodes].reshape(n_nodes, 64)
-    packs = buffer[2 + 16 * n_nodes:].reshape(n_packs, 88)
+    nodes = buffer[4:4 + 16 * n_nodes].reshape(n_nodes, 64)
+    packs = buffer[4 + 16 * n_nodes:].reshape(n_packs, 88)
     lo, hi = nodes[:, :24].reshape(-1, 3, 8), nodes[:, 24:48].reshape(-1, 3, 8)
     child = nodes[:, 48:56].view(np.int32)
     info = packs[:, 80:88].view(np.int32)

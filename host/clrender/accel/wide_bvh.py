@@ -5,8 +5,9 @@ binary nodes become wide nodes, packs or neither is chosen for the least
 expected cost (_plan): a pack may hold a subtree of several binary leaves.
 
 Layout of the float4 buffer the kernels read (cl_kernels/bvh.cl), every
-record aligned to 32 bytes for float8 access:
-  header   2 float4: x = int node count, y = int pack count
+record aligned to 32 bytes for float8 access and the nodes to 64 (a node is
+four cache lines, not five):
+  header   4 float4: x = int node count, y = int pack count
   nodes   16 float4 each: lo.x lo.y lo.z hi.x hi.y hi.z as float8 (one lane a
            child), then int8 child (>= 0 an inner node, ~pack a leaf, EMPTY an
            unused slot) and int8 padding
@@ -20,7 +21,7 @@ WIDTH = 8
 # cl_kernels/bvh.cl: a node pops one entry and pushes at most 8.
 STACK_SIZE = 192
 EMPTY = np.iinfo(np.int32).min
-HEADER_FLOAT4 = 2
+HEADER_FLOAT4 = 4
 NODE_FLOAT4 = 16
 PACK_FLOAT4 = 22
 
@@ -129,9 +130,7 @@ def collapse(bvh, tri_verts, tri_shape):
                 depth.append(depth[w] + 1)
                 todo.append((wide_count, c))
                 wide_count += 1
-    # The kernels' stacks: at most 7 entries a level, one for the root, and
-    # one slot above the top that the branchless push writes.
-    if (WIDTH - 1) * max(depth) + 2 > STACK_SIZE:
+    if (WIDTH - 1) * max(depth) + 1 > STACK_SIZE:
         raise ValueError(f"the 8-wide BVH is {max(depth)} levels deep: more than the "
                          f"traversal stack of {STACK_SIZE} entries holds")
 
