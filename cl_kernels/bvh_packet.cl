@@ -188,7 +188,8 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 // which pays while the rays stay close (camera rays, shadow rays towards a
 // light).  Below a node that fewer than PACKET_SPLIT_LANES lanes entered,
 // the rays have diverged: the lanes go on one by one (single-ray traversal of
-// that subtree, bvh.cl) and the packet with the rest of its stack.  Stack
+// that subtree, bvh.cl) and the packet with the rest of its stack; so does
+// the one lane that entered a pack.  Stack
 // entries carry the bit mask of the lanes that entered them, complemented
 // (negative) below the split count.
 #define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
@@ -263,6 +264,13 @@ float lanes_entry(floatP enter, int* lanes)
     return lanes_min(enter);
 }
 
+// Whether a lane mask has one bit: a pack that one lane entered costs that
+// lane one 8-triangle test of bvh.cl instead of one packet test a triangle.
+bool one_lane(int mask)
+{
+    return (mask & (mask - 1)) == 0;
+}
+
 // Lane l as the single ray of bvh.cl: make_ray_packet computed what
 // make_ray would, so the lane's fields are copied, not recomputed.
 Ray ray_lane(const RayP* r, int l)
@@ -320,7 +328,7 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         if (stack_t[sp] > farthest) {
             continue;
         }
-        if (entry >= 0 && stack_lanes[sp] < 0) {
+        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
             for (int l = 0; l < PACKET_WIDTH; ++l) {
                 if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
                     continue;
@@ -390,7 +398,7 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
     stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     while (sp > 0) {
         int entry = stack[--sp];
-        if (entry >= 0 && stack_lanes[sp] < 0) {
+        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
             // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
             for (int l = 0; l < PACKET_WIDTH; ++l) {
                 if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
