@@ -251,6 +251,66 @@ int lanes_or(intP v)
 #endif
 }
 
+// The packet's rays as intervals: per axis the range of the active lanes'
+// origins and reciprocal directions, and their smallest tmin and largest
+// tmax.  One float8 slab test of these intervals against a node's 8 boxes
+// (packet_boxes_bound) rejects, for every lane at once, the children that
+// no lane can enter, before the exact test of each child on every lane:
+// torus camera packets 1.15-1.25x.  (Shadow packets, whose origins spread
+// over the tile's hit points, lost 4-7 %: packet_occluded goes without.)
+typedef struct {
+    float3 origin_lo, origin_hi, inv_lo, inv_hi;
+    float tmin, tmax;
+} PacketBounds;
+
+PacketBounds packet_bounds(const RayP* r, intP active)
+{
+    PacketBounds b;
+    floatP inf = (floatP)(INFINITY);
+    b.origin_lo = (float3)(lanes_min(active ? r->origin.x : inf), lanes_min(active ? r->origin.y : inf),
+                           lanes_min(active ? r->origin.z : inf));
+    b.origin_hi = (float3)(lanes_max(active ? r->origin.x : -inf), lanes_max(active ? r->origin.y : -inf),
+                           lanes_max(active ? r->origin.z : -inf));
+    b.inv_lo = (float3)(lanes_min(active ? r->inv_dir.x : inf), lanes_min(active ? r->inv_dir.y : inf),
+                        lanes_min(active ? r->inv_dir.z : inf));
+    b.inv_hi = (float3)(lanes_max(active ? r->inv_dir.x : -inf), lanes_max(active ? r->inv_dir.y : -inf),
+                        lanes_max(active ? r->inv_dir.z : -inf));
+    b.tmin = lanes_min(active ? r->tmin : inf);
+    b.tmax = lanes_max(active ? r->tmax : -inf);
+    return b;
+}
+
+#define MIN8(a, b) ((a) < (b) ? (a) : (b))
+#define MAX8(a, b) ((a) > (b) ? (a) : (b))
+
+// Bounds on one axis' slab distances over the lanes: every lane's near
+// distance is at least *lower and its far distance at most *upper.  The
+// lane's (plane - origin) * inv lies between the products of the ranges'
+// ends, and float rounding is monotonic, so the bounds hold for the rounded
+// values the exact test computes.
+void slab_bounds(float8 lo, float8 hi, float o_lo, float o_hi, float i_lo, float i_hi, float8* lower, float8* upper)
+{
+    float8 d0a = lo - o_hi, d0b = lo - o_lo, d1a = hi - o_hi, d1b = hi - o_lo;
+    float8 p0 = d0a * i_lo, p1 = d0a * i_hi, p2 = d0b * i_lo, p3 = d0b * i_hi;
+    float8 p4 = d1a * i_lo, p5 = d1a * i_hi, p6 = d1b * i_lo, p7 = d1b * i_hi;
+    *lower = MIN8(MIN8(MIN8(p0, p1), MIN8(p2, p3)), MIN8(MIN8(p4, p5), MIN8(p6, p7)));
+    *upper = MAX8(MAX8(MAX8(p0, p1), MAX8(p2, p3)), MAX8(MAX8(p4, p5), MAX8(p6, p7)));
+}
+
+// Nonzero lanes: the children of `node` that some lane may enter before
+// tmax (at least every lane's tmax); zero: none can (packet_box would give
+// INFINITY on every lane).
+int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, float tmax)
+{
+    float8 lx, ux, ly, uy, lz, uz;
+    slab_bounds(node->lo_x, node->hi_x, b->origin_lo.x, b->origin_hi.x, b->inv_lo.x, b->inv_hi.x, &lx, &ux);
+    slab_bounds(node->lo_y, node->hi_y, b->origin_lo.y, b->origin_hi.y, b->inv_lo.y, b->inv_hi.y, &ly, &uy);
+    slab_bounds(node->lo_z, node->hi_z, b->origin_lo.z, b->origin_hi.z, b->inv_lo.z, b->inv_hi.z, &lz, &uz);
+    float8 enter = MAX8(MAX8(lx, ly), MAX8(lz, (float8)(b->tmin)));
+    float8 leave = MIN8(MIN8(ux, uy), MIN8(uz, (float8)(tmax)));
+    return enter <= leave * 1.0000004f;
+}
+
 // The smallest entry over the lanes; *lanes: the mask of the lanes that
 // enter (finite entries), complemented when fewer than PACKET_SPLIT_LANES do.
 float lanes_entry(floatP enter, int* lanes)
@@ -323,6 +383,12 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
     stack_t[sp] = lanes_min(r->tmin);
     stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     float farthest = lanes_max(tmax);
+    PacketBounds bounds = packet_bounds(r, active);
+    // Where the lanes' directions straddle an axis the bounds reject almost
+    // nothing (diffuse bounces): they are not tested.
+    bool shared_signs = (bounds.inv_lo.x > 0.0f || bounds.inv_hi.x < 0.0f) &&
+                        (bounds.inv_lo.y > 0.0f || bounds.inv_hi.y < 0.0f) &&
+                        (bounds.inv_lo.z > 0.0f || bounds.inv_hi.z < 0.0f);
     while (sp > 0) {
         int entry = stack[--sp];
         if (stack_t[sp] > farthest) {
@@ -365,9 +431,14 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         }
         __global const WideNode* node = nodes + entry;
         __global const int* child = (__global const int*)&node->child;
+        Int8Lanes may_enter;
+        may_enter.v = shared_signs ? packet_boxes_bound(&bounds, node, farthest) : (int8)(-1);
         // Push the children entered, farthest first, so the nearest is popped next.
         int first = sp;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
+            if (may_enter.s[c] == 0) {
+                continue;
+            }
             int lanes;
             float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
             if (t != INFINITY) {
