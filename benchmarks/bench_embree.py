@@ -15,7 +15,11 @@ shadow ray towards a random point of a light box above the scene, with tmax
 = distance (coherent origins, any hit); and one diffuse bounce per hit, a
 cosine-distributed direction about the hit's normal (incoherent, closest
 hit).  Per core: clrender runs on every compute unit of the device and
-Embree's binding on one thread, so the per-core ratio divides by the units.
+Embree's binding on one thread, so the per-core ratio divides by the units;
+`cpu time` is the ratio of the two processes' CPU seconds (every thread),
+the per-core ratio that holds up when other jobs share the cores (a busy
+core stalls the kernel's launch on the other, which wall time charges to
+clrender twice).
 clrender's time is the kernel launch until the queue finishes, buffers on
 the device already (`kernel`), and with the upload of the rays and the
 read-back of the results (`with transfers`); Embree's is `scene.run` (its
@@ -291,9 +295,10 @@ def agreement(t_a, tri_a, t_b, tri_b):
 
 
 def timed(function, *args, **kwargs):
-    start = time.perf_counter()
+    """(wall seconds, CPU seconds of the process, all threads, result)."""
+    start, cpu = time.perf_counter(), time.process_time()
     result = function(*args, **kwargs)
-    return time.perf_counter() - start, result
+    return time.perf_counter() - start, time.process_time() - cpu, result
 
 
 def bench_mesh(name, tris, rays_eye, runs, width, height, rng):
@@ -315,18 +320,21 @@ def bench_mesh(name, tris, rays_eye, runs, width, height, rng):
         for key, (query, o, d, tm) in sets.items():
             getattr(cl_tracer, query)(devices[key])
     times = {(key, who): [] for key in sets for who in modes + ("embree",)}
+    cpu_times = {(key, who): [] for key in sets for who in modes + ("embree",)}
     results = {}
     for _ in range(runs):                                   # interleaved
         for key, (query, o, d, tm) in sets.items():
             for mode in modes:
                 cl_tracer.packets = mode == "packet"
                 # Kernel time only: the rays are on the device, nothing is read back.
-                seconds, _ = timed(getattr(cl_tracer, query), devices[key], host=(o, d, tm))
+                seconds, cpu, _ = timed(getattr(cl_tracer, query), devices[key], host=(o, d, tm))
                 times[(key, mode)].append(seconds)
+                cpu_times[(key, mode)].append(cpu)
                 results[(key, mode)] = getattr(cl_tracer, query)(devices[key])
             em_args = (o, d, tm) if query == "occluded" else (o, d)
-            seconds, results[(key, "embree")] = timed(getattr(em, query), *em_args)
+            seconds, cpu, results[(key, "embree")] = timed(getattr(em, query), *em_args)
             times[(key, "embree")].append(seconds)
+            cpu_times[(key, "embree")].append(cpu)
     rows = []
     for key, (query, o, d, tm) in sets.items():
         reference = results[(key, "embree")]
@@ -337,9 +345,11 @@ def bench_mesh(name, tris, rays_eye, runs, width, height, rng):
             else:
                 agree = {"hit_flags_agree": float(np.mean((mine != 0) == reference))}
             cl_s, em_s = statistics.median(times[(key, mode)]), statistics.median(times[(key, "embree")])
+            cl_cpu, em_cpu = statistics.median(cpu_times[(key, mode)]), statistics.median(cpu_times[(key, "embree")])
             rows.append({"rays": key, "query": query, "traversal": mode, "count": len(o),
                          "clrender_mrays_per_s": len(o) / cl_s / 1e6, "embree_mrays_per_s": len(o) / em_s / 1e6,
-                         "ratio": em_s / cl_s, "ratio_per_core": em_s / cl_s / cl_tracer.units, "agreement": agree})
+                         "ratio": em_s / cl_s, "ratio_per_core": em_s / cl_s / cl_tracer.units,
+                         "ratio_cpu_time": em_cpu / cl_cpu, "agreement": agree})
     return {"mesh": name, "triangles": int(len(tris)), "packet_width": cl_tracer.width, "units": cl_tracer.units,
             "camera_hit_fraction": float(np.isfinite(t_e).mean()),
             "build_s": {"clrender": cl_tracer.build_s, "embree": em.build_s}, "rows": rows}
@@ -382,12 +392,13 @@ def main(argv=None):
           f"diffuse bounce per hit; clrender on {device}; load average {load:.2f} -> {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} CPUs")
     print(f"{'mesh':12s} {'tris':>8s} {'rays':8s} {'query':9s} {'traversal':10s} {'count':>7s} "
-          f"{'clrender Mray/s':>16s} {'embree Mray/s':>14s} {'ratio':>6s} {'per core':>9s} {'agree':>7s}")
+          f"{'clrender Mray/s':>16s} {'embree Mray/s':>14s} {'ratio':>6s} {'per core':>9s} {'cpu time':>9s} {'agree':>7s}")
     for r in results:
         for row in r["rows"]:
             print(f"{r['mesh']:12s} {r['triangles']:8d} {row['rays']:8s} {row['query']:9s} {row['traversal']:10s} "
                   f"{row['count']:7d} {row['clrender_mrays_per_s']:16.2f} {row['embree_mrays_per_s']:14.2f} "
-                  f"{row['ratio']:6.2f} {row['ratio_per_core']:9.2f} {row['agreement']['hit_flags_agree']:7.4f}")
+                  f"{row['ratio']:6.2f} {row['ratio_per_core']:9.2f} {row['ratio_cpu_time']:9.2f} "
+                  f"{row['agreement']['hit_flags_agree']:7.4f}")
         print(f"{'':12s} packets of {r['packet_width']}, {r['units']} compute units; build: clrender "
               f"{r['build_s']['clrender']:.2f} s, embree {r['build_s']['embree']:.2f} s")
     if args.json:
