@@ -316,6 +316,10 @@ int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, fl
 float lanes_entry(floatP enter, int* lanes)
 {
     int mask = lanes_or((enter != INFINITY) ? (intP)(1) << LANE_IDS : (intP)(0));
+    if (mask == 0) {          // no lane enters: no minimum to take (1.02-1.05x)
+        *lanes = 0;
+        return INFINITY;
+    }
     int fewer = mask;   // zero after clearing PACKET_SPLIT_LANES - 1 lowest bits: fewer lanes
     for (int k = 0; k < PACKET_SPLIT_LANES - 1; ++k) {
         fewer &= fewer - 1;
