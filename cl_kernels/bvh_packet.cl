@@ -288,7 +288,7 @@ PacketBounds packet_bounds(const RayP* r, intP active)
 // lane's (plane - origin) * inv lies between the products of the ranges'
 // ends, and float rounding is monotonic, so the bounds hold for the rounded
 // values the exact test computes.
-void slab_bounds(float8 lo, float8 hi, float o_lo, float o_hi, float i_lo, float i_hi, float8* lower, float8* upper)
+__attribute__((always_inline)) void slab_bounds(float8 lo, float8 hi, float o_lo, float o_hi, float i_lo, float i_hi, float8* lower, float8* upper)
 {
     float8 d0a = lo - o_hi, d0b = lo - o_lo, d1a = hi - o_hi, d1b = hi - o_lo;
     float8 p0 = d0a * i_lo, p1 = d0a * i_hi, p2 = d0b * i_lo, p3 = d0b * i_hi;
@@ -299,8 +299,9 @@ void slab_bounds(float8 lo, float8 hi, float o_lo, float o_hi, float i_lo, float
 
 // Nonzero lanes: the children of `node` that some lane may enter before
 // tmax (at least every lane's tmax); zero: none can (packet_box would give
-// INFINITY on every lane).
-int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, float tmax)
+// INFINITY on every lane).  LLVM left this a call, 7 % of the camera
+// packets' profile; inlined, the packets ran 1.05x.
+__attribute__((always_inline)) int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, float tmax)
 {
     float8 lx, ux, ly, uy, lz, uz;
     slab_bounds(node->lo_x, node->hi_x, b->origin_lo.x, b->origin_hi.x, b->inv_lo.x, b->inv_hi.x, &lx, &ux);
