@@ -260,3 +260,70 @@ def test_wide_bvh_covers_every_triangle_once_within_its_bounds():
     for w, (plo, phi) in parents.items():
         used = child[w] != wide_bvh.EMPTY
         assert np.all(lo[w][:, used] >= plo[:, None]) and np.all(hi[w][:, used] <= phi[:, None])
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_wide_collapse_is_cost_optimal(seed):
+    """The collapse's wide tree (read back from the buffer) has the least
+    expected cost, NODE_COST x area per wide node and PACK_COST x area per
+    pack, of every way to collapse the binary tree: against an exhaustive
+    search over every frontier of every node, on a tree small enough."""
+    import functools
+    from clrender.accel import wide_bvh
+    rng = np.random.default_rng(seed)
+    tris = (rng.random((200, 1, 3)) * 4 + rng.normal(scale=0.1, size=(200, 3, 3))).astype(np.float32)
+    bvh = build_bvh(tris.min(axis=1), tris.max(axis=1))
+    buffer = wide_bvh.collapse(bvh, tris[bvh.order], np.zeros(len(tris), np.int32))
+    n_nodes, _ = buffer.view(np.int32)[0, :2]
+    nodes = buffer[wide_bvh.HEADER_FLOAT4:wide_bvh.HEADER_FLOAT4 + 16 * n_nodes].reshape(n_nodes, 64)
+    lo, hi = nodes[:, :24].reshape(-1, 3, 8).astype(np.float64), nodes[:, 24:48].reshape(-1, 3, 8).astype(np.float64)
+    child = nodes[:, 48:56].view(np.int32)
+
+    def area(a, b):
+        d = b - a
+        return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+
+    bits = bvh.nodes.view(np.int32)
+    b_lo, b_hi = bvh.nodes[0::2, :3].astype(np.float64), bvh.nodes[1::2, :3].astype(np.float64)
+    counts, links = bits[1::2, 3], bits[0::2, 3]
+    # The buffer's cost: the root's wide node, then every used slot.
+    built = wide_bvh.NODE_COST * area(b_lo[0], b_hi[0])
+    for w in range(n_nodes):
+        for lane in np.flatnonzero(child[w] != wide_bvh.EMPTY):
+            cost = wide_bvh.PACK_COST if child[w, lane] < 0 else wide_bvh.NODE_COST
+            built += cost * area(lo[w, :, lane], hi[w, :, lane])
+
+    def children(n):
+        return (n + 1, links[n]) if counts[n] == 0 else ()
+
+    def triangles(n):
+        return counts[n] if counts[n] else sum(triangles(c) for c in children(n))
+
+    @functools.lru_cache(maxsize=None)
+    def frontiers(n, most):
+        """Every set of at most `most` binary nodes below n (n itself
+        included) that covers its leaves."""
+        found = [(n,)]
+        if children(n) and most > 1:
+            left, right = children(n)
+            for a in frontiers(left, most - 1):
+                found += [a + b for b in frontiers(right, most - len(a))]
+        return found
+
+    @functools.lru_cache(maxsize=None)
+    def best_wide(n):
+        """Least cost of n as a wide node: its area, then its slots."""
+        if not children(n):
+            return wide_bvh.NODE_COST * area(b_lo[n], b_hi[n]) + best_slot(n)
+        options = [sum(best_slot(s) for s in f) for f in frontiers(n, wide_bvh.WIDTH) if len(f) > 1]
+        return wide_bvh.NODE_COST * area(b_lo[n], b_hi[n]) + min(options)
+
+    @functools.lru_cache(maxsize=None)
+    def best_slot(n):
+        options = [best_wide(n)] if children(n) else []
+        if triangles(n) <= wide_bvh.WIDTH:
+            options.append(wide_bvh.PACK_COST * area(b_lo[n], b_hi[n]))
+        return min(options)
+
+    assert bvh.node_count > 100         # a tree with choices to make
+    np.testing.assert_allclose(built, best_wide(0), rtol=1e-9)

@@ -33,7 +33,8 @@ def _half_area(lo, hi):
 
 # Relative costs of the traversal's two tests, for the collapse: a wide
 # node's eight slab tests and the watertight test of a pack, per ray that
-# enters the box (measured on the torus of benchmarks/bench_embree.py).
+# enters the box (from 1.0 to 3.0 the torus of benchmarks/bench_embree.py ran
+# equally fast).
 NODE_COST = 1.0
 PACK_COST = 1.5
 
