@@ -198,23 +198,96 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 // which pays while the rays stay close (camera rays, shadow rays towards a
 // light).  Below a node that fewer than PACKET_SPLIT_LANES lanes entered,
 // the rays have diverged: the lanes go on one by one (single-ray traversal of
-// that subtree, bvh.cl) and the packet with the rest of its stack.  Stack
+// that subtree, bvh.cl) and the packet with the rest of its stack; so does
+// the one lane that entered a pack.  Stack
 // entries carry the bit mask of the lanes that entered them, complemented
 // (negative) below the split count.
 #define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
 #define ALL_LANES ((1 << PACKET_WIDTH) - 1)
+
+// The packet's rays as intervals: per axis the range of the active lanes'
+// origins and reciprocal directions, and their smallest tmin and largest
+// tmax.  One float8 slab test of these intervals against a node's 8 boxes
+// (packet_boxes_bound) rejects, for every lane at once, the children that
+// no lane can enter, before the exact test of each child on every lane:
+// torus camera packets 1.15-1.25x.  (Shadow packets, whose origins spread
+// over the tile's hit points, lost 4-7 %: packet_occluded goes without.)
+typedef struct {
+    float3 origin_lo, origin_hi, inv_lo, inv_hi;
+    float tmin, tmax;
+} PacketBounds;
+
+PacketBounds packet_bounds(const RayP* r, intP active)
+{
+    PacketBounds b;
+    floatP inf = (floatP)(INFINITY);
+    b.origin_lo = (float3)(lanes_min(active ? r->origin.x : inf), lanes_min(active ? r->origin.y : inf),
+                           lanes_min(active ? r->origin.z : inf));
+    b.origin_hi = (float3)(lanes_max(active ? r->origin.x : -inf), lanes_max(active ? r->origin.y : -inf),
+                           lanes_max(active ? r->origin.z : -inf));
+    b.inv_lo = (float3)(lanes_min(active ? r->inv_dir.x : inf), lanes_min(active ? r->inv_dir.y : inf),
+                        lanes_min(active ? r->inv_dir.z : inf));
+    b.inv_hi = (float3)(lanes_max(active ? r->inv_dir.x : -inf), lanes_max(active ? r->inv_dir.y : -inf),
+                        lanes_max(active ? r->inv_dir.z : -inf));
+    b.tmin = lanes_min(active ? r->tmin : inf);
+    b.tmax = lanes_max(active ? r->tmax : -inf);
+    return b;
+}
+
+#define MIN8(a, b) ((a) < (b) ? (a) : (b))
+#define MAX8(a, b) ((a) > (b) ? (a) : (b))
+
+// Bounds on one axis' slab distances over the lanes: every lane's near
+// distance is at least *lower and its far distance at most *upper.  The
+// lane's (plane - origin) * inv lies between the products of the ranges'
+// ends, and float rounding is monotonic, so the bounds hold for the rounded
+// values the exact test computes.
+__attribute__((always_inline)) void slab_bounds(float8 lo, float8 hi, float o_lo, float o_hi, float i_lo, float i_hi, float8* lower, float8* upper)
+{
+    float8 d0a = lo - o_hi, d0b = lo - o_lo, d1a = hi - o_hi, d1b = hi - o_lo;
+    float8 p0 = d0a * i_lo, p1 = d0a * i_hi, p2 = d0b * i_lo, p3 = d0b * i_hi;
+    float8 p4 = d1a * i_lo, p5 = d1a * i_hi, p6 = d1b * i_lo, p7 = d1b * i_hi;
+    *lower = MIN8(MIN8(MIN8(p0, p1), MIN8(p2, p3)), MIN8(MIN8(p4, p5), MIN8(p6, p7)));
+    *upper = MAX8(MAX8(MAX8(p0, p1), MAX8(p2, p3)), MAX8(MAX8(p4, p5), MAX8(p6, p7)));
+}
+
+// Nonzero lanes: the children of `node` that some lane may enter before
+// tmax (at least every lane's tmax); zero: none can (packet_box would give
+// INFINITY on every lane).  LLVM left this a call, 7 % of the camera
+// packets' profile; inlined, the packets ran 1.05x.
+__attribute__((always_inline)) int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, float tmax)
+{
+    float8 lx, ux, ly, uy, lz, uz;
+    slab_bounds(node->lo_x, node->hi_x, b->origin_lo.x, b->origin_hi.x, b->inv_lo.x, b->inv_hi.x, &lx, &ux);
+    slab_bounds(node->lo_y, node->hi_y, b->origin_lo.y, b->origin_hi.y, b->inv_lo.y, b->inv_hi.y, &ly, &uy);
+    slab_bounds(node->lo_z, node->hi_z, b->origin_lo.z, b->origin_hi.z, b->inv_lo.z, b->inv_hi.z, &lz, &uz);
+    float8 enter = MAX8(MAX8(lx, ly), MAX8(lz, (float8)(b->tmin)));
+    float8 leave = MIN8(MIN8(ux, uy), MIN8(uz, (float8)(tmax)));
+    return enter <= leave * 1.0000004f;
+}
 
 // The smallest entry over the lanes; *lanes: the mask of the lanes that
 // enter (finite entries), complemented when fewer than PACKET_SPLIT_LANES do.
 float lanes_entry(floatP enter, int* lanes)
 {
     int mask = lanes_or((enter != INFINITY) ? (intP)(1) << LANE_IDS : (intP)(0));
+    if (mask == 0) {          // no lane enters: no minimum to take (1.02-1.05x)
+        *lanes = 0;
+        return INFINITY;
+    }
     int fewer = mask;   // zero after clearing PACKET_SPLIT_LANES - 1 lowest bits: fewer lanes
     for (int k = 0; k < PACKET_SPLIT_LANES - 1; ++k) {
         fewer &= fewer - 1;
     }
     *lanes = fewer == 0 ? ~mask : mask;
     return lanes_min(enter);
+}
+
+// Whether a lane mask has one bit: a pack that one lane entered costs that
+// lane one 8-triangle test of bvh.cl instead of one packet test a triangle.
+bool one_lane(int mask)
+{
+    return (mask & (mask - 1)) == 0;
 }
 
 // Lane l as the single ray of bvh.cl: make_ray_packet computed what
@@ -232,6 +305,23 @@ Ray ray_lane(const RayP* r, int l)
     one.tmin = LANE_F(r->tmin, l);
     one.tmax = LANE_F(r->tmax, l);
     return one;
+}
+
+// Pushes entry `entry` at distance t among the entries pushed since `first`,
+// farthest first, so that the nearest is popped next; returns the new size.
+int push_sorted(int* stack, float* stack_t, int* stack_lanes, int first, int sp, int entry, float t, int lanes)
+{
+    int at = sp++;
+    while (at > first && stack_t[at - 1] < t) {
+        stack[at] = stack[at - 1];
+        stack_t[at] = stack_t[at - 1];
+        stack_lanes[at] = stack_lanes[at - 1];
+        at--;
+    }
+    stack[at] = entry;
+    stack_t[at] = t;
+    stack_lanes[at] = lanes;
+    return sp;
 }
 
 // Closest hit of every lane of `active`, nearest children first (by the
@@ -252,12 +342,18 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
     stack_t[sp] = lanes_min(r->tmin);
     stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     float farthest = lanes_max(tmax);
+    PacketBounds bounds = packet_bounds(r, active);
+    // Where the lanes' directions straddle an axis the bounds reject almost
+    // nothing (diffuse bounces): they are not tested.
+    bool shared_signs = (bounds.inv_lo.x > 0.0f || bounds.inv_hi.x < 0.0f) &&
+                        (bounds.inv_lo.y > 0.0f || bounds.inv_hi.y < 0.0f) &&
+                        (bounds.inv_lo.z > 0.0f || bounds.inv_hi.z < 0.0f);
     while (sp > 0) {
         int entry = stack[--sp];
         if (stack_t[sp] > farthest) {
             continue;
         }
-        if (entry >= 0 && stack_lanes[sp] < 0) {
+        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
             for (int l = 0; l < PACKET_WIDTH; ++l) {
                 if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
                     continue;
@@ -294,22 +390,18 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
         }
         __global const WideNode* node = nodes + entry;
         __global const int* child = (__global const int*)&node->child;
+        Int8Lanes may_enter;
+        may_enter.v = shared_signs ? packet_boxes_bound(&bounds, node, farthest) : (int8)(-1);
         // Push the children entered, farthest first, so the nearest is popped next.
         int first = sp;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
+            if (may_enter.s[c] == 0) {
+                continue;
+            }
             int lanes;
             float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
             if (t != INFINITY) {
-                int at = sp++;
-                while (at > first && stack_t[at - 1] < t) {
-                    stack[at] = stack[at - 1];
-                    stack_t[at] = stack_t[at - 1];
-                    stack_lanes[at] = stack_lanes[at - 1];
-                    at--;
-                }
-                stack[at] = child[c];
-                stack_t[at] = t;
-                stack_lanes[at] = lanes;
+                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
             }
         }
     }
@@ -318,13 +410,17 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
 #ifdef NEED_OCCLUSION
 // Which lanes of `active` hit anything in (tmin, tmax), ignoring the
 // triangles of each lane's shape `ignore_shape` (-1 ignores none).  A lane
-// stops at its first hit; the packet stops when no lane is left.
+// stops at its first hit; the packet stops when no lane is left.  Nearest
+// children first, as in packet_closest: an occluder near the origins stops
+// the lanes sooner (torus shadow packets 1.05-1.12x; single rays gain
+// nothing from it, bvh_occluded_from).
 intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)
 {
     intP occluded = (intP)(0);
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
+    float stack_t[BVH_STACK_SIZE];
     int stack_lanes[BVH_STACK_SIZE];
     int sp = 0;
     floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
@@ -332,7 +428,7 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
     stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
     while (sp > 0) {
         int entry = stack[--sp];
-        if (entry >= 0 && stack_lanes[sp] < 0) {
+        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
             // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
             for (int l = 0; l < PACKET_WIDTH; ++l) {
                 if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
@@ -366,11 +462,12 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         }
         __global const WideNode* node = nodes + entry;
         __global const int* child = (__global const int*)&node->child;
+        int first = sp;
         for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
             int lanes;
-            if (lanes_entry(packet_box(r, node, c, tmax), &lanes) != INFINITY) {
-                stack[sp] = child[c];
-                stack_lanes[sp++] = lanes;
+            float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
+            if (t != INFINITY) {
+                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
             }
         }
     }
