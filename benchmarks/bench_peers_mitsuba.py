@@ -30,9 +30,11 @@ its spp passes), running mean; with no --configs, a short search over
 the candidates ranks them by efficiency and the best --keep go on.  Then,
 as a user renders n spp: n = the passes at which those runs cross a
 level's target (median), rendered in one `render(scene, passes=n)` call
-(median of --repeats), the time Mitsuba's one mi.render call per spp is
-set against ("one render call"; the progressive runs' error checks stop
-clrender's kernels some 16-50 times, which a user's render never does).
+(each of --repeats timed; an image above the target is charged the time
+relMSE proportional to 1 / time would take to it; median): the time that
+Mitsuba's one mi.render call per spp is set against ("one render call";
+the progressive runs' error checks stop clrender's kernels some 16-50
+times, which a user's render never does).
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
 a key today's clrender does not know is reported and dropped.
 
@@ -238,10 +240,14 @@ def one_call_times(args, path, overrides, clrender_set, reference, levels, clren
     (median), the way each Mitsuba spp is one mi.render call.  The
     progressive runs stop the kernels at every error check (about 16 calls
     for 16 passes, 50 for 256), which costs a launch, a read-back and the
-    host's mean each time; one call renders its chunks back to back.  Adds
-    one_call_* entries to every level's configurations and the level's
-    best_one_call_config; the error of each timed image is kept as a check
-    that it reaches the target (the same passes of the same sequences)."""
+    host's mean each time; one call renders its chunks back to back.  The
+    timed images (other seeds) land near the target, not on it: an image
+    above it (error e) is charged t e / target, the time relMSE
+    proportional to 1 / time would take to the target (the runs' log-log
+    slopes are steeper, so this is more than it needs); one at or below it
+    is charged t.  Both are upper bounds; their median is the time to the
+    target.  Adds one_call_* entries to every level's configurations and
+    the level's best_one_call_config."""
     from clrender.report.metrics import errors
     runs_by_config = {}
     for config in clrender_runs:
@@ -259,7 +265,9 @@ def one_call_times(args, path, overrides, clrender_set, reference, levels, clren
                 relmse.append(errors(image, reference)["relmse"])
             entry["one_call_passes"] = passes
             entry["one_call_passes_how"] = "/".join(sorted({how for _, how in reached}))
-            entry["one_call_seconds"] = statistics.median(seconds)
+            entry["one_call_measured"] = [{"seconds": t, "relmse": e} for t, e in zip(seconds, relmse)]
+            entry["one_call_seconds"] = statistics.median(t * max(1.0, e / row["target_relmse"])
+                                                          for t, e in zip(seconds, relmse))
             entry["one_call_relmse"] = statistics.median(relmse)
             entry["one_call_ratio"] = entry["one_call_seconds"] / row["mitsuba_seconds"]
         row["best_one_call_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["one_call_seconds"])
@@ -449,15 +457,16 @@ def print_scene(result):
                   f"({c['cpu_seconds']:.2f}) | {mark}{c['ratio']:.2f}{mark} | {c['cpu_ratio']:.2f} |")
     print("* extrapolated beyond clrender's run (relMSE proportional to 1 / time)")
     print("\nOne render call (as a user renders n spp; n = the passes at which the runs above cross the target, "
-          "median):\n")
-    print("| Mitsuba spp | relMSE target | Mitsuba s | clrender config | passes | clrender s | relMSE of the image "
-          "| ratio |")
+          "median; an image above the target charged t relMSE / target):\n")
+    print("| Mitsuba spp | relMSE target | Mitsuba s | clrender config | passes | one call: s / relMSE "
+          "| clrender s at the target | ratio |")
     print("|---|---|---|---|---|---|---|---|")
     for row in result["levels"]:
         for config, c in row["clrender"].items():
             mark = "**" if config == row["best_one_call_config"] else ""
+            measured = ", ".join(f"{m['seconds']:.3f} / {m['relmse']:.3g}" for m in c["one_call_measured"])
             print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {mark}{config}{mark} "
-                  f"| {c['one_call_passes']} | {c['one_call_seconds']:.3f} | {c['one_call_relmse']:.3g} "
+                  f"| {c['one_call_passes']} | {measured} | {c['one_call_seconds']:.3f} "
                   f"| {mark}{c['one_call_ratio']:.2f}{mark} |")
     t = result["throughput"]
     print(f"\nsamples per second at {t['spp']} spp, one shadowed light sample per camera sample (medians): "
