@@ -153,6 +153,9 @@ PolygonP polygon_triangle_packet(float3P a0, float3P e0, float3P e1)
     tri.c[0] = polygon_cross_packet(a0, e0);
     tri.c[1] = f3p_add(polygon_cross_packet(tri.v[1], e1), f3p_cross(a1_low, e1));
     tri.c[2] = f3p_scale(f3p_add(polygon_cross_packet(a0, e01), f3p_cross(a0, e01_low)), -1.0f);
+    for (int k = 3; k < POLYGON_MAX_VERTS; ++k) {   // unused; defined for polygon_select_packet
+        tri.v[k] = tri.e[k] = tri.c[k] = f3p_splat((float3)(0.0f));
+    }
     return tri;
 }
 
