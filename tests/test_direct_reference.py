@@ -177,13 +177,13 @@ def test_veach_matches_float64_reference(reference, kind):
     check(reference, shared_scene(VEACH), VEACH_SKIP[kind], VEACH_BUDGET, kind)
 
 
-# MIS (balance) on the own scene sits 0.09 % above the float64 reference,
-# pooled t = +3.1 before and +3.3 after the camera-relative coordinates, at a
-# pooled standard error of 0.029 %: at the edge of this test's 1e-3 family
-# level, and not yet explained (power heuristic +1.1, every other strategy
-# within 1).  Kept visible rather than loosened.
-OWN_KNOWN = {"mis": pytest.mark.xfail(reason="0.09 % excess of MIS balance, pooled t ~3.3 (see docs/direct.md)",
-                                      strict=False)}
+# MIS (balance) on the own scene sits 0.09 % above the float64 reference
+# with these seeds, pooled t = +3.3 at a pooled standard error of 0.029 %: at
+# the edge of this test's 1e-3 family level.  Other seed sets at the same
+# budget give -0.04 % to +0.004 % (docs/direct.md), so it is these seeds'
+# fluctuation, not a bias; kept visible rather than re-seeded.
+OWN_KNOWN = {"mis": pytest.mark.xfail(reason="these seeds sit 3.3 s.e. high on MIS balance; other seeds do not "
+                                             "(see docs/direct.md)", strict=False)}
 
 
 @pytest.mark.parametrize("kind", [pytest.param(k, marks=OWN_KNOWN.get(k, ())) for k in OWN_SKIP])
