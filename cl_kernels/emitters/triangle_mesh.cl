@@ -398,17 +398,8 @@ floatP triangle_mesh_pdf_solid_angle_packet(const Scene* s, intP e, float3P p, c
 }
 #endif
 
-// The mesh's sampling routine: by solid angle under LIGHT_SOLID_ANGLE, else by area
-// (each kind picks one of its routines so: the shape of sphere.cl's pick).
-DirectionSample triangle_mesh_sample_direction(const Scene* s, int e, float3 p, float2 u)
-{
-#ifdef LIGHT_SOLID_ANGLE
-    return triangle_mesh_sample_solid_angle(s, e, p, u);
-#else
-    return triangle_mesh_sample_area_direction(s, e, p, u);
-#endif
-}
-
+// The density of the mesh's light samples (by solid angle under
+// LIGHT_SOLID_ANGLE, else by area), for the LTC lobe samples' MIS weights.
 float triangle_mesh_pdf_direction(const Scene* s, int e, float3 p, const DirectionSample* ds)
 {
 #ifdef LIGHT_SOLID_ANGLE
