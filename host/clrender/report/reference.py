@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ..api import load_scene, render
+from ..user_cache import user_cache_dir
 from .metrics import reference_floor
 
 REFERENCE_SEED = 0x5EED0000     # far from the seeds of the passes under test (1, 2, ...)
@@ -24,11 +25,7 @@ DEFAULT_SAMPLES = 16
 
 
 def default_cache_dir():
-    env = os.environ.get("CLRENDER_CACHE")
-    if env:
-        return Path(env) / "reference"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "clrender" / "reference"
+    return user_cache_dir("reference")
 
 
 def _digest(scene, passes, seed):

@@ -14,7 +14,9 @@ import tempfile
 
 from ..errors import ClrenderError
 from ..resources import source_dir
-from . import features
+from ..user_cache import user_cache_dir
+from . import features, packet_widths
+from .packet_widths import PACKET_WIDTHS  # noqa: F401  (the widths, where programs are assembled)
 from .includes import Expander
 
 DEVICE_ENV = "CLRENDER_DEVICE"
@@ -84,14 +86,20 @@ def get_context(spec=None):
     return _contexts[key]
 
 
-PACKET_WIDTHS = (1, 4, 8, 16)
+def device_indices(device):
+    """[platform, device] indices of `device`, as a child process finds it again."""
+    for p_index, platform in enumerate(platforms()):
+        for d_index, candidate in enumerate(platform.get_devices()):
+            if candidate == device:
+                return [p_index, d_index]
+    raise ClrenderError(f"OpenCL device {device.name.strip()!r} is not listed by its platform",
+                        key="--device")
 
 
 def packet_width(device):
-    """Pixels per work-item of the packet kernels: the device's native float
-    vector width (16 with AVX-512, 8 with AVX2), within PACKET_WIDTHS."""
-    native = device.native_vector_width_float
-    return max(w for w in PACKET_WIDTHS if w <= max(native, 1))
+    """Pixels per work-item of the packet kernels: the widest width that
+    the device's compiler builds (runtime/packet_widths.py)."""
+    return packet_widths.packet_width(device)
 
 
 def packet_tile(width):
@@ -147,12 +155,54 @@ def _quiet_stderr():
 BUILD_OPTIONS = ["-cl-denorms-are-zero"]
 
 
+def program_description(source):
+    """The entry file and defines of a program that `assemble` wrote: what a
+    user reads when its build crashes."""
+    lines = source.splitlines()
+    defines = [line.split(None, 1)[1] for line in lines if line.startswith("#define ")]
+    defines = defines[:next((i for i, line in enumerate(lines) if not line.startswith("#define ")), 0)]
+    entry = next((line.split('"')[1] for line in lines if line.startswith('#line 1 "')), "a test kernel")
+    return f"{entry} with {', '.join(defines) if defines else 'no defines'}"
+
+
+# Set by the command line's --debug: print the compiler's output of a crash.
+show_compiler_output = False
+
+
+def _build_in_child(context, source, digest):
+    """Build a program first in a child process unless this machine built it
+    before (a marker per program and device in the user cache): a compiler
+    crash then kills the child, and is a CompilerCrash here.  After the
+    child, PoCL's and pyopencl's caches serve this process's build."""
+    from . import compile_child
+    device = context.devices[0]
+    machine = f"{device.platform.version}|{device.name}|{device.driver_version}|{BUILD_OPTIONS}"
+    marker = user_cache_dir("built") / hashlib.sha256(f"{machine}|{digest}".encode()).hexdigest()[:32]
+    if marker.exists():
+        return
+    job = {"device": device_indices(device), "source": source, "options": BUILD_OPTIONS}
+    try:
+        answer = compile_child.run_child(job, program_description(source))
+        if not answer["ok"] and "error" in answer:
+            raise compile_child.CompilerCrash(program_description(source), answer["error"], "")
+    except compile_child.CompilerCrash as crash:
+        if show_compiler_output:
+            print(crash.compiler_output, file=sys.stderr)
+        raise
+    if answer["ok"]:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+
+
 def build_program(context, source, label):
     """Built programs are kept per process; pyopencl also caches binaries on
-    disk."""
+    disk.  A program this machine has not built before is built in a child
+    process first (`_build_in_child`)."""
     cl = _cl()
-    key = (context.int_ptr, hashlib.sha256(source.encode()).hexdigest())
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    key = (context.int_ptr, digest)
     if key not in _programs:
+        _build_in_child(context, source, digest)
         try:
             with _quiet_stderr():
                 _programs[key] = cl.Program(context, source).build(options=BUILD_OPTIONS)

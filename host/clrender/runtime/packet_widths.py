@@ -1,0 +1,174 @@
+"""The packet width of a device: the widest that its compiler can build,
+found by a probe rather than read from the device.
+
+A device reports its native float vector width (16 with AVX-512), but on
+some CPUs PoCL's compiler aborts on the built-ins at that width (LLVM 14 on
+AMD Zen 4: every float16 built-in).  Before the first program of a width is
+built, `cl_kernels/width_probe.cl` is compiled and launched at each width up
+to the native one in a child process (`compile_child`), narrowest first, and
+its lanes are checked against numpy.  The widest width that passes is used.
+The results are cached per device, driver, PoCL version and CPU flags in the
+user cache (`packet_width/`), so the probe costs once per machine.
+CLRENDER_PACKET_WIDTH, or `load_scene(..., packet_width=)`, overrides it.
+"""
+
+import hashlib
+import json
+import os
+import platform
+
+from ..errors import ClrenderError
+from ..user_cache import user_cache_dir
+
+PACKET_WIDTHS = (1, 4, 8, 16)
+WIDTH_ENV = "CLRENDER_PACKET_WIDTH"
+PROBE_ENTRY = "width_probe.cl"
+# A probe builds in about a second; LLVM has been seen to spend minutes
+# exhausting memory before it aborts.
+PROBE_TIMEOUT_S = 120
+
+_results = {}
+
+
+def check_width(width, key):
+    if width not in PACKET_WIDTHS:
+        raise ClrenderError(f"packet width must be one of {', '.join(map(str, PACKET_WIDTHS))}, "
+                            f"not {width!r}", key=key)
+    return width
+
+
+def env_width():
+    """CLRENDER_PACKET_WIDTH as an int, or None where it is unset."""
+    value = os.environ.get(WIDTH_ENV, "").strip()
+    if not value:
+        return None
+    return check_width(int(value) if value.isdigit() else value, WIDTH_ENV)
+
+
+def native_width(device):
+    """The widest packet width the device asks for: its native float vector width."""
+    native = max(device.native_vector_width_float, 1)
+    return max(w for w in PACKET_WIDTHS if w <= native)
+
+
+def narrower(width):
+    """The next packet width below `width`, or None below 1."""
+    below = [w for w in PACKET_WIDTHS if w < width]
+    return below[-1] if below else None
+
+
+def cpu_flags():
+    """The CPU's feature flags (what PoCL picks its kernel library by)."""
+    try:
+        with open("/proc/cpuinfo") as info:
+            for line in info:
+                if line.startswith(("flags", "Features")):
+                    return " ".join(sorted(line.split(":", 1)[1].split()))
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_record(device):
+    """What the probe's answer depends on: device, driver, OpenCL
+    implementation and its version, CPU flags, and the probe's source."""
+    from .opencl import assemble
+    return {"device": device.name.strip(), "driver": device.driver_version,
+            "platform": f"{device.platform.name} {device.platform.version}",
+            "cpu_flags": cpu_flags(),
+            "probe": hashlib.sha256(assemble(PROBE_ENTRY, {"PACKET_WIDTH": 16}).encode()).hexdigest()}
+
+
+def cache_file(device):
+    record = json.dumps(machine_record(device), sort_keys=True)
+    return user_cache_dir("packet_width") / f"{hashlib.sha256(record.encode()).hexdigest()[:24]}.json"
+
+
+def probe_width(device, width):
+    """{"ok": bool, "why": str}: whether `width`'s probe builds, launches
+    and computes the right lanes, run in a child process."""
+    from . import compile_child, opencl
+    source = opencl.assemble(PROBE_ENTRY, {"PACKET_WIDTH": width, "PACKET_TILE_X": width})
+    program = f"{PROBE_ENTRY} at packet width {width}"
+    job = {"device": opencl.device_indices(device), "source": source,
+           "options": opencl.BUILD_OPTIONS, "probe_width": width}
+    try:
+        answer = compile_child.run_child(job, program, PROBE_TIMEOUT_S)
+    except compile_child.CompilerCrash as crash:
+        return {"ok": False, "why": f"the compiler crashed ({crash.reason})"}
+    if answer.get("ok"):
+        return {"ok": True, "why": "probe passed"}
+    return {"ok": False, "why": answer.get("error") or answer.get("compile_error", "").splitlines()[0]}
+
+
+def run_probe(device):
+    """Width -> probe result for every width up to the native one; width 1
+    (the scalar build, which every program also has) is not probed. Wider
+    widths are not tried after a failure."""
+    results = {1: {"ok": True, "why": "scalar build"}}
+    failed = None
+    for width in (w for w in PACKET_WIDTHS if 1 < w <= native_width(device)):
+        if failed:
+            results[width] = {"ok": False, "why": f"not probed: width {failed} failed"}
+            continue
+        results[width] = probe_width(device, width)
+        failed = None if results[width]["ok"] else width
+    return results
+
+
+def _read_cache(path):
+    """The cached results, or None where the file is missing or not what the probe writes."""
+    try:
+        results = {int(w): r for w, r in json.loads(path.read_text())["widths"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if not results or not all(w in PACKET_WIDTHS and isinstance(r.get("ok"), bool)
+                              for w, r in results.items()):
+        return None
+    return results
+
+
+def probe_results(device):
+    """The probe's results for `device`: from this process, else from the cache, else probed now."""
+    key = device.int_ptr
+    if key not in _results:
+        path = cache_file(device)
+        results = _read_cache(path)
+        if results is None:
+            results = run_probe(device)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".tmp{os.getpid()}")
+            tmp.write_text(json.dumps({"machine": machine_record(device),
+                                       "widths": {str(w): r for w, r in results.items()}}, indent=1))
+            os.replace(tmp, path)
+        _results[key] = results
+    return _results[key]
+
+
+def choose(results):
+    """The widest width whose probe passed (1 always does)."""
+    return max([w for w, r in results.items() if r["ok"]] + [1])
+
+
+def packet_width(device):
+    """Pixels per work-item of the packet kernels on `device`."""
+    override = env_width()
+    return override if override is not None else choose(probe_results(device))
+
+
+def buildable(device):
+    """The widths the probe passed on `device` (the tests skip the others)."""
+    return [w for w, r in sorted(probe_results(device).items()) if r["ok"]]
+
+
+def describe(device):
+    """Lines for `clrender info`: the width, why, and the probe's cache file."""
+    override = env_width()
+    results = probe_results(device)
+    width = override if override is not None else choose(results)
+    why = (f"{WIDTH_ENV}={override}" if override is not None else
+           f"the widest that passed the probe (native width {native_width(device)})")
+    lines = [f"packet width: {width}, {why}"]
+    lines += [f"  width {w}: {'ok' if r['ok'] else 'fails'}, {r['why']}" for w, r in sorted(results.items())]
+    lines.append(f"  probe cache: {cache_file(device)}")
+    return lines
