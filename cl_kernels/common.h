@@ -51,7 +51,9 @@ typedef float8 floatP;
 typedef int8 intP;
 typedef uint8 uintP;
 typedef double8 doubleP;
-#define CONVERT_DOUBLEP convert_double8
+// By halves: a double8 built-in's return value is a 512-bit vector, whose
+// ABI the compiler warns about where AVX-512 is off (LLVM 14 on Zen 4).
+#define CONVERT_DOUBLEP(v) ((double8)(convert_double4((v).lo), convert_double4((v).hi)))
 #define CONVERT_FLOATP convert_float8
 #define CONVERT_INTP convert_int8
 #define CONVERT_UINTP convert_uint8
@@ -63,7 +65,8 @@ typedef float16 floatP;
 typedef int16 intP;
 typedef uint16 uintP;
 typedef double16 doubleP;
-#define CONVERT_DOUBLEP convert_double16
+#define CONVERT_DOUBLEP(v) ((double16)(convert_double4((v).lo.lo), convert_double4((v).lo.hi), \
+                                      convert_double4((v).hi.lo), convert_double4((v).hi.hi)))
 #define CONVERT_FLOATP convert_float16
 #define CONVERT_INTP convert_int16
 #define CONVERT_UINTP convert_uint16

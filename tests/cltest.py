@@ -4,7 +4,32 @@ kernel files plus a test kernel on the default (PoCL CPU) device."""
 import numpy as np
 import pyopencl as cl
 
-from clrender.runtime import opencl
+import pytest
+
+from clrender.runtime import opencl, packet_widths
+
+
+def buildable_widths():
+    """The packet widths this machine's compiler builds (the width probe,
+    runtime/packet_widths.py): a test at another width would abort."""
+    context, _ = opencl.get_context()
+    return packet_widths.buildable(context.devices[0])
+
+
+def widest_width():
+    return max(buildable_widths())
+
+
+def packet_width_params():
+    """Every packet width as a pytest parameter; those this machine cannot
+    build skip, with the probe's reason."""
+    context, _ = opencl.get_context()
+    results = packet_widths.probe_results(context.devices[0])
+    return [pytest.param(w, id=f"w{w}", marks=pytest.mark.skipif(
+        not results.get(w, {"ok": False})["ok"],
+        reason=f"packet width {w} does not build here: "
+               f"{results.get(w, {'why': 'wider than the device'})['why']}"))
+        for w in opencl.PACKET_WIDTHS]
 
 
 def build(files, test_source, defines=None):

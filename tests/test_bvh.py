@@ -8,7 +8,7 @@ from clrender.accel.bvh import build_bvh
 from clrender.accel.wide_bvh import collapse
 from clrender.scene.loader import load_description
 
-from cltest import build, float4, run
+from cltest import build, buildable_widths, float4, run
 from conftest import SCENES, course_twin
 
 KERNEL = """
@@ -56,7 +56,6 @@ __kernel void trace(__global const float4* nodes, __global const float4* verts, 
     }
 }
 """
-PACKET_WIDTHS = (1, 4, 8, 16)
 
 
 def brute_force(tris, origins, dirs, tmax):
@@ -118,7 +117,8 @@ def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2):
                                dirs.astype(np.float32).astype(np.float64), tmax)
     hit_ref = np.isfinite(t_ref)
     single = traverse(tris32, bvh, origins, dirs, tmax)
-    for width in (None,) + PACKET_WIDTHS:
+    # Every packet width this machine builds (the probe of runtime/packet_widths.py).
+    for width in (None,) + tuple(buildable_widths()):
         t_gpu, tri_gpu, occluded = single if width is None else traverse(tris32, bvh, origins, dirs, tmax, width)
         hit = tri_gpu >= 0
         # Rays that graze an edge within float tolerance may legitimately differ.

@@ -3,12 +3,15 @@ vector types.  Each lane runs the operations a width-1 build runs on one
 pixel, so with a fixed seed every width gives the same image, bit for bit;
 a film that is no multiple of the packet's tile leaves partial tiles."""
 
+import functools
+
 import numpy as np
 import pytest
 
 import clrender
 from clrender.runtime import opencl
 
+import cltest
 from conftest import SCENES, course_twin
 
 SMALL = {"film.width": 123, "film.height": 41}
@@ -37,14 +40,17 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_every_packet_width_renders_the_same_image(case):
+@functools.cache
+def image(case, width):
     path, overrides = CASES[case]
-    images = {w: clrender.render(clrender.load_scene(path, {**overrides, **SMALL}, packet_width=w), seed=5, passes=2)
-              for w in opencl.PACKET_WIDTHS}
-    assert np.abs(images[1]).max() > 0
-    for width, image in images.items():
-        np.testing.assert_array_equal(image, images[1], err_msg=f"width {width}")
+    return clrender.render(clrender.load_scene(path, {**overrides, **SMALL}, packet_width=width), seed=5, passes=2)
+
+
+@pytest.mark.parametrize("width", [p for p in cltest.packet_width_params() if p.values[0] > 1])
+@pytest.mark.parametrize("case", CASES)
+def test_every_packet_width_renders_the_same_image(case, width):
+    assert np.abs(image(case, 1)).max() > 0
+    np.testing.assert_array_equal(image(case, width), image(case, 1), err_msg=f"width {width}")
 
 
 def test_scenes_render_in_packets_of_the_device_width():

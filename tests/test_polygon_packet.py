@@ -134,8 +134,9 @@ def check(scene, emitter, p, n, target=True):
     float32 can reach it (test_stability); every packet width gives the
     same lanes."""
     F, S, C = reference(scene, emitter, p, n)
-    packet, scalar = form_factors(scene, 16, emitter, p, n)
-    for width in (1, 4):
+    widest = cltest.widest_width()
+    packet, scalar = form_factors(scene, widest, emitter, p, n)
+    for width in (w for w in cltest.buildable_widths() if w < widest):
         assert np.array_equal(form_factors(scene, width, emitter, p, n)[0], packet)
     bound = EPS32 * (S + C)
     for K in (packet, scalar):

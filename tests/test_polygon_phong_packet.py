@@ -72,7 +72,7 @@ def moments(width, k):
 
 @pytest.fixture(scope="module")
 def results():
-    return {k: moments(16, k) for k in EXPONENTS}
+    return {k: moments(cltest.widest_width(), k) for k in EXPONENTS}
 
 
 @pytest.mark.parametrize("k", EXPONENTS)
@@ -113,6 +113,6 @@ def test_the_packets_take_the_common_case_and_nothing_else(results):
 def test_every_packet_width_gives_the_same_lanes(results):
     for k in EXPONENTS:
         _, packet, done, _ = results[k]
-        for width in (1, 4):
+        for width in (w for w in cltest.buildable_widths() if w < cltest.widest_width()):
             _, p, dn, _ = moments(width, k)
             assert np.array_equal(dn, done) and np.array_equal(p, packet), (width, k)

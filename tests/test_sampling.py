@@ -13,7 +13,6 @@ import pyopencl as cl
 import pytest
 from scipy.stats import chi2
 
-from clrender.runtime import opencl
 from clrender.runtime.device_scene import HostArrays
 from clrender.scene.loader import load_description
 
@@ -21,9 +20,10 @@ import cltest
 
 FILES = ["common.h", "sampler.cl", "sampling.cl", "bvh.cl", "bsdf.cl", "emitters/sphere.cl", "emitters/triangle_mesh.cl"]
 # The direct integrator's routines are packet code: the program is built at
-# the widest packet, whose kernels (tp_*) run PACKET lanes per work-item;
-# test_packet_warps_agree_across_widths holds width 1 to the same numbers.
-PACKET = max(opencl.PACKET_WIDTHS)
+# the widest packet this machine builds, whose kernels (tp_*) run PACKET
+# lanes per work-item; test_packet_warps_agree_across_widths holds width 1
+# to the same numbers.
+PACKET = cltest.widest_width()
 
 
 def defines(width):

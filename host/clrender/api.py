@@ -15,7 +15,7 @@ from .camera import camera_args
 from .integrators import make_integrator
 from .errors import ClrenderError
 from .progress import progress_bar
-from .runtime import opencl
+from .runtime import opencl, packet_widths
 from .runtime.device_scene import DeviceScene, HostArrays
 from .runtime.kernel_args import PASSES
 from .scene.loader import load_description
@@ -129,10 +129,19 @@ class Scene:
         return (-(-self.width // tile_x), -(-rows // tile_y))
 
     def kernel(self):
+        """The kernel, built with the BVH and device buffers: a program new
+        to this machine compiles in a child process while the BVH builds.
+        Where the compiler crashes at this packet width, the next narrower
+        width is built instead (one line on stderr), down to 1."""
         import pyopencl as cl
         if self._kernel is None:
-            program = opencl.build_program(self.context[0], self.program_source(),
-                                           f"{self.path}: renderer.type")
+            def build(width):
+                self._packet_width = width
+                source = self.program_source()
+                opencl.start_build(self.context[0], source)
+                self.device_scene
+                return opencl.build_program(self.context[0], source, f"{self.path}: renderer.type")
+            _, program = packet_widths.build_narrowing(self.packet_width, build)
             self._kernel = cl.Kernel(program, self.integrator.kernel_name)
         return self._kernel
 

@@ -55,8 +55,11 @@ def cmd_info(args):
     from .runtime import opencl
     for line in opencl.describe():
         print(line)
+    from .runtime import packet_widths
     device = opencl.select_device(args.device)
     print(f"default device: {device.name.strip()}")
+    for line in packet_widths.describe(device):
+        print(line)
     return 0
 
 
@@ -79,7 +82,7 @@ def build_parser():
     s = sub.add_parser("scenes", help="list the scenes shipped with clrender")
     s.set_defaults(func=cmd_scenes)
 
-    i = sub.add_parser("info", help="list OpenCL platforms and devices")
+    i = sub.add_parser("info", help="list OpenCL platforms and devices, and the packet width chosen")
     add_common(i)
     i.set_defaults(func=cmd_info)
 
@@ -92,6 +95,8 @@ def build_parser():
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    from .runtime import opencl
+    opencl.show_compiler_output = getattr(args, "debug", False)
     try:
         return args.func(args)
     except ClrenderError as exc:

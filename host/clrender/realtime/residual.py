@@ -67,6 +67,7 @@ class ResidualRenderer:
         self.glossy_analytic = glossy_analytic if self.glossy else None
         self._scene = None
         self._kernels = {}
+        self._packet_width = None
         self._out = {}
 
     @property
@@ -84,11 +85,14 @@ class ResidualRenderer:
 
     @property
     def packet_width(self):
-        """The device's packet width; one pixel for the LTC proxy's scalar lobe samples."""
+        """The device's packet width (narrower after a compiler crash); one
+        pixel for the LTC proxy's scalar lobe samples."""
         from ..runtime import opencl
         if self.glossy_analytic == "ltc":
             return 1
-        return opencl.packet_width(self._ensure().context[0].devices[0])
+        if self._packet_width is None:
+            self._packet_width = opencl.packet_width(self._ensure().context[0].devices[0])
+        return self._packet_width
 
     def program_source(self, debug=None):
         from ..runtime import opencl
@@ -97,12 +101,17 @@ class ResidualRenderer:
                                                 self.packet_width))
 
     def _kernel(self, debug=None):
+        """As api.Scene.kernel: a compiler crash goes on at the next narrower width."""
+        import pyopencl as cl
+        from ..runtime import opencl, packet_widths
         if debug not in self._kernels:
-            from ..runtime import opencl
-            scene = self._ensure()
-            program = opencl.build_program(scene.context[0], self.program_source(debug),
-                                           f"{self.desc.path}: real-time residual pass")
-            import pyopencl as cl
+            def build(width):
+                if width != self.packet_width:
+                    self._packet_width = width
+                    self._kernels.clear()
+                return opencl.build_program(self._ensure().context[0], self.program_source(debug),
+                                            f"{self.desc.path}: real-time residual pass")
+            _, program = packet_widths.build_narrowing(self.packet_width, build)
             self._kernels[debug] = cl.Kernel(program, RESIDUAL_KERNEL)
         return self._kernels[debug]
 

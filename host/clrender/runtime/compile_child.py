@@ -3,13 +3,13 @@ child and not the user's process.
 
 PoCL's compiler (LLVM) aborts the whole process on some inputs (on an AVX-512
 Zen 4 CPU, LLVM 14 cannot select the instructions of PoCL's 16-wide
-built-ins).  The parent sends a job as JSON on standard input; the child
+built-ins).  The parent writes a job as a JSON file; the child
 builds the program (so PoCL's and pyopencl's on-disk caches then serve the
 parent), creates every kernel, and for a width probe launches it and checks
 it against numpy.  It answers one JSON line on standard output.  A child that
 dies by a signal or an abort is a `CompilerCrash` in the parent.
 
-    python -m clrender.runtime.compile_child < job.json
+    python -m clrender.runtime.compile_child job.json
 """
 
 import json
@@ -17,6 +17,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
@@ -29,11 +30,11 @@ PROBE_ITEMS = 64
 class CompilerCrash(ClrenderError):
     """The OpenCL compiler killed the child that built `program`."""
 
-    def __init__(self, program, reason, output):
+    def __init__(self, program, reason, output, message=None):
         self.program = program
         self.reason = reason
         self.compiler_output = output
-        super().__init__(f"the OpenCL compiler crashed ({reason}) building {program}")
+        super().__init__(message or f"the OpenCL compiler crashed ({reason}) building {program}")
 
 
 def exit_reason(returncode):
@@ -46,25 +47,49 @@ def exit_reason(returncode):
 
 
 def child_command():
-    """The command line of the child (tests replace it to make one crash)."""
+    """The command line of the child, before the job file (tests replace it
+    to make one crash)."""
     return [sys.executable, "-m", "clrender.runtime.compile_child"]
 
 
+class ChildBuild:
+    """A job (a dict) running in a child process; `answer()` waits for it.
+    The job goes in a file, so that the child starts on it at once while
+    the caller goes on (the BVH builds while the child compiles)."""
+
+    def __init__(self, job, program, timeout=None):
+        self.program = program
+        self.timeout = timeout
+        with tempfile.NamedTemporaryFile("w", suffix=".json", prefix="clrender-build-", delete=False) as f:
+            json.dump(job, f)
+        self.job_file = f.name
+        self.process = subprocess.Popen(child_command() + [self.job_file], stdin=subprocess.DEVNULL,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                        env=dict(os.environ, PYOPENCL_COMPILER_OUTPUT="0"))
+
+    def answer(self):
+        """{"ok": true}; {"ok": false, "compile_error": log} for an ordinary
+        compile error (the caller reports it as it always has); {"ok": false,
+        "error": why} where the compiler failed without dying; or
+        CompilerCrash where the child died without an answer."""
+        try:
+            out, err = self.process.communicate(timeout=self.timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            out, err = self.process.communicate()
+            raise CompilerCrash(self.program, f"no answer in {self.timeout:.0f} s", err) from None
+        finally:
+            os.unlink(self.job_file)
+        lines = out.strip().splitlines() if self.process.returncode == 0 else []
+        try:
+            return json.loads(lines[-1])
+        except (IndexError, ValueError):
+            raise CompilerCrash(self.program, exit_reason(self.process.returncode), err + out) from None
+
+
 def run_child(job, program, timeout=None):
-    """The child's answer to `job` (a dict), or CompilerCrash if it died
-    without one: {"ok": true}; {"ok": false, "compile_error": log} for an
-    ordinary compile error (the caller reports it as it always has); or
-    {"ok": false, "error": why} where the compiler failed without dying."""
-    try:
-        done = subprocess.run(child_command(), input=json.dumps(job), capture_output=True, text=True,
-                              env=dict(os.environ, PYOPENCL_COMPILER_OUTPUT="0"), timeout=timeout)
-    except subprocess.TimeoutExpired as expired:
-        raise CompilerCrash(program, f"no answer in {timeout:.0f} s", str(expired.stderr or "")) from None
-    answer = done.stdout.strip().splitlines()[-1:] if done.returncode == 0 else []
-    try:
-        return json.loads(answer[0])
-    except (IndexError, ValueError):
-        raise CompilerCrash(program, exit_reason(done.returncode), done.stderr + done.stdout) from None
+    """The child's answer to `job` (ChildBuild.answer)."""
+    return ChildBuild(job, program, timeout).answer()
 
 
 def probe_input():
@@ -105,7 +130,8 @@ def _probe(context, program, width):
 
 def main():
     import pyopencl as cl
-    job = json.load(sys.stdin)
+    with open(sys.argv[1]) as f:
+        job = json.load(f)
     platform_index, device_index = job["device"]
     device = cl.get_platforms()[platform_index].get_devices()[device_index]
     context = cl.Context([device])
@@ -116,6 +142,10 @@ def main():
     else:
         try:
             program.all_kernels()
+            # PoCL generates each kernel's code for its binary: where that
+            # aborts, it must abort here.  The parent loads the binary.
+            binaries = program.binaries
+            cl.Program(context, [device], binaries).build(options=job["options"]).all_kernels()
         except cl.Error as exc:
             # PoCL's code generation failed after a build that succeeded.
             answer = {"ok": False, "error": f"no kernels after the build: {exc}"}

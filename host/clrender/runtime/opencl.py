@@ -22,6 +22,7 @@ from .includes import Expander
 DEVICE_ENV = "CLRENDER_DEVICE"
 _contexts = {}
 _programs = {}
+_children = {}      # child builds under way, by the key of _programs
 
 
 def _cl():
@@ -169,27 +170,62 @@ def program_description(source):
 show_compiler_output = False
 
 
-def _build_in_child(context, source, digest):
-    """Build a program first in a child process unless this machine built it
-    before (a marker per program and device in the user cache): a compiler
-    crash then kills the child, and is a CompilerCrash here.  After the
-    child, PoCL's and pyopencl's caches serve this process's build."""
-    from . import compile_child
+def _marker(context, digest):
+    """The file that says this machine built program `digest` before."""
     device = context.devices[0]
     machine = f"{device.platform.version}|{device.name}|{device.driver_version}|{BUILD_OPTIONS}"
-    marker = user_cache_dir("built") / hashlib.sha256(f"{machine}|{digest}".encode()).hexdigest()[:32]
-    if marker.exists():
+    return user_cache_dir("built") / hashlib.sha256(f"{machine}|{digest}".encode()).hexdigest()[:32]
+
+
+def start_build(context, source):
+    """Start building `source` in a child process, unless this process has
+    the program or this machine built it before (a marker per program and
+    device in the user cache).  A compiler crash then kills the child, not
+    this process; after the child, PoCL's and pyopencl's on-disk caches serve
+    this process's build.  `build_program` waits for the child."""
+    from . import compile_child
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    key = (context.int_ptr, digest)
+    if key in _programs or key in _children or _marker(context, digest).exists():
         return
-    job = {"device": device_indices(device), "source": source, "options": BUILD_OPTIONS}
+    job = {"device": device_indices(context.devices[0]), "source": source, "options": BUILD_OPTIONS}
+    _children[key] = compile_child.ChildBuild(job, program_description(source))
+
+
+def _refuse_failed_width(context, source):
+    """A program of a packet width that failed this device's probe is not
+    built at all: after one crash PoCL's cache can hold a broken entry that
+    builds, then fails or aborts later (docs/performance.md)."""
+    from . import compile_child
+    width = next((int(line.split()[2]) for line in source.splitlines()
+                  if line.startswith("#define PACKET_WIDTH ")), 1)
+    if width == 1:
+        return
+    result = packet_widths.probe_results(context.devices[0]).get(width)
+    if result is None or not result["ok"]:
+        why = result["why"] if result else "wider than the device's native width"
+        program = program_description(source)
+        raise compile_child.CompilerCrash(program, why, "", f"packet width {width} failed this machine's "
+                                          f"probe ({why}; `clrender info`): not building {program}")
+
+
+def _finish_child_build(context, source, key):
+    from . import compile_child
+    _refuse_failed_width(context, source)
+    start_build(context, source)
+    child = _children.pop(key, None)
+    if child is None:
+        return
     try:
-        answer = compile_child.run_child(job, program_description(source))
+        answer = child.answer()
         if not answer["ok"] and "error" in answer:
-            raise compile_child.CompilerCrash(program_description(source), answer["error"], "")
+            raise compile_child.CompilerCrash(child.program, answer["error"], "")
     except compile_child.CompilerCrash as crash:
         if show_compiler_output:
             print(crash.compiler_output, file=sys.stderr)
         raise
     if answer["ok"]:
+        marker = _marker(context, key[1])
         marker.parent.mkdir(parents=True, exist_ok=True)
         marker.touch()
 
@@ -197,12 +233,11 @@ def _build_in_child(context, source, digest):
 def build_program(context, source, label):
     """Built programs are kept per process; pyopencl also caches binaries on
     disk.  A program this machine has not built before is built in a child
-    process first (`_build_in_child`)."""
+    process first (`start_build`)."""
     cl = _cl()
-    digest = hashlib.sha256(source.encode()).hexdigest()
-    key = (context.int_ptr, digest)
+    key = (context.int_ptr, hashlib.sha256(source.encode()).hexdigest())
     if key not in _programs:
-        _build_in_child(context, source, digest)
+        _finish_child_build(context, source, key)
         try:
             with _quiet_stderr():
                 _programs[key] = cl.Program(context, source).build(options=BUILD_OPTIONS)

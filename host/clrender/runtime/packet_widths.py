@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import platform
+import sys
 
 from ..errors import ClrenderError
 from ..user_cache import user_cache_dir
@@ -55,6 +56,21 @@ def narrower(width):
     """The next packet width below `width`, or None below 1."""
     below = [w for w in PACKET_WIDTHS if w < width]
     return below[-1] if below else None
+
+
+def build_narrowing(width, build):
+    """(width, build(width)), where a CompilerCrash at a packet width goes
+    on at the next narrower one, saying so in one line on stderr; the crash
+    at width 1 is raised."""
+    from .compile_child import CompilerCrash
+    while True:
+        try:
+            return width, build(width)
+        except CompilerCrash as crash:
+            if narrower(width) is None:
+                raise
+            width = narrower(width)
+            print(f"clrender: {crash}; going on at packet width {width}", file=sys.stderr)
 
 
 def cpu_flags():
