@@ -1,9 +1,10 @@
 """OpenCL context selection and program building.
 
 The default device is PoCL's CPU device (shipped by pocl-binary-distribution,
-so no system OpenCL is needed).  `--device` or CLRENDER_DEVICE picks another:
-"P:D" platform and device indices, or a substring of the device or platform
-name.
+so no system OpenCL is needed), also where a system PoCL is installed beside
+it.  `--device` or CLRENDER_DEVICE picks another: "P:D" platform and device
+indices, or a substring of the device name or the platform's name or version
+(`debian` for Debian's pocl-opencl-icd).
 """
 
 import hashlib
@@ -66,14 +67,29 @@ def select_device(spec=None):
             chosen = [c for c in candidates if c[2] == pi and c[3] == di]
         else:
             needle = spec.lower()
-            chosen = [c for c in candidates if needle in c[1].name.lower() or needle in c[0].name.lower()]
+            chosen = [c for c in candidates if any(needle in text.lower() for text in
+                                                   (c[1].name, c[0].name, c[0].version))]
         if not chosen:
             raise ClrenderError(f"no OpenCL device matches {spec!r} (see `python -m clrender info`)",
                                 key="--device")
         return chosen[0][1]
     pocl_cpu = [c for c in candidates if "portable computing language" in c[0].name.lower()
                 and c[1].type & cl.device_type.CPU]
-    return (pocl_cpu or candidates)[0][1]
+    # pip's PoCL before a system one (Debian's pocl-opencl-icd lists first):
+    # the default is the implementation the package installs.
+    pip_first = sorted(pocl_cpu, key=lambda c: not _is_pip_pocl(c[0]))
+    return (pip_first or candidates)[0][1]
+
+
+def _is_pip_pocl(platform):
+    """Whether `platform` is the PoCL of pocl-binary-distribution: its
+    version says `PoCL <that package's version>`."""
+    from importlib import metadata
+    try:
+        version = metadata.version("pocl-binary-distribution")
+    except metadata.PackageNotFoundError:
+        return False
+    return f"PoCL {version}" in platform.version and "debian" not in platform.version.lower()
 
 
 def get_context(spec=None):
@@ -186,7 +202,10 @@ def start_build(context, source):
     from . import compile_child
     digest = hashlib.sha256(source.encode()).hexdigest()
     key = (context.int_ptr, digest)
-    if key in _programs or key in _children or _marker(context, digest).exists():
+    if key in _programs:
+        return
+    _refuse_failed_width(context, source)
+    if key in _children or _marker(context, digest).exists():
         return
     job = {"device": device_indices(context.devices[0]), "source": source, "options": BUILD_OPTIONS}
     _children[key] = compile_child.ChildBuild(job, program_description(source))
@@ -211,7 +230,6 @@ def _refuse_failed_width(context, source):
 
 def _finish_child_build(context, source, key):
     from . import compile_child
-    _refuse_failed_width(context, source)
     start_build(context, source)
     child = _children.pop(key, None)
     if child is None:
