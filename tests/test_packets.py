@@ -53,6 +53,31 @@ def test_every_packet_width_renders_the_same_image(case, width):
     np.testing.assert_array_equal(image(case, width), image(case, 1), err_msg=f"width {width}")
 
 
+def other_pocl():
+    """A second PoCL CPU device beside the default one (Debian's
+    pocl-opencl-icd beside pip's), or None."""
+    default = opencl.select_device()
+    others = [d for p in opencl.platforms() for d in p.get_devices()
+              if d != default and "portable computing language" in p.name.lower()]
+    return others[0] if others else None
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_another_opencl_implementation_renders_the_same_image(case):
+    """Two PoCL builds (two LLVMs) in one process, each at its own widest
+    width: the same image.  Both compile the same IEEE float32 arithmetic
+    without fast-math, so only a library function's rounding could differ;
+    the bound allows 4 ulps of the image's scale, and it has been 0."""
+    other = other_pocl()
+    if other is None:
+        pytest.skip("one PoCL only (apt-get install pocl-opencl-icd adds Debian's)")
+    path, overrides = CASES[case]
+    spec = ":".join(map(str, opencl.device_indices(other)))
+    theirs = clrender.render(clrender.load_scene(path, {**overrides, **SMALL}, device=spec), seed=5, passes=2)
+    ours = image(case, 1)
+    np.testing.assert_allclose(theirs, ours, rtol=0, atol=4 * np.spacing(np.float32(np.abs(ours).max())))
+
+
 def test_scenes_render_in_packets_of_the_device_width():
     scene = clrender.load_scene(SCENES / "star" / "star.toml", SMALL)
     device = scene.context[0].devices[0]

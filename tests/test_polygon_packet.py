@@ -170,7 +170,7 @@ def test_star(scene):
 def test_points_above_the_star_see_nothing(scene):
     rng = np.random.default_rng(4)
     p, n = receivers(rng, 64, STAR_HEIGHT, -rng.uniform(0.05, 3.0, 64), spread=2.0)
-    packet, scalar = form_factors(scene, 16, 0, p, n)
+    packet, scalar = form_factors(scene, cltest.widest_width(), 0, p, n)
     assert np.all(packet == 0.0) and np.all(scalar == 0.0)
 
 
