@@ -142,10 +142,6 @@ def main():
     else:
         try:
             program.all_kernels()
-            # PoCL generates each kernel's code for its binary: where that
-            # aborts, it must abort here.  The parent loads the binary.
-            binaries = program.binaries
-            cl.Program(context, [device], binaries).build(options=job["options"]).all_kernels()
         except cl.Error as exc:
             # PoCL's code generation failed after a build that succeeded.
             answer = {"ok": False, "error": f"no kernels after the build: {exc}"}
