@@ -69,7 +69,7 @@ def main(argv=None):
     print(f"{device.name.strip()}, {device.platform.version}")
     print(f"median of {args.runs} passes; load average {load:.2f} -> {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"{'configuration':40s} " + " ".join(f"{'W=' + str(w) + ' Ms/s':>11s}" for w in widths)
-          + f" {'best / W=1':>11s}")
+          + f" {'best / W=' + str(widths[0]):>11s}")
     rows = []
     for name in CONFIGS:
         pixels = scenes[(name, widths[0])].width * scenes[(name, widths[0])].height

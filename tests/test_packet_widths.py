@@ -132,14 +132,14 @@ def test_debug_shows_the_compiler_output(monkeypatch, capsys, device, fresh_buil
     assert "LLVM ERROR: Cannot select: (a test's stand-in)" in capsys.readouterr().err
 
 
-def test_the_probe_marks_a_crashing_width_and_skips_the_wider(monkeypatch, device):
+def test_the_probe_marks_a_crashing_width_and_the_wider_ones(monkeypatch, device):
     if packet_widths.native_width(device) < 4:
         pytest.skip("the device asks for no packet width above 1")
     crash_at(monkeypatch, 4)
     results = packet_widths.run_probe(device)
     assert results[1]["ok"] and not results[4]["ok"]
     assert results[4]["why"] == "the compiler crashed (SIGABRT)"
-    assert all(not r["ok"] and r["why"] == "not probed: width 4 failed" for w, r in results.items() if w > 4)
+    assert all(not r["ok"] and r["why"] == "width 4 failed" for w, r in results.items() if w > 4)
     assert packet_widths.choose(results) == 1
 
 

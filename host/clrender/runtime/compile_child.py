@@ -57,7 +57,7 @@ class ChildBuild:
     The job goes in a file, so that the child starts on it at once while
     the caller goes on (the BVH builds while the child compiles)."""
 
-    def __init__(self, job, program, timeout=None):
+    def __init__(self, job, program, timeout=None, memory_limit=None):
         self.program = program
         self.timeout = timeout
         with tempfile.NamedTemporaryFile("w", suffix=".json", prefix="clrender-build-", delete=False) as f:
@@ -65,7 +65,8 @@ class ChildBuild:
         self.job_file = f.name
         self.process = subprocess.Popen(child_command() + [self.job_file], stdin=subprocess.DEVNULL,
                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                        env=dict(os.environ, PYOPENCL_COMPILER_OUTPUT="0"))
+                                        env=dict(os.environ, PYOPENCL_COMPILER_OUTPUT="0"),
+                                        preexec_fn=_address_space_limit(memory_limit))
 
     def answer(self):
         """{"ok": true}; {"ok": false, "compile_error": log} for an ordinary
@@ -87,9 +88,21 @@ class ChildBuild:
             raise CompilerCrash(self.program, exit_reason(self.process.returncode), err + out) from None
 
 
-def run_child(job, program, timeout=None):
+def _address_space_limit(limit):
+    """A preexec_fn capping the child's address space at `limit` bytes
+    (None: no cap; not on systems without the resource module)."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    if limit is None:
+        return None
+    return lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def run_child(job, program, timeout=None, memory_limit=None):
     """The child's answer to `job` (ChildBuild.answer)."""
-    return ChildBuild(job, program, timeout).answer()
+    return ChildBuild(job, program, timeout, memory_limit).answer()
 
 
 def probe_input():

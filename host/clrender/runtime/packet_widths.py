@@ -5,8 +5,9 @@ A device reports its native float vector width (16 with AVX-512), but on
 some CPUs PoCL's compiler aborts on the built-ins at that width (LLVM 14 on
 AMD Zen 4: every float16 built-in).  Before the first program of a width is
 built, `cl_kernels/width_probe.cl` is compiled and launched at each width up
-to the native one in a child process (`compile_child`), narrowest first, and
-its lanes are checked against numpy.  The widest width that passes is used.
+to the native one, each in a child process of its own (`compile_child`), and
+its lanes are checked against numpy.  The widest width that passes, with
+every narrower one, is used.
 The results are cached per device, driver, PoCL version and CPU flags in the
 user cache (`packet_width/`), so the probe costs once per machine.
 CLRENDER_PACKET_WIDTH, or `load_scene(..., packet_width=)`, overrides it.
@@ -24,9 +25,11 @@ from ..user_cache import user_cache_dir
 PACKET_WIDTHS = (1, 4, 8, 16)
 WIDTH_ENV = "CLRENDER_PACKET_WIDTH"
 PROBE_ENTRY = "width_probe.cl"
-# A probe builds in about a second; LLVM has been seen to spend minutes
-# exhausting memory before it aborts.
+# A probe builds in about a second in under 0.3 GB; where its built-ins
+# crash LLVM, LLVM first took 10-13 GB and up to 50 s, so the probe's child
+# gets a cap on its address space, and a time bound.
 PROBE_TIMEOUT_S = 120
+PROBE_ADDRESS_SPACE = 2 << 30
 
 _results = {}
 
@@ -100,16 +103,22 @@ def cache_file(device):
     return user_cache_dir("packet_width") / f"{hashlib.sha256(record.encode()).hexdigest()[:24]}.json"
 
 
-def probe_width(device, width):
-    """{"ok": bool, "why": str}: whether `width`'s probe builds, launches
-    and computes the right lanes, run in a child process."""
+def start_probe(device, width):
+    """The child that probes `width` (ChildBuild), started."""
     from . import compile_child, opencl
     source = opencl.assemble(PROBE_ENTRY, {"PACKET_WIDTH": width, "PACKET_TILE_X": width})
-    program = f"{PROBE_ENTRY} at packet width {width}"
     job = {"device": opencl.device_indices(device), "source": source,
            "options": opencl.BUILD_OPTIONS, "probe_width": width}
+    return compile_child.ChildBuild(job, f"{PROBE_ENTRY} at packet width {width}", PROBE_TIMEOUT_S,
+                                    PROBE_ADDRESS_SPACE)
+
+
+def probe_result(child):
+    """{"ok": bool, "why": str}: whether the probe builds, launches and
+    computes the right lanes."""
+    from . import compile_child
     try:
-        answer = compile_child.run_child(job, program, PROBE_TIMEOUT_S)
+        answer = child.answer()
     except compile_child.CompilerCrash as crash:
         return {"ok": False, "why": f"the compiler crashed ({crash.reason})"}
     if answer.get("ok"):
@@ -117,18 +126,25 @@ def probe_width(device, width):
     return {"ok": False, "why": answer.get("error") or answer.get("compile_error", "").splitlines()[0]}
 
 
+def probe_width(device, width):
+    return probe_result(start_probe(device, width))
+
+
 def run_probe(device):
-    """Width -> probe result for every width up to the native one; width 1
-    (the scalar build, which every program also has) is not probed. Wider
-    widths are not tried after a failure."""
+    """Width -> probe result for every width up to the native one, probed
+    at once (one child each, on every core); width 1 (the scalar build,
+    which every program also has) is not probed. A width above one that
+    failed is not used either."""
+    widths = [w for w in PACKET_WIDTHS if 1 < w <= native_width(device)]
+    children = {w: start_probe(device, w) for w in widths}
     results = {1: {"ok": True, "why": "scalar build"}}
     failed = None
-    for width in (w for w in PACKET_WIDTHS if 1 < w <= native_width(device)):
+    for width in widths:
+        results[width] = probe_result(children[width])
         if failed:
-            results[width] = {"ok": False, "why": f"not probed: width {failed} failed"}
-            continue
-        results[width] = probe_width(device, width)
-        failed = None if results[width]["ok"] else width
+            results[width] = {"ok": False, "why": f"width {failed} failed"}
+        elif not results[width]["ok"]:
+            failed = width
     return results
 
 
