@@ -1,0 +1,172 @@
+"""TinyRender's conventions against numbers worked out by hand, not by the
+code under test: the camera (vertical fov, aspect, row 0 at the top, +x to
+the right), an emitter seen by a camera ray (its Ke, exactly), and the
+radiance of a diffuse point under a square light (kd Ke F, with F the
+rectangle's form factor written out below), for the closed form and for
+every Monte Carlo strategy (../shared/docs/tinyrender-conventions.md).
+
+A scale error in the loader's radiance or in the field of view (1 %) fails
+these tests, where a test against references computed from the loaded scene
+cannot see it."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import clrender
+
+KE = (0.25, 0.5, 1.0)
+KD = (0.5, 0.4, 0.3)
+
+# A light quad of x in [0, 1], y in [0, 0.5] at z = -1, facing the camera at
+# the origin (looking down -z, fov 90: tan(45) = 1, so the film spans
+# x in [-2, 2] and y in [-1, 1] at z = -1 on a 200 x 100 film).
+CAMERA_TOML = """[input]
+objfile = "s.obj"
+[camera]
+eye = [0.0, 0.0, 0.0]
+at = [0.0, 0.0, -1.0]
+up = [0.0, 1.0, 0.0]
+fov = 90.0
+[film]
+width = 200
+height = 100
+[renderer]
+type = "polygonal"
+method = "analytic"
+pixelJitter = false
+"""
+CAMERA_OBJ = """mtllib s.mtl
+o light
+usemtl light
+v 0 0 -1
+v 1 0 -1
+v 1 0.5 -1
+v 0 0.5 -1
+vn 0 0 1
+f 1//1 2//1 3//1
+f 1//1 3//1 4//1
+"""
+
+# A floor (y = 0) under a 2 x 2 light at y = 1 facing down, centred above the
+# origin; the camera's central ray (3 x 3 film, no jitter) hits the origin.
+LIT_TOML = """[input]
+objfile = "s.obj"
+[camera]
+eye = [0.0, 0.5, 3.0]
+at = [0.0, 0.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 20.0
+[film]
+width = 3
+height = 3
+[renderer]
+pixelJitter = false
+"""
+LIT_OBJ = """mtllib s.mtl
+o floor
+usemtl floor
+v -10 0 -10
+v 10 0 -10
+v 10 0 10
+v -10 0 10
+vn 0 1 0
+f 4//1 3//1 2//1
+f 4//1 2//1 1//1
+o light
+usemtl light
+v -1 1 -1
+v 1 1 -1
+v 1 1 1
+v -1 1 1
+vn 0 -1 0
+f 5//2 6//2 7//2
+f 5//2 7//2 8//2
+"""
+MTL = f"""newmtl light
+Kd 0 0 0
+Ke {KE[0]} {KE[1]} {KE[2]}
+newmtl floor
+Kd {KD[0]} {KD[1]} {KD[2]}
+"""
+
+
+def write(tmp_path, toml, obj, extra=""):
+    (tmp_path / "s.obj").write_text(obj)
+    (tmp_path / "s.mtl").write_text(MTL)
+    path = tmp_path / "s.toml"
+    path.write_text(toml + extra)
+    return path
+
+
+def test_camera_film_and_an_emitter_seen_directly(tmp_path):
+    """Pixel (i, j)'s centre sees x = 2 (2 (i + 0.5) / 200 - 1) and
+    y = 1 - 2 (j + 0.5) / 100 at z = -1: the light covers columns 100..149
+    and rows 25..49 (its edges fall on pixel boundaries, half a pixel from
+    every centre; a 1 % wider fov moves the right edge's centre 149.5 out).
+    Those pixels are Ke exactly, all others black."""
+    image = clrender.render(clrender.load_scene(write(tmp_path, CAMERA_TOML, CAMERA_OBJ)))
+    assert image.shape == (100, 200, 3)
+    expected = np.zeros_like(image)
+    expected[25:50, 100:150] = KE
+    np.testing.assert_array_equal(image, expected)
+
+
+def square_light_form_factor(half, height):
+    """Point to a square of side 2 half, parallel at `height`, above its
+    centre: four times the corner form factor of a half x half rectangle,
+    (1 / 2 pi) (A / sqrt(1 + A^2) atan(B / sqrt(1 + A^2)) + (A <-> B)),
+    A = B = half / height (Howell's catalogue, C-11)."""
+    a = half / height
+    corner = (1.0 / (2.0 * math.pi)) * 2.0 * a / math.sqrt(1.0 + a * a) * math.atan(a / math.sqrt(1.0 + a * a))
+    return 4.0 * corner
+
+
+def lit_truth():
+    """Radiance of the floor's centre: (kd / pi) E with E = pi Ke F."""
+    return np.array(KD) * np.array(KE) * square_light_form_factor(1.0, 1.0)
+
+
+def test_the_form_factor_worked_by_hand():
+    # A = B = 1: 4 atan(1 / sqrt 2) / (pi sqrt 2) = 4 (0.6154797) / 4.4428829.
+    assert square_light_form_factor(1.0, 1.0) == pytest.approx(0.554126, abs=1e-6)
+
+
+def test_closed_form_radiance_under_a_square_light(tmp_path):
+    path = write(tmp_path, LIT_TOML, LIT_OBJ, 'type = "polygonal"\nmethod = "analytic"\n')
+    centre = clrender.render(clrender.load_scene(path))[1, 1].astype(np.float64)
+    np.testing.assert_allclose(centre, lit_truth(), rtol=2e-5)
+
+
+ESTIMATORS = {
+    "polygonal area": 'type = "polygonal"\nmethod = "area"\nemitterSamples = 256\nspp = 4\n',
+    "polygonal area shadowed": 'type = "polygonal"\nmethod = "area"\ntraceShadows = true\nemitterSamples = 256\n'
+                               'spp = 4\n',
+    "direct area": 'type = "direct"\nsamplingStrategy = "area"\nemitterSamples = 256\nspp = 4\n',
+    "direct solid angle": 'type = "direct"\nsamplingStrategy = "solidAngle"\nemitterSamples = 256\nspp = 4\n',
+    "direct cosine": 'type = "direct"\nsamplingStrategy = "cosineHemisphere"\nbsdfSamples = 256\nspp = 4\n',
+    "direct bsdf": 'type = "direct"\nsamplingStrategy = "bsdf"\nbsdfSamples = 256\nspp = 4\n',
+    "direct mis 1 + 1": 'type = "direct"\nsamplingStrategy = "mis"\nemitterSamples = 1\nbsdfSamples = 1\nspp = 256\n',
+    "direct mis power": 'type = "direct"\nsamplingStrategy = "mis"\nmisHeuristic = "power"\nemitterSamples = 1\n'
+                        'bsdfSamples = 1\nspp = 256\n',
+    "direct mis 3 + 1": 'type = "direct"\nsamplingStrategy = "mis"\nemitterSamples = 3\nbsdfSamples = 1\nspp = 128\n',
+}
+RUNS = 12
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+def test_monte_carlo_radiance_under_a_square_light(tmp_path, estimator):
+    """The mean of RUNS renders (seeds 1..RUNS) within 4.5 standard errors
+    (measured from the runs; Bonferroni over the channels and estimators at
+    about 1e-4) of the hand-worked truth, and the standard error small enough
+    that a 1 % error is over 4.5 of them."""
+    scene = clrender.load_scene(write(tmp_path, LIT_TOML, LIT_OBJ, ESTIMATORS[estimator]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        values = np.array([clrender.render(scene, seed=s)[1, 1] for s in range(1, RUNS + 1)], np.float64)
+    truth = lit_truth()
+    se = values.std(axis=0, ddof=1) / math.sqrt(RUNS)
+    assert np.all(np.abs(values.mean(axis=0) - truth) <= 4.5 * se + 1e-6 * truth), (values.mean(axis=0), truth, se)
+    assert np.all(4.5 * se < 0.01 * truth), se / truth
