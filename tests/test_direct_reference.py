@@ -69,7 +69,7 @@ OWN_SKIP = {
 # each render: measured to give a pooled standard error of 0.13 to 0.22%, so
 # that a 1% bias is 4.4 to 8 standard errors (docs/direct.md).
 VEACH_BUDGET = {"area": (64, 24), "solidAngle": (64, 12), "bsdf": (64, 12), "mis": (32, 24), "mis-power": (32, 24)}
-OWN_BUDGET = {"area": (64, 16), "solidAngle": (64, 4), "bsdf": (64, 12), "mis": (32, 6), "mis-power": (32, 6)}
+OWN_BUDGET = {"area": (64, 16), "solidAngle": (64, 4), "bsdf": (64, 12), "mis": (32, 24), "mis-power": (32, 6)}
 
 
 def overrides(film, kind, n, spp):
@@ -177,16 +177,11 @@ def test_veach_matches_float64_reference(reference, kind):
     check(reference, shared_scene(VEACH), VEACH_SKIP[kind], VEACH_BUDGET, kind)
 
 
-# MIS (balance) on the own scene sits 0.09 % above the float64 reference
-# with these seeds, pooled t = +3.3 at a pooled standard error of 0.029 %: at
-# the edge of this test's 1e-3 family level.  Other seed sets at the same
-# budget give -0.04 % to +0.004 % (docs/direct.md), so it is these seeds'
-# fluctuation, not a bias; kept visible rather than re-seeded.
-OWN_KNOWN = {"mis": pytest.mark.xfail(reason="these seeds sit 3.3 s.e. high on MIS balance; other seeds do not "
-                                             "(see docs/direct.md)", strict=False)}
-
-
-@pytest.mark.parametrize("kind", [pytest.param(k, marks=OWN_KNOWN.get(k, ())) for k in OWN_SKIP])
+# MIS (balance) on the own scene sat 0.09 % above the float64 reference at 6
+# passes (pooled t = +3.3, s.e. 0.029 %): Sobol points of few passes, an
+# excess that fades with the passes (docs/direct.md). At 24 passes (OWN_BUDGET)
+# it is t = +0.07 at s.e. 0.011 %, so the test is strict like the others.
+@pytest.mark.parametrize("kind", list(OWN_SKIP))
 def test_own_mis_scene_matches_float64_reference(reference, kind):
     check(reference, OWN_MIS, OWN_SKIP[kind], OWN_BUDGET, kind)
 
