@@ -170,3 +170,73 @@ def test_monte_carlo_radiance_under_a_square_light(tmp_path, estimator):
     se = values.std(axis=0, ddof=1) / math.sqrt(RUNS)
     assert np.all(np.abs(values.mean(axis=0) - truth) <= 4.5 * se + 1e-6 * truth), (values.mean(axis=0), truth, se)
     assert np.all(4.5 * se < 0.01 * truth), se / truth
+
+
+# The floor as a modified Phong surface (illum 2) at low exponents, where an
+# error in the lobe's normalization (n + 2) / (2 pi) is largest.
+PHONG_KD, PHONG_KS = (0.2, 0.15, 0.1), (0.5, 0.4, 0.3)
+PHONG_ESTIMATORS = {
+    "polygonal analytic (Arvo)": ('type = "polygonal"\nmethod = "analytic"\nbonus = true\n', None),
+    "direct area": ('type = "direct"\nsamplingStrategy = "area"\nemitterSamples = 256\nspp = 4\n', RUNS),
+    "direct bsdf": ('type = "direct"\nsamplingStrategy = "bsdf"\nbsdfSamples = 256\nspp = 256\n', RUNS),
+    "direct mis 16 + 16": ('type = "direct"\nsamplingStrategy = "mis"\nemitterSamples = 16\nbsdfSamples = 16\n'
+                           'spp = 256\n', RUNS),
+}
+
+
+def phong_truth(exponent, eye=(0.0, 0.5, 3.0), nodes=64):
+    """The floor's centre under the square light, in float64: Gauss-Legendre
+    over the light's square of Ke f cos_i cos_l / r^2, with TinyRender's
+    f cos = (Kd / pi + Ks (n + 2) / (2 pi) max(0, wr . wi)^n) cos_i and
+    wr the mirror of wo about the normal (0, 1, 0).  The lobe's max(0, .)
+    has a kink on the light where wr . wi = 0, the line z = -wr_y / wr_z
+    (wr_x = 0 for this eye): the square is split there, so that each part's
+    integrand is smooth."""
+    wo = np.asarray(eye) / np.linalg.norm(eye)
+    wr = np.array([-wo[0], wo[1], -wo[2]])
+    kink = -wr[1] / wr[2]
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    total = np.zeros(3)
+    for z0, z1 in ((-1.0, kink), (kink, 1.0)):       # the light spans [-1, 1]^2 at y = 1
+        Z = 0.5 * (z0 + z1) + 0.5 * (z1 - z0) * x
+        X, ZZ = np.meshgrid(x, Z)
+        W = np.outer(0.5 * (z1 - z0) * w, w)
+        r2 = X * X + 1.0 + ZZ * ZZ
+        r = np.sqrt(r2)
+        wi = np.stack([X / r, 1.0 / r, ZZ / r], axis=-1)
+        cos_i = cos_l = 1.0 / r
+        lobe = np.maximum(wi @ wr, 0.0) ** exponent
+        f = np.array(PHONG_KD)[None, None] / math.pi \
+            + np.array(PHONG_KS)[None, None] * (exponent + 2) / (2 * math.pi) * lobe[..., None]
+        total += np.sum(W[..., None] * f * (cos_i * cos_l / r2)[..., None], axis=(0, 1))
+    return np.array(KE) * total
+
+
+def test_the_phong_quadrature_converges():
+    for n in (1, 2, 10):
+        assert np.allclose(phong_truth(n, nodes=32), phong_truth(n), rtol=1e-10)
+
+
+@pytest.mark.parametrize("exponent", [1, 2, 10])
+@pytest.mark.parametrize("estimator", PHONG_ESTIMATORS)
+def test_phong_radiance_under_a_square_light(tmp_path, estimator, exponent):
+    """The closed form within float32 rounding (1e-4) of the float64
+    quadrature; the Monte Carlo strategies' mean of RUNS renders within 4.5
+    standard errors, which are below 1 / 4.5 % of the value."""
+    toml, runs = PHONG_ESTIMATORS[estimator]
+    path = write(tmp_path, LIT_TOML, LIT_OBJ, toml)
+    (tmp_path / "s.mtl").write_text(MTL.replace(f"Kd {KD[0]} {KD[1]} {KD[2]}\n",
+                                                f"Kd {PHONG_KD[0]} {PHONG_KD[1]} {PHONG_KD[2]}\n"
+                                                f"Ks {PHONG_KS[0]} {PHONG_KS[1]} {PHONG_KS[2]}\n"
+                                                f"Ns {exponent}\nillum 2\n"))
+    scene = clrender.load_scene(path)
+    truth = phong_truth(exponent)
+    if runs is None:
+        np.testing.assert_allclose(clrender.render(scene)[1, 1], truth, rtol=1e-4)
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        values = np.array([clrender.render(scene, seed=s)[1, 1] for s in range(1, runs + 1)], np.float64)
+    se = values.std(axis=0, ddof=1) / math.sqrt(runs)
+    assert np.all(np.abs(values.mean(axis=0) - truth) <= 4.5 * se + 1e-6 * truth), (values.mean(axis=0), truth, se)
+    assert np.all(4.5 * se < 0.01 * truth), se / truth
