@@ -49,6 +49,11 @@ def import_mitsuba():
             if found:
                 os.environ["DRJIT_LIBLLVM_PATH"] = found[0]
                 break
+        else:
+            # Left to itself Dr.Jit loads any libLLVM it finds; LLVM 15 (which
+            # Debian's pocl-opencl-icd brings) aborts the process on Zen 4.
+            raise ClrenderError(f"no libLLVM >= 16 found for Mitsuba's {VARIANT}: {INSTALL_HINT}",
+                                key="--peer")
     try:
         import mitsuba as mi
     except ImportError:
