@@ -23,21 +23,16 @@ KD = (0.5, 0.4, 0.3)
 # A light quad of x in [0, 1], y in [0, 0.5] at z = -1, facing the camera at
 # the origin (looking down -z, fov 90: tan(45) = 1, so the film spans
 # x in [-2, 2] and y in [-1, 1] at z = -1 on a 200 x 100 film).
-CAMERA_TOML = """[input]
-objfile = "s.obj"
-[camera]
-eye = [0.0, 0.0, 0.0]
-at = [0.0, 0.0, -1.0]
-up = [0.0, 1.0, 0.0]
-fov = 90.0
-[film]
-width = 200
-height = 100
-[renderer]
-type = "polygonal"
-method = "analytic"
-pixelJitter = false
-"""
+def scene_toml(objfile, eye, at, fov, width, height, renderer):
+    """A TinyRender scene file: the OBJ, a camera with up = +y, the film and
+    the [renderer] table's lines."""
+    return (f'[input]\nobjfile = "{objfile}"\n[camera]\neye = {list(map(float, eye))}\n'
+            f'at = {list(map(float, at))}\nup = [0.0, 1.0, 0.0]\nfov = {float(fov)}\n'
+            f'[film]\nwidth = {width}\nheight = {height}\n[renderer]\n{renderer}')
+
+
+CAMERA_TOML = scene_toml("s.obj", (0, 0, 0), (0, 0, -1), 90, 200, 100,
+                         'type = "polygonal"\nmethod = "analytic"\npixelJitter = false\n')
 CAMERA_OBJ = """mtllib s.mtl
 o light
 usemtl light
@@ -52,19 +47,7 @@ f 1//1 3//1 4//1
 
 # A floor (y = 0) under a 2 x 2 light at y = 1 facing down, centred above the
 # origin; the camera's central ray (3 x 3 film, no jitter) hits the origin.
-LIT_TOML = """[input]
-objfile = "s.obj"
-[camera]
-eye = [0.0, 0.5, 3.0]
-at = [0.0, 0.0, 0.0]
-up = [0.0, 1.0, 0.0]
-fov = 20.0
-[film]
-width = 3
-height = 3
-[renderer]
-pixelJitter = false
-"""
+LIT_TOML = scene_toml("s.obj", (0, 0.5, 3), (0, 0, 0), 20, 3, 3, "pixelJitter = false\n")
 LIT_OBJ = """mtllib s.mtl
 o floor
 usemtl floor

@@ -19,6 +19,8 @@ from scipy.stats import norm
 
 import clrender
 
+from test_conventions import scene_toml
+
 KE = (3.0, 2.5, 2.0)
 FLOOR_KD = (0.6, 0.5, 0.4)
 BOX_KD = (0.3, 0.5, 0.7)
@@ -26,20 +28,9 @@ WIDTH, HEIGHT, BLOCK = 48, 32, 8
 RUNS = 8
 FAMILY_ALPHA = 1e-3
 
-# The camera sees the floor and the box, not the light (above the view).
-TOML = f"""[input]
-objfile = "scene.obj"
-[camera]
-eye = [0.0, 1.2, 4.5]
-at = [0.0, 0.3, 0.0]
-up = [0.0, 1.0, 0.0]
-fov = 30.0
-[film]
-width = {WIDTH}
-height = {HEIGHT}
-[renderer]
-type = "direct"
-"""
+# The camera (up = +y) sees the floor and the box, not the light (above the view).
+EYE, AT, FOV = (0.0, 1.2, 4.5), (0.0, 0.3, 0.0), 30.0
+TOML = scene_toml("scene.obj", EYE, AT, FOV, WIDTH, HEIGHT, 'type = "direct"\n')
 
 
 def box(lo, hi):
@@ -122,9 +113,8 @@ def reference(mitsuba, folder):
     scene = mi.load_dict({
         "type": "scene",
         "integrator": {"type": "direct", "emitter_samples": 4, "bsdf_samples": 4},
-        "sensor": {"type": "perspective", "fov": 30.0, "fov_axis": "y",
-                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 1.2, 4.5], target=[0, 0.3, 0],
-                                                              up=[0, 1, 0]),
+        "sensor": {"type": "perspective", "fov": FOV, "fov_axis": "y",
+                   "to_world": mi.ScalarTransform4f().look_at(origin=list(EYE), target=list(AT), up=[0, 1, 0]),
                    "film": {"type": "hdrfilm", "width": WIDTH, "height": HEIGHT, "rfilter": {"type": "box"},
                             "pixel_format": "rgb"},
                    "sampler": {"type": "independent", "sample_count": 256}},

@@ -100,11 +100,6 @@ def _address_space_limit(limit):
     return lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
-def run_child(job, program, timeout=None, memory_limit=None):
-    """The child's answer to `job` (ChildBuild.answer)."""
-    return ChildBuild(job, program, timeout, memory_limit).answer()
-
-
 def probe_input():
     """The probe's inputs: values in [1, 2), where every built-in it calls is defined."""
     return np.linspace(1.0, 2.0, PROBE_ITEMS * 16, endpoint=False, dtype=np.float32)

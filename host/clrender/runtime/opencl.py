@@ -7,8 +7,9 @@ indices, or a substring of the device name or the platform's name or version
 (`debian` for Debian's pocl-opencl-icd).
 """
 
-import hashlib
 import contextlib
+import functools
+import hashlib
 import os
 import sys
 import tempfile
@@ -81,15 +82,22 @@ def select_device(spec=None):
     return (pip_first or candidates)[0][1]
 
 
+@functools.cache
+def _pip_pocl_version():
+    """pocl-binary-distribution's version, or None where it is not installed."""
+    from importlib import metadata
+    try:
+        return metadata.version("pocl-binary-distribution")
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def _is_pip_pocl(platform):
     """Whether `platform` is the PoCL of pocl-binary-distribution: its
     version says `PoCL <that package's version>`."""
-    from importlib import metadata
-    try:
-        version = metadata.version("pocl-binary-distribution")
-    except metadata.PackageNotFoundError:
-        return False
-    return f"PoCL {version}" in platform.version and "debian" not in platform.version.lower()
+    version = _pip_pocl_version()
+    return (version is not None and f"PoCL {version}" in platform.version
+            and "debian" not in platform.version.lower())
 
 
 def get_context(spec=None):

@@ -98,9 +98,10 @@ def machine_record(device):
             "probe": hashlib.sha256(assemble(PROBE_ENTRY, {"PACKET_WIDTH": 16}).encode()).hexdigest()}
 
 
-def cache_file(device):
-    record = json.dumps(machine_record(device), sort_keys=True)
-    return user_cache_dir("packet_width") / f"{hashlib.sha256(record.encode()).hexdigest()[:24]}.json"
+def cache_file(device, record=None):
+    """The probe's cache file of `device` (`record`: its machine_record, where known)."""
+    text = json.dumps(record or machine_record(device), sort_keys=True)
+    return user_cache_dir("packet_width") / f"{hashlib.sha256(text.encode()).hexdigest()[:24]}.json"
 
 
 def start_probe(device, width):
@@ -164,13 +165,14 @@ def probe_results(device):
     """The probe's results for `device`: from this process, else from the cache, else probed now."""
     key = device.int_ptr
     if key not in _results:
-        path = cache_file(device)
+        record = machine_record(device)
+        path = cache_file(device, record)
         results = _read_cache(path)
         if results is None:
             results = run_probe(device)
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_text(json.dumps({"machine": machine_record(device),
+            tmp.write_text(json.dumps({"machine": record,
                                        "widths": {str(w): r for w, r in results.items()}}, indent=1))
             os.replace(tmp, path)
         _results[key] = results
