@@ -141,7 +141,7 @@ class Scene:
                 opencl.start_build(self.context[0], source)
                 self.device_scene
                 return opencl.build_program(self.context[0], source, f"{self.path}: renderer.type")
-            _, program = packet_widths.build_narrowing(self.packet_width, build)
+            program = packet_widths.build_narrowing(self.packet_width, build)
             self._kernel = cl.Kernel(program, self.integrator.kernel_name)
         return self._kernel
 

@@ -52,10 +52,9 @@ def cmd_scenes(args):
 
 
 def cmd_info(args):
-    from .runtime import opencl
+    from .runtime import opencl, packet_widths
     for line in opencl.describe():
         print(line)
-    from .runtime import packet_widths
     device = opencl.select_device(args.device)
     print(f"default device: {device.name.strip()}")
     for line in packet_widths.describe(device):

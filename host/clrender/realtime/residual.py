@@ -111,7 +111,7 @@ class ResidualRenderer:
                     self._kernels.clear()
                 return opencl.build_program(self._ensure().context[0], self.program_source(debug),
                                             f"{self.desc.path}: real-time residual pass")
-            _, program = packet_widths.build_narrowing(self.packet_width, build)
+            program = packet_widths.build_narrowing(self.packet_width, build)
             self._kernels[debug] = cl.Kernel(program, RESIDUAL_KERNEL)
         return self._kernels[debug]
 

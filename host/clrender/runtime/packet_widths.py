@@ -62,13 +62,13 @@ def narrower(width):
 
 
 def build_narrowing(width, build):
-    """(width, build(width)), where a CompilerCrash at a packet width goes
-    on at the next narrower one, saying so in one line on stderr; the crash
-    at width 1 is raised."""
+    """build(width), where a CompilerCrash at a packet width goes on at the
+    next narrower one, saying so in one line on stderr; the crash at width 1
+    is raised."""
     from .compile_child import CompilerCrash
     while True:
         try:
-            return width, build(width)
+            return build(width)
         except CompilerCrash as crash:
             if narrower(width) is None:
                 raise
