@@ -26,6 +26,7 @@ def main():
     from clrender.camera import camera_args
     from clrender.catalog import resolve_scene
     from clrender.runtime import opencl
+    from clrender.runtime.kernel_args import PASSES, TILES
     from clrender.scene.settings import parse_overrides
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,18 +41,21 @@ def main():
     kernels = {name: cl.Kernel(cl.Program(context, source).build(options=options), scene.integrator.kernel_name)
                for name, options in option_sets.items()}
     width, height = scene.width, scene.height
-    out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 16)
+    out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 32)
+    tiles = scene.film_tiles()
+    tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=tiles)
     call = scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
-    call += [np.uint32(0), np.uint32(0)] + scene.integrator.extra_args() + [out]
+    call += (PASSES.values(seed=0, first_pass=0, passes=1) + TILES.values(tiles=tiles_buf)
+             + scene.integrator.extra_args() + [out])
     times = {name: [] for name in kernels}
     images = {}
     for _ in range(args.repeats):
         for name, kernel in kernels.items():
             start = time.perf_counter()
-            kernel(queue, scene.global_size(height), scene.local_size, *call)
+            kernel(queue, (len(tiles),), scene.local_size, *call)
             queue.finish()
             times[name].append(time.perf_counter() - start)
-            image = np.empty((width * height, 4), np.float32)
+            image = np.empty((width * height, 4), np.float64)
             cl.enqueue_copy(queue, image, out)
             images[name] = image
     base = statistics.median(times["none"])

@@ -60,11 +60,21 @@ typedef struct {
     intP emitter;      // the emitter of the hit shape, -1 for none or a miss
 } PixelPacket;
 
-PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, uint seed, uint pass, Sampler* sampler)
+// The tile of the offline kernels' work-item: entry get_global_id(0) of the
+// tile list, tile index ty * tiles across + tx (the whole film, or the
+// tiles an adaptive render still samples).
+int2 listed_tile(const Camera* cam, __global const uint* tiles)
+{
+    int across = (cam->width + PACKET_TILE_X - 1) / PACKET_TILE_X;
+    int tile = (int)tiles[get_global_id(0)];
+    return (int2)(tile % across, tile / across);
+}
+
+PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int2 tile, uint seed, uint pass, Sampler* sampler)
 {
     PixelPacket px;
-    px.x = (int)get_global_id(0) * PACKET_TILE_X + LANE_IDS % PACKET_TILE_X;
-    px.y = (int)get_global_id(1) * PACKET_TILE_Y + LANE_IDS / PACKET_TILE_X;
+    px.x = tile.x * PACKET_TILE_X + LANE_IDS % PACKET_TILE_X;
+    px.y = tile.y * PACKET_TILE_Y + LANE_IDS / PACKET_TILE_X;
     px.in_film = (px.x < cam->width) & (px.y < cam->height);
     *sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(px.y * cam->width + px.x), (uintP)(pass));
     px.ray = camera_ray_packet(cam, px.x, px.y, sampler);

@@ -69,9 +69,9 @@ def test_a_width_that_failed_the_probe_is_never_built(monkeypatch, device, fresh
     started = []
     real_child = compile_child.ChildBuild
 
-    def recording_child(job, program, timeout=None):
+    def recording_child(job, program, *limits):
         started.append(program)
-        return real_child(job, program, timeout)
+        return real_child(job, program, *limits)
     monkeypatch.setattr(compile_child, "ChildBuild", recording_child)
     scene = clrender.load_scene(SCENES / "star" / "star.toml", SMALL, packet_width=4)
     image = clrender.render(scene, seed=3, passes=1)
@@ -164,6 +164,27 @@ def test_the_probe_runs_once_and_a_corrupt_cache_is_probed_again(monkeypatch, de
         monkeypatch.setattr(packet_widths, "_results", {})
         assert packet_widths.probe_results(device) == {1: OK, 4: OK}
     assert len(calls) == 5
+
+
+def test_a_device_whose_compiler_builds_nothing_is_passed_over(monkeypatch, device):
+    """pip's PoCL 3.0 (LLVM 14) on AMD Zen 5 builds nothing ("unknown
+    target CPU 'generic'"): the probe at width 1 fails there, and the next
+    device that builds is the default; where none does, one error names each."""
+    crash_at(monkeypatch, 1, 4, 8, 16)
+    results = packet_widths.run_probe(device)
+    assert not results[1]["ok"] and all(r["why"] == "width 1 failed" for w, r in results.items() if w > 1)
+
+    class Fake:
+        def __init__(self, name, ok):
+            self.name, self.ok = name, ok
+            self.platform = type("P", (), {"version": f"OpenCL 3.0 PoCL {name}  Linux"})()
+    fakes = [Fake("pip", False), Fake("debian", True)]
+    monkeypatch.setattr(packet_widths, "builds_at_all", lambda d: (d.ok, "error: unknown target CPU 'generic'"))
+    assert opencl.first_that_builds(fakes) is fakes[1]
+    with pytest.raises(ClrenderError) as error:
+        opencl.first_that_builds(fakes[:1])
+    message = str(error.value)
+    assert "unknown target CPU 'generic'" in message and "pocl-opencl-icd" in message and "\n" not in message
 
 
 def test_info_prints_the_width_why_and_the_cache_file(monkeypatch, capsys, device):

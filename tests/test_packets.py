@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import clrender
-from clrender.runtime import opencl
+from clrender.runtime import opencl, packet_widths
 
 import cltest
 from conftest import SCENES, course_twin
@@ -58,7 +58,8 @@ def other_pocl():
     pocl-opencl-icd beside pip's), or None."""
     default = opencl.select_device()
     others = [d for p in opencl.platforms() for d in p.get_devices()
-              if d != default and "portable computing language" in p.name.lower()]
+              if d != default and "portable computing language" in p.name.lower()
+              and packet_widths.builds_at_all(d)[0]]
     return others[0] if others else None
 
 
@@ -86,7 +87,10 @@ def test_scenes_render_in_packets_of_the_device_width():
     assert f"#define PACKET_WIDTH {scene.packet_width}" in scene.program_source()
     tile_x, tile_y = scene.packet_tile
     assert tile_x * tile_y == scene.packet_width and tile_x >= tile_y
-    assert scene.global_size(7) == (-(-123 // tile_x), -(-7 // tile_y))
+    tiles = scene.film_tiles()
+    assert scene.tiles_across == -(-scene.width // tile_x)
+    assert len(tiles) == scene.tiles_across * -(-scene.height // tile_y)
+    assert list(tiles[:3]) == [0, 1, 2]
 
 
 @pytest.mark.parametrize("width,tile", [(1, (1, 1)), (4, (2, 2)), (8, (4, 2)), (16, (4, 4))])
@@ -95,9 +99,9 @@ def test_packet_tiles_are_square_ish(width, tile):
 
 
 def test_launch_slices_of_any_size_run(tmp_path):
-    """Slices of 100, 192 and 256 rows of the showcase film: with the
-    work-groups PoCL picks itself, such launches overflowed a worker
-    thread's stack (a segfault, so in a child process)."""
+    """Slices of 100, 192 and 256 rows' worth of tiles of the showcase film:
+    with the work-groups PoCL picks itself, such launches overflowed a
+    worker thread's stack (a segfault, so in a child process)."""
     import subprocess
     import sys
     script = tmp_path / "slices.py"
@@ -106,7 +110,7 @@ def test_launch_slices_of_any_size_run(tmp_path):
         "from clrender import api\n"
         f"scene = clrender.load_scene({str(SCENES / 'showcase' / 'showcase.toml')!r})\n"
         "for rows in (100, 192, 256):\n"
-        "    scene.seconds_per_row = api.SLICE_SECONDS / rows\n"
+        "    scene.seconds_per_tile = api.SLICE_SECONDS / (rows * scene.tiles_across / scene.packet_tile[1])\n"
         "    api.render_pass_sum(scene, 0, 0, 1)\n")
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -21,7 +21,8 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     Sampler sampler;
-    PixelPacket px = pixel_packet_hits(&s, &cam, seed, pass, &sampler);
+    PixelPacket px = pixel_packet_hits(&s, &cam, (int2)((int)get_global_id(0), (int)get_global_id(1)), seed, pass,
+                                       &sampler);
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (LANE_I(px.in_film, l) != 0) {

@@ -17,7 +17,7 @@ from .errors import ClrenderError
 from .progress import progress_bar
 from .runtime import opencl, packet_widths
 from .runtime.device_scene import DeviceScene, HostArrays
-from .runtime.kernel_args import PASSES
+from .runtime.kernel_args import PASSES, TILES
 from .scene.loader import load_description
 
 
@@ -30,7 +30,7 @@ class Scene:
         self.integrator = make_integrator(desc)
         self._packet_width = packet_width
         self._output_buffer = None
-        self.seconds_per_row = None    # measured by render_pass_sum
+        self.seconds_per_tile = None    # of one pass, measured by render_pass_sum
         self._arrays = None
         self._device_scene = None
         self._kernel = None
@@ -121,12 +121,16 @@ class Scene:
         vectorize their loops across work-items anyway, and the work-groups
         it picks itself keep every work-item's private arrays at once, which
         overflows a worker thread's stack for large groups (a crash)."""
-        return (1, 1) if self.integrator.packets else None
+        return (1,) if self.integrator.packets else None
 
-    def global_size(self, rows):
-        """The launch size of `rows` film rows: a work-item per packet tile."""
-        tile_x, tile_y = self.packet_tile
-        return (-(-self.width // tile_x), -(-rows // tile_y))
+    @property
+    def tiles_across(self):
+        return -(-self.width // self.packet_tile[0])
+
+    def film_tiles(self):
+        """Every packet tile of the film in row order: the kernels' tile list
+        of a render that is not adaptive (index ty * tiles_across + tx)."""
+        return np.arange(self.tiles_across * -(-self.height // self.packet_tile[1]), dtype=np.uint32)
 
     def kernel(self):
         """The kernel, built with the BVH and device buffers: a program new
@@ -170,44 +174,48 @@ def check_seed(seed, key="--seed"):
     return int(seed)
 
 
-def _launch_rows(width, height, seconds_per_row):
-    if seconds_per_row is None:
-        rows = FIRST_SLICE_PIXELS // width
+def _launch_tiles(tile_pixels, tiles_left, seconds_per_tile):
+    if seconds_per_tile is None:
+        tiles = FIRST_SLICE_PIXELS // tile_pixels
     else:
-        rows = int(SLICE_SECONDS / max(seconds_per_row, 1e-9))
-    return max(1, min(height, rows))
+        tiles = int(SLICE_SECONDS / max(seconds_per_tile, 1e-9))
+    return max(1, min(tiles_left, tiles))
 
 
-def render_pass_sum(scene, seed, first, count, bar=None):
+def render_pass_sum(scene, seed, first, count, bar=None, tiles=None):
     """The float64 (H * W, 4) sum of passes [first, first + count): radiance
     in the first three columns, in the fourth the number of non-finite
     samples (written as 0 by the kernels); the unit of work of a render, in
     this process or on a cluster worker.  The kernel sums the passes of
     each pixel itself, in float64 and pass order, so one launch per slice
-    of rows covers them all."""
+    of tiles covers them all.  `tiles`: the packet tiles to render (indices
+    of Scene.film_tiles); the pixels of the others are left undefined."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
+    listed = scene.film_tiles() if tiles is None else np.ascontiguousarray(tiles, dtype=np.uint32)
     width, height = scene.width, scene.height
     sums_buf = scene.output_buffer()
+    sums = np.zeros((height * width, 4), dtype=np.float64)
+    if len(listed) == 0:
+        return sums
+    tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=listed)
     args = (scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
-            + PASSES.values(seed=seed, first_pass=first, passes=count) + scene.integrator.extra_args()
-            + [sums_buf])
-    row = 0
-    while row < height:
+            + PASSES.values(seed=seed, first_pass=first, passes=count) + TILES.values(tiles=tiles_buf)
+            + scene.integrator.extra_args() + [sums_buf])
+    done = 0
+    while done < len(listed):
         # The speed measured on earlier launches of this scene sizes the
         # slices: one launch per run of passes where it takes under SLICE_SECONDS.
-        tile_y = scene.packet_tile[1]
-        per_row = None if scene.seconds_per_row is None else scene.seconds_per_row * count
-        rows = min(-(-_launch_rows(width, height, per_row) // tile_y) * tile_y, height - row)
+        per_tile = None if scene.seconds_per_tile is None else scene.seconds_per_tile * count
+        n = _launch_tiles(scene.packet_width, len(listed) - done, per_tile)
         start = time.perf_counter()
-        kernel(queue, scene.global_size(rows), scene.local_size, *args, global_offset=(0, row // tile_y))
+        kernel(queue, (n,), scene.local_size, *args, global_offset=(done,))
         queue.finish()
-        scene.seconds_per_row = (time.perf_counter() - start) / (rows * count)
-        row += rows
+        scene.seconds_per_tile = (time.perf_counter() - start) / (n * count)
+        done += n
         if bar is not None:
-            bar.update(count * rows / height)
-    sums = np.empty((height * width, 4), dtype=np.float64)
+            bar.update(count * n / len(listed))
     cl.enqueue_copy(queue, sums, sums_buf)
     return sums
 

@@ -143,10 +143,13 @@ def main():
     platform_index, device_index = job["device"]
     device = cl.get_platforms()[platform_index].get_devices()[device_index]
     context = cl.Context([device])
+    program = cl.Program(context, job["source"])
     try:
-        program = cl.Program(context, job["source"]).build(options=job["options"])
+        program.build(options=job["options"])
     except cl.Error as exc:
-        answer = {"ok": False, "compile_error": str(exc)}
+        # The compiler's log says why ("unknown target CPU"); pyopencl's message may not hold it.
+        log = program.get_build_info(device, cl.program_build_info.LOG).strip()
+        answer = {"ok": False, "compile_error": log or str(exc)}
     else:
         try:
             program.all_kernels()

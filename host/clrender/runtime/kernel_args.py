@@ -3,9 +3,10 @@
 Every render kernel takes the scene's buffers (SCENE, the arrays of
 device_scene.HostArrays by the same names), the camera (CAMERA, the values
 of camera.camera_args), the seed and the passes (PASSES: a run of passes
-summed in float64 into SUMS; PASS and OUTPUT for the real-time residual's
-one pass), and its integrator's own parameters (Integrator.params), in the
-order seed, passes, own, film.  From these lists the
+over the packet tiles listed in TILES, summed in float64 into SUMS; PASS
+and OUTPUT for the real-time residual's one pass over the whole film), and
+its integrator's own parameters (Integrator.params), in the order seed,
+passes, tiles, own, film.  From these lists the
 host generates kernel_args.h (SCENE_PARAMS / SCENE_ARGS, the Scene struct
 and make_scene, CAMERA_PARAMS / CAMERA_ARGS; common.h includes it) and
 converts each launch argument to its declared type (ParamList.values), so
@@ -103,6 +104,8 @@ CAMERA = ParamList(
 # The offline kernels sum a run of passes in float64 (api.render_pass_sum);
 # the real-time residual kernel renders one pass.
 PASSES = ParamList(Param("seed", "uint"), Param("first_pass", "uint"), Param("passes", "uint"))
+# The packet tiles the offline kernels render, one work-item each (api.Scene.film_tiles).
+TILES = ParamList(Param("tiles", "__global const uint*"))
 SUMS = ParamList(Param("sums", "__global double4*"))
 PASS = ParamList(Param("seed", "uint"), Param("pass", "uint"))
 OUTPUT = ParamList(Param("out", "__global float4*"))
@@ -112,7 +115,7 @@ def kernel_params(own, passes=True):
     """Every parameter of a render kernel whose integrator's own are `own`:
     with `passes`, a run of passes summed (render_polygonal, render_direct),
     else one pass (render_residual)."""
-    return SCENE + CAMERA + (PASSES + own + SUMS if passes else PASS + own + OUTPUT)
+    return SCENE + CAMERA + (PASSES + TILES + own + SUMS if passes else PASS + own + OUTPUT)
 
 
 def _macro(name, items):

@@ -79,7 +79,22 @@ def select_device(spec=None):
     # pip's PoCL before a system one (Debian's pocl-opencl-icd lists first):
     # the default is the implementation the package installs.
     pip_first = sorted(pocl_cpu, key=lambda c: not _is_pip_pocl(c[0]))
-    return (pip_first or candidates)[0][1]
+    return first_that_builds([c[1] for c in pip_first or candidates])
+
+
+def first_that_builds(devices):
+    """The first of `devices` whose compiler builds the width probe's scalar
+    kernel (packet_widths.builds_at_all); an error naming each and why where none does."""
+    from . import packet_widths
+    reasons = []
+    for device in devices:
+        ok, why = packet_widths.builds_at_all(device)
+        if ok:
+            return device
+        reasons.append(f"{device.name.strip()} ({device.platform.version.split('  ')[0]}): {why}")
+    raise ClrenderError("no OpenCL device here compiles clrender's kernels: " + "; ".join(reasons)
+                        + ". On a CPU newer than pip's PoCL 3.0 knows (LLVM 14), install the system's "
+                        "PoCL (Debian: apt install pocl-opencl-icd)", key="--device")
 
 
 @functools.cache

@@ -94,7 +94,7 @@ def machine_record(device):
     from .opencl import assemble
     return {"device": device.name.strip(), "driver": device.driver_version,
             "platform": f"{device.platform.name} {device.platform.version}",
-            "cpu_flags": cpu_flags(),
+            "cpu_flags": cpu_flags(), "probed": ",".join(map(str, PACKET_WIDTHS)),
             "probe": hashlib.sha256(assemble(PROBE_ENTRY, {"PACKET_WIDTH": 16}).encode()).hexdigest()}
 
 
@@ -133,12 +133,14 @@ def probe_width(device, width):
 
 def run_probe(device):
     """Width -> probe result for every width up to the native one, probed
-    at once (one child each, on every core); width 1 (the scalar build,
-    which every program also has) is not probed. A width above one that
-    failed is not used either."""
-    widths = [w for w in PACKET_WIDTHS if 1 < w <= native_width(device)]
+    at once (one child each, on every core).  Width 1 is probed too: where
+    the compiler does not know the CPU (pip's PoCL 3.0, LLVM 14, on AMD Zen
+    5: "unknown target CPU 'generic'"), nothing builds and the device is
+    passed over (opencl.select_device).  A width above one that failed is
+    not used either."""
+    widths = [w for w in PACKET_WIDTHS if w <= native_width(device)]
     children = {w: start_probe(device, w) for w in widths}
-    results = {1: {"ok": True, "why": "scalar build"}}
+    results = {}
     failed = None
     for width in widths:
         results[width] = probe_result(children[width])
@@ -180,8 +182,15 @@ def probe_results(device):
 
 
 def choose(results):
-    """The widest width whose probe passed (1 always does)."""
+    """The widest width whose probe passed (1 where none did: then nothing
+    builds, and the build says why)."""
     return max([w for w, r in results.items() if r["ok"]] + [1])
+
+
+def builds_at_all(device):
+    """Whether the device's compiler builds the scalar probe: (ok, why)."""
+    result = probe_results(device)[1]
+    return result["ok"], result["why"]
 
 
 def packet_width(device):
