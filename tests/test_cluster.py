@@ -32,6 +32,8 @@ def cluster():
 @pytest.mark.parametrize("path,overrides", [
     (SCENES / "star" / "star.toml", {"renderer.spp": 20}),                       # polygonal, shadowed
     (SCENES / "mis" / "mis.toml", {"renderer.spp": 19, "renderer.emitterSamples": 2}),   # direct, MIS
+    (SCENES / "star" / "star.toml", {"renderer.spp": 24, "renderer.adaptive": True,      # adaptive rounds
+                                     "renderer.noiseThreshold": 0.05, "renderer.minPasses": 4}),
 ])
 def test_cluster_image_equals_single_process_bit_for_bit(cluster, path, overrides):
     scene = clrender.load_scene(path, dict(SMALL, **overrides))

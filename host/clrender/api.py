@@ -13,6 +13,7 @@ import numpy as np
 
 from .camera import camera_args
 from .integrators import make_integrator
+from .integrators.base import MAX_SAMPLE_INDEX
 from .errors import ClrenderError
 from .progress import progress_bar
 from .runtime import opencl, packet_widths
@@ -228,22 +229,60 @@ def pass_chunks(total, first_pass=0):
     return [(first_pass + first, min(CHUNK_PASSES, total - first)) for first in range(0, total, CHUNK_PASSES)]
 
 
-def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):
+def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0, target_error=None,
+           seconds=None):
     """Render to a float32 (H, W, 3) linear RGB array (the mean of the
     passes).  Passes first_pass .. first_pass + passes - 1 of the sample
     sequence: with the same seed, renders of consecutive pass ranges
     continue one another.  `cluster`: a dask cluster spec ("local:N",
     "tcp://host:port") or a clrender.cluster.Cluster to render the passes
-    on; the image is the same, bit for bit.  Non-finite samples (set to 0)
-    are reported by a RuntimeWarning."""
-    image, counts = render_counting_nonfinite(scene, seed, progress, passes, cluster, first_pass)
+    on; the image is the same, bit for bit.  `target_error` (a relMSE) and
+    `seconds` stop the render once its estimated error or its time is
+    reached (then `passes` is only a bound); with `renderer.adaptive` each
+    block of pixels stops at `renderer.noiseThreshold` (adaptive.py).
+    Non-finite samples (set to 0) are reported by a RuntimeWarning."""
+    image, counts, _ = render_recorded(scene, seed, progress, passes, cluster, first_pass, target_error, seconds)
     warn_nonfinite(scene, counts)
     return image
 
 
-def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):
+def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0, target_error=None,
+                    seconds=None):
     """render() without its warning: (image, the number of non-finite
-    samples per pixel as a float64 (H * W,) array)."""
+    samples per pixel as a float64 (H * W,) array, adaptive.RenderRecord)."""
+    from . import adaptive
+    renderer = scene.desc.renderer
+    adaptive.check_budget(target_error, seconds)
+    if not renderer["adaptive"] and target_error is None and seconds is None:
+        image, counts = render_counting_nonfinite(scene, seed, progress, passes, cluster, first_pass)
+        return image, counts, adaptive.RenderRecord(passes=scene.integrator.passes() if passes is None else passes)
+    seed = check_seed(seed)
+    bounded = target_error is None and seconds is None
+    if passes is None:
+        passes = (scene.integrator.passes() if bounded else
+                  MAX_SAMPLE_INDEX // scene.integrator.inner_samples() - first_pass)
+    scene.integrator.check_passes(first_pass + passes - 1)
+
+    blocks = adaptive.Blocks(scene)
+
+    def render_sums(chunks, active):
+        if cluster is not None:
+            from .cluster import render_on_cluster
+            return list(render_on_cluster(cluster, scene, seed, [(f, c, active, s) for s, f, c in chunks]))
+        tiles = blocks.tiles_of(active)
+        return [render_pass_sum(scene, half_seed, first, count, tiles=tiles) for half_seed, first, count in chunks]
+
+    with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
+        mean, counts, record = adaptive.render_rounds(
+            blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=renderer["noiseThreshold"],
+            min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
+            first_pass=first_pass, bar=bar)
+    return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record
+
+
+def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):
+    """A render of fixed passes without its warning: (image, the number of
+    non-finite samples per pixel as a float64 (H * W,) array)."""
     seed = check_seed(seed)
     total = scene.integrator.passes() if passes is None else passes
     scene.integrator.check_passes(first_pass + total - 1)

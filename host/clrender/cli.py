@@ -12,7 +12,7 @@ from .errors import ClrenderError
 
 def cmd_render(args):
     import contextlib
-    from .api import check_seed, load_scene, render
+    from .api import check_seed, load_scene, render_recorded, warn_nonfinite
     from .catalog import resolve_scene
     from .cluster import Cluster, cluster_spec
     from .io.image import check_image_output, default_output, write_image
@@ -28,15 +28,15 @@ def cmd_render(args):
     spec = cluster_spec(args.cluster)
     with Cluster(spec) if spec else contextlib.nullcontext() as cluster:
         start = time.perf_counter()
-        image = render(scene, seed=seed, progress=not args.quiet, cluster=cluster)
+        image, nonfinite, record = render_recorded(scene, seed=seed, progress=not args.quiet, cluster=cluster,
+                                                   target_error=args.target_error, seconds=args.time)
         seconds = time.perf_counter() - start
+    warn_nonfinite(scene, nonfinite)
     written = write_image(output, image, args.png)
     if not args.quiet:
-        passes = scene.integrator.passes()
         where = f" on {spec}" if spec else ""
-        print(f"rendered {scene_path.name} ({scene.width}x{scene.height}, {passes} "
-              f"pass{'es' if passes != 1 else ''}) in {seconds:.1f} s{where}: {scene.integrator.summary()}",
-              file=sys.stderr)
+        print(f"rendered {scene_path.name} ({scene.width}x{scene.height}, {record.summary()}) in {seconds:.1f} s"
+              f"{where}: {scene.integrator.summary()}", file=sys.stderr)
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
 
@@ -74,6 +74,10 @@ def build_parser():
     r.add_argument("--seed", type=int, default=0, help="random seed in [0, 2^32) (default 0)")
     r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
     r.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    r.add_argument("--target-error", type=float, metavar="RELMSE",
+                   help="stop once the image's estimated relMSE (from two halves of the passes) is at most "
+                        "RELMSE, e.g. 1e-3; renderer.spp no longer bounds the passes")
+    r.add_argument("--time", type=float, metavar="SECONDS", help="stop before SECONDS of rendering are up")
     add_cluster_option(r)
     add_common(r)
     r.set_defaults(func=cmd_render)

@@ -75,17 +75,28 @@ class Cluster:
         self.close()
 
 
-def _render_chunk(digest, desc, device, seed, first, count):
-    """On a worker: the sum of passes [first, first + count)."""
+def _render_chunk(digest, desc, device, seed, first, count, blocks=None):
+    """On a worker: the sum of passes [first, first + count) of the pixel
+    blocks where `blocks` is true (adaptive.Blocks; None: the whole film).
+    Blocks, not tiles: a worker's packet width may differ from the client's."""
+    from .adaptive import Blocks
     from .api import Scene, render_pass_sum
     scene = _worker_scenes.get(digest)
     if scene is None:
         scene = _worker_scenes[digest] = Scene(desc, device=device)
-    return render_pass_sum(scene, seed, first, count)
+    tiles = None if blocks is None else Blocks(scene).tiles_of(blocks)
+    return render_pass_sum(scene, seed, first, count, tiles=tiles)
+
+
+def _task(seed, first, count, blocks=None, chunk_seed=None):
+    """_render_chunk's (seed, first, count, blocks) of a chunk."""
+    return (seed if chunk_seed is None else chunk_seed), first, count, blocks
 
 
 def render_on_cluster(cluster, scene, seed, chunks, bar=None, on_result=None):
-    """Yields the sums of `chunks` in order.  `cluster` is a Cluster or a
+    """Yields the sums of `chunks` in order: (first, count) of passes of
+    the whole film, or (first, count, blocks, seed) of the pixel blocks
+    where `blocks` is true, rendered with `seed` (adaptive.py).  `cluster` is a Cluster or a
     spec for one made (and closed) here.  A clrender error in any task
     stops the render with that error; Ctrl-C cancels every task."""
     if not isinstance(cluster, Cluster):
@@ -99,9 +110,9 @@ def render_on_cluster(cluster, scene, seed, chunks, bar=None, on_result=None):
     # the next one (same scene, same passes) may already use them.
     token = uuid.uuid4().hex[:12]
     [desc] = client.scatter([scene.desc], broadcast=True, hash=False)
-    futures = [client.submit(_render_chunk, digest, desc, scene.device, seed, first, count,
-                             key=f"clrender-{token}-passes-{first}-{first + count}")
-               for first, count in chunks]
+    futures = [client.submit(_render_chunk, digest, desc, scene.device, *_task(seed, *chunk),
+                             key=f"clrender-{token}-{i}-passes-{chunk[0]}-{chunk[0] + chunk[1]}")
+               for i, chunk in enumerate(chunks)]
     index = {future.key: i for i, future in enumerate(futures)}
     results, done, ready = {}, 0, 0
     try:

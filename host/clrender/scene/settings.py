@@ -23,7 +23,7 @@ SAMPLERS = ("sobol", "independent")
 # the LTC proxy (docs/realtime.md); "auto": "arvo" offline, "ltc" in real time.
 GLOSSY_ANALYTIC = ("auto", "arvo", "ltc")
 
-# key -> (kind, default, choices); kinds: vec3, float, int, bool, str, alpha
+# key -> (kind, default, choices); kinds: vec3, float, positive, int, count, bool, str, alpha
 SCHEMA = {
     "camera": {
         "eye": ("vec3", None, None),
@@ -53,6 +53,10 @@ SCHEMA = {
         "pixelJitter": ("bool", True, None),
         "sampler": ("str", "sobol", SAMPLERS),
         "glossyAnalytic": ("str", "auto", GLOSSY_ANALYTIC),
+        # clrender's own: blocks of pixels stop at a noise threshold (adaptive.py).
+        "adaptive": ("bool", False, None),
+        "noiseThreshold": ("positive", 0.01, None),
+        "minPasses": ("int", 8, None),
     },
 }
 REQUIRED = {("camera", "eye"), ("camera", "at"), ("camera", "up"), ("renderer", "type")}
@@ -112,6 +116,11 @@ def _check(kind, value, choices, path, key):
         if not isinstance(value, bool):
             fail("true or false")
         return value
+    if kind == "positive":
+        number = _check("float", value, None, path, key)
+        if number <= 0.0:
+            fail("a number > 0")
+        return number
     if kind == "alpha":
         if value == "auto":
             return value

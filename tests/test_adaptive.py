@@ -1,0 +1,140 @@
+"""Renders that stop on their own (adaptive.py): the error estimate against
+the measured error, the adaptive image against a long render of fixed
+passes (block means), the launches of converged blocks, and the same image
+at every packet width.  The truths are independent renders of fixed passes
+(api.render_counting_nonfinite, another seed), never the adaptive path."""
+
+import numpy as np
+import pytest
+
+import clrender
+from clrender import adaptive, api
+from clrender.errors import ClrenderError
+from clrender.report.metrics import errors, reference_floor
+
+import cltest
+from conftest import SCENES, TWINS
+
+SMALL = {"film.width": 96, "film.height": 64}
+STAR_AREA = (SCENES / "star" / "star.toml", {"renderer.method": "area", "renderer.visSamples": 1})
+# The stopping rule's bias, checked on a shadowed polygonal scene (the grid
+# twin), a glossy one with the control variates (the star) and the direct
+# integrator's MIS scene.
+BIAS_SCENES = {
+    "grid": (TWINS / "grid" / "grid_area.toml", {}),
+    "star": (SCENES / "star" / "star.toml", {}),
+    "mis": (SCENES / "mis" / "mis.toml", {}),
+}
+THRESHOLD = 0.05
+
+
+def fixed(path, overrides, seed, passes):
+    scene = clrender.load_scene(path, dict(SMALL, **overrides))
+    image, _ = api.render_counting_nonfinite(scene, seed=seed, passes=passes)
+    return image.astype(np.float64)
+
+
+def reference(path, overrides, passes):
+    """The mean of two independent fixed renders and its relMSE floor."""
+    a, b = fixed(path, overrides, 901, passes), fixed(path, overrides, 902, passes)
+    return 0.5 * (a + b), (a - b) ** 2 / 4.0, reference_floor(a, b)
+
+
+def test_the_error_estimate_is_the_measured_error():
+    """The estimated relMSE of a 16-pass render against its error from a
+    reference of 32x its passes (less that reference's own error): within
+    1.4x, so an estimate off by 2x fails."""
+    path, overrides = STAR_AREA
+    ref, _, floor = reference(path, overrides, 256)
+    scene = clrender.load_scene(path, dict(SMALL, **overrides))
+    image, _, record = api.render_recorded(scene, seed=3, passes=16, target_error=1e-12)
+    assert record.passes == 16 and record.stopped == "passes"
+    measured = errors(image, ref)["relmse"] - floor
+    assert floor < 0.1 * measured
+    assert 1 / 1.4 < record.relmse_estimate / measured < 1.4, (record.relmse_estimate, measured)
+
+
+def test_a_target_error_stops_the_render_near_it():
+    path, overrides = STAR_AREA
+    ref, _, floor = reference(path, overrides, 256)
+    target = 5e-4
+    scene = clrender.load_scene(path, dict(SMALL, **overrides))
+    image, _, record = api.render_recorded(scene, seed=4, target_error=target)
+    assert record.stopped == "target error" and record.relmse_estimate <= target
+    measured = errors(image, ref)["relmse"] - floor
+    assert target / 1.5 < measured < 1.5 * target, (measured, record.passes)
+
+
+@pytest.mark.parametrize("name", BIAS_SCENES)
+def test_adaptive_images_are_unbiased_by_block_means(name):
+    """The mean of SEEDS adaptive renders against a reference of fixed
+    passes, per 8x8 block (RGB summed), in units of the blocks' standard
+    errors: from the spread across the seeds and the reference's halves,
+    not from the adaptive render's own estimate (which its stopping rule
+    biases low).  The z have mean 0 and mean square 1 within their sampling
+    error, and the image's relative bias is below a tenth of the
+    threshold's noise, beyond the test's own 3 standard errors."""
+    seeds = 4
+    path, overrides = BIAS_SCENES[name]
+    settings = dict(SMALL, **overrides, **{"renderer.adaptive": True, "renderer.noiseThreshold": THRESHOLD,
+                                          "renderer.spp": 64})
+    scene = clrender.load_scene(path, settings)
+    blocks = adaptive.Blocks(scene)
+    renders = []
+    for seed in range(seeds):
+        image, _, record = api.render_recorded(scene, seed=seed)
+        assert record.rounds[-1][1] < record.rounds[0][1], "no block stopped early"
+        renders.append(image.reshape(-1, 3).astype(np.float64).sum(axis=1))
+    renders = np.array(renders)
+    ref, ref_var, _ = reference(path, overrides, 128)
+    ref, ref_var = ref.reshape(-1, 3).sum(axis=1), ref_var.reshape(-1, 3).sum(axis=1)
+
+    def block_sum(values):
+        return np.bincount(blocks.of_pixel, values, minlength=blocks.count)
+    diff = block_sum(renders.mean(axis=0) - ref)
+    variance = block_sum(renders.var(axis=0, ddof=1) / seeds + ref_var)
+    keep = variance > 0
+    z = diff[keep] / np.sqrt(variance[keep])
+    assert len(z) >= 40
+    assert abs(z.mean()) < 4 / np.sqrt(len(z)), z.mean()
+    assert abs((z * z).mean() - 1) < 0.6, (z * z).mean()
+    relative_bias = abs(diff.sum()) / ref.sum()
+    standard_error = np.sqrt(variance.sum()) / ref.sum()
+    assert relative_bias < 0.1 * THRESHOLD + 3 * standard_error, (relative_bias, standard_error)
+
+
+def test_a_converged_block_is_not_rendered_again(monkeypatch):
+    launched = []
+    real = api.render_pass_sum
+
+    def recording(scene, seed, first, count, bar=None, tiles=None):
+        launched.append((first, count, tuple(tiles)))
+        return real(scene, seed, first, count, bar, tiles)
+    monkeypatch.setattr(api, "render_pass_sum", recording)
+    path, overrides = BIAS_SCENES["star"]
+    scene = clrender.load_scene(path, dict(SMALL, **overrides, **{"renderer.adaptive": True,
+                                                                 "renderer.spp": 64, "renderer.minPasses": 4}))
+    _, _, record = api.render_recorded(scene, seed=6)
+    assert [first for first, _, _ in launched] == sorted(first for first, _, _ in launched)
+    for (_, _, before), (_, _, after) in zip(launched, launched[1:]):
+        assert set(after) <= set(before)
+    assert len(launched[-1][2]) < len(launched[0][2]) == len(scene.film_tiles())
+    assert record.tile_launches == sum(count * len(tiles) for _, count, tiles in launched)
+
+
+def test_every_packet_width_gives_the_same_adaptive_image():
+    widths = cltest.buildable_widths()
+    path, overrides = BIAS_SCENES["star"]
+    settings = dict(SMALL, **overrides, **{"renderer.adaptive": True, "renderer.spp": 32, "renderer.minPasses": 4})
+    images = {w: clrender.render(clrender.load_scene(path, settings, packet_width=w), seed=7) for w in widths}
+    for w in widths[1:]:
+        np.testing.assert_array_equal(images[w], images[widths[0]])
+
+
+def test_bad_budgets_are_one_line_errors():
+    scene = clrender.load_scene(*STAR_AREA)
+    for kwargs, key in (({"target_error": 0}, "--target-error"), ({"seconds": -1.0}, "--time")):
+        with pytest.raises(ClrenderError, match=key):
+            clrender.render(scene, **kwargs)
+    with pytest.raises(ClrenderError, match="renderer.spp"):
+        clrender.render(clrender.load_scene(STAR_AREA[0], {"renderer.adaptive": True, "renderer.spp": 1}))
