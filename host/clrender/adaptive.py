@@ -49,6 +49,13 @@ class RenderRecord:
     stopped: str = "passes"
     tile_launches: int = 0      # packet tiles times passes rendered
     variance: np.ndarray = None  # (H * W, 3): the estimated variance of each pixel's mean
+    estimator: str = ""          # the integrator's summary (method = "auto": the one it chose)
+    trials: list = field(default_factory=list)   # method = "auto": auto_estimator.Trial, best first
+
+    def described(self, scene, trials=()):
+        self.estimator = scene.integrator.summary()
+        self.trials = list(trials)
+        return self
 
     def summary(self):
         if self.relmse_estimate is None:

@@ -251,11 +251,20 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     """render() without its warning: (image, the number of non-finite
     samples per pixel as a float64 (H * W,) array, adaptive.RenderRecord)."""
     from . import adaptive
-    renderer = scene.desc.renderer
     adaptive.check_budget(target_error, seconds)
+    trials = []
+    if scene.desc.renderer["type"] == "polygonal" and scene.desc.renderer["method"] == "auto":
+        from . import auto_estimator
+        seed = check_seed(seed)
+        best, trials, best_passes = auto_estimator.choose(scene, seed, scene.integrator.passes()
+                                                          if passes is None else passes)
+        scene = scene.with_overrides(best.overrides)
+        passes = best_passes if target_error is None and seconds is None else passes
+    renderer = scene.desc.renderer
     if not renderer["adaptive"] and target_error is None and seconds is None:
         image, counts = render_counting_nonfinite(scene, seed, progress, passes, cluster, first_pass)
-        return image, counts, adaptive.RenderRecord(passes=scene.integrator.passes() if passes is None else passes)
+        record = adaptive.RenderRecord(passes=scene.integrator.passes() if passes is None else passes)
+        return image, counts, record.described(scene, trials)
     seed = check_seed(seed)
     bounded = target_error is None and seconds is None
     if passes is None:
@@ -277,7 +286,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=renderer["noiseThreshold"],
             min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar)
-    return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record
+    return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record.described(scene, trials)
 
 
 def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):

@@ -35,8 +35,12 @@ def cmd_render(args):
     written = write_image(output, image, args.png)
     if not args.quiet:
         where = f" on {spec}" if spec else ""
+        chosen = " (method auto)" if record.trials else ""
         print(f"rendered {scene_path.name} ({scene.width}x{scene.height}, {record.summary()}) in {seconds:.1f} s"
-              f"{where}: {scene.integrator.summary()}", file=sys.stderr)
+              f"{where}: {record.estimator}{chosen}", file=sys.stderr)
+        if record.trials and getattr(args, "debug", False):
+            from .auto_estimator import describe
+            print("\n".join(["method auto's pilot:"] + describe(record.trials)), file=sys.stderr)
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
 

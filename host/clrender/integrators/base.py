@@ -41,7 +41,11 @@ class Integrator:
     @property
     def estimator(self):
         """The registry entry of the estimator the scene chose."""
-        return registry.lookup(self.renderer["type"], self.renderer[self.estimator_key])
+        name = self.renderer[self.estimator_key]
+        if name == "auto":
+            raise ClrenderError('method = "auto" is chosen by a render\'s pilot (clrender render, '
+                                'clrender.render); here name the method', self.desc.path, "renderer.method")
+        return registry.lookup(self.renderer["type"], name)
 
     def entry_file(self):
         """The program's entry file under cl_kernels/: it #includes the rest."""

@@ -15,7 +15,8 @@ from ..integrators import registry
 RENDERER_TYPES = ("direct", "polygonal")
 # The estimators' registry entries (integrators/registry.py).
 SAMPLING_STRATEGIES = registry.choices("direct")
-POLYGONAL_METHODS = registry.choices("polygonal")
+# "auto": the one of best measured efficiency on the scene (auto_estimator.py).
+POLYGONAL_METHODS = registry.choices("polygonal") + ("auto",)
 MIS_HEURISTICS = ("balance", "power")
 LIGHT_SAMPLING = ("area", "solidAngle")
 SAMPLERS = ("sobol", "independent")
