@@ -65,15 +65,18 @@ def test_a_target_error_stops_the_render_near_it():
     assert target / 1.5 < measured < 1.5 * target, (measured, record.passes)
 
 
+@pytest.mark.parametrize("budget", [{}, {"target_error": 1e-4}], ids=["threshold", "target error"])
 @pytest.mark.parametrize("name", BIAS_SCENES)
-def test_adaptive_images_are_unbiased_by_block_means(name):
+def test_adaptive_images_are_unbiased_by_block_means(name, budget):
     """The mean of SEEDS adaptive renders against a reference of fixed
     passes, per 8x8 block (RGB summed), in units of the blocks' standard
     errors: from the spread across the seeds and the reference's halves,
     not from the adaptive render's own estimate (which its stopping rule
     biases low).  The z have mean 0 and mean square 1 within their sampling
     error, and the image's relative bias is below a tenth of the
-    threshold's noise, beyond the test's own 3 standard errors."""
+    threshold's noise, beyond the test's own 3 standard errors.  Both
+    stopping rules: the threshold, and a target error's passes to the
+    blocks whose error falls fastest."""
     seeds = 4
     path, overrides = BIAS_SCENES[name]
     settings = dict(SMALL, **overrides, **{"renderer.adaptive": True, "renderer.noiseThreshold": THRESHOLD,
@@ -82,8 +85,8 @@ def test_adaptive_images_are_unbiased_by_block_means(name):
     blocks = adaptive.Blocks(scene)
     renders = []
     for seed in range(seeds):
-        image, _, record = api.render_recorded(scene, seed=seed)
-        assert record.rounds[-1][1] < record.rounds[0][1], "no block stopped early"
+        image, _, record = api.render_recorded(scene, seed=seed, **budget)
+        assert min(r[1] for r in record.rounds) < record.rounds[0][1], "every block took every pass"
         renders.append(image.reshape(-1, 3).astype(np.float64).sum(axis=1))
     renders = np.array(renders)
     ref, ref_var, _ = reference(path, overrides, 128)

@@ -35,6 +35,9 @@ BLOCK = 8
 # pass per half, at most CHUNK_PASSES): the stop lands at most this far past
 # the pass where the target was met, with a round's overhead amortized.
 ROUND_GROWTH = 0.25
+# A render to a target error or a time samples, each round, the blocks whose
+# error falls fastest per pass: all but this lowest fraction of them.
+GAIN_QUANTILE = 0.25
 
 
 @dataclass
@@ -84,6 +87,14 @@ class Blocks:
         self.tile_counts = np.bincount(self.of_tile, minlength=self.count)
         self.path = scene.path
 
+    def neighbourhood_max(self, values):
+        """Each block's value, the largest of its 3 x 3 neighbourhood: a
+        block's own estimate from a few passes is noisy, and one that
+        happens to be low would be starved of the passes its neighbours get."""
+        grid = np.pad(values.reshape(-1, self.across), 1, mode="edge")
+        rows, cols = grid.shape[0] - 2, grid.shape[1] - 2
+        return np.max([grid[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0).reshape(-1)
+
     def tiles_of(self, active):
         """The tile list (row order) of the blocks where `active` is true."""
         return self.tiles[active[self.of_tile]]
@@ -131,54 +142,86 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     sum_a = np.zeros((pixels, 3))
     sum_b = np.zeros((pixels, 3))
     nonfinite = np.zeros(pixels)
-    halves = np.zeros(blocks.count, dtype=np.int64)
-    active = np.ones(blocks.count, dtype=bool)
-    record = RenderRecord()
-    min_half = max(1, -(-min_passes // 2))
-    start = time.perf_counter()
-    done = 0                       # passes of each block still sampled
+    halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
+    max_half = max_passes // 2
+    min_half = min(max(1, -(-min_passes // 2)), max_half)
+    stopped = np.zeros(blocks.count, dtype=bool)         # under the threshold, for good
     below_before = np.zeros(blocks.count, dtype=bool)
-    while True:
-        c = min_half if done == 0 else min(8, max(1, int(done * ROUND_GROWTH / 2)))
-        c = min(c, (max_passes - done) // 2)
-        if c == 0:
-            break
-        tiles = int(blocks.tile_counts[active].sum())
-        if seconds is not None and done > 0:
+    budgeted = target_error is not None or seconds is not None
+    record = RenderRecord()
+    start = time.perf_counter()
+    active = np.ones(blocks.count, dtype=bool)
+    while active.any():
+        runs = _runs(halves, active, min_half, max_half)
+        tiles = sum(int(blocks.tile_counts[group].sum()) * 2 * c for group, c in runs)
+        if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
-            per_tile_pass = elapsed / record.tile_launches
-            if elapsed + per_tile_pass * tiles * 2 * c > seconds:
+            if elapsed + elapsed / record.tile_launches * tiles > seconds:
                 record.stopped = "time"
                 break
-        pixel_active = active[blocks.of_pixel]
-        chunks = [(half_seed, first_pass + done // 2, c) for half_seed in half_seeds(seed)]
-        for half_sum, sums in zip((sum_a, sum_b), render_sums(chunks, active.copy())):
-            half_sum[pixel_active] += sums[pixel_active, :3]
-            nonfinite[pixel_active] += sums[pixel_active, 3]
-        record.tile_launches += tiles * 2 * c
-        halves[active] += c
-        done += 2 * c
+        for group, c in runs:
+            first = first_pass + int(halves[group][0])
+            pixel_group = group[blocks.of_pixel]
+            chunks = [(half_seed, first, c) for half_seed in half_seeds(seed)]
+            for half_sum, sums in zip((sum_a, sum_b), render_sums(chunks, group)):
+                half_sum[pixel_group] += sums[pixel_group, :3]
+                nonfinite[pixel_group] += sums[pixel_group, 3]
+            halves[group] += c
+        record.tile_launches += tiles
         if bar is not None:
-            bar.update(2 * c)
+            bar.update(2 * int(halves.max()) - bar.n)
         rel = pixel_relmse(sum_a, sum_b, halves[blocks.of_pixel])
         estimate = float(rel.mean())
-        record.rounds.append((done, int(active.sum()), estimate))
+        record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
         if bar is not None:
             bar.set_postfix_str(f"relMSE ~{estimate:.2g}, {int(active.sum())}/{blocks.count} blocks", refresh=False)
         if target_error is not None and estimate <= target_error:
             record.stopped = "target error"
             break
-        if adaptive and done >= min_passes:
-            block_rel = np.bincount(blocks.of_pixel, rel.mean(axis=1), minlength=blocks.count) / blocks.pixels
+        open_blocks = halves < max_half
+        if adaptive and halves.min() >= min_half:
+            block_rel = blocks.neighbourhood_max(
+                np.bincount(blocks.of_pixel, rel.mean(axis=1), minlength=blocks.count) / blocks.pixels)
             # Two rounds in a row under the threshold: a block whose halves
             # both missed a rare bright sample looks converged by chance.
             below = block_rel <= threshold * threshold
-            active &= ~(below & below_before)
-            below_before = below
-            if not active.any():
-                record.stopped = "noise threshold"
-                break
+            stopped |= active & below & below_before
+            below_before = np.where(active, below, below_before)
+            open_blocks &= ~stopped
+            if budgeted:
+                open_blocks &= _most_gain(block_rel, halves, open_blocks)
+        active = open_blocks
+    if record.stopped == "passes" and (halves < max_half).any():
+        record.stopped = "noise threshold"
     record.passes = int(2 * halves.max())
     mean, record.variance = pixel_variance(sum_a, sum_b, halves[blocks.of_pixel])
     record.relmse_estimate = float((record.variance / (mean * mean + RELMSE_EPSILON)).mean())
     return mean, nonfinite, record
+
+
+def _runs(halves, active, min_half, max_half):
+    """[(blocks, passes per half)]: the active blocks grouped by the passes
+    they hold (each group's next passes continue its own), the run of
+    each: min_half at first, then about ROUND_GROWTH of what it holds
+    (1 to 8 passes per half), within max_half."""
+    runs = []
+    for held in np.unique(halves[active]):
+        group = active & (halves == held)
+        c = min_half if held == 0 else min(8, max(1, int(held * ROUND_GROWTH)))
+        runs.append((group, int(min(c, max_half - held))))
+    return runs
+
+
+def _most_gain(block_rel, halves, open_blocks):
+    """The blocks a render to a target error or a time samples next: those
+    whose error falls most per pass, relMSE / passes (d/dn of v / n),
+    at least the median of the blocks that still fall.  Sampling the
+    largest gains first is what minimizes the image's relMSE for its time
+    (it gives block b passes in proportion to its standard deviation),
+    where a threshold alone gives each block the same error, which for the
+    image's mean error is no better than uniform passes."""
+    gain = block_rel / np.maximum(halves, 1)
+    falling = open_blocks & (gain > 0)
+    if not falling.any():
+        return falling
+    return falling & (gain >= np.quantile(gain[falling], GAIN_QUANTILE))
