@@ -38,6 +38,11 @@ times, which a user's render never does).
 `--clrender-set` keys apply to clrender only (e.g. renderer.sampler="sobol");
 a key today's clrender does not know is reported and dropped.
 
+With no search, as a user renders: `render(scene, target_error=target)`
+with method = "auto" and adaptive sampling (DEFAULT_KEYS), the pilot and
+every round inside the clock, each level's target its own stopping point
+(an image above the target charged as above).
+
 Samples per second, in the same run: Mitsuba's largest spp in one warmed
 mi.render call (every sampler; the fastest is the peer) against clrender's
 area estimator with one shadowed light sample, the same spp in one
@@ -274,6 +279,35 @@ def one_call_times(args, path, overrides, clrender_set, reference, levels, clren
     load.append(os.getloadavg()[0])
 
 
+# What a user gets with no search: the pilot's estimator and adaptive passes,
+# stopped at the target by the render's own estimate (clrender.adaptive).
+DEFAULT_KEYS = {"renderer.method": "auto", "renderer.adaptive": True, "renderer.traceShadows": True}
+
+
+def target_error_times(args, path, overrides, clrender_set, reference, levels):
+    """Time to each level's target as a user renders with no search:
+    `render(scene, target_error=target)` with method = "auto" and adaptive
+    sampling (the pilot and the rounds timed with it), `repeats` seeds; an
+    image above the target charged t e / target, as one_call_times does.
+    Adds `default` to every level."""
+    from clrender.api import load_scene, render_recorded
+    from clrender.report.metrics import errors
+    scene = load_scene(path, {**overrides, **clrender_set, **DEFAULT_KEYS})
+    render_recorded(scene, seed=0x7FFF0001, target_error=1.0)      # every candidate's kernel built
+    for row in levels:
+        measured = []
+        for repeat in range(args.repeats):
+            start = time.perf_counter()
+            image, _, record = render_recorded(scene, seed=11 + 100000 * repeat, target_error=row["target_relmse"])
+            seconds = time.perf_counter() - start
+            measured.append({"seconds": seconds, "relmse": errors(image, reference)["relmse"],
+                             "passes": record.passes, "estimate": record.relmse_estimate,
+                             "estimator": record.estimator})
+        charged = statistics.median(m["seconds"] * max(1.0, m["relmse"] / row["target_relmse"]) for m in measured)
+        row["default"] = {"measured": measured, "seconds": charged, "ratio": charged / row["mitsuba_seconds"],
+                          "relmse": statistics.median(m["relmse"] for m in measured)}
+
+
 # Samples per second: clrender's area estimator with one light sample, the
 # work of Mitsuba's `direct` with one emitter sample per camera sample.
 THROUGHPUT_CONFIG = "area/1"
@@ -408,6 +442,7 @@ def measure_scene(args, mi, path):
         row["best_config"] = min(row["clrender"], key=lambda c: row["clrender"][c]["seconds"])
         levels.append(row)
     one_call_times(args, path, overrides, clrender_set, reference, levels, clrender_runs, load)
+    target_error_times(args, path, overrides, clrender_set, reference, levels)
     pixels = desc.film["width"] * desc.film["height"]
     mitsuba_rates = {s: rows[-1]["spp"] * pixels / rows[-1]["seconds"] for s, rows in per_sampler.items()}
     fastest = max(mitsuba_rates, key=mitsuba_rates.get)
@@ -468,6 +503,16 @@ def print_scene(result):
             print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {mark}{config}{mark} "
                   f"| {c['one_call_passes']} | {measured} | {c['one_call_seconds']:.3f} "
                   f"| {mark}{c['one_call_ratio']:.2f}{mark} |")
+    print("\nWith no search (method auto, adaptive, render(scene, target_error=target); the pilot timed too):\n")
+    print("| Mitsuba spp | relMSE target | Mitsuba s | clrender: s / relMSE / passes per seed | estimator "
+          "| clrender s at the target | ratio |")
+    print("|---|---|---|---|---|---|---|")
+    for row in result["levels"]:
+        d = row["default"]
+        measured = ", ".join(f"{m['seconds']:.3f} / {m['relmse']:.3g} / {m['passes']}" for m in d["measured"])
+        chosen = d["measured"][0]["estimator"].split(", shadows")[0]
+        print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {measured} "
+              f"| {chosen} | {d['seconds']:.3f} | **{d['ratio']:.2f}** |")
     t = result["throughput"]
     print(f"\nsamples per second at {t['spp']} spp, one shadowed light sample per camera sample (medians): "
           f"clrender {t['clrender_config']} {t['clrender_samples_per_second'] / 1e6:.2f} M/s, Mitsuba "
