@@ -60,3 +60,25 @@ def test_readme_first_two_commands_in_a_fresh_clone(tmp_path):
     result = run(f"{test} {QUICK_TESTS}", clone, env)
     summary = result.stdout.strip().splitlines()[-1]
     assert "passed" in summary and "failed" not in summary and "error" not in summary, summary
+
+
+@pytest.mark.skipif(not (REPO / ".git").exists() or shutil.which("git") is None,
+                    reason="needs the git checkout")
+def test_the_wheel_ships_every_data_file_without_a_setuptools_warning(tmp_path):
+    """`pip install .` builds a wheel: it must carry every kernel, shader
+    and scene file of the checkout, and setuptools must not warn that a
+    data folder is importable but not listed (pyproject.toml)."""
+    import zipfile
+    clone = tmp_path / "clrender"
+    subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=300)
+    result = run(f"{sys.executable} -m pip wheel --no-deps -v -w {tmp_path / 'wheel'} .", clone, dict(os.environ))
+    output = result.stdout + result.stderr
+    assert "absent from the `packages` configuration" not in output
+    assert "BuildBackendWarning" not in output
+    [wheel] = (tmp_path / "wheel").glob("clrender-*.whl")
+    shipped = set(zipfile.ZipFile(wheel).namelist())
+    tracked = subprocess.run(["git", "ls-files", "cl_kernels", "glsl", "scenes"], cwd=clone, check=True,
+                             capture_output=True, text=True).stdout.split()
+    data = [f for f in tracked if not f.endswith(".py")]
+    missing = [f for f in data if f"clrender/{f}" not in shipped]
+    assert data and not missing, missing
