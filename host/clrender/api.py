@@ -152,12 +152,15 @@ class Scene:
 
 
 def load_scene(path, overrides=None, device=None, packet_width=None):
-    """Read and check a TinyRender TOML scene; overrides use `--set` keys,
-    e.g. {"renderer.spp": 64, "film.width": 300}.  `path` may be a Scene:
-    then it is not read again (Scene.with_overrides)."""
+    """Read and check a TinyRender TOML scene, or a shipped scene by name
+    ("star", as `clrender render star`; `clrender scenes` lists them);
+    overrides use `--set` keys, e.g. {"renderer.spp": 64, "film.width":
+    300}.  `path` may be a Scene: then it is not read again
+    (Scene.with_overrides)."""
+    from .catalog import resolve_scene
     if isinstance(path, Scene):
         return path.with_overrides(overrides or {})
-    return Scene(load_description(path, overrides), device=device, packet_width=packet_width)
+    return Scene(load_description(resolve_scene(path), overrides), device=device, packet_width=packet_width)
 
 
 SEED_LIMIT = 2 ** 32

@@ -72,7 +72,13 @@ def build_parser():
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("render", help="render a scene to a linear EXR")
+    r = sub.add_parser("render", help="render a scene to a linear EXR",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Render a TinyRender scene (a TOML file, or a shipped scene by name) to a "
+                                   "linear float32 EXR, with an sRGB PNG preview on request.",
+                       epilog="example:\n  python -m clrender render star --set renderer.spp=64 --png\n"
+                              "  python -m clrender render scene.toml --set renderer.method=auto "
+                              "--target-error 1e-4")
     add_scene_options(r)
     r.add_argument("-o", "--output", help="output .exr (default: <scene stem>.exr here)")
     r.add_argument("--seed", type=int, default=0, help="random seed in [0, 2^32) (default 0)")
@@ -86,10 +92,18 @@ def build_parser():
     add_common(r)
     r.set_defaults(func=cmd_render)
 
-    s = sub.add_parser("scenes", help="list the scenes shipped with clrender")
+    s = sub.add_parser("scenes", help="list the scenes shipped with clrender",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="List the scenes shipped with clrender: each name, what it renders, and "
+                                   "which is the default.",
+                       epilog="example:\n  python -m clrender scenes")
     s.set_defaults(func=cmd_scenes)
 
-    i = sub.add_parser("info", help="list OpenCL platforms and devices, and the packet width chosen")
+    i = sub.add_parser("info", help="list OpenCL platforms and devices, and the packet width chosen",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="List the OpenCL platforms and devices, the device clrender renders on, "
+                                   "and the packet width its compiler builds there (and why).",
+                       epilog="example:\n  python -m clrender info --device debian")
     add_common(i)
     i.set_defaults(func=cmd_info)
 
