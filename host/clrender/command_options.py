@@ -6,7 +6,8 @@ import argparse
 def add_common(parser):
     """Options every subcommand takes."""
     parser.add_argument("--device", help="OpenCL device: 'P:D' indices or a substring of its name or its "
-                                         "platform's version, e.g. debian (default: pip's PoCL CPU; "
+                                         "platform's version, e.g. debian (default: pip's PoCL CPU where its "
+                                         "compiler builds here, else the next PoCL CPU that does; "
                                          "env CLRENDER_DEVICE)")
     parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
 
