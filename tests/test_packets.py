@@ -107,10 +107,10 @@ def test_launch_slices_of_any_size_run(tmp_path):
     script = tmp_path / "slices.py"
     script.write_text(
         "import clrender\n"
-        "from clrender import api\n"
+        "from clrender import rendering\n"
         f"scene = clrender.load_scene({str(SCENES / 'showcase' / 'showcase.toml')!r})\n"
         "for rows in (100, 192, 256):\n"
-        "    scene.seconds_per_tile = api.SLICE_SECONDS / (rows * scene.tiles_across / scene.packet_tile[1])\n"
-        "    api.render_pass_sum(scene, 0, 0, 1)\n")
+        "    scene.seconds_per_tile = rendering.SLICE_SECONDS / (rows * scene.tiles_across / scene.packet_tile[1])\n"
+        "    rendering.render_pass_sum(scene, 0, 0, 1)\n")
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]

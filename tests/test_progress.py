@@ -4,7 +4,7 @@ moves and Ctrl-C is answered between them) without changing a pixel."""
 import numpy as np
 
 import clrender
-from clrender import api, progress
+from clrender import progress, rendering
 
 from test_loader import GOOD_TOML, write_scene
 
@@ -12,11 +12,11 @@ from test_loader import GOOD_TOML, write_scene
 def test_sliced_pass_equals_one_launch(tmp_path, monkeypatch):
     scene = clrender.load_scene(write_scene(tmp_path, toml=GOOD_TOML.replace('"analytic"', '"area"')),
                                 {"renderer.spp": 2})
-    monkeypatch.setattr(api, "FIRST_SLICE_PIXELS", 10 ** 9)
-    monkeypatch.setattr(api, "SLICE_SECONDS", 10 ** 9)
+    monkeypatch.setattr(rendering, "FIRST_SLICE_PIXELS", 10 ** 9)
+    monkeypatch.setattr(rendering, "SLICE_SECONDS", 10 ** 9)
     whole = clrender.render(scene, seed=5)
-    monkeypatch.setattr(api, "FIRST_SLICE_PIXELS", 1)
-    monkeypatch.setattr(api, "SLICE_SECONDS", 0.0)          # one row per launch
+    monkeypatch.setattr(rendering, "FIRST_SLICE_PIXELS", 1)
+    monkeypatch.setattr(rendering, "SLICE_SECONDS", 0.0)          # one tile per launch
     np.testing.assert_array_equal(clrender.render(scene, seed=5), whole)
 
 
@@ -24,10 +24,10 @@ def test_render_shows_a_bar_within_its_pass(tmp_path, monkeypatch, capsys):
     scene = clrender.load_scene(write_scene(tmp_path), {"renderer.spp": 1})
     monkeypatch.setattr(progress, "DELAY_S", 0.0)
     monkeypatch.setattr(progress, "MIN_INTERVAL_S", 0.0)     # draw every update
-    monkeypatch.setattr(api, "FIRST_SLICE_PIXELS", 1)
-    monkeypatch.setattr(api, "SLICE_SECONDS", 0.0)
+    monkeypatch.setattr(rendering, "FIRST_SLICE_PIXELS", 1)
+    monkeypatch.setattr(rendering, "SLICE_SECONDS", 0.0)
     clrender.render(scene, progress=True)
     err = capsys.readouterr().err
     fractions = [part.split("/")[0].split()[-1] for part in err.split("\r") if "passes" in part]
-    # Rows finish one by one: the bar shows fractions of the single pass.
+    # Tiles finish one by one: the bar shows fractions of the single pass.
     assert any(0.0 < float(f) < 1.0 for f in fractions), err

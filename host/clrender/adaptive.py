@@ -133,7 +133,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`.  `render_sums([(seed, first, count), ...], active)`
     gives the sums of runs of passes of the blocks where `active` is true
-    (api.render_pass_sum here, or on a cluster); `max_passes` bounds every
+    (rendering.render_pass_sum here, or on a cluster); `max_passes` bounds every
     pixel's passes, both halves together (rounded down to even)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",

@@ -82,7 +82,7 @@ def pilot_blocks(block_count, budget_passes, trials):
 def measure(scene, seed, active):
     """The estimated relMSE and the seconds of 2 x PILOT_PASSES passes of
     `scene` on the blocks where `active` is true."""
-    from .api import render_pass_sum
+    from .rendering import render_pass_sum
     blocks = adaptive.Blocks(scene)
     tiles = blocks.tiles_of(active)
     scene.kernel()                   # the build is not the estimator's cost

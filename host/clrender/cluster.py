@@ -1,6 +1,6 @@
 """Render passes on a Dask cluster (`--cluster`, CLRENDER_CLUSTER).
 
-The unit of work is a run of passes of the whole image (api.pass_chunks);
+The unit of work is a run of passes of the whole image (rendering.pass_chunks);
 each task returns its float64 sum and the client adds the sums in pass
 order, so the image equals the single-process render of the same seed bit
 for bit, whichever worker finished first and whether or not a task was
@@ -14,7 +14,9 @@ import logging
 import os
 import uuid
 
+from .adaptive import Blocks
 from .errors import ClrenderError
+from .rendering import Scene, render_pass_sum
 
 CLUSTER_ENV = "CLRENDER_CLUSTER"
 KEY = "--cluster"
@@ -79,8 +81,6 @@ def _render_chunk(digest, desc, device, seed, first, count, blocks=None):
     """On a worker: the sum of passes [first, first + count) of the pixel
     blocks where `blocks` is true (adaptive.Blocks; None: the whole film).
     Blocks, not tiles: a worker's packet width may differ from the client's."""
-    from .adaptive import Blocks
-    from .api import Scene, render_pass_sum
     scene = _worker_scenes.get(digest)
     if scene is None:
         scene = _worker_scenes[digest] = Scene(desc, device=device)

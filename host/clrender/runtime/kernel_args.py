@@ -101,10 +101,10 @@ CAMERA = ParamList(
     Param("width", "int"),
     Param("height", "int"),
 )
-# The offline kernels sum a run of passes in float64 (api.render_pass_sum);
+# The offline kernels sum a run of passes in float64 (rendering.render_pass_sum);
 # the real-time residual kernel renders one pass.
 PASSES = ParamList(Param("seed", "uint"), Param("first_pass", "uint"), Param("passes", "uint"))
-# The packet tiles the offline kernels render, one work-item each (api.Scene.film_tiles).
+# The packet tiles the offline kernels render, one work-item each (rendering.Scene.film_tiles).
 TILES = ParamList(Param("tiles", "__global const uint*"))
 SUMS = ParamList(Param("sums", "__global double4*"))
 PASS = ParamList(Param("seed", "uint"), Param("pass", "uint"))
