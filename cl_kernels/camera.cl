@@ -60,14 +60,21 @@ typedef struct {
     intP emitter;      // the emitter of the hit shape, -1 for none or a miss
 } PixelPacket;
 
-// The tile of the offline kernels' work-item: entry get_global_id(0) of the
-// tile list, tile index ty * tiles across + tx (the whole film, or the
-// tiles an adaptive render still samples).
-int2 listed_tile(const Camera* cam, __global const uint* tiles)
+// The offline kernels' work-item renders entry get_global_id(0) of the tile
+// list: (tile index ty * tiles across + tx, the pass its run starts at past
+// first_pass): the whole film from pass 0, or the tiles an adaptive render
+// still samples, each from the passes its block holds.
+typedef struct {
+    int2 tile;
+    uint first_pass;
+} TileRun;
+
+TileRun listed_tile(const Camera* cam, __global const uint2* tiles, uint first_pass)
 {
     int across = (cam->width + PACKET_TILE_X - 1) / PACKET_TILE_X;
-    int tile = (int)tiles[get_global_id(0)];
-    return (int2)(tile % across, tile / across);
+    uint2 entry = tiles[get_global_id(0)];
+    TileRun run = {(int2)((int)entry.x % across, (int)entry.x / across), first_pass + entry.y};
+    return run;
 }
 
 PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int2 tile, uint seed, uint pass, Sampler* sampler)
@@ -122,13 +129,15 @@ void film_sums_add(FilmSums* film, float3P radiance, uint k)
     film->w = k == 0 ? w : film->w + w;
 }
 
-void write_film_sums(const PixelPacket* px, const FilmSums* film, int width, __global double4* sums)
+// The sums of the work-item's lanes, in list order: entry i's lane l at
+// i * PACKET_WIDTH + l (lanes outside the film write 0), so that the host
+// reads back only the tiles it listed (rendering.tile_pixels maps them).
+void write_film_sums(const PixelPacket* px, const FilmSums* film, __global double4* sums)
 {
+    size_t base = get_global_id(0) * PACKET_WIDTH;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px->in_film, l) != 0) {
-            sums[LANE_I(px->y, l) * width + LANE_I(px->x, l)] =
-                (double4)(LANE_D(film->x, l), LANE_D(film->y, l), LANE_D(film->z, l), LANE_D(film->w, l));
-        }
+        sums[base + l] = LANE_I(px->in_film, l) != 0 ?
+            (double4)(LANE_D(film->x, l), LANE_D(film->y, l), LANE_D(film->z, l), LANE_D(film->w, l)) : (double4)(0.0);
     }
 }
 #endif

@@ -242,16 +242,16 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64
 // (render_polygonal's loop).
 __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes,
-                            __global const uint* tiles, int emitter_samples, int bsdf_samples, __global double4* sums)
+                            __global const uint2* tiles, int emitter_samples, int bsdf_samples, __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     FilmSums film;
     PixelPacket px;
-    int2 tile = listed_tile(&cam, tiles);
+    TileRun run = listed_tile(&cam, tiles, first_pass);
     for (uint k = 0; k < passes; ++k) {
         Sampler sampler;
-        px = pixel_packet_hits(&s, &cam, tile, seed, first_pass + k, &sampler);
+        px = pixel_packet_hits(&s, &cam, run.tile, seed, run.first_pass + k, &sampler);
         float3P radiance = emitted_radiance(&s, &px);
         intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
         if (any_lane(shaded) && s.num_emitters > 0) {
@@ -261,5 +261,5 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_p
         }
         film_sums_add(&film, radiance, k);
     }
-    write_film_sums(&px, &film, width, sums);
+    write_film_sums(&px, &film, sums);
 }

@@ -226,17 +226,17 @@ float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, f
 
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64.
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes,
-                               __global const uint* tiles, int samples,
+                               __global const uint2* tiles, int samples,
                                float alpha, __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
     FilmSums film;
     PixelPacket px;
-    int2 tile = listed_tile(&cam, tiles);
+    TileRun run = listed_tile(&cam, tiles, first_pass);
     for (uint k = 0; k < passes; ++k) {
         Sampler sampler;
-        px = pixel_packet_hits(&s, &cam, tile, seed, first_pass + k, &sampler);
+        px = pixel_packet_hits(&s, &cam, run.tile, seed, run.first_pass + k, &sampler);
         float3P emitted = emitted_radiance(&s, &px);
         intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
         float3P radiance = f3p_splat((float3)(0.0f));
@@ -247,6 +247,6 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint firs
         }
         film_sums_add(&film, f3p_select(shaded, radiance, emitted), k);
     }
-    write_film_sums(&px, &film, width, sums);
+    write_film_sums(&px, &film, sums);
 }
 #endif

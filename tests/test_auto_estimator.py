@@ -8,11 +8,13 @@ import time
 import numpy as np
 
 import clrender
-from clrender import adaptive, api, auto_estimator
+from clrender import api, auto_estimator
+from clrender.report.metrics import RELMSE_EPSILON
 
-from conftest import SCENES
+from conftest import SCENES, TWINS
 
-SMALL = {"film.width": 96, "film.height": 64, "renderer.traceShadows": True, "renderer.spp": 16}
+SMALL = {"film.width": 96, "film.height": 64, "renderer.traceShadows": True, "renderer.spp": 16,
+         "renderer.realtime": False}
 # Within this factor of the best measured efficiency counts as the best: the
 # pilot measures milliseconds on a few blocks.
 TIE = 0.7
@@ -56,19 +58,22 @@ def dome_scene(tmp_path):
 
 
 def measured_efficiency(path, overrides, passes=8):
-    """1 / (relMSE x seconds) of a whole-film render of `passes`, from two
-    renders of independent seeds (their halves' difference), median seconds of 3."""
+    """1 / (relMSE x seconds) of whole-film renders of `passes`: the relMSE
+    of one render from the spread of three of independent seeds, the
+    seconds the process's CPU time (PoCL's threads are the process's; other
+    jobs on the machine do not inflate it), median of the three."""
     scene = clrender.load_scene(path, {**SMALL, **overrides})
     api.render_counting_nonfinite(scene, seed=0, passes=1)          # built and warm
-    seconds, halves = [], []
+    seconds, images = [], []
     for seed in (11, 12, 13):
-        start = time.perf_counter()
+        start = time.process_time()
         image, _ = api.render_counting_nonfinite(scene, seed=seed, passes=passes)
-        seconds.append(time.perf_counter() - start)
-        halves.append(image.reshape(-1, 3).astype(np.float64) * passes)
-    n = np.full(len(halves[0]), passes)
-    relmse = adaptive.pixel_relmse(halves[0], halves[1], n).mean()   # of the mean of 2 x passes
-    return 1.0 / (relmse * 2 * np.median(seconds))
+        seconds.append(time.process_time() - start)
+        images.append(image.reshape(-1, 3).astype(np.float64))
+    images = np.array(images)
+    mean = images.mean(axis=0)
+    relmse = (images.var(axis=0, ddof=1) / (mean * mean + RELMSE_EPSILON)).mean()
+    return 1.0 / (relmse * np.median(seconds))
 
 
 def check_auto_picks_the_best(path):
@@ -82,9 +87,12 @@ def check_auto_picks_the_best(path):
 
 
 def test_auto_picks_the_most_efficient_estimator_and_the_best_differs_by_scene(tmp_path):
-    star = check_auto_picks_the_best(SCENES / "star" / "star.toml")
+    """A polygon light over an open floor (nothing occludes it: the ratio and
+    control-variate estimators are exact but for the pixel jitter) and the
+    dome: their best estimators differ, and auto finds each."""
+    polygon = check_auto_picks_the_best(TWINS / "polygon" / "polygon_analytic_realtime.toml")
     dome = check_auto_picks_the_best(dome_scene(tmp_path))
-    assert star.overrides["renderer.method"] != "area"
+    assert polygon.overrides["renderer.method"] != "area"
     assert dome.overrides["renderer.method"] == "area"
 
 

@@ -99,6 +99,11 @@ class Blocks:
         """The tile list (row order) of the blocks where `active` is true."""
         return self.tiles[active[self.of_tile]]
 
+    def runs_of(self, active, held):
+        """(the tile list of the active blocks, the passes each tile's block holds)."""
+        listed = active[self.of_tile]
+        return self.tiles[listed], held[self.of_tile[listed]]
+
 
 def pixel_variance(sum_a, sum_b, halves):
     """Per pixel and channel: the mean of both halves and the estimated
@@ -131,10 +136,11 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
                   target_error=None, seconds=None, first_pass=0, bar=None):
     """The float64 (H * W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
-    film of `blocks`.  `render_sums([(seed, first, count), ...], active)`
-    gives the sums of runs of passes of the blocks where `active` is true
-    (rendering.render_pass_sum here, or on a cluster); `max_passes` bounds every
-    pixel's passes, both halves together (rounded down to even)."""
+    film of `blocks`.  `render_sums([(seed, first, count), ...], active,
+    held)` gives, per run, (film pixel indices, their float64 sums) of
+    passes first + held[b] .. + count - 1 of each block b where `active` is
+    true (rendering.render_tiles here, or on a cluster); `max_passes`
+    bounds every pixel's passes, both halves together (rounded down to even)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
@@ -142,6 +148,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     sum_a = np.zeros((pixels, 3))
     sum_b = np.zeros((pixels, 3))
     nonfinite = np.zeros(pixels)
+    pixel_rel = np.zeros(pixels)                         # channel mean of each pixel's relMSE
     halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
     max_half = max_passes // 2
     min_half = min(max(1, -(-min_passes // 2)), max_half)
@@ -152,28 +159,25 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     start = time.perf_counter()
     active = np.ones(blocks.count, dtype=bool)
     while active.any():
-        runs = _runs(halves, active, min_half, max_half)
-        tiles = sum(int(blocks.tile_counts[group].sum()) * 2 * c for group, c in runs)
+        c = _run_length(halves[active], min_half, max_half)
+        tiles = int(blocks.tile_counts[active].sum()) * 2 * c
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
             if elapsed + elapsed / record.tile_launches * tiles > seconds:
                 record.stopped = "time"
                 break
-        for group, c in runs:
-            first = first_pass + int(halves[group][0])
-            pixel_group = group[blocks.of_pixel]
-            chunks = [(half_seed, first, c) for half_seed in half_seeds(seed)]
-            for half_sum, sums in zip((sum_a, sum_b), render_sums(chunks, group)):
-                half_sum[pixel_group] += sums[pixel_group, :3]
-                nonfinite[pixel_group] += sums[pixel_group, 3]
-            halves[group] += c
+        chunks = [(half_seed, first_pass, c) for half_seed in half_seeds(seed)]
+        for half_sum, (touched, sums) in zip((sum_a, sum_b), render_sums(chunks, active, halves)):
+            half_sum[touched] += sums[:, :3]
+            nonfinite[touched] += sums[:, 3]
+        halves[active] += c
         record.tile_launches += tiles
-        if bar is not None:
-            bar.update(2 * int(halves.max()) - bar.n)
-        rel = pixel_relmse(sum_a, sum_b, halves[blocks.of_pixel])
-        estimate = float(rel.mean())
+        pixel_rel[touched] = pixel_relmse(sum_a[touched], sum_b[touched],
+                                          halves[blocks.of_pixel[touched]]).mean(axis=1)
+        estimate = float(pixel_rel.mean())
         record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
         if bar is not None:
+            bar.update(2 * int(halves.max()) - bar.n)
             bar.set_postfix_str(f"relMSE ~{estimate:.2g}, {int(active.sum())}/{blocks.count} blocks", refresh=False)
         if target_error is not None and estimate <= target_error:
             record.stopped = "target error"
@@ -181,7 +185,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
         open_blocks = halves < max_half
         if adaptive and halves.min() >= min_half:
             block_rel = blocks.neighbourhood_max(
-                np.bincount(blocks.of_pixel, rel.mean(axis=1), minlength=blocks.count) / blocks.pixels)
+                np.bincount(blocks.of_pixel, pixel_rel, minlength=blocks.count) / blocks.pixels)
             # Two rounds in a row under the threshold: a block whose halves
             # both missed a rare bright sample looks converged by chance.
             below = block_rel <= threshold * threshold
@@ -199,17 +203,13 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     return mean, nonfinite, record
 
 
-def _runs(halves, active, min_half, max_half):
-    """[(blocks, passes per half)]: the active blocks grouped by the passes
-    they hold (each group's next passes continue its own), the run of
-    each: min_half at first, then about ROUND_GROWTH of what it holds
-    (1 to 8 passes per half), within max_half."""
-    runs = []
-    for held in np.unique(halves[active]):
-        group = active & (halves == held)
-        c = min_half if held == 0 else min(8, max(1, int(held * ROUND_GROWTH)))
-        runs.append((group, int(min(c, max_half - held))))
-    return runs
+def _run_length(held, min_half, max_half):
+    """Passes per half of a round: min_half at first, then about
+    ROUND_GROWTH of the fewest passes an active block holds (1 to 8), so
+    that no block passes max_half."""
+    least = int(held.min())
+    c = min_half if least == 0 else min(8, max(1, int(least * ROUND_GROWTH)))
+    return int(min(c, max_half - held.max()))
 
 
 def _most_gain(block_rel, halves, open_blocks):

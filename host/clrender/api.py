@@ -10,10 +10,11 @@ import numpy as np
 
 from .integrators.base import MAX_SAMPLE_INDEX
 from .progress import progress_bar
-from .rendering import CHUNK_PASSES, SLICE_SECONDS, Scene, check_seed, pass_chunks, render_pass_sum
+from .rendering import (CHUNK_PASSES, SLICE_SECONDS, Scene, block_sums, check_seed, pass_chunks,
+                        render_pass_sum)
 from .scene.loader import load_description
 
-__all__ = ["CHUNK_PASSES", "SLICE_SECONDS", "Scene", "check_seed", "load_scene", "pass_chunks", "render",
+__all__ = ["CHUNK_PASSES", "SLICE_SECONDS", "Scene", "block_sums", "check_seed", "load_scene", "pass_chunks", "render",
            "render_counting_nonfinite", "render_pass_sum", "render_recorded", "warn_nonfinite"]
 
 
@@ -74,12 +75,12 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
 
     blocks = adaptive.Blocks(scene)
 
-    def render_sums(chunks, active):
+    def render_sums(chunks, active, held):
         if cluster is not None:
             from .cluster import render_on_cluster
-            return list(render_on_cluster(cluster, scene, seed, [(f, c, active, s) for s, f, c in chunks]))
-        tiles = blocks.tiles_of(active)
-        return [render_pass_sum(scene, half_seed, first, count, tiles=tiles) for half_seed, first, count in chunks]
+            return list(render_on_cluster(cluster, scene, seed, [(f, c, active, s, held) for s, f, c in chunks]))
+        return [block_sums(scene, blocks, half_seed, first, count, active, held)
+                for half_seed, first, count in chunks]
 
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         mean, counts, record = adaptive.render_rounds(

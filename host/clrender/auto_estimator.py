@@ -2,10 +2,9 @@
 count of best measured efficiency on this scene and this device.
 
 A pilot renders each candidate (`candidates`) on the same few pixel blocks,
-2 passes into each of two halves of independent seeds (adaptive.py), twice,
-and measures its efficiency, 1 / (estimated relMSE x seconds): the relMSE from
-the halves, the seconds of those passes.  The render then uses the best
-candidate; the pilot's samples are discarded (its seeds are not the
+PILOT_PASSES passes of each of two independent seeds (`measure`), and
+measures its efficiency, 1 / (relMSE x seconds) of one such sequence.  The
+render then uses the best candidate; the pilot's samples are discarded (its seeds are not the
 render's), so the image is that estimator's, unbiased.  Without shadows the
 closed form is exact and no pilot runs.  The pilot's blocks are about 5 %
 of the budget, spread evenly over the film (at least MIN_PILOT_BLOCKS).
@@ -17,24 +16,25 @@ its passes as fit in that time.
 
 from dataclasses import dataclass
 import math
+import time
 
 import numpy as np
 
 from . import adaptive
 from .integrators import registry
+from .report.metrics import RELMSE_EPSILON
 
-PILOT_PASSES = 2                 # per half
+PILOT_PASSES = 8                 # per sequence
 PILOT_SHARE = 0.05
 MIN_PILOT_BLOCKS = 64
-PILOT_ROUNDS = 2
 SAMPLE_COUNTS = (1, 4)
 
 
 @dataclass
 class Trial:
     overrides: dict
-    relmse: float                # of the pilot's 2 x PILOT_PASSES passes
-    seconds: float               # of those passes on the pilot's blocks
+    relmse: float                # of a sequence of PILOT_PASSES passes
+    seconds: float               # of those passes on the pilot's blocks (CPU)
 
     @property
     def efficiency(self):
@@ -72,7 +72,7 @@ def tinyrender_estimator(scene):
 
 def pilot_blocks(block_count, budget_passes, trials):
     """Evenly spread blocks, their pilot passes about PILOT_SHARE of `budget_passes` of the film."""
-    share = PILOT_SHARE * budget_passes / (trials * PILOT_ROUNDS * 2 * PILOT_PASSES)
+    share = PILOT_SHARE * budget_passes / (trials * 2 * PILOT_PASSES)
     count = min(block_count, max(MIN_PILOT_BLOCKS, math.ceil(share * block_count)))
     chosen = np.zeros(block_count, dtype=bool)
     chosen[np.linspace(0, block_count - 1, count).round().astype(np.int64)] = True
@@ -80,28 +80,33 @@ def pilot_blocks(block_count, budget_passes, trials):
 
 
 def measure(scene, seed, active):
-    """The estimated relMSE and the seconds of 2 x PILOT_PASSES passes of
-    `scene` on the blocks where `active` is true."""
-    from .rendering import render_pass_sum
-    blocks = adaptive.Blocks(scene)
-    tiles = blocks.tiles_of(active)
-    scene.kernel()                   # the build is not the estimator's cost
-    pixels = active[blocks.of_pixel]
-    halves, seconds = [], 0.0
-    for half_seed in adaptive.half_seeds(seed):
-        halves.append(render_pass_sum(scene, half_seed, 0, PILOT_PASSES, tiles=tiles)[pixels, :3])
-        # The kernel's time alone (render_pass_sum measures it per tile and
-        # pass): the read-back of the film is the same for every estimator.
-        seconds += scene.seconds_per_tile * len(tiles) * PILOT_PASSES
-    relmse = adaptive.pixel_relmse(*halves, np.full(int(pixels.sum()), PILOT_PASSES)).mean()
-    return float(relmse), seconds
+    """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
+    sequence, as the render draws them) on the blocks where `active` is
+    true, and their seconds: two independent seeds, each a sequence of its
+    own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
+    than 1 / n included; the seconds are the process's CPU seconds per
+    sequence (PoCL's threads are this process's), which another job on the
+    machine does not inflate as it does wall time."""
+    from .rendering import render_tiles
+    tiles = adaptive.Blocks(scene).tiles_of(active)
+    # The build, and PoCL's code generation at a kernel's first launches,
+    # are not the estimator's cost.
+    render_tiles(scene, seed, 0, 1, tiles[:1])
+    inside = scene.tile_pixels(tiles) >= 0
+    sequences, seconds = [], []
+    for sequence_seed in adaptive.half_seeds(seed):
+        start = time.process_time()
+        sequences.append(render_tiles(scene, sequence_seed, 0, PILOT_PASSES, tiles)[inside, :3] / PILOT_PASSES)
+        seconds.append(time.process_time() - start)
+    a, b = sequences
+    mean = 0.5 * (a + b)
+    relmse = ((a - b) ** 2 / 2.0 / (mean * mean + RELMSE_EPSILON)).mean()
+    return float(relmse), min(seconds)
 
 
 def choose(scene, seed, budget_passes):
     """(the chosen Trial, every Trial best first, the passes of the chosen
-    estimator that fit the budget of `budget_passes` TinyRender passes).
-    Each candidate is measured PILOT_ROUNDS times, the rounds interleaved:
-    its relMSE is their mean, its seconds their least (the others' noise)."""
+    estimator that fit the budget of `budget_passes` TinyRender passes)."""
     options = candidates(scene)
     if len(options) == 1:
         return Trial(options[0], 0.0, 0.0), [], budget_passes
@@ -111,10 +116,8 @@ def choose(scene, seed, budget_passes):
         options.append(base)
     scenes = [scene.with_overrides(o) for o in options]
     active = pilot_blocks(adaptive.Blocks(scenes[0]).count, budget_passes, len(options))
-    runs = [[measure(s, adaptive.half_seeds(seed ^ (0x5EED + r))[1], active) for s in scenes]
-            for r in range(PILOT_ROUNDS)]
-    trials = [Trial(o, float(np.mean([run[i][0] for run in runs])), min(run[i][1] for run in runs))
-              for i, o in enumerate(options)]
+    pilot_seed = adaptive.half_seeds(seed ^ 0x5EED)[1]
+    trials = [Trial(o, *measure(s, pilot_seed, active)) for o, s in zip(options, scenes)]
     base_seconds = next(t.seconds for t in trials if t.overrides == base or
                         (t.overrides["renderer.method"] == "area"
                          and t.overrides.get("renderer.emitterSamples") == base["renderer.emitterSamples"]))

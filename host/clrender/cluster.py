@@ -16,7 +16,7 @@ import uuid
 
 from .adaptive import Blocks
 from .errors import ClrenderError
-from .rendering import Scene, render_pass_sum
+from .rendering import Scene, block_sums, render_pass_sum
 
 CLUSTER_ENV = "CLRENDER_CLUSTER"
 KEY = "--cluster"
@@ -77,26 +77,29 @@ class Cluster:
         self.close()
 
 
-def _render_chunk(digest, desc, device, seed, first, count, blocks=None):
-    """On a worker: the sum of passes [first, first + count) of the pixel
-    blocks where `blocks` is true (adaptive.Blocks; None: the whole film).
-    Blocks, not tiles: a worker's packet width may differ from the client's."""
+def _render_chunk(digest, desc, device, seed, first, count, blocks=None, held=None):
+    """On a worker: the sum of passes [first, first + count) of the film; or,
+    given `blocks` (adaptive.Blocks' mask), rendering.block_sums of those
+    blocks from the passes each holds.  Blocks, not tiles: a worker's packet
+    width may differ from the client's."""
     scene = _worker_scenes.get(digest)
     if scene is None:
         scene = _worker_scenes[digest] = Scene(desc, device=device)
-    tiles = None if blocks is None else Blocks(scene).tiles_of(blocks)
-    return render_pass_sum(scene, seed, first, count, tiles=tiles)
+    if blocks is None:
+        return render_pass_sum(scene, seed, first, count)
+    return block_sums(scene, Blocks(scene), seed, first, count, blocks, held)
 
 
-def _task(seed, first, count, blocks=None, chunk_seed=None):
-    """_render_chunk's (seed, first, count, blocks) of a chunk."""
-    return (seed if chunk_seed is None else chunk_seed), first, count, blocks
+def _task(seed, first, count, blocks=None, chunk_seed=None, held=None):
+    """_render_chunk's (seed, first, count, blocks, held) of a chunk."""
+    return (seed if chunk_seed is None else chunk_seed), first, count, blocks, held
 
 
 def render_on_cluster(cluster, scene, seed, chunks, bar=None, on_result=None):
     """Yields the sums of `chunks` in order: (first, count) of passes of
-    the whole film, or (first, count, blocks, seed) of the pixel blocks
-    where `blocks` is true, rendered with `seed` (adaptive.py).  `cluster` is a Cluster or a
+    the whole film, or (first, count, blocks, seed, held) of the pixel
+    blocks where `blocks` is true, each from the passes it holds, rendered
+    with `seed` (adaptive.py).  `cluster` is a Cluster or a
     spec for one made (and closed) here.  A clrender error in any task
     stops the render with that error; Ctrl-C cancels every task."""
     if not isinstance(cluster, Cluster):

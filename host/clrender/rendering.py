@@ -106,11 +106,23 @@ class Scene:
         return opencl.packet_tile(self.packet_width)
 
     def output_buffer(self):
-        """The device buffer of a run of passes' sums (H * W double4), kept between runs."""
+        """The device buffer of a run of passes' sums (a double4 per lane of
+        every tile of the film at most), kept between runs."""
         import pyopencl as cl
         if self._output_buffer is None:
-            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 32 * self.width * self.height)
+            lanes = len(self.film_tiles()) * self.packet_width
+            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 32 * lanes)
         return self._output_buffer
+
+    def tile_pixels(self, tiles):
+        """The film index (y * W + x) of each lane of the listed tiles, in the
+        kernels' output order (camera.cl write_film_sums); -1 outside the film."""
+        tile_x, tile_y = self.packet_tile
+        ty, tx = np.divmod(np.asarray(tiles, dtype=np.int64), self.tiles_across)
+        lanes = np.arange(self.packet_width)
+        x = (tx * tile_x)[:, None] + lanes % tile_x
+        y = (ty * tile_y)[:, None] + lanes // tile_x
+        return np.where((x < self.width) & (y < self.height), y * self.width + x, -1).reshape(-1)
 
     @property
     def local_size(self):
@@ -170,42 +182,69 @@ def _launch_tiles(tile_pixels, tiles_left, seconds_per_tile):
     return max(1, min(tiles_left, tiles))
 
 
-def render_pass_sum(scene, seed, first, count, bar=None, tiles=None):
-    """The float64 (H * W, 4) sum of passes [first, first + count): radiance
-    in the first three columns, in the fourth the number of non-finite
-    samples (written as 0 by the kernels); the unit of work of a render, in
-    this process or on a cluster worker.  The kernel sums the passes of
-    each pixel itself, in float64 and pass order, so one launch per slice
-    of tiles covers them all.  `tiles`: the packet tiles to render (indices
-    of Scene.film_tiles); the pixels of the others are left undefined."""
+def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
+    """The float64 sums of passes [first + offset, first + offset + count) of
+    each listed packet tile (indices of Scene.film_tiles; `offsets` per tile,
+    default 0), a row per lane in list order (Scene.tile_pixels says whose):
+    radiance in the first three columns, in the fourth the number of
+    non-finite samples (written as 0 by the kernels).  The kernel sums the
+    passes of each pixel itself, in float64 and pass order, so one launch
+    per slice of tiles covers them all."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
-    listed = scene.film_tiles() if tiles is None else np.ascontiguousarray(tiles, dtype=np.uint32)
+    entries = np.zeros((len(tiles), 2), dtype=np.uint32)
+    entries[:, 0] = tiles
+    if offsets is not None:
+        entries[:, 1] = offsets
+    sums = np.empty((len(tiles) * scene.packet_width, 4), dtype=np.float64)
+    if len(tiles) == 0:
+        return sums
     width, height = scene.width, scene.height
     sums_buf = scene.output_buffer()
-    sums = np.zeros((height * width, 4), dtype=np.float64)
-    if len(listed) == 0:
-        return sums
-    tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=listed)
+    tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
     args = (scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
             + PASSES.values(seed=seed, first_pass=first, passes=count) + TILES.values(tiles=tiles_buf)
             + scene.integrator.extra_args() + [sums_buf])
     done = 0
-    while done < len(listed):
+    while done < len(tiles):
         # The speed measured on earlier launches of this scene sizes the
         # slices: one launch per run of passes where it takes under SLICE_SECONDS.
         per_tile = None if scene.seconds_per_tile is None else scene.seconds_per_tile * count
-        n = _launch_tiles(scene.packet_width, len(listed) - done, per_tile)
+        n = _launch_tiles(scene.packet_width, len(tiles) - done, per_tile)
         start = time.perf_counter()
         kernel(queue, (n,), scene.local_size, *args, global_offset=(done,))
         queue.finish()
         scene.seconds_per_tile = (time.perf_counter() - start) / (n * count)
         done += n
         if bar is not None:
-            bar.update(count * n / len(listed))
+            bar.update(count * n / len(tiles))
     cl.enqueue_copy(queue, sums, sums_buf)
     return sums
+
+
+def render_pass_sum(scene, seed, first, count, bar=None):
+    """The float64 (H * W, 4) sum of passes [first, first + count) of the
+    whole film (render_tiles, in film order); the unit of work of a render
+    of fixed passes, in this process or on a cluster worker."""
+    tiles = scene.film_tiles()
+    pixels = scene.tile_pixels(tiles)
+    lane_sums = render_tiles(scene, seed, first, count, tiles, bar=bar)
+    inside = pixels >= 0
+    sums = np.empty((scene.width * scene.height, 4), dtype=np.float64)
+    sums[pixels[inside]] = lane_sums[inside]
+    return sums
+
+
+def block_sums(scene, blocks, seed, first, count, active, held):
+    """(film pixel indices, their float64 sums) of passes first + held[b] ..
+    + count - 1 of each pixel block b of `blocks` (adaptive.Blocks) where
+    `active` is true: the unit of work of a render in rounds."""
+    tiles, offsets = blocks.runs_of(active, held)
+    pixels = scene.tile_pixels(tiles)
+    lane_sums = render_tiles(scene, seed, first, count, tiles, offsets)
+    inside = pixels >= 0
+    return pixels[inside], lane_sums[inside]
 
 
 def pass_chunks(total, first_pass=0):

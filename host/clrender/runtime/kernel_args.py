@@ -104,8 +104,9 @@ CAMERA = ParamList(
 # The offline kernels sum a run of passes in float64 (rendering.render_pass_sum);
 # the real-time residual kernel renders one pass.
 PASSES = ParamList(Param("seed", "uint"), Param("first_pass", "uint"), Param("passes", "uint"))
-# The packet tiles the offline kernels render, one work-item each (rendering.Scene.film_tiles).
-TILES = ParamList(Param("tiles", "__global const uint*"))
+# The packet tiles the offline kernels render, one work-item each, and the
+# pass each one's run starts at past first_pass (rendering.render_tiles).
+TILES = ParamList(Param("tiles", "__global const uint2*"))
 SUMS = ParamList(Param("sums", "__global double4*"))
 PASS = ParamList(Param("seed", "uint"), Param("pass", "uint"))
 OUTPUT = ParamList(Param("out", "__global float4*"))
