@@ -4,6 +4,7 @@ A Scene builds its BVH, device buffers and kernel program once, on first
 use; rendering it again reuses all of them.
 """
 
+import math
 import warnings
 
 import numpy as np
@@ -74,6 +75,10 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     scene.integrator.check_passes(first_pass + passes - 1)
 
     blocks = adaptive.Blocks(scene)
+    # A block stopped by the threshold is never sampled again: under a
+    # target error it stops no earlier than at that error.
+    threshold = renderer["noiseThreshold"] if target_error is None else \
+        min(renderer["noiseThreshold"], math.sqrt(target_error))
 
     def render_sums(chunks, active, held):
         if cluster is not None:
@@ -84,7 +89,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
 
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         mean, counts, record = adaptive.render_rounds(
-            blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=renderer["noiseThreshold"],
+            blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=threshold,
             min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar)
     return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record.described(scene, trials)

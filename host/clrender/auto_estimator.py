@@ -58,16 +58,17 @@ def candidates(scene):
         if entry.closed_form:
             continue
         for count in SAMPLE_COUNTS:
-            overrides = {"renderer.method": entry.name, f"renderer.{entry.samples_key}": count}
-            if "alpha" in entry.keys:
-                overrides["renderer.alpha"] = 1.0
-            found.append(overrides)
+            # alpha 1 for every candidate: the scene's alpha = "auto" would
+            # be an error for the other methods.
+            found.append({"renderer.method": entry.name, f"renderer.{entry.samples_key}": count,
+                          "renderer.alpha": 1.0})
     return found
 
 
 def tinyrender_estimator(scene):
     """The budget's unit: a pass of area sampling with the scene's light samples and shadows."""
-    return {"renderer.method": "area", "renderer.emitterSamples": max(scene.desc.renderer["emitterSamples"], 1)}
+    return {"renderer.method": "area", "renderer.emitterSamples": max(scene.desc.renderer["emitterSamples"], 1),
+            "renderer.alpha": 1.0}
 
 
 def pilot_blocks(block_count, budget_passes, trials):
