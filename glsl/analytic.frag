@@ -207,6 +207,6 @@ void main()
 #endif
         total += fetch(4 * e).xyz * value;
     }
-    frag_color = vec4(alpha * total, 1.0);
+    frag_color = vec4(alpha * total, 1.0);   // alpha 1: a surface (raster.py, SURFACE_ALPHA)
 #endif
 }

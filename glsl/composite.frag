@@ -9,6 +9,11 @@ uniform sampler2D residual;    // signed mean residual, image orientation (row 0
 uniform float residual_weight; // 1 once a pass has arrived, 0 before
 uniform vec2 pixel_scale;      // film pixels per target pixel (1 unless the window is scaled)
 uniform ivec2 raster_size;     // pixels the raster pass drew (the film size, less while moving)
+// A still glossy view's exact closed form (Arvo), rastered band by band from
+// the top, and the residual is that of its g: image rows [0, exact_rows) show
+// exact_raster + residual, the others the raster alone; -1: not in use.
+uniform sampler2D exact_raster;
+uniform int exact_rows;
 
 layout(location = 0) out vec4 frag_color;
 
@@ -28,7 +33,11 @@ void main()
     ivec2 film = textureSize(raster, 0);
     int height = film.y;
     vec3 color;
-    if (raster_size == film) {
+    bool exact = exact_rows >= 0;
+    bool exact_here = exact && pixel.y >= height - exact_rows;
+    if (exact_here) {
+        color = texelFetch(exact_raster, pixel, 0).rgb;
+    } else if (raster_size == film) {
         color = texelFetch(raster, pixel, 0).rgb;
     } else {
         // Bilinear upsampling of the reduced raster in the texture's lower-left corner.
@@ -36,7 +45,7 @@ void main()
         at = clamp(at, vec2(0.5), vec2(raster_size) - 0.5);
         color = texture(raster, at / vec2(film)).rgb;
     }
-    if (residual_weight > 0.0) {
+    if (residual_weight > 0.0 && exact_here == exact) {
         color += residual_weight * texelFetch(residual, ivec2(pixel.x, height - 1 - pixel.y), 0).rgb;
     }
 #ifdef SRGB

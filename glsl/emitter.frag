@@ -1,6 +1,7 @@
 #version 330 core
 // Emitter triangles show their radiance Ke (a camera ray that hits an
-// emitter returns Ke, with no shading).
+// emitter returns Ke, with no shading); alpha 2 marks them (raster.py,
+// EMITTER_ALPHA: the residual's error estimate covers the other surfaces).
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -15,6 +16,6 @@ void main()
 #ifdef DEBUG_POSITION
     frag_color = vec4(v_position, v_shape);
 #else
-    frag_color = vec4(v_kd, 1.0);
+    frag_color = vec4(v_kd, 2.0);
 #endif
 }

@@ -1,12 +1,14 @@
 """The real window (moderngl-window, pyglet) under Xvfb: what is on screen
-is the hybrid image, space adds a pass without freezing the frames, a held
-W moves the camera and clears the residual, R refines continuously, and a
-test = true scene saves one pass and exits.  Each check runs in a child
-process whose DISPLAY is a private Xvfb; the tests skip (saying why) only
-where Xvfb is not installed."""
+is the hybrid image, space adds a pass without freezing the frames (and
+without a second raster pass), a held W moves the camera and clears the
+residual, R refines continuously, a still glossy view goes to Arvo's exact
+moment, and a test = true scene saves one pass and exits.  Each check runs
+in a child process whose DISPLAY is a private Xvfb; the tests skip (saying
+why) only where Xvfb is not installed."""
 
 import json
 import os
+import re
 import select
 import shutil
 import subprocess
@@ -60,6 +62,7 @@ np.save(shots + "/one_pass.npy", viewer.screenshot())
 viewer.swap()
 report["passes_after_space"] = viewer.view.passes
 report["title1"] = viewer.win.title
+report["draws_while_still"] = viewer.view.raster_draws
 camera = dict(viewer.view.camera)
 events.dispatch_event("on_key_press", keys.W, 0)
 for _ in range(3):
@@ -70,9 +73,36 @@ report["moved"] = viewer.view.camera != camera
 report["passes_after_move"] = viewer.view.passes
 events.dispatch_event("on_key_press", keys.R, 0)
 report["frames_until_3_passes"] = wait_for(lambda: viewer.view.passes >= 3)
+frame()
+report["title3"] = viewer.win.title
 events.dispatch_event("on_key_press", keys.R, 0)
 frame()
 report["continuous_after_second_r"] = viewer.continuous
+viewer.close()
+print("REPORT " + json.dumps(report))
+"""
+
+
+GLOSSY_DRIVER = r"""
+import json, sys, time
+from clrender.scene.loader import load_description
+from clrender.realtime.viewer import ViewerWindow
+
+desc = load_description(sys.argv[1], {"film.width": 200, "film.height": 120})
+viewer = ViewerWindow(desc, quiet=True, continuous=True)
+report = {}
+viewer.step()
+viewer.swap()
+report["title_first"] = viewer.win.title
+start = time.perf_counter()
+while not (viewer.view.exact_complete and viewer.view.passes >= 2):
+    viewer.step()
+    viewer.swap()
+    if time.perf_counter() - start > 120:
+        raise SystemExit("timed out")
+viewer.step()
+report["title_exact"] = viewer.win.title
+report["draws"] = viewer.view.raster_draws
 viewer.close()
 print("REPORT " + json.dumps(report))
 """
@@ -138,6 +168,10 @@ def test_window_shows_the_hybrid_and_reacts_to_keys(display, tmp_path):
     assert report["passes_after_space"] == 1
     assert "0 passes" in report["title0"] and "raster" in report["title0"]
     assert "1 pass," in report["title1"] and "residual" in report["title1"]
+    # Still: the raster was drawn once, the frames since then only composited.
+    assert report["draws_while_still"] == 1
+    # From two passes on, the title says how good the image is.
+    assert re.search(r"[3-9] passes, residual \d+ ms/pass, error ~[0-9.]+ % RMS", report["title3"]), report["title3"]
     assert report["moved"] and report["passes_after_move"] == 0
     assert report["frames_until_3_passes"] >= 1 and report["continuous_after_second_r"] is False
     # On screen: the sRGB encoding of the offscreen hybrid image, to 1/255.
@@ -164,3 +198,16 @@ def test_test_mode_scene_saves_one_pass_and_exits(display, tmp_path):
     np.testing.assert_allclose(read_exr(out), expected, rtol=1e-6, atol=1e-7)
     assert out.with_suffix(".png").is_file()
     assert np.abs(read_png(shot).astype(int) - srgb8(expected).astype(int)).max() <= 1
+
+
+def test_still_glossy_window_switches_to_the_exact_moment(display):
+    """scenes/glossy in the window: the camera rests from the first frame, so
+    the view goes to Arvo's moment, band by band, and the title says so."""
+    result = run_child(["-c", GLOSSY_DRIVER, str(REPO / "scenes" / "glossy" / "glossy.toml")], display)
+    lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
+    assert result.returncode == 0 and lines, result.stderr[-3000:]
+    report = json.loads(lines[-1][len("REPORT "):])
+    assert "% rastered" in report["title_first"]
+    assert re.search(r"passes, residual \d+ ms/pass, error ~[0-9.]+ % RMS, .*exact \(Arvo\), refining$",
+                     report["title_exact"]), report["title_exact"]
+    assert report["draws"] == 2                   # the proxy's raster and the exact one, once each

@@ -23,6 +23,10 @@ from .shaders import build_program, glsl_exists
 
 TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
 NEAR_FRACTION = 1e-3              # near plane = this fraction of the far distance, at least
+# Alpha of the raster's pixels (glsl/analytic.frag, glsl/emitter.frag; 0 where nothing was drawn):
+# which pixels the residual's error estimate covers.
+SURFACE_ALPHA = 1.0
+EMITTER_ALPHA = 2.0
 
 
 def pack_emitters(desc, relative):
@@ -190,6 +194,7 @@ class Raster:
         self._composite = {}
         self._debug_programs = None
         self.drawn_camera = None      # the camera of the image in self.color
+        self.draws = 0                # analytic raster passes drawn (draw calls of `draw`)
 
         self.data_in_texture = bool(data_in_texture)
         if self.data_in_texture:
@@ -246,13 +251,16 @@ class Raster:
         """Film size times `scale` in (0, 1], whole pixels, at least 1."""
         return (max(1, round(self.width * scale)), max(1, round(self.height * scale)))
 
-    def _draw(self, key, matrix, eye, size=None):
+    def _draw(self, key, matrix, eye, size=None, scissor=None):
+        """Into self.fbo at `size`; with `scissor` (x, y, w, h in GL pixels)
+        only that part, the rest of the texture kept."""
         import moderngl
         self.fbo.use()
         self.ctx.viewport = (0, 0, *(size or (self.width, self.height)))
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        self.fbo.clear(0.0, 0.0, 0.0, -1.0 if key == "debug" else 0.0, depth=1.0)
+        self.fbo.clear(0.0, 0.0, 0.0, -1.0 if key == "debug" else 0.0, depth=1.0, viewport=scissor)
+        self.ctx.scissor = scissor
         self._bind_data()
         data = matrix.T.astype("f4").tobytes()
         for _, vao in self._vaos[key]:
@@ -260,6 +268,7 @@ class Raster:
             if "eye" in vao.program:
                 vao.program["eye"].value = tuple(float(c) for c in eye)
             vao.render(moderngl.TRIANGLES)
+        self.ctx.scissor = None
         self.ctx.disable(moderngl.DEPTH_TEST)
 
     def _bind_data(self):
@@ -281,6 +290,20 @@ class Raster:
         self.drawn_size = self.scaled_size(scale)
         self._draw("main", matrix, eye, self.drawn_size)
         self.drawn_camera = dict(camera)
+        self.draws += 1
+
+    def draw_rows(self, camera, start, stop, columns=None):
+        """The full-scale raster pass for `camera` on image rows [start, stop)
+        only (row 0 = top), and of them the columns [x0, x1) given, the rest
+        kept: a raster drawn band by band, counted in `draws` at its last band
+        (the last row's last column)."""
+        x0, x1 = columns or (0, self.width)
+        matrix, eye = self.matrix(camera)
+        self.drawn_size = (self.width, self.height)
+        self._draw("main", matrix, eye, scissor=(x0, self.height - stop, x1 - x0, stop - start))
+        if stop == self.height and x1 == self.width:
+            self.drawn_camera = dict(camera)
+            self.draws += 1
 
     def draw_positions(self, camera):
         """(H, W, 4) float32, row 0 = top: world position and shape index of the
@@ -308,14 +331,20 @@ class Raster:
         self.residual.write(rgb)
         self.residual_weight = 1.0
 
-    def composite(self, target=None, srgb=False, viewport=None):
-        """raster + residual into `target` (default: the linear output texture)."""
+    def composite(self, target=None, srgb=False, viewport=None, exact=None):
+        """raster + residual into `target` (default: the linear output
+        texture).  exact = (raster, rows): the image rows [0, rows) show that
+        Raster's image plus the residual, the others this raster alone (a
+        still view's exact closed form, rastered band by band, with the
+        residual of its g)."""
         target = self.output_fbo if target is None else target
         target.use()
         self.ctx.viewport = viewport or (0, 0, self.width, self.height)
         self.color.use(1)
         self.residual.use(2)
+        (exact[0].color if exact else self.color).use(3)
         program, vao = self._composite_pass(bool(srgb))
+        program["exact_rows"].value = exact[1] if exact else -1
         program["residual_weight"].value = self.residual_weight
         vw, vh = self.ctx.viewport[2:]
         program["pixel_scale"].value = (self.width / vw, self.height / vh)
@@ -328,6 +357,7 @@ class Raster:
             program = build_program(self.ctx, "fullscreen.vert", "composite.frag", {"SRGB": 1} if srgb else {})
             program["raster"].value = 1
             program["residual"].value = 2
+            program["exact_raster"].value = 3
             self._composite[srgb] = (program, self.ctx.vertex_array(program, []))
         return self._composite[srgb]
 
@@ -338,6 +368,11 @@ class Raster:
     def read_raster(self):
         """The raster pass alone, (H, W, 3) float32 linear, row 0 = top."""
         return self._read(self.fbo, 4)[..., :3]
+
+    def read_color(self):
+        """The raster pass with its alpha (SURFACE_ALPHA, EMITTER_ALPHA or 0
+        on a miss), (H, W, 4) float32, row 0 = top."""
+        return self._read(self.fbo, 4)
 
     def read_output(self):
         """The composite in the linear output texture, (H, W, 3), row 0 = top."""

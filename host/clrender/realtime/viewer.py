@@ -17,10 +17,12 @@ import numpy as np
 from ..errors import ClrenderError
 from ..io.png import write_png8
 from .ltc import glossy_analytic
-from .raster import Raster, RasterScene, glossy_raster_available, wants_glossy
-from .residual import ResidualAccumulator, ResidualRenderer, ResidualWorker
+from .raster import SURFACE_ALPHA, Raster, RasterScene, glossy_raster_available, wants_glossy
+from .residual import BandRows, FramePacer, ResidualAccumulator, ResidualRenderer, ResidualWorker
 
 FRAME_RATE = 60
+PASSES_AHEAD = 2      # residual passes queued ahead in continuous refinement
+EXACT_BAND_MS = 8.0   # a band of the exact raster per still frame: half the frame budget, the rest for the passes
 HELP = ("space: one residual pass   R: continuous refinement on/off   W/A/S/D + mouse drag: move "
         "(clears the residual)   P: save image   Esc: quit")
 
@@ -108,9 +110,17 @@ class AdaptiveScale:
 # --- the shared state -----------------------------------------------------
 
 class HybridView:
-    """Camera, raster pass, residual passes and their running mean."""
+    """Camera, raster pass, residual passes and their running mean.
 
-    def __init__(self, ctx, desc, device=None, seed=0, warn=True):
+    The raster pass runs once per camera position (and scale): a still view
+    only composites the running mean over the kept raster texture.  With
+    exact_when_still, a glossy view shaded by the LTC proxy switches to
+    Arvo's exact moment when the camera stops (frame(still=True)): the
+    residual restarts with the exact g, and the exact raster is drawn a band
+    of rows per frame, shown with that residual as far as it has come; a move
+    goes back to the proxy."""
+
+    def __init__(self, ctx, desc, device=None, seed=0, warn=True, exact_when_still=False):
         check_scene(desc)
         self.desc = desc
         self.ctx = ctx
@@ -128,8 +138,18 @@ class HybridView:
         self.residual = ResidualRenderer(desc, device=device, seed=seed, samples=1, alpha=self.alpha,
                                          glossy=self.glossy, glossy_analytic=self.glossy_analytic)
         self.accum = ResidualAccumulator(self.width, self.height)
+        self.exact_when_still = bool(exact_when_still) and self.glossy_analytic == "ltc"
+        self.exact = False            # the residual's g and the still raster: Arvo's exact moment
+        self.exact_rows = 0           # image rows of the exact raster drawn for this camera
+        self._exact_column = 0        # and columns of the next row (a row too costly for one frame)
+        self._exact_row_ms = 0.0      # the time of that row's parts so far
+        self._exact_raster = self._exact_residual = None
+        self._exact_bands = BandRows(self.height, EXACT_BAND_MS)
+        self._exact_timed = False     # the first exact band of all compiles the shaders: untimed
+        self.pacer = FramePacer()
         self._worker = None
         self.next_pass_index = 0      # sample-sequence pass of the next residual pass of this view
+        self.snapshot = None          # the mean on screen and its error estimate (MeanSnapshot)
         # Medians of recent timings; the first raster pass (which compiles
         # the shaders on the GL side) and the first residual pass (which
         # builds the BVH and the program) count only until others come.
@@ -160,20 +180,45 @@ class HybridView:
         return self._median("residual")
 
     @property
+    def raster_draws(self):
+        """Analytic raster passes drawn so far (one per camera position and
+        scale, and one exact raster per still camera position)."""
+        return self.raster.draws + (self._exact_raster.draws if self._exact_raster else 0)
+
+    @property
+    def exact_complete(self):
+        """Whether the exact raster of this still view is drawn to its last row."""
+        return self.exact and self.exact_rows == self.height
+
+    @property
+    def pass_renderer(self):
+        """The residual pass of the current closed form."""
+        return self._exact_residual if self.exact else self.residual
+
+    @property
     def passes(self):
         return self.accum.count
 
     @property
+    def relative_error(self):
+        """Estimated RMS error of the residual mean over the RMS of the image
+        (surfaces), or None before two passes."""
+        return self.snapshot.relative_error if self.snapshot is not None else None
+
+    @property
     def worker(self):
         if self._worker is None:
-            self._worker = ResidualWorker(self.residual)
+            self._worker = ResidualWorker(self.residual, self.accum, self.pacer)
         return self._worker
 
     # camera
     def set_camera(self, camera):
-        """A new view: the residual of the old one no longer applies."""
+        """A new view: the residual of the old one no longer applies (and a
+        moving view is shaded by the proxy again)."""
         if camera != self.camera:
             self.camera = dict(camera)
+            self.exact = False
+            self.exact_rows = self._exact_column = 0
             self.clear_residual()
 
     def clear_residual(self):
@@ -182,61 +227,150 @@ class HybridView:
         generation)."""
         self.accum.clear()
         self.next_pass_index = 0
+        self.snapshot = None
         self.raster.upload_residual(None)
 
     # residual passes
-    def _take(self, image, generation, seconds):
-        if self.accum.add(image, generation):
-            self.raster.upload_residual(self.accum.mean())
-            self._record("residual", 1e3 * seconds)
-            return True
-        return False
+    def _show(self, snapshot):
+        self.snapshot = snapshot
+        self.raster.upload_residual(snapshot.mean)
+
+    def _prepare_pass(self):
+        """The error estimate's pixels and raster for this view, read once
+        (the full-scale raster of this camera, drawn now if not yet; the
+        exact one once complete, _advance_exact)."""
+        if not self.accum.has_surface:
+            if self.exact_complete:
+                color = self._exact_raster.read_color()
+            else:
+                self._draw_raster(1.0)
+                color = self.raster.read_color()
+            self.accum.set_surface(color[..., 3] == SURFACE_ALPHA, color[..., :3], self.accum.generation)
 
     def run_pass(self):
-        """One residual pass now, on this thread (headless, test = true)."""
+        """One residual pass now, on this thread (headless, test = true), in one launch."""
+        self._prepare_pass()
         index = self.next_pass_index
         self.next_pass_index += 1
+        generation = self.accum.generation
         start = time.perf_counter()
-        image = self.residual.render(self.camera, self.width, self.height, index)
-        return self._take(image, self.accum.generation, time.perf_counter() - start)
+        image = self.pass_renderer.render(self.camera, self.width, self.height, index)
+        self.accum.add(image, generation)
+        self._show(self.accum.snapshot(generation))
+        self._record("residual", 1e3 * (time.perf_counter() - start))
+        return True
 
-    def request_pass(self):
-        """One residual pass on the worker thread; False while one is running."""
+    def request_pass(self, ahead=1):
+        """Queue one residual pass for the worker thread unless `ahead` are
+        already queued or running (continuous refinement keeps PASSES_AHEAD
+        queued, so that the worker never waits for a frame to hear of the
+        next); False when none was queued."""
+        if self.worker.pending >= ahead:
+            return False
+        self._prepare_pass()
         if self.worker.submit(self.camera, self.width, self.height, self.next_pass_index,
-                              self.accum.generation):
+                              self.accum.generation, limit=ahead, renderer=self.pass_renderer):
             self.next_pass_index += 1
             return True
         return False
 
+    def refine(self):
+        """Continuous refinement: keep PASSES_AHEAD passes queued."""
+        while self.request_pass(PASSES_AHEAD):
+            pass
+
     def poll(self, wait=False):
-        """Take the finished worker passes (those of the current view); returns
-        how many were added to the mean."""
+        """Take the finished worker passes (those of the current view) and
+        show the newest mean; returns how many were added to it."""
         if self._worker is None:
             return 0
         results = self._worker.wait() if wait else self._worker.poll()
-        added = 0
         for result in results:
             if result.error is not None:
                 raise result.error
-            added += self._take(result.image, result.generation, result.seconds)
-        return added
+        taken = [r for r in results if r.snapshot is not None and r.snapshot.generation == self.accum.generation]
+        for result in taken:
+            self._record("residual", 1e3 * result.seconds)
+        if taken:
+            self._show(max((r.snapshot for r in taken), key=lambda snap: snap.count))
+        return len(taken)
 
     # frames
-    def frame(self, target=None, srgb=False, viewport=None, scale=1.0):
-        """Composite into target (default: the linear output texture); the
-        raster pass runs again only when the camera or the scale has changed
-        since the last one (its time is raster_ms, the last one's
-        last_raster_ms).  Returns whether it ran."""
-        drawn = (self.raster.drawn_camera != self.camera
-                 or self.raster.drawn_size != self.raster.scaled_size(scale))
-        if drawn:
-            start = time.perf_counter()
-            self.raster.draw(self.camera, scale)
-            self.ctx.finish()
-            self.last_raster_ms = 1e3 * (time.perf_counter() - start)
-            if scale == 1.0:
-                self._record("raster", self.last_raster_ms)
-        self.raster.composite(target, srgb, viewport)
+    def begin_frame(self):
+        """The GL thread starts a frame: no new residual band starts until end_frame."""
+        self.pacer.frame_started()
+
+    def end_frame(self):
+        self.pacer.frame_finished()
+
+    def _draw_raster(self, scale):
+        """The raster pass, if the camera or the scale has changed since the
+        last one (its time is raster_ms, the last one's last_raster_ms);
+        returns whether it ran."""
+        if self.raster.drawn_camera == self.camera and self.raster.drawn_size == self.raster.scaled_size(scale):
+            return False
+        start = time.perf_counter()
+        self.raster.draw(self.camera, scale)
+        self.ctx.finish()
+        self.last_raster_ms = 1e3 * (time.perf_counter() - start)
+        if scale == 1.0:
+            self._record("raster", self.last_raster_ms)
+        return True
+
+    def _start_exact(self):
+        """The camera has stopped: the residual restarts with Arvo's g (its
+        program built on the first pass, sharing the proxy's BVH); the exact
+        raster starts at the top row."""
+        if self._exact_raster is None:
+            self._exact_raster = Raster(self.ctx, self.scene, self.width, self.height, self.alpha, True,
+                                        glossy_analytic="arvo")
+            self._exact_residual = self.residual.with_closed_form("arvo")
+        self.clear_residual()
+        self.exact = True
+        self.exact_rows = self._exact_column = 0
+        self._exact_row_ms = 0.0
+
+    def _advance_exact(self):
+        """One band of the exact raster, sized to EXACT_BAND_MS by BandRows
+        (the first band of all, which compiles the shaders, untimed); a row
+        that costs more than that goes in parts of columns, one per frame; at
+        the last band the error estimate takes the exact raster's values."""
+        start = self.exact_rows
+        rows = self._exact_bands.next(start, 1)
+        row_ms = self._exact_bands.row_ms[start]
+        parts = 1 if rows > 1 or not row_ms > EXACT_BAND_MS else math.ceil(row_ms / EXACT_BAND_MS)
+        x0 = self._exact_column
+        x1 = min(self.width, x0 + math.ceil(self.width / parts))
+        began = time.perf_counter()
+        self._exact_raster.draw_rows(self.camera, start, start + rows, (x0, x1))
+        self.ctx.finish()
+        self._exact_row_ms += 1e3 * (time.perf_counter() - began)
+        if x1 < self.width:
+            self._exact_column = x1
+            return
+        if self._exact_timed:
+            self._exact_bands.update(start, rows, self._exact_row_ms)
+        self._exact_timed = True
+        self._exact_column, self._exact_row_ms = 0, 0.0
+        self.exact_rows = start + rows
+        if self.exact_complete and self.accum.has_surface:
+            color = self._exact_raster.read_color()
+            self.accum.set_surface(color[..., 3] == SURFACE_ALPHA, color[..., :3], self.accum.generation)
+
+    def frame(self, target=None, srgb=False, viewport=None, scale=1.0, still=False):
+        """Composite into target (default: the linear output texture), after
+        the raster pass if the camera or the scale has changed; still = True
+        (the window's camera rests) with exact_when_still: the switch to the
+        exact closed form, then a band of its raster per frame.  Returns
+        whether the raster pass ran."""
+        drawn = self._draw_raster(scale)
+        if still and self.exact_when_still:
+            if not self.exact:
+                self._start_exact()
+            if not self.exact_complete:
+                self._advance_exact()
+        exact = (self._exact_raster, self.exact_rows) if self.exact else None
+        self.raster.composite(target, srgb, viewport, exact)
         return drawn
 
     def image(self):
@@ -249,17 +383,31 @@ class HybridView:
         return self.image()
 
     def status(self):
+        """Passes, ms per pass, the estimated error of the residual mean, ms
+        per raster pass: what the title shows and `view --headless` prints."""
         parts = [f"{self.passes} pass{'es' if self.passes != 1 else ''}"]
+        if self.residual_ms is not None:
+            parts.append(f"residual {self.residual_ms:.0f} ms/pass")
+        if self.relative_error is not None:
+            percent = 100 * self.relative_error
+            parts.append(f"error ~{percent:.2g} % RMS" if percent < 10 else f"error ~{percent:.0f} % RMS")
         if self.raster_ms is not None:
             parts.append(f"raster {self.raster_ms:.1f} ms")
-        if self.residual_ms is not None:
-            parts.append(f"residual {self.residual_ms:.0f} ms")
+        if self.exact_when_still:
+            if not self.exact:
+                parts.append("LTC proxy")
+            elif self.exact_complete:
+                parts.append("exact (Arvo)")
+            else:
+                parts.append(f"exact (Arvo) {100 * self.exact_rows // self.height} % rastered")
         return ", ".join(parts)
 
     def close(self):
         if self._worker is not None:
             self._worker.close()
         self.raster.release()
+        if self._exact_raster is not None:
+            self._exact_raster.release()
 
 
 # --- offscreen ------------------------------------------------------------
@@ -290,7 +438,10 @@ def render_hybrid(desc, passes=0, device=None, seed=0, ctx=None, warn=True, prog
             for _ in range(passes):
                 view.run_pass()
                 bar.update(1)
-        return view.image()
+        image = view.image()
+        if progress:
+            print(f"{desc.path.name}: {view.status()}", file=sys.stderr)
+        return image
     finally:
         view.close()
         if own:
@@ -315,8 +466,9 @@ class ViewerWindow:
     P saves the linear image to `output`, Esc closes.  While the camera
     moves the raster runs at the scale that holds the frame budget
     (AdaptiveScale) and no residual pass starts; the title shows the pass
-    count, the milliseconds per raster frame and per residual pass, and the
-    scale while it is below 1.
+    count, the milliseconds per residual pass, the estimated RMS error of
+    the residual's mean, the milliseconds per raster pass, and the scale
+    while it is below 1.
     """
 
     def __init__(self, desc, output=None, png=False, device=None, seed=0, continuous=False,
@@ -338,7 +490,8 @@ class ViewerWindow:
                                 desc.path) from None
         mglw.activate_context(window=self.win)
         self.keys = self.win.keys
-        self.view = HybridView(self.win.ctx, desc, device=device, seed=seed, warn=not quiet)
+        self.view = HybridView(self.win.ctx, desc, device=device, seed=seed, warn=not quiet,
+                               exact_when_still=True)
         self.win.key_event_func = self.on_key
         self.win.mouse_drag_event_func = self.on_drag
         self.frames = 0
@@ -370,8 +523,10 @@ class ViewerWindow:
         return f"clrender: {self.desc.path.name}: {self.view.status()}{refining}{scale}"
 
     def step(self):
-        """One frame: camera keys, finished passes, raster + composite, swap."""
+        """One frame: camera keys, finished passes, raster + composite (swap()
+        shows it; no residual band starts in between)."""
         view, win, keys = self.view, self.win, self.keys
+        view.begin_frame()
         now = time.perf_counter()
         dt, self._last = min(now - self._last, 0.1), now
         forward = (win.is_key_pressed(keys.W) - win.is_key_pressed(keys.S)) * view.speed * dt
@@ -383,10 +538,12 @@ class ViewerWindow:
         scale = self.adaptive.update(moving, view.last_raster_ms)
         view.poll()
         if self.continuous and not moving:
-            view.request_pass()
+            view.refine()
         vw, vh = win.buffer_size
-        view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh), scale=scale)
-        win.title = self.title()
+        view.frame(win.fbo, srgb=True, viewport=(0, 0, vw, vh), scale=scale, still=not moving)
+        title = self.title()
+        if title != win.title:        # a round trip to the window system, only when it says more
+            win.title = title
         if self.save_requested:
             self.save_requested = False
             self.save()
@@ -397,6 +554,7 @@ class ViewerWindow:
         frames a second, so that an idle view leaves the CPU to the residual
         passes (the OpenCL device here is the same CPU)."""
         self.win.swap_buffers()
+        self.view.end_frame()
         rest = 1.0 / FRAME_RATE - (time.perf_counter() - self._last)
         if rest > 0:
             time.sleep(rest)
