@@ -1,7 +1,8 @@
 """The report's plot (issue 28): one colour per estimator, one line style per
 sampler, peers in grey, the lower envelope and the winner, the legends
-inside the figure.  Reports are built by hand in the runner's shape: no
-rendering."""
+inside the figure; the auto and adaptive curves in colours of their own,
+outside the envelope, the adaptive renders' targets drawn.  Reports are
+built by hand in the runner's shape: no rendering."""
 
 import math
 
@@ -46,10 +47,41 @@ def _entry(name, passes, relmse, sampler, light, budget, rng, slope=-1.0):
             "efficiency": 1.0 / (last["relmse"] * last["seconds"])}
 
 
-def make_report(estimators=GRID, samplers=("sobol", "independent"), peers=True, budget=20.0, seed=3):
+def _auto_entry(name, sampler, budget, rng, chosen="ratio, visSamples 4", pilot=0.6):
+    """An auto curve: better than every GRID estimator, its records' times
+    starting after its pilot."""
+    entry = _entry(name, 95, 2.0e-4, sampler, "area", budget - pilot, rng)
+    for rec in entry["records"]:
+        rec["seconds"] += pilot
+    entry["final"]["seconds"] += pilot
+    entry.update(kind="auto", chosen=chosen, label=f"{name} ({chosen})", pilot_seconds=pilot,
+                 efficiency=1.0 / (entry["final"]["relmse"] * entry["final"]["seconds"]))
+    return entry
+
+
+def _adaptive_entry(name, sampler, rng, targets=(4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)):
+    """An adaptive curve: one render per target, landing within 1.5x of it."""
+    records = []
+    for target in targets:
+        rel = target * math.exp(rng.normal(0.0, 0.2))
+        records.append({"passes": round(0.05 / target), "seconds": 0.004 / target, "relmse": rel,
+                        "rmse": 1.1 * math.sqrt(rel), "p99": 3.4 * math.sqrt(rel), "target": target,
+                        "chosen": "ratio, visSamples 4"})
+    last = records[-1]
+    return {"name": name, "kind": "adaptive", "description": name, "chosen": "method auto",
+            "label": f"{name} (auto: ratio, visSamples 4)",
+            "overrides": {"renderer.method": "auto", "renderer.sampler": sampler,
+                          "renderer.lightSampling": "area", "renderer.adaptive": True},
+            "records": records, "final": {k: last[k] for k in output.COLUMNS},
+            "efficiency": 1.0 / (last["relmse"] * last["seconds"])}
+
+
+def make_report(estimators=GRID, samplers=("sobol", "independent"), peers=True, budget=20.0, seed=3,
+                automatic=False):
     """A report of len(estimators) x len(samplers) entries (the first
     sampler keeps the plain name, as estimators.plan_for names them), with
-    Mitsuba-like peer curves."""
+    Mitsuba-like peer curves; `automatic`: an auto and an adaptive curve per
+    sampler after them, as the runner lists them."""
     rng = np.random.default_rng(seed)
     entries = []
     for name, passes, relmse in estimators:
@@ -59,6 +91,10 @@ def make_report(estimators=GRID, samplers=("sobol", "independent"), peers=True, 
             slope = -1.15 if sampler == "sobol" else -1.0
             entries.append(_entry(name if i == 0 else f"{name}_{sampler}", passes, relmse * worse,
                                   sampler, light, budget, rng, slope))
+    if automatic:
+        suffixes = ["" if i == 0 else f"_{sampler}" for i, sampler in enumerate(samplers)]
+        entries += [_auto_entry("auto" + x, sampler, budget, rng) for x, sampler in zip(suffixes, samplers)]
+        entries += [_adaptive_entry("adaptive" + x, sampler, rng) for x, sampler in zip(suffixes, samplers)]
     report = {"scene": "shared/tinyrender/a4/grid/tinyrender/grid_area.toml", "budget_seconds": budget,
               "reference": {"kind": "long render", "noise_floor_relmse": 5.1e-5},
               "target_relmse": entries[0]["records"][-1]["relmse"], "baseline": "area",
@@ -112,15 +148,17 @@ def _assert_readable(report):
         c = by_name[name].get_color()
         assert c[1:3] == c[3:5] == c[5:7], name
 
-    # The lower envelope, drawn faintly beneath the curves where all of them
-    # were measured: under (or on) every curve, on one of them at each time.
+    # The lower envelope of the fixed estimators, drawn faintly beneath the
+    # curves where all of them were measured: under (or on) every fixed
+    # curve, on one of them at each time.
     (band,) = [line for line in relmse_ax.get_lines() if line.get_gid() == "envelope"]
     assert band.get_alpha() < 0.6 and band.get_zorder() < min(line.get_zorder() for line in curves)
     bt, bv = band.get_data()
     starts, ends = [], []
     gap = np.full(len(bt), np.inf)
+    fixed = {e["name"] for e in report["estimators"] if e.get("kind", "fixed") == "fixed"}
     for line in curves:
-        if line.get_gid() != "estimator":
+        if line.get_gid() != "estimator" or line.get_label() not in fixed:
             continue
         t, v = line.get_data()
         starts.append(t[0])
@@ -143,7 +181,9 @@ def _assert_readable(report):
     assert titles == (["estimator (colour)", "sampler (line)"] + (["peer (grey)"] if peers else [])
                       + ["guide"])
     labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
-    assert set(colour_of) | set(peers) <= set(labels)
+    assert set(peers) <= set(labels)
+    # Each estimator by its name; auto and adaptive with what they chose.
+    assert all(name in labels or any(t.startswith(f"{name} (") for t in labels) for name in colour_of)
     figbox = fig.bbox
     for leg in fig.legends:
         box = leg.get_window_extent(renderer)
@@ -188,3 +228,47 @@ def test_save_plot_writes_a_png(tmp_path):
     path = tmp_path / "plot.tmp"                 # io.atomic's temporary name: no suffix
     output.save_plot(path, make_report(peers=False))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_auto_and_adaptive_curves_stand_apart():
+    """The curves a user gets without a search: their own colours (no fixed
+    estimator's), heavier than the fixed ones (auto) or with large markers
+    at its renders (adaptive), left out of the fixed estimators' envelope
+    (auto is below every fixed curve here, and the band does not follow
+    it), each adaptive render's target ticked at its time, their choices
+    in the legend."""
+    report = make_report(automatic=True)
+    fig = _assert_readable(report)
+    relmse_ax = fig.axes[0]
+    lines = {line.get_label(): line for line in relmse_ax.get_lines() if line.get_gid() == "estimator"}
+    fixed = [e["name"] for e in report["estimators"] if "kind" not in e]
+    for name, kind in (("auto", "auto"), ("auto_independent", "auto"), ("adaptive", "adaptive"),
+                       ("adaptive_independent", "adaptive")):
+        assert lines[name].get_color() == output.AUTOMATIC_COLOURS[kind]
+    assert not {lines[n].get_color() for n in fixed} & set(output.AUTOMATIC_COLOURS.values())
+    assert lines["auto"].get_linewidth() > max(lines[n].get_linewidth() for n in fixed)
+    assert lines["adaptive"].get_markersize() > lines["area"].get_markersize()
+
+    # The band stays on the fixed curves where auto is below them all (its
+    # second half).
+    (band,) = [line for line in relmse_ax.get_lines() if line.get_gid() == "envelope"]
+    bt, bv = band.get_data()
+    at, av = lines["auto"].get_data()
+    inside = (bt >= at[len(at) // 2]) & (bt <= at[-1])
+    assert inside.sum() > 10
+    assert np.all(np.interp(np.log(bt[inside]), np.log(at), np.log(av)) < np.log(bv[inside]))
+
+    # Adaptive: its points in target order, a tick at each target.
+    adaptive = next(e for e in report["estimators"] if e["name"] == "adaptive")
+    records = sorted(adaptive["records"], key=lambda r: -r["target"])
+    t, v = lines["adaptive"].get_data()
+    assert list(t) == [r["seconds"] for r in records] and list(v) == [r["relmse"] for r in records]
+    ticks = [line for line in relmse_ax.get_lines() if line.get_gid() == "adaptive target"]
+    assert len(ticks) == 2
+    tt, tv = ticks[0].get_data()
+    assert sorted(zip(tt, tv)) == sorted((r["seconds"], r["target"]) for r in records)
+
+    labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    assert "auto (ratio, visSamples 4)" in labels and "adaptive (method auto)" in labels
+    assert "adaptive: each render's target relMSE" in labels
+    assert "best fixed estimator at each time" in labels

@@ -74,13 +74,16 @@ def add_parser(subparsers):
         description="Render each estimator that applies to SCENE progressively (independent "
                     "one-pass images, running mean) and record wall time and error after each "
                     "pass against a reference: the closed form where one exists, else a long "
-                    "render cached on disk. Writes report.json, report.csv and error_vs_time.png.")
+                    "render cached on disk; beside them what a user gets without a search: "
+                    "method = auto (its pilot's time included) and adaptive sampling to a "
+                    "sequence of target errors. Writes report.json, report.csv and error_vs_time.png.")
     add_scene_options(p)
     p.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
                    help="pass time per estimator (default 10)")
     p.add_argument("--methods", action="append", metavar="NAMES",
-                   help="comma-separated estimators to run (a trailing * matches a prefix); "
-                        "default: all that apply")
+                   help="comma-separated estimators to run (a trailing * matches a prefix), auto "
+                        "(method = auto, its pilot timed) and adaptive (renders to target errors) "
+                        "among them; default: all that apply")
     p.add_argument("-o", "--output", default="report", metavar="DIR",
                    help="output directory (default ./report)")
     p.add_argument("--samples", type=int, default=4,

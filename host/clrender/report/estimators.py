@@ -10,6 +10,13 @@ Every estimator estimates the same image: the scene's own problem.
 - type = "direct": every sampling strategy; there is no closed form, so the
   reference is a long render (MIS), made once and cached.
 The estimators and their variants are the registry's (integrators/registry.py).
+
+Beside them, the two curves a user gets without a search (`Plan.automatic`):
+`auto` (renderer.method = "auto": a pilot picks the estimator and light
+samples, auto_estimator.py) and `adaptive` (renderer.adaptive = true,
+separate renders to a sequence of target errors, adaptive.py).  They keep
+the scene's own light samples, spp (the pilot's budget) and light sampling,
+not the report's --samples.
 """
 
 from dataclasses import dataclass, field
@@ -22,6 +29,7 @@ class Estimator:
     name: str
     overrides: dict
     description: str
+    kind: str = "fixed"             # "fixed", or the automatic curves' "auto" / "adaptive"
 
 
 @dataclass
@@ -33,6 +41,7 @@ class Plan:
     closed_form: bool = False       # the reference is exact (one pass, no jitter)
     problem: str = ""               # what every estimator estimates, in words
     common: dict = field(default_factory=dict)     # overrides applied to every render
+    automatic: list = field(default_factory=list)  # Estimators of kind "auto" and "adaptive"
 
 
 def _has_phong(desc):
@@ -61,7 +70,8 @@ def _estimator(entry, variant, context, keys, suffix=""):
 
 def _polygonal_plan(desc, samples):
     r = desc.renderer
-    shadowed = bool(r["traceShadows"]) or registry.lookup("polygonal", r["method"]).always_shadowed
+    shadowed = bool(r["traceShadows"]) or (r["method"] != "auto"
+                                           and registry.lookup("polygonal", r["method"]).always_shadowed)
     bonus = bool(r["bonus"]) and _has_phong(desc)
     alpha = r["alpha"] if r["alpha"] != "auto" else 1.0
     common = {"renderer.type": "polygonal", "renderer.realtime": False, "renderer.test": False,
@@ -96,7 +106,29 @@ def _polygonal_plan(desc, samples):
         problem = f"unshadowed direct light from polygonal emitters ({shading})"
     skipped.append((exact.name, "closed form: the reference" if closed_form
                     else "closed form ignores shadows: not an estimator of this image"))
-    return Plan("polygonal", estimators, skipped, reference, closed_form, problem, common)
+    plan = Plan("polygonal", estimators, skipped, reference, closed_form, problem, common)
+    own = {"renderer.spp": r["spp"], "renderer.lightSampling": r["lightSampling"]}
+    if shadowed:
+        # A numeric alpha: the scene's alpha = "auto" would stop the pilot's
+        # other candidates (alpha = "auto" is controlVariates' alone).
+        auto = dict(own, **{"renderer.method": "auto", "renderer.traceShadows": True,
+                            "renderer.alpha": alpha})
+        plan.automatic = [
+            Estimator("auto", auto, "method = auto: a timed pilot picks the estimator and light samples, "
+                                    "then that estimator's passes, shadow rays", "auto"),
+            Estimator("adaptive", dict(auto, **{"renderer.adaptive": True}),
+                      "adaptive sampling, renders to targets of relMSE, method = auto, shadow rays",
+                      "adaptive")]
+        return plan
+    skipped.append(("auto", "the image is unshadowed: method = auto renders the closed form, the reference"))
+    if r["method"] in ("auto", exact.name):
+        skipped.append(("adaptive", f"the scene's own estimator (method = {r['method']}) is the closed "
+                                    "form, the reference"))
+    else:
+        plan.automatic = [Estimator("adaptive", dict(own, **{"renderer.adaptive": True}),
+                                    f"adaptive sampling, renders to targets of relMSE, the scene's "
+                                    f"method = {r['method']}, unshadowed", "adaptive")]
+    return plan
 
 
 def _direct_plan(desc, samples):
@@ -117,7 +149,12 @@ def _direct_plan(desc, samples):
                                              {"samplingStrategy": entry.name, **counts}))
     reference = {"renderer.samplingStrategy": "mis", "renderer.misHeuristic": "balance"}
     problem = "direct illumination (" + ("diffuse + Phong" if glossy else "diffuse") + ")"
-    return Plan("direct", estimators, skipped, reference, False, problem, common)
+    skipped.append(("auto", "method = auto picks among polygonal estimators; this scene is "
+                            "renderer.type = direct"))
+    adaptive = Estimator("adaptive", {"renderer.spp": desc.renderer["spp"], "renderer.adaptive": True},
+                         f"adaptive sampling, renders to targets of relMSE, the scene's samplingStrategy "
+                         f"{desc.renderer['samplingStrategy']}", "adaptive")
+    return Plan("direct", estimators, skipped, reference, False, problem, common, [adaptive])
 
 
 def plan_for(desc, samples=4, samplers=("sobol",)):
@@ -131,11 +168,16 @@ def plan_for(desc, samples=4, samplers=("sobol",)):
     else:
         from ..errors import ClrenderError
         raise ClrenderError(f"no error report for renderer type {kind!r}", desc.path, "renderer.type")
-    plan.estimators = [Estimator(e.name if i == 0 else f"{e.name}_{sampler}",
-                                 dict(e.overrides, **{"renderer.sampler": sampler}),
-                                 f"{e.description}, {sampler} sampler")
-                       for e in plan.estimators for i, sampler in enumerate(samplers)]
+    plan.estimators = _with_samplers(plan.estimators, samplers)
+    plan.automatic = _with_samplers(plan.automatic, samplers)
     return plan
+
+
+def _with_samplers(estimators, samplers):
+    return [Estimator(e.name if i == 0 else f"{e.name}_{sampler}",
+                      dict(e.overrides, **{"renderer.sampler": sampler}),
+                      f"{e.description}, {sampler} sampler", e.kind)
+            for e in estimators for i, sampler in enumerate(samplers)]
 
 
 def select(plan, methods):
@@ -144,7 +186,7 @@ def select(plan, methods):
     if not methods:
         return plan
     from ..errors import ClrenderError
-    known = [e.name for e in plan.estimators]
+    known = [e.name for e in plan.estimators + plan.automatic]
     kept = []
     for pattern in methods:
         if pattern.endswith("*"):
@@ -158,4 +200,5 @@ def select(plan, methods):
                                 f"available: {', '.join(known)}", key="--methods")
         kept += [h for h in hits if h not in kept]
     plan.estimators = [e for e in plan.estimators if e.name in kept]
+    plan.automatic = [e for e in plan.automatic if e.name in kept]
     return plan

@@ -81,9 +81,11 @@ def format_table(report):
     lines.append("  ".join("-" * w for w in widths))
     for r in rows:
         lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
+    for e in report["estimators"]:
+        lines += _automatic_lines(e)
     best = winner(report)
     if best is not None:
-        lines.append(f"winner: {best['name']} (highest efficiency at the end of its runs; the plot's title)")
+        lines.append(f"winner: {label(best)} (highest efficiency at the end of its runs; the plot's title)")
     if any(e["time_to_target_how"] == "extrapolated" for e in report["estimators"]):
         lines.append("* extrapolated from the last pass (relMSE proportional to 1 / seconds)")
     if any(e.get("target_crossings", 0) > 1 for e in report["estimators"]):
@@ -103,12 +105,36 @@ def format_table(report):
     return "\n".join(lines)
 
 
+def label(entry):
+    """An entry's name, and for auto and adaptive curves what they chose ("auto (ratio, visSamples 4)")."""
+    return entry.get("label", entry["name"])
+
+
+def _automatic_lines(entry):
+    """What the auto and adaptive rows are: the pilot's choice and time;
+    each adaptive render's target, measured error, seconds and passes."""
+    kind = kind_of(entry)
+    if kind == "auto":
+        return [f"{entry['label']}: its pilot of {len(entry['pilot_trials'])} candidates "
+                f"took {entry['pilot_seconds']:.3g} s, counted in every point's time"]
+    if kind != "adaptive":
+        return []
+    renders = sorted(entry["records"], key=lambda r: -r["target"])
+    return [f"{entry['label']}: separate renders, target -> measured relMSE "
+            f"(seconds, passes): " + ", ".join(
+                f"{_fmt(r['target'])} -> {_fmt(r['relmse'])} ({r['seconds']:.3g} s, {r['passes']}"
+                + (f", stopped: {r['stopped']}" if r["stopped"] != "target error" else "") + ")"
+                for r in renders)]
+
+
 # ---------------------------------------------------------------- the plot
 #
 # One colour per estimator (its name without the sampler's suffix), one line
 # style per sampler, one marker per light-sampling mode when the report has
 # more than one, greys for peers: the scheme keys on names, so an estimator
-# or sampler it has not seen takes the next colour or style.
+# or sampler it has not seen takes the next colour or style.  The curves a
+# user gets without a search have colours of their own (no fixed estimator
+# takes them): auto a heavier line, adaptive a large marker per render.
 
 PANELS = (("relmse", "relative MSE"), ("rmse", "RMSE"), ("p99", "99th percentile per-pixel rel. error"))
 PLOT_DPI = 110
@@ -119,6 +145,11 @@ _LIGHT_MARKERS = {"area": "o", "solidAngle": "^"}
 _MORE_MARKERS = ("s", "D", "v", "P", "X")
 _PEER_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">")
 _BAND = "#f2c94c"                  # the lower envelope: faint, wide, under the curves
+# Magenta and indigo: hues tab10 (the fixed estimators' first colours) lacks.
+AUTOMATIC_COLOURS = {"auto": "#e7298a", "adaptive": "#3f007d"}
+# An adaptive curve's points are whole renders: large markers, a thin line.
+_LINE_WIDTH = {"fixed": 1.3, "auto": 2.2, "adaptive": 1.2}
+_MARKER_SIZE = {"fixed": 3.0, "auto": 3.0, "adaptive": 6.0}
 
 
 def winner(report):
@@ -144,9 +175,9 @@ def _palette():
     tab10, tab20, tab20b, dark2 = ([to_hex(c) for c in colormaps[name].colors]
                                    for name in ("tab10", "tab20", "tab20b", "Dark2"))
     # tab10 first (the 8 polygonal and 6 direct estimators never leave it),
-    # then dark colours unlike tab10's (navy, magenta, dark olive, teal),
-    # then tab20's light halves; never grey, the peers'.
-    extra = [tab20b[0], dark2[3], tab20b[4], dark2[0]]
+    # then dark colours unlike tab10's (navy, dark olive, teal), then
+    # tab20's light halves; never grey, the peers', nor auto's and adaptive's.
+    extra = [tab20b[0], tab20b[4], dark2[0]]
     greys = {"#7f7f7f", "#c7c7c7"}
     return [c for c in tab10 + extra + tab20[1::2] if c not in greys]
 
@@ -177,13 +208,16 @@ def plot_styles(report):
     """The plot's scheme: {"estimators": {name: colour}, "samplers": {name:
     line style}, "markers": {light sampling: marker} (empty when the report
     has one mode), "peers": {name: (grey, line style, marker)}, "curves":
-    {entry name: dict(color, linestyle, marker)}}, in report order."""
+    {entry name: dict(color, linestyle, marker, linewidth, markersize)}}, in
+    report order; auto and adaptive take AUTOMATIC_COLOURS."""
     palette = _palette()
     colours, styles, markers = {}, {}, {}
     parts = [curve_parts(e) for e in report["estimators"]]
-    for name, sampler, light in parts:
+    fixed = 0
+    for e, (name, sampler, light) in zip(report["estimators"], parts):
         if name not in colours:
-            colours[name] = _nth_colour(palette, len(colours))
+            colours[name] = AUTOMATIC_COLOURS.get(kind_of(e)) or _nth_colour(palette, fixed)
+            fixed += kind_of(e) not in AUTOMATIC_COLOURS
         if sampler not in styles:
             taken = list(styles.values())
             style = _SAMPLER_STYLES.get(sampler, "-" if sampler is None else None)
@@ -201,20 +235,28 @@ def plot_styles(report):
     for i, peer in enumerate(names):
         shade = 0.15 + 0.5 * i / max(len(names) - 1, 1)
         peers[peer] = ("#" + f"{round(255 * shade):02x}" * 3, ":", _PEER_MARKERS[i % len(_PEER_MARKERS)])
-    curves = {e["name"]: {"color": colours[name], "linestyle": styles[sampler],
-                          "marker": markers.get(light, ".")}
-              for e, (name, sampler, light) in zip(report["estimators"], parts)}
+    curves = {}
+    for e, (name, sampler, light) in zip(report["estimators"], parts):
+        kind = kind_of(e)
+        curves[e["name"]] = {"color": colours[name], "linestyle": styles[sampler],
+                             "marker": markers.get(light, "o" if kind == "adaptive" else "."),
+                             "linewidth": _LINE_WIDTH[kind], "markersize": _MARKER_SIZE[kind]}
     return {"estimators": colours, "samplers": styles, "markers": markers, "peers": peers,
             "curves": curves}
 
 
-def _points(times, values):
-    """Positive, finite (t, v) pairs in time order, as arrays."""
+def kind_of(entry):
+    """ "fixed", "auto" or "adaptive" (estimators.Estimator.kind)."""
+    return entry.get("kind", "fixed")
+
+
+def _points(times, values, in_time_order=True):
+    """Positive, finite (t, v) pairs (in time order, or as given), as arrays."""
     import numpy as np
     t = np.asarray(times, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
     keep = np.isfinite(t) & np.isfinite(v) & (t > 0) & (v > 0)
-    order = np.argsort(t[keep], kind="stable")
+    order = np.argsort(t[keep], kind="stable") if in_time_order else slice(None)
     return t[keep][order], v[keep][order]
 
 
@@ -240,10 +282,12 @@ def lower_envelope(curves):
 
 def plot_figure(report):
     """The error-against-time figure (a matplotlib Figure, no pyplot state):
-    one log-log panel per metric, the lower envelope of the estimators
-    drawn faintly under them, the winner named in the title, the legends
-    in groups (estimators; samplers; peers; guides) in a strip below the
-    panels, inside the figure."""
+    one log-log panel per metric, the lower envelope of the fixed
+    estimators drawn faintly under them (auto and adaptive are measured
+    against it), each adaptive render's target as a tick joined to its
+    point, the winner named in the title, the legends in groups
+    (estimators; samplers; peers; guides) in a strip below the panels,
+    inside the figure."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -254,22 +298,46 @@ def plot_figure(report):
     fig = Figure(figsize=(width, _PANEL_SIZE[1]), dpi=PLOT_DPI)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(PANELS))
-    for ax, (key, label) in zip(axes, PANELS):
+    adaptive = [e for e in report["estimators"] if kind_of(e) == "adaptive"]
+    x_label = ("seconds (pass time; auto: with its pilot; adaptive: a whole render)"
+               if any(kind_of(e) != "fixed" for e in report["estimators"]) else "seconds (pass time)")
+    for ax, (key, axis_label) in zip(axes, PANELS):
         drawn = []
         for e in report["estimators"]:
-            t, v = _points([r["seconds"] for r in e["records"]], [r[key] for r in e["records"]])
+            records = e["records"]
+            if kind_of(e) == "adaptive":
+                # Whole renders, joined as their targets fall (their times
+                # need not: each has its own pilot and rounds).
+                records = sorted(records, key=lambda r: -r["target"])
+            t, v = _points([r["seconds"] for r in records], [r[key] for r in records],
+                           in_time_order=kind_of(e) != "adaptive")
             if not len(t):
                 continue
             style = scheme["curves"][e["name"]]
             top = best is not None and e is best       # the winner over the others
             ax.plot(t, v, color=style["color"], linestyle=style["linestyle"], marker=style["marker"],
-                    markersize=3.0, linewidth=2.0 if top else 1.3, label=e["name"], gid="estimator",
-                    zorder=3.5 if top else 3)
-            drawn.append((t, v))
+                    markersize=style["markersize"], linewidth=style["linewidth"] + (0.7 if top else 0.0),
+                    label=e["name"], gid="estimator", zorder=3.5 if top else 3)
+            if kind_of(e) == "fixed":
+                drawn.append((t, v))
         et, ev = lower_envelope(drawn)
         if len(et) > 1:
             ax.plot(et, ev, color=_BAND, linewidth=7.0, alpha=0.45, solid_capstyle="round",
                     label="_best", gid="envelope", zorder=1)
+        if key == "relmse":
+            for e in adaptive:
+                # Where each render landed against its target: a tick at the
+                # target, a thin line to the measured error.
+                xs, ys = [], []
+                for r in e["records"]:
+                    xs += [r["seconds"], r["seconds"], math.nan]
+                    ys += [r["target"], r["relmse"], math.nan]
+                colour = scheme["curves"][e["name"]]["color"]
+                ax.plot(xs, ys, color=colour, linewidth=0.8, alpha=0.6, label="_landing", gid="landing",
+                        zorder=2.5)
+                ax.plot([r["seconds"] for r in e["records"]], [r["target"] for r in e["records"]],
+                        linestyle="none", marker="_", markersize=9, markeredgewidth=1.5, color=colour,
+                        label="_target", gid="adaptive target", zorder=2.5)
         if best is not None and best["records"]:
             last = best["records"][-1]
             if last[key] > 0 and math.isfinite(last[key]):
@@ -294,8 +362,8 @@ def plot_figure(report):
                            label="_target", gid="guide", zorder=0)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("seconds (pass time)")
-        ax.set_ylabel(label)
+        ax.set_xlabel(x_label)
+        ax.set_ylabel(axis_label)
         ax.grid(True, which="both", alpha=0.3)
 
     # Legends: estimators (colour, and marker = light sampling when there are
@@ -307,10 +375,15 @@ def plot_figure(report):
     for e in report["estimators"]:
         name, _, light = curve_parts(e)
         light_of.setdefault(name, light)
+    # auto and adaptive with what they chose (each sampler's, where they differ).
+    chosen = {}
+    for e in report["estimators"]:
+        if "chosen" in e:
+            chosen.setdefault(curve_parts(e)[0], {}).setdefault(e["chosen"], None)
     groups.append(("estimator (colour)",
                    [proxy(color=c, linewidth=2.0, marker=scheme["markers"].get(light_of[n]), markersize=4)
                     for n, c in scheme["estimators"].items()],
-                   list(scheme["estimators"])))
+                   [f"{n} ({' / '.join(chosen[n])})" if n in chosen else n for n in scheme["estimators"]]))
     if len(scheme["samplers"]) > 1 or None not in scheme["samplers"]:
         groups.append(("sampler (line)",
                        [proxy(color="black", linestyle=s, linewidth=1.3) for s in scheme["samplers"].values()],
@@ -321,11 +394,15 @@ def plot_figure(report):
                         for g, ls, m in scheme["peers"].values()],
                        list(scheme["peers"])))
     guides = [(proxy(color=_BAND, linewidth=7.0, alpha=0.45, solid_capstyle="round"),
-               "best estimator at each time")]
+               "best fixed estimator at each time")]
     if best is not None:
         guides.append((proxy(linestyle="none", marker="*", markersize=10, markeredgecolor="black",
                              markeredgewidth=0.7, color=scheme["curves"][best["name"]]["color"]),
-                       f"winner: {best['name']}"))
+                       f"winner: {label(best)}"))
+    if adaptive:
+        guides.append((proxy(color=AUTOMATIC_COLOURS["adaptive"], marker="_", markersize=9,
+                             markeredgewidth=1.5, linewidth=0.8, alpha=0.8),
+                       "adaptive: each render's target relMSE"))
     if report["reference"].get("noise_floor_relmse"):
         guides.append((proxy(color="black", alpha=0.6, linestyle="--", linewidth=0.8), "reference noise"))
     if report.get("target_relmse"):
@@ -347,7 +424,7 @@ def _title(report, best):
     relmse = _fmt(relmse, ".3g" if not 0.0 < relmse < 0.01 else ".2e")
     eff = best.get("efficiency")
     return (head + "\n" + f"winner at the end of the runs ({report['budget_seconds']:g} s budget "
-            f"each): {best['name']} (relMSE {relmse} at {last['seconds']:.3g} s"
+            f"each): {label(best)} (relMSE {relmse} at {last['seconds']:.3g} s"
             + (f", efficiency {_fmt(eff)}" if eff is not None else "") + ")")
 
 

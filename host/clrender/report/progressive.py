@@ -12,9 +12,12 @@ STEP_SECONDS long, so that a change in the machine's load during the report
 weighs on all of them alike.  Each clock covers that estimator's runs only
 (launch, kernel, read-back and the accumulation); the kernel build, the BVH
 and a warm-up pass come first and are reported apart as setup time.
-Computing the errors is not timed.
+Computing the errors is not timed.  A run may start with time already
+spent (`start_seconds`: method = auto's pilot), which its records' seconds
+and its budget include.
 """
 
+from collections import namedtuple
 import math
 import time
 
@@ -30,11 +33,14 @@ FIRST_SEED = 1
 CHECK_GROWTH = 1.1
 STEP_SECONDS = 0.5
 
+Job = namedtuple("Job", "name path overrides start_seconds", defaults=(0.0,))
+
 
 class Progressive:
     """One estimator's scene, running sum and records (one per check)."""
 
-    def __init__(self, name, path, overrides, reference, device=None, first_seed=FIRST_SEED):
+    def __init__(self, name, path, overrides, reference, device=None, first_seed=FIRST_SEED,
+                 start_seconds=0.0):
         self.name = name
         t0 = time.perf_counter()
         self.scene = load_scene(path, overrides, device=device)
@@ -45,8 +51,14 @@ class Progressive:
         self.first_seed = first_seed
         self.records = []
         self.passes = 0
-        self.elapsed = 0.0
+        self.start_seconds = start_seconds
+        self.elapsed = 0.0              # pass time
         self.nonfinite = 0
+
+    @property
+    def clock(self):
+        """The seconds its records show: the time spent before the passes and theirs."""
+        return self.start_seconds + self.elapsed
 
     def next_run(self, max_passes=None, budget=None):
         """How many passes the next run renders: up to the next check, no
@@ -57,7 +69,7 @@ class Progressive:
             per_pass = self.elapsed / self.passes
             count = min(count, max(1, int(STEP_SECONDS / per_pass)))
             if budget is not None:
-                count = min(count, max(1, math.ceil((budget - self.elapsed) / per_pass)))
+                count = min(count, max(1, math.ceil((budget - self.clock) / per_pass)))
         if max_passes is not None:
             count = min(count, max(1, max_passes - self.passes))
         return count
@@ -73,7 +85,7 @@ class Progressive:
         self.elapsed += time.perf_counter() - start
         self.nonfinite += int(counts.sum())
         self.passes += count
-        rec = {"passes": self.passes, "seconds": self.elapsed}
+        rec = {"passes": self.passes, "seconds": self.clock}
         rec.update(errors(self.accum / self.passes, self.reference))
         self.records.append(rec)
 
@@ -87,13 +99,15 @@ class Progressive:
 
 def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, device=None,
                     log=None, keep_images=False, progress=False):
-    """jobs: [(name, path, overrides)].  Every estimator renders until its
-    own pass time reaches `budget` seconds (at least `min_passes`, at most
-    `max_passes` passes).  Returns ({name: result}, [(name, error)])."""
+    """jobs: [Job or (name, path, overrides)].  Every estimator renders until
+    its own clock (start_seconds and pass time) reaches `budget` seconds (at
+    least `min_passes`, at most `max_passes` passes).  Returns ({name:
+    result}, [(name, error)])."""
     runs, failed = [], []
-    for name, path, overrides in jobs:
+    for name, path, overrides, start_seconds in (Job(*job) for job in jobs):
         try:
-            runs.append(Progressive(name, path, overrides, reference, device=device))
+            runs.append(Progressive(name, path, overrides, reference, device=device,
+                                    start_seconds=start_seconds))
         except ClrenderError as exc:
             failed.append((name, str(exc)))
             if log:
@@ -102,19 +116,20 @@ def run_round_robin(jobs, reference, budget, max_passes=None, min_passes=2, devi
     def done(run):
         if max_passes is not None and run.passes >= max_passes:
             return True
-        return run.elapsed >= budget and run.passes >= min_passes
+        return run.clock >= budget and run.passes >= min_passes
 
     active = list(runs)
     # The bar counts pass seconds against the budgets; max_passes may end runs early.
     with progress_bar(budget * len(runs), "estimators", "s", enabled=progress) as bar:
+        bar.update(sum(min(run.start_seconds, budget) for run in runs))
         while active:
             for run in active:
-                before = run.elapsed
+                before = run.clock
                 run.step(max_passes, budget)
-                bar.update(min(run.elapsed, budget) - min(before, budget))
+                bar.update(min(run.clock, budget) - min(before, budget))
             finished = [run for run in active if done(run)]
             for run in finished:
-                bar.update(budget - min(run.elapsed, budget))
+                bar.update(budget - min(run.clock, budget))
                 if log:
                     last = run.records[-1]
                     with bar.external_write_mode():

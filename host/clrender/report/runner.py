@@ -10,9 +10,10 @@ import warnings
 
 from ..errors import ClrenderError
 from ..api import load_scene
+from . import automatic
 from . import estimators as est
 from .metrics import efficiency, loglog_slope, target_crossings, time_to_reach
-from .progressive import run_round_robin
+from .progressive import FIRST_SEED, Job, run_round_robin
 from .reference import DEFAULT_PASSES, DEFAULT_SAMPLES, make_reference
 
 
@@ -36,6 +37,42 @@ def _summarise(entry, target, floor):
     entry["time_to_target_how"] = how
     entry["target_crossings"] = target_crossings([r["relmse"] for r in records], target)
     entry["above_floor"] = last["relmse"] > 3.0 * floor if floor else True
+
+
+def _adaptive_entries(plan, keys_of, base, reference, ran, floor, budget, max_passes, keep_images, log,
+                      failed):
+    """The adaptive curves, after the others (their targets come from the
+    errors the fixed estimators of the same sampler reached, else those of
+    any curve of it); what cannot run goes to plan.skipped or `failed`."""
+    entries = []
+    for estimator in (e for e in plan.automatic if e.kind == "adaptive"):
+        keys = keys_of(estimator)
+        sampler = keys["renderer.sampler"]
+        same = [e for e in ran if e["overrides"].get("renderer.sampler") == sampler]
+        basis = [e for e in same if e["kind"] == "fixed"] or same
+        if not basis:
+            plan.skipped.append((estimator.name, f"no other curve of the {sampler} sampler ran to set "
+                                                 "its target errors"))
+            continue
+        targets = automatic.adaptive_targets(basis, floor, base.desc.renderer["minPasses"])
+        try:
+            result = automatic.run_adaptive(base, keys, reference, targets, FIRST_SEED, budget,
+                                            max_passes, keep_images)
+        except ClrenderError as exc:
+            failed.append({"name": estimator.name, "error": str(exc)})
+            log(f"{estimator.name}: failed: {exc}")
+            continue
+        entry = {"name": estimator.name, "kind": "adaptive", "description": estimator.description,
+                 "overrides": keys, "targets": targets}
+        entry.update(result)
+        auto = keys.get("renderer.method") == "auto"
+        # The legend's few words; the label has what each render's pilot chose.
+        entry["chosen"] = "method auto" if auto else entry["records"][0]["chosen"]
+        entry["label"] = f"{estimator.name} ({automatic.adaptive_chosen(entry['records'], auto)})"
+        log(f"{estimator.name}: {len(targets)} renders to relMSE {targets[0]:.3g} .. {targets[-1]:.3g} in "
+            f"{sum(r['seconds'] for r in entry['records']):.2f} s")
+        entries.append(entry)
+    return entries
 
 
 def run_report(scene_path, overrides=None, budget=10.0, methods=None, samples=4, target=None,
@@ -82,22 +119,46 @@ def _run_report(scene_path, overrides, budget, methods, samples, target, max_pas
         from .peer_mitsuba import mitsuba_curves
         curves = mitsuba_curves(desc, reference, budget_s=budget, log=log)
         peers = {f"mitsuba {name}": points for name, points in curves.items()}
-    jobs = []
-    for estimator in plan.estimators:
+
+    def keys_of(estimator):
         keys = dict(overrides)
         keys.update(plan.common)
         keys.update(estimator.overrides)
-        jobs.append((estimator.name, base, keys))
+        return keys
+
+    failed = []
+    jobs = [Job(e.name, base, keys_of(e)) for e in plan.estimators]
+    described = {e.name: {"name": e.name, "kind": e.kind, "description": e.description,
+                          "overrides": job.overrides}
+                 for e, job in zip(plan.estimators, jobs)}
+    # method = auto: its pilot first, timed; its passes then take their turns
+    # with the fixed estimators', the pilot's seconds on their clock.
+    for estimator in (e for e in plan.automatic if e.kind == "auto"):
+        keys = keys_of(estimator)
+        try:
+            best, trials, seconds, setup = automatic.run_pilot(base, keys, FIRST_SEED)
+        except ClrenderError as exc:
+            failed.append({"name": estimator.name, "error": str(exc)})
+            log(f"{estimator.name}: failed: {exc}")
+            continue
+        entry = automatic.auto_entry(estimator, keys, best, trials, seconds, setup)
+        log(f"{estimator.name}: pilot {seconds:.2f} s chose {best.name}")
+        jobs.append(Job(estimator.name, base, entry["overrides"], seconds))
+        described[estimator.name] = entry
     results, failures = run_round_robin(jobs, reference, budget, max_passes=max_passes,
                                         device=device, log=log, keep_images=keep_images,
                                         progress=progress)
-    failed = [{"name": name, "error": error} for name, error in failures]
+    failed += [{"name": name, "error": error} for name, error in failures]
     entries = []
-    for estimator, (_, _, keys) in zip(plan.estimators, jobs):
-        if estimator.name in results:
-            entry = {"name": estimator.name, "description": estimator.description, "overrides": keys}
-            entry.update(results[estimator.name])
+    for job in jobs:
+        if job.name in results:
+            entry = described[job.name]
+            entry.update(results[job.name])
+            if entry["kind"] == "auto":
+                entry["setup_seconds"] += entry["pilot_setup_seconds"]
             entries.append(entry)
+    entries += _adaptive_entries(plan, keys_of, base, reference, entries, floor, budget, max_passes,
+                                 keep_images, log, failed)
     if not entries:
         raise ClrenderError("no estimator could be run: "
                             + "; ".join(f"{f['name']}: {f['error']}" for f in failed), scene_path)
