@@ -89,3 +89,15 @@ def test_api_reuses_what_it_built(tmp_path):
     again = clrender.load_scene(scene.path, {"renderer.method": "area", "renderer.spp": 2})
     again.kernel()
     assert len(opencl._programs) == programs
+
+
+@pytest.mark.parametrize("command", ["render", "view", "report", "scenes", "info"])
+def test_every_subcommand_says_what_it_does_with_an_example(command):
+    """--help talks to users: what the command does and an example, nothing about the code."""
+    result = subprocess.run([sys.executable, "-m", "clrender", command, "--help"], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0
+    text = result.stdout
+    assert f"python -m clrender {command}" in text.split("example:", 1)[1]
+    for code_word in ("add_parser", "subparsers", "cmd_", "registers"):
+        assert code_word not in text, code_word

@@ -1,6 +1,7 @@
 """clrender command line: render, view (real-time), report (error against run time), scenes, info."""
 
 import argparse
+import textwrap
 import sys
 import time
 import traceback
@@ -74,8 +75,9 @@ def build_parser():
 
     r = sub.add_parser("render", help="render a scene to a linear EXR",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Render a TinyRender scene (a TOML file, or a shipped scene by name) to a "
-                                   "linear float32 EXR, with an sRGB PNG preview on request.",
+                       description=textwrap.fill("Render a TinyRender scene (a TOML file, or a shipped scene by "
+                                                 "name) to a linear float32 EXR, with an sRGB PNG preview on "
+                                                 "request.", 79),
                        epilog="example:\n  python -m clrender render star --set renderer.spp=64 --png\n"
                               "  python -m clrender render scene.toml --set renderer.method=auto "
                               "--target-error 1e-4")
@@ -94,15 +96,16 @@ def build_parser():
 
     s = sub.add_parser("scenes", help="list the scenes shipped with clrender",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="List the scenes shipped with clrender: each name, what it renders, and "
-                                   "which is the default.",
+                       description=textwrap.fill("List the scenes shipped with clrender: each name, what it "
+                                                 "renders, and which is the default.", 79),
                        epilog="example:\n  python -m clrender scenes")
     s.set_defaults(func=cmd_scenes)
 
     i = sub.add_parser("info", help="list OpenCL platforms and devices, and the packet width chosen",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="List the OpenCL platforms and devices, the device clrender renders on, "
-                                   "and the packet width its compiler builds there (and why).",
+                       description=textwrap.fill("List the OpenCL platforms and devices, the device clrender "
+                                                 "renders on, and the packet width its compiler builds there "
+                                                 "(and why).", 79),
                        epilog="example:\n  python -m clrender info --device debian")
     add_common(i)
     i.set_defaults(func=cmd_info)

@@ -1,11 +1,11 @@
-"""`python -m clrender view SCENE.toml`: the real-time hybrid mode.
-
-add_parser(subparsers) registers the subcommand on clrender's CLI parser;
-cmd_view runs it.  `--headless --passes K -o out.exr [--png]` renders the
-hybrid image offscreen (EGL) instead of opening a window.
+"""`python -m clrender view SCENE.toml`: the real-time hybrid mode, the
+subcommand (add_parser) and what it runs (cmd_view, view_scene).
+`--headless --passes K -o out.exr [--png]` renders the hybrid image
+offscreen (EGL) instead of opening a window.
 """
 
 import argparse
+import textwrap
 
 from ..command_options import add_common, add_scene_options
 from ..errors import ClrenderError
@@ -52,7 +52,13 @@ def cmd_view(args):
 def add_parser(subparsers):
     v = subparsers.add_parser(
         "view", help="real-time hybrid view: rasterized alpha*G plus ray-traced residual passes",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=textwrap.fill("Open a scene in the real-time hybrid view: the closed form rasterized, soft "
+                    "shadows refined by ray-traced passes while you look (space: one pass, R: keep "
+                    "refining, W/A/S/D and the mouse: move). --headless renders the same image "
+                    "offscreen to an EXR.", 79),
+        epilog="example:\n  python -m clrender view star\n"
+               "  python -m clrender view star --headless --passes 16 -o star_view.exr --png",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scene_options(v)
     v.add_argument("--headless", action="store_true",
                    help="no window: render offscreen through EGL and write -o")

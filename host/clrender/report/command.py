@@ -1,6 +1,8 @@
 """The `report` subcommand: `add_parser(subparsers)` registers it."""
 
 from pathlib import Path
+import argparse
+import textwrap
 import sys
 
 from ..command_options import add_common, add_scene_options
@@ -71,12 +73,14 @@ def add_parser(subparsers):
     """Register `report` on an argparse subparsers object; returns its parser."""
     p = subparsers.add_parser(
         "report", help="error against run time for every estimator that applies to a scene",
-        description="Render each estimator that applies to SCENE progressively (independent "
+        description=textwrap.fill("Render each estimator that applies to SCENE progressively (independent "
                     "one-pass images, running mean) and record wall time and error after each "
                     "pass against a reference: the closed form where one exists, else a long "
                     "render cached on disk; beside them what a user gets without a search: "
                     "method = auto (its pilot's time included) and adaptive sampling to a "
-                    "sequence of target errors. Writes report.json, report.csv and error_vs_time.png.")
+                    "sequence of target errors. Writes report.json, report.csv and error_vs_time.png.", 79),
+        epilog="example:\n  python -m clrender report star --budget 5 -o star_report",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scene_options(p)
     p.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
                    help="pass time per estimator (default 10)")
