@@ -34,7 +34,7 @@ BLOCK = 8
 # Each round adds about this fraction of the passes done so far (at least one
 # pass per half, at most CHUNK_PASSES): the stop lands at most this far past
 # the pass where the target was met, with a round's overhead amortized.
-ROUND_GROWTH = 0.25
+ROUND_GROWTH = 0.34
 # A render to a target error or a time samples, each round, the blocks whose
 # error falls fastest per pass: all but this lowest fraction of them.
 GAIN_QUANTILE = 0.25
@@ -159,7 +159,10 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     start = time.perf_counter()
     active = np.ones(blocks.count, dtype=bool)
     while active.any():
-        c = _run_length(halves[active], min_half, max_half)
+        # A render to a target checks its error from the first pass of each
+        # half on (a low target may need only a few); the blocks' decisions
+        # still wait for minPasses.
+        c = _run_length(halves[active], 1 if budgeted else min_half, max_half)
         tiles = int(blocks.tile_counts[active].sum()) * 2 * c
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
@@ -203,12 +206,12 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     return mean, nonfinite, record
 
 
-def _run_length(held, min_half, max_half):
-    """Passes per half of a round: min_half at first, then about
+def _run_length(held, first, max_half):
+    """Passes per half of a round: `first` at first, then about
     ROUND_GROWTH of the fewest passes an active block holds (1 to 8), so
     that no block passes max_half."""
     least = int(held.min())
-    c = min_half if least == 0 else min(8, max(1, int(least * ROUND_GROWTH)))
+    c = first if least == 0 else min(8, max(1, int(least * ROUND_GROWTH)))
     return int(min(c, max_half - held.max()))
 
 
