@@ -56,7 +56,7 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
     }
 #else
     // polygonal_analytic's steps on packets: the lobe's moments by
-    // triangle_phong_moment_packet, the lanes of one exponent at a time.
+    // emitter_phong_moment_packet, the lanes of one exponent at a time.
     intP exponent_int = CONVERT_INTP(b->exponent);
     float3P wr = f3p_sub(f3p_scale(sh->n, 2.0f * f3p_dot(sh->n, wo)), wo);   // reflect_about
     for (int e = 0; e < s->num_emitters; ++e) {
@@ -68,21 +68,8 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
         while (any_lane(pending)) {
             int k = first_lane_value(pending, exponent_int);
             intP group = pending & (exponent_int == k);
-            for (int t = first; t < first + count; ++t) {
-                LightTriangle tri = light_triangle(s, t);
-                intP done;
-                floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(tri.v0), sh->p), f3p_splat(tri.e0),
-                                                        f3p_splat(tri.e1), f3p_splat(tri.n), sh->n, wr, k, group,
-                                                        &done);
-                intP scalar_path = group & ~done;
-                for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
-                    if (LANE_I(scalar_path, l) != 0) {
-                        LANE_F(m, l) = triangle_phong_moment(tri.v0 - f3p_lane(sh->p, l), tri.e0, tri.e1, tri.n,
-                                                             f3p_lane(sh->n, l), f3p_lane(wr, l), k);
-                    }
-                }
-                moment = group ? moment + m : moment;
-            }
+            floatP m = emitter_phong_moment_packet(s, first, count, sh->p, sh->n, wr, k, group);
+            moment = group ? m : moment;
             pending &= ~group;
         }
         floatP lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;

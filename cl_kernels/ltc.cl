@@ -106,9 +106,53 @@ float ltc_triangle_integral(const Ltc* m, float3 a0, float3 e0, float3 e1, float
                                                ltc_normal(m, n_light), (float3)(0.0f, 0.0f, 1.0f));
 }
 
-// The same over the triangles first .. first + count - 1 of emitter_tris.
+#ifdef PACKET_TRAVERSAL
+// The transform's least stretch, its smallest singular value (the frame is
+// orthonormal: Minv's), for the small-light test in the transformed space;
+// glsl/ltc.glsl's ltc_min_stretch, the same formula.
+float ltc_min_stretch(const Ltc* m)
+{
+    float s = m->a * m->a + m->b * m->b + 1.0f;
+    float low2 = 2.0f * m->a * m->a / (s + sqrt(fmax(0.0f, s * s - 4.0f * m->a * m->a)));
+    return fmin(m->c, sqrt(low2));
+}
+
+// A times the integral of D over the emitter of triangles first .. first +
+// count - 1 of emitter_tris: emitter_form_factor in the transformed space,
+// where the horizon is still z' = N . v and the face test keeps its sign
+// (det T > 0); a planar emitter that is not small there (its radius times
+// the least stretch) by its boundary clipped to that horizon
+// (boundary_lambert_add_packet, one point: lane 0) where its crossings pair
+// up, else triangle by triangle.
 float ltc_emitter_integral(const Scene* s, int first, int count, float3 p, const Ltc* m)
 {
+    int block = emitter_boundary_block(s, first);
+    if (block >= 0) {
+        float4 bounds = s->emitter_tris[block];
+        float radius = ltc_min_stretch(m) * bounds.w;
+        float dist = length(ltc_transform(m, bounds.xyz - p));
+        if (2.0f * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
+            float3 start = s->emitter_tris[block + 2].xyz - p;
+            if (dot(start, s->emitter_tris[block + 1].xyz) >= 0.0f) {
+                return 0.0f;   // behind the emitting face
+            }
+            // The heights z' = N . v are the untransformed ones: the same snap.
+            float inv_scale = polygon_inverse_scale(length(ltc_transform(m, start)));
+            float3P horizon = f3p_splat((float3)(0.0f, 0.0f, 1.0f));
+            BoundaryClipP clip = boundary_clip_packet(horizon, horizon, 1,
+                                                      boundary_snap_packet(bounds, f3p_splat(p), inv_scale));
+            floatP sum = 0.0f;
+            for (int k = 0; k < boundary_edge_count(s, block); ++k) {
+                float3 a = ltc_transform(m, s->emitter_tris[block + 2 + 2 * k].xyz - p) * inv_scale;
+                float3 e = ltc_transform(m, s->emitter_tris[block + 3 + 2 * k].xyz) * inv_scale;
+                boundary_lambert_add_packet(&clip, f3p_splat(a), f3p_splat(e), horizon, LANE_IDS == 0, &sum);
+            }
+            intP closed = boundary_closed_packet(&clip);
+            if (LANE_I(closed, 0) != 0) {
+                return m->amplitude * fmax(0.0f, -LANE_F(sum, 0) * (0.5f * M_1_PI_F));
+            }
+        }
+    }
     float sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
         sum += ltc_triangle_integral(m, s->emitter_tris[4 * t].xyz - p, s->emitter_tris[4 * t + 1].xyz,
@@ -116,4 +160,5 @@ float ltc_emitter_integral(const Scene* s, int first, int count, float3 p, const
     }
     return sum;
 }
+#endif
 #endif

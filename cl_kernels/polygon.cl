@@ -54,57 +54,10 @@ LightTriangle light_triangle(const Scene* s, int t)
     return tri;
 }
 
-// F of one emitter (triangles first .. first + count - 1 of emitter_tris).
-// For a planar emitter the host adds a block of records (device_scene.py,
-// boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
-// block, -1 if none); the block holds (bounding centre, radius), (emitting
-// normal, as_float(edge count)), then (start, exact edge vector) per
-// boundary edge.  When such an emitter lies wholly above the horizon and is
-// not small, the edge sum runs over its boundary alone: the edges two of its
-// triangles share would cancel, but only up to a sliver an ulp of the
-// light's size wide, which under a light much larger than its height is a
-// large relative error (see emitter_outlines).  Otherwise, triangle by
-// triangle (clipped, or by Radon's rule when small).  glsl/analytic.frag
-// does the same.
-float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3 n)
-{
-    int block = as_int(s->emitter_tris[4 * first + 1].w);
-    if (block >= 0) {
-        float4 bounds = s->emitter_tris[block];
-        float4 plane = s->emitter_tris[block + 1];
-        float radius = bounds.w;
-        if (2.0f * radius >= POLYGON_SMALL_RATIO * (length(bounds.xyz - p) + radius)) {
-            float3 start = s->emitter_tris[block + 2].xyz - p;
-            if (dot(start, plane.xyz) >= 0.0f) {
-                return 0.0f;  // behind the emitting face
-            }
-            float inv_scale = polygon_inverse_scale(length(start));
-            float sum = 0.0f;
-            float lowest = 1.0f;
-            int edges = as_int(plane.w);
-            for (int k = 0; k < edges; ++k) {
-                float3 a = (s->emitter_tris[block + 2 + 2 * k].xyz - p) * inv_scale;
-                float3 e = s->emitter_tris[block + 3 + 2 * k].xyz * inv_scale;
-                lowest = fmin(lowest, dot(a, n));
-                sum += polygon_edge_term(a, e, a + e, n);
-            }
-            if (lowest >= 0.0f) {
-                return fmax(0.0f, -sum * (0.5f * M_1_PI_F));
-            }
-        }
-    }
-    float sum = 0.0f;
-    for (int t = first; t < first + count; ++t) {
-        sum += triangle_form_factor(s->emitter_tris[4 * t].xyz - p, s->emitter_tris[4 * t + 1].xyz,
-                                    s->emitter_tris[4 * t + 2].xyz, s->emitter_tris[4 * t + 3].xyz, n);
-    }
-    return sum;
-}
-
 #ifdef PACKET_TRAVERSAL
 // The packet forms of difference_of_products, polygon_cross, two_sum,
-// polygon_triangle, polygon_plane_term and polygon_edge_term (for an edge's
-// angle, y = |c| >= 0), their steps lane by lane.
+// polygon_triangle and polygon_plane_term (for an edge's angle, y = |c| >=
+// 0), their steps lane by lane.
 floatP difference_of_products_packet(floatP x, floatP y, floatP z, floatP w)
 {
     floatP zw = z * w;
@@ -274,11 +227,6 @@ floatP polygon_plane_term_packet(float3P c, float3P a, float3P b, float3P axis)
     return cn > 0.0f ? polygon_atan2_upper(cn, f3p_dot(a, b)) * (f3p_dot(c, axis) / cn) : 0.0f;
 }
 
-floatP polygon_edge_term_packet(float3P a, float3P e, float3P b, float3P axis)
-{
-    return polygon_plane_term_packet(polygon_cross_packet(a, e), a, b, axis);
-}
-
 floatP polygon_edge_sum_packet(const PolygonP* poly, float3P axis)
 {
     floatP sum = 0.0f;
@@ -372,63 +320,275 @@ floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n
     return form_factor;
 }
 
-// emitter_form_factor of each lane of `active` (0 elsewhere), its steps on
-// packets: the boundary sum of a large planar emitter wholly above the
-// horizon, else triangle by triangle (triangle_form_factor_packet), where
-// only small triangles across the horizon take the scalar path.
+// The boundary of a planar emitter clipped to half-spaces dot(x, plane) >= 0
+// through the shading point, per lane.  A planar region clipped to a
+// half-space is bounded by the parts of its boundary edges inside it and by
+// chords along the line where the plane cuts the region's plane, each from a
+// point where the boundary leaves the half-space to the next where it
+// enters.  The edge forms (Lambert's Theta Gamma, Arvo's E and D) are line
+// integrals, additive along that line, whose points the shading point sees
+// within an angle below pi: so a chord X -> Y is the segment R -> Y minus
+// R -> X for any point R of the line, and the chords need no ordering.
+// Each crossing adds the segment from the lane's first crossing of that
+// plane to it, positively where the boundary enters, negatively where it
+// leaves; any number of chords (a non-convex light, holes: the boundary
+// edges are what is left after the shared edges cancel) comes out right.
+// With a second plane, the first plane's output (edge pieces and chord
+// segments, a signed chain) is clipped again the same way: the second
+// plane's crossings all lie in the first half-space, so its chords need no
+// further clip.  Where nothing crosses, the pieces are the edges themselves,
+// bit for bit.
+//
+// The crossings pair up only if every vertex is on the same side in both
+// edges that meet there; but the boundary edges come unordered, each as a
+// start and an exact edge vector, so a vertex is the start of one edge and
+// the rounded end (start + vector) of another, a few ulps of its distance
+// to the camera origin apart.  A vertex on the plane (a light standing on a
+// floor, any axis-aligned scene) would fall either way: heights within
+// `snap` of that rounding count as on the plane (0, inside; the sliver they
+// add is O(snap^2)), and a lane whose crossings still do not pair up (a
+// vertex at that distance below the plane) is left to the triangles
+// (boundary_closed_packet).
+#define BOUNDARY_MAX_PLANES 2
+#define BOUNDARY_MAX_PIECES 4   // per boundary edge: a piece and a chord segment, each clipped once more
+#define BOUNDARY_SNAP_ULPS 16.0f
+
+typedef struct {
+    float3P plane[BOUNDARY_MAX_PLANES];
+    int planes;
+    floatP snap;                           // heights above -snap count as inside
+    float3P first[BOUNDARY_MAX_PLANES];    // each lane's first crossing of plane j
+    intP has_first[BOUNDARY_MAX_PLANES];
+    floatP balance[BOUNDARY_MAX_PLANES];   // entries minus exits: 0 once the boundary is closed
+} BoundaryClipP;
+
+// Signed edges a -> b (exact edge vector e, plane normal c = a x e up to a
+// positive scale) of the lanes of `mask`.
+typedef struct {
+    float3P a[BOUNDARY_MAX_PIECES], e[BOUNDARY_MAX_PIECES], c[BOUNDARY_MAX_PIECES], b[BOUNDARY_MAX_PIECES];
+    floatP sign[BOUNDARY_MAX_PIECES];
+    intP mask[BOUNDARY_MAX_PIECES];
+    int count;
+} EdgePiecesP;
+
+BoundaryClipP boundary_clip_packet(float3P plane0, float3P plane1, int planes, floatP snap)
+{
+    BoundaryClipP clip;
+    clip.plane[0] = plane0;
+    clip.plane[1] = plane1;
+    clip.planes = planes;
+    clip.snap = snap;
+    for (int j = 0; j < BOUNDARY_MAX_PLANES; ++j) {
+        clip.first[j] = f3p_splat((float3)(0.0f));
+        clip.has_first[j] = (intP)(0);
+        clip.balance[j] = 0.0f;
+    }
+    return clip;
+}
+
+// The lanes whose crossings of every plane paired up.
+intP boundary_closed_packet(const BoundaryClipP* clip)
+{
+    return (clip->balance[0] == 0.0f) & (clip->balance[1] == 0.0f);
+}
+
+void edge_pieces_add(EdgePiecesP* out, float3P a, float3P e, float3P c, float3P b, floatP sign, intP mask)
+{
+    if (!any_lane(mask)) {
+        return;
+    }
+    int i = out->count++;
+    out->a[i] = a;
+    out->e[i] = e;
+    out->c[i] = c;
+    out->b[i] = b;
+    out->sign[i] = sign;
+    out->mask[i] = mask;
+}
+
+// The part of the signed edge (a, e, c, b) in plane j's half-space, as
+// polygon_clip_packet cuts it (scaled exact edge vector and plane, the
+// crossing by polygon_crossing), and the chord segment its crossing adds.
+void boundary_clip_edge_at(BoundaryClipP* clip, int j, float3P a, float3P e, float3P c, float3P b, floatP sign,
+                           intP mask, EdgePiecesP* out)
+{
+    float3P plane = clip->plane[j];
+    floatP da = f3p_dot(a, plane), db = f3p_dot(b, plane);
+    intP a_in = da >= -clip->snap, b_in = db >= -clip->snap;
+    intP kept = mask & (a_in | b_in);
+    intP crosses = mask & (a_in ^ b_in);
+    if (!any_lane(crosses)) {
+        edge_pieces_add(out, a, e, c, b, sign, kept);
+        return;
+    }
+    // The end inside at height 0 or more: 0 <= t <= 1.
+    floatP ha = a_in ? (da > 0.0f ? da : 0.0f) : da;
+    floatP hb = b_in ? (db > 0.0f ? db : 0.0f) : db;
+    floatP t = ha / (ha - hb);
+    float3P x = polygon_crossing_packet(a, e, c, plane, t);
+    floatP share = a_in ? (b_in ? (floatP)(1.0f) : t) : 1.0f - t;
+    edge_pieces_add(out, f3p_select(a_in, a, x), f3p_scale(e, share), f3p_scale(c, share), f3p_select(b_in, b, x),
+                    sign, kept);
+    floatP entering = b_in ? sign : -sign;
+    clip->balance[j] = crosses ? clip->balance[j] + entering : clip->balance[j];
+    intP first = crosses & ~clip->has_first[j];
+    clip->first[j] = f3p_select(first, x, clip->first[j]);
+    clip->has_first[j] |= first;
+    // Its plane from the two points, not from a rounded difference (polygon_clip).
+    float3P r = clip->first[j];
+    edge_pieces_add(out, r, f3p_sub(x, r), polygon_cross_packet(r, x), x, entering, crosses & ~first);
+}
+
+// The pieces that boundary edge a -> a + e (exact vector e) of each lane of
+// `mask` contributes to the clipped boundary, chord segments included.
+void boundary_clip_edge_packet(BoundaryClipP* clip, float3P a, float3P e, intP mask, EdgePiecesP* out)
+{
+    out->count = 0;
+    float3P b = f3p_add(a, e);
+    float3P c = polygon_cross_packet(a, e);
+    if (clip->planes == 1) {
+        boundary_clip_edge_at(clip, 0, a, e, c, b, (floatP)(1.0f), mask, out);
+        return;
+    }
+    EdgePiecesP once;
+    once.count = 0;
+    boundary_clip_edge_at(clip, 0, a, e, c, b, (floatP)(1.0f), mask, &once);
+    for (int i = 0; i < once.count; ++i) {
+        boundary_clip_edge_at(clip, 1, once.a[i], once.e[i], once.c[i], once.b[i], once.sign[i], once.mask[i], out);
+    }
+}
+
+// Lambert's sum over the clipped boundary (one plane, the horizon of axis):
+// the terms of boundary edge a -> a + e added to *sum.
+void boundary_lambert_add_packet(BoundaryClipP* clip, float3P a, float3P e, float3P axis, intP mask, floatP* sum)
+{
+    EdgePiecesP pieces;
+    boundary_clip_edge_packet(clip, a, e, mask, &pieces);
+    for (int i = 0; i < pieces.count; ++i) {
+        floatP term = polygon_plane_term_packet(pieces.c[i], pieces.a[i], pieces.b[i], axis);
+        *sum = pieces.mask[i] ? *sum + pieces.sign[i] * term : *sum;
+    }
+}
+
+// For a planar emitter the host adds a block of records (device_scene.py,
+// boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
+// block, -1 if none); the block holds (bounding centre, radius), (emitting
+// normal, as_float(edge count)), then (start, exact edge vector) per
+// boundary edge.  The closed forms of such an emitter run over its boundary
+// alone, clipped per lane: the edges two of its triangles share would
+// cancel, but only up to a sliver an ulp of the light's size wide, which
+// under a light much larger than its height is a large relative error (see
+// emitter_outlines), and their cost would grow with the triangle count.
+int emitter_boundary_block(const Scene* s, int first)
+{
+    return as_int(s->emitter_tris[4 * first + 1].w);
+}
+
+int boundary_edge_count(const Scene* s, int block)
+{
+    return as_int(s->emitter_tris[block + 1].w);
+}
+
+// BoundaryClipP's snap for points p, with the vertices scaled by inv_scale:
+// BOUNDARY_SNAP_ULPS ulps of the largest distance of a vertex or of p to
+// the camera origin (the scale of their rounding).
+floatP boundary_snap_packet(float4 bounds, float3P p, floatP inv_scale)
+{
+    return (BOUNDARY_SNAP_ULPS * FLT_EPSILON) * (length(bounds.xyz) + bounds.w + f3p_length(p)) * inv_scale;
+}
+
+// The lanes of `active` that take block `block`'s boundary: the emitter is
+// not small (its edge sum keeps its digits: triangle_form_factor) and the
+// point is in front of it (*behind: the lanes behind it, whose value is 0);
+// *inv_scale brings the first edge's start to unit size (exact, as in
+// triangle_form_factor), *snap is boundary_snap_packet's.
+intP boundary_lanes_packet(const Scene* s, int block, float3P p, intP active, intP* behind, floatP* inv_scale,
+                           floatP* snap)
+{
+    float4 bounds = s->emitter_tris[block];
+    float radius = bounds.w;
+    intP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
+    float3P start = f3p_sub(f3p_splat(s->emitter_tris[block + 2].xyz), p);
+    *behind = active & large & (f3p_dot(start, f3p_splat(s->emitter_tris[block + 1].xyz)) >= 0.0f);
+    intP normal;
+    *inv_scale = polygon_inverse_scale_packet(f3p_length(start), &normal);
+    *snap = boundary_snap_packet(bounds, p, *inv_scale);
+    return active & large & ~*behind & normal;
+}
+
+// Boundary edge k of the block relative to the points, times inv_scale.
+void boundary_edge_packet(const Scene* s, int block, int k, float3P p, floatP inv_scale, float3P* a, float3P* e)
+{
+    *a = f3p_scale(f3p_sub(f3p_splat(s->emitter_tris[block + 2 + 2 * k].xyz), p), inv_scale);
+    *e = f3p_scale(f3p_splat(s->emitter_tris[block + 3 + 2 * k].xyz), inv_scale);
+}
+
+// The form factor of block `block`'s emitter for the lanes of `lanes`
+// (boundary_lanes_packet, inv_scale and snap its), its boundary clipped to
+// each lane's horizon; *closed: the lanes whose crossings paired up.
+floatP boundary_form_factor_packet(const Scene* s, int block, float3P p, float3P n, floatP inv_scale, floatP snap,
+                                   intP lanes, intP* closed)
+{
+    BoundaryClipP clip = boundary_clip_packet(n, n, 1, snap);
+    floatP sum = 0.0f;
+    for (int k = 0; k < boundary_edge_count(s, block); ++k) {
+        float3P a, e;
+        boundary_edge_packet(s, block, k, p, inv_scale, &a, &e);
+        boundary_lambert_add_packet(&clip, a, e, n, lanes, &sum);
+    }
+    *closed = boundary_closed_packet(&clip);
+    floatP value = -sum * (0.5f * M_1_PI_F);
+    return value > 0.0f ? value : 0.0f;
+}
+
+// F of one emitter (triangles first .. first + count - 1 of emitter_tris)
+// for each lane of `active` (0 elsewhere): the clipped boundary of a large
+// planar emitter, else triangle by triangle (triangle_form_factor_packet),
+// where only small triangles across the horizon take the scalar path.
+// glsl/analytic.frag does the same where the emitter is wholly above the
+// horizon, and goes by triangles where it crosses.
 floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, intP active)
 {
     floatP form_factor = 0.0f;
-    intP scalar_lanes = active;
-    int block = as_int(s->emitter_tris[4 * first + 1].w);
+    intP triangle_lanes = active;
+    int block = emitter_boundary_block(s, first);
     if (block >= 0) {
-        float4 bounds = s->emitter_tris[block];
-        float4 plane = s->emitter_tris[block + 1];
-        float radius = bounds.w;
-        intP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
-        float3P start = f3p_sub(f3p_splat(s->emitter_tris[block + 2].xyz), p);
-        intP behind = active & large & (f3p_dot(start, f3p_splat(plane.xyz)) >= 0.0f);
-        intP normal;
-        floatP inv_scale = polygon_inverse_scale_packet(f3p_length(start), &normal);
-        intP boundary = active & large & ~behind & normal;
+        intP behind, closed;
+        floatP inv_scale, snap;
+        intP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
         if (any_lane(boundary)) {
-            floatP sum = 0.0f;
-            floatP lowest = 1.0f;
-            int edges = as_int(plane.w);
-            for (int k = 0; k < edges; ++k) {
-                float3P a = f3p_scale(f3p_sub(f3p_splat(s->emitter_tris[block + 2 + 2 * k].xyz), p), inv_scale);
-                float3P e = f3p_scale(f3p_splat(s->emitter_tris[block + 3 + 2 * k].xyz), inv_scale);
-                floatP height = f3p_dot(a, n);
-                lowest = height < lowest ? height : lowest;
-                sum += polygon_edge_term_packet(a, e, f3p_add(a, e), n);
-            }
-            intP done = boundary & (lowest >= 0.0f);
-            floatP value = -sum * (0.5f * M_1_PI_F);
-            form_factor = done ? (value > 0.0f ? value : 0.0f) : form_factor;
-            scalar_lanes = active & ~behind & ~done;
-        } else {
-            scalar_lanes = active & ~behind;
+            floatP f = boundary_form_factor_packet(s, block, p, n, inv_scale, snap, boundary, &closed);
+            boundary &= closed;
+            form_factor = boundary ? f : form_factor;
         }
+        triangle_lanes = active & ~behind & ~boundary;
     }
-    if (!any_lane(scalar_lanes)) {
+    if (!any_lane(triangle_lanes)) {
         return form_factor;
     }
-    // Triangle by triangle: on packets, but for small ones across the horizon.
     floatP sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
         LightTriangle tri = light_triangle(s, t);
         intP done;
         floatP f = triangle_form_factor_packet(f3p_sub(f3p_splat(tri.v0), p), f3p_splat(tri.e0), f3p_splat(tri.e1),
-                                               f3p_splat(tri.n), n, scalar_lanes, &done);
-        intP scalar_path = scalar_lanes & ~done;
+                                               f3p_splat(tri.n), n, triangle_lanes, &done);
+        intP scalar_path = triangle_lanes & ~done;
         for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
             if (LANE_I(scalar_path, l) != 0) {
                 LANE_F(f, l) = triangle_form_factor(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l));
             }
         }
-        sum = scalar_lanes ? sum + f : sum;
+        sum = triangle_lanes ? sum + f : sum;
     }
-    return scalar_lanes ? sum : form_factor;
+    return triangle_lanes ? sum : form_factor;
+}
+
+// The same for one point: lane 0 of the packet form, the one copy of the
+// steps (the programs that call it are one pixel wide).
+float emitter_form_factor(const Scene* s, int first, int count, float3 p, float3 n)
+{
+    floatP f = emitter_form_factor_packet(s, first, count, f3p_splat(p), f3p_splat(n), LANE_IDS == 0);
+    return LANE_F(f, 0);
 }
 #endif
 #endif

@@ -20,6 +20,48 @@ floatP phong_atan2(floatP y, floatP x)
 #include "shared/phong_forms.h"
 
 #if defined(PACKET_TRAVERSAL) && defined(NEED_ANALYTIC)
+// (N.nu) E and D (phong_forms.h) of each lane's edge from vi to vj (exact
+// edge vector `edge`, plane normal c = vi x vj up to a positive scale) for
+// exponent k >= 0, in *lateral and *azimuth: triangle_phong_moment's loop
+// body on packets, the lanes of `mask` whose edge is not a point (the mask
+// returned); above PHONG_RECURRENCE_MAX each such lane by phong_edge_gauss.
+intP phong_edge_terms_packet(float3P vi, float3P vj, float3P edge, float3P c, float3P n, float3P wr, int k,
+                             intP mask, floatP* lateral, floatP* azimuth)
+{
+    floatP crn = f3p_length(c);
+    float3P nh = f3p_divide(c, crn);
+    floatP dot_v = f3p_dot(vi, vj);
+    floatP theta = polygon_atan2_upper(crn, dot_v);
+    floatP l0 = f3p_length(vi), l1 = f3p_length(vj);
+    float3P u0 = f3p_divide(vi, l0);
+    float3P u1 = f3p_divide(vj, l1);
+    intP has_edge = mask & (crn > 0.0f);
+    floatP e_value, d;
+    if (k > PHONG_RECURRENCE_MAX) {
+        e_value = d = 0.0f;
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            if (LANE_I(has_edge, l) != 0) {
+                float2 ed = phong_edge_gauss(f3p_lane(u0, l), f3p_lane(u1, l), LANE_F(theta, l), f3p_lane(nh, l),
+                                             f3p_lane(wr, l), k);
+                LANE_F(e_value, l) = ed.x;
+                LANE_F(d, l) = ed.y;
+            }
+        }
+    } else {
+        // u1 - u0 from the exact edge vector, as the scalar code.
+        floatP inv_diff = -(2.0f * f3p_dot(vi, edge) + f3p_dot(edge, edge)) / (l0 * l1 * (l0 + l1));
+        float3P du = f3p_add(f3p_divide(edge, l1), f3p_scale(vi, inv_diff));
+        float3P nw = f3p_cross(nh, wr);
+        float3P dw = f3p_sub(u0, wr);
+        d = phong_edge_series(f3p_dot(wr, nh), f3p_dot(wr, u0), f3p_dot(wr, u1), f3p_dot(nw, u0), f3p_dot(wr, du),
+                              f3p_dot(nw, du), f3p_dot(nw, nw), theta, 0.5f * f3p_dot(dw, dw),
+                              phong_half_angle_tan(crn, l0 * l1, dot_v), k, &e_value);
+    }
+    *lateral = f3p_dot(n, nh) * e_value;
+    *azimuth = d;
+    return has_edge;
+}
+
 // triangle_phong_moment of every lane of `active` at once for
 // 1 <= k <= PHONG_RECURRENCE_MAX, one exponent for the packet, but for small
 // triangles (Radon's rule): the lanes it computed (0 behind the light) are
@@ -57,30 +99,94 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
     floatP azimuth = 0.0f;   // sum_i D_i
     floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
     for (int i = 0; i < poly.max_n; ++i) {
-        float3P vi = poly.v[i], vj = polygon_next_vertex_packet(&poly, i);
-        float3P edge = poly.e[i];
-        floatP crn = f3p_length(poly.c[i]);
-        float3P nh = f3p_divide(poly.c[i], crn);
-        floatP dot_v = f3p_dot(vi, vj);
-        floatP theta = polygon_atan2_upper(crn, dot_v);
-        floatP l0 = f3p_length(vi), l1 = f3p_length(vj);
-        float3P u0 = f3p_divide(vi, l0);
-        float3P u1 = f3p_divide(vj, l1);
-        // u1 - u0 from the exact edge vector, as the scalar code.
-        floatP inv_diff = -(2.0f * f3p_dot(vi, edge) + f3p_dot(edge, edge)) / (l0 * l1 * (l0 + l1));
-        float3P du = f3p_add(f3p_divide(edge, l1), f3p_scale(vi, inv_diff));
-        float3P nw = f3p_cross(nh, wr);
-        float3P dw = f3p_sub(u0, wr);
-        floatP e_value;
-        floatP d = phong_edge_series(f3p_dot(wr, nh), f3p_dot(wr, u0), f3p_dot(wr, u1), f3p_dot(nw, u0),
-                                     f3p_dot(wr, du), f3p_dot(nw, du), f3p_dot(nw, nw), theta,
-                                     0.5f * f3p_dot(dw, dw), phong_half_angle_tan(crn, l0 * l1, dot_v), k,
-                                     &e_value);
-        intP has_edge = (poly.n > i) & (crn > 0.0f);
-        lateral = has_edge ? lateral + f3p_dot(n, nh) * e_value : lateral;
-        azimuth = has_edge ? azimuth + d : azimuth;
+        floatP lateral_term, azimuth_term;
+        intP has_edge = phong_edge_terms_packet(poly.v[i], polygon_next_vertex_packet(&poly, i), poly.e[i], poly.c[i],
+                                                n, wr, k, poly.n > i, &lateral_term, &azimuth_term);
+        lateral = has_edge ? lateral + lateral_term : lateral;
+        azimuth = has_edge ? azimuth + azimuth_term : azimuth;
     }
     floatP value = (-f3p_dot(n, wr) * azimuth - lateral) / (float)(k + 2);
     return (kept & (value > 0.0f)) ? value : 0.0f;
+}
+
+// I(k) of block `block`'s emitter for the lanes of `lanes`
+// (boundary_lanes_packet, polygon.cl, inv_scale and snap its), any k >= 0,
+// unit wr: its boundary clipped to each lane's horizon and (k >= 1) the
+// lobe's plane (boundary_clip_edge_packet), Arvo's edge terms summed over
+// the pieces; *closed: the lanes whose crossings paired up.
+floatP boundary_phong_moment_packet(const Scene* s, int block, float3P p, float3P n, float3P wr, int k,
+                                    floatP inv_scale, floatP snap, intP lanes, intP* closed)
+{
+    BoundaryClipP clip = boundary_clip_packet(n, wr, k > 0 ? 2 : 1, snap);
+    floatP azimuth = 0.0f;   // sum_i D_i
+    floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
+    for (int edge = 0; edge < boundary_edge_count(s, block); ++edge) {
+        float3P a, e;
+        boundary_edge_packet(s, block, edge, p, inv_scale, &a, &e);
+        EdgePiecesP pieces;
+        boundary_clip_edge_packet(&clip, a, e, lanes, &pieces);
+        for (int i = 0; i < pieces.count; ++i) {
+            floatP lateral_term, azimuth_term;
+            intP has_edge = phong_edge_terms_packet(pieces.a[i], pieces.b[i], pieces.e[i], pieces.c[i], n, wr, k,
+                                                    pieces.mask[i], &lateral_term, &azimuth_term);
+            lateral = has_edge ? lateral + pieces.sign[i] * lateral_term : lateral;
+            azimuth = has_edge ? azimuth + pieces.sign[i] * azimuth_term : azimuth;
+        }
+    }
+    *closed = boundary_closed_packet(&clip);
+    floatP value = (-f3p_dot(n, wr) * azimuth - lateral) / (float)(k + 2);
+    return value > 0.0f ? value : 0.0f;
+}
+
+// I(k) of one emitter (triangles first .. first + count - 1) for each lane
+// of `active` (0 elsewhere), one exponent for the packet: the clipped
+// boundary of a large planar emitter, else triangle by triangle
+// (triangle_phong_moment_packet), small triangles and exponents outside
+// 1..PHONG_RECURRENCE_MAX on the scalar path.
+floatP emitter_phong_moment_packet(const Scene* s, int first, int count, float3P p, float3P n, float3P wr, int k,
+                                   intP active)
+{
+    floatP moment = 0.0f;
+    intP triangle_lanes = active;
+    int block = emitter_boundary_block(s, first);
+    if (block >= 0) {
+        intP behind, closed;
+        floatP inv_scale, snap;
+        intP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
+        if (any_lane(boundary)) {
+            floatP m = boundary_phong_moment_packet(s, block, p, n, f3p_divide(wr, f3p_length(wr)), k, inv_scale,
+                                                    snap, boundary, &closed);
+            boundary &= closed;
+            moment = boundary ? m : moment;
+        }
+        triangle_lanes = active & ~behind & ~boundary;
+    }
+    if (!any_lane(triangle_lanes)) {
+        return moment;
+    }
+    floatP sum = 0.0f;
+    for (int t = first; t < first + count; ++t) {
+        LightTriangle tri = light_triangle(s, t);
+        intP done;
+        floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(tri.v0), p), f3p_splat(tri.e0), f3p_splat(tri.e1),
+                                                f3p_splat(tri.n), n, wr, k, triangle_lanes, &done);
+        intP scalar_path = triangle_lanes & ~done;
+        for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
+            if (LANE_I(scalar_path, l) != 0) {
+                LANE_F(m, l) = triangle_phong_moment(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l),
+                                                     f3p_lane(wr, l), k);
+            }
+        }
+        sum = triangle_lanes ? sum + m : sum;
+    }
+    return triangle_lanes ? sum : moment;
+}
+
+// The same for one point: lane 0 of the packet form.
+float emitter_phong_moment(const Scene* s, int first, int count, float3 p, float3 n, float3 wr, int k)
+{
+    floatP m = emitter_phong_moment_packet(s, first, count, f3p_splat(p), f3p_splat(n), f3p_splat(wr), k,
+                                           LANE_IDS == 0);
+    return LANE_F(m, 0);
 }
 #endif

@@ -46,12 +46,8 @@ float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, f
 #if defined(BONUS) && defined(GLOSSY_LTC)
         float lobe = b->phong ? ltc_emitter_integral(s, first, emitter_tri_count(s, e), sh->p, &m) : 0.0f;
 #elif defined(BONUS)
-        float moment = 0.0f;
-        for (int t = first; b->phong && t < first + emitter_tri_count(s, e); ++t) {
-            float3 a0 = s->emitter_tris[4 * t].xyz - sh->p;
-            moment += triangle_phong_moment(a0, s->emitter_tris[4 * t + 1].xyz, s->emitter_tris[4 * t + 2].xyz,
-                                            s->emitter_tris[4 * t + 3].xyz, sh->n, wr, exponent);
-        }
+        float moment = b->phong ? emitter_phong_moment(s, first, emitter_tri_count(s, e), sh->p, sh->n, wr, exponent)
+                                : 0.0f;
         float lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;
 #endif
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.

@@ -74,3 +74,74 @@ def parallel_rectangle_form_factor(p, x_range, z_range, height):
     px, pz = p
     return (corner(x1 - px, z1 - pz) - corner(x0 - px, z1 - pz)
             - corner(x1 - px, z0 - pz) + corner(x0 - px, z0 - pz))
+
+
+def square_fan(half=1.0):
+    """A square of side 2 half as a fan of 4 triangles around its centre, in
+    plane coordinates (u, v), counter-clockwise."""
+    c = [np.array(p) * half for p in ((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))]
+    return [(np.zeros(2), c[k], c[(k + 1) % 4]) for k in range(4)]
+
+
+def toothed_ring(segments=16, teeth=8, inner=0.6, outer=1.1, tooth=0.35):
+    """The toothed ring of scenes/logo's light in plane coordinates: non-convex,
+    with a hole; 2 segments + 2 teeth triangles, counter-clockwise."""
+    def at(r, a):
+        return np.array([r * np.cos(a), r * np.sin(a)])
+    step = 2.0 * np.pi / segments
+    tris = []
+    for k in range(segments):
+        a0, a1 = k * step, (k + 1) * step
+        tris += [(at(inner, a0), at(outer, a0), at(outer, a1)), (at(inner, a0), at(outer, a1), at(inner, a1))]
+        if k % (segments // teeth) == 0:
+            r = outer + tooth
+            tris += [(at(outer, a0), at(r, a0), at(r, a1)), (at(outer, a0), at(r, a1), at(outer, a1))]
+    return tris
+
+
+def _rectangle(lo, hi):
+    """The rectangle [lo, hi] (plane coordinates) as 2 counter-clockwise triangles."""
+    (u0, v0), (u1, v1) = lo, hi
+    p = [np.array(q, dtype=np.float64) for q in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))]
+    return [(p[0], p[1], p[2]), (p[0], p[2], p[3])]
+
+
+def square_grid(cells=16):
+    """The square [-1, 1]^2 cut into cells x cells squares, 2 triangles each
+    (its boundary: the 4 cells edges of the rim)."""
+    step = 2.0 / cells
+    return [tri for i in range(cells) for j in range(cells)
+            for tri in _rectangle((-1.0 + i * step, -1.0 + j * step), (-1.0 + (i + 1) * step, -1.0 + (j + 1) * step))]
+
+
+# A square frame (outer half-width 1, hole of half-width 0.5) with a tooth
+# on each side, as 8 rectangles: non-convex, with a hole; every coordinate a
+# multiple of 1/8.
+FRAME_PIECES = [((-1.0, -1.0), (1.0, -0.5)), ((-1.0, 0.5), (1.0, 1.0)), ((-1.0, -0.5), (-0.5, 0.5)),
+                ((0.5, -0.5), (1.0, 0.5)), ((-0.125, 1.0), (0.125, 1.5)), ((-0.125, -1.5), (0.125, -1.0)),
+                ((1.0, -0.125), (1.5, 0.125)), ((-1.5, -0.125), (-1.0, 0.125))]
+
+
+def toothed_frame(step=None):
+    """The frame, each rectangle cut into a grid of squares of side `step`
+    (their inner edges shared; 1/8: 448 triangles), or whole (16 triangles,
+    the same region) without a step."""
+    tris = []
+    for (u0, v0), (u1, v1) in FRAME_PIECES:
+        if step is None:
+            tris += _rectangle((u0, v0), (u1, v1))
+            continue
+        for u in np.arange(u0, u1 - 0.5 * step, step):
+            for v in np.arange(v0, v1 - 0.5 * step, step):
+                tris += _rectangle((u, v), (u + step, v + step))
+    return tris
+
+
+def in_plane(flat, center, normal):
+    """Plane-coordinate triangles placed around `center` in the plane of
+    `normal`, wound counter-clockwise around it (its emitting side)."""
+    normal = np.asarray(normal, np.float64) / np.linalg.norm(normal)
+    t = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+    t /= np.linalg.norm(t)
+    b = np.cross(normal, t)
+    return np.array([[center + u * t + v * b for u, v in tri] for tri in flat])

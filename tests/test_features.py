@@ -107,7 +107,8 @@ def test_assembly_refuses_defines_that_make_no_sense(defines, message):
 
 def test_settings_choices_are_the_registry():
     schema = settings.SCHEMA["renderer"]
-    assert schema["method"][2] == tuple(e.name for e in registry.estimators("polygonal"))
+    # and "auto", which picks one of them (auto_estimator.py)
+    assert schema["method"][2] == tuple(e.name for e in registry.estimators("polygonal")) + ("auto",)
     assert schema["samplingStrategy"][2] == tuple(e.name for e in registry.estimators("direct"))
     assert schema["method"][1] in schema["method"][2] and schema["samplingStrategy"][1] in schema["samplingStrategy"][2]
 

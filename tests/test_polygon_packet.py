@@ -1,10 +1,12 @@
 """The packet form of the form factor of a whole emitter
 (emitter_form_factor_packet, polygon.cl): the boundary sum of a large
-planar light above the horizon runs as packet arithmetic, and so do the
-triangles that need no clipping (wholly above or below the horizon; small
-ones above it by Radon's rule); clipped triangles take the scalar path.  Checked lane by lane against float64 closed forms
-(edge64 of test_stability per triangle; the parallel-rectangle formula),
-against the scalar emitter_form_factor, and across packet widths."""
+planar light, clipped to each lane's horizon, runs as packet arithmetic, and
+so do the triangles of other lights (small ones above the horizon by Radon's
+rule); small triangles across the horizon take the scalar path.  Checked
+lane by lane against float64 closed forms (edge64 of test_stability per
+triangle; the parallel-rectangle formula), against the scalar
+emitter_form_factor (lane 0 of the packet form), and across packet widths.
+tests/test_boundary_forms.py holds lights that cross the horizon."""
 
 import numpy as np
 import pyopencl as cl
@@ -64,7 +66,7 @@ def write_scene(folder, star_normal=-UP):
 def receivers(rng, count, plane, heights, spread):
     """Points `heights` below a light in the plane y = `plane`, centred on
     the y axis, within `spread` of the axis, with normals up (every other
-    one) or tilted (the light may then cross the horizon: scalar lanes)."""
+    one) or tilted (the light may then cross the horizon)."""
     p = np.stack([rng.uniform(-spread, spread, count), plane - heights, rng.uniform(-spread, spread, count)], 1)
     tilt = rng.normal(size=(count, 3)) * np.array([0.6, 0.0, 0.6])
     n = UP + np.where(np.arange(count)[:, None] % 2 == 0, 0.0, tilt)
@@ -154,9 +156,8 @@ def check(scene, emitter, p, n, target=True):
 
 def test_star(scene):
     """Receivers 0.05-3 below the star and up to twice its radius aside,
-    facing up (the boundary sum) or tilted (some lights cross their
-    horizon: triangle by triangle, the clipped ones on the scalar path), and
-    far away (a small light: Radon's rule, on packets)."""
+    facing up or tilted (some lights cross their horizon: the boundary
+    clipped), and far away (a small light: Radon's rule, on packets)."""
     rng = np.random.default_rng(3)
     p, n = receivers(rng, 256, STAR_HEIGHT, rng.uniform(0.05, 3.0, 256), spread=2.0)
     far, n_far = receivers(rng, 32, STAR_HEIGHT, rng.uniform(30.0, 60.0, 32), spread=5.0)
