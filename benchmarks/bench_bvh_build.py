@@ -1,15 +1,21 @@
-"""BVH build time (host/clrender/accel/bvh.py, binned SAH in numpy): median of
-several builds, the tree's SAH cost, node count, depth and peak traced
-memory, on the Veach scene, a random soup of one million triangles and a
-generated mesh of one million triangles.
+"""BVH build time (host/clrender/accel/bvh.py, binned SAH in numpy) and the
+8-wide collapse after it (accel/wide_bvh.py): median of several builds and
+collapses, the tree's SAH cost, node count, depth and the peak traced memory
+of build and collapse together, on the Veach scene, a random soup of one
+million triangles, a generated mesh of one million triangles and an
+icosphere of 20 * 4^8 = 1.31 M triangles (the mesh of
+benchmarks/bench_big_scene.py).
 
     python benchmarks/bench_bvh_build.py [--runs 3] [--triangles 1000000]
         [--variant path/to/other_bvh.py] [--json out.json]
 
 `--variant` loads another build_bvh (a file defining build_bvh(lo, hi)) and
 times it in the same run, interleaved with the project's, on the same
-boxes; it reports whether the two trees are identical and their SAH costs.
-Target (issue 2): 1M triangles within 10 s, peak memory under 2 GiB.
+boxes; it reports whether the two trees are identical and their SAH costs
+(both are collapsed by the project's collapse).
+Targets: issue 2, 1M triangles within 10 s, peak memory under 2 GiB; issue
+26, build and collapse of 1.3 M triangles well under the 1.5 s Mitsuba
+takes to parse and build.
 """
 
 import argparse
@@ -65,6 +71,19 @@ def bumpy_torus(count, seed=0):
     return tris
 
 
+def icosphere(subdivisions=8):
+    import trimesh
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return mesh.vertices[mesh.faces]
+
+
+def cpu_name():
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown CPU"
+
+
 def veach_triangles():
     from clrender.scene.loader import load_description
     if not VEACH.exists():
@@ -93,23 +112,36 @@ def load_variant(path):
 
 
 def measure(name, tris, builders, runs):
-    lo = tris.min(axis=1)
-    hi = tris.max(axis=1)
+    from clrender.accel.wide_bvh import collapse
+    tris32 = tris.astype(np.float32)
+    lo = tris32.min(axis=1)
+    hi = tris32.max(axis=1)
+    shapes = np.zeros(len(tris), dtype=np.int32)
+
+    def build_and_collapse(build):
+        tree = build(lo, hi)
+        middle = time.perf_counter()
+        collapse(tree, tris32[tree.order], shapes)
+        return tree, middle
+
     times = {b: [] for b in builders}
+    collapse_times = {b: [] for b in builders}
     trees = {}
     for _ in range(runs):
         for label, build in builders.items():     # interleaved: load changes hit both alike
             start = time.perf_counter()
-            trees[label] = build(lo, hi)
-            times[label].append(time.perf_counter() - start)
+            trees[label], middle = build_and_collapse(build)
+            times[label].append(middle - start)
+            collapse_times[label].append(time.perf_counter() - middle)
     out = {"mesh": name, "triangles": int(len(tris))}
     for label, build in builders.items():
         tree = trees[label]
         tracemalloc.start()
-        build(lo, hi)
+        build_and_collapse(build)
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         out[label] = {"median_s": statistics.median(times[label]), "runs_s": times[label],
+                      "collapse_median_s": statistics.median(collapse_times[label]),
                       "nodes": tree.node_count, "depth": tree.depth, "sah_cost": sah_cost(tree),
                       "peak_traced_mib": peak / 2 ** 20}
     if len(trees) == 2:
@@ -124,7 +156,8 @@ def main(argv=None):
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--triangles", type=int, default=1_000_000)
     parser.add_argument("--variant", help="a file defining build_bvh(lo, hi) to compare with")
-    parser.add_argument("--meshes", default="veach,soup,torus", help="comma-separated: veach, soup, torus")
+    parser.add_argument("--meshes", default="veach,soup,torus,icosphere",
+                        help="comma-separated: veach, soup, torus, icosphere (1.31 M triangles whatever --triangles)")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args(argv)
 
@@ -144,22 +177,25 @@ def main(argv=None):
             meshes.append((f"random soup {args.triangles}", random_soup(args.triangles)))
         elif name == "torus":
             meshes.append((f"bumpy torus {args.triangles}", bumpy_torus(args.triangles)))
+        elif name == "icosphere":
+            meshes.append(("icosphere", icosphere()))
     load = os.getloadavg()[0]
     results = [measure(name, tris, builders, args.runs) for name, tris in meshes]
-    print(f"BVH build, median of {args.runs} (load average {load:.2f} -> {os.getloadavg()[0]:.2f}, "
-          f"{os.cpu_count()} CPUs)")
-    print(f"{'mesh':26s} {'builder':9s} {'triangles':>10s} {'median s':>9s} {'nodes':>9s} {'depth':>5s} "
-          f"{'SAH cost':>9s} {'peak MiB':>9s}")
+    print(f"BVH build and collapse, median of {args.runs} ({cpu_name()}, {os.cpu_count()} CPUs, "
+          f"load average {load:.2f} -> {os.getloadavg()[0]:.2f})")
+    print(f"{'mesh':26s} {'builder':9s} {'triangles':>10s} {'build s':>8s} {'collapse s':>10s} {'nodes':>9s} "
+          f"{'depth':>5s} {'SAH cost':>9s} {'peak MiB':>9s} {'B/tri':>6s}")
     for r in results:
         for label in builders:
             m = r[label]
-            print(f"{r['mesh']:26s} {label:9s} {r['triangles']:10d} {m['median_s']:9.2f} {m['nodes']:9d} "
-                  f"{m['depth']:5d} {m['sah_cost']:9.1f} {m['peak_traced_mib']:9.0f}")
+            print(f"{r['mesh']:26s} {label:9s} {r['triangles']:10d} {m['median_s']:8.2f} "
+                  f"{m['collapse_median_s']:10.2f} {m['nodes']:9d} {m['depth']:5d} {m['sah_cost']:9.1f} "
+                  f"{m['peak_traced_mib']:9.0f} {m['peak_traced_mib'] * 2 ** 20 / r['triangles']:6.0f}")
         if "identical_trees" in r:
             ratio = r["clrender"]["median_s"] / r["variant"]["median_s"]
             print(f"{'':26s} variant speed-up {ratio:.2f}x, identical trees: {r['identical_trees']}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"load_average": load, "cpu_count": os.cpu_count(),
+        Path(args.json).write_text(json.dumps({"load_average": load, "cpu": cpu_name(), "cpu_count": os.cpu_count(),
                                                "results": results}, indent=1))
     return 0
 

@@ -327,3 +327,157 @@ def test_wide_collapse_is_cost_optimal(seed):
 
     assert bvh.node_count > 100         # a tree with choices to make
     np.testing.assert_allclose(built, best_wide(0), rtol=1e-9)
+
+
+# Every pack of the buffer tested in order, by the traversal's own test
+# (ray_pack): the hit the tree must find, bit for bit, without the tree.
+EVERY_PACK_KERNEL = """
+__kernel void trace(__global const float4* nodes, __global const float4* origins, __global const float4* dirs,
+                    __global const int* tree_tri, __global float4* out)
+{
+    int i = get_global_id(0);
+    Scene s;
+    s.bvh_nodes = nodes;
+    __global const TrianglePack* packs = bvh_packs(&s);
+    int pack_count = as_int(nodes[0].y);
+    Ray r = make_ray(origins[i].xyz, dirs[i].xyz, 0.0f, origins[i].w);
+    float tmax = r.tmax, tree_t = INFINITY;
+    int tri = -1;
+    for (int p = 0; p < pack_count; ++p) {
+        Float8Lanes t, u, v;
+        t.v = ray_pack(&r, packs + p, r.tmax, &u.v, &v.v);
+        for (int k = 0; k < BVH_WIDTH; ++k) {
+            if (t.s[k] < tmax) {
+                tmax = t.s[k];
+                tri = packs[p].info.s0 + k;
+            }
+            if (packs[p].info.s0 + k == tree_tri[i] && k < packs[p].info.s1) {
+                tree_t = t.s[k];
+            }
+        }
+    }
+    out[i] = (float4)(tri >= 0 ? tmax : -1.0f, as_float(tri), tree_t, 0.0f);
+}
+"""
+
+
+def closed_meshes():
+    import trimesh
+    return {"icosphere": trimesh.creation.icosphere(subdivisions=4),
+            "torus": trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=48)}
+
+
+def sah_cost(bvh):
+    """Expected intersections and node visits of a random ray through the
+    root's box: areas relative to the root, 1 per inner node, 1 per leaf triangle."""
+    lo, hi = bvh.nodes[0::2, :3].astype(np.float64), bvh.nodes[1::2, :3].astype(np.float64)
+    count = bvh.nodes[1::2, 3].view(np.int32)
+    d = hi - lo
+    area = d[:, 0] * d[:, 1] + d[:, 1] * d[:, 2] + d[:, 2] * d[:, 0]
+    return float((area[count == 0].sum() + (area * count)[count > 0].sum()) / area[0])
+
+
+def per_node_sah_cost(lo, hi, bins=16, max_leaf=8):
+    """The same cost for the plain top-down build that bvh.py performs over
+    whole levels at once, here one node at a time: 16 bins along the longest
+    centroid axis, a leaf of at most 8 where no split is cheaper, the object
+    median where no bin split exists."""
+    def half_area(a, b):
+        d = b - a
+        return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+
+    lo, hi = lo.astype(np.float64), hi.astype(np.float64)
+    centre = 0.5 * (lo + hi)
+    root = half_area(lo.min(axis=0), hi.max(axis=0))
+    total = 0.0
+    todo = [np.arange(len(lo))]
+    while todo:
+        prims = todo.pop()
+        area = half_area(lo[prims].min(axis=0), hi[prims].max(axis=0))
+        c = centre[prims]
+        axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
+        extent = c[:, axis].max() - c[:, axis].min()
+        best, goes_left = np.inf, None
+        if extent > 0:
+            b = np.minimum(((c[:, axis] - c[:, axis].min()) * (bins / extent)).astype(int), bins - 1)
+            bin_lo, bin_hi = np.full((bins, 3), np.inf), np.full((bins, 3), -np.inf)
+            np.minimum.at(bin_lo, b, lo[prims])
+            np.maximum.at(bin_hi, b, hi[prims])
+            n = np.bincount(b, minlength=bins)
+            for split in range(bins - 1):
+                n_left = n[:split + 1].sum()
+                if n_left in (0, len(prims)):
+                    continue
+                cost = (n_left * half_area(bin_lo[:split + 1].min(axis=0), bin_hi[:split + 1].max(axis=0))
+                        + (len(prims) - n_left) * half_area(bin_lo[split + 1:].min(axis=0),
+                                                            bin_hi[split + 1:].max(axis=0)))
+                if cost < best:
+                    best, goes_left = cost, b <= split
+        if len(prims) <= 1 or (len(prims) <= max_leaf and (goes_left is None or len(prims) <= 1 + best / area)):
+            total += area * len(prims)
+            continue
+        total += area
+        if goes_left is None:
+            goes_left = np.arange(len(prims)) < len(prims) // 2
+        todo += [prims[goes_left], prims[~goes_left]]
+    return total / root
+
+
+@pytest.mark.parametrize("name", ["icosphere", "torus"])
+def test_sah_cost_near_a_per_node_build(name):
+    """The level-by-level build is as good a tree as the textbook build of
+    the same algorithm node by node: SAH cost within 5 %."""
+    mesh = closed_meshes()[name]
+    tris = mesh.vertices[mesh.faces].astype(np.float32)
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    built, reference = sah_cost(build_bvh(lo, hi)), per_node_sah_cost(lo, hi)
+    assert abs(built / reference - 1) <= 0.05, (built, reference)
+
+
+@pytest.mark.parametrize("name", ["icosphere", "torus"])
+def test_closed_mesh_hits_match_every_pack_bit_for_bit(name):
+    """On sampled rays (from outside aimed at the mesh, from inside its box,
+    some with a finite tmax), the tree's closest hit is the least distance
+    over every pack of the buffer, bit for bit, and its triangle that one or
+    an exact tie in distance; and the hits agree with brute force in float64
+    (check_traversal)."""
+    mesh = closed_meshes()[name]
+    tris = mesh.vertices[mesh.faces]
+    rng = np.random.default_rng(26)
+    count = 3000
+    lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)
+    outside = rng.normal(size=(count // 2, 3))
+    outside *= 3.0 * np.linalg.norm(hi - lo) / np.linalg.norm(outside, axis=1, keepdims=True)
+    aimed = tris[rng.integers(0, len(tris), count // 2)].mean(axis=1) - outside
+    inside, wander = random_rays(rng, lo, hi, count - count // 2)
+    origins = np.concatenate([outside, inside])
+    dirs = np.concatenate([aimed / np.linalg.norm(aimed, axis=1, keepdims=True), wander])
+    tmax = np.where(rng.random(count) < 0.2, rng.uniform(0.05, 1.0, count), np.inf)
+    bvh = check_traversal(tris, origins, dirs, tmax)
+
+    tris32 = tris.astype(np.float32)
+    t_tree, tri_tree, _ = traverse(tris32, bvh, origins, dirs, tmax)
+    program, context, queue = build(["common.h", "bvh.cl"], EVERY_PACK_KERNEL)
+    rays = np.concatenate([origins, tmax[:, None]], axis=1).astype(np.float32)
+    ordered = tris32[bvh.order]
+    out = run(program, context, queue, "trace", count,
+              [collapse(bvh, ordered, np.zeros(len(tris), np.int32)), rays, float4(dirs), tri_tree], (count, 4))
+    t_all, tri_all, t_of_tree_tri = out[:, 0], out[:, 1].view(np.int32), out[:, 2]
+    assert np.mean(tri_all >= 0) > 0.4
+    np.testing.assert_array_equal(t_tree.view(np.int32), t_all.view(np.int32))
+    hit = tri_all >= 0
+    tie = t_of_tree_tri.view(np.int32) == t_all.view(np.int32)
+    assert np.all((tri_tree == tri_all) | (hit & tie))
+
+
+@pytest.mark.parametrize("count", [9, 1000])
+def test_zero_area_scene_collapses(count):
+    """Every box a point (every cost 0, so keeping a node whole ties with
+    taking it apart): the collapse ends, and holds every triangle once."""
+    from clrender.accel import wide_bvh
+    tris = np.zeros((count, 3, 3), np.float32)
+    bvh = build_bvh(tris.min(axis=1), tris.max(axis=1))
+    buffer = wide_bvh.collapse(bvh, tris[bvh.order], np.zeros(count, np.int32))
+    n_nodes, n_packs = buffer.view(np.int32)[0, :2]
+    info = buffer[wide_bvh.HEADER_FLOAT4 + wide_bvh.NODE_FLOAT4 * n_nodes:].reshape(n_packs, 88)[:, 80:82].view(np.int32)
+    assert np.array_equal(np.sort(np.concatenate([np.arange(f, f + c) for f, c in info])), np.arange(count))

@@ -1,6 +1,7 @@
 """The user cache folder of clrender: $CLRENDER_CACHE, else
 $XDG_CACHE_HOME/clrender, else ~/.cache/clrender; one subfolder per kind
-(reference images, packet-width probes, programs built in a child)."""
+(reference images, packet-width probes, programs built in a child, built
+BVHs)."""
 
 import os
 from pathlib import Path

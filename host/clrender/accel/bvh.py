@@ -4,6 +4,11 @@ depth-first for the OpenCL traversal in cl_kernels/bvh.cl.
 Every level of the tree is one round of array operations over all the
 triangles still in inner nodes, so the Python loop runs once per level
 (about log2 of the triangle count), never once per triangle or per node.
+The triangles of a level are kept compact, grouped by node: the nodes that
+become leaves drop theirs, so a level reads only what is still to split,
+and the per-level temporaries live in helper functions that free them
+before the next level starts (1.3 M triangles: about 170 bytes a triangle
+at the peak, the result included).
 """
 
 from dataclasses import dataclass
@@ -35,43 +40,121 @@ def _half_area(lo, hi):
     return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
 
 
-def _half_area_columns(lo, hi):
-    d = np.maximum(hi - lo, 0.0)
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
-
-
 def _outward_float32(lo, hi):
     """float32 boxes (the kernel's precision) that contain the given ones."""
-    lo = np.asarray(lo)
-    hi = np.asarray(hi)
+    if lo.dtype == np.float32 and hi.dtype == np.float32:
+        return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
     lo32 = lo.astype(np.float32)
     hi32 = hi.astype(np.float32)
     lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
     hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
-    return lo32, hi32
+    return np.ascontiguousarray(lo32), np.ascontiguousarray(hi32)
 
 
-def _segment_positions(start, count):
-    """Concatenated ranges start[k] .. start[k] + count[k] and their segment ids."""
-    total = int(count.sum())
-    seg = np.repeat(np.arange(len(count)), count)
-    offsets = np.cumsum(count) - count
-    return np.arange(total) - np.repeat(offsets, count) + np.repeat(start, count), seg, offsets
+def _running(op, bins):
+    """op accumulated along axis 0 of (BINS, k), one bin at a time: each step
+    is one operation over all nodes (ufunc.accumulate would walk the short
+    bin axis innermost)."""
+    out = np.array(bins)
+    for j in range(1, len(out)):
+        op(out[j - 1], out[j], out=out[j])
+    return out
+
+
+def _bin_of_each(box_lo, box_hi, count, c_lo, extent, bins):
+    """Each triangle's bin (int32) along its node's longest centroid axis."""
+    k = len(count)
+    scale = np.divide(bins, extent, out=np.zeros_like(extent), where=extent > 0)
+    node_axis = np.argmax(extent, axis=1)
+    m = box_lo.shape[1]
+    at = np.repeat(node_axis * m, count)
+    at += np.arange(m)
+    centre = box_lo.ravel()[at]
+    centre += box_hi.ravel()[at]
+    centre *= 0.5
+    del at
+    lo_axis = np.repeat(c_lo[np.arange(k), node_axis], count)
+    centre -= lo_axis
+    del lo_axis
+    centre *= np.repeat(scale[np.arange(k), node_axis], count)
+    b = centre.astype(np.int32)
+    np.clip(b, 0, bins - 1, out=b)
+    return b
+
+
+def _best_splits(box_lo, box_hi, b, count, bins):
+    """Per node: the bin after which the split has the least SAH cost, and
+    that cost (inf where every triangle falls in one bin)."""
+    k = len(count)
+    # Bins bin-major, (bins, k): the prefix sums over bins run along the
+    # long axis of nodes.
+    key = b * np.int32(k) + np.repeat(np.arange(k, dtype=np.int32), count)
+    n_left = np.cumsum(np.bincount(key, minlength=bins * k).reshape(bins, k).astype(np.int32), axis=0)[:-1]
+    n_right = count.astype(np.int32)[None, :] - n_left
+    extent_left, extent_right = [], []
+    for c in range(3):
+        b_lo = np.full(bins * k, np.inf, dtype=np.float32)
+        b_hi = np.full(bins * k, -np.inf, dtype=np.float32)
+        np.minimum.at(b_lo, key, box_lo[c])
+        np.maximum.at(b_hi, key, box_hi[c])
+        b_lo, b_hi = b_lo.reshape(bins, k), b_hi.reshape(bins, k)
+        with np.errstate(invalid="ignore"):
+            extent_left.append(np.maximum(_running(np.maximum, b_hi)[:-1] - _running(np.minimum, b_lo)[:-1], 0.0))
+            extent_right.append(np.maximum(_running(np.maximum, b_hi[::-1])[-2::-1]
+                                           - _running(np.minimum, b_lo[::-1])[-2::-1], 0.0))
+    del key, b_lo, b_hi
+
+    def half_area(d):
+        return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    area_left = np.where(n_left > 0, half_area(extent_left), 0.0)
+    del extent_left
+    area_right = np.where(n_right > 0, half_area(extent_right), 0.0)
+    del extent_right
+    cost = np.where((n_left > 0) & (n_right > 0), n_left * area_left + n_right * area_right, np.inf)
+    best_split = np.argmin(cost, axis=0)
+    return best_split, cost[best_split, np.arange(k)]
+
+
+def _split_order(b, best_split, median, make_leaf, count, offsets):
+    """Where each triangle of an inner node goes among the next level's:
+    the gather indices (int32) of the inner nodes' triangles, left side
+    first and each side in its previous order, and each node's left count."""
+    def rep(per_node):
+        return np.repeat(per_node, count)
+
+    rank = np.arange(len(b), dtype=np.int32) - rep(offsets.astype(np.int32))
+    goes_left = b <= rep(best_split.astype(np.int32))
+    if median.any():
+        goes_left = np.where(rep(median), rank < rep((count // 2).astype(np.int32)), goes_left)
+    within_left = np.cumsum(goes_left, dtype=np.int32)
+    to_left = np.add.reduceat(goes_left, offsets, dtype=np.int64)
+    within_left -= goes_left
+    within_left -= rep(within_left[offsets])
+    inner_count = np.where(make_leaf, 0, count)
+    destination = np.where(goes_left, within_left, rank - within_left + rep(to_left.astype(np.int32)))
+    del rank, within_left
+    destination += rep((np.cumsum(inner_count) - inner_count).astype(np.int32))
+    in_inner = ~rep(make_leaf)
+    source = np.empty(int(inner_count.sum()), dtype=np.int32)
+    source[destination[in_inner]] = np.flatnonzero(in_inner).astype(np.int32)
+    return source, to_left
 
 
 def build_bvh(tri_lo, tri_hi):
-    """BVH over boxes (T, 3); returns the depth-first flattened tree."""
-    tri_lo, tri_hi = _outward_float32(tri_lo, tri_hi)
+    """BVH over boxes (T, 3); returns the depth-first flattened tree.  float32
+    boxes that are transposes of C-ordered (3, T) arrays are used without a
+    copy (they are read, never written)."""
     n = len(tri_lo)
     if n == 0:
         raise ValueError("cannot build a BVH over no triangles")
-    # Boxes and centroids are kept as (3, T) columns in the current leaf
-    # order and permuted along with it, so every gather below reads memory
-    # nearly sequentially.
-    box_lo = np.ascontiguousarray(tri_lo.T)
-    box_hi = np.ascontiguousarray(tri_hi.T)
-    box_c = 0.5 * (box_lo + box_hi)
-    order = np.arange(n, dtype=np.int32)
+    # The triangles of the nodes still to split, as (3, M) columns grouped
+    # by node in node order (each node's slice is its leaf slots
+    # start .. start + count in the final order).  A node that becomes a
+    # leaf writes its triangles out and drops them, so every level gathers
+    # only what is left, nearly sequentially.
+    box_lo, box_hi = _outward_float32(np.asarray(tri_lo).T, np.asarray(tri_hi).T)
+    prims = np.arange(n, dtype=np.int32)
+    order = np.empty(n, dtype=np.int64)
 
     # Breadth-first node records, appended level by level.
     rec_lo, rec_hi, rec_first, rec_count, rec_left = [], [], [], [], []
@@ -82,55 +165,26 @@ def build_bvh(tri_lo, tri_hi):
     depth = 0
     while len(count):
         k = len(count)
-        pos, seg, offsets = _segment_positions(start, count)
-        prims = order[pos]
-        p_lo = box_lo[:, pos]
-        p_hi = box_hi[:, pos]
-        p_c = box_c[:, pos]
-        lo = np.minimum.reduceat(p_lo, offsets, axis=1).T
-        hi = np.maximum.reduceat(p_hi, offsets, axis=1).T
-        c_lo = np.minimum.reduceat(p_c, offsets, axis=1).T
-        c_hi = np.maximum.reduceat(p_c, offsets, axis=1).T
+        offsets = np.cumsum(count) - count
+        lo = np.minimum.reduceat(box_lo, offsets, axis=1).T
+        hi = np.maximum.reduceat(box_hi, offsets, axis=1).T
+        c_lo = np.empty((k, 3), dtype=np.float32)
+        c_hi = np.empty((k, 3), dtype=np.float32)
+        for c in range(3):
+            centre = 0.5 * (box_lo[c] + box_hi[c])
+            c_lo[:, c] = np.minimum.reduceat(centre, offsets)
+            c_hi[:, c] = np.maximum.reduceat(centre, offsets)
+        del centre
         extent = c_hi - c_lo
 
-        # SAH over BINS buckets along each node's longest centroid axis (all
-        # three axes cost 3x the time for ~3 % better trees); deep levels hold many small nodes,
-        # for which fewer buckets lose nothing and save most of the work.
-        BINS = int(np.clip(len(prims) // (2 * k), MIN_BINS, MAX_BINS))
-        scale = np.divide(BINS, extent, out=np.zeros_like(extent), where=extent > 0)
-        # One binning pass, along each node's longest centroid axis.
-        node_axis = np.argmax(extent, axis=1).astype(np.int32)
-        seg_base = np.repeat(np.arange(k, dtype=np.int32) * BINS, count)
-        axis_rep = np.repeat(node_axis, count)
-        pc_axis = np.take_along_axis(p_c, axis_rep[None, :].astype(np.intp), axis=0)[0]
-        lo_axis = c_lo[np.arange(k), node_axis]
-        sc_axis = scale[np.arange(k), node_axis]
-        b = ((pc_axis - np.repeat(lo_axis, count)) * np.repeat(sc_axis, count)).astype(np.int32)
-        np.clip(b, 0, BINS - 1, out=b)
-        key = seg_base + b
-        counts = np.bincount(key, minlength=k * BINS).reshape(k, BINS)
-        b_lo = np.full((3, k * BINS), np.inf, dtype=np.float32)
-        b_hi = np.full((3, k * BINS), -np.inf, dtype=np.float32)
-        for c in range(3):
-            np.minimum.at(b_lo[c], key, p_lo[c])
-            np.maximum.at(b_hi[c], key, p_hi[c])
-        b_lo = b_lo.reshape(3, k, BINS)
-        b_hi = b_hi.reshape(3, k, BINS)
-        left_lo = np.minimum.accumulate(b_lo, axis=2)[:, :, :-1]
-        left_hi = np.maximum.accumulate(b_hi, axis=2)[:, :, :-1]
-        right_lo = np.minimum.accumulate(b_lo[:, :, ::-1], axis=2)[:, :, -2::-1]
-        right_hi = np.maximum.accumulate(b_hi[:, :, ::-1], axis=2)[:, :, -2::-1]
-        n_left = np.cumsum(counts, axis=1)[:, :-1]
-        n_right = count[:, None] - n_left
-        with np.errstate(invalid="ignore"):
-            area_left = np.where(n_left > 0, _half_area_columns(left_lo, left_hi), 0.0)
-            area_right = np.where(n_right > 0, _half_area_columns(right_lo, right_hi), 0.0)
-        valid = (n_left > 0) & (n_right > 0)
-        cost = np.where(valid, n_left * area_left + n_right * area_right, np.inf)
-
+        # SAH over `bins` buckets along each node's longest centroid axis
+        # (all three axes cost 3x the time for ~3 % better trees); deep
+        # levels hold many small nodes, for which fewer buckets lose nothing
+        # and save most of the work.
+        bins = int(np.clip(box_lo.shape[1] // (2 * k), MIN_BINS, MAX_BINS))
+        b = _bin_of_each(box_lo, box_hi, count, c_lo, extent, bins)
+        best_split, best_cost = _best_splits(box_lo, box_hi, b, count, bins)
         node_area = _half_area(lo, hi)
-        best_split = np.argmin(cost, axis=1)
-        best_cost = cost[np.arange(k), best_split]
         with np.errstate(divide="ignore", invalid="ignore"):
             split_cost = TRAVERSAL_COST + np.where(node_area > 0, best_cost / node_area, np.inf)
         splittable = np.isfinite(best_cost) & (depth < MEDIAN_DEPTH)
@@ -138,9 +192,10 @@ def build_bvh(tri_lo, tri_hi):
         median = ~make_leaf & ~splittable
 
         inner = ~make_leaf
+        inner_count = int(inner.sum())
         first_child = np.full(k, -1, dtype=np.int64)
-        first_child[inner] = next_index + 2 * np.arange(int(inner.sum()))
-        next_index += 2 * int(inner.sum())
+        first_child[inner] = next_index + 2 * np.arange(inner_count)
+        next_index += 2 * inner_count
         rec_lo.append(lo)
         rec_hi.append(hi)
         rec_first.append(start)
@@ -148,35 +203,21 @@ def build_bvh(tri_lo, tri_hi):
         rec_left.append(first_child)
         level_start.append(level_start[-1] + k)
 
-        # Partition the triangles of inner nodes in place: left side first,
-        # each side in its previous order.
-        def rep(per_node):
-            return np.repeat(per_node, count)
+        leaf_prims = np.repeat(make_leaf, count)
+        leaf_slots = np.repeat(start - offsets, count)[leaf_prims] + np.flatnonzero(leaf_prims)
+        order[leaf_slots] = prims[leaf_prims]
+        del leaf_prims, leaf_slots
+        source, to_left = _split_order(b, best_split, median, make_leaf, count, offsets)
+        del b
+        # (np.take keeps the rows contiguous; box_lo[:, source] would not.)
+        box_lo = np.take(box_lo, source, axis=1)
+        box_hi = np.take(box_hi, source, axis=1)
+        prims = prims[source]
+        del source
 
-        active = rep(inner)
-        goes_left = b <= rep(best_split.astype(np.int32))
-        rank = pos - rep(start)
-        med = rep(median)
-        if med.any():
-            goes_left = np.where(med, rank < rep(count // 2), goes_left)
-        left_flag = goes_left.astype(np.int64)
-        cum_left = np.cumsum(left_flag)
-        cum_left -= left_flag
-        # rank among the right-going prims of the segment = rank - rank among left-going
-        n_left = np.add.reduceat(left_flag, offsets) if len(offsets) else np.zeros(0, np.int64)
-        within_left = cum_left - rep(cum_left[offsets])
-        seg_start = rep(start)
-        new_pos = np.where(goes_left, seg_start + within_left,
-                           seg_start + rep(n_left) + (rank - within_left))
-        # Leaf segments keep their place.
-        new_pos = np.where(active, new_pos, pos)
-        order[new_pos] = prims
-        box_lo[:, new_pos] = p_lo
-        box_hi[:, new_pos] = p_hi
-        box_c[:, new_pos] = p_c
-
-        child_start = np.stack([start[inner], start[inner] + n_left[inner]], axis=1).ravel()
-        child_count = np.stack([n_left[inner], count[inner] - n_left[inner]], axis=1).ravel()
+        to_left = to_left[inner]
+        child_start = np.stack([start[inner], start[inner] + to_left], axis=1).ravel()
+        child_count = np.stack([to_left, count[inner] - to_left], axis=1).ravel()
         start, count = child_start, child_count
         depth += 1
 
@@ -185,6 +226,7 @@ def build_bvh(tri_lo, tri_hi):
     first = np.concatenate(rec_first)
     counts = np.concatenate(rec_count)
     left = np.concatenate(rec_left)
+    del rec_lo, rec_hi, rec_first, rec_count, rec_left
     return _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth)
 
 
@@ -210,4 +252,4 @@ def _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth)
     right_pre = np.where(leaf, 0, pre[np.where(leaf, 0, left + 1)])
     bits[2 * pre, 3] = np.where(leaf, first, right_pre).astype(np.int32)
     bits[2 * pre + 1, 3] = np.where(leaf, counts, 0).astype(np.int32)
-    return FlatBVH(nodes, order.astype(np.int64), depth)
+    return FlatBVH(nodes, order, depth)

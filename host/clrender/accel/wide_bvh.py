@@ -26,11 +26,6 @@ NODE_FLOAT4 = 16
 PACK_FLOAT4 = 22
 
 
-def _half_area(lo, hi):
-    d = np.maximum(hi - lo, 0.0)
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
-
-
 # Relative costs of the traversal's two tests, for the collapse: a wide
 # node's eight slab tests and the watertight test of a pack, per ray that
 # enters the box (from 1.0 to 3.0 the torus of benchmarks/bench_embree.py ran
@@ -45,123 +40,205 @@ def _binary_tree(bvh):
     the nodes grouped by depth."""
     nodes = bvh.nodes
     bits = nodes.view(np.int32)
-    lo, hi = nodes[0::2, :3].astype(np.float64), nodes[1::2, :3].astype(np.float64)
-    link, count = bits[0::2, 3].astype(np.int64), bits[1::2, 3].astype(np.int64)
+    lo, hi = nodes[0::2, :3], nodes[1::2, :3]
+    # int32 throughout: node and triangle indices fit, and these arrays are
+    # a good part of the collapse's memory.
+    link, count = bits[0::2, 3], bits[1::2, 3]
     leaf = count > 0
     n = len(leaf)
-    left = np.where(leaf, -1, np.arange(n) + 1)
-    right = np.where(leaf, -1, link)
+    left = np.where(leaf, np.int32(-1), np.arange(1, n + 1, dtype=np.int32))
+    right = np.where(leaf, np.int32(-1), link)
     levels = []
-    frontier = np.zeros(1, dtype=np.int64)
+    frontier = np.zeros(1, dtype=np.int32)
     while len(frontier):
         levels.append(frontier)
         inner = frontier[~leaf[frontier]]
         frontier = np.concatenate([left[inner], right[inner]])
-    first = np.where(leaf, link, 0)
-    tris = np.where(leaf, count, 0)
+    first = np.where(leaf, link, np.int32(0))
+    tris = np.where(leaf, count, np.int32(0))
     for level in reversed(levels):
         inner = level[~leaf[level]]
         first[inner] = first[left[inner]]
         tris[inner] = tris[left[inner]] + tris[right[inner]]
-    return left, right, first, tris, _half_area(lo.T, hi.T), levels, lo, hi
+    d = [np.maximum(hi[:, c].astype(np.float64) - lo[:, c], 0.0) for c in range(3)]
+    area = d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    return left, right, first, tris, area, levels, lo, hi
 
 
-def _plan(left, right, tris, area, levels):
+def _plan(left, tris, area, levels):
     """Ylitie, Karras and Laine's collapse (2017) by dynamic programming,
     bottom-up, one depth at a time: cost[n, i] is the least expected cost of
     the subtree of binary node n as at most i slots of a wide node (a slot:
     a pack of at most 8 triangles, or a wide node of its own).  Returns the
-    choices that attain it."""
+    choices that attain it.  Only one level's costs are held at a time: the
+    level below a level is its inner nodes' left children, then their right
+    children, in order (_binary_tree)."""
     n = len(tris)
     inf = np.inf
-    cost = np.full((n, WIDTH + 1), inf)
     split = np.zeros((n, WIDTH + 1), dtype=np.int8)          # slots given to the left child
     as_slot = np.ones((n, WIDTH + 1), dtype=bool)            # n itself fills one slot
     as_pack = tris <= WIDTH                                   # that slot is a pack
+    below = None
     for level in reversed(levels):
-        inner = level[left[level] >= 0]
-        leaves = level[left[level] < 0]
-        cost[leaves, 1:] = (PACK_COST * area[leaves])[:, None]
-        if not len(inner):
-            continue
-        cl, cr = cost[left[inner]], cost[right[inner]]
-        spread = np.full((len(inner), WIDTH + 1), inf)
-        for i in range(2, WIDTH + 1):
-            options = np.stack([cl[:, j] + cr[:, i - j] for j in range(1, i)], axis=1)
-            best = np.argmin(options, axis=1)
-            spread[:, i] = options[np.arange(len(inner)), best]
-            split[inner, i] = best + 1
-        node = NODE_COST * area[inner] + spread[:, WIDTH]
-        pack = np.where(tris[inner] <= WIDTH, PACK_COST * area[inner], inf)
-        as_pack[inner] = pack <= node
-        single = np.minimum(node, pack)
-        as_slot[inner] = single[:, None] <= spread
-        cost[inner] = np.minimum(single[:, None], spread)
+        is_inner = left[level] >= 0
+        inner = level[is_inner]
+        cost = np.full((len(level), WIDTH + 1), inf)
+        cost[~is_inner, 1:] = (PACK_COST * area[level[~is_inner]])[:, None]
+        if len(inner):
+            cl, cr = below[:len(inner)], below[len(inner):]
+            spread = np.full((len(inner), WIDTH + 1), inf)
+            for i in range(2, WIDTH + 1):
+                options = np.stack([cl[:, j] + cr[:, i - j] for j in range(1, i)], axis=1)
+                best = np.argmin(options, axis=1)
+                spread[:, i] = options[np.arange(len(inner)), best]
+                split[inner, i] = best + 1
+            node = NODE_COST * area[inner] + spread[:, WIDTH]
+            pack = np.where(tris[inner] <= WIDTH, PACK_COST * area[inner], inf)
+            as_pack[inner] = pack <= node
+            single = np.minimum(node, pack)
+            as_slot[inner] = single[:, None] <= spread
+            cost[is_inner] = np.minimum(single[:, None], spread)
+        below = cost
     return split, as_slot, as_pack
 
 
+def _rank_in_groups(group):
+    """Position of each element within its run of equal values (group sorted)."""
+    index = np.arange(len(group))
+    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    return index - np.repeat(starts, np.diff(np.r_[starts, len(group)]))
+
+
+def _wide_levels(left, right, split, as_slot, as_pack):
+    """The wide tree the plan chooses, one wide depth at a time: per level the
+    slots (owner: index of the wide node in that level; binary node; is a
+    pack), owner-major and in lane order, as the recursive reading of the plan
+    gives them; the next level's wide nodes are the non-pack slots in order."""
+    levels = []
+    wide = np.zeros(1, dtype=np.int64)                # binary node of each wide node
+    while len(wide):
+        owner = np.arange(len(wide))
+        node = wide
+        budget = np.full(len(wide), WIDTH, dtype=np.int64)
+        # A wide node takes its binary node apart into slots; only the root
+        # may be its own one slot (a scene of a single pack), as the plan says.
+        # (Below the root, a node kept whole would be a wide node over itself
+        # again: impossible but for zero area, where it would never end.)
+        take_apart = left[node] >= 0
+        if not levels:
+            take_apart &= ~as_slot[node, budget]
+        while take_apart.any():
+            copies = 1 + take_apart
+            source = np.repeat(np.arange(len(node)), copies)
+            second = np.zeros(len(source), dtype=bool)
+            second[np.cumsum(copies)[take_apart] - 1] = True
+            first = take_apart[source] & ~second
+            owner, node, budget = owner[source], node[source], budget[source]
+            given = split[node, budget].astype(np.int64)
+            node = np.where(first, left[node], np.where(second, right[node], node))
+            budget = np.where(first, given, np.where(second, budget - given, budget))
+            take_apart = (left[node] >= 0) & ~as_slot[node, budget]
+        pack = (left[node] < 0) | as_pack[node]
+        levels.append((owner, node, pack))
+        wide = node[~pack]
+    return levels
+
+
+def _numbering(levels):
+    """Wide node and pack numbers in the order of a depth-first walk that
+    takes a node's last wide child first (the order the buffer has always
+    had): per level, the number of each wide node and of each slot's child
+    (wide node number, or pack number for a pack)."""
+    # Wide nodes in each subtree, bottom-up.
+    sizes = [None] * len(levels)
+    below = np.zeros(0, dtype=np.int64)
+    for depth in range(len(levels) - 1, -1, -1):
+        owner, _, pack = levels[depth]
+        count = 1 if depth == 0 else int((~levels[depth - 1][2]).sum())
+        sizes[depth] = 1 + np.bincount(owner[~pack], weights=below, minlength=count).astype(np.int64)
+        below = sizes[depth]
+    # Pre-order position of every wide node in that walk, top-down: after its
+    # parent and the subtrees of its later siblings.
+    positions = [np.zeros(1, dtype=np.int64)]
+    for depth in range(len(levels) - 1):
+        owner, _, pack = levels[depth]
+        wide_owner = owner[~pack]
+        total = np.cumsum(sizes[depth + 1])
+        group_end = total[np.searchsorted(wide_owner, wide_owner, side="right") - 1]
+        positions.append(positions[depth][wide_owner] + 1 + group_end - total)
+    # Numbers are handed out as the walk reaches each node: its wide children
+    # and its packs take the next free numbers.
+    walk_total = sum(len(p) for p in positions)
+    wide_children = np.zeros(walk_total, dtype=np.int64)
+    pack_children = np.zeros(walk_total, dtype=np.int64)
+    for depth, (owner, _, pack) in enumerate(levels):
+        wide_children[positions[depth]] = np.bincount(owner[~pack], minlength=len(positions[depth]))
+        pack_children[positions[depth]] = np.bincount(owner[pack], minlength=len(positions[depth]))
+    first_wide = 1 + np.cumsum(wide_children) - wide_children
+    first_pack = np.cumsum(pack_children) - pack_children
+    numbers = [np.zeros(1, dtype=np.int64)]
+    child_numbers = []
+    for depth, (owner, _, pack) in enumerate(levels):
+        at = positions[depth][owner]
+        rank = np.empty(len(owner), dtype=np.int64)
+        rank[~pack] = _rank_in_groups(owner[~pack])
+        rank[pack] = _rank_in_groups(owner[pack])
+        child_numbers.append(np.where(pack, first_pack[at], first_wide[at]) + rank)
+        if depth + 1 < len(levels):
+            numbers.append(child_numbers[-1][~pack])
+    return numbers, child_numbers
+
+
 def collapse(bvh, tri_verts, tri_shape):
-    """bvh: FlatBVH (binary, depth-first); tri_verts (T, 3, 3) float32 and
-    tri_shape (T,) int32 in the BVH's triangle order.  Returns the float4
-    buffer described above."""
+    """bvh: FlatBVH (binary, depth-first); tri_verts (T, 3, 3) float32 (a
+    strided view, e.g. of float4 rows, will do) and tri_shape (T,) int32 in
+    the BVH's triangle order.  Returns the float4 buffer described above."""
     left, right, first_tri, tri_count, area, levels, lo, hi = _binary_tree(bvh)
-    split, as_slot, as_pack = _plan(left, right, tri_count, area, levels)
-    # (Python lists: this runs once per binary node, on scalars.)
-    split_l, as_slot_l, as_pack_l = split.tolist(), as_slot.tolist(), as_pack.tolist()
-    left_l, right_l = left.tolist(), right.tolist()
-
-    def slots(binary, i):
-        if left_l[binary] < 0 or as_slot_l[binary][i]:
-            return [binary]
-        j = split_l[binary][i]
-        return slots(left_l[binary], j) + slots(right_l[binary], i - j)
-
-    # The root is always a wide node (a one-pack scene too).
-    rows = []                                         # (wide node, lane, binary child, is pack)
-    wide_count = 1
-    depth = [1]
-    todo = [(0, 0)]                                   # (wide node, binary node)
-    while todo:
-        w, binary = todo.pop()
-        children = [binary] if left_l[binary] < 0 else slots(binary, WIDTH)
-        for lane, c in enumerate(children):
-            pack = left_l[c] < 0 or as_pack_l[c]
-            rows.append((w, lane, c, pack))
-            if not pack:
-                depth.append(depth[w] + 1)
-                todo.append((wide_count, c))
-                wide_count += 1
-    if (WIDTH - 1) * max(depth) + 1 > STACK_SIZE:
-        raise ValueError(f"the 8-wide BVH is {max(depth)} levels deep: more than the "
+    split, as_slot, as_pack = _plan(left, tri_count, area, levels)
+    del area, levels
+    wide_levels = _wide_levels(left, right, split, as_slot, as_pack)
+    del left, right, split, as_slot, as_pack
+    if (WIDTH - 1) * len(wide_levels) + 1 > STACK_SIZE:
+        raise ValueError(f"the 8-wide BVH is {len(wide_levels)} levels deep: more than the "
                          f"traversal stack of {STACK_SIZE} entries holds")
-
-    n_nodes = wide_count
-    w_index, lane_index, child, child_pack = np.asarray(rows, dtype=np.int64).T
-    child_pack = child_pack.astype(bool)
-    pack_index = np.cumsum(child_pack) - 1
-    wide_index = np.cumsum(~child_pack)                # the order todo numbered them in
-    node_lo = np.full((n_nodes, 3, WIDTH), np.nan, dtype=np.float32)
-    node_hi = np.full((n_nodes, 3, WIDTH), np.nan, dtype=np.float32)
-    node_child = np.full((n_nodes, WIDTH), EMPTY, dtype=np.int32)
+    numbers, child_numbers = _numbering(wide_levels)
+    w_index = np.concatenate([numbers[d][owner] for d, (owner, _, _) in enumerate(wide_levels)])
+    lane_index = np.concatenate([_rank_in_groups(owner) for owner, _, _ in wide_levels])
+    child = np.concatenate([node for _, node, _ in wide_levels])
+    child_pack = np.concatenate([pack for _, _, pack in wide_levels])
+    child_number = np.concatenate(child_numbers)
+    pack_count = int(child_pack.sum())
+    n_nodes = len(w_index) - pack_count + 1
+    # Written in place into the one buffer: a pack is 352 bytes for a few
+    # triangles, so every temporary of pack size would cost ~70 bytes per
+    # triangle.
+    buffer = np.empty((HEADER_FLOAT4 + NODE_FLOAT4 * n_nodes + PACK_FLOAT4 * pack_count, 4), dtype=np.float32)
+    buffer[:HEADER_FLOAT4] = 0.0
+    buffer.view(np.int32)[0, :2] = (n_nodes, pack_count)
+    node_rows = buffer[HEADER_FLOAT4:HEADER_FLOAT4 + NODE_FLOAT4 * n_nodes].reshape(n_nodes, 4 * NODE_FLOAT4)
+    pack_rows = buffer[HEADER_FLOAT4 + NODE_FLOAT4 * n_nodes:].reshape(pack_count, 4 * PACK_FLOAT4)
+    node_rows[:, :6 * WIDTH] = np.nan
+    node_rows[:, 7 * WIDTH:] = 0.0
+    node_lo = node_rows[:, :3 * WIDTH].reshape(n_nodes, 3, WIDTH)
+    node_hi = node_rows[:, 3 * WIDTH:6 * WIDTH].reshape(n_nodes, 3, WIDTH)
+    node_child = node_rows[:, 6 * WIDTH:7 * WIDTH].view(np.int32)
+    node_child[:] = EMPTY
     node_lo[w_index, :, lane_index] = lo[child]
     node_hi[w_index, :, lane_index] = hi[child]
-    node_child[w_index, lane_index] = np.where(child_pack, ~pack_index, wide_index)
-
-    packs = child[child_pack]
-    first, n_tri = first_tri[packs], tri_count[packs]
-    lane = np.arange(WIDTH)
+    node_child[w_index, lane_index] = np.where(child_pack, ~child_number, child_number)
+    packs = np.empty(pack_count, dtype=np.int64)
+    packs[child_number[child_pack]] = child[child_pack]
+    del w_index, lane_index, child_number, child_numbers, numbers, wide_levels
+    first, n_tri = first_tri[packs].astype(np.int32), tri_count[packs].astype(np.int32)
+    lane = np.arange(WIDTH, dtype=np.int32)
     tri = first[:, None] + np.minimum(lane[None, :], n_tri[:, None] - 1)   # (P, 8), padded lanes repeat
-    verts = tri_verts[tri]                                                   # (P, 8, 3 corners, 3 axes)
-    pack_verts = np.ascontiguousarray(verts.transpose(0, 2, 3, 1)).reshape(len(packs), 9, WIDTH)
-    pack_shape = np.where(lane[None, :] < n_tri[:, None], tri_shape[tri], -1).astype(np.int32)
-    pack_info = np.zeros((len(packs), WIDTH), dtype=np.int32)
+    pack_verts = pack_rows[:, :9 * WIDTH].reshape(pack_count, 9, WIDTH)   # v0.xyz v1.xyz v2.xyz
+    for corner in range(3):
+        for axis in range(3):
+            pack_verts[:, 3 * corner + axis] = tri_verts[:, corner, axis][tri]
+    pack_rows[:, 9 * WIDTH:10 * WIDTH].view(np.int32)[:] = np.where(lane[None, :] < n_tri[:, None], tri_shape[tri], -1)
+    pack_info = pack_rows[:, 10 * WIDTH:].view(np.int32)
+    pack_info[:] = 0
     pack_info[:, 0] = first
     pack_info[:, 1] = n_tri
-
-    header = np.zeros((HEADER_FLOAT4, 4), dtype=np.float32)
-    header.view(np.int32)[0, :2] = (n_nodes, len(packs))
-    node_block = np.concatenate([node_lo.reshape(n_nodes, -1), node_hi.reshape(n_nodes, -1),
-                                 node_child.view(np.float32), np.zeros((n_nodes, WIDTH), np.float32)], axis=1)
-    pack_block = np.concatenate([pack_verts.astype(np.float32).reshape(len(packs), -1),
-                                 pack_shape.view(np.float32), pack_info.view(np.float32)], axis=1)
-    return np.concatenate([header, node_block.reshape(-1, 4), pack_block.reshape(-1, 4)])
+    return buffer

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..accel import scene_cache
 from ..accel.bvh import build_bvh
 from ..accel.wide_bvh import collapse
 from .kernel_args import SCENE
@@ -26,6 +27,17 @@ def _float4(xyz, w=None):
     out[:, :3] = xyz
     if w is not None:
         out[:, 3] = w
+    return out
+
+
+def _float4_gathered(corners, order, chunk=1 << 16):
+    """_float4 of corners[order].reshape(-1, 3), gathered a chunk at a time:
+    a whole gathered copy of a big mesh's float64 normals would cost 72
+    bytes a triangle at the peak."""
+    out = np.zeros((3 * len(order), 4), dtype=np.float32)
+    view = out.reshape(len(order), 3, 4)
+    for start in range(0, len(order), chunk):
+        view[start:start + chunk, :, :3] = corners[order[start:start + chunk]]
     return out
 
 
@@ -161,21 +173,39 @@ def boundary_blocks(outlines, base):
 
 
 class HostArrays:
-    """Everything the kernels read, as numpy arrays, BVH built once;
-    positions relative to `origin` (camera_relative)."""
+    """Everything the kernels read, as numpy arrays, BVH built once (or read
+    from the scene cache, accel/scene_cache.py); positions relative to
+    `origin` (camera_relative)."""
 
     def __init__(self, desc):
         geometry = desc.geometry
         relative = camera_relative(desc)
         self.origin = relative.origin
         pos32 = relative.positions.astype(np.float32)
-        self.bvh = build_bvh(pos32.min(axis=1), pos32.max(axis=1))
-        order = self.bvh.order
+        relative.positions = None          # float64, 72 bytes a triangle: not needed again
+        tri_shape = geometry.tri_shape.astype(np.int32)
+        cache = scene_cache.entry(pos32, tri_shape)
+        cached = cache.read() if cache else None
+        if cached is not None:
+            order, self.bvh_nodes = cached
+        else:
+            # Boxes as (3, T) rows, which build_bvh takes as they are (its own layout).
+            lo = np.stack([pos32[:, :, axis].min(axis=1) for axis in range(3)])
+            hi = np.stack([pos32[:, :, axis].max(axis=1) for axis in range(3)])
+            bvh = build_bvh(lo.T, hi.T)
+            del lo, hi
+            order = bvh.order
+        self.tri_verts = _float4_gathered(pos32, order)
+        del pos32
+        if cached is None:
+            # The collapse reads the corners from tri_verts, as a (T, 3, 3) view.
+            self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order])
+            del bvh
+            if cache:
+                cache.write(order, self.bvh_nodes)
         self.tri_order = order
-        self.tri_verts = _float4(pos32[order].reshape(-1, 3))
-        self.tri_normals = _float4(geometry.normals[order].reshape(-1, 3))
-        self.tri_shape = geometry.tri_shape[order].astype(np.int32)
-        self.bvh_nodes = collapse(self.bvh, pos32[order], self.tri_shape)
+        self.tri_normals = _float4_gathered(geometry.normals, order)
+        self.tri_shape = tri_shape[order]
         self.shape_material = np.array([s.material for s in desc.shapes], dtype=np.int32)
         self.shape_emitter = np.array([s.emitter for s in desc.shapes], dtype=np.int32)
         self.materials = material_records(desc.materials)

@@ -1,0 +1,175 @@
+"""Time to first pixel of a big scene (issue 26): an icosphere of 20 * 4^s
+triangles (s = 8: 1.31 M) over a floor under a square light, as a TOML and
+an OBJ written into a temporary folder, rendered with `method = "ratio"` at
+600x400 for one pass through clrender.load_scene / clrender.render.
+
+Each measurement runs in a fresh process, as a user's would: parse
+(load_scene), build (the BVH and packed arrays: Scene.arrays), device (buffers
+and kernel) and the first pass, three times:
+  no cache   CLRENDER_SCENE_CACHE=0
+  cold       the scene cache on, without this scene's file (built and written)
+  cached     the scene cache on, the file written by the cold run
+then once more, without the cache, for memory: peak traced bytes
+(tracemalloc) and peak RSS (the interpreter and its libraries included) of
+the parse and of the build (everything the parse left included), per
+triangle.  The kernel's program cache stays as it is, so
+only the first run of a new machine compiles.
+
+    python benchmarks/bench_big_scene.py [--subdivisions 8] [--keep DIR]
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+MTL = """newmtl sphere
+Kd 0.6 0.5 0.4
+newmtl floor
+Kd 0.7 0.7 0.7
+newmtl light
+Kd 0 0 0
+Ke 8 8 8
+"""
+
+
+def cpu_name():
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown CPU"
+
+
+def write_scene(folder, subdivisions):
+    """big.toml and big.obj in `folder`: a unit icosphere resting on the
+    floor y = 0 (20 x 20), a 2 x 2 light at y = 4 facing down.  Returns the
+    TOML's path and the triangle count."""
+    import trimesh
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    vertices = sphere.vertices + (0.0, 1.0, 0.0)
+    normals = sphere.vertex_normals
+    faces = sphere.faces + 1
+    lines = ["mtllib big.mtl\no sphere\nusemtl sphere\n",
+             "v %.6f %.6f %.6f\n" * len(vertices) % tuple(vertices.ravel().tolist()),
+             "vn %.6f %.6f %.6f\n" * len(normals) % tuple(normals.ravel().tolist()),
+             "f %d//%d %d//%d %d//%d\n" * len(faces) % tuple(np.repeat(faces.ravel(), 2).tolist())]
+    n, m = len(vertices), len(normals)
+    lines.append(f"o floor\nusemtl floor\nv -10 0 -10\nv 10 0 -10\nv 10 0 10\nv -10 0 10\nvn 0 1 0\n"
+                 f"f {n + 4}//{m + 1} {n + 3}//{m + 1} {n + 2}//{m + 1}\n"
+                 f"f {n + 4}//{m + 1} {n + 2}//{m + 1} {n + 1}//{m + 1}\n")
+    lines.append(f"o light\nusemtl light\nv -1 4 -1\nv 1 4 -1\nv 1 4 1\nv -1 4 1\nvn 0 -1 0\n"
+                 f"f {n + 5}//{m + 2} {n + 6}//{m + 2} {n + 7}//{m + 2}\n"
+                 f"f {n + 5}//{m + 2} {n + 7}//{m + 2} {n + 8}//{m + 2}\n")
+    folder = Path(folder)
+    (folder / "big.obj").write_text("".join(lines))
+    (folder / "big.mtl").write_text(MTL)
+    toml = folder / "big.toml"
+    toml.write_text('[input]\nobjfile = "big.obj"\n[camera]\neye = [0.0, 2.0, 6.0]\nat = [0.0, 0.8, 0.0]\n'
+                    'up = [0.0, 1.0, 0.0]\nfov = 40.0\n[film]\nwidth = 600\nheight = 400\n'
+                    '[renderer]\ntype = "polygonal"\nmethod = "ratio"\n')
+    return toml, len(faces) + 4
+
+
+def rss(field="VmHWM"):
+    """The process's peak resident set size (VmHWM, which clear_refs resets)
+    or its current one (VmRSS), bytes."""
+    status = Path("/proc/self/status").read_text()
+    return 1024 * int(re.search(field + r":\s+(\d+) kB", status).group(1))
+
+
+def child(toml, mode):
+    """One fresh process's measurement, printed as JSON."""
+    import clrender
+    from clrender.accel import scene_cache
+    out = {}
+    if mode == "memory":
+        import tracemalloc
+        out["start_rss_bytes"] = rss("VmRSS")
+        tracemalloc.start()
+    start = time.perf_counter()
+    scene = clrender.load_scene(toml)
+    out["parse_s"] = time.perf_counter() - start
+    if mode == "memory":
+        out["parse_traced_peak_bytes"] = tracemalloc.get_traced_memory()[1]
+        out["parse_peak_rss_bytes"] = rss()
+    if mode in ("cold", "memory"):
+        # This scene's file goes: before the cold run, so that its build
+        # writes it anew; in the last run, so that none is left behind.
+        from clrender.runtime.device_scene import camera_relative
+        pos32 = camera_relative(scene.desc).positions.astype(np.float32)
+        scene_cache.cache_path(scene_cache.geometry_key(pos32, scene.desc.geometry.tri_shape)).unlink(missing_ok=True)
+        del pos32
+    if mode == "memory":
+        tracemalloc.reset_peak()
+        Path("/proc/self/clear_refs").write_text("5")      # the peak RSS starts again from the current
+    start = time.perf_counter()
+    scene.arrays
+    out["build_s"] = time.perf_counter() - start
+    if mode == "memory":
+        out["build_traced_peak_bytes"] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        out["build_peak_rss_bytes"] = rss()
+        print(json.dumps(out))
+        return
+    start = time.perf_counter()
+    scene.device_scene
+    scene.kernel()
+    out["device_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    clrender.render(scene, passes=1)
+    out["first_pass_s"] = time.perf_counter() - start
+    print(json.dumps(out))
+
+
+def run_child(toml, mode):
+    env = dict(os.environ)
+    if mode in ("no cache", "memory"):
+        env["CLRENDER_SCENE_CACHE"] = "0"
+    else:
+        env.pop("CLRENDER_SCENE_CACHE", None)
+    done = subprocess.run([sys.executable, __file__, "--child", str(toml), mode], env=env,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--subdivisions", type=int, default=8)
+    parser.add_argument("--keep", help="write the scene into this folder and keep it")
+    parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        return child(*args.child)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(args.keep or tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        toml, triangles = write_scene(folder, args.subdivisions)
+        print(f"{triangles} triangles, OBJ {(folder / 'big.obj').stat().st_size / 1e6:.0f} MB; "
+              f"{cpu_name()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+        print(f"{'run':10s} {'parse s':>8s} {'build s':>8s} {'device s':>9s} {'1st pass s':>10s} {'total s':>8s}")
+        for mode in ("no cache", "cold", "cached"):
+            r = run_child(toml, mode)
+            total = r["parse_s"] + r["build_s"] + r["device_s"] + r["first_pass_s"]
+            print(f"{mode:10s} {r['parse_s']:8.2f} {r['build_s']:8.2f} {r['device_s']:9.2f} "
+                  f"{r['first_pass_s']:10.2f} {total:8.2f}")
+        r = run_child(toml, "memory")
+
+        def size(key):
+            return f"{r[key] / 2 ** 20:.0f} MiB ({r[key] / triangles:.0f} B/triangle)"
+        print(f"peak traced memory: parse {size('parse_traced_peak_bytes')}, build (the parsed scene "
+              f"included) {size('build_traced_peak_bytes')}")
+        print(f"peak RSS: parse {size('parse_peak_rss_bytes')}, build (the parsed scene included) "
+              f"{size('build_peak_rss_bytes')}, of which {r['start_rss_bytes'] / 2 ** 20:.0f} MiB "
+              f"before the parse (Python, numpy, clrender)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

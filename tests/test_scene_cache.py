@@ -1,0 +1,122 @@
+"""The scene cache (accel/scene_cache.py): a second HostArrays of the same
+geometry reads the BVH from disk, equal to a build in every array; a file
+that is short, long, or has any byte changed is rebuilt and written again;
+CLRENDER_SCENE_CACHE=0 neither reads nor writes.  Each test has its own
+cache folder (CLRENDER_CACHE) and caches every scene, however small."""
+
+import numpy as np
+import pytest
+
+from clrender.accel import scene_cache
+from clrender.runtime import device_scene
+from clrender.runtime.device_scene import HostArrays
+from clrender.scene.loader import load_description
+
+from conftest import SCENES
+
+SCENE = SCENES / "mis" / "mis.toml"
+
+
+@pytest.fixture
+def builds(tmp_path, monkeypatch):
+    """The number of BVH builds so far, in a fresh cache folder."""
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv(scene_cache.ENV, raising=False)
+    monkeypatch.setattr(scene_cache, "MIN_TRIANGLES", 0)
+    count = [0]
+    build = device_scene.build_bvh
+
+    def counting_build(*args, **kwargs):
+        count[0] += 1
+        return build(*args, **kwargs)
+    monkeypatch.setattr(device_scene, "build_bvh", counting_build)
+    return count
+
+
+def arrays_of(arrays):
+    return {k: v for k, v in vars(arrays).items() if isinstance(v, np.ndarray)}
+
+
+def assert_same_arrays(a, b):
+    a, b = arrays_of(a), arrays_of(b)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        np.testing.assert_array_equal(a[k].view(np.uint8), b[k].view(np.uint8), err_msg=k)
+
+
+def cache_files(tmp_path):
+    return sorted((tmp_path / "cache" / "scene").glob("*.bvh"))
+
+
+def test_second_load_reads_the_cache(builds, tmp_path, monkeypatch):
+    desc = load_description(SCENE, warn=False)
+    first = HostArrays(desc)
+    assert builds[0] == 1 and len(cache_files(tmp_path)) == 1
+    second = HostArrays(load_description(SCENE, warn=False))
+    assert builds[0] == 1
+    monkeypatch.setenv(scene_cache.ENV, "0")
+    built = HostArrays(desc)
+    assert builds[0] == 2
+    assert_same_arrays(first, built)
+    assert_same_arrays(second, built)
+
+
+def test_other_geometry_or_camera_is_another_file(builds, tmp_path):
+    HostArrays(load_description(SCENE, warn=False))
+    # The BVH is built camera-relative: another eye is other input.
+    HostArrays(load_description(SCENE, {"camera.eye": [0.0, 2.6, 10.0]}, warn=False))
+    assert builds[0] == 2 and len(cache_files(tmp_path)) == 2
+
+
+def damaged(data):
+    """Ways a file can differ from what was written: cut short anywhere, a
+    byte more, one byte changed in the header or in the payload."""
+    header = scene_cache.HEADER_BYTES
+    yield "empty", b""
+    yield "in the header", data[:header // 2]
+    yield "short by a byte", data[:-1]
+    yield "a byte more", data + b"\0"
+    for at in (0, len(scene_cache.MAGIC), header - 1, header, len(data) // 2, len(data) - 1):
+        changed = bytearray(data)
+        changed[at] ^= 0x01
+        yield f"byte {at} changed", bytes(changed)
+
+
+def test_damaged_file_is_rebuilt_never_used(builds, tmp_path):
+    desc = load_description(SCENE, warn=False)
+    good = HostArrays(desc)
+    (path,) = cache_files(tmp_path)
+    data = path.read_bytes()
+    for n, (what, bad) in enumerate(damaged(data), start=2):
+        path.write_bytes(bad)
+        again = HostArrays(desc)
+        assert builds[0] == n, what
+        assert_same_arrays(good, again)
+        assert path.read_bytes() == data, what        # written again, whole
+
+
+def test_switched_off_neither_reads_nor_writes(builds, tmp_path, monkeypatch):
+    monkeypatch.setenv(scene_cache.ENV, "0")
+    desc = load_description(SCENE, warn=False)
+    HostArrays(desc)
+    HostArrays(desc)
+    assert builds[0] == 2 and not cache_files(tmp_path)
+
+
+def test_unwritable_cache_still_builds(builds, tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("CLRENDER_CACHE", str(blocker))
+    desc = load_description(SCENE, warn=False)
+    monkeypatch.setenv(scene_cache.ENV, "0")
+    built = HostArrays(desc)
+    monkeypatch.delenv(scene_cache.ENV)
+    assert_same_arrays(HostArrays(desc), built)
+    assert builds[0] == 2
+
+
+def test_small_scenes_are_not_cached(builds, tmp_path, monkeypatch):
+    monkeypatch.setattr(scene_cache, "MIN_TRIANGLES", 10 ** 9)
+    HostArrays(load_description(SCENE, warn=False))
+    assert builds[0] == 1 and not cache_files(tmp_path)
