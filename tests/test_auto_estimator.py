@@ -73,24 +73,27 @@ def measured_efficiency(path, overrides, passes=8):
     images = np.array(images)
     mean = images.mean(axis=0)
     relmse = (images.var(axis=0, ddof=1) / (mean * mean + RELMSE_EPSILON)).mean()
-    return 1.0 / (relmse * np.median(seconds))
+    return np.inf if relmse == 0 else 1.0 / (relmse * np.median(seconds))
 
 
-def check_auto_picks_the_best(path):
-    scene = clrender.load_scene(path, {**SMALL, "renderer.method": "auto"})
+def check_auto_picks_the_best(path, overrides=None):
+    overrides = overrides or {}
+    scene = clrender.load_scene(path, {**SMALL, **overrides, "renderer.method": "auto"})
     best, trials, passes = auto_estimator.choose(scene, seed=1, budget_passes=16)
     assert len(trials) >= 6 and passes >= 2
-    measured = {t.name: measured_efficiency(path, t.overrides) for t in trials}
+    measured = {t.name: measured_efficiency(path, {**overrides, **t.overrides}) for t in trials}
     top = max(measured.values())
-    assert measured[best.name] >= TIE * top, (best.name, measured)
+    assert measured[best.name] >= TIE * top, (best.name, measured)      # inf where the best is exact
     return best
 
 
 def test_auto_picks_the_most_efficient_estimator_and_the_best_differs_by_scene(tmp_path):
-    """A polygon light over an open floor (nothing occludes it: the ratio and
-    control-variate estimators are exact but for the pixel jitter) and the
-    dome: their best estimators differ, and auto finds each."""
-    polygon = check_auto_picks_the_best(TWINS / "polygon" / "polygon_analytic_realtime.toml")
+    """A polygon light over an open floor, rays through pixel centres
+    (nothing occludes the light: the ratio and control-variate estimators
+    are exact there, area sampling is not) and the dome: their best
+    estimators differ, and auto finds each."""
+    polygon = check_auto_picks_the_best(TWINS / "polygon" / "polygon_analytic_realtime.toml",
+                                        {"renderer.pixelJitter": False})
     dome = check_auto_picks_the_best(dome_scene(tmp_path))
     assert polygon.overrides["renderer.method"] != "area"
     assert dome.overrides["renderer.method"] == "area"

@@ -62,7 +62,7 @@ def test_the_api_takes_a_shipped_scene_by_name_as_the_cli_does():
     import clrender
     from clrender.errors import ClrenderError
     by_name = clrender.load_scene("star", {"film.width": 8})
-    assert by_name.path == SCENES / "star" / "star.toml" and by_name.width == 8
+    assert by_name.path == catalog.shipped_scenes()["star"] and by_name.width == 8
     assert clrender.load_scene(None).path.stem == catalog.DEFAULT_SCENE
     with pytest.raises(ClrenderError, match="did you mean 'star'"):
         clrender.load_scene("sta")

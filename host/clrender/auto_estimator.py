@@ -83,26 +83,35 @@ def pilot_blocks(block_count, budget_passes, trials):
 def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the blocks where `active` is
-    true, and their seconds: two independent seeds, each a sequence of its
+    true, and their seconds.  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
-    than 1 / n included; the seconds are the process's CPU seconds per
-    sequence (PoCL's threads are this process's), which another job on the
-    machine does not inflate as it does wall time."""
+    than 1 / n included.  The seconds are the passes' own: twice the
+    difference between a launch of PILOT_PASSES passes and one of half as
+    many (the kernel loops over the passes, so the launch, the read-back
+    and the host's work cancel; on a small pilot they are most of a
+    launch), in the process's CPU seconds (PoCL's threads are this
+    process's), which another job on the machine inflates less than wall time."""
     from .rendering import render_tiles
+    # The build (which may narrow the packet width, and so the tiles), and
+    # PoCL's code generation at a kernel's first launches, are not the
+    # estimator's cost.
+    scene.kernel()
     tiles = adaptive.Blocks(scene).tiles_of(active)
-    # The build, and PoCL's code generation at a kernel's first launches,
-    # are not the estimator's cost.
     render_tiles(scene, seed, 0, 1, tiles[:1])
     inside = scene.tile_pixels(tiles) >= 0
-    sequences, seconds = [], []
-    for sequence_seed in adaptive.half_seeds(seed):
+
+    def timed(sequence_seed, passes):
         start = time.process_time()
-        sequences.append(render_tiles(scene, sequence_seed, 0, PILOT_PASSES, tiles)[inside, :3] / PILOT_PASSES)
-        seconds.append(time.process_time() - start)
-    a, b = sequences
+        sums = render_tiles(scene, sequence_seed, 0, passes, tiles)
+        return sums, time.process_time() - start
+    (a, whole_a), (b, whole_b) = (timed(s, PILOT_PASSES) for s in adaptive.half_seeds(seed))
+    half = min(timed(seed, PILOT_PASSES // 2)[1] for _ in range(2))
+    whole = min(whole_a, whole_b)
+    a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     relmse = ((a - b) ** 2 / 2.0 / (mean * mean + RELMSE_EPSILON)).mean()
-    return float(relmse), min(seconds)
+    # Noise can leave the difference at or below 0 where passes are nearly free.
+    return float(relmse), max(2.0 * (whole - half), 0.05 * whole)
 
 
 def choose(scene, seed, budget_passes):

@@ -87,6 +87,7 @@ def _render_chunk(digest, desc, device, seed, first, count, blocks=None, held=No
         scene = _worker_scenes[digest] = Scene(desc, device=device)
     if blocks is None:
         return render_pass_sum(scene, seed, first, count)
+    scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles
     return block_sums(scene, Blocks(scene), seed, first, count, blocks, held)
 
 

@@ -227,6 +227,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     """The float64 (H * W, 4) sum of passes [first, first + count) of the
     whole film (render_tiles, in film order); the unit of work of a render
     of fixed passes, in this process or on a cluster worker."""
+    scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles
     tiles = scene.film_tiles()
     pixels = scene.tile_pixels(tiles)
     lane_sums = render_tiles(scene, seed, first, count, tiles, bar=bar)
@@ -239,7 +240,8 @@ def render_pass_sum(scene, seed, first, count, bar=None):
 def block_sums(scene, blocks, seed, first, count, active, held):
     """(film pixel indices, their float64 sums) of passes first + held[b] ..
     + count - 1 of each pixel block b of `blocks` (adaptive.Blocks) where
-    `active` is true: the unit of work of a render in rounds."""
+    `active` is true: the unit of work of a render in rounds (`blocks` of
+    the scene's built kernel's packet width)."""
     tiles, offsets = blocks.runs_of(active, held)
     pixels = scene.tile_pixels(tiles)
     lane_sums = render_tiles(scene, seed, first, count, tiles, offsets)
