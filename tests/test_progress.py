@@ -31,3 +31,34 @@ def test_render_shows_a_bar_within_its_pass(tmp_path, monkeypatch, capsys):
     fractions = [part.split("/")[0].split()[-1] for part in err.split("\r") if "passes" in part]
     # Tiles finish one by one: the bar shows fractions of the single pass.
     assert any(0.0 < float(f) < 1.0 for f in fractions), err
+
+
+def test_a_long_stage_shows_what_it_waits_for(monkeypatch, capsys):
+    import time
+    monkeypatch.setattr(progress, "DELAY_S", 0.05)
+    monkeypatch.setattr(progress, "stages_enabled", True)
+    with progress.stage("building the BVH of 7 triangles"):
+        time.sleep(0.4)
+    with progress.stage("a quick step"):
+        pass
+    err = capsys.readouterr().err
+    assert "building the BVH of 7 triangles" in err and "a quick step" not in err
+    monkeypatch.setattr(progress, "stages_enabled", False)
+    with progress.stage("hidden"):
+        time.sleep(0.2)
+    assert "hidden" not in capsys.readouterr().err
+
+
+def test_the_passes_bar_starts_after_the_scene_is_built(tmp_path, monkeypatch):
+    """Its rate, and so its ETA, is the passes' alone, not the BVH's and the build's."""
+    from clrender import api
+    scene = clrender.load_scene(write_scene(tmp_path), {"renderer.spp": 1})
+    built_at_start = []
+    real = api.progress_bar
+
+    def recording(*args, **kwargs):
+        built_at_start.append(scene._kernel is not None and scene._device_scene is not None)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(api, "progress_bar", recording)
+    clrender.render(scene)
+    assert built_at_start == [True]

@@ -104,6 +104,8 @@ def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluste
     scene.integrator.check_passes(first_pass + total - 1)
     chunks = pass_chunks(total, first_pass)
     accum = None
+    if cluster is None:
+        scene.kernel()      # the BVH and the build before the passes' bar: its rate is the passes'
     with progress_bar(total, scene.path.name, "passes", enabled=progress) as bar:
         if cluster is not None:
             from .cluster import render_on_cluster

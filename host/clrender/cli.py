@@ -13,6 +13,7 @@ from .errors import ClrenderError
 
 def cmd_render(args):
     import contextlib
+    from . import progress
     from .api import check_seed, load_scene, render_recorded, warn_nonfinite
     from .catalog import resolve_scene
     from .cluster import Cluster, cluster_spec
@@ -21,6 +22,7 @@ def cmd_render(args):
     scene_path = resolve_scene(args.scene)
     output = check_image_output(args.output or default_output(scene_path), args.png)
     seed = check_seed(args.seed)
+    progress.stages_enabled = not args.quiet
     scene = load_scene(scene_path, parse_overrides(args.set), device=args.device)
     need = scene.width * scene.height * FILM_BYTES_PER_PIXEL
     if need > 2 ** 30 and not args.quiet:

@@ -16,6 +16,7 @@ import numpy as np
 from ..accel import scene_cache
 from ..accel.bvh import build_bvh
 from ..accel.wide_bvh import collapse
+from ..progress import stage
 from .kernel_args import SCENE
 
 # Rec. 709 luminance, as TinyRender's getLuminance.
@@ -192,14 +193,16 @@ class HostArrays:
             # Boxes as (3, T) rows, which build_bvh takes as they are (its own layout).
             lo = np.stack([pos32[:, :, axis].min(axis=1) for axis in range(3)])
             hi = np.stack([pos32[:, :, axis].max(axis=1) for axis in range(3)])
-            bvh = build_bvh(lo.T, hi.T)
+            with stage(f"building the BVH of {len(pos32)} triangles"):
+                bvh = build_bvh(lo.T, hi.T)
             del lo, hi
             order = bvh.order
         self.tri_verts = _float4_gathered(pos32, order)
         del pos32
         if cached is None:
             # The collapse reads the corners from tri_verts, as a (T, 3, 3) view.
-            self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order])
+            with stage("collapsing the BVH to 8 wide"):
+                self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order])
             del bvh
             if cache:
                 cache.write(order, self.bvh_nodes)

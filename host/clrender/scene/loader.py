@@ -8,6 +8,7 @@ import tomllib
 import numpy as np
 
 from ..errors import ClrenderError
+from ..progress import stage
 from .obj import read_obj
 from . import settings as schema
 
@@ -142,7 +143,8 @@ def load_description(path, overrides=None, warn=True):
     obj_path = (path.parent / objfile).resolve()
     if not obj_path.is_file():
         raise ClrenderError(f"OBJ file {obj_path} not found", path, "input.objfile")
-    obj = read_obj(obj_path)
+    with stage(f"{obj_path.name}: reading OBJ"):
+        obj = read_obj(obj_path)
     if not obj.shapes:
         raise ClrenderError("the OBJ file holds no faces", obj_path)
     return build_description(path, settings, obj)
