@@ -91,7 +91,9 @@ def test_the_auto_curve_is_what_the_pilot_chooses(tmp_path, monkeypatch):
         return chosen
     monkeypatch.setattr(auto_estimator, "choose", timed_choose)
     film = {"film.width": 48, "film.height": 32}
-    report = run_report(STAR, film, budget=0.3, samples=1, max_passes=6, reference_passes=4,
+    # A budget far above what 6 passes take, so that max_passes ends every
+    # curve however long the pilot takes on a loaded machine.
+    report = run_report(STAR, film, budget=20.0, samples=1, max_passes=6, reference_passes=4,
                         methods=["area", "area_independent", "auto", "auto_independent"],
                         reference_samples=2, cache_dir=tmp_path, samplers=("sobol", "independent"), **QUIET)
     assert not report["failed"]
