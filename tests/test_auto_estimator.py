@@ -12,6 +12,7 @@ from clrender import api, auto_estimator
 from clrender.report.metrics import RELMSE_EPSILON
 
 from conftest import SCENES, TWINS
+from test_conventions import scene_toml
 
 SMALL = {"film.width": 96, "film.height": 64, "renderer.traceShadows": True, "renderer.spp": 16,
          "renderer.realtime": False}
@@ -50,10 +51,8 @@ def dome_scene(tmp_path):
     lines += [f"f {base + a} {base + b} {base + c}" for a, b, c in faces]
     (tmp_path / "s.obj").write_text("\n".join(lines) + "\n")
     (tmp_path / "s.mtl").write_text("newmtl floor\nKd 0.6 0.6 0.6\nnewmtl light\nKe 3 3 3\n")
-    (tmp_path / "s.toml").write_text(
-        '[input]\nobjfile = "s.obj"\n[camera]\neye = [3.0, 3.0, 3.0]\nat = [0.0, 0.3, 0.0]\n'
-        'up = [0.0, 1.0, 0.0]\nfov = 45.0\n[film]\nwidth = 96\nheight = 64\n'
-        '[renderer]\ntype = "polygonal"\nmethod = "auto"\n')
+    (tmp_path / "s.toml").write_text(scene_toml("s.obj", (3, 3, 3), (0, 0.3, 0), 45, 96, 64,
+                                                'type = "polygonal"\nmethod = "auto"\n'))
     return tmp_path / "s.toml"
 
 
