@@ -31,6 +31,7 @@ class Scene:
         self._arrays = None
         self._device_scene = None
         self._kernel = None
+        self._film_layout = None
 
     def with_overrides(self, overrides):
         """This scene under other settings (`--set` keys), e.g. another
@@ -141,6 +142,17 @@ class Scene:
         of a render that is not adaptive (index ty * tiles_across + tx)."""
         return np.arange(self.tiles_across * -(-self.height // self.packet_tile[1]), dtype=np.uint32)
 
+    def film_layout(self):
+        """(film_tiles, the mask of their lanes inside the film, those lanes'
+        film indices) at the packet width: kept, as every run of passes of
+        the whole film uses it."""
+        if self._film_layout is None or self._film_layout[0] != self.packet_width:
+            tiles = self.film_tiles()
+            pixels = self.tile_pixels(tiles)
+            inside = pixels >= 0
+            self._film_layout = (self.packet_width, tiles, inside, pixels[inside])
+        return self._film_layout[1:]
+
     def kernel(self):
         """The kernel, built with the BVH and device buffers: a program new
         to this machine compiles in a child process while the BVH builds.
@@ -228,12 +240,10 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     whole film (render_tiles, in film order); the unit of work of a render
     of fixed passes, in this process or on a cluster worker."""
     scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles
-    tiles = scene.film_tiles()
-    pixels = scene.tile_pixels(tiles)
+    tiles, lanes_inside, pixels = scene.film_layout()
     lane_sums = render_tiles(scene, seed, first, count, tiles, bar=bar)
-    inside = pixels >= 0
     sums = np.empty((scene.width * scene.height, 4), dtype=np.float64)
-    sums[pixels[inside]] = lane_sums[inside]
+    sums[pixels] = lane_sums[lanes_inside]
     return sums
 
 
