@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from clrender.errors import ClrenderError
+from clrender.scene import obj as obj_module
 from clrender.scene.obj import NotBulk, parse_bulk, parse_lines, read_obj
 
 MTL = "newmtl red\nKd 0.8 0.1 0.1\nnewmtl lamp\nKe 4 4 4\n"
@@ -31,6 +32,7 @@ VALID = {
     "v/vt/vn": HEADER + "o n\nf 1/1/1 2/1/1 3/1/2 4/1/2\n",
     "v/vt": HEADER + "o t\nf 1/1 2/1 3/1\n",
     "mixed corner forms": HEADER + "o m\nf 1 2//1 3/1/2 4/1 5/1/\n",
+    "corners with more parts": HEADER + "o m\nf 1//1//2 2/1/2/1 3/1/1/ 4//\n",
     "negative indices": HEADER + "o neg\nf -5 -4 -3\nv 2 2 2\nvn 1 0 0\nf -1//-1 -2//-3 -3//-1\n",
     "comments blanks and spaces": HEADER + "\n  \n# c\no c   \nf 1 2 3   # tri\n\tf 1 2 4\nv 3 3 3 # top\n\n",
     "objects without faces": HEADER + "o empty\no full\nf 1 2 3\no trailing\n",
@@ -44,6 +46,10 @@ VALID = {
     "empty": "",
 }
 
+# Valid forms that the bulk reader leaves to parse_lines: an indented face,
+# numbers with "_" (float() and int() read them, numpy does not).
+LEFT_TO_PER_LINE = ("comments blanks and spaces", "underscore and plus numbers")
+
 BAD = {
     "face index out of range": HEADER + "o x\nf 1 2 9\n",
     "face index zero": HEADER + "o x\nf 0 1 2\n",
@@ -55,6 +61,11 @@ BAD = {
     "bad number": HEADER + "v 1 2 x\n",
     "two-corner face": HEADER + "f 1 2\n",
     "bad corner": HEADER + "f 1 2 a\n",
+    "corner without position": HEADER + "f 1 2 /3/1\n",
+    "glued numbers": HEADER + "v 1-2 3 4\n",
+    "glued indices": HEADER + "f 1-2 3 4\n",
+    "glued normal indices": HEADER + "f 1//1-2 2//1 3//1\n",
+    "lone carriage return": HEADER + "v 1 2\r3\n",
     "huge index": HEADER + "f 1 2 99999999999999999999\n",
     "first error wins": HEADER + "f 1 2 9\nv nan 0 0\n",
     "indented bad face": HEADER + "  f 1 2 9\n",
@@ -84,11 +95,11 @@ def test_bulk_equals_per_line(tmp_path, case):
     path = write(tmp_path, VALID[case])
     text = path.read_text()
     expected = parse_lines(path, text)
-    if case == "comments blanks and spaces":      # the indented face is left to parse_lines
+    if case in LEFT_TO_PER_LINE:
         with pytest.raises(NotBulk):
-            parse_bulk(path, text)
+            parse_bulk(path, path.read_bytes())
     else:
-        assert_same(parse_bulk(path, text), expected)
+        assert_same(parse_bulk(path, path.read_bytes()), expected)
     assert_same(read_obj(path), expected)
 
 
@@ -106,7 +117,7 @@ def test_cases_cover_the_semantics(tmp_path):
 def test_bad_input_same_error(tmp_path, case):
     path = write(tmp_path, BAD[case])
     with pytest.raises(NotBulk):
-        parse_bulk(path, path.read_text())
+        parse_bulk(path, path.read_bytes())
     with pytest.raises(ClrenderError) as expected:
         parse_lines(path, path.read_text())
     with pytest.raises(ClrenderError) as got:
@@ -115,7 +126,9 @@ def test_bad_input_same_error(tmp_path, case):
     assert str(path) in str(got.value) and "line " in str(got.value) and "\n" not in str(got.value)
 
 
-def test_random_meshes(tmp_path):
+def test_random_meshes(tmp_path, monkeypatch):
+    """Random meshes, the face lines read a few at a time (as a big file's are)."""
+    monkeypatch.setattr(obj_module, "_FACE_LINES_PER_CHUNK", 7)
     rng = np.random.default_rng(7)
     for trial in range(5):
         out = []
@@ -136,4 +149,4 @@ def test_random_meshes(tmp_path):
                                            for v, n in zip(vs, ns)) + "\n")
         path = write(tmp_path, "".join(out))
         text = path.read_text()
-        assert_same(parse_bulk(path, text), parse_lines(path, text))
+        assert_same(parse_bulk(path, path.read_bytes()), parse_lines(path, text))

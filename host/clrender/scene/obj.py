@@ -5,17 +5,20 @@ per-face-corner normal indices that TinyRender interpolates, so clrender
 parses OBJ itself: every `o` (or `g`) object is one shape, faces are
 fan-triangulated, `v//vn` corner normals are kept.
 
-Speed: `read_obj` parses in bulk with numpy (lines classified by their first
-bytes, each kind's text split once, numbers read by the same float()/int() the
-per-line reader uses, so values are identical), because a Python loop per line
-took 12 s on a 1.3 M-triangle file; any line or error the bulk pass does not
-take sends the file through `parse_lines`, the exact per-line reader, which
-names the first bad line.
+Speed: `read_obj` parses the file's bytes in bulk with numpy, because a
+Python loop per line took 12 s on a 1.3 M-triangle file and Python string
+splitting 4.5 s: lines are classified by their first bytes, each kind's lines
+copied out once, and their numbers read by numpy's text reader, which calls
+the same correctly rounded conversion as float() (and int()), so values are
+identical.  Any line, number or error the bulk pass does not take sends the
+file through `parse_lines`, the exact per-line reader, which names the first
+bad line.
 """
 
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import warnings
 
 import numpy as np
 
@@ -69,14 +72,25 @@ def _floats(tokens, count, path, lineno, what):
     return values
 
 
-def read_text(path, what, key):
-    """A scene text file as UTF-8 (ASCII in practice), or the one-line error."""
+def read_bytes(path, what, key):
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return Path(path).read_bytes()
     except OSError as exc:
         raise ClrenderError(f"cannot read {what} ({exc.strerror})", path, key) from None
+
+
+def decode(data, path, what, key):
+    """A scene file's bytes as UTF-8 text (ASCII in practice) with universal
+    newlines, as Path.read_text reads it, or the one-line error."""
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ClrenderError(f"not a text {what} (invalid UTF-8 at byte {exc.start})", path, key) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def read_text(path, what, key):
+    return decode(read_bytes(path, what, key), path, what, key)
 
 
 def read_mtl(path):
@@ -120,11 +134,11 @@ def _resolve(index, count, path, lineno):
 
 def read_obj(path):
     path = Path(path)
-    text = read_text(path, "OBJ file", "input.objfile")
+    data = read_bytes(path, "OBJ file", "input.objfile")
     try:
-        return parse_bulk(path, text)
+        return parse_bulk(path, data)
     except (NotBulk, ClrenderError):
-        return parse_lines(path, text)
+        return parse_lines(path, decode(data, path, "OBJ file", "input.objfile"))
 
 
 def parse_lines(path, text):
@@ -191,13 +205,17 @@ def _shape(name, material, pos, nrm, idx):
     """An ObjShape from (T, 3, 2) corner (position, normal) indices, normal -1 for none:
     such corners get the triangle's geometric normal."""
     tri_pos = pos[idx[..., 0]]
-    geometric = np.cross(tri_pos[:, 1] - tri_pos[:, 0], tri_pos[:, 2] - tri_pos[:, 0])
-    length = np.linalg.norm(geometric, axis=1, keepdims=True)
-    geometric = np.divide(geometric, length, out=np.zeros_like(geometric), where=length > 0)
-    tri_nrm = np.repeat(geometric[:, None, :], 3, axis=1)
-    has_normal = idx[..., 1] >= 0
-    if has_normal.any():
-        tri_nrm[has_normal] = nrm[idx[..., 1][has_normal]]
+    missing = idx[..., 1] < 0
+    tri_nrm = nrm[np.where(missing, 0, idx[..., 1])] if len(nrm) else np.zeros_like(tri_pos)
+    lacking = np.flatnonzero(missing.any(axis=1))
+    if len(lacking):
+        corners = tri_pos[lacking]
+        geometric = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        length = np.linalg.norm(geometric, axis=1, keepdims=True)
+        geometric = np.divide(geometric, length, out=np.zeros_like(geometric), where=length > 0)
+        rows = missing[lacking]
+        tri_nrm[lacking[:, None].repeat(3, 1)[rows], np.nonzero(rows)[1]] = \
+            np.repeat(geometric[:, None, :], 3, axis=1)[rows]
     return ObjShape(name, material, tri_pos, tri_nrm)
 
 
@@ -207,17 +225,21 @@ class NotBulk(Exception):
 
 # Line kinds, from a line's first bytes; OTHER lines are read token by token.
 _SKIP, _VERTEX, _NORMAL, _FACE, _OTHER = range(5)
+_NEWLINE, _SPACE, _SLASH = ord("\n"), ord(" "), ord("/")
+# Face lines per step of the bulk reader: its byte masks stay a few MB.
+_FACE_LINES_PER_CHUNK = 1 << 18
 
 
-def _line_kinds(lines):
-    data = np.frombuffer("\n".join(lines).encode() + b"\0\0\0", np.uint8)
-    starts = np.concatenate(([0], np.flatnonzero(data == ord("\n")) + 1))[:len(lines)]
-    c0, c1, c2 = data[starts], data[starts + 1], data[starts + 2]
-    blank1 = (c1 == ord(" ")) | (c1 == ord("\t"))
-    blank2 = (c2 == ord(" ")) | (c2 == ord("\t"))
+def _line_kinds(buf, starts, lengths):
+    def byte(k):
+        return np.where(lengths > k, buf[np.minimum(starts + k, len(buf) - 1)], _NEWLINE)
+
+    c0, c1, c2 = byte(0), byte(1), byte(2)
+    blank1 = (c1 == _SPACE) | (c1 == ord("\t"))
+    blank2 = (c2 == _SPACE) | (c2 == ord("\t"))
     v = c0 == ord("v")
-    kinds = np.full(len(lines), _OTHER, np.int8)
-    empty = (c0 == 0) | (c0 == ord("\n"))
+    kinds = np.full(len(starts), _OTHER, np.int8)
+    empty = (c0 == _NEWLINE) | (c0 == ord("\r"))
     kinds[empty | (c0 == ord("#")) | (v & (c1 == ord("t")) & blank2)] = _SKIP
     kinds[v & blank1] = _VERTEX
     kinds[v & (c1 == ord("n")) & blank2] = _NORMAL
@@ -225,48 +247,65 @@ def _line_kinds(lines):
     return kinds
 
 
-def _tokens(lines):
-    """The tokens of lines, comments dropped, as the per-line reader splits them."""
-    text = " ".join(lines)
-    if "#" in text:
-        text = " ".join(line.split("#", 1)[0] for line in lines)
-    return text.split()
+def _lines_of(data, chosen, starts, lengths, tag_bytes):
+    """The `chosen` lines as one writable byte array with their tags blanked,
+    and each line's offset in it.  Lines of a kind come in runs (an object's
+    vertices, then its faces), so the copy is one slice per run."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], chosen.view(np.int8), [0]))))
+    last = edges[1::2] - 1
+    text = bytearray(b"".join(data[a:b] for a, b in zip(starts[edges[0::2]].tolist(),
+                                                        (starts[last] + lengths[last] + 1).tolist())))
+    if b"#" in text:
+        raise NotBulk                   # a comment after the numbers
+    sizes = lengths[chosen] + 1
+    offsets = np.cumsum(sizes) - sizes
+    text = np.frombuffer(text, np.uint8)
+    for k in range(tag_bytes):
+        text[offsets + k] = _SPACE
+    return text, offsets
 
 
-def _xyz(lines, tag):
-    """(n, 3) numbers of `tag` lines that all have the same number of tokens
-    (extra ones ignored, as by the per-line reader)."""
-    n = len(lines)
-    if n == 0:
-        return np.zeros((0, 3))
-    tokens = _tokens(lines)
-    k = len(tokens) // n
-    # Every tag token starts a line and they are k apart: each line has k tokens.
-    if k < 4 or k * n != len(tokens) or tokens.count(tag) != n or tokens[::k].count(tag) != n:
-        raise NotBulk
+def _token_starts(blank):
+    starts = ~blank
+    starts[1:] &= blank[:-1]
+    return starts
+
+
+def _per_line(starts, offsets):
+    """How many of the byte positions `starts` (a mask) fall in each line."""
+    return np.diff(np.searchsorted(np.flatnonzero(starts), np.append(offsets, len(starts))))
+
+
+def _numbers(text, dtype):
+    """The whitespace-separated numbers of the bytes `text`, as float() or
+    int() reads them (both use CPython's correctly rounded reader); numpy
+    stops at text it cannot read, which raises NotBulk."""
     try:
-        values = np.stack([np.fromiter(map(float, tokens[c::k]), np.float64, n) for c in (1, 2, 3)], axis=1)
-    except ValueError:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")   # numpy before 2.3 only warned there
+            return np.fromstring(text.tobytes(), dtype=dtype, sep=" ")
+    except (ValueError, DeprecationWarning, OverflowError):
         raise NotBulk from None
+
+
+def _xyz(text, offsets):
+    """(n, 3) numbers of `v` or `vn` lines: the first three of each, every token a number."""
+    if len(offsets) == 0:
+        return np.zeros((0, 3))
+    per_line = _per_line(_token_starts(text <= _SPACE), offsets)
+    if per_line.min() < 3:
+        raise NotBulk
+    values = _numbers(text, np.float64)
+    # A token gives one number or more ("1-2" gives two): as many as tokens means one each.
+    if len(values) != per_line.sum():
+        raise NotBulk
+    if (per_line == 3).all():
+        values = values.reshape(-1, 3)
+    else:
+        values = values[(np.cumsum(per_line) - per_line)[:, None] + np.arange(3)]
     if not np.isfinite(values).all():
         raise NotBulk
     return values
-
-
-def _ints(text):
-    """int() of each " "-separated token of text; numpy reads them when all
-    are plain ASCII decimals (an optional minus, then digits), as int() would."""
-    if not text:
-        return np.zeros(0, np.int64)
-    digits = text.replace(" ", "").replace("-", "")
-    if (digits.isascii() and digits.isdigit() and "  " not in text and "- " not in text
-            and text.count("-") == text.count(" -") + text.startswith("-")
-            and not text.startswith(" ") and not text.endswith((" ", "-"))):
-        return np.fromstring(text, dtype=np.int64, sep=" ")
-    try:
-        return np.array([int(t) for t in text.split(" ")], np.int64)
-    except (ValueError, OverflowError):
-        raise NotBulk from None
 
 
 def _resolved(raw, count):
@@ -277,50 +316,41 @@ def _resolved(raw, count):
     return index
 
 
-def _faces(lines, positions_before, normals_before):
-    """Corner counts (F,) and (C, 2) corner (position, normal) indices of `f` lines,
-    normal -1 for none; `*_before` are the counts defined before each line."""
-    if not lines:
-        return np.zeros(0, np.int64), np.zeros((0, 2), np.int64)
-    tokens = _tokens(lines)
-    n = len(lines)
-    k = len(tokens) // n
-    if k * n == len(tokens) and tokens.count("f") == n and tokens[::k].count("f") == n:
-        del tokens[::k]                    # all faces have k - 1 corners
-        counts = np.full(n, k - 1)
-    else:
-        tokens = np.array(tokens, dtype=object)
-        is_tag = tokens == "f"
-        starts = np.flatnonzero(is_tag)
-        if len(starts) != n:
-            raise NotBulk
-        counts = np.diff(np.append(starts, len(tokens))) - 1
-        tokens = tokens[~is_tag].tolist()
+def _faces(text, offsets, positions_before, normals_before):
+    """Corner counts (F,) and (C, 2) corner (position, normal) indices of `f`
+    lines, normal -1 for none; `*_before` are the counts defined before each line.
+
+    A corner is parts between slashes ("v", "v/vt", "v//vn", "v/vt/vn"), of
+    which the per-line reader takes part 0 and part 2: a part's number is the
+    count of slashes before it in its corner.  `text` is overwritten."""
+    blank = text <= _SPACE
+    corner_start = _token_starts(blank)
+    counts = _per_line(corner_start, offsets)
     if counts.min() < 3:
         raise NotBulk
-    # Corners are "v", "v/vt", "v//vn", "v/vt/vn" or longer: count each one's slashes.
-    corners = " ".join(tokens)
-    data = np.frombuffer(corners.encode(), np.uint8)
-    separators = data[(data == ord("/")) | (data == ord(" "))]
-    slashes = np.diff(np.concatenate(([-1], np.flatnonzero(separators == ord(" ")), [len(separators)]))) - 1
+    slash = text == _SLASH
+    if (corner_start & slash).any():
+        raise NotBulk                   # a corner without its position
+    blank |= slash
+    part_start = np.flatnonzero(_token_starts(blank))
+    first = corner_start[part_start]
+    # A later part follows one slash or two ("//": part 2); three or more are rare.
+    two = slash[part_start - 2] & ~first
+    if (two & slash[part_start - 3]).any():
+        raise NotBulk
+    steps = np.where(first, 0, 1 + two)
+    total = np.cumsum(steps)
+    part = total - total[np.maximum.accumulate(np.where(first, np.arange(len(first)), 0))]
+    text[slash] = _SPACE
+    numbers = _numbers(text, np.int64)
+    if len(numbers) != len(part_start):
+        raise NotBulk
     positions_before = np.repeat(positions_before, counts)
-    normals_before = np.repeat(normals_before, counts)
-    index = np.full((len(slashes), 2), -1, np.int64)
-    if not slashes.any():                                   # all "v"
-        index[:, 0] = _resolved(_ints(corners), positions_before)
-    elif (slashes == 2).all() and corners.count("//") == len(slashes):   # all "v//vn"
-        pairs = _ints(corners.replace("//", " ")).reshape(-1, 2)
-        index[:, 0] = _resolved(pairs[:, 0], positions_before)
-        index[:, 1] = _resolved(pairs[:, 1], normals_before)
-    else:
-        parts = np.array(corners.replace("/", " ").split(" "), dtype=object)
-        first = np.cumsum(slashes + 1) - (slashes + 1)
-        index[:, 0] = _resolved(_ints(" ".join(parts[first].tolist())), positions_before)
-        with_normal = np.flatnonzero(slashes >= 2)
-        normal = parts[first[with_normal] + 2]
-        with_normal = with_normal[normal != ""]
-        normal = normal[normal != ""]
-        index[with_normal, 1] = _resolved(_ints(" ".join(normal.tolist())), normals_before[with_normal])
+    index = np.full((len(positions_before), 2), -1, np.int64)
+    index[:, 0] = _resolved(numbers[first], positions_before)
+    has_normal = part == 2
+    corner = (np.cumsum(first) - 1)[has_normal]
+    index[corner, 1] = _resolved(numbers[has_normal], np.repeat(normals_before, counts)[corner])
     return counts, index
 
 
@@ -333,31 +363,59 @@ def _fan(counts):
     return np.stack([first, first + k, first + k + 1], axis=1)
 
 
-def parse_bulk(path, text):
-    """`parse_lines`'s result, parsed in bulk; raises NotBulk for what it leaves
-    to `parse_lines` (lines in rarer forms, every error)."""
-    lines = text.splitlines()
-    kinds = _line_kinds(lines)
+def _triangles(data, face_lines, starts, lengths, positions_before, normals_before):
+    """(T, 3, 2) corner indices of the fan triangles of the face lines, and
+    each face's first triangle (F + 1,), a chunk of lines at a time."""
+    counts, tris = [np.zeros(0, np.int64)], [np.zeros((0, 3, 2), np.int64)]
+    for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK):
+        chosen = np.zeros(len(starts), bool)
+        chosen[face_lines[at:at + _FACE_LINES_PER_CHUNK]] = True
+        text, offsets = _lines_of(data, chosen, starts, lengths, 1)
+        chunk = slice(at, at + _FACE_LINES_PER_CHUNK)
+        chunk_counts, corners = _faces(text, offsets, positions_before[chunk], normals_before[chunk])
+        counts.append(chunk_counts)
+        tris.append(corners[_fan(chunk_counts)])
+    counts = np.concatenate(counts)
+    return np.concatenate(tris), np.concatenate(([0], np.cumsum(counts - 2)))
+
+
+def parse_bulk(path, data):
+    """`parse_lines`'s result from the file's bytes, parsed in bulk; raises
+    NotBulk for what it leaves to `parse_lines` (rarer forms, every error)."""
+    if not data.isascii():
+        raise NotBulk
+    if not data:
+        return ObjFile(path, [], {})
+    buf = np.frombuffer(data, np.uint8)
+    # Tab, newline and CR before a newline are the only control bytes read here;
+    # others split lines or tokens in ways only parse_lines follows.
+    ends = np.flatnonzero(buf == _NEWLINE)
+    controls = np.count_nonzero(buf < _SPACE) - len(ends)
+    if controls:
+        returns = data.count(b"\r")
+        if returns != data.count(b"\r\n") or controls != data.count(b"\t") + returns:
+            raise NotBulk
+    if not data.endswith(b"\n"):
+        ends = np.append(ends, len(data))
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    lengths = ends - starts
+    kinds = _line_kinds(buf, starts, lengths)
     # Lines of other kinds, in order: o, g, usemtl and mtllib matter; v, vn and f
     # written otherwise than "v x y z" (e.g. indented) are left to parse_lines.
     structure = []
     for i in np.flatnonzero(kinds == _OTHER).tolist():
-        tokens = lines[i].split("#", 1)[0].split()
+        tokens = data[starts[i]:ends[i]].decode().split("#", 1)[0].split()
         if tokens and tokens[0] in ("v", "vn", "f"):
             raise NotBulk
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
             structure.append((i, tokens[0], tokens[1:]))
 
-    def of_kind(kind):
-        return [lines[i] for i in np.flatnonzero(kinds == kind).tolist()]
-
-    pos = _xyz(of_kind(_VERTEX), "v")
-    nrm = _xyz(of_kind(_NORMAL), "vn")
+    pos = _xyz(*_lines_of(data, kinds == _VERTEX, starts, lengths, 1))
+    nrm = _xyz(*_lines_of(data, kinds == _NORMAL, starts, lengths, 2))
     face_lines = np.flatnonzero(kinds == _FACE)
-    counts, corners = _faces(of_kind(_FACE), np.cumsum(kinds == _VERTEX)[face_lines],
-                             np.cumsum(kinds == _NORMAL)[face_lines])
-    tris = corners[_fan(counts)]                                    # (T, 3, 2)
-    first_tri = np.concatenate(([0], np.cumsum(counts - 2)))
+    tris, first_tri = _triangles(data, face_lines, starts, lengths,
+                                 np.cumsum(kinds == _VERTEX)[face_lines],
+                                 np.cumsum(kinds == _NORMAL)[face_lines])
 
     # Shapes as parse_lines makes them: [name, material, first face, end face].
     shapes = []
