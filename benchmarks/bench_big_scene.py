@@ -9,6 +9,10 @@ and kernel) and the first pass, three times:
   no cache   CLRENDER_SCENE_CACHE=0
   cold       the scene cache on, without this scene's file (built and written)
   cached     the scene cache on, the file written by the cold run
+then Mitsuba 3 on the same OBJ in two fresh processes (the peer, `llvm_ad_rgb`:
+mi.load_dict, which parses the OBJ and builds its BVH, and the first
+1-spp mi.render with its JIT; the second process finds Dr.Jit's kernel
+cache warm; skipped with a note where Mitsuba or libLLVM >= 16 is missing),
 then once more, without the cache, for memory: peak traced bytes
 (tracemalloc) and peak RSS (the interpreter and its libraries included) of
 the parse and of the build (everything the parse left included), per
@@ -128,6 +132,42 @@ def child(toml, mode):
     print(json.dumps(out))
 
 
+def mitsuba_child(toml):
+    """Mitsuba's time to first pixel of the same OBJ: the whole file one mesh
+    (Mitsuba's OBJ reader merges objects), the same camera, a 2 x 2 rectangle
+    light in place of the OBJ's (the same lighting), direct illumination."""
+    from clrender.report.peer_mitsuba import import_mitsuba
+    mi = import_mitsuba()
+    folder = Path(toml).parent
+    start = time.perf_counter()
+    scene = mi.load_dict({
+        "type": "scene",
+        "integrator": {"type": "direct"},
+        "sensor": {"type": "perspective", "fov": 40.0, "fov_axis": "y",
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 2, 6], target=[0, 0.8, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 600, "height": 400},
+                   "sampler": {"type": "independent", "sample_count": 1}},
+        "mesh": {"type": "obj", "filename": str(folder / "big.obj"),
+                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.5, 0.4]}}},
+        "light": {"type": "rectangle",
+                  "to_world": mi.ScalarTransform4f().translate([0, 3.999, 0]).rotate([1, 0, 0], 90),
+                  "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [8, 8, 8]}}},
+    })
+    loaded = time.perf_counter()
+    image = mi.render(scene, spp=1)
+    np.asarray(image)
+    done = time.perf_counter()
+    print(json.dumps({"load_s": loaded - start, "first_pass_s": done - loaded}))
+
+
+def run_mitsuba(toml):
+    done = subprocess.run([sys.executable, __file__, "--child", str(toml), "mitsuba"],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        return done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit {done.returncode}"
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def run_child(toml, mode):
     env = dict(os.environ)
     if mode in ("no cache", "memory"):
@@ -146,7 +186,7 @@ def main():
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        return child(*args.child)
+        return mitsuba_child(args.child[0]) if args.child[1] == "mitsuba" else child(*args.child)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(args.keep or tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -159,6 +199,13 @@ def main():
             total = r["parse_s"] + r["build_s"] + r["device_s"] + r["first_pass_s"]
             print(f"{mode:10s} {r['parse_s']:8.2f} {r['build_s']:8.2f} {r['device_s']:9.2f} "
                   f"{r['first_pass_s']:10.2f} {total:8.2f}")
+        for run in ("first", "second"):
+            r = run_mitsuba(toml)
+            if isinstance(r, str):
+                print(f"Mitsuba 3: skipped ({r})")
+                break
+            print(f"{'Mitsuba ' + run:14s} load (parse and BVH) {r['load_s']:.2f} s, first pass "
+                  f"{r['first_pass_s']:.2f} s, total {r['load_s'] + r['first_pass_s']:.2f} s")
         r = run_child(toml, "memory")
 
         def size(key):

@@ -101,3 +101,23 @@ def test_every_subcommand_says_what_it_does_with_an_example(command):
     assert f"python -m clrender {command}" in text.split("example:", 1)[1]
     for code_word in ("add_parser", "subparsers", "cmd_", "registers"):
         assert code_word not in text, code_word
+
+
+def test_no_cache_leaves_the_scene_caches_alone(tmp_path, monkeypatch):
+    """`render --no-cache` neither writes nor reads the parsed-OBJ and BVH
+    caches; without it, the same render writes both (every scene cached here)."""
+    from clrender import cli as cli_module
+    from clrender.accel import scene_cache
+    from clrender.scene import obj_cache
+    from clrender.user_cache import SCENE_CACHE_ENV
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv(SCENE_CACHE_ENV, "1")          # restored after the test: --no-cache sets it
+    monkeypatch.setattr(obj_cache, "MIN_BYTES", 0)
+    monkeypatch.setattr(scene_cache, "MIN_TRIANGLES", 0)
+    scene = write_scene(tmp_path)
+    args = ["render", str(scene), "-o", str(tmp_path / "out.exr"), "--quiet", "--set", "renderer.spp=1"]
+    assert cli_module.main(args + ["--no-cache"]) == 0
+    assert not (tmp_path / "cache" / "scene").exists()
+    monkeypatch.setenv(SCENE_CACHE_ENV, "1")
+    assert cli_module.main(args) == 0
+    assert sorted(p.suffix for p in (tmp_path / "cache" / "scene").iterdir()) == [".bvh", ".obj"]

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from clrender.accel import scene_cache
+from clrender.io import cache_file
+from clrender.user_cache import SCENE_CACHE_ENV
 from clrender.runtime import device_scene
 from clrender.runtime.device_scene import HostArrays
 from clrender.scene.loader import load_description
@@ -21,7 +23,7 @@ SCENE = SCENES / "mis" / "mis.toml"
 def builds(tmp_path, monkeypatch):
     """The number of BVH builds so far, in a fresh cache folder."""
     monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv(scene_cache.ENV, raising=False)
+    monkeypatch.delenv(SCENE_CACHE_ENV, raising=False)
     monkeypatch.setattr(scene_cache, "MIN_TRIANGLES", 0)
     count = [0]
     build = device_scene.build_bvh
@@ -55,7 +57,7 @@ def test_second_load_reads_the_cache(builds, tmp_path, monkeypatch):
     assert builds[0] == 1 and len(cache_files(tmp_path)) == 1
     second = HostArrays(load_description(SCENE, warn=False))
     assert builds[0] == 1
-    monkeypatch.setenv(scene_cache.ENV, "0")
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     built = HostArrays(desc)
     assert builds[0] == 2
     assert_same_arrays(first, built)
@@ -71,13 +73,15 @@ def test_other_geometry_or_camera_is_another_file(builds, tmp_path):
 
 def damaged(data):
     """Ways a file can differ from what was written: cut short anywhere, a
-    byte more, one byte changed in the header or in the payload."""
-    header = scene_cache.HEADER_BYTES
+    byte more, one byte changed in the prefix, the header, the padding or an array."""
+    prefix = cache_file.PREFIX_BYTES
+    header_end = prefix + int(np.frombuffer(data[prefix - 8:prefix], dtype="<i8")[0])
     yield "empty", b""
-    yield "in the header", data[:header // 2]
+    yield "in the prefix", data[:prefix // 2]
     yield "short by a byte", data[:-1]
     yield "a byte more", data + b"\0"
-    for at in (0, len(scene_cache.MAGIC), header - 1, header, len(data) // 2, len(data) - 1):
+    for at in (0, len(cache_file.MAGIC), prefix - 1, prefix, header_end - 1, header_end,
+               len(data) // 2, len(data) - 1):
         changed = bytearray(data)
         changed[at] ^= 0x01
         yield f"byte {at} changed", bytes(changed)
@@ -97,7 +101,7 @@ def test_damaged_file_is_rebuilt_never_used(builds, tmp_path):
 
 
 def test_switched_off_neither_reads_nor_writes(builds, tmp_path, monkeypatch):
-    monkeypatch.setenv(scene_cache.ENV, "0")
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     desc = load_description(SCENE, warn=False)
     HostArrays(desc)
     HostArrays(desc)
@@ -109,9 +113,9 @@ def test_unwritable_cache_still_builds(builds, tmp_path, monkeypatch):
     blocker.write_text("not a folder")
     monkeypatch.setenv("CLRENDER_CACHE", str(blocker))
     desc = load_description(SCENE, warn=False)
-    monkeypatch.setenv(scene_cache.ENV, "0")
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     built = HostArrays(desc)
-    monkeypatch.delenv(scene_cache.ENV)
+    monkeypatch.delenv(SCENE_CACHE_ENV)
     assert_same_arrays(HostArrays(desc), built)
     assert builds[0] == 2
 

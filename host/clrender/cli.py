@@ -1,6 +1,7 @@
 """clrender command line: render, view (real-time), report (error against run time), scenes, info."""
 
 import argparse
+import os
 import textwrap
 import sys
 import time
@@ -19,10 +20,13 @@ def cmd_render(args):
     from .cluster import Cluster, cluster_spec
     from .io.image import check_image_output, default_output, write_image
     from .scene.settings import FILM_BYTES_PER_PIXEL, parse_overrides
+    from .user_cache import SCENE_CACHE_ENV
     scene_path = resolve_scene(args.scene)
     output = check_image_output(args.output or default_output(scene_path), args.png)
     seed = check_seed(args.seed)
     progress.stages_enabled = not args.quiet
+    if args.no_cache:
+        os.environ[SCENE_CACHE_ENV] = "0"
     scene = load_scene(scene_path, parse_overrides(args.set), device=args.device)
     need = scene.width * scene.height * FILM_BYTES_PER_PIXEL
     if need > 2 ** 30 and not args.quiet:
@@ -92,6 +96,9 @@ def build_parser():
                    help="stop once the image's estimated relMSE (from two halves of the passes) is at most "
                         "RELMSE, e.g. 1e-3; renderer.spp no longer bounds the passes")
     r.add_argument("--time", type=float, metavar="SECONDS", help="stop before SECONDS of rendering are up")
+    r.add_argument("--no-cache", action="store_true",
+                   help="neither read nor write the scene caches (the parsed OBJ and the built BVH of big "
+                        "scenes, kept in $CLRENDER_CACHE/scene); the same as CLRENDER_SCENE_CACHE=0")
     add_cluster_option(r)
     add_common(r)
     r.set_defaults(func=cmd_render)

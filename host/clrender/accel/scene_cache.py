@@ -1,56 +1,35 @@
 """The built BVH of a scene on disk, so that rendering the same geometry
 again does not build it again: the triangle order and the 8-wide buffer
 (wide_bvh.py) of HostArrays, in the user cache's folder "scene"
-(user_cache.py; beside the reference images).
+(user_cache.py; beside the reference images), as an io/cache_file.py file:
+one that is not exactly what was written is rebuilt, never used.
 
 A file is named by a digest of what the build reads (the camera-relative
-float32 corners and the shape of each triangle) and BUILDER_VERSION, and
-holds a digest of its own payload: a file that is short, long, or differs
-in any byte is rebuilt and written again, never used.  Files are written
-atomically (io/atomic.py), so a build stopped half-way leaves none.
-CLRENDER_SCENE_CACHE=0 turns the cache off.
+float32 corners and the shape of each triangle) and BUILDER_VERSION.
+CLRENDER_SCENE_CACHE=0 turns this cache and the parsed-OBJ one off (user_cache.py).
 """
 
 from dataclasses import dataclass
-import hashlib
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ClrenderError
-from ..io.atomic import atomic_paths
-from ..user_cache import user_cache_dir
+from ..io import cache_file
+from ..user_cache import scene_cache_enabled, user_cache_dir
 
 # Raise whenever bvh.py or wide_bvh.py would build another tree or buffer
 # from the same triangles: files of other versions are then never read.
-BUILDER_VERSION = 1
-ENV = "CLRENDER_SCENE_CACHE"
+BUILDER_VERSION = 2
 # Below this a build and collapse take about 0.1 s or less: a file would save nothing.
 MIN_TRIANGLES = 50_000
-MAGIC = b"clrender scene cache\n"
-DIGEST_BYTES = 32
-# After MAGIC: the key, the payload's digest, then two little-endian int64
-# (triangles, float4 rows of the buffer).
-HEADER_BYTES = len(MAGIC) + 2 * DIGEST_BYTES + 16
-
-
-def enabled():
-    return os.environ.get(ENV, "1") != "0"
-
-
-def _digest(*buffers):
-    h = hashlib.blake2b(digest_size=DIGEST_BYTES)
-    for b in buffers:
-        h.update(b)
-    return h.digest()
 
 
 def geometry_key(positions, tri_shape):
     """Digest of the builder's input: (T, 3, 3) float32 corners and (T,) int32 shapes."""
     positions = np.ascontiguousarray(positions, dtype=np.float32)
     tri_shape = np.ascontiguousarray(tri_shape, dtype=np.int32)
-    return _digest(f"bvh v{BUILDER_VERSION} {positions.shape}".encode(), positions, tri_shape)
+    return cache_file.digest(f"bvh v{BUILDER_VERSION} {positions.shape}".encode(), positions, tri_shape)
 
 
 def cache_path(key):
@@ -60,41 +39,19 @@ def cache_path(key):
 def read(path, key):
     """(order int64 (T,), nodes float32 (N, 4)) from the file for `key`, or
     None where there is none or it is not exactly what write() wrote."""
-    try:
-        with open(path, "rb") as handle:
-            header = handle.read(HEADER_BYTES)
-            if len(header) != HEADER_BYTES or not header.startswith(MAGIC):
-                return None
-            at = len(MAGIC)
-            if header[at:at + DIGEST_BYTES] != key:
-                return None
-            payload_digest = header[at + DIGEST_BYTES:at + 2 * DIGEST_BYTES]
-            triangles, rows = (int(v) for v in np.frombuffer(header[at + 2 * DIGEST_BYTES:], dtype="<i8"))
-            size = 4 * triangles + 16 * rows
-            if min(triangles, rows) < 0 or os.fstat(handle.fileno()).st_size != HEADER_BYTES + size:
-                return None
-            payload = bytearray(size)
-            if handle.readinto(payload) != size:
-                return None
-    except OSError:
+    found = cache_file.read(path, key)
+    if found is None:
         return None
-    if _digest(payload) != payload_digest:
+    arrays = found[0]
+    order, nodes = arrays.get("order"), arrays.get("nodes")
+    if (order is None or nodes is None or order.dtype != "<i4" or nodes.dtype != "<f4"
+            or order.ndim != 1 or nodes.ndim != 2 or nodes.shape[1] != 4):
         return None
-    order = np.frombuffer(payload, dtype="<i4", count=triangles).astype(np.int64)
-    nodes = np.frombuffer(payload, dtype="<f4", offset=4 * triangles).reshape(rows, 4)
-    return order, nodes
+    return order.astype(np.int64), nodes
 
 
 def write(path, key, order, nodes):
-    order = np.ascontiguousarray(order, dtype="<i4")
-    nodes = np.ascontiguousarray(nodes, dtype="<f4")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_paths(path) as (tmp,):
-        with open(tmp, "wb") as handle:
-            handle.write(MAGIC + key + _digest(order, nodes)
-                         + np.array([len(order), len(nodes)], dtype="<i8").tobytes())
-            handle.write(order)
-            handle.write(nodes)
+    cache_file.write(path, key, {"order": np.asarray(order, dtype="<i4"), "nodes": np.asarray(nodes, dtype="<f4")})
 
 
 @dataclass
@@ -116,7 +73,7 @@ class CacheEntry:
 def entry(positions, tri_shape):
     """The cache entry of these triangles, or None where the cache is off
     or the scene too small to gain from it."""
-    if not enabled() or len(positions) < MIN_TRIANGLES:
+    if not scene_cache_enabled() or len(positions) < MIN_TRIANGLES:
         return None
     key = geometry_key(positions, tri_shape)
     return CacheEntry(cache_path(key), key)

@@ -15,14 +15,17 @@ file through `parse_lines`, the exact per-line reader, which names the first
 bad line.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import math
+import os
 from pathlib import Path
 import warnings
 
 import numpy as np
 
 from ..errors import ClrenderError
+from . import obj_cache
 
 
 @dataclass
@@ -58,6 +61,24 @@ class ObjFile:
     path: Path
     shapes: list
     materials: dict = field(default_factory=dict)
+
+
+@dataclass
+class ObjTables:
+    """What the bulk reader reads from an OBJ file, before each shape's
+    corners are gathered (scene/obj_cache.py keeps these on disk)."""
+    positions: np.ndarray          # (V, 3) float64 `v` lines
+    normals: np.ndarray            # (N, 3) float64 `vn` lines
+    corners: np.ndarray            # (T, 3, 2) int32 (position, normal) of each corner, normal -1 for none
+    shapes: list                   # [name, material or None, first triangle, end triangle]
+    mtllibs: list                  # the `mtllib` files, in order
+
+    def obj_file(self, path):
+        materials = {}
+        for lib in self.mtllibs:
+            materials.update(read_mtl(path.parent / lib))
+        return ObjFile(path, [_shape(name, material, self.positions, self.normals, self.corners[first:end])
+                              for name, material, first, end in self.shapes], materials)
 
 
 def _floats(tokens, count, path, lineno, what):
@@ -136,7 +157,7 @@ def read_obj(path):
     path = Path(path)
     data = read_bytes(path, "OBJ file", "input.objfile")
     try:
-        return parse_bulk(path, data)
+        return cached_tables(path, data).obj_file(path)
     except (NotBulk, ClrenderError):
         return parse_lines(path, decode(data, path, "OBJ file", "input.objfile"))
 
@@ -363,29 +384,61 @@ def _fan(counts):
     return np.stack([first, first + k, first + k + 1], axis=1)
 
 
-def _triangles(data, face_lines, starts, lengths, positions_before, normals_before):
-    """(T, 3, 2) corner indices of the fan triangles of the face lines, and
-    each face's first triangle (F + 1,), a chunk of lines at a time."""
-    counts, tris = [np.zeros(0, np.int64)], [np.zeros((0, 3, 2), np.int64)]
-    for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK):
-        chosen = np.zeros(len(starts), bool)
-        chosen[face_lines[at:at + _FACE_LINES_PER_CHUNK]] = True
-        text, offsets = _lines_of(data, chosen, starts, lengths, 1)
-        chunk = slice(at, at + _FACE_LINES_PER_CHUNK)
-        chunk_counts, corners = _faces(text, offsets, positions_before[chunk], normals_before[chunk])
-        counts.append(chunk_counts)
-        tris.append(corners[_fan(chunk_counts)])
-    counts = np.concatenate(counts)
-    return np.concatenate(tris), np.concatenate(([0], np.cumsum(counts - 2)))
+def _face_chunk(data, lines, starts, lengths, positions_before, normals_before):
+    """Corner counts and (T, 3, 2) int32 fan-triangle corners of some face lines."""
+    chosen = np.zeros(len(starts), bool)
+    chosen[lines] = True
+    counts, corners = _faces(*_lines_of(data, chosen, starts, lengths, 1), positions_before, normals_before)
+    return counts, corners[_fan(counts)].astype(np.int32)
+
+
+def _xyz_of(data, chosen, starts, lengths, tag_bytes):
+    return _xyz(*_lines_of(data, chosen, starts, lengths, tag_bytes))
+
+
+def _read_numbers(pool, data, kinds, starts, lengths):
+    """Positions, normals, the fan triangles' corners and each face's first
+    triangle; chunks of lines go to the threads of `pool` (numpy's text
+    reader and array operations run without the GIL: 1.6x on 2 cores)."""
+    pos = pool.submit(_xyz_of, data, kinds == _VERTEX, starts, lengths, 1)
+    nrm = pool.submit(_xyz_of, data, kinds == _NORMAL, starts, lengths, 2)
+    face_lines = np.flatnonzero(kinds == _FACE)
+    positions_before = np.cumsum(kinds == _VERTEX)[face_lines]
+    normals_before = np.cumsum(kinds == _NORMAL)[face_lines]
+    chunks = [pool.submit(_face_chunk, data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
+                          positions_before[at:at + _FACE_LINES_PER_CHUNK],
+                          normals_before[at:at + _FACE_LINES_PER_CHUNK])
+              for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK)]
+    chunks = [c.result() for c in chunks]
+    counts = np.concatenate([np.zeros(0, np.int64)] + [c[0] for c in chunks])
+    tris = np.concatenate([np.zeros((0, 3, 2), np.int32)] + [c[1] for c in chunks])
+    return pos.result(), nrm.result(), tris, face_lines, np.concatenate(([0], np.cumsum(counts - 2)))
+
+
+def cached_tables(path, data):
+    """bulk_tables(path, data), from the parsed-OBJ cache where it holds them."""
+    cache = obj_cache.entry(data)
+    found = cache and cache.read()
+    if found:
+        return ObjTables(**found)
+    tables = bulk_tables(path, data)
+    if cache:
+        cache.write(vars(tables))
+    return tables
 
 
 def parse_bulk(path, data):
     """`parse_lines`'s result from the file's bytes, parsed in bulk; raises
     NotBulk for what it leaves to `parse_lines` (rarer forms, every error)."""
+    return bulk_tables(path, data).obj_file(path)
+
+
+def bulk_tables(path, data):
+    """The ObjTables of the file's bytes, or NotBulk."""
     if not data.isascii():
         raise NotBulk
     if not data:
-        return ObjFile(path, [], {})
+        return ObjTables(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 2), np.int32), [], [])
     buf = np.frombuffer(data, np.uint8)
     # Tab, newline and CR before a newline are the only control bytes read here;
     # others split lines or tokens in ways only parse_lines follows.
@@ -410,12 +463,8 @@ def parse_bulk(path, data):
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
             structure.append((i, tokens[0], tokens[1:]))
 
-    pos = _xyz(*_lines_of(data, kinds == _VERTEX, starts, lengths, 1))
-    nrm = _xyz(*_lines_of(data, kinds == _NORMAL, starts, lengths, 2))
-    face_lines = np.flatnonzero(kinds == _FACE)
-    tris, first_tri = _triangles(data, face_lines, starts, lengths,
-                                 np.cumsum(kinds == _VERTEX)[face_lines],
-                                 np.cumsum(kinds == _NORMAL)[face_lines])
+    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        pos, nrm, tris, face_lines, first_tri = _read_numbers(pool, data, kinds, starts, lengths)
 
     # Shapes as parse_lines makes them: [name, material, first face, end face].
     shapes = []
@@ -431,7 +480,7 @@ def parse_bulk(path, data):
                 shapes[-1][1] = material
             shapes[-1][3] = done = end
 
-    materials = {}
+    mtllibs = []
     for i, tag, args in structure:
         take_faces(int(np.searchsorted(face_lines, i)))
         if tag in ("o", "g"):
@@ -443,9 +492,8 @@ def parse_bulk(path, data):
         elif tag == "usemtl":
             material = " ".join(args)
         else:
-            for lib in args:
-                materials.update(read_mtl(path.parent / lib))
+            mtllibs += args
     take_faces(len(face_lines))
-    result = [_shape(name, mat, pos, nrm, tris[first_tri[start]:first_tri[end]])
-              for name, mat, start, end in shapes if end > start]
-    return ObjFile(path, result, materials)
+    shapes = [[name, material, int(first_tri[start]), int(first_tri[end])]
+              for name, material, start, end in shapes if end > start]
+    return ObjTables(pos, nrm, tris, shapes, mtllibs)
