@@ -2,6 +2,8 @@
 the image equals the single-process render bit for bit, survives a worker
 killed mid-render, and a clrender error in a task is the one-line error."""
 
+import copy
+import dataclasses
 import os
 import signal
 import subprocess
@@ -17,7 +19,9 @@ from conftest import SCENES
 from test_loader import write_scene
 
 distributed = pytest.importorskip("distributed")
+from clrender import cluster as cluster_module  # noqa: E402
 from clrender.cluster import Cluster, render_on_cluster  # noqa: E402
+from clrender.rendering import Scene, render_pass_sum  # noqa: E402
 
 pytestmark = pytest.mark.slow
 SMALL = {"film.width": 48, "film.height": 32}
@@ -76,6 +80,25 @@ def test_error_in_a_task_is_the_one_line_error(tmp_path):
     assert lines == [line for line in result.stderr.strip().splitlines() if line.strip()][-1:]
     assert "no OpenCL device matches 'no-such-device'" in lines[-1]
     assert not out.exists()
+
+
+def test_a_worker_builds_the_scene_again_when_a_material_changes(monkeypatch):
+    """A worker keeps its scenes by content digest: the same scene with one
+    material changed (here a Phong material made Lambertian, illum 7) is
+    built anew, not the one built before reused."""
+    monkeypatch.setattr(cluster_module, "_worker_scenes", {})
+    phong = clrender.load_scene(SCENES / "glossy" / "glossy.toml", dict(SMALL, **{"renderer.spp": 1}))
+    desc = copy.copy(phong.desc)
+    desc.materials = list(desc.materials)
+    index = next(i for i, m in enumerate(desc.materials) if m.is_phong)
+    desc.materials[index] = dataclasses.replace(desc.materials[index], illum=7)
+    lambert = Scene(desc)
+    here = [render_pass_sum(scene, 3, 0, 1) for scene in (phong, lambert)]
+    assert not np.array_equal(*here)
+    for scene, expected in zip((phong, lambert), here):
+        there = cluster_module._render_chunk(scene.content_digest(), scene.desc, scene.device, 3, 0, 1)
+        np.testing.assert_array_equal(there, expected)
+    assert len(cluster_module._worker_scenes) == 2
 
 
 def test_bad_cluster_spec_is_one_line():

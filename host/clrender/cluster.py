@@ -6,8 +6,10 @@ order, so the image equals the single-process render of the same seed bit
 for bit, whichever worker finished first and whether or not a task was
 rerun after its worker died.  The checked scene description is sent to
 every worker once (scatter), so workers need no shared filesystem; each
-worker builds the scene (BVH, buffers, kernel) once per scene digest and
-keeps it for later tasks.  Dask is imported only when a cluster is asked for.
+worker builds the scene (BVH, buffers, kernel) once per scene digest
+(rendering.Scene.content_digest, computed on the client without a device)
+and device, and keeps it for later tasks.  Dask is imported only when a
+cluster is asked for.
 """
 
 import logging
@@ -21,7 +23,10 @@ from .rendering import Scene, block_sums, render_pass_sum
 CLUSTER_ENV = "CLRENDER_CLUSTER"
 KEY = "--cluster"
 
-# Built scenes of this worker process, by content digest.
+# Built scenes of this worker process, by (content digest, device spec): the
+# digest leaves out the packet width, which is the worker's own (every width
+# renders the same image), but a render asking for another device gets a
+# scene built on that one.
 _worker_scenes = {}
 
 
@@ -82,9 +87,9 @@ def _render_chunk(digest, desc, device, seed, first, count, blocks=None, held=No
     given `blocks` (adaptive.Blocks' mask), rendering.block_sums of those
     blocks from the passes each holds.  Blocks, not tiles: a worker's packet
     width may differ from the client's."""
-    scene = _worker_scenes.get(digest)
+    scene = _worker_scenes.get((digest, device))
     if scene is None:
-        scene = _worker_scenes[digest] = Scene(desc, device=device)
+        scene = _worker_scenes[digest, device] = Scene(desc, device=device)
     if blocks is None:
         return render_pass_sum(scene, seed, first, count)
     scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles

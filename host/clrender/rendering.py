@@ -4,8 +4,10 @@ passes over a list of packet tiles (`render_pass_sum`), the work of a
 render in this process or on a cluster worker (cluster.py); api.py is the
 face users call, load_scene and render."""
 
+import dataclasses
+import enum
 import hashlib
-import json
+from pathlib import PurePath
 import time
 
 import numpy as np
@@ -16,6 +18,62 @@ from .integrators import make_integrator
 from .runtime import opencl, packet_widths
 from .runtime.device_scene import DeviceScene, HostArrays
 from .runtime.kernel_args import PASSES, TILES
+
+
+# Attributes of a scene description that name it rather than render it,
+# left out of Scene.content_digest: the same scene read from another folder,
+# or its path spelled otherwise, is the same scene (the reference cache,
+# report/reference.py, names its files by the digest).
+NOT_RENDERED = frozenset({"path"})
+
+
+def _token(h, kind, text=""):
+    data = str(text).encode()
+    h.update(f"{kind}:{len(data)}:".encode())
+    h.update(data)
+
+
+def digest_into(h, value):
+    """Feeds `value` to hash `h`, all of it: a dataclass by every field
+    (dataclasses.fields, in declared order, with their names), a dict by
+    its items in key order, lists and tuples by their items, a numpy array
+    by dtype, shape and its bytes (read in place, no copy when contiguous:
+    a million triangles hash in a tenth of a second), scalars by type and
+    exact repr.  Every part is tagged and length-prefixed, so two
+    different values never feed the same bytes; a type not named here is a
+    TypeError, not a silent omission."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = dataclasses.fields(value)
+        _token(h, "dataclass", f"{type(value).__module__}.{type(value).__qualname__} {len(fields)}")
+        for field in fields:
+            _token(h, "field", field.name)
+            digest_into(h, getattr(value, field.name))
+    elif isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            raise TypeError("content digest: an array of Python objects has no bytes to hash")
+        _token(h, "ndarray", f"{value.dtype.descr} {value.shape}")
+        h.update(np.ascontiguousarray(value).reshape(-1).view(np.uint8))
+    elif isinstance(value, np.generic):
+        _token(h, "scalar", value.dtype.descr)
+        h.update(value.tobytes())
+    elif isinstance(value, dict):
+        _token(h, "dict", len(value))
+        for key in sorted(value, key=repr):
+            digest_into(h, key)
+            digest_into(h, value[key])
+    elif isinstance(value, (list, tuple)):
+        _token(h, type(value).__name__, len(value))
+        for item in value:
+            digest_into(h, item)
+    elif isinstance(value, enum.Enum):
+        _token(h, "enum", f"{type(value).__qualname__}.{value.name}")
+    elif isinstance(value, PurePath):
+        _token(h, "path", value.as_posix())
+    elif value is None or isinstance(value, (bool, int, float, complex, str, bytes)):
+        _token(h, type(value).__name__, repr(value))
+    else:
+        raise TypeError(f"content digest: no digest of a {type(value).__qualname__}; "
+                        f"name its type in rendering.digest_into")
 
 
 class Scene:
@@ -32,6 +90,7 @@ class Scene:
         self._device_scene = None
         self._kernel = None
         self._film_layout = None
+        self._content_digest = None
 
     def with_overrides(self, overrides):
         """This scene under other settings (`--set` keys), e.g. another
@@ -73,16 +132,25 @@ class Scene:
 
     def content_digest(self):
         """A hash of everything that determines the images of this scene:
-        the kernel program with its defines, geometry, materials, settings."""
-        desc = self.desc
-        h = hashlib.sha256()
-        h.update(self.program_source().encode())
-        h.update(np.ascontiguousarray(desc.geometry.positions).tobytes())
-        h.update(np.ascontiguousarray(desc.geometry.normals).tobytes())
-        h.update(np.ascontiguousarray(desc.geometry.tri_shape).tobytes())
-        h.update(repr([(m.kd, m.ks, m.ns, m.ke, m.is_phong) for m in desc.materials]).encode())
-        h.update(json.dumps(desc.settings, sort_keys=True, default=str).encode())
-        return h.hexdigest()
+        every attribute of its description (settings, materials, shapes,
+        geometry, emitters), walked generically (`digest_into`), so a field
+        added to any of them is in it without a list to keep, and the kernel
+        program at the integrator's feature defines.  Computed once per
+        Scene (the description is not changed in place: with_overrides
+        makes a new Scene) and without an OpenCL device: a cluster client
+        needs none (cluster.py keys its workers' scenes by it)."""
+        if self._content_digest is None:
+            h = hashlib.sha256()
+            digest_into(h, {name: value for name, value in vars(self.desc).items()
+                            if name not in NOT_RENDERED})
+            # Without PACKET_WIDTH and PACKET_TILE_X (program_source): they
+            # come from a device, and a worker's is its own, not the
+            # client's.  Leaving them out changes no image: every packet
+            # width renders the image of a seed bit for bit
+            # (tests/test_packets.py; adaptive blocks hold whole tiles).
+            digest_into(h, opencl.assemble(self.integrator.entry_file(), self.integrator.defines()))
+            self._content_digest = h.hexdigest()
+        return self._content_digest
 
     @property
     def packet_width(self):
