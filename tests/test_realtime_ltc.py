@@ -17,6 +17,7 @@ import clrender
 import ltc_reference as lref
 import phong_reference as pref
 import test_polygon_phong as tpp
+from clrender import phong_lobe
 from clrender.errors import ClrenderError
 from clrender.realtime import ltc
 from clrender.realtime.ltc_fit import axes, fit_node, width_of
@@ -81,7 +82,7 @@ def reflect(wo):
 
 def table_rows():
     exponents = np.array(EXPONENTS, dtype=np.float32)
-    return exponents, np.array([ltc.ltc_row(n) for n in exponents], dtype=np.float32)
+    return exponents, np.array([phong_lobe.ltc_row(n) for n in exponents], dtype=np.float32)
 
 
 def facing_triangle(center_dir, distance, size, spin, tilt=0.0):
@@ -151,7 +152,7 @@ class ClProxy:
         self.context = tpp.pocl_context()
         self.queue = cl.CommandQueue(self.context)
         source = opencl.assemble(["common.h", "polygon.cl", "ltc.cl"],
-                                 dict(ltc.table_defines(exponents, rows), NEED_ANALYTIC=1))
+                                 dict(phong_lobe.table_defines(exponents, rows), NEED_ANALYTIC=1))
         self.kernel = cl.Kernel(cl.Program(self.context, source + CL_KERNEL).build(), "ltc_cases")
 
     def __call__(self, data):
@@ -222,9 +223,9 @@ def true_lobe(n, wo):
 def test_shipped_table_is_the_fit():
     """Nodes of the shipped table refitted from their stored neighbours, as
     ltc_fit.fit_table does: the same (a, b, c, A) and L1 error."""
-    table, errors, n_max = ltc.load_table()
+    table, errors, n_max = phong_lobe.load_table()
     exponents, cosines, widths = axes(*table.shape[:2])
-    assert np.allclose(exponents, ltc.exponent_nodes(len(table), n_max))
+    assert np.allclose(exponents, phong_lobe.exponent_nodes(len(table), n_max))
     for i, j in ((3, 5), (12, 20), (20, 31), (31, 1)):
         starts = [table[i, j - 1, :3] / widths[i], table[i - 1, j, :3] / widths[i]]
         fits = [fit_node(exponents[i], cosines[j], start) for start in starts]
@@ -235,9 +236,9 @@ def test_shipped_table_is_the_fit():
 
 
 def test_row_of_an_exponent_node_is_the_node():
-    table, _, n_max = ltc.load_table()
-    nodes = ltc.exponent_nodes(len(table), n_max)
-    row = ltc.ltc_row(nodes[7])
+    table, _, n_max = phong_lobe.load_table()
+    nodes = phong_lobe.exponent_nodes(len(table), n_max)
+    row = phong_lobe.ltc_row(nodes[7])
     np.testing.assert_allclose(row[:, :3] * width_of(nodes[7]), table[7, :, :3], rtol=1e-6)
     np.testing.assert_allclose(row[:, 3], table[7, :, 3], rtol=1e-6)
 
@@ -268,7 +269,7 @@ def test_table_norms_are_the_lobe_norms():
     """The table's A at its nodes is the true lobe's hemisphere integral (to
     the fit's rule, whose product grid crosses the horizon's kink at grazing
     views and the kink at wr . w = 0 of small n: measured up to 4.3e-4)."""
-    table, _, _ = ltc.load_table()
+    table, _, _ = phong_lobe.load_table()
     exponents, cosines, _ = axes(*table.shape[:2])
     for i in (1, 9, 16, 24, 31):
         for j in (0, 10, 20, 28, 31):
@@ -369,9 +370,9 @@ def test_closed_form_against_the_true_lobe_and_arvo(closed_forms):
     # share of its L1 bound (the bound is not vacuous).
     assert max(worst[key] / bounds[key][0] for key in worst) > 0.2
     # At the table's nodes the measured L1 error is the fit's.
-    table, errors, n_max = ltc.load_table()
-    node = ltc.exponent_nodes(len(table), n_max)[20]
-    node_row = ltc.ltc_row(node)
+    table, errors, n_max = phong_lobe.load_table()
+    node = phong_lobe.exponent_nodes(len(table), n_max)[20]
+    node_row = phong_lobe.ltc_row(node)
     error_l1, _ = proxy_l1_error(node_row, node, view_direction(0.0))
     assert abs(error_l1 - errors[20, 0]) < 2e-3
 
@@ -473,10 +474,10 @@ def test_glossy_analytic_setting():
     assert "renderer.glossyAnalytic" in message and "'auto', 'arvo', 'ltc'" in message and "\n" not in message
     desc = load_description(path, warn=False)
     assert desc.renderer["glossyAnalytic"] == "auto"
-    assert ltc.glossy_analytic(desc, realtime=False) == "arvo"
-    assert ltc.glossy_analytic(desc, realtime=True) == "ltc"
+    assert phong_lobe.glossy_analytic(desc, realtime=False) == "arvo"
+    assert phong_lobe.glossy_analytic(desc, realtime=True) == "ltc"
     chosen = load_description(path, {"renderer.glossyAnalytic": "arvo"}, warn=False)
-    assert ltc.glossy_analytic(chosen, realtime=True) == "arvo"
+    assert phong_lobe.glossy_analytic(chosen, realtime=True) == "arvo"
 
 
 def test_programs_take_the_chosen_closed_form(gl):

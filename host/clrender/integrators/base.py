@@ -1,9 +1,9 @@
 """What every integrator tells the host: the entry file of its program
 (its estimator's, integrators/registry.py), the feature defines for this
-scene, its kernel's own parameters and how many passes to launch."""
+scene, its kernel's arguments and how many passes to launch."""
 
 from ..errors import ClrenderError
-from ..runtime.kernel_args import ParamList
+from ..runtime.kernel_args import ParamList, run_params
 from . import registry
 
 SAMPLER_DEFINES = {"sobol": "SAMPLER_SOBOL", "independent": "SAMPLER_INDEPENDENT"}
@@ -27,8 +27,10 @@ class Integrator:
     kernel_name = None
     # The renderer key naming the estimator (its registry entry).
     estimator_key = None
-    # The kernel's parameters after (seed, pass), before the film (runtime/kernel_args.py).
+    # The kernel's parameters after the run's, before the film (runtime/kernel_args.py).
     params = ParamList()
+    # Whether the kernel sums a run of passes over listed tiles (else one pass: kernel_args.kernel_params).
+    sums_passes = True
     # Whether the kernel renders a packet of PACKET_WIDTH pixels per work-item.
     packets = False
     # The widest packet the program supports (None: the device's width).
@@ -61,9 +63,13 @@ class Integrator:
         defines = sampler_defines(self.renderer["sampler"])
         if self.packets:
             defines["PACKET_TRAVERSAL"] = 1
-        if self.renderer["pixelJitter"]:
+        if self.pixel_jitter:
             defines["PIXEL_JITTER"] = 1
         return defines
+
+    @property
+    def pixel_jitter(self):
+        return self.renderer["pixelJitter"]
 
     def passes(self):
         """One camera sample per pixel per launch."""
@@ -80,6 +86,9 @@ class Integrator:
         """The values of `params`, each in its OpenCL type."""
         return self.params.values()
 
-    @property
-    def has_phong(self):
-        return any(m.is_phong for m in self.desc.materials if not m.is_emitter)
+    def launch_args(self, scene_args, camera_args, run, out):
+        """The kernel's arguments in kernel_args.kernel_params order: the
+        scene's and the camera's as DeviceScene.args and camera.camera_args
+        give them, the run's (kernel_args.run_params) from the dict `run` by
+        name, its own (extra_args), then the output buffer `out`."""
+        return [*scene_args, *camera_args, *run_params(self.sums_passes).values(**run), *self.extra_args(), out]

@@ -10,6 +10,7 @@ samplingStrategy picks the estimator (see docs/direct.md):
 """
 
 from ..errors import ClrenderError
+from ..phong_lobe import has_phong
 from ..runtime.kernel_args import Param, ParamList
 from .base import Integrator
 
@@ -25,19 +26,18 @@ class DirectIntegrator(Integrator):
         if not desc.emitters:
             raise ClrenderError("a direct scene needs at least one emitter (a material with Ke > 0); "
                                 "without one every pixel would be black", desc.path, "renderer.type")
-        strategy = self.strategy
-        n_e, n_b = self.renderer["emitterSamples"], self.renderer["bsdfSamples"]
-        if strategy in ("area", "solidAngle") and n_e == 0:
-            raise ClrenderError(f"samplingStrategy = {strategy!r} draws emitterSamples light samples; "
-                                "emitterSamples = 0 leaves nothing to estimate", desc.path,
-                                "renderer.emitterSamples")
-        if strategy in ("cosineHemisphere", "bsdf") and n_b == 0:
-            raise ClrenderError(f"samplingStrategy = {strategy!r} draws bsdfSamples directions; "
-                                "bsdfSamples = 0 leaves nothing to estimate", desc.path,
-                                "renderer.bsdfSamples")
-        if strategy == "mis" and n_e == 0 and n_b == 0:
-            raise ClrenderError("samplingStrategy = 'mis' needs emitterSamples or bsdfSamples > 0",
-                                desc.path, "renderer.emitterSamples")
+        # The sample counts its registry entry draws: at least one must be > 0.
+        entry = self.estimator
+        drawn = [key for key, draws in (("emitterSamples", entry.samples_emitters),
+                                        ("bsdfSamples", entry.samples_bsdf)) if draws]
+        if not any(self.renderer[key] for key in drawn):
+            if len(drawn) > 1:
+                raise ClrenderError(f"samplingStrategy = {self.strategy!r} needs emitterSamples or "
+                                    "bsdfSamples > 0", desc.path, "renderer.emitterSamples")
+            (key,) = drawn
+            what = "light samples" if key == "emitterSamples" else "directions"
+            raise ClrenderError(f"samplingStrategy = {self.strategy!r} draws {key} {what}; "
+                                f"{key} = 0 leaves nothing to estimate", desc.path, f"renderer.{key}")
 
     @property
     def strategy(self):
@@ -46,6 +46,11 @@ class DirectIntegrator(Integrator):
     @property
     def samples_emitters(self):
         return self.estimator.samples_emitters
+
+    @property
+    def weighs_by_heuristic(self):
+        """Whether the estimator combines its samples by misHeuristic (mis)."""
+        return "misHeuristic" in self.estimator.keys
 
     @property
     def has_sphere_emitters(self):
@@ -58,7 +63,7 @@ class DirectIntegrator(Integrator):
     def defines(self):
         defines = super().defines()
         defines[self.estimator.define] = 1
-        if self.has_phong:
+        if has_phong(self.desc):
             defines["HAS_PHONG"] = 1
         if self.samples_emitters:
             defines["EMITTER_SAMPLING"] = 1
@@ -68,7 +73,7 @@ class DirectIntegrator(Integrator):
                     defines["SPHERE_LIGHTS_BY_AREA"] = 1
             if self.has_mesh_emitters:
                 defines["HAS_MESH_EMITTERS"] = 1
-        if self.strategy == "mis" and self.renderer["misHeuristic"] == "power":
+        if self.weighs_by_heuristic and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1
         return defines
 
@@ -78,7 +83,7 @@ class DirectIntegrator(Integrator):
             counts.append(f"{self.renderer['emitterSamples']} emitter")
         if self.estimator.samples_bsdf:
             counts.append(f"{self.renderer['bsdfSamples']} BSDF")
-        heuristic = f" ({self.renderer['misHeuristic']} heuristic)" if self.strategy == "mis" else ""
+        heuristic = f" ({self.renderer['misHeuristic']} heuristic)" if self.weighs_by_heuristic else ""
         return (f"direct, samplingStrategy {self.strategy}{heuristic}, "
                 f"{' + '.join(counts)} samples per camera sample, shadows traced")
 

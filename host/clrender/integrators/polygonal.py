@@ -2,10 +2,13 @@
 
 renderer.method picks the estimator: its registry entry (registry.py) names
 its kernel file, the program's entry (cl_kernels/estimators/polygonal_*.cl),
-and the features it compiles in."""
+and the features it compiles in.  ResidualIntegrator: the real-time mode's
+ray-traced pass, the same light sample sums."""
 
+from .. import phong_lobe
 from ..errors import ClrenderError
 from ..runtime.kernel_args import Param, ParamList
+from . import registry
 from .base import Integrator
 
 
@@ -32,6 +35,10 @@ class PolygonalIntegrator(Integrator):
         return self.renderer["method"]
 
     @property
+    def alpha(self):
+        return self.renderer["alpha"]
+
+    @property
     def monte_carlo(self):
         return not self.estimator.closed_form
 
@@ -42,15 +49,14 @@ class PolygonalIntegrator(Integrator):
 
     @property
     def bonus(self):
-        return self.renderer["bonus"] and self.has_phong
+        return self.renderer["bonus"] and phong_lobe.has_phong(self.desc)
 
     @property
     def ltc(self):
         """The lobe's closed form by its LTC proxy (glossyAnalytic = "ltc"):
         G and the control variate g by the proxy, h by the true lobe."""
-        from ..realtime.ltc import glossy_analytic
         return (self.bonus and "NEED_ANALYTIC" in self.estimator.features
-                and glossy_analytic(self.desc, realtime=False) == "ltc")
+                and phong_lobe.glossy_analytic(self.desc, realtime=False) == "ltc")
 
     @property
     def max_packet_width(self):
@@ -67,9 +73,8 @@ class PolygonalIntegrator(Integrator):
         if self.bonus:
             defines["BONUS"] = 1
         if self.ltc:
-            from ..realtime.ltc import cl_defines
-            defines.update(cl_defines(self.desc))
-        if self.renderer["alpha"] == "auto":
+            defines.update(phong_lobe.cl_defines(self.desc))
+        if self.alpha == "auto":
             defines["ALPHA_AUTO"] = 1
         return defines
 
@@ -98,5 +103,43 @@ class PolygonalIntegrator(Integrator):
         return max(self.samples(), 1)
 
     def extra_args(self):
-        alpha = self.renderer["alpha"]
+        alpha = self.alpha
         return self.params.values(samples=max(self.samples(), 1), alpha=1.0 if alpha == "auto" else alpha)
+
+
+class ResidualIntegrator(PolygonalIntegrator):
+    """The real-time mode's ray-traced pass (realtime/residual.py): <h -
+    alpha g> of `samples` light samples per pixel, one pass of the whole
+    film, camera rays through the pixel centres the raster shades.  The
+    view chooses samples, alpha, whether the Phong lobe is shaded
+    (`glossy`) and g's closed form of it (`glossy_analytic`), as its raster
+    pass does, not the scene's renderer keys."""
+    kernel_name = "render_residual"
+    estimator = registry.lookup("realtime", "residual")
+    sums_passes = False
+
+    def __init__(self, desc, samples=1, alpha=1.0, glossy=False, glossy_analytic="arvo"):
+        super().__init__(desc)
+        self._samples = samples
+        self._alpha = alpha
+        self.glossy = glossy
+        self.glossy_analytic = glossy_analytic
+
+    @property
+    def pixel_jitter(self):
+        return False
+
+    @property
+    def alpha(self):
+        return self._alpha
+
+    @property
+    def bonus(self):
+        return self.glossy
+
+    @property
+    def ltc(self):
+        return self.glossy and self.glossy_analytic == "ltc"
+
+    def samples(self):
+        return self._samples

@@ -4,9 +4,9 @@ sampling strategies and the real-time residual pass.
 An entry names its kernel file, the feature #defines it compiles in
 (runtime/features.py adds what they imply), the renderer keys it reads and
 the variants the report compares.  The settings' choices of renderer.method
-and renderer.samplingStrategy, the integrators' programs, the report's plans
-(report/estimators.py) and the real-time residual program
-(realtime/residual.py) all come from this table.
+and renderer.samplingStrategy, the integrators' programs (the real-time
+residual pass's too: polygonal.py's ResidualIntegrator) and the report's
+plans (report/estimators.py) all come from this table.
 
 Adding a polygonal estimator: its kernel file in cl_kernels/estimators/
 (defining polygonal_estimate, integrator_polygonal.cl), its entry here, its
@@ -25,13 +25,15 @@ class ReportVariant:
     suffix: str = ""
     keys: object = None                 # context -> {renderer key: value}
     description: str = ""
-    min_samples: int = 1                # fewer samples per pass: left out, `few_samples` says why
-    few_samples: str = ""
+    min_samples: int = 1                # fewer samples per pass: left out, `too_few_samples` says why
+    too_few_samples: str = ""
     needs_glossy: str = ""              # without a glossy material: left out, this says why
 
 
 @dataclass(frozen=True)
-class Estimator:
+class EstimatorSpec:
+    """An estimator's declaration: what the settings, the integrators, the
+    report and the real-time pass read of it."""
     integrator: str                     # renderer.type ("realtime": the residual pass)
     name: str                           # its value of renderer.method / renderer.samplingStrategy
     kernel_file: str                    # under cl_kernels/: the program's entry, or the file that reads `define`
@@ -51,48 +53,51 @@ def _alpha(c):
 
 
 ESTIMATORS = (
-    Estimator("polygonal", "analytic", "estimators/polygonal_analytic.cl", ("NEED_ANALYTIC",),
-              closed_form=True),
-    Estimator("polygonal", "area", "estimators/polygonal_area.cl", ("NEED_LIGHT_SAMPLES",),
-              keys=("emitterSamples", "lightSampling", "traceShadows"), samples_key="emitterSamples",
-              report=(ReportVariant("", lambda c: {"traceShadows": c.shadowed},
-                                    "{sampling} light sampling, {samples} samples/pass{shadows}"),)),
-    Estimator("polygonal", "controlVariates", "estimators/polygonal_control_variates.cl",
-              ("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"),
-              keys=("visSamples", "lightSampling", "alpha"), samples_key="visSamples", always_shadowed=True,
-              report=(ReportVariant("", _alpha, "alpha = {alpha:g}, {sampling} sampling, {samples} samples/pass"),
-                      ReportVariant("_auto", lambda c: {"alpha": "auto"},
-                                    "per-pixel regression alpha, {sampling} sampling, {samples} samples/pass",
-                                    min_samples=2,
-                                    few_samples="alpha = auto needs at least 2 samples per pass (--samples)"))),
-    Estimator("polygonal", "ratio", "estimators/polygonal_ratio.cl",
-              ("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"),
-              keys=("visSamples", "lightSampling"), samples_key="visSamples", always_shadowed=True,
-              report=(ReportVariant("", None, "Heitz et al. 2018 ratio, {sampling} sampling, {samples} samples/pass"),)),
-    Estimator("direct", "area", "integrator_direct.cl", (), keys=("emitterSamples",), define="STRATEGY_AREA",
-              samples_emitters=True,
-              report=(ReportVariant("", None, "emitter area sampling, {samples} samples/pass"),)),
-    Estimator("direct", "solidAngle", "integrator_direct.cl", (), keys=("emitterSamples",),
-              define="STRATEGY_SOLID_ANGLE", samples_emitters=True,
-              report=(ReportVariant("", None, "emitter solid-angle (cone) sampling, {samples} samples/pass"),)),
-    Estimator("direct", "cosineHemisphere", "integrator_direct.cl", (), keys=("bsdfSamples",),
-              define="STRATEGY_COSINE", samples_bsdf=True,
-              report=(ReportVariant("", None, "cosine-hemisphere sampling, {samples} samples/pass"),)),
-    Estimator("direct", "bsdf", "integrator_direct.cl", ("NEED_BSDF_SAMPLING",), keys=("bsdfSamples",),
-              define="STRATEGY_BSDF", samples_bsdf=True,
-              report=(ReportVariant("", None, "BSDF sampling, {samples} samples/pass",
-                                    needs_glossy="no glossy material: BSDF sampling is cosine-hemisphere sampling"),)),
-    Estimator("direct", "mis", "integrator_direct.cl", ("NEED_BSDF_SAMPLING",),
-              keys=("emitterSamples", "bsdfSamples", "misHeuristic"), define="STRATEGY_MIS",
-              samples_emitters=True, samples_bsdf=True,
-              report=(ReportVariant("", None, "balance-heuristic MIS, solid angle + BSDF, {samples} samples/pass"),
-                      ReportVariant("_power", lambda c: {"misHeuristic": "power"},
-                                    "power-heuristic MIS, {samples} samples/pass",
-                                    needs_glossy="no glossy material: heuristics differ little"))),
+    EstimatorSpec("polygonal", "analytic", "estimators/polygonal_analytic.cl", ("NEED_ANALYTIC",),
+                  closed_form=True),
+    EstimatorSpec("polygonal", "area", "estimators/polygonal_area.cl", ("NEED_LIGHT_SAMPLES",),
+                  keys=("emitterSamples", "lightSampling", "traceShadows"), samples_key="emitterSamples",
+                  report=(ReportVariant("", lambda c: {"traceShadows": c.shadowed},
+                                        "{sampling} light sampling, {samples} samples/pass{shadows}"),)),
+    EstimatorSpec("polygonal", "controlVariates", "estimators/polygonal_control_variates.cl",
+                  ("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"),
+                  keys=("visSamples", "lightSampling", "alpha"), samples_key="visSamples", always_shadowed=True,
+                  report=(ReportVariant("", _alpha, "alpha = {alpha:g}, {sampling} sampling, {samples} samples/pass"),
+                          ReportVariant("_auto", lambda c: {"alpha": "auto"},
+                                        "per-pixel regression alpha, {sampling} sampling, {samples} samples/pass",
+                                        min_samples=2,
+                                        too_few_samples="alpha = auto needs at least 2 samples per pass "
+                                                        "(--samples)"))),
+    EstimatorSpec("polygonal", "ratio", "estimators/polygonal_ratio.cl",
+                  ("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"),
+                  keys=("visSamples", "lightSampling"), samples_key="visSamples", always_shadowed=True,
+                  report=(ReportVariant("", None,
+                                        "Heitz et al. 2018 ratio, {sampling} sampling, {samples} samples/pass"),)),
+    EstimatorSpec("direct", "area", "integrator_direct.cl", (), keys=("emitterSamples",), define="STRATEGY_AREA",
+                  samples_emitters=True,
+                  report=(ReportVariant("", None, "emitter area sampling, {samples} samples/pass"),)),
+    EstimatorSpec("direct", "solidAngle", "integrator_direct.cl", (), keys=("emitterSamples",),
+                  define="STRATEGY_SOLID_ANGLE", samples_emitters=True,
+                  report=(ReportVariant("", None, "emitter solid-angle (cone) sampling, {samples} samples/pass"),)),
+    EstimatorSpec("direct", "cosineHemisphere", "integrator_direct.cl", (), keys=("bsdfSamples",),
+                  define="STRATEGY_COSINE", samples_bsdf=True,
+                  report=(ReportVariant("", None, "cosine-hemisphere sampling, {samples} samples/pass"),)),
+    EstimatorSpec("direct", "bsdf", "integrator_direct.cl", ("NEED_BSDF_SAMPLING",), keys=("bsdfSamples",),
+                  define="STRATEGY_BSDF", samples_bsdf=True,
+                  report=(ReportVariant("", None, "BSDF sampling, {samples} samples/pass",
+                                        needs_glossy="no glossy material: BSDF sampling is "
+                                                     "cosine-hemisphere sampling"),)),
+    EstimatorSpec("direct", "mis", "integrator_direct.cl", ("NEED_BSDF_SAMPLING",),
+                  keys=("emitterSamples", "bsdfSamples", "misHeuristic"), define="STRATEGY_MIS",
+                  samples_emitters=True, samples_bsdf=True,
+                  report=(ReportVariant("", None, "balance-heuristic MIS, solid angle + BSDF, {samples} samples/pass"),
+                          ReportVariant("_power", lambda c: {"misHeuristic": "power"},
+                                        "power-heuristic MIS, {samples} samples/pass",
+                                        needs_glossy="no glossy material: heuristics differ little"))),
     # The real-time mode's ray-traced half: <h - alpha g> of controlVariates
     # per pixel, for the raster pass's alpha G (docs/realtime.md).
-    Estimator("realtime", "residual", "estimators/polygonal_residual.cl",
-              ("RESIDUAL_PASS", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"), keys=("lightSampling",)),
+    EstimatorSpec("realtime", "residual", "estimators/polygonal_residual.cl",
+                  ("RESIDUAL_PASS", "NEED_LIGHT_SAMPLES", "TRACE_SHADOWS"), keys=("lightSampling",)),
 )
 
 

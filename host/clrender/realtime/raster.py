@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from ..camera import camera_vectors
+from ..phong_lobe import has_phong, scene_rows
 from ..runtime.device_scene import camera_relative, emitter_outlines, material_records
-from .ltc import scene_rows
 from .shaders import build_program, glsl_exists
 
 TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
@@ -67,10 +67,6 @@ def glsl_float_array(values):
     """A GLSL float array constructor whose literals read back as the given
     float32 values (repr: the shortest decimal of the exact value)."""
     return f"float[{len(values)}](" + ", ".join(repr(float(v)) for v in values) + ")"
-
-
-def has_phong(desc):
-    return any(m.is_phong for m in desc.materials if not m.is_emitter)
 
 
 def glossy_raster_available():
@@ -146,7 +142,7 @@ class RasterScene:
         self.bounds = (positions.min(axis=0), positions.max(axis=0))
 
     def ltc_rows(self):
-        """(exponents (K,), rows (K, V, 4)) of the LTC proxy (ltc.py)."""
+        """(exponents (K,), rows (K, V, 4)) of the LTC proxy (phong_lobe.py)."""
         return scene_rows(self._desc)
 
     def depth_range(self, vectors):

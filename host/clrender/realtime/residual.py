@@ -1,6 +1,7 @@
 """The ray-traced half of the hybrid: 1-spp launches of render_residual
-(cl_kernels/estimators/polygonal_residual.cl, the registry's "residual"
-entry: the offline integrator's packets and light sample sums) estimating <h - alpha g> per pixel, their
+(cl_kernels/estimators/polygonal_residual.cl; its defines and arguments are
+integrators/polygonal.py's ResidualIntegrator's: the offline integrator's
+packets and light sample sums) estimating <h - alpha g> per pixel, their
 exact running mean with an error estimate from two interleaved halves, and a
 worker thread that keeps the launches off the window's event loop and runs
 each pass as bands of rows sized to a time budget, none started while the
@@ -19,55 +20,29 @@ import time
 import numpy as np
 
 from ..camera import camera_args
-from ..integrators.base import check_sample_indices, sampler_defines
-from ..integrators.polygonal import PolygonalIntegrator
-from ..integrators.registry import lookup
-from .ltc import cl_defines as ltc_defines
+from ..integrators.polygonal import ResidualIntegrator
 
-# The estimator of the residual pass: its program's entry file and features.
-RESIDUAL = lookup("realtime", "residual")
-RESIDUAL_KERNEL = "render_residual"
-# render_residual takes render_polygonal's arguments.
-RESIDUAL_PARAMS = PolygonalIntegrator.params
-
+# tests/test_features.py holds the kernel's declaration to these.
+RESIDUAL = ResidualIntegrator.estimator
+RESIDUAL_KERNEL = ResidualIntegrator.kernel_name
+RESIDUAL_PARAMS = ResidualIntegrator.params
 
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
-
-
-def residual_defines(desc, glossy=False, debug=None, glossy_analytic="arvo", packet_width=1):
-    """What render_residual needs for this scene: light samples, shadow rays,
-    the light-sampling technique, and the Phong lobe only when the raster
-    pass shades it too (G and <h - alpha g> must use the same BSDF; with
-    glossy_analytic = "ltc" g shades the lobe by the same LTC proxy as the
-    raster's G, h by the true lobe), and the scene's sampler, so that pass k
-    takes light sample indices [k n, (k+1) n) as the offline passes do."""
-    from ..runtime.opencl import packet_tile
-    defines = sampler_defines(desc.renderer["sampler"])
-    defines.update(dict.fromkeys(RESIDUAL.features, 1))
-    defines.update({"PACKET_TRAVERSAL": 1, "PACKET_WIDTH": packet_width,
-                    "PACKET_TILE_X": packet_tile(packet_width)[0]})
-    if desc.renderer["lightSampling"] == "solidAngle":
-        defines["LIGHT_SOLID_ANGLE"] = 1
-    if glossy:
-        defines["BONUS"] = 1
-        if glossy_analytic == "ltc":
-            defines.update(ltc_defines(desc))
-    if debug is not None:
-        defines[DEBUG_DEFINES[debug]] = 1
-    return defines
 
 
 class ResidualRenderer:
     """render_residual for one scene; context, BVH and program on first use."""
 
     def __init__(self, desc, device=None, seed=0, samples=1, alpha=1.0, glossy=False, glossy_analytic="arvo"):
+        """`glossy`: the Phong lobe is shaded, as the raster pass shades it
+        (G and <h - alpha g> must use the same BSDF), g by the closed form
+        `glossy_analytic`, "ltc" by the same LTC proxy as the raster's G."""
         self.desc = desc
         self.device = device
         self.seed = int(seed)
-        self.samples = int(samples)
-        self.alpha = float(alpha)
-        self.glossy = bool(glossy)
-        self.glossy_analytic = glossy_analytic if self.glossy else None
+        glossy = bool(glossy)
+        self.integrator = ResidualIntegrator(desc, int(samples), float(alpha), glossy,
+                                             glossy_analytic if glossy else None)
         self._scene = None
         self._scene_of = None         # the renderer whose context and BVH this one uses
         self._kernels = {}
@@ -77,10 +52,15 @@ class ResidualRenderer:
     def with_closed_form(self, glossy_analytic):
         """The same pass with g by another closed form ("arvo" / "ltc"),
         sharing this renderer's OpenCL context, BVH and buffers."""
-        other = ResidualRenderer(self.desc, self.device, self.seed, self.samples, self.alpha, self.glossy,
+        own = self.integrator
+        other = ResidualRenderer(self.desc, self.device, self.seed, own.samples(), own.alpha, own.glossy,
                                  glossy_analytic)
         other._scene_of = self
         return other
+
+    @property
+    def glossy(self):
+        return self.integrator.glossy
 
     @property
     def built(self):
@@ -108,17 +88,22 @@ class ResidualRenderer:
         """The device's packet width (narrower after a compiler crash); one
         pixel for the LTC proxy's scalar lobe samples."""
         from ..runtime import opencl
-        if self.glossy_analytic == "ltc":
+        if self.integrator.ltc:
             return 1
         if self._packet_width is None:
             self._packet_width = opencl.packet_width(self._ensure().context[0].devices[0])
         return self._packet_width
 
     def program_source(self, debug=None):
+        """The integrator's program at this packet width; `debug` (tests): a
+        DEBUG_DEFINES mode."""
         from ..runtime import opencl
-        return opencl.assemble(RESIDUAL.kernel_file,
-                               residual_defines(self.desc, self.glossy, debug, self.glossy_analytic,
-                                                self.packet_width))
+        defines = self.integrator.defines()
+        defines["PACKET_WIDTH"] = self.packet_width
+        defines["PACKET_TILE_X"] = opencl.packet_tile(self.packet_width)[0]
+        if debug is not None:
+            defines[DEBUG_DEFINES[debug]] = 1
+        return opencl.assemble(self.integrator.entry_file(), defines)
 
     def _kernel(self, debug=None):
         """As api.Scene.kernel: a compiler crash goes on at the next narrower width."""
@@ -132,7 +117,7 @@ class ResidualRenderer:
                 return opencl.build_program(self._ensure().context[0], self.program_source(debug),
                                             f"{self.desc.path}: real-time residual pass")
             program = packet_widths.build_narrowing(self.packet_width, build)
-            self._kernels[debug] = cl.Kernel(program, RESIDUAL_KERNEL)
+            self._kernels[debug] = cl.Kernel(program, self.integrator.kernel_name)
         return self._kernels[debug]
 
     @property
@@ -150,7 +135,7 @@ class ResidualRenderer:
         depend on the launch).  debug = "position" / "normal" (tests): the
         hit point / geometric normal, and the hit shape (-1 on a miss) in w."""
         import pyopencl as cl
-        check_sample_indices(pass_index, self.samples, self.desc.path)
+        self.integrator.check_passes(pass_index)
         kernel = self._kernel(debug)
         scene = self._ensure()
         context, queue_ = scene.context
@@ -158,9 +143,9 @@ class ResidualRenderer:
         if key not in self._out:
             self._out[key] = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, width * height * 16)
         out_buf = self._out[key]
-        args = (scene.device_scene.args + camera_args(camera, width, height, scene.arrays.origin)
-                + [np.uint32(self.seed), np.uint32(pass_index)]
-                + RESIDUAL_PARAMS.values(samples=self.samples, alpha=self.alpha) + [out_buf])
+        args = self.integrator.launch_args(scene.device_scene.args,
+                                           camera_args(camera, width, height, scene.arrays.origin),
+                                           {"seed": self.seed, "pass": pass_index}, out_buf)
         from ..runtime.opencl import packet_tile
         tile_x, tile_y = packet_tile(self.packet_width)
         start, stop = rows or (0, height)

@@ -22,10 +22,14 @@ not the report's --samples.
 from dataclasses import dataclass, field
 
 from ..integrators import registry
+from ..phong_lobe import has_phong
 
 
 @dataclass
-class Estimator:
+class PlannedEstimator:
+    """One render configuration the report compares: an estimator (a
+    registry entry's report variant, or an automatic curve) as renderer-key
+    overrides of the scene."""
     name: str
     overrides: dict
     description: str
@@ -41,11 +45,7 @@ class Plan:
     closed_form: bool = False       # the reference is exact (one pass, no jitter)
     problem: str = ""               # what every estimator estimates, in words
     common: dict = field(default_factory=dict)     # overrides applied to every render
-    automatic: list = field(default_factory=list)  # Estimators of kind "auto" and "adaptive"
-
-
-def _has_phong(desc):
-    return any(m.is_phong for m in desc.materials if not m.is_emitter)
+    automatic: list = field(default_factory=list)  # PlannedEstimators of kind "auto" and "adaptive"
 
 
 @dataclass
@@ -63,16 +63,16 @@ class _Context:
 
 def _estimator(entry, variant, context, keys, suffix=""):
     keys = dict(keys, **(variant.keys(context) if variant.keys else {}))
-    return Estimator(entry.name + variant.suffix + suffix,
-                     {"renderer." + k: v for k, v in keys.items()},
-                     variant.description.format(**vars(context), shadows=context.shadows))
+    return PlannedEstimator(entry.name + variant.suffix + suffix,
+                            {"renderer." + k: v for k, v in keys.items()},
+                            variant.description.format(**vars(context), shadows=context.shadows))
 
 
 def _polygonal_plan(desc, samples):
     r = desc.renderer
     shadowed = bool(r["traceShadows"]) or (r["method"] != "auto"
                                            and registry.lookup("polygonal", r["method"]).always_shadowed)
-    bonus = bool(r["bonus"]) and _has_phong(desc)
+    bonus = bool(r["bonus"]) and has_phong(desc)
     alpha = r["alpha"] if r["alpha"] != "auto" else 1.0
     common = {"renderer.type": "polygonal", "renderer.realtime": False, "renderer.test": False,
               "renderer.spp": 1, "renderer.bonus": bonus}
@@ -90,7 +90,7 @@ def _polygonal_plan(desc, samples):
                     skipped.append((name, "traces shadows, but this scene's image is unshadowed "
                                           "(renderer.traceShadows = false)"))
                 elif samples < variant.min_samples:
-                    skipped.append((name, variant.few_samples))
+                    skipped.append((name, variant.too_few_samples))
                 else:
                     keys = {"method": entry.name, entry.samples_key: samples, "lightSampling": sampling}
                     estimators.append(_estimator(entry, variant, _Context(samples, shadowed, alpha, sampling),
@@ -114,25 +114,25 @@ def _polygonal_plan(desc, samples):
         auto = dict(own, **{"renderer.method": "auto", "renderer.traceShadows": True,
                             "renderer.alpha": alpha})
         plan.automatic = [
-            Estimator("auto", auto, "method = auto: a timed pilot picks the estimator and light samples, "
-                                    "then that estimator's passes, shadow rays", "auto"),
-            Estimator("adaptive", dict(auto, **{"renderer.adaptive": True}),
-                      "adaptive sampling, renders to targets of relMSE, method = auto, shadow rays",
-                      "adaptive")]
+            PlannedEstimator("auto", auto, "method = auto: a timed pilot picks the estimator and light "
+                                           "samples, then that estimator's passes, shadow rays", "auto"),
+            PlannedEstimator("adaptive", dict(auto, **{"renderer.adaptive": True}),
+                             "adaptive sampling, renders to targets of relMSE, method = auto, shadow rays",
+                             "adaptive")]
         return plan
     skipped.append(("auto", "the image is unshadowed: method = auto renders the closed form, the reference"))
     if r["method"] in ("auto", exact.name):
         skipped.append(("adaptive", f"the scene's own estimator (method = {r['method']}) is the closed "
                                     "form, the reference"))
     else:
-        plan.automatic = [Estimator("adaptive", dict(own, **{"renderer.adaptive": True}),
-                                    f"adaptive sampling, renders to targets of relMSE, the scene's "
-                                    f"method = {r['method']}, unshadowed", "adaptive")]
+        plan.automatic = [PlannedEstimator("adaptive", dict(own, **{"renderer.adaptive": True}),
+                                           f"adaptive sampling, renders to targets of relMSE, the scene's "
+                                           f"method = {r['method']}, unshadowed", "adaptive")]
     return plan
 
 
 def _direct_plan(desc, samples):
-    glossy = _has_phong(desc)
+    glossy = has_phong(desc)
     common = {"renderer.type": "direct", "renderer.realtime": False, "renderer.test": False,
               "renderer.spp": 1}
     estimators = []
@@ -151,9 +151,9 @@ def _direct_plan(desc, samples):
     problem = "direct illumination (" + ("diffuse + Phong" if glossy else "diffuse") + ")"
     skipped.append(("auto", "method = auto picks among polygonal estimators; this scene is "
                             "renderer.type = direct"))
-    adaptive = Estimator("adaptive", {"renderer.spp": desc.renderer["spp"], "renderer.adaptive": True},
-                         f"adaptive sampling, renders to targets of relMSE, the scene's samplingStrategy "
-                         f"{desc.renderer['samplingStrategy']}", "adaptive")
+    adaptive = PlannedEstimator("adaptive", {"renderer.spp": desc.renderer["spp"], "renderer.adaptive": True},
+                                f"adaptive sampling, renders to targets of relMSE, the scene's samplingStrategy "
+                                f"{desc.renderer['samplingStrategy']}", "adaptive")
     return Plan("direct", estimators, skipped, reference, False, problem, common, [adaptive])
 
 
@@ -174,9 +174,9 @@ def plan_for(desc, samples=4, samplers=("sobol",)):
 
 
 def _with_samplers(estimators, samplers):
-    return [Estimator(e.name if i == 0 else f"{e.name}_{sampler}",
-                      dict(e.overrides, **{"renderer.sampler": sampler}),
-                      f"{e.description}, {sampler} sampler", e.kind)
+    return [PlannedEstimator(e.name if i == 0 else f"{e.name}_{sampler}",
+                             dict(e.overrides, **{"renderer.sampler": sampler}),
+                             f"{e.description}, {sampler} sampler", e.kind)
             for e in estimators for i, sampler in enumerate(samplers)]
 
 

@@ -10,7 +10,8 @@ passes, tiles, own, film.  From these lists the
 host generates kernel_args.h (SCENE_PARAMS / SCENE_ARGS, the Scene struct
 and make_scene, CAMERA_PARAMS / CAMERA_ARGS; common.h includes it) and
 converts each launch argument to its declared type (ParamList.values), so
-no type is guessed from a Python value.
+no type is guessed from a Python value; Integrator.launch_args lays a
+launch's arguments out in this order.
 """
 
 from dataclasses import dataclass
@@ -112,11 +113,16 @@ PASS = ParamList(Param("seed", "uint"), Param("pass", "uint"))
 OUTPUT = ParamList(Param("out", "__global float4*"))
 
 
+def run_params(passes=True):
+    """A render kernel's parameters between the camera's and its
+    integrator's own: with `passes`, a run of passes summed over listed
+    tiles (render_polygonal, render_direct), else one pass (render_residual)."""
+    return PASSES + TILES if passes else PASS
+
+
 def kernel_params(own, passes=True):
-    """Every parameter of a render kernel whose integrator's own are `own`:
-    with `passes`, a run of passes summed (render_polygonal, render_direct),
-    else one pass (render_residual)."""
-    return SCENE + CAMERA + (PASSES + TILES + own + SUMS if passes else PASS + own + OUTPUT)
+    """Every parameter of a render kernel whose integrator's own are `own`."""
+    return SCENE + CAMERA + run_params(passes) + own + (SUMS if passes else OUTPUT)
 
 
 def _macro(name, items):
