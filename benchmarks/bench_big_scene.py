@@ -19,7 +19,9 @@ the parse and of the build (everything the parse left included), per
 triangle.  The kernel's program cache stays as it is, so
 only the first run of a new machine compiles.
 
-    python benchmarks/bench_big_scene.py [--subdivisions 8] [--keep DIR]
+    python benchmarks/bench_big_scene.py [--subdivisions 8] [--spheres 1] [--keep DIR]
+
+(--subdivisions 9 --spheres 2: 10.5 M triangles.)
 """
 
 import argparse
@@ -51,15 +53,16 @@ def cpu_name():
     return "unknown CPU"
 
 
-def write_scene(folder, subdivisions):
-    """big.toml and big.obj in `folder`: a unit icosphere resting on the
-    floor y = 0 (20 x 20), a 2 x 2 light at y = 4 facing down.  Returns the
-    TOML's path and the triangle count."""
+def write_scene(folder, subdivisions, spheres=1):
+    """big.toml and big.obj in `folder`: `spheres` unit icospheres in a row
+    along x, resting on the floor y = 0 (20 x 20), a 2 x 2 light at y = 4
+    facing down.  Returns the TOML's path and the triangle count."""
     import trimesh
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
-    vertices = sphere.vertices + (0.0, 1.0, 0.0)
-    normals = sphere.vertex_normals
-    faces = sphere.faces + 1
+    shifts = 2.2 * (np.arange(spheres) - 0.5 * (spheres - 1))
+    vertices = np.concatenate([sphere.vertices + (x, 1.0, 0.0) for x in shifts])
+    normals = np.concatenate([sphere.vertex_normals] * spheres)
+    faces = np.concatenate([sphere.faces + 1 + i * len(sphere.vertices) for i in range(spheres)])
     lines = ["mtllib big.mtl\no sphere\nusemtl sphere\n",
              "v %.6f %.6f %.6f\n" * len(vertices) % tuple(vertices.ravel().tolist()),
              "vn %.6f %.6f %.6f\n" * len(normals) % tuple(normals.ravel().tolist()),
@@ -182,6 +185,7 @@ def run_child(toml, mode):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--subdivisions", type=int, default=8)
+    parser.add_argument("--spheres", type=int, default=1, help="icospheres in a row (default 1)")
     parser.add_argument("--keep", help="write the scene into this folder and keep it")
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -190,7 +194,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(args.keep or tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        toml, triangles = write_scene(folder, args.subdivisions)
+        toml, triangles = write_scene(folder, args.subdivisions, args.spheres)
         print(f"{triangles} triangles, OBJ {(folder / 'big.obj').stat().st_size / 1e6:.0f} MB; "
               f"{cpu_name()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
         print(f"{'run':10s} {'parse s':>8s} {'build s':>8s} {'device s':>9s} {'1st pass s':>10s} {'total s':>8s}")

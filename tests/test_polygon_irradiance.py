@@ -97,7 +97,7 @@ def test_parallel_closed_form(name):
     values = kernel_form_factors(quad, [point] * 2, [up] * 2)
     # Near the light's plane the edge terms cancel: float32 bounds the
     # absolute error of F by about eps * sum |Theta_e| / (2 pi) per triangle
-    # (README, "Numerical stability"), whatever the relative error.
+    # (docs/stability.md), whatever the relative error.
     bound = 1e-4 * reference + 2 * 3 * np.finfo(np.float32).eps * 0.5
     assert abs(values.sum() - reference) <= bound
 

@@ -17,7 +17,6 @@ from .errors import ClrenderError
 from .integrators import make_integrator
 from .runtime import opencl, packet_widths
 from .runtime.device_scene import DeviceScene, HostArrays
-from .runtime.kernel_args import PASSES, TILES
 
 
 # Attributes of a scene description that name it rather than render it,
@@ -283,9 +282,9 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
     width, height = scene.width, scene.height
     sums_buf = scene.output_buffer()
     tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
-    args = (scene.device_scene.args + camera_args(scene.desc.camera, width, height, scene.arrays.origin)
-            + PASSES.values(seed=seed, first_pass=first, passes=count) + TILES.values(tiles=tiles_buf)
-            + scene.integrator.extra_args() + [sums_buf])
+    args = scene.integrator.launch_args(
+        scene.device_scene.args, camera_args(scene.desc.camera, width, height, scene.arrays.origin),
+        {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf)
     done = 0
     while done < len(tiles):
         # The speed measured on earlier launches of this scene sizes the

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ClrenderError
 from ..io.png import write_png8
-from .ltc import glossy_analytic
+from ..phong_lobe import glossy_analytic
 from .raster import SURFACE_ALPHA, Raster, RasterScene, glossy_raster_available, wants_glossy
 from .residual import BandRows, FramePacer, ResidualAccumulator, ResidualRenderer, ResidualWorker
 

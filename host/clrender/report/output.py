@@ -246,7 +246,7 @@ def plot_styles(report):
 
 
 def kind_of(entry):
-    """ "fixed", "auto" or "adaptive" (estimators.Estimator.kind)."""
+    """ "fixed", "auto" or "adaptive" (estimators.PlannedEstimator.kind)."""
     return entry.get("kind", "fixed")
 
 

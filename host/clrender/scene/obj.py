@@ -268,17 +268,20 @@ def _line_kinds(buf, starts, lengths):
     return kinds
 
 
-def _lines_of(data, chosen, starts, lengths, tag_bytes):
-    """The `chosen` lines as one writable byte array with their tags blanked,
-    and each line's offset in it.  Lines of a kind come in runs (an object's
-    vertices, then its faces), so the copy is one slice per run."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], chosen.view(np.int8), [0]))))
-    last = edges[1::2] - 1
-    text = bytearray(b"".join(data[a:b] for a, b in zip(starts[edges[0::2]].tolist(),
+def _lines_of(data, lines, starts, lengths, tag_bytes):
+    """The lines numbered `lines` (ascending) as one writable byte array with
+    their tags blanked, and each line's offset in it.  Lines of a kind come
+    in runs (an object's vertices, then its faces), so the copy is one slice per run."""
+    if len(lines) == 0:
+        return np.zeros(0, np.uint8), np.zeros(0, np.int64)
+    breaks = np.flatnonzero(np.diff(lines) != 1) + 1
+    first = lines[np.concatenate(([0], breaks))]
+    last = lines[np.concatenate((breaks - 1, [len(lines) - 1]))]
+    text = bytearray(b"".join(data[a:b] for a, b in zip(starts[first].tolist(),
                                                         (starts[last] + lengths[last] + 1).tolist())))
     if b"#" in text:
         raise NotBulk                   # a comment after the numbers
-    sizes = lengths[chosen] + 1
+    sizes = lengths[lines] + 1
     offsets = np.cumsum(sizes) - sizes
     text = np.frombuffer(text, np.uint8)
     for k in range(tag_bytes):
@@ -329,17 +332,27 @@ def _xyz(text, offsets):
     return values
 
 
-def _resolved(raw, count):
-    """0-based indices of OBJ indices (1-based, or negative from `count`)."""
-    index = np.where(raw < 0, raw + count, raw - 1)
-    if not ((index >= 0) & (index < count)).all():
+def _resolved(raw, before):
+    """0-based indices of OBJ indices (1-based, or negative from `before`,
+    the count defined before each index's line: a scalar where all are alike)."""
+    if len(raw) == 0:
+        return raw
+    index = raw - 1 if raw.min() > 0 else np.where(raw < 0, raw + before, raw - 1)
+    if index.min() < 0 or np.any(index >= before):
         raise NotBulk
     return index
 
 
+def _per_corner(per_line, counts):
+    """A per-line count for each corner; one scalar where all lines have the
+    same (the usual file: every `v` and `vn` before the faces), as the counts
+    never fall from line to line."""
+    return per_line[0] if per_line[0] == per_line[-1] else np.repeat(per_line, counts)
+
+
 def _faces(text, offsets, positions_before, normals_before):
-    """Corner counts (F,) and (C, 2) corner (position, normal) indices of `f`
-    lines, normal -1 for none; `*_before` are the counts defined before each line.
+    """Corner counts (F,) and (C, 2) int32 corner (position, normal) indices of
+    `f` lines, normal -1 for none; `*_before` are the counts defined before each line.
 
     A corner is parts between slashes ("v", "v/vt", "v//vn", "v/vt/vn"), of
     which the per-line reader takes part 0 and part 2: a part's number is the
@@ -355,23 +368,24 @@ def _faces(text, offsets, positions_before, normals_before):
     blank |= slash
     part_start = np.flatnonzero(_token_starts(blank))
     first = corner_start[part_start]
-    # A later part follows one slash or two ("//": part 2); three or more are rare.
+    # A later part follows one slash or two ("//"); three or more are rare.
     two = slash[part_start - 2] & ~first
     if (two & slash[part_start - 3]).any():
         raise NotBulk
-    steps = np.where(first, 0, 1 + two)
-    total = np.cumsum(steps)
-    part = total - total[np.maximum.accumulate(np.where(first, np.arange(len(first)), 0))]
+    # Part 2: after "//" right after part 0, or after "/" right after part 1.
+    after_first = np.concatenate(([True], first[:-1]))
+    after_second = np.concatenate(([True, True], first[:-2])) & np.concatenate(([False], ~first[:-1] & ~two[:-1]))
+    has_normal = ~first & np.where(two, after_first, ~after_first & after_second)
     text[slash] = _SPACE
     numbers = _numbers(text, np.int64)
     if len(numbers) != len(part_start):
         raise NotBulk
-    positions_before = np.repeat(positions_before, counts)
-    index = np.full((len(positions_before), 2), -1, np.int64)
-    index[:, 0] = _resolved(numbers[first], positions_before)
-    has_normal = part == 2
+    index = np.full((int(counts.sum()), 2), -1, np.int32)
+    index[:, 0] = _resolved(numbers[first], _per_corner(positions_before, counts))
     corner = (np.cumsum(first) - 1)[has_normal]
-    index[corner, 1] = _resolved(numbers[has_normal], np.repeat(normals_before, counts)[corner])
+    normals_before = _per_corner(normals_before, counts)
+    index[corner, 1] = _resolved(numbers[has_normal], normals_before if np.isscalar(normals_before)
+                                 else normals_before[corner])
     return counts, index
 
 
@@ -386,22 +400,20 @@ def _fan(counts):
 
 def _face_chunk(data, lines, starts, lengths, positions_before, normals_before):
     """Corner counts and (T, 3, 2) int32 fan-triangle corners of some face lines."""
-    chosen = np.zeros(len(starts), bool)
-    chosen[lines] = True
-    counts, corners = _faces(*_lines_of(data, chosen, starts, lengths, 1), positions_before, normals_before)
-    return counts, corners[_fan(counts)].astype(np.int32)
+    counts, corners = _faces(*_lines_of(data, lines, starts, lengths, 1), positions_before, normals_before)
+    return counts, corners.reshape(-1, 3, 2) if (counts == 3).all() else corners[_fan(counts)]
 
 
-def _xyz_of(data, chosen, starts, lengths, tag_bytes):
-    return _xyz(*_lines_of(data, chosen, starts, lengths, tag_bytes))
+def _xyz_of(data, lines, starts, lengths, tag_bytes):
+    return _xyz(*_lines_of(data, lines, starts, lengths, tag_bytes))
 
 
 def _read_numbers(pool, data, kinds, starts, lengths):
     """Positions, normals, the fan triangles' corners and each face's first
     triangle; chunks of lines go to the threads of `pool` (numpy's text
     reader and array operations run without the GIL: 1.6x on 2 cores)."""
-    pos = pool.submit(_xyz_of, data, kinds == _VERTEX, starts, lengths, 1)
-    nrm = pool.submit(_xyz_of, data, kinds == _NORMAL, starts, lengths, 2)
+    pos = pool.submit(_xyz_of, data, np.flatnonzero(kinds == _VERTEX), starts, lengths, 1)
+    nrm = pool.submit(_xyz_of, data, np.flatnonzero(kinds == _NORMAL), starts, lengths, 2)
     face_lines = np.flatnonzero(kinds == _FACE)
     positions_before = np.cumsum(kinds == _VERTEX)[face_lines]
     normals_before = np.cumsum(kinds == _NORMAL)[face_lines]
