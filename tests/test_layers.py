@@ -30,3 +30,12 @@ def test_the_registry_loads_no_integrator():
 def test_the_ltc_table_loads_nothing_above_it():
     loaded = _loaded_after("from clrender import phong_lobe\nassert len(phong_lobe.ltc_row(10.0)) > 1")
     assert _above(loaded) == []
+
+
+def test_a_module_of_the_package_loads_no_renderer():
+    """Importing one module does not load the API (rendering, the BVH,
+    OpenCL), which `clrender.render` and the others load on first use."""
+    loaded = _loaded_after("import clrender.integrators.registry")
+    assert not {"clrender.api", "clrender.rendering", "clrender.runtime.opencl"} & set(loaded)
+    loaded = _loaded_after("import clrender\nassert callable(clrender.render)")
+    assert "clrender.api" in loaded
