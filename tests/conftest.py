@@ -50,3 +50,23 @@ def gl():
         pytest.skip(str(exc))
     yield ctx
     ctx.release()
+
+
+def counted(monkeypatch, owner, name):
+    """Replace owner.name by a wrapper that counts its calls; returns the
+    count, a one-item list that grows as calls are made."""
+    count = [0]
+    original = getattr(owner, name)
+
+    def counting(*args, **kwargs):
+        count[0] += 1
+        return original(*args, **kwargs)
+    monkeypatch.setattr(owner, name, counting)
+    return count
+
+
+def fresh_scene_cache(monkeypatch, tmp_path):
+    """A cache folder of the test's own, with the scene caches on."""
+    from clrender.user_cache import SCENE_CACHE_ENV
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv(SCENE_CACHE_ENV, raising=False)

@@ -9,6 +9,7 @@ import pytest
 from clrender.scene import obj, obj_cache
 from clrender.user_cache import SCENE_CACHE_ENV
 
+from conftest import counted, fresh_scene_cache
 from test_obj_parser import HEADER, MTL, assert_same, write
 
 TEXT = HEADER + "o a\nusemtl red\nf 1 2 3 4\no b\nusemtl lamp\nf 1//1 2//1 3//2\nf -1 -2 -3\n"
@@ -17,17 +18,9 @@ TEXT = HEADER + "o a\nusemtl red\nf 1 2 3 4\no b\nusemtl lamp\nf 1//1 2//1 3//2\
 @pytest.fixture
 def parses(tmp_path, monkeypatch):
     """The number of bulk parses so far, in a fresh cache folder."""
-    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv(SCENE_CACHE_ENV, raising=False)
+    fresh_scene_cache(monkeypatch, tmp_path)
     monkeypatch.setattr(obj_cache, "MIN_BYTES", 0)
-    count = [0]
-    parse = obj.bulk_tables
-
-    def counting(*args):
-        count[0] += 1
-        return parse(*args)
-    monkeypatch.setattr(obj, "bulk_tables", counting)
-    return count
+    return counted(monkeypatch, obj, "bulk_tables")
 
 
 def cache_files(tmp_path):

@@ -14,7 +14,7 @@ from clrender.runtime import device_scene
 from clrender.runtime.device_scene import HostArrays
 from clrender.scene.loader import load_description
 
-from conftest import SCENES
+from conftest import SCENES, counted, fresh_scene_cache
 
 SCENE = SCENES / "mis" / "mis.toml"
 
@@ -22,17 +22,9 @@ SCENE = SCENES / "mis" / "mis.toml"
 @pytest.fixture
 def builds(tmp_path, monkeypatch):
     """The number of BVH builds so far, in a fresh cache folder."""
-    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv(SCENE_CACHE_ENV, raising=False)
+    fresh_scene_cache(monkeypatch, tmp_path)
     monkeypatch.setattr(scene_cache, "MIN_TRIANGLES", 0)
-    count = [0]
-    build = device_scene.build_bvh
-
-    def counting_build(*args, **kwargs):
-        count[0] += 1
-        return build(*args, **kwargs)
-    monkeypatch.setattr(device_scene, "build_bvh", counting_build)
-    return count
+    return counted(monkeypatch, device_scene, "build_bvh")
 
 
 def arrays_of(arrays):
