@@ -67,7 +67,7 @@ def damaged(data):
     """Ways a file can differ from what was written: cut short anywhere, a
     byte more, one byte changed in the prefix, the header, the padding or an array."""
     prefix = cache_file.PREFIX_BYTES
-    header_end = prefix + int(np.frombuffer(data[prefix - 8:prefix], dtype="<i8")[0])
+    header_end = prefix + int(np.frombuffer(data[prefix - 8:prefix], dtype="<u8")[0])
     yield "empty", b""
     yield "in the prefix", data[:prefix // 2]
     yield "short by a byte", data[:-1]
