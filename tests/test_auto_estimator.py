@@ -1,15 +1,22 @@
 """method = "auto" (auto_estimator.py): it picks the estimator whose
 efficiency, measured independently here on whole-film renders of fixed
 passes, is the best (within the pilot's noise), on two scenes whose best
-estimators differ; and its image is that estimator's own."""
+estimators differ; and its image is that estimator's own.  The pilot
+cache: a second render of a scene runs no pilot and renders the same
+image; a changed scene, a larger budget, a damaged file or a seed whose
+sequences the cached pilot drew pilot again; CLRENDER_SCENE_CACHE=0
+neither reads nor writes.  Every test has its own user cache folder."""
 
 import time
 
 import numpy as np
+import pytest
 
 import clrender
-from clrender import api, auto_estimator
+from clrender import adaptive, api, auto_estimator
+from clrender.io import cache_file
 from clrender.report.metrics import RELMSE_EPSILON
+from clrender.user_cache import SCENE_CACHE_ENV
 
 from conftest import SCENES, TWINS
 from test_conventions import scene_toml
@@ -19,6 +26,15 @@ SMALL = {"film.width": 96, "film.height": 64, "renderer.traceShadows": True, "re
 # Within this factor of the best measured efficiency counts as the best: the
 # pilot measures milliseconds on a few blocks.
 TIE = 0.7
+STAR = SCENES / "star" / "star.toml"
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    """The user cache in this test's folder, the pilot cache on."""
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv(SCENE_CACHE_ENV, "1")
+    return tmp_path / "cache" / auto_estimator.CACHE_KIND
 
 
 def dome_scene(tmp_path):
@@ -113,3 +129,119 @@ def test_without_shadows_auto_is_the_closed_form():
                                                                   "renderer.method": "auto"})
     best, trials, _ = auto_estimator.choose(scene, seed=1, budget_passes=4)
     assert best.overrides == {"renderer.method": "analytic"} and trials == []
+
+
+def counting_measure(monkeypatch):
+    """auto_estimator.measure, its calls counted in the returned list's length."""
+    calls, real = [], auto_estimator.measure
+
+    def measure(scene, seed, active):
+        calls.append(scene.desc.renderer["method"])
+        return real(scene, seed, active)
+    monkeypatch.setattr(auto_estimator, "measure", measure)
+    return calls
+
+
+def test_a_second_auto_render_runs_no_pilot_and_renders_the_same_image(own_cache, monkeypatch):
+    calls = counting_measure(monkeypatch)
+    image, _, record = api.render_recorded(clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"}), seed=2)
+    piloted = len(calls)
+    assert piloted >= 6 and len(list(own_cache.glob("*.pilot"))) == 1
+    # Another Scene of the same file, as a second `clrender render` loads it.
+    again, _, second = api.render_recorded(clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"}), seed=2)
+    assert len(calls) == piloted
+    np.testing.assert_array_equal(again, image)
+    assert second.passes == record.passes and second.estimator == record.estimator
+    assert [(t.overrides, t.relmse, t.seconds) for t in second.trials] == \
+        [(t.overrides, t.relmse, t.seconds) for t in record.trials]
+    assert all(t.cached for t in second.trials) and not any(t.cached for t in record.trials)
+    assert "pilot cache" in auto_estimator.describe(second.trials)[0]
+    # Another seed reuses the pilot too: its choice came from samples that are not that render's.
+    api.render_recorded(clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"}), seed=3)
+    assert len(calls) == piloted
+
+
+def test_a_changed_scene_or_a_larger_budget_pilots_again(own_cache, monkeypatch):
+    calls = counting_measure(monkeypatch)
+    scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"})
+    auto_estimator.choose(scene, 1, 16)
+    piloted = len(calls)
+    for changed in ({"camera.fov": 35.0}, {"renderer.lightSampling": "solidAngle"}):
+        auto_estimator.choose(clrender.load_scene(STAR, {**SMALL, **changed, "renderer.method": "auto"}), 1, 16)
+        assert len(calls) > piloted, changed
+        piloted = len(calls)
+    # Other kernel sources: other candidate programs.
+    sources = auto_estimator.kernel_sources_digest
+    monkeypatch.setattr(auto_estimator, "kernel_sources_digest", lambda: "edited kernels")
+    auto_estimator.choose(scene, 1, 16)
+    assert len(calls) > piloted
+    monkeypatch.setattr(auto_estimator, "kernel_sources_digest", sources)
+    piloted = len(calls)
+    # A budget that measures the same cells (the minimum) reuses the pilot;
+    # one that would measure more cells pilots again, and so does one below
+    # SMALL_BUDGET_PASSES (fewer candidates).
+    auto_estimator.choose(scene, 1, 32)
+    assert len(calls) == piloted
+    auto_estimator.choose(scene, 1, 100_000)
+    assert len(calls) > piloted
+    piloted = len(calls)
+    auto_estimator.choose(scene, 1, auto_estimator.SMALL_BUDGET_PASSES - 1)
+    assert len(calls) > piloted
+
+
+def test_a_seed_of_the_cached_pilots_sequences_pilots_again(monkeypatch):
+    calls = counting_measure(monkeypatch)
+    scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"})
+    auto_estimator.choose(scene, 1, 16)
+    piloted = len(calls)
+    auto_estimator.choose(scene, 1, 16)
+    assert len(calls) == piloted
+    # A render of this seed draws the sequences that chose its estimator.
+    auto_estimator.choose(scene, adaptive.half_seeds(1 ^ 0x5EED)[1], 16)
+    assert len(calls) > piloted
+
+
+def pilot_file(scene, budget_passes):
+    """(the path, the key) of the pilot cache file of `scene` at `budget_passes`."""
+    base = auto_estimator.tinyrender_estimator(scene)
+    options = auto_estimator.pilot_options(auto_estimator.candidates(scene), base, budget_passes)
+    key = auto_estimator.pilot_key([scene.with_overrides(o) for o in options], options, base)
+    return auto_estimator.cache_path(key), key
+
+
+def test_a_damaged_cache_file_is_ignored_and_rewritten(own_cache, monkeypatch):
+    calls = counting_measure(monkeypatch)
+    scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"})
+    auto_estimator.choose(scene, 1, 16)
+    path, key = pilot_file(scene, 16)
+    assert list(own_cache.glob("*.pilot")) == [path]
+    good = path.read_bytes()
+    middle = len(good) // 2
+    for damaged in (good[:-1], good[:middle] + bytes([good[middle] ^ 1]) + good[middle + 1:], b"",
+                    b"not a cache file"):
+        path.write_bytes(damaged)
+        piloted = len(calls)
+        _, trials, _ = auto_estimator.choose(scene, 1, 16)
+        assert len(calls) > piloted and not any(t.cached for t in trials)
+        assert cache_file.read(path, key) is not None          # written again, whole
+    # The rewritten file serves the next render.
+    piloted = len(calls)
+    _, trials, _ = auto_estimator.choose(scene, 1, 16)
+    assert len(calls) == piloted and all(t.cached for t in trials)
+
+
+def test_the_off_switch_neither_reads_nor_writes(own_cache, monkeypatch):
+    calls = counting_measure(monkeypatch)
+    scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto"})
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
+    auto_estimator.choose(scene, 1, 16)
+    assert calls and not own_cache.exists()
+    monkeypatch.setenv(SCENE_CACHE_ENV, "1")
+    auto_estimator.choose(scene, 1, 16)
+    (path,) = own_cache.glob("*.pilot")
+    written = path.read_bytes()
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
+    piloted = len(calls)
+    best, trials, _ = auto_estimator.choose(scene, 1, 16)
+    assert len(calls) > piloted and not any(t.cached for t in trials)
+    assert path.read_bytes() == written

@@ -1,40 +1,102 @@
 """`renderer.method = "auto"`: the polygonal estimator and light-sample
 count of best measured efficiency on this scene and this device.
 
-A pilot renders each candidate (`candidates`) on the same few pixel blocks,
-PILOT_PASSES passes of each of two independent seeds (`measure`), and
-measures its efficiency, 1 / (relMSE x seconds) of one such sequence.  The
-render then uses the best candidate; the pilot's samples are discarded (its seeds are not the
-render's), so the image is that estimator's, unbiased.  Without shadows the
-closed form is exact and no pilot runs.  The pilot's blocks are about 5 %
-of the budget, spread evenly over the film (at least MIN_PILOT_BLOCKS).
+A pilot renders each candidate (`pilot_options`) on the same few pixel
+cells, PILOT_PASSES passes of each of two independent seeds (`measure`),
+and measures its efficiency, 1 / (relMSE x seconds) of one such sequence.
+The render then uses the best candidate; the pilot's samples are discarded
+(its seeds are not the render's), so the image is that estimator's,
+unbiased.  Without shadows the closed form is exact and no pilot runs.
 The budget of a render of `spp` passes is the time that `spp` passes of
 TinyRender's own estimator (area sampling, the scene's emitterSamples)
 take, measured by the same pilot; the chosen estimator renders as many of
 its passes as fit in that time.
+
+The pilot's size.  It samples CELL x CELL pixel cells spread evenly over
+the film (`pilot_cells`: a low-discrepancy set, so that a few cells still
+cover its regions): first MIN_PILOT_CELLS of them; where the budget is
+large enough that PILOT_SHARE of its time buys at least STAGE_GAIN times
+as many cells at the candidates' measured costs (`wanted_cells`), a second
+stage samples the further cells and adds them in (the same seeds, so the
+result is that of one pilot on all of them).  Below SMALL_BUDGET_PASSES
+the pilot leaves out the candidates of fewer light samples (TinyRender's
+estimator, whose seconds price the budget, stays).  At small budgets the
+minimum and the launches' and builds' fixed costs keep the pilot above
+PILOT_SHARE (docs/sampling.md has the numbers); the cache below spares it
+on every later render.
+
+The pilot cache.  A pilot's trials are kept in the user cache (folder
+"auto", user_cache.py) as an io/cache_file.py file, so a second `auto`
+render of the same scene on the same device runs no pilot and, with the
+same seed, renders the same image bit for bit (same choice, same passes).
+The file is named by, and holds, a digest of everything the measured
+efficiencies depend on (`pilot_key`): the scene's content digest
+(description and settings, geometry, program: rendering.Scene.content_digest,
+of the scene under TinyRender's estimator, as the auto scene has no
+program), every candidate's overrides, kernel entry file, feature defines
+and packet width, the kernel sources (cl_kernels/ and the generated
+headers, of which the candidates' programs are made), the OpenCL device
+(name, platform, platform and driver versions, compute units), clrender's
+version, PILOT_PASSES, PILOT_VERSION, and the first stage's cells (the
+film's cell grid and MIN_PILOT_CELLS).
+The budget is not in the key: one pass's efficiency does not depend on how
+many passes the render takes, only on the cells it was measured on.  The
+file records how many cells were measured and the first stage's cost ratio,
+from which a render works out the cells its own budget would measure
+(exactly as a pilot would); it reuses the trials where they were measured
+on at least as many, and pilots again otherwise.  So a budget at most that
+of the cached pilot (every budget at the minimum shares one file) runs no
+pilot, and a larger one measures what it would have measured.  (The
+scene's spp is in the content digest: another spp setting is another key.)
+Nor is the seed: the cached choice was made from another seed's pilot
+samples, still not the render's (where the render's sample sequences
+would be that pilot's, it pilots again).  A file that is damaged or of
+another key is ignored and written again; CLRENDER_SCENE_CACHE=0 (`render
+--no-cache`) neither reads nor writes one.
 """
 
 from dataclasses import dataclass
+import hashlib
+import json
 import math
 import time
 
 import numpy as np
 
-from . import adaptive
+from . import adaptive, user_cache
+from .errors import ClrenderError
 from .integrators import registry
+from .io import cache_file
 from .report.metrics import RELMSE_EPSILON
 
 PILOT_PASSES = 8                 # per sequence
 PILOT_SHARE = 0.05
-MIN_PILOT_BLOCKS = 64
+# The pilot samples CELL x CELL pixel cells: whole packet tiles at every
+# packet width (a tile is at most 4 x 4, opencl.packet_tile), so the cells
+# do not change where a build narrows the width.
+CELL = 4
+MIN_PILOT_CELLS = 128
+# A second stage runs where the budget's share buys this many times the
+# first stage's cells: fewer would not pay for its launches.
+STAGE_GAIN = 1.5
 SAMPLE_COUNTS = (1, 4)
+# Below this budget (TinyRender passes) only the candidates of the most
+# light samples are piloted, beside TinyRender's own estimator: on the
+# scenes measured (docs/sampling.md) 4 light samples were about twice as
+# efficient as 1 for every method.
+SMALL_BUDGET_PASSES = 16
+# Raise whenever `measure` or the pilot would measure otherwise from the
+# same scene: cache files of other versions are then never read.
+PILOT_VERSION = 1
+CACHE_KIND = "auto"
 
 
 @dataclass
 class Trial:
     overrides: dict
     relmse: float                # of a sequence of PILOT_PASSES passes
-    seconds: float               # of those passes on the pilot's blocks (CPU)
+    seconds: float               # of those passes on the pilot's cells (CPU)
+    cached: bool = False         # read from the pilot cache: measured by an earlier render
 
     @property
     def efficiency(self):
@@ -71,47 +133,234 @@ def tinyrender_estimator(scene):
             "renderer.alpha": 1.0}
 
 
-def pilot_blocks(block_count, budget_passes, trials):
-    """Evenly spread blocks, their pilot passes about PILOT_SHARE of `budget_passes` of the film."""
-    share = PILOT_SHARE * budget_passes / (trials * 2 * PILOT_PASSES)
-    count = min(block_count, max(MIN_PILOT_BLOCKS, math.ceil(share * block_count)))
-    chosen = np.zeros(block_count, dtype=bool)
-    chosen[np.linspace(0, block_count - 1, count).round().astype(np.int64)] = True
+def _is_base(overrides, base):
+    return (overrides.get("renderer.method") == "area"
+            and overrides.get("renderer.emitterSamples") == base["renderer.emitterSamples"])
+
+
+def _samples(overrides):
+    return next((v for k, v in overrides.items() if k.endswith("Samples")), 1)
+
+
+def pilot_options(options, base, budget_passes):
+    """The candidates the pilot measures: `options` with `base`
+    (TinyRender's estimator) among them; below SMALL_BUDGET_PASSES only
+    those of the most light samples, and `base`."""
+    if not any(_is_base(o, base) for o in options):
+        options = options + [base]
+    if budget_passes < SMALL_BUDGET_PASSES:
+        most = max(_samples(o) for o in options)
+        options = [o for o in options if _samples(o) == most or _is_base(o, base)]
+    return options
+
+
+def cell_grid(scene):
+    """(cells across, cells down) of the film."""
+    return -(-scene.width // CELL), -(-scene.height // CELL)
+
+
+def pilot_cells(grid, count):
+    """The mask (row-major over `grid`) of the cells of the first `count`
+    points of the R2 low-discrepancy sequence, (0.5 + i / g, 0.5 + i / g^2)
+    mod 1 with g the plastic number: spread evenly in both directions, so
+    that even a few cover the film's regions rather than a row or a column
+    of it, and those of a smaller count are among those of a larger (a
+    second stage adds cells).  Points that fall in one cell count once."""
+    across, down = grid
+    chosen = np.zeros(across * down, dtype=bool)
+    if count >= across * down:
+        chosen[:] = True
+        return chosen
+    g = 1.32471795724474602596
+    i = np.arange(count)
+    x = np.floor(((0.5 + i / g) % 1.0) * across).astype(np.int64)
+    y = np.floor(((0.5 + i / (g * g)) % 1.0) * down).astype(np.int64)
+    chosen[y * across + x] = True
     return chosen
+
+
+def cell_pixels(scene, active):
+    """The film pixels in the cells where `active` is true."""
+    across, down = cell_grid(scene)
+    cy, cx = np.divmod(np.flatnonzero(active), across)
+    return int((np.minimum(CELL, scene.width - CELL * cx) * np.minimum(CELL, scene.height - CELL * cy)).sum())
+
+
+def wanted_cells(grid, budget_passes, cost_ratio):
+    """The R2 points (pilot_cells) a pilot measures for `budget_passes`:
+    PILOT_SHARE of the budget's time over the candidates' 2 x PILOT_PASSES
+    passes, `cost_ratio` the seconds of TinyRender's estimator over the
+    sum of every candidate's on the same cells; MIN_PILOT_CELLS where that
+    is less than STAGE_GAIN times as many."""
+    total = grid[0] * grid[1]
+    count = min(total, math.ceil(PILOT_SHARE * budget_passes * total * cost_ratio / (2 * PILOT_PASSES)))
+    return count if count >= STAGE_GAIN * MIN_PILOT_CELLS else MIN_PILOT_CELLS
+
+
+def pilot_tiles(scene, active):
+    """The packet tiles (Scene.film_tiles indices, row order) of the cells
+    where `active` (pilot_cells) is true, at the scene's packet width."""
+    tile_x, tile_y = scene.packet_tile
+    if CELL % tile_x or CELL % tile_y:
+        raise AssertionError(f"packet tile {tile_x}x{tile_y} does not divide the {CELL}-pixel cell")
+    tiles = scene.film_tiles()
+    ty, tx = np.divmod(tiles.astype(np.int64), scene.tiles_across)
+    return tiles[active[(ty * tile_y // CELL) * cell_grid(scene)[0] + tx * tile_x // CELL]]
 
 
 def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
-    sequence, as the render draws them) on the blocks where `active` is
+    sequence, as the render draws them) on the cells where `active` is
     true, and their seconds.  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
-    than 1 / n included.  The seconds are the passes' own: twice the
-    difference between a launch of PILOT_PASSES passes and one of half as
-    many (the kernel loops over the passes, so the launch, the read-back
-    and the host's work cancel; on a small pilot they are most of a
-    launch), in the process's CPU seconds (PoCL's threads are this
-    process's), which another job on the machine inflates less than wall time."""
+    than 1 / n included.  The seconds are the passes' own: the faster of
+    the two launches less the faster of two launches of one tile and one
+    pass (the launch, the read-back and the host's work, most of a launch
+    on a small pilot; the kernel loops over the passes), in the process's CPU seconds
+    (PoCL's threads are this process's), which another job on the machine
+    inflates less than wall time."""
     from .rendering import render_tiles
     # The build (which may narrow the packet width, and so the tiles), and
     # PoCL's code generation at a kernel's first launches, are not the
     # estimator's cost.
     scene.kernel()
-    tiles = adaptive.Blocks(scene).tiles_of(active)
-    render_tiles(scene, seed, 0, 1, tiles[:1])
+    tiles = pilot_tiles(scene, active)
     inside = scene.tile_pixels(tiles) >= 0
 
-    def timed(sequence_seed, passes):
+    def timed(sequence_seed, passes, which):
         start = time.process_time()
-        sums = render_tiles(scene, sequence_seed, 0, passes, tiles)
+        sums = render_tiles(scene, sequence_seed, 0, passes, which)
         return sums, time.process_time() - start
-    (a, whole_a), (b, whole_b) = (timed(s, PILOT_PASSES) for s in adaptive.half_seeds(seed))
-    half = min(timed(seed, PILOT_PASSES // 2)[1] for _ in range(2))
+
+    def fixed_cost():
+        # A tile's launch is most overhead: the speed it measures would
+        # slice the next launch of every tile into several.
+        speed = scene.seconds_per_tile
+        seconds = timed(seed, 1, tiles[:1])[1]
+        scene.seconds_per_tile = speed
+        return seconds
+    first = fixed_cost()
+    (a, whole_a), (b, whole_b) = (timed(s, PILOT_PASSES, tiles) for s in adaptive.half_seeds(seed))
     whole = min(whole_a, whole_b)
+    # The least of two: one that another job delayed, or the first one's
+    # code generation, would take a candidate's passes for free.
+    fixed = min(first, fixed_cost())
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     relmse = ((a - b) ** 2 / 2.0 / (mean * mean + RELMSE_EPSILON)).mean()
     # Noise can leave the difference at or below 0 where passes are nearly free.
-    return float(relmse), max(2.0 * (whole - half), 0.05 * whole)
+    return float(relmse), max(whole - fixed, 0.05 * whole)
+
+
+def cost_ratio(trials, base):
+    """TinyRender's estimator's seconds over the sum of every trial's."""
+    base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
+    return base_seconds / max(sum(t.seconds for t in trials), 1e-12)
+
+
+def pilot(options, scenes, base, seed, budget_passes):
+    """(every Trial in the order of `options`, the R2 points measured, the
+    first stage's cost ratio): the pilot of the module docstring."""
+    grid = cell_grid(scenes[0])
+    first = pilot_cells(grid, MIN_PILOT_CELLS)
+    trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
+    ratio = cost_ratio(trials, base)
+    count = wanted_cells(grid, budget_passes, ratio)
+    if count > MIN_PILOT_CELLS:
+        more = pilot_cells(grid, count) & ~first
+        if more.any():
+            n1, n2 = cell_pixels(scenes[0], first), cell_pixels(scenes[0], more)
+            # Its cells' sequences are those a one-stage pilot on all of them
+            # would draw: relMSE is a mean over pixels, seconds add up.
+            combined = []
+            for o, s, t in zip(options, scenes, trials):
+                relmse, seconds = measure(s, seed, more)
+                combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds))
+            trials = combined
+    return trials, count, ratio
+
+
+def kernel_sources_digest():
+    """A digest of every kernel source file and generated header: the
+    candidates' programs are assembled from them (runtime/includes.py)."""
+    from .resources import source_dir
+    from .runtime import includes
+    h = hashlib.sha256()
+    root = source_dir("cl_kernels")
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        data = path.read_bytes()
+        h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode())
+        h.update(data)
+    for name, source in sorted(includes._generated().items()):
+        text = source("opencl").encode()
+        h.update(f"{name}:{len(text)}:".encode())
+        h.update(text)
+    return h.hexdigest()
+
+
+def pilot_key(scenes, options, base):
+    """The 32-byte cache key of a pilot of `options` (their `scenes`): the
+    module docstring's list."""
+    from . import __version__
+    device = scenes[0].context[0].devices[0]
+    base_scene = next(s for s, o in zip(scenes, options) if _is_base(o, base))
+    parts = {
+        "pilot": [PILOT_VERSION, PILOT_PASSES, __version__],
+        "scene": base_scene.content_digest(),
+        "kernels": kernel_sources_digest(),
+        "device": [device.name, device.platform.name, device.platform.version, device.driver_version,
+                   device.max_compute_units],
+        "candidates": [[sorted(o.items()), s.integrator.entry_file(), sorted(s.integrator.defines().items()),
+                        s.packet_width] for o, s in zip(options, scenes)],
+        "cells": [CELL, cell_grid(scenes[0]), MIN_PILOT_CELLS],
+    }
+    return cache_file.digest(json.dumps(parts, sort_keys=True, default=str).encode())
+
+
+def cache_path(key):
+    return user_cache.user_cache_dir(CACHE_KIND) / f"{key.hex()[:32]}.pilot"
+
+
+def _sequences(seed):
+    """The sample sequences of a render (or pilot) of `seed`: its own and its half B's."""
+    return set(adaptive.half_seeds(seed))
+
+
+def read_trials(path, key, options, base, grid, budget_passes, seed, pilot_seed):
+    """The cached Trials of `options` (in their order), or None where there
+    is no file for `key`, it is damaged, it measured fewer cells than this
+    budget would, or its pilot drew a sample sequence of this render's."""
+    found = cache_file.read(path, key)
+    if found is None:
+        return None
+    meta = found[1]
+    try:
+        stored_seed, count, ratio, rows = (int(meta["pilot_seed"]), int(meta["cells"]), float(meta["cost_ratio"]),
+                                           meta["trials"])
+        if len(rows) != len(options) or not 0 < ratio <= 1:
+            return None
+        trials = []
+        for option, (overrides, relmse, seconds) in zip(options, rows):
+            relmse, seconds = float(relmse), float(seconds)
+            if overrides != option or not (0 <= relmse < math.inf and 0 < seconds < math.inf):
+                return None
+            trials.append(Trial(option, relmse, seconds, cached=True))
+    except (KeyError, TypeError, ValueError):
+        return None
+    if wanted_cells(grid, budget_passes, ratio) > count:
+        return None
+    if stored_seed != pilot_seed and _sequences(stored_seed) & _sequences(seed):
+        return None
+    return trials
+
+
+def write_trials(path, key, trials, count, ratio, pilot_seed):
+    meta = {"pilot_seed": pilot_seed, "cells": count, "cost_ratio": ratio,
+            "trials": [[t.overrides, t.relmse, t.seconds] for t in trials]}
+    try:
+        cache_file.write(path, key, {}, meta)
+    except (OSError, ClrenderError):
+        pass        # a cache that cannot be written costs only the next pilot
 
 
 def choose(scene, seed, budget_passes):
@@ -121,17 +370,20 @@ def choose(scene, seed, budget_passes):
     if len(options) == 1:
         return Trial(options[0], 0.0, 0.0), [], budget_passes
     base = tinyrender_estimator(scene)
-    if not any(o.get("renderer.method") == "area" and o.get("renderer.emitterSamples") == base["renderer.emitterSamples"]
-               for o in options):
-        options.append(base)
+    options = pilot_options(options, base, budget_passes)
     scenes = [scene.with_overrides(o) for o in options]
-    active = pilot_blocks(adaptive.Blocks(scenes[0]).count, budget_passes, len(options))
     pilot_seed = adaptive.half_seeds(seed ^ 0x5EED)[1]
-    trials = [Trial(o, *measure(s, pilot_seed, active)) for o, s in zip(options, scenes)]
-    base_seconds = next(t.seconds for t in trials if t.overrides == base or
-                        (t.overrides["renderer.method"] == "area"
-                         and t.overrides.get("renderer.emitterSamples") == base["renderer.emitterSamples"]))
-    trials.sort(key=lambda t: -t.efficiency)
+    trials = None
+    if user_cache.scene_cache_enabled():
+        key = pilot_key(scenes, options, base)
+        path = cache_path(key)
+        trials = read_trials(path, key, options, base, cell_grid(scene), budget_passes, seed, pilot_seed)
+    if trials is None:
+        trials, count, ratio = pilot(options, scenes, base, pilot_seed, budget_passes)
+        if user_cache.scene_cache_enabled():
+            write_trials(path, key, trials, count, ratio, pilot_seed)
+    base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
+    trials = sorted(trials, key=lambda t: -t.efficiency)
     best = trials[0]
     passes = max(2, round(budget_passes * base_seconds / max(best.seconds, 1e-9)))
     return best, trials, passes
@@ -142,6 +394,6 @@ def describe(trials):
     if not trials:
         return []
     top = trials[0].efficiency
-    return [f"  {t.name}: relMSE {t.relmse:.3g} in {t.seconds * 1e3:.0f} ms, efficiency "
-            f"{t.efficiency / top if math.isfinite(top) else 1.0:.2f} of the best" for t in trials]
-
+    lines = ["  (measured by an earlier render: the pilot cache)"] if trials[0].cached else []
+    return lines + [f"  {t.name}: relMSE {t.relmse:.3g} in {t.seconds * 1e3:.0f} ms, efficiency "
+                    f"{t.efficiency / top if math.isfinite(top) else 1.0:.2f} of the best" for t in trials]
