@@ -289,23 +289,37 @@ def target_error_times(args, path, overrides, clrender_set, reference, levels):
     `render(scene, target_error=target)` with method = "auto" and adaptive
     sampling (the pilot and the rounds timed with it), `repeats` seeds; an
     image above the target charged t e / target, as one_call_times does.
-    Adds `default` to every level."""
+    Twice: as a first render of the scene (`default`: the pilot cache off,
+    every pilot measured) and as a repeat (`default_repeat`: the pilot read
+    from the cache that a first render wrote)."""
     from clrender.api import load_scene, render_recorded
     from clrender.report.metrics import errors
+    from clrender.user_cache import SCENE_CACHE_ENV
     scene = load_scene(path, {**overrides, **clrender_set, **DEFAULT_KEYS})
     render_recorded(scene, seed=0x7FFF0001, target_error=1.0)      # every candidate's kernel built
-    for row in levels:
-        measured = []
-        for repeat in range(args.repeats):
-            start = time.perf_counter()
-            image, _, record = render_recorded(scene, seed=11 + 100000 * repeat, target_error=row["target_relmse"])
-            seconds = time.perf_counter() - start
-            measured.append({"seconds": seconds, "relmse": errors(image, reference)["relmse"],
-                             "passes": record.passes, "estimate": record.relmse_estimate,
-                             "estimator": record.estimator})
-        charged = statistics.median(m["seconds"] * max(1.0, m["relmse"] / row["target_relmse"]) for m in measured)
-        row["default"] = {"measured": measured, "seconds": charged, "ratio": charged / row["mitsuba_seconds"],
-                          "relmse": statistics.median(m["relmse"] for m in measured)}
+    before = os.environ.get(SCENE_CACHE_ENV)
+    for name, switch in (("default", "0"), ("default_repeat", "1")):
+        os.environ[SCENE_CACHE_ENV] = switch
+        for row in levels:
+            if switch == "1":
+                render_recorded(scene, seed=0x7FFF0002, target_error=row["target_relmse"])   # writes the pilot
+            measured = []
+            for repeat in range(args.repeats):
+                start = time.perf_counter()
+                image, _, record = render_recorded(scene, seed=11 + 100000 * repeat,
+                                                   target_error=row["target_relmse"])
+                seconds = time.perf_counter() - start
+                measured.append({"seconds": seconds, "relmse": errors(image, reference)["relmse"],
+                                 "passes": record.passes, "estimate": record.relmse_estimate,
+                                 "estimator": record.estimator})
+            charged = statistics.median(m["seconds"] * max(1.0, m["relmse"] / row["target_relmse"])
+                                        for m in measured)
+            row[name] = {"measured": measured, "seconds": charged, "ratio": charged / row["mitsuba_seconds"],
+                         "relmse": statistics.median(m["relmse"] for m in measured)}
+    if before is None:
+        os.environ.pop(SCENE_CACHE_ENV)
+    else:
+        os.environ[SCENE_CACHE_ENV] = before
 
 
 # Samples per second: clrender's area estimator with one light sample, the
@@ -503,16 +517,19 @@ def print_scene(result):
             print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {mark}{config}{mark} "
                   f"| {c['one_call_passes']} | {measured} | {c['one_call_seconds']:.3f} "
                   f"| {mark}{c['one_call_ratio']:.2f}{mark} |")
-    print("\nWith no search (method auto, adaptive, render(scene, target_error=target); the pilot timed too):\n")
-    print("| Mitsuba spp | relMSE target | Mitsuba s | clrender: s / relMSE / passes per seed | estimator "
-          "| clrender s at the target | ratio |")
-    print("|---|---|---|---|---|---|---|")
-    for row in result["levels"]:
-        d = row["default"]
-        measured = ", ".join(f"{m['seconds']:.3f} / {m['relmse']:.3g} / {m['passes']}" for m in d["measured"])
-        chosen = d["measured"][0]["estimator"].split(", shadows")[0]
-        print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {measured} "
-              f"| {chosen} | {d['seconds']:.3f} | **{d['ratio']:.2f}** |")
+    for name, what in (("default", "a first render: every pilot measured"),
+                       ("default_repeat", "a repeat render: the pilot from the cache")):
+        print(f"\nWith no search (method auto, adaptive, render(scene, target_error=target); the pilot timed "
+              f"too), as {what}:\n")
+        print("| Mitsuba spp | relMSE target | Mitsuba s | clrender: s / relMSE / passes per seed | estimator "
+              "| clrender s at the target | ratio |")
+        print("|---|---|---|---|---|---|---|")
+        for row in result["levels"]:
+            d = row[name]
+            measured = ", ".join(f"{m['seconds']:.3f} / {m['relmse']:.3g} / {m['passes']}" for m in d["measured"])
+            chosen = d["measured"][0]["estimator"].split(", shadows")[0]
+            print(f"| {row['level']} | {row['target_relmse']:.3g} | {row['mitsuba_seconds']:.3f} | {measured} "
+                  f"| {chosen} | {d['seconds']:.3f} | **{d['ratio']:.2f}** |")
     t = result["throughput"]
     print(f"\nsamples per second at {t['spp']} spp, one shadowed light sample per camera sample (medians): "
           f"clrender {t['clrender_config']} {t['clrender_samples_per_second'] / 1e6:.2f} M/s, Mitsuba "

@@ -22,6 +22,13 @@ from clrender.scene.loader import load_description
 
 from conftest import SCENES, course_twin
 
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    """A cache folder of each test's own: the pilots of fake costs below
+    stay out of the user's cache."""
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+
 STAR = SCENES / "star" / "star.toml"
 GRID = "a4/grid/tinyrender/"
 QUIET = {"log": lambda m: None}

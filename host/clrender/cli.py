@@ -98,7 +98,8 @@ def build_parser():
     r.add_argument("--time", type=float, metavar="SECONDS", help="stop before SECONDS of rendering are up")
     r.add_argument("--no-cache", action="store_true",
                    help="neither read nor write the scene caches (the parsed OBJ and the built BVH of big "
-                        "scenes, kept in $CLRENDER_CACHE/scene); the same as CLRENDER_SCENE_CACHE=0")
+                        "scenes, the pilot of method = auto; in $CLRENDER_CACHE or ~/.cache/clrender); the "
+                        "same as CLRENDER_SCENE_CACHE=0")
     add_cluster_option(r)
     add_common(r)
     r.set_defaults(func=cmd_render)

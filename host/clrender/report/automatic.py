@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import auto_estimator
 from ..api import load_scene, render_recorded
+from ..user_cache import scene_cache_off
 from .metrics import errors
 from .progressive import WARMUP_SEED
 
@@ -57,11 +58,14 @@ def run_pilot(base, keys, seed):
     candidate's kernel (setup); the second, of `seed`, is timed."""
     scene = load_scene(base, keys)
     budget_passes = scene.integrator.passes()
-    start = time.perf_counter()
-    auto_estimator.choose(scene, WARMUP_SEED, budget_passes)
-    setup = time.perf_counter() - start
-    start = time.perf_counter()
-    best, trials, _ = auto_estimator.choose(scene, seed, budget_passes)
+    # Both pilots measure, as a first render's does: the pilot cache would
+    # hand the second the first one's trials.
+    with scene_cache_off():
+        start = time.perf_counter()
+        auto_estimator.choose(scene, WARMUP_SEED, budget_passes)
+        setup = time.perf_counter() - start
+        start = time.perf_counter()
+        best, trials, _ = auto_estimator.choose(scene, seed, budget_passes)
     return best, trials, time.perf_counter() - start, setup
 
 
