@@ -91,7 +91,7 @@ typedef struct {
     float3P ks;
     floatP exponent;
     floatP spec_weight;
-    intP phong;       // mask
+    maskP phong;
     intP material;
 } BsdfP;
 
@@ -109,7 +109,7 @@ BsdfP bsdf_of_packet(const Scene* s, intP shape)
         b.ks = f3p_splat(one.ks);
         b.exponent = (floatP)(one.exponent);
         b.spec_weight = (floatP)(one.spec_weight);
-        b.phong = (intP)(one.phong ? -1 : 0) != 0;
+        b.phong = mask_from_bool(one.phong);
 #endif
         return b;
     }
@@ -122,12 +122,9 @@ BsdfP bsdf_of_packet(const Scene* s, intP shape)
         f3p_set_lane(&b.ks, l, one.ks);
         LANE_F(b.exponent, l) = one.exponent;
         LANE_F(b.spec_weight, l) = one.spec_weight;
-        LANE_I(b.phong, l) = one.phong ? -1 : 0;
+        MASK_SET_LANE(b.phong, l, one.phong);
 #endif
     }
-#ifdef HAS_PHONG
-    b.phong = b.phong != 0;        // a mask in this width's representation
-#endif
     return b;
 }
 
@@ -149,7 +146,7 @@ float3P bsdf_eval_cos_packet(const BsdfP* b, float3P n, float3P wo, float3P wi)
     floatP positive = cos_i > 0.0f ? cos_i : (floatP)(0.0f);
     float3P value = f3p_scale(b->kd, M_1_PI_F * positive);
 #ifdef HAS_PHONG
-    if (any_lane(b->phong)) {
+    if (mask_any(b->phong)) {
         floatP h = one_minus_dot_unit_packet(reflect_about_packet(wo, n), wi);
         floatP lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * power_cosine_h_packet(h, b->exponent) * positive;
         value = f3p_add(value, f3p_scale(b->ks, b->phong ? lobe : (floatP)(0.0f)));
@@ -164,7 +161,7 @@ floatP bsdf_pdf_packet(const BsdfP* b, float3P n, float3P wo, float3P wi)
 {
     floatP pdf = pdf_cosine_hemisphere_packet(f3p_dot(n, wi));
 #ifdef HAS_PHONG
-    if (any_lane(b->phong)) {
+    if (mask_any(b->phong)) {
         floatP h = one_minus_dot_unit_packet(reflect_about_packet(wo, n), wi);
         floatP mixture = b->spec_weight * pdf_power_cosine_packet(h, b->exponent) + (1.0f - b->spec_weight) * pdf;
         pdf = b->phong ? mixture : pdf;
@@ -180,8 +177,8 @@ float3P bsdf_sample_packet(const BsdfP* b, float3P n, float3P wo, floatP u0, flo
     float3P axis = n;
     float3P lv = sample_cosine_hemisphere_packet(u0, u1);
 #ifdef HAS_PHONG
-    intP lobe = b->phong & (u2 < b->spec_weight);
-    if (any_lane(lobe)) {
+    maskP lobe = b->phong & (u2 < b->spec_weight);
+    if (mask_any(lobe)) {
         axis = f3p_select(lobe, reflect_about_packet(wo, n), n);
         lv = f3p_select(lobe, sample_power_cosine_packet(u0, u1, b->exponent), lv);
     }

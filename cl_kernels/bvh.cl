@@ -277,8 +277,8 @@ bool bvh_occluded_from(const Scene* s, const Ray* r, int start, int ignore_shape
         t.v = ray_boxes(r, node, r->tmax);
         child.v = node->child;
         // Unordered, without a branch per child: each child is written on
-        // top and kept if entered.  (Nearest first would visit 9 % fewer
-        // nodes and packs on the torus' shadow rays, but no faster.)
+        // top and kept if entered.  (Nearest first visits fewer nodes and
+        // packs on shadow rays, but was no faster: docs/performance.md.)
         for (int k = 0; k < BVH_WIDTH; ++k) {
             stack[sp] = child.s[k];
             sp += t.s[k] != INFINITY ? 1 : 0;

@@ -70,7 +70,7 @@ float3P f3p_divide(float3P a, floatP d)
     return f3p(a.x / d, a.y / d, a.z / d);
 }
 
-float3P f3p_select(intP mask, float3P a, float3P b)
+float3P f3p_select(maskP mask, float3P a, float3P b)
 {
     return f3p(mask ? a.x : b.x, mask ? a.y : b.y, mask ? a.z : b.z);
 }
@@ -117,7 +117,7 @@ RayP make_ray_packet(float3P origin, float3P dir, floatP tmin, floatP tmax)
     intP kx = kz == 2 ? (intP)(0) : kz + 1;
     intP ky = kx == 2 ? (intP)(0) : kx + 1;
     floatP dz = axis_select(kz, dir.x, dir.y, dir.z);
-    intP swap = dz < 0.0f;
+    maskP swap = dz < 0.0f;
     intP swapped_x = swap ? ky : kx;
     ky = swap ? kx : ky;
     kx = swapped_x;
@@ -187,8 +187,8 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
     floatP det = u + w_v + w;
     floatP inv_det = 1.0f / det;
     floatP dist = (u * az + w_v * bz + w * cz) * r->shear.z * inv_det;
-    intP inside = ((u >= 0.0f) & (w_v >= 0.0f) & (w >= 0.0f)) | ((u <= 0.0f) & (w_v <= 0.0f) & (w <= 0.0f));
-    intP hit = inside & (det != 0.0f) & (dist > r->tmin) & (dist < tmax);
+    maskP inside = ((u >= 0.0f) & (w_v >= 0.0f) & (w >= 0.0f)) | ((u <= 0.0f) & (w_v <= 0.0f) & (w <= 0.0f));
+    maskP hit = inside & (det != 0.0f) & (dist > r->tmin) & (dist < tmax);
     *b1 = w_v * inv_det;
     *b2 = w * inv_det;
     return hit ? dist : (floatP)(INFINITY);
@@ -209,15 +209,17 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 // origins and reciprocal directions, and their smallest tmin and largest
 // tmax.  One float8 slab test of these intervals against a node's 8 boxes
 // (packet_boxes_bound) rejects, for every lane at once, the children that
-// no lane can enter, before the exact test of each child on every lane:
-// torus camera packets 1.15-1.25x.  (Shadow packets, whose origins spread
-// over the tile's hit points, lost 4-7 %: packet_occluded goes without.)
+// no lane can enter, before the exact test of each child on every lane.
+// It pays where the rays stay close (camera packets); shadow packets, whose
+// origins spread over the tile's hit points, lose more to the test than it
+// saves, so packet_occluded goes without (docs/performance.md, "Packet
+// traversal").
 typedef struct {
     float3 origin_lo, origin_hi, inv_lo, inv_hi;
     float tmin, tmax;
 } PacketBounds;
 
-PacketBounds packet_bounds(const RayP* r, intP active)
+PacketBounds packet_bounds(const RayP* r, maskP active)
 {
     PacketBounds b;
     floatP inf = (floatP)(INFINITY);
@@ -253,8 +255,8 @@ __attribute__((always_inline)) void slab_bounds(float8 lo, float8 hi, float o_lo
 
 // Nonzero lanes: the children of `node` that some lane may enter before
 // tmax (at least every lane's tmax); zero: none can (packet_box would give
-// INFINITY on every lane).  LLVM left this a call, 7 % of the camera
-// packets' profile; inlined, the packets ran 1.05x.
+// INFINITY on every lane).  Always inlined: LLVM leaves it a call, a
+// measurable share of the camera packets' time (docs/performance.md).
 __attribute__((always_inline)) int8 packet_boxes_bound(const PacketBounds* b, __global const WideNode* node, float tmax)
 {
     float8 lx, ux, ly, uy, lz, uz;
@@ -266,28 +268,26 @@ __attribute__((always_inline)) int8 packet_boxes_bound(const PacketBounds* b, __
     return enter <= leave * 1.0000004f;
 }
 
-// The smallest entry over the lanes; *lanes: the mask of the lanes that
-// enter (finite entries), complemented when fewer than PACKET_SPLIT_LANES do.
+// The smallest entry over the lanes; *lanes: the bits of the lanes that
+// enter (finite entries, mask_bits), complemented when fewer than
+// PACKET_SPLIT_LANES do.
 float lanes_entry(floatP enter, int* lanes)
 {
-    int mask = lanes_or((enter != INFINITY) ? (intP)(1) << LANE_IDS : (intP)(0));
-    if (mask == 0) {          // no lane enters: no minimum to take (1.02-1.05x)
+    int entered = mask_bits(enter != INFINITY);
+    if (entered == 0) {       // no lane enters: the horizontal minimum is not needed
         *lanes = 0;
         return INFINITY;
     }
-    int fewer = mask;   // zero after clearing PACKET_SPLIT_LANES - 1 lowest bits: fewer lanes
-    for (int k = 0; k < PACKET_SPLIT_LANES - 1; ++k) {
-        fewer &= fewer - 1;
-    }
-    *lanes = fewer == 0 ? ~mask : mask;
+    *lanes = popcount(entered) < PACKET_SPLIT_LANES ? ~entered : entered;
     return lanes_min(enter);
 }
 
-// Whether a lane mask has one bit: a pack that one lane entered costs that
-// lane one 8-triangle test of bvh.cl instead of one packet test a triangle.
-bool one_lane(int mask)
+// Whether the bits of a lane mask (mask_bits) hold one lane: a pack that
+// one lane entered costs that lane one 8-triangle test of bvh.cl instead of
+// one packet test a triangle.
+bool one_lane(int bits)
 {
-    return (mask & (mask - 1)) == 0;
+    return (bits & (bits - 1)) == 0;
 }
 
 // Lane l as the single ray of bvh.cl: make_ray_packet computed what
@@ -327,7 +327,7 @@ int push_sorted(int* stack, float* stack_t, int* stack_lanes, int first, int sp,
 // Closest hit of every lane of `active`, nearest children first (by the
 // nearest lane's entry); a popped entry is skipped when every lane has a
 // closer hit.
-void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
+void packet_closest(const Scene* s, const RayP* r, maskP active, HitP* hit)
 {
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
@@ -354,8 +354,9 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
             continue;
         }
         if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
-            for (int l = 0; l < PACKET_WIDTH; ++l) {
-                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+            for (int lanes = ~stack_lanes[sp]; lanes != 0;) {
+                int l = bits_take_first(&lanes);
+                if (!(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
                     continue;
                 }
                 Ray one = ray_lane(r, l);
@@ -378,7 +379,7 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
             for (int k = 0; k < count; ++k) {
                 floatP b1, b2;
                 floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
-                intP closer = t < tmax;
+                maskP closer = t < tmax;
                 tmax = closer ? t : tmax;
                 hit->t = closer ? t : hit->t;
                 hit->b1 = closer ? b1 : hit->b1;
@@ -412,11 +413,11 @@ void packet_closest(const Scene* s, const RayP* r, intP active, HitP* hit)
 // triangles of each lane's shape `ignore_shape` (-1 ignores none).  A lane
 // stops at its first hit; the packet stops when no lane is left.  Nearest
 // children first, as in packet_closest: an occluder near the origins stops
-// the lanes sooner (torus shadow packets 1.05-1.12x; single rays gain
-// nothing from it, bvh_occluded_from).
-intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)
+// the lanes sooner (single rays gain nothing from it: bvh_occluded_from;
+// docs/performance.md).
+maskP packet_occluded(const Scene* s, const RayP* r, maskP active, intP ignore_shape)
 {
-    intP occluded = (intP)(0);
+    maskP occluded = MASK_NONE;
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
@@ -430,8 +431,9 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
         int entry = stack[--sp];
         if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
             // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
-            for (int l = 0; l < PACKET_WIDTH; ++l) {
-                if (!(~stack_lanes[sp] >> l & 1) || !(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+            for (int lanes = ~stack_lanes[sp]; lanes != 0;) {
+                int l = bits_take_first(&lanes);
+                if (!(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
                     continue;
                 }
                 Ray one = ray_lane(r, l);
@@ -440,7 +442,7 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
                     LANE_F(tmax, l) = -INFINITY;
                 }
             }
-            if (!any_lane(tmax >= r->tmin)) {
+            if (mask_none(tmax >= r->tmin)) {
                 break;
             }
             continue;
@@ -451,11 +453,11 @@ intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_sha
             for (int k = 0; k < p->info.s1; ++k) {
                 floatP b1, b2;
                 floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
-                intP blocked = (t != INFINITY) & (ignore_shape != shape[k]);
+                maskP blocked = (t != INFINITY) & (ignore_shape != shape[k]);
                 occluded |= blocked;
                 tmax = blocked ? (floatP)(-INFINITY) : tmax;
             }
-            if (!any_lane(tmax >= r->tmin)) {
+            if (mask_none(tmax >= r->tmin)) {
                 break;
             }
             continue;
@@ -514,7 +516,7 @@ SurfaceP surface_at_packet(const Scene* s, const RayP* r, const HitP* h)
     sh.p = f3p_add(f3p_add(f3p_scale(v0, b0), f3p_scale(v1, h->b1)), f3p_scale(v2, h->b2));
     sh.n = f3p_normalize(f3p_add(f3p_add(f3p_scale(n0, b0), f3p_scale(n1, h->b1)), f3p_scale(n2, h->b2)));
     float3P ng = f3p_normalize(f3p_cross(f3p_sub(v1, v0), f3p_sub(v2, v0)));
-    intP facing_away = f3p_dot(ng, r->dir) > 0.0f;
+    maskP facing_away = f3p_dot(ng, r->dir) > 0.0f;
     sh.ng = f3p_select(facing_away, f3p_scale(ng, (floatP)(-1.0f)), ng);
     return sh;
 }

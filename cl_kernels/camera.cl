@@ -53,7 +53,7 @@ RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
 // their camera samples.  Lanes outside the film are inactive.
 typedef struct {
     intP x, y;
-    intP in_film;
+    maskP in_film;
     RayP ray;
     HitP hit;
     SurfaceP sh;
@@ -101,7 +101,7 @@ PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int2 tile, uint
 void write_film(const PixelPacket* px, float3P radiance, int width, __global float4* out)
 {
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px->in_film, l) != 0) {
+        if (MASK_LANE(px->in_film, l)) {
             out[LANE_I(px->y, l) * width + LANE_I(px->x, l)] = film_sample(f3p_lane(radiance, l));
         }
     }
@@ -118,7 +118,7 @@ typedef struct {
 
 void film_sums_add(FilmSums* film, float3P radiance, uint k)
 {
-    intP finite = FINITE_LANES(radiance.x) & FINITE_LANES(radiance.y) & FINITE_LANES(radiance.z);
+    maskP finite = FINITE_LANES(radiance.x) & FINITE_LANES(radiance.y) & FINITE_LANES(radiance.z);
     doubleP x = CONVERT_DOUBLEP(finite ? radiance.x : 0.0f);
     doubleP y = CONVERT_DOUBLEP(finite ? radiance.y : 0.0f);
     doubleP z = CONVERT_DOUBLEP(finite ? radiance.z : 0.0f);
@@ -136,7 +136,7 @@ void write_film_sums(const PixelPacket* px, const FilmSums* film, __global doubl
 {
     size_t base = get_global_id(0) * PACKET_WIDTH;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        sums[base + l] = LANE_I(px->in_film, l) != 0 ?
+        sums[base + l] = MASK_LANE(px->in_film, l) ?
             (double4)(LANE_D(film->x, l), LANE_D(film->y, l), LANE_D(film->z, l), LANE_D(film->w, l)) : (double4)(0.0);
     }
 }

@@ -140,28 +140,77 @@ int lanes_or(intP v)
 #endif
 }
 
-// A mask is an intP from a comparison: all bits set (vectors) or 1
-// (width 1) in the lanes where it holds.
-bool any_lane(intP mask)
+// Masks: which lanes of a packet a condition holds in.  A maskP is an intP
+// as a comparison of packets gives it: true is -1 (all bits set) in the
+// lanes of a vector and 1 at width 1, where the comparison is a scalar one;
+// false is 0.  So masks combine with &, | and a & ~b, select with m ? a : b,
+// and are made by a comparison or by the helpers below, never by a literal
+// -1 or 1 (nor negated by ~m alone: mask_not).
+typedef intP maskP;
+#if PACKET_WIDTH == 1
+#define MASK_TRUE 1
+#else
+#define MASK_TRUE (-1)
+#endif
+#define MASK_ALL ((maskP)(MASK_TRUE))
+#define MASK_NONE ((maskP)(0))
+
+// Lane l of mask m as a condition, and set to condition c (lane loops).
+#define MASK_LANE(m, l) (LANE_I(m, l) != 0)
+#define MASK_SET_LANE(m, l, c) (LANE_I(m, l) = (c) ? MASK_TRUE : 0)
+
+// The mask of every lane where c holds, or of none.
+maskP mask_from_bool(bool c)
 {
-    return lanes_or(mask) != 0;
+    return (maskP)(c ? MASK_TRUE : 0);
 }
 
-// v of the first lane of `lanes` (a non-empty mask): the loops that take
-// the lanes of one value (an emitter, an exponent) at a time.
-int first_lane_value(intP lanes, intP v)
+maskP mask_not(maskP m)
 {
-    int value = 0;
-    for (int l = PACKET_WIDTH - 1; l >= 0; --l) {
-        value = LANE_I(lanes, l) != 0 ? LANE_I(v, l) : value;
-    }
-    return value;
+    return m == 0;
+}
+
+// Whether some lane is set, and none: an or by halving (a lane loop would
+// be scalar code with a branch per lane).
+bool mask_any(maskP m)
+{
+    return lanes_or(m) != 0;
+}
+
+bool mask_none(maskP m)
+{
+    return lanes_or(m) == 0;
+}
+
+// The lanes of m as the bits of an int, lane l as bit l (Embree's
+// movemask; popcount of it counts them).
+int mask_bits(maskP m)
+{
+    return lanes_or(m & ((intP)(1) << LANE_IDS));
+}
+
+// The lowest lane of a non-zero mask of bits, cleared from *bits (Embree's
+// bscf): for (int bits = mask_bits(m); bits != 0;) { int l =
+// bits_take_first(&bits); ... } visits the lanes of m in order.  (clz and
+// popcount compile to instructions, not library calls.)
+int bits_take_first(int* bits)
+{
+    int lowest = *bits & -*bits;
+    *bits ^= lowest;
+    return 31 - clz(lowest);
+}
+
+// The first lane of m, which has one.
+int mask_first(maskP m)
+{
+    int bits = mask_bits(m);
+    return bits_take_first(&bits);
 }
 
 // Whether every lane of v holds the same value (then it is lane 0's).
 bool lanes_uniform(intP v)
 {
-    return !any_lane(v != LANE_I(v, 0));
+    return mask_none(v != LANE_I(v, 0));
 }
 
 // Scene geometry and materials on the device (see host/clrender/runtime/device_scene.py
@@ -169,6 +218,24 @@ bool lanes_uniform(intP v)
 // and CAMERA_PARAMS / CAMERA_ARGS, generated from the host's one list of the
 // kernels' arguments (host/clrender/runtime/kernel_args.py).
 #include "kernel_args.h"
+
+// Emitter triangle t as emitter_tris stores it (the layout:
+// emitters/emitter.cl): its first vertex (relative to the scene origin),
+// its two exact edges v1 - v0 and v2 - v1, and its unit emitting normal.
+// The one loader of these records.
+typedef struct {
+    float3 v0, e0, e1, n;
+} LightTriangle;
+
+LightTriangle light_triangle(const Scene* s, int t)
+{
+    LightTriangle tri;
+    tri.v0 = s->emitter_tris[4 * t].xyz;
+    tri.e0 = s->emitter_tris[4 * t + 1].xyz;
+    tri.e1 = s->emitter_tris[4 * t + 2].xyz;
+    tri.n = s->emitter_tris[4 * t + 3].xyz;
+    return tri;
+}
 
 // What a kernel writes for a pixel: the radiance in xyz, w = 0; a NaN or Inf
 // sample never reaches the film but is reported, not hidden: it is written as

@@ -49,11 +49,11 @@ typedef struct {
     float3P point;    // shadow lanes: the light point the ray aims at
     float3P radiance; // shadow lanes: the Ke it receives when the point is visible
     intP emitter;     // the emitter the sample aims at (-1: any, for BSDF samples)
-    intP to_point;    // mask: a shadow ray to point
-    intP first_hit;   // mask: the closest hit along wi decides
+    maskP to_point;   // a shadow ray to point
+    maskP first_hit;  // the closest hit along wi decides
 } DirectProposalP;
 
-intP any_positive_packet(float3P v)
+maskP any_positive_packet(float3P v)
 {
     return (v.x > 0.0f) | (v.y > 0.0f) | (v.z > 0.0f);
 }
@@ -62,21 +62,21 @@ intP any_positive_packet(float3P v)
 // One light sample on every lane: an emitter uniformly, then a direction to
 // it by its kind's routine (emitters/), from one 2D point (u0 picks the
 // emitter and, rescaled, the point with u1).
-DirectProposalP direct_emitter_proposal(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+DirectProposalP direct_emitter_proposal(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                                         floatP u0, floatP u1)
 {
     DirectProposalP dp;
     dp.emitter = light_select_packet(s, &u0);
     DirectionSampleP ds = emitter_sample_direction_packet(s, dp.emitter, sh->p, u0, u1);
-    intP valid = shaded & (ds.pdf > 0.0f);
+    maskP valid = shaded & (ds.pdf > 0.0f);
     float3P zero = f3p_splat((float3)(0.0f));
     dp.wi = f3p_select(valid, ds.wi, f3p_splat((float3)(0.0f, 0.0f, 1.0f)));
     dp.pdf = valid ? ds.pdf * light_pmf(s) : (floatP)(0.0f);
     dp.f = f3p_select(valid, bsdf_eval_cos_packet(b, sh->n, wo, dp.wi), zero);
     dp.point = f3p_select(valid, ds.p, zero);
     dp.radiance = emitter_radiance_packet(s, dp.emitter);
-    intP traced = valid & any_positive_packet(dp.f);
-    intP at_infinity = ds.dist > FLT_MAX;
+    maskP traced = valid & any_positive_packet(dp.f);
+    maskP at_infinity = ds.dist > FLT_MAX;
     dp.first_hit = traced & at_infinity;
     dp.to_point = traced & ~at_infinity;
     return dp;
@@ -125,7 +125,7 @@ float3P weighted_sample(float3P v, float n_self, floatP pdf, float n_other, floa
 #ifdef DIRECT_BSDF_SAMPLES
 // One direction from the BSDF (or the cosine hemisphere) on every lane,
 // from (u0, u1) the direction and u2 the lobe.
-DirectProposalP direct_bsdf_proposal(const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+DirectProposalP direct_bsdf_proposal(const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                                      floatP u0, floatP u1, floatP u2)
 {
     DirectProposalP dp;
@@ -141,7 +141,7 @@ DirectProposalP direct_bsdf_proposal(const SurfaceP* sh, const BsdfP* b, float3P
     dp.point = dp.radiance = f3p_splat((float3)(0.0f));
     dp.emitter = (intP)(-1);
     dp.first_hit = (dp.pdf > 0.0f) & any_positive_packet(dp.f);
-    dp.to_point = (intP)(0);
+    dp.to_point = MASK_NONE;
     return dp;
 }
 #endif
@@ -157,36 +157,36 @@ void trace_proposals(const Scene* s, const SurfaceP* sh, const DirectProposalP* 
     *value = f3p_splat((float3)(0.0f));
     *hit_emitter = (intP)(-1);
 #ifdef NEED_OCCLUSION
-    if (any_lane(dp->to_point)) {
+    if (mask_any(dp->to_point)) {
         float3P d = f3p_sub(dp->point, origin);
         floatP length_d = sqrt(f3p_dot(d, d));
         float3P dir = f3p_select(dp->to_point, f3p_scale(d, 1.0f / length_d), dp->wi);
         floatP dist = dp->to_point ? length_d * (1.0f - 1e-4f) : (floatP)(INFINITY);
         RayP shadow = make_ray_packet(origin, dir, (floatP)(0.0f), dist);
-        intP visible = dp->to_point & ~packet_occluded(s, &shadow, dp->to_point, (intP)(-1));
+        maskP visible = dp->to_point & ~packet_occluded(s, &shadow, dp->to_point, (intP)(-1));
         *value = f3p_select(visible, f3p_mul(dp->radiance, dp->f), *value);
     }
 #endif
-    if (any_lane(dp->first_hit)) {
+    if (mask_any(dp->first_hit)) {
         RayP ray = make_ray_packet(origin, dp->wi, (floatP)(0.0f), (floatP)(INFINITY));
         HitP hit;
         packet_closest(s, &ray, dp->first_hit, &hit);
         *light = surface_at_packet(s, &ray, &hit);
         intP e = shape_emitter_packet(s, light->shape);
         // A light sample counts only when it reaches the emitter it aimed at.
-        intP counts = dp->first_hit & (hit.tri >= 0) & (e >= 0) & ((dp->emitter < 0) | (e == dp->emitter));
+        maskP counts = dp->first_hit & (hit.tri >= 0) & (e >= 0) & ((dp->emitter < 0) | (e == dp->emitter));
         *hit_emitter = counts ? e : (intP)(-1);
         // Emitters are one-sided, about the interpolated normal.  Rays find
         // every kind as its shape's mesh (a sphere light's mesh lies inside
         // TinyRender's sphere), so one evaluation serves all kinds.
-        intP facing = f3p_dot(dp->wi, light->n) < 0.0f;
+        maskP facing = f3p_dot(dp->wi, light->n) < 0.0f;
         float3P ke = emitter_radiance_packet(s, counts ? e : (intP)(0));
         *value = f3p_select(counts & facing, f3p_mul(ke, dp->f), *value);
     }
 }
 
 // The lanes' estimates of direct illumination at the shading points `sh`.
-float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, intP shaded, const Sampler* camera,
+float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, maskP shaded, const Sampler* camera,
                                int emitter_samples, int bsdf_samples)
 {
     BsdfP b = bsdf_of_packet(s, sh->shape);
@@ -201,8 +201,8 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
         sampler_next_pair(&sampler, &u0, &u1);
         DirectProposalP dp = direct_emitter_proposal(s, sh, &b, wo, shaded, u0, u1);
         trace_proposals(s, sh, &dp, &value, &hit_emitter, &light);
-        intP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
-        if (!any_lane(counted)) {
+        maskP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
+        if (mask_none(counted)) {
             continue;
         }
         floatP p_b = (floatP)(0.0f);
@@ -224,8 +224,8 @@ float3P direct_radiance_packet(const Scene* s, const SurfaceP* sh, float3P wo, i
         sampler_next_pair(&sampler, &u2, &unused);  // lobe
         DirectProposalP dp = direct_bsdf_proposal(sh, &b, wo, shaded, u0, u1, u2);
         trace_proposals(s, sh, &dp, &value, &hit_emitter, &light);
-        intP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
-        if (!any_lane(counted)) {
+        maskP counted = (dp.pdf > 0.0f) & any_positive_packet(value);
+        if (mask_none(counted)) {
             continue;
         }
         floatP p_e = (floatP)(0.0f);
@@ -253,8 +253,8 @@ __kernel void render_direct(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_p
         Sampler sampler;
         px = pixel_packet_hits(&s, &cam, run.tile, seed, run.first_pass + k, &sampler);
         float3P radiance = emitted_radiance(&s, &px);
-        intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
-        if (any_lane(shaded) && s.num_emitters > 0) {
+        maskP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+        if (mask_any(shaded) && s.num_emitters > 0) {
             float3P direct = direct_radiance_packet(&s, &px.sh, f3p_scale(px.ray.dir, (floatP)(-1.0f)), shaded,
                                                     &sampler, emitter_samples, bsdf_samples);
             radiance = f3p_select(shaded, direct, radiance);

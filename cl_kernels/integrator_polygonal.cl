@@ -37,12 +37,12 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 // G of each lane in closed form (polygonal_analytic): the form factors and
 // the Phong lobe's moments as packets (per lane with GLOSSY_LTC, whose
 // programs are one pixel wide).
-float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, intP shaded)
+float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, maskP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
 #if defined(BONUS) && defined(GLOSSY_LTC)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(shaded, l) != 0) {
+        if (MASK_LANE(shaded, l)) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
             SurfaceHit hit = surface_lane(sh, l);
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
@@ -64,10 +64,10 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
         int count = emitter_tri_count(s, e);
         floatP form_factor = emitter_form_factor_packet(s, first, count, sh->p, sh->n, shaded);
         floatP moment = 0.0f;
-        intP pending = shaded & b->phong;
-        while (any_lane(pending)) {
-            int k = first_lane_value(pending, exponent_int);
-            intP group = pending & (exponent_int == k);
+        maskP pending = shaded & b->phong;
+        while (mask_any(pending)) {
+            int k = LANE_I(exponent_int, mask_first(pending));
+            maskP group = pending & (exponent_int == k);
             floatP m = emitter_phong_moment_packet(s, first, count, sh->p, sh->n, wr, k, group);
             moment = group ? m : moment;
             pending &= ~group;
@@ -92,7 +92,7 @@ typedef struct {
 } LightSampleP;
 
 LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo,
-                                           intP shaded, Sampler* sampler)
+                                           maskP shaded, Sampler* sampler)
 {
     LightSampleP ls;
     floatP u0, u1;
@@ -125,11 +125,11 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
     floatP dist2 = f3p_dot(d, d);
     float3P wi = f3p_scale(d, rsqrt(dist2));
 #ifdef LIGHT_SOLID_ANGLE
-    intP valid = inv_pdf > 0.0f;
+    maskP valid = inv_pdf > 0.0f;
     floatP weight = inv_pdf;
 #else
     floatP cos_l = -f3p_dot(wi, n_light);
-    intP valid = (inv_pdf > 0.0f) & (cos_l > 0.0f) & (dist2 > 0.0f);
+    maskP valid = (inv_pdf > 0.0f) & (cos_l > 0.0f) & (dist2 > 0.0f);
     floatP weight = cos_l * inv_pdf / dist2;
 #endif
     float3P f = polygonal_shading_packet(s, b, sh, wo, wi);
@@ -139,20 +139,20 @@ LightSampleP polygonal_light_sample_packet(const Scene* s, const SurfaceP* sh, c
 }
 
 // The lanes whose sample has a non-zero g: only those trace a shadow ray.
-intP light_sample_nonzero(const LightSampleP* ls)
+maskP light_sample_nonzero(const LightSampleP* ls)
 {
     return (ls->g.x > 0.0f) | (ls->g.y > 0.0f) | (ls->g.z > 0.0f);
 }
 
 #ifdef NEED_OCCLUSION
 // 1 where the light point of a lane of `active` is visible, else 0.
-floatP light_visibility_packet(const Scene* s, const SurfaceP* sh, const LightSampleP* ls, intP active)
+floatP light_visibility_packet(const Scene* s, const SurfaceP* sh, const LightSampleP* ls, maskP active)
 {
     float3P origin = offset_origin_packet(sh, f3p_sub(ls->p, sh->p));
     float3P d = f3p_sub(ls->p, origin);
     floatP dist = sqrt(f3p_dot(d, d));
     RayP shadow = make_ray_packet(origin, f3p_scale(d, 1.0f / dist), (floatP)(0.0f), dist * (1.0f - 1e-4f));
-    intP blocked = packet_occluded(s, &shadow, active, ls->shape);
+    maskP blocked = packet_occluded(s, &shadow, active, ls->shape);
     return blocked ? (floatP)(0.0f) : (floatP)(1.0f);
 }
 #endif
@@ -165,7 +165,7 @@ typedef struct {
 } SampleSumsP;
 
 SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo,
-                                         intP shaded, const Sampler* camera, int count, uint first_dim)
+                                         maskP shaded, const Sampler* camera, int count, uint first_dim)
 {
     SampleSumsP sums;
     sums.h = sums.g = sums.hg = sums.gg = f3p_splat((float3)(0.0f));
@@ -189,8 +189,8 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
         LightSampleP ls = polygonal_light_sample_packet(s, sh, b, wo, shaded, &sampler);
         float3P h = ls.g;
 #ifdef TRACE_SHADOWS
-        intP nonzero = light_sample_nonzero(&ls);
-        if (any_lane(nonzero)) {
+        maskP nonzero = light_sample_nonzero(&ls);
+        if (mask_any(nonzero)) {
             h = f3p_scale(ls.g, light_visibility_packet(s, sh, &ls, nonzero));
         }
 #endif
@@ -208,7 +208,7 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
 // defines it in its own file, cl_kernels/estimators/polygonal_*.cl, which
 // includes this one and is the entry file of its program (its registry
 // entry: host/clrender/integrators/registry.py).
-float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                            const Sampler* camera, int samples, float alpha);
 
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64.
@@ -225,9 +225,9 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint firs
         Sampler sampler;
         px = pixel_packet_hits(&s, &cam, run.tile, seed, run.first_pass + k, &sampler);
         float3P emitted = emitted_radiance(&s, &px);
-        intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+        maskP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
         float3P radiance = f3p_splat((float3)(0.0f));
-        if (any_lane(shaded)) {
+        if (mask_any(shaded)) {
             float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
             BsdfP b = bsdf_of_packet(&s, px.sh.shape);
             radiance = polygonal_estimate(&s, &px.sh, &b, wo, shaded, &sampler, samples, alpha);

@@ -66,10 +66,11 @@ float3 ltc_sample(const Ltc* m, float2 u)
 // of emitter triangle t, or 0 if the ray misses it (Moller-Trumbore).
 float emitter_triangle_distance(const Scene* s, int t, float3 p, float3 w)
 {
-    float3 a0 = s->emitter_tris[4 * t].xyz - p;
-    float3 e0 = s->emitter_tris[4 * t + 1].xyz;
-    float3 e2 = e0 + s->emitter_tris[4 * t + 2].xyz;
-    if (dot(w, s->emitter_tris[4 * t + 3].xyz) >= 0.0f) {
+    LightTriangle tri = light_triangle(s, t);
+    float3 a0 = tri.v0 - p;
+    float3 e0 = tri.e0;
+    float3 e2 = e0 + tri.e1;
+    if (dot(w, tri.n) >= 0.0f) {
         return 0.0f;
     }
     float3 q = cross(w, e2);
@@ -147,16 +148,16 @@ float ltc_emitter_integral(const Scene* s, int first, int count, float3 p, const
                 float3 e = ltc_transform(m, s->emitter_tris[block + 3 + 2 * k].xyz) * inv_scale;
                 boundary_lambert_add_packet(&clip, f3p_splat(a), f3p_splat(e), horizon, LANE_IDS == 0, &sum);
             }
-            intP closed = boundary_closed_packet(&clip);
-            if (LANE_I(closed, 0) != 0) {
+            maskP closed = boundary_closed_packet(&clip);
+            if (MASK_LANE(closed, 0)) {
                 return m->amplitude * fmax(0.0f, -LANE_F(sum, 0) * (0.5f * M_1_PI_F));
             }
         }
     }
     float sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
-        sum += ltc_triangle_integral(m, s->emitter_tris[4 * t].xyz - p, s->emitter_tris[4 * t + 1].xyz,
-                                     s->emitter_tris[4 * t + 2].xyz, s->emitter_tris[4 * t + 3].xyz);
+        LightTriangle tri = light_triangle(s, t);
+        sum += ltc_triangle_integral(m, tri.v0 - p, tri.e0, tri.e1, tri.n);
     }
     return sum;
 }

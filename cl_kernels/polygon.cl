@@ -38,22 +38,6 @@ float polygon_inverse_scale(float x)
 #include "shared/atan2_forms.h"
 
 #ifdef NEED_ANALYTIC
-// Emitter triangle t as emitter_tris stores it: its first vertex (relative
-// to the scene origin), its two exact edges and its emitting normal.
-typedef struct {
-    float3 v0, e0, e1, n;
-} LightTriangle;
-
-LightTriangle light_triangle(const Scene* s, int t)
-{
-    LightTriangle tri;
-    tri.v0 = s->emitter_tris[4 * t].xyz;
-    tri.e0 = s->emitter_tris[4 * t + 1].xyz;
-    tri.e1 = s->emitter_tris[4 * t + 2].xyz;
-    tri.n = s->emitter_tris[4 * t + 3].xyz;
-    return tri;
-}
-
 #ifdef PACKET_TRAVERSAL
 // The packet forms of difference_of_products, polygon_cross, two_sum,
 // polygon_triangle and polygon_plane_term (for an edge's angle, y = |c| >=
@@ -119,7 +103,7 @@ float3P polygon_next_vertex_packet(const PolygonP* poly, int i)
 }
 
 // Each lane's polygon from `a` where mask is set, else from `b`.
-PolygonP polygon_select_packet(intP mask, const PolygonP* a, const PolygonP* b)
+PolygonP polygon_select_packet(maskP mask, const PolygonP* a, const PolygonP* b)
 {
     PolygonP out;
     for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
@@ -133,9 +117,9 @@ PolygonP polygon_select_packet(intP mask, const PolygonP* a, const PolygonP* b)
 }
 
 // The lanes whose polygon has a vertex below the plane dot(x, plane) = 0.
-intP polygon_dips_below_packet(const PolygonP* poly, float3P plane)
+maskP polygon_dips_below_packet(const PolygonP* poly, float3P plane)
 {
-    intP below = (intP)(0);
+    maskP below = MASK_NONE;
     for (int i = 0; i < poly->max_n; ++i) {
         below |= (poly->n > i) & (f3p_dot(poly->v[i], plane) < 0.0f);
     }
@@ -157,10 +141,10 @@ float3P polygon_crossing_packet(float3P a, float3P e, float3P c, float3P plane, 
 }
 
 // Vertex v with its edge (e, c) into the next slot of the lanes of `mask`.
-void polygon_append_packet(PolygonP* poly, intP mask, float3P v, float3P e, float3P c)
+void polygon_append_packet(PolygonP* poly, maskP mask, float3P v, float3P e, float3P c)
 {
     for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
-        intP here = mask & (poly->n == k);
+        maskP here = mask & (poly->n == k);
         poly->v[k] = f3p_select(here, v, poly->v[k]);
         poly->e[k] = f3p_select(here, e, poly->e[k]);
         poly->c[k] = f3p_select(here, c, poly->c[k]);
@@ -175,32 +159,32 @@ PolygonP polygon_clip_packet(const PolygonP* poly, float3P plane)
     PolygonP clipped;
     clipped.n = (intP)(0);
     clipped.max_n = poly->max_n < POLYGON_MAX_VERTS ? poly->max_n + 1 : POLYGON_MAX_VERTS;
-    intP pending[POLYGON_MAX_VERTS];
+    maskP pending[POLYGON_MAX_VERTS];
     for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
         clipped.v[k] = clipped.e[k] = clipped.c[k] = f3p_splat((float3)(0.0f));
-        pending[k] = (intP)(0);
+        pending[k] = MASK_NONE;
     }
     for (int i = 0; i < poly->max_n; ++i) {
-        intP valid = poly->n > i;
+        maskP valid = poly->n > i;
         float3P a = poly->v[i], e = poly->e[i], c = poly->c[i];
         floatP da = f3p_dot(a, plane);
         floatP db = f3p_dot(polygon_next_vertex_packet(poly, i), plane);
-        intP a_in = da >= 0.0f, b_in = db >= 0.0f;
+        maskP a_in = da >= 0.0f, b_in = db >= 0.0f;
         floatP t = da / (da - db);
         float3P crossing = polygon_crossing_packet(a, e, c, plane, t);
         // The vertex each edge keeps or gains first, then the crossing where it leaves.
         floatP share = a_in ? (b_in ? (floatP)(1.0f) : t) : 1.0f - t;
-        intP first = valid & (a_in | b_in);
+        maskP first = valid & (a_in | b_in);
         polygon_append_packet(&clipped, first, f3p_select(a_in, a, crossing), f3p_scale(e, share),
                               f3p_scale(c, share));
-        intP leaving = valid & a_in & ~b_in;
+        maskP leaving = valid & a_in & ~b_in;
         for (int k = 0; k < POLYGON_MAX_VERTS; ++k) {
             pending[k] |= leaving & (clipped.n == k);
         }
         polygon_append_packet(&clipped, leaving, crossing, crossing, crossing);
     }
     for (int k = 0; k < clipped.max_n; ++k) {
-        if (any_lane(pending[k])) {
+        if (mask_any(pending[k])) {
             // From the two points, not the rounded difference (polygon_clip).
             float3P next = polygon_next_vertex_packet(&clipped, k);
             clipped.e[k] = f3p_select(pending[k], f3p_sub(next, clipped.v[k]), clipped.e[k]);
@@ -212,9 +196,9 @@ PolygonP polygon_clip_packet(const PolygonP* poly, float3P plane)
 
 // polygon_clip_packet for the lanes of `mask` only (clipping a polygon
 // wholly above the plane copies it unchanged).
-PolygonP polygon_clip_lanes_packet(const PolygonP* poly, float3P plane, intP mask)
+PolygonP polygon_clip_lanes_packet(const PolygonP* poly, float3P plane, maskP mask)
 {
-    if (!any_lane(mask)) {
+    if (mask_none(mask)) {
         return *poly;
     }
     PolygonP clipped = polygon_clip_packet(poly, plane);
@@ -253,7 +237,7 @@ void triangle_extent_packet(float3P a0, float3P e0, float3P e1, floatP* d_min, f
 
 // polygon_inverse_scale of each lane for normal x, from the exponent bits;
 // `normal` is 0 where x is 0, subnormal, infinite or NaN.
-floatP polygon_inverse_scale_packet(floatP x, intP* normal)
+floatP polygon_inverse_scale_packet(floatP x, maskP* normal)
 {
     intP biased = (AS_INTP(x) >> 23) & 0xff;
     *normal = (biased > 0) & (biased < 254);
@@ -280,37 +264,37 @@ floatP triangle_form_factor_radon_packet(float3P a0, float3P e0, float3P e1, flo
 // triangles that cross the horizon (Radon's rule on the clipped fan): the
 // lanes it computed (0 behind the light or below the horizon) are set in
 // *done; the others take the scalar path.
-floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, intP active,
-                                   intP* done)
+floatP triangle_form_factor_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, maskP active,
+                                   maskP* done)
 {
-    intP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
+    maskP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
     floatP d_min, h_max;
     triangle_extent_packet(a0, e0, e1, &d_min, &h_max);
     float3P a1 = f3p_add(a0, e0);
     float3P a2 = f3p_add(a1, e1);
-    intP small = h_max < POLYGON_SMALL_RATIO * d_min;
-    intP small_above = active & ~behind & small & (f3p_dot(a0, n) >= 0.0f) & (f3p_dot(a1, n) >= 0.0f) &
+    maskP small = h_max < POLYGON_SMALL_RATIO * d_min;
+    maskP small_above = active & ~behind & small & (f3p_dot(a0, n) >= 0.0f) & (f3p_dot(a1, n) >= 0.0f) &
                        (f3p_dot(a2, n) >= 0.0f);
     floatP form_factor = 0.0f;
-    if (any_lane(small_above)) {
+    if (mask_any(small_above)) {
         floatP radon = triangle_form_factor_radon_packet(a0, e0, e1, n_light, n);
         form_factor = small_above ? radon : form_factor;
     }
-    intP normal;
+    maskP normal;
     floatP inv_scale = polygon_inverse_scale_packet(d_min, &normal);
-    intP large = active & ~behind & ~small & normal;
+    maskP large = active & ~behind & ~small & normal;
     *done = behind | small_above;
-    if (!any_lane(large)) {
+    if (mask_none(large)) {
         return form_factor;
     }
     PolygonP tri = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
                                            f3p_scale(e1, inv_scale));
     floatP h0 = f3p_dot(tri.v[0], n), h1 = f3p_dot(tri.v[1], n), h2 = f3p_dot(tri.v[2], n);
-    intP above = large & (h0 >= 0.0f) & (h1 >= 0.0f) & (h2 >= 0.0f);
-    intP below = large & (h0 <= 0.0f) & (h1 <= 0.0f) & (h2 <= 0.0f) & ~above;
-    intP crossing = large & ~above & ~below;
+    maskP above = large & (h0 >= 0.0f) & (h1 >= 0.0f) & (h2 >= 0.0f);
+    maskP below = large & (h0 <= 0.0f) & (h1 <= 0.0f) & (h2 <= 0.0f) & ~above;
+    maskP crossing = large & ~above & ~below;
     floatP sum = polygon_edge_sum_packet(&tri, n);
-    if (any_lane(crossing)) {
+    if (mask_any(crossing)) {
         PolygonP clipped = polygon_clip_packet(&tri, n);
         sum = crossing ? polygon_edge_sum_packet(&clipped, n) : sum;
     }
@@ -358,7 +342,7 @@ typedef struct {
     int planes;
     floatP snap;                           // heights above -snap count as inside
     float3P first[BOUNDARY_MAX_PLANES];    // each lane's first crossing of plane j
-    intP has_first[BOUNDARY_MAX_PLANES];
+    maskP has_first[BOUNDARY_MAX_PLANES];
     floatP balance[BOUNDARY_MAX_PLANES];   // entries minus exits: 0 once the boundary is closed
 } BoundaryClipP;
 
@@ -367,7 +351,7 @@ typedef struct {
 typedef struct {
     float3P a[BOUNDARY_MAX_PIECES], e[BOUNDARY_MAX_PIECES], c[BOUNDARY_MAX_PIECES], b[BOUNDARY_MAX_PIECES];
     floatP sign[BOUNDARY_MAX_PIECES];
-    intP mask[BOUNDARY_MAX_PIECES];
+    maskP mask[BOUNDARY_MAX_PIECES];
     int count;
 } EdgePiecesP;
 
@@ -380,21 +364,21 @@ BoundaryClipP boundary_clip_packet(float3P plane0, float3P plane1, int planes, f
     clip.snap = snap;
     for (int j = 0; j < BOUNDARY_MAX_PLANES; ++j) {
         clip.first[j] = f3p_splat((float3)(0.0f));
-        clip.has_first[j] = (intP)(0);
+        clip.has_first[j] = MASK_NONE;
         clip.balance[j] = 0.0f;
     }
     return clip;
 }
 
 // The lanes whose crossings of every plane paired up.
-intP boundary_closed_packet(const BoundaryClipP* clip)
+maskP boundary_closed_packet(const BoundaryClipP* clip)
 {
     return (clip->balance[0] == 0.0f) & (clip->balance[1] == 0.0f);
 }
 
-void edge_pieces_add(EdgePiecesP* out, float3P a, float3P e, float3P c, float3P b, floatP sign, intP mask)
+void edge_pieces_add(EdgePiecesP* out, float3P a, float3P e, float3P c, float3P b, floatP sign, maskP mask)
 {
-    if (!any_lane(mask)) {
+    if (mask_none(mask)) {
         return;
     }
     int i = out->count++;
@@ -410,14 +394,14 @@ void edge_pieces_add(EdgePiecesP* out, float3P a, float3P e, float3P c, float3P 
 // polygon_clip_packet cuts it (scaled exact edge vector and plane, the
 // crossing by polygon_crossing), and the chord segment its crossing adds.
 void boundary_clip_edge_at(BoundaryClipP* clip, int j, float3P a, float3P e, float3P c, float3P b, floatP sign,
-                           intP mask, EdgePiecesP* out)
+                           maskP mask, EdgePiecesP* out)
 {
     float3P plane = clip->plane[j];
     floatP da = f3p_dot(a, plane), db = f3p_dot(b, plane);
-    intP a_in = da >= -clip->snap, b_in = db >= -clip->snap;
-    intP kept = mask & (a_in | b_in);
-    intP crosses = mask & (a_in ^ b_in);
-    if (!any_lane(crosses)) {
+    maskP a_in = da >= -clip->snap, b_in = db >= -clip->snap;
+    maskP kept = mask & (a_in | b_in);
+    maskP crosses = mask & (a_in ^ b_in);
+    if (mask_none(crosses)) {
         edge_pieces_add(out, a, e, c, b, sign, kept);
         return;
     }
@@ -431,7 +415,7 @@ void boundary_clip_edge_at(BoundaryClipP* clip, int j, float3P a, float3P e, flo
                     sign, kept);
     floatP entering = b_in ? sign : -sign;
     clip->balance[j] = crosses ? clip->balance[j] + entering : clip->balance[j];
-    intP first = crosses & ~clip->has_first[j];
+    maskP first = crosses & ~clip->has_first[j];
     clip->first[j] = f3p_select(first, x, clip->first[j]);
     clip->has_first[j] |= first;
     // Its plane from the two points, not from a rounded difference (polygon_clip).
@@ -441,7 +425,7 @@ void boundary_clip_edge_at(BoundaryClipP* clip, int j, float3P a, float3P e, flo
 
 // The pieces that boundary edge a -> a + e (exact vector e) of each lane of
 // `mask` contributes to the clipped boundary, chord segments included.
-void boundary_clip_edge_packet(BoundaryClipP* clip, float3P a, float3P e, intP mask, EdgePiecesP* out)
+void boundary_clip_edge_packet(BoundaryClipP* clip, float3P a, float3P e, maskP mask, EdgePiecesP* out)
 {
     out->count = 0;
     float3P b = f3p_add(a, e);
@@ -460,7 +444,7 @@ void boundary_clip_edge_packet(BoundaryClipP* clip, float3P a, float3P e, intP m
 
 // Lambert's sum over the clipped boundary (one plane, the horizon of axis):
 // the terms of boundary edge a -> a + e added to *sum.
-void boundary_lambert_add_packet(BoundaryClipP* clip, float3P a, float3P e, float3P axis, intP mask, floatP* sum)
+void boundary_lambert_add_packet(BoundaryClipP* clip, float3P a, float3P e, float3P axis, maskP mask, floatP* sum)
 {
     EdgePiecesP pieces;
     boundary_clip_edge_packet(clip, a, e, mask, &pieces);
@@ -502,15 +486,15 @@ floatP boundary_snap_packet(float4 bounds, float3P p, floatP inv_scale)
 // point is in front of it (*behind: the lanes behind it, whose value is 0);
 // *inv_scale brings the first edge's start to unit size (exact, as in
 // triangle_form_factor), *snap is boundary_snap_packet's.
-intP boundary_lanes_packet(const Scene* s, int block, float3P p, intP active, intP* behind, floatP* inv_scale,
+maskP boundary_lanes_packet(const Scene* s, int block, float3P p, maskP active, maskP* behind, floatP* inv_scale,
                            floatP* snap)
 {
     float4 bounds = s->emitter_tris[block];
     float radius = bounds.w;
-    intP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
+    maskP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
     float3P start = f3p_sub(f3p_splat(s->emitter_tris[block + 2].xyz), p);
     *behind = active & large & (f3p_dot(start, f3p_splat(s->emitter_tris[block + 1].xyz)) >= 0.0f);
-    intP normal;
+    maskP normal;
     *inv_scale = polygon_inverse_scale_packet(f3p_length(start), &normal);
     *snap = boundary_snap_packet(bounds, p, *inv_scale);
     return active & large & ~*behind & normal;
@@ -527,7 +511,7 @@ void boundary_edge_packet(const Scene* s, int block, int k, float3P p, floatP in
 // (boundary_lanes_packet, inv_scale and snap its), its boundary clipped to
 // each lane's horizon; *closed: the lanes whose crossings paired up.
 floatP boundary_form_factor_packet(const Scene* s, int block, float3P p, float3P n, floatP inv_scale, floatP snap,
-                                   intP lanes, intP* closed)
+                                   maskP lanes, maskP* closed)
 {
     BoundaryClipP clip = boundary_clip_packet(n, n, 1, snap);
     floatP sum = 0.0f;
@@ -547,36 +531,36 @@ floatP boundary_form_factor_packet(const Scene* s, int block, float3P p, float3P
 // where only small triangles across the horizon take the scalar path.
 // glsl/analytic.frag does the same where the emitter is wholly above the
 // horizon, and goes by triangles where it crosses.
-floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, intP active)
+floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P p, float3P n, maskP active)
 {
     floatP form_factor = 0.0f;
-    intP triangle_lanes = active;
+    maskP triangle_lanes = active;
     int block = emitter_boundary_block(s, first);
     if (block >= 0) {
-        intP behind, closed;
+        maskP behind, closed;
         floatP inv_scale, snap;
-        intP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
-        if (any_lane(boundary)) {
+        maskP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
+        if (mask_any(boundary)) {
             floatP f = boundary_form_factor_packet(s, block, p, n, inv_scale, snap, boundary, &closed);
             boundary &= closed;
             form_factor = boundary ? f : form_factor;
         }
         triangle_lanes = active & ~behind & ~boundary;
     }
-    if (!any_lane(triangle_lanes)) {
+    if (mask_none(triangle_lanes)) {
         return form_factor;
     }
     floatP sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
         LightTriangle tri = light_triangle(s, t);
-        intP done;
+        maskP done;
         floatP f = triangle_form_factor_packet(f3p_sub(f3p_splat(tri.v0), p), f3p_splat(tri.e0), f3p_splat(tri.e1),
                                                f3p_splat(tri.n), n, triangle_lanes, &done);
-        intP scalar_path = triangle_lanes & ~done;
-        for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
-            if (LANE_I(scalar_path, l) != 0) {
-                LANE_F(f, l) = triangle_form_factor(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l));
-            }
+        // The lanes the packet form left (small triangles across the
+        // horizon), one at a time by the scalar form.
+        for (int lanes_left = mask_bits(triangle_lanes & ~done); lanes_left != 0;) {
+            int l = bits_take_first(&lanes_left);
+            LANE_F(f, l) = triangle_form_factor(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l));
         }
         sum = triangle_lanes ? sum + f : sum;
     }

@@ -25,8 +25,8 @@ floatP phong_atan2(floatP y, floatP x)
 // exponent k >= 0, in *lateral and *azimuth: triangle_phong_moment's loop
 // body on packets, the lanes of `mask` whose edge is not a point (the mask
 // returned); above PHONG_RECURRENCE_MAX each such lane by phong_edge_gauss.
-intP phong_edge_terms_packet(float3P vi, float3P vj, float3P edge, float3P c, float3P n, float3P wr, int k,
-                             intP mask, floatP* lateral, floatP* azimuth)
+maskP phong_edge_terms_packet(float3P vi, float3P vj, float3P edge, float3P c, float3P n, float3P wr, int k,
+                             maskP mask, floatP* lateral, floatP* azimuth)
 {
     floatP crn = f3p_length(c);
     float3P nh = f3p_divide(c, crn);
@@ -35,12 +35,12 @@ intP phong_edge_terms_packet(float3P vi, float3P vj, float3P edge, float3P c, fl
     floatP l0 = f3p_length(vi), l1 = f3p_length(vj);
     float3P u0 = f3p_divide(vi, l0);
     float3P u1 = f3p_divide(vj, l1);
-    intP has_edge = mask & (crn > 0.0f);
+    maskP has_edge = mask & (crn > 0.0f);
     floatP e_value, d;
     if (k > PHONG_RECURRENCE_MAX) {
         e_value = d = 0.0f;
         for (int l = 0; l < PACKET_WIDTH; ++l) {
-            if (LANE_I(has_edge, l) != 0) {
+            if (MASK_LANE(has_edge, l)) {
                 float2 ed = phong_edge_gauss(f3p_lane(u0, l), f3p_lane(u1, l), LANE_F(theta, l), f3p_lane(nh, l),
                                              f3p_lane(wr, l), k);
                 LANE_F(e_value, l) = ed.x;
@@ -68,39 +68,39 @@ intP phong_edge_terms_packet(float3P vi, float3P vj, float3P edge, float3P c, fl
 // set in *done; the others take the scalar path.  The scalar code's steps on
 // packets, with the same series (phong_edge_series).
 floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P n_light, float3P n, float3P wr,
-                                    int k, intP active, intP* done)
+                                    int k, maskP active, maskP* done)
 {
-    *done = (intP)(0);
+    *done = MASK_NONE;
     if (k < 1 || k > PHONG_RECURRENCE_MAX) {
         return 0.0f;
     }
-    intP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
+    maskP behind = active & (f3p_dot(a0, n_light) >= 0.0f);
     wr = f3p_divide(wr, f3p_length(wr));
     floatP d_min, h_max;
     triangle_extent_packet(a0, e0, e1, &d_min, &h_max);
-    intP normal;
+    maskP normal;
     floatP inv_scale = polygon_inverse_scale_packet(d_min, &normal);
     floatP ratio = h_max * inv_scale;
-    intP small = (ratio < POLYGON_SMALL_RATIO) & (ratio * sqrt((float)k) < PHONG_SMALL_LOBE);
-    intP computed = active & ~behind & normal & ~small;
+    maskP small = (ratio < POLYGON_SMALL_RATIO) & (ratio * sqrt((float)k) < PHONG_SMALL_LOBE);
+    maskP computed = active & ~behind & normal & ~small;
     *done = behind | computed;
-    if (!any_lane(computed)) {
+    if (mask_none(computed)) {
         return 0.0f;
     }
     PolygonP poly = polygon_triangle_packet(f3p_scale(a0, inv_scale), f3p_scale(e0, inv_scale),
                                             f3p_scale(e1, inv_scale));
     poly = polygon_clip_lanes_packet(&poly, n, computed & polygon_dips_below_packet(&poly, n));
-    intP kept = computed & (poly.n >= 3);
+    maskP kept = computed & (poly.n >= 3);
     poly = polygon_clip_lanes_packet(&poly, wr, kept & polygon_dips_below_packet(&poly, wr));
     kept &= poly.n >= 3;
-    if (!any_lane(kept)) {
+    if (mask_none(kept)) {
         return 0.0f;
     }
     floatP azimuth = 0.0f;   // sum_i D_i
     floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
     for (int i = 0; i < poly.max_n; ++i) {
         floatP lateral_term, azimuth_term;
-        intP has_edge = phong_edge_terms_packet(poly.v[i], polygon_next_vertex_packet(&poly, i), poly.e[i], poly.c[i],
+        maskP has_edge = phong_edge_terms_packet(poly.v[i], polygon_next_vertex_packet(&poly, i), poly.e[i], poly.c[i],
                                                 n, wr, k, poly.n > i, &lateral_term, &azimuth_term);
         lateral = has_edge ? lateral + lateral_term : lateral;
         azimuth = has_edge ? azimuth + azimuth_term : azimuth;
@@ -115,7 +115,7 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
 // lobe's plane (boundary_clip_edge_packet), Arvo's edge terms summed over
 // the pieces; *closed: the lanes whose crossings paired up.
 floatP boundary_phong_moment_packet(const Scene* s, int block, float3P p, float3P n, float3P wr, int k,
-                                    floatP inv_scale, floatP snap, intP lanes, intP* closed)
+                                    floatP inv_scale, floatP snap, maskP lanes, maskP* closed)
 {
     BoundaryClipP clip = boundary_clip_packet(n, wr, k > 0 ? 2 : 1, snap);
     floatP azimuth = 0.0f;   // sum_i D_i
@@ -127,7 +127,7 @@ floatP boundary_phong_moment_packet(const Scene* s, int block, float3P p, float3
         boundary_clip_edge_packet(&clip, a, e, lanes, &pieces);
         for (int i = 0; i < pieces.count; ++i) {
             floatP lateral_term, azimuth_term;
-            intP has_edge = phong_edge_terms_packet(pieces.a[i], pieces.b[i], pieces.e[i], pieces.c[i], n, wr, k,
+            maskP has_edge = phong_edge_terms_packet(pieces.a[i], pieces.b[i], pieces.e[i], pieces.c[i], n, wr, k,
                                                     pieces.mask[i], &lateral_term, &azimuth_term);
             lateral = has_edge ? lateral + pieces.sign[i] * lateral_term : lateral;
             azimuth = has_edge ? azimuth + pieces.sign[i] * azimuth_term : azimuth;
@@ -144,16 +144,16 @@ floatP boundary_phong_moment_packet(const Scene* s, int block, float3P p, float3
 // (triangle_phong_moment_packet), small triangles and exponents outside
 // 1..PHONG_RECURRENCE_MAX on the scalar path.
 floatP emitter_phong_moment_packet(const Scene* s, int first, int count, float3P p, float3P n, float3P wr, int k,
-                                   intP active)
+                                   maskP active)
 {
     floatP moment = 0.0f;
-    intP triangle_lanes = active;
+    maskP triangle_lanes = active;
     int block = emitter_boundary_block(s, first);
     if (block >= 0) {
-        intP behind, closed;
+        maskP behind, closed;
         floatP inv_scale, snap;
-        intP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
-        if (any_lane(boundary)) {
+        maskP boundary = boundary_lanes_packet(s, block, p, active, &behind, &inv_scale, &snap);
+        if (mask_any(boundary)) {
             floatP m = boundary_phong_moment_packet(s, block, p, n, f3p_divide(wr, f3p_length(wr)), k, inv_scale,
                                                     snap, boundary, &closed);
             boundary &= closed;
@@ -161,21 +161,21 @@ floatP emitter_phong_moment_packet(const Scene* s, int first, int count, float3P
         }
         triangle_lanes = active & ~behind & ~boundary;
     }
-    if (!any_lane(triangle_lanes)) {
+    if (mask_none(triangle_lanes)) {
         return moment;
     }
     floatP sum = 0.0f;
     for (int t = first; t < first + count; ++t) {
         LightTriangle tri = light_triangle(s, t);
-        intP done;
+        maskP done;
         floatP m = triangle_phong_moment_packet(f3p_sub(f3p_splat(tri.v0), p), f3p_splat(tri.e0), f3p_splat(tri.e1),
                                                 f3p_splat(tri.n), n, wr, k, triangle_lanes, &done);
-        intP scalar_path = triangle_lanes & ~done;
-        for (int l = 0; l < PACKET_WIDTH && any_lane(scalar_path); ++l) {
-            if (LANE_I(scalar_path, l) != 0) {
-                LANE_F(m, l) = triangle_phong_moment(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l),
-                                                     f3p_lane(wr, l), k);
-            }
+        // The lanes the packet form left (small triangles, exponents outside
+        // 1..PHONG_RECURRENCE_MAX), one at a time by the scalar form.
+        for (int lanes_left = mask_bits(triangle_lanes & ~done); lanes_left != 0;) {
+            int l = bits_take_first(&lanes_left);
+            LANE_F(m, l) = triangle_phong_moment(tri.v0 - f3p_lane(p, l), tri.e0, tri.e1, tri.n, f3p_lane(n, l),
+                                                 f3p_lane(wr, l), k);
         }
         sum = triangle_lanes ? sum + m : sum;
     }

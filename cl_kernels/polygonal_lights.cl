@@ -171,7 +171,7 @@ void ltc_lobe_sums(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 w
                 hit.p = sh->p + d * w;
                 hit.shape = emitter_shape(s, e);
                 float3 radiance = emitter_radiance(s, e);
-                DirectionSample at = direction_sample_to(sh->p, hit.p, s->emitter_tris[4 * t + 3].xyz, w);
+                DirectionSample at = direction_sample_to(sh->p, hit.p, light_triangle(s, t).n, w);
                 float light_pdf = triangle_mesh_pdf_direction(s, e, sh->p, &at) * light_pmf(s);
                 float weight = 1.0f / (light_pdf + proxy / m->amplitude);
                 *h += lobe * radiance * (light_visibility(s, sh, &hit) * weight);

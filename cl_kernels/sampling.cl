@@ -55,19 +55,61 @@ intP sample_uniform_index_packet(int n, floatP* u)
     *u = remap_to_unit_packet(*u, i_f / count, (i_f + 1.0f) / count);
     return i;
 }
+
+// cdf_search on every lane, lane l in the cdf of n[l] values at
+// cdfs + first[l]: the same bisection, every lane's at once (the loads per
+// lane).
+intP cdf_search_packet(__global const float* cdfs, intP first, intP n, floatP u)
+{
+    intP lo = (intP)(0), hi = n - 1;
+    while (mask_any(lo < hi)) {
+        intP mid = (lo + hi) / 2;
+        floatP at_mid;
+        for (int l = 0; l < PACKET_WIDTH; ++l) {
+            LANE_F(at_mid, l) = cdfs[LANE_I(first, l) + LANE_I(mid, l)];
+        }
+        maskP searching = lo < hi;
+        maskP below = u < at_mid;
+        hi = searching & below ? mid : hi;
+        lo = searching & ~below ? mid + 1 : lo;
+    }
+    return lo;
+}
+
+// cdf_search_packet where every lane searches one short cdf: i counts the
+// values cdf[0 .. n-2] at or below u, which in a nondecreasing cdf is the
+// bisection's i.  Each value is loaded once for all lanes, where the
+// bisection loads per lane, at a cost that grows with n.
+intP cdf_scan_packet(__global const float* cdf, int n, floatP u)
+{
+    intP i = (intP)(0);
+    for (int j = 0; j + 1 < n; ++j) {
+        i = u >= cdf[j] ? i + 1 : i;
+    }
+    return i;
+}
 #endif
+
+// The interval of a cdf that holds u: over cdf[0 .. n-1] (nondecreasing,
+// cdf[n-1] = 1), the smallest i with u < cdf[i], n - 1 if none, by
+// bisection (cdf_search_packet and cdf_scan_packet find the same i).
+int cdf_search(__global const float* cdf, int n, float u)
+{
+    int lo = 0, hi = n - 1;
+    while (lo < hi) {
+        int mid = (lo + hi) / 2;
+        if (u < cdf[mid]) hi = mid; else lo = mid + 1;
+    }
+    return lo;
+}
 
 // Index i with probability cdf[i] - cdf[i - 1] over cdf[0 .. n-1] (cdf[n-1] = 1);
 // *u is rescaled to [0, 1) within i's share.
 int sample_discrete_cdf(__global const float* cdf, int n, float* u)
 {
-    int lo = 0, hi = n - 1;
-    while (lo < hi) {
-        int mid = (lo + hi) / 2;
-        if (*u < cdf[mid]) hi = mid; else lo = mid + 1;
-    }
-    *u = remap_to_unit(*u, lo > 0 ? cdf[lo - 1] : 0.0f, cdf[lo]);
-    return lo;
+    int i = cdf_search(cdf, n, *u);
+    *u = remap_to_unit(*u, i > 0 ? cdf[i - 1] : 0.0f, cdf[i]);
+    return i;
 }
 
 // Cosine-weighted hemisphere around +z (Malley's method).
@@ -394,9 +436,9 @@ float3P sample_spherical_triangle_packet(const SphericalTriangleP* st, floatP u0
     for (int i = 0; i < 3; ++i) {
         sin_angle[i] = sin(st->angle[i]);
     }
-    intP k1 = sin_angle[1] > sin_angle[0];
+    maskP k1 = sin_angle[1] > sin_angle[0];
     floatP best = k1 ? sin_angle[1] : sin_angle[0];
-    intP k2 = sin_angle[2] > best;
+    maskP k2 = sin_angle[2] > best;
     // Vertex k, next = k + 1 and prev = k + 2 (mod 3) of each lane.
     float3P a = f3p_select(k2, st->dir[2], f3p_select(k1, st->dir[1], st->dir[0]));
     float3P next = f3p_select(k2, st->dir[0], f3p_select(k1, st->dir[2], st->dir[1]));
@@ -404,7 +446,7 @@ float3P sample_spherical_triangle_packet(const SphericalTriangleP* st, floatP u0
     float3P normal_k = f3p_select(k2, st->normal[2], f3p_select(k1, st->normal[1], st->normal[0]));
     float3P normal_prev = f3p_select(k2, st->normal[1], f3p_select(k1, st->normal[0], st->normal[2]));
     floatP alpha = k2 ? st->angle[2] : (k1 ? st->angle[1] : st->angle[0]);
-    intP next_is_b = f3p_dot(a, next) >= f3p_dot(a, prev);
+    maskP next_is_b = f3p_dot(a, next) >= f3p_dot(a, prev);
     float3P b = f3p_select(next_is_b, next, prev);
     float3P t_ac = f3p_normalize(f3p_select(next_is_b, f3p_cross(a, normal_prev), f3p_cross(normal_k, a)));
     floatP cos_alpha = cos(alpha), sin_alpha = sin(alpha);
@@ -430,25 +472,25 @@ float3P sample_spherical_triangle_packet(const SphericalTriangleP* st, floatP u0
 
 // sample_triangle_from_point on every lane of `active`; returns the lanes
 // whose sample is valid.
-intP sample_triangle_from_point_packet(float3P p, float3P v0, float3P e0, float3P e1, float3P n, floatP omega,
-                                       floatP u0, floatP u1, intP active, float3P* point, floatP* pdf_sa)
+maskP sample_triangle_from_point_packet(float3P p, float3P v0, float3P e0, float3P e1, float3P n, floatP omega,
+                                       floatP u0, floatP u1, maskP active, float3P* point, floatP* pdf_sa)
 {
     float3P a0 = f3p_sub(v0, p);
-    intP spherical = active & (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE);
-    intP by_area = active & ~spherical;
-    intP valid = (intP)(0);
+    maskP spherical = active & (omega >= SPHERICAL_SAMPLING_MIN_SOLID_ANGLE);
+    maskP by_area = active & ~spherical;
+    maskP valid = MASK_NONE;
     *point = p;
     *pdf_sa = 0.0f;
-    if (any_lane(spherical)) {
+    if (mask_any(spherical)) {
         SphericalTriangleP st = spherical_triangle_packet(a0, e0, e1);
         float3P dir = sample_spherical_triangle_packet(&st, u0, u1);
         floatP along = f3p_dot(dir, n);
-        intP ok = spherical & (along < 0.0f);
+        maskP ok = spherical & (along < 0.0f);
         *point = f3p_select(ok, f3p_add(p, f3p_scale(dir, f3p_dot(a0, n) / along)), *point);
         *pdf_sa = ok ? 1.0f / omega : *pdf_sa;
         valid |= ok;
     }
-    if (any_lane(by_area)) {
+    if (mask_any(by_area)) {
         // sample_triangle_barycentrics
         floatP r = sqrt(u0);
         floatP b1 = r * (1.0f - u1), b2 = r * u1;
@@ -456,7 +498,7 @@ intP sample_triangle_from_point_packet(float3P p, float3P v0, float3P e0, float3
         float3P d = f3p_sub(x, p);
         floatP dist2 = f3p_dot(d, d);
         floatP cos_l = -f3p_dot(d, n) * rsqrt(dist2);
-        intP ok = by_area & (cos_l > 0.0f);
+        maskP ok = by_area & (cos_l > 0.0f);
         *point = f3p_select(ok, x, *point);
         *pdf_sa = ok ? dist2 / (cos_l * 0.5f * f3p_length(f3p_cross(e0, e1))) : *pdf_sa;
         valid |= ok;

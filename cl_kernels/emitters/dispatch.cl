@@ -14,38 +14,34 @@
 // lanes (of_kind), so that it never bisects a sphere's 500 triangles and
 // its lanes are more often uniform.  Mesh lights go by area (the direct
 // integrator's only mesh routine).
-intP emitter_is_sphere_packet(const Scene* s, intP e)
+maskP emitter_is_sphere_packet(const Scene* s, intP e)
 {
     if (lanes_uniform(e)) {
-        return (intP)(emitter_is_sphere(s, LANE_I(e, 0)) ? -1 : 0) != 0;
+        return mask_from_bool(emitter_is_sphere(s, LANE_I(e, 0)));
     }
-    intP sphere;
+    maskP sphere;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        LANE_I(sphere, l) = emitter_is_sphere(s, LANE_I(e, l)) ? -1 : 0;
+        MASK_SET_LANE(sphere, l, emitter_is_sphere(s, LANE_I(e, l)));
     }
-    return sphere != 0;
+    return sphere;
 }
 
 // e on the lanes of `kind`, elsewhere the emitter of the first lane of `kind`
 // (a mask with a lane set).
-intP of_kind(intP e, intP kind)
+intP of_kind(intP e, maskP kind)
 {
-    int first = 0;
-    while (LANE_I(kind, first) == 0) {
-        ++first;
-    }
-    return kind ? e : (intP)(LANE_I(e, first));
+    return kind ? e : (intP)(LANE_I(e, mask_first(kind)));
 }
 
 DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
 #if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-    intP sphere = emitter_is_sphere_packet(s, e);
-    if (!any_lane(sphere)) {
+    maskP sphere = emitter_is_sphere_packet(s, e);
+    if (mask_none(sphere)) {
         return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
     }
-    intP mesh = sphere == 0;
-    if (!any_lane(mesh)) {
+    maskP mesh = mask_not(sphere);
+    if (mask_none(mesh)) {
         return sphere_sample_direction_packet(s, e, p, u0, u1);
     }
     return direction_sample_select(sphere, sphere_sample_direction_packet(s, of_kind(e, sphere), p, u0, u1),
@@ -60,12 +56,12 @@ DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P
 floatP emitter_pdf_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
 {
 #if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-    intP sphere = emitter_is_sphere_packet(s, e);
-    if (!any_lane(sphere)) {
+    maskP sphere = emitter_is_sphere_packet(s, e);
+    if (mask_none(sphere)) {
         return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
     }
-    intP mesh = sphere == 0;
-    if (!any_lane(mesh)) {
+    maskP mesh = mask_not(sphere);
+    if (mask_none(mesh)) {
         return sphere_pdf_direction_packet(s, e, p, ds);
     }
     return sphere ? sphere_pdf_direction_packet(s, of_kind(e, sphere), p, ds)

@@ -79,13 +79,12 @@ typedef struct {
     float3 wi;        // unit direction from the shading point towards p
     float dist;       // distance to p; INFINITY: the closest hit along wi decides (sphere lights)
     float pdf;        // solid-angle pdf of wi, the emitter's choice excluded (light_pmf); 0: no sample
-    float3 radiance;  // Ke that reaches the shading point along wi if nothing blocks it
 } DirectionSample;
 
 DirectionSample direction_sample_none(void)
 {
     DirectionSample ds;
-    ds.p = ds.n = ds.radiance = (float3)(0.0f);
+    ds.p = ds.n = (float3)(0.0f);
     ds.wi = (float3)(0.0f, 0.0f, 1.0f);
     ds.dist = 0.0f;
     ds.pdf = 0.0f;
@@ -136,7 +135,7 @@ typedef struct {
     floatP pdf;       // 0: no sample
 } DirectionSampleP;
 
-DirectionSampleP direction_sample_select(intP mask, DirectionSampleP a, DirectionSampleP b)
+DirectionSampleP direction_sample_select(maskP mask, DirectionSampleP a, DirectionSampleP b)
 {
     DirectionSampleP ds;
     ds.p = f3p_select(mask, a.p, b.p);

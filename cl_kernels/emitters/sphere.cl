@@ -38,7 +38,7 @@ void emitter_sphere_packet(const Scene* s, intP e, float3P* center, floatP* radi
 // h = 1 - cos_theta_max = 1 - sqrt(1 - r^2 / d^2), computed as
 // x / (1 + sqrt(1 - x)) with x = r^2 / d^2 so that a small far sphere keeps
 // its digits.  The mask of the lanes outside their sphere (a cone).
-intP sphere_cone_packet(float3P center, floatP radius, float3P p, float3P* axis, floatP* h)
+maskP sphere_cone_packet(float3P center, floatP radius, float3P p, float3P* axis, floatP* h)
 {
     float3P d = f3p_sub(center, p);
     floatP dist2 = f3p_dot(d, d);
@@ -51,12 +51,12 @@ intP sphere_cone_packet(float3P center, floatP radius, float3P p, float3P* axis,
 
 // A direction uniform in that cone; pdf 1 / (2 pi h).  The mask of the
 // lanes with a sample.
-intP sample_sphere_cone_packet(float3P center, floatP radius, float3P p, floatP u0, floatP u1, float3P* dir,
+maskP sample_sphere_cone_packet(float3P center, floatP radius, float3P p, floatP u0, floatP u1, float3P* dir,
                                floatP* pdf)
 {
     float3P axis;
     floatP h;
-    intP valid = sphere_cone_packet(center, radius, p, &axis, &h);
+    maskP valid = sphere_cone_packet(center, radius, p, &axis, &h);
     *dir = frame_to_world_packet(sample_uniform_cone_h_packet(u0, u1, h), axis);
     *pdf = valid ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
     return valid;
@@ -68,7 +68,7 @@ floatP pdf_sphere_cone_packet(float3P center, floatP radius, float3P p, float3P 
 {
     float3P axis;
     floatP h;
-    intP valid = sphere_cone_packet(center, radius, p, &axis, &h);
+    maskP valid = sphere_cone_packet(center, radius, p, &axis, &h);
     float3P d = f3p_sub(dir, axis);
     return (valid & (0.5f * f3p_dot(d, d) <= h)) ? pdf_uniform_cone_h_packet(h) : (floatP)(0.0f);
 }

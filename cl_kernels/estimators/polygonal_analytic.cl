@@ -3,7 +3,7 @@
 
 #include "../integrator_polygonal.cl"
 
-float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                            const Sampler* camera, int samples, float alpha)
 {
     return polygonal_analytic_packet(s, b, sh, wo, shaded);

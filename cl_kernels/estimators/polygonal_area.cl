@@ -3,7 +3,7 @@
 
 #include "../integrator_polygonal.cl"
 
-float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                            const Sampler* camera, int samples, float alpha)
 {
     SampleSumsP sums = polygonal_sample_sums_packet(s, sh, b, wo, shaded, camera, samples, DIM_LIGHT);

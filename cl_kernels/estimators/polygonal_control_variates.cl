@@ -42,7 +42,7 @@ float3P corrected_half(float3P alpha, float3P G, const SampleSumsP* part)
 // two halves on independently scrambled dimensions, and each half is
 // corrected with the alpha of the other.  alpha and the sums it multiplies
 // are then independent, so the estimate is unbiased (docs/sampling.md).
-float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                               const Sampler* camera, int samples, float3P G)
 {
     int n_a = samples / 2;
@@ -63,7 +63,7 @@ float3P control_variates_auto(const Scene* s, const SurfaceP* sh, const BsdfP* b
 }
 #endif
 
-float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, intP shaded,
+float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, float3P wo, maskP shaded,
                            const Sampler* camera, int samples, float alpha)
 {
     float3P G = polygonal_analytic_packet(s, b, sh, wo, shaded);

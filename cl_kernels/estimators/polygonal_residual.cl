@@ -25,7 +25,7 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
                                        &sampler);
 #if defined(RESIDUAL_DEBUG_POSITION) || defined(RESIDUAL_DEBUG_NORMAL)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        if (LANE_I(px.in_film, l) != 0) {
+        if (MASK_LANE(px.in_film, l)) {
             bool found = LANE_I(px.hit.tri, l) >= 0;
 #ifdef RESIDUAL_DEBUG_POSITION
             float3 v = found ? f3p_lane(px.sh.p, l) : (float3)(0.0f);
@@ -36,9 +36,9 @@ __kernel void render_residual(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint pass,
         }
     }
 #else
-    intP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
+    maskP shaded = (px.hit.tri >= 0) & (px.emitter < 0);
     float3P residual = f3p_splat((float3)(0.0f));
-    if (any_lane(shaded)) {
+    if (mask_any(shaded)) {
         BsdfP b = bsdf_of_packet(&s, px.sh.shape);
         float3P wo = f3p_scale(px.ray.dir, (floatP)(-1.0f));
         SampleSumsP sums = polygonal_sample_sums_packet(&s, &px.sh, &b, wo, shaded, &sampler, samples, DIM_LIGHT);

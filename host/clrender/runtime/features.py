@@ -39,7 +39,7 @@ def _static():
         Feature("PACKET_WIDTH", "samples (pixels) per work-item, 1, 4, 8 or 16; 1 when undefined",
                 ("bsdf.cl", "bvh_packet.cl", "camera.cl", "common.h", "emitters/dispatch.cl", "emitters/emitter.cl",
                  "emitters/sphere.cl", "emitters/triangle_mesh.cl", "estimators/polygonal_residual.cl",
-                 "integrator_polygonal.cl", "polygon.cl", "polygon_phong.cl", "sampler.cl", "width_probe.cl"),
+                 "integrator_polygonal.cl", "polygon_phong.cl", "sampler.cl", "sampling.cl", "width_probe.cl"),
                 value=True),
         Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
                 ("camera.cl", "common.h"), requires=("PACKET_WIDTH",), value=True),
