@@ -284,13 +284,13 @@ def test_ltc_integral_lanes_against_float64(scene):
     transformed space, clipped to the horizon z' = N . w, against A times
     edge64 of the transformed triangles (the frame in float64), at
     stretches (a, c) of 1-5 and skews b of -1-1."""
-    from clrender.realtime import ltc
+    from clrender import phong_lobe
     desc, arrays, points = scene
     rng = np.random.default_rng(26)
     table = np.ones((1, 2, 4), np.float32)
     program, context, queue = cltest.build(FILES[:-1] + ["ltc.cl"], LTC_KERNEL, {
         "PACKET_WIDTH": 1, "PACKET_TILE_X": 1, "PACKET_TRAVERSAL": 1, "NEED_ANALYTIC": 1,
-        **ltc.table_defines(np.array([1.0], np.float32), table)})
+        **phong_lobe.table_defines(np.array([1.0], np.float32), table)})
     for light, (e, (p, n, _)) in enumerate(zip(desc.emitters, points)):
         n32 = n.astype(np.float32).astype(np.float64)
         side = rng.normal(size=(POINTS, 3))

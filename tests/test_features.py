@@ -12,9 +12,8 @@ import pytest
 from clrender import closed_form_constants
 from clrender.errors import ClrenderError
 from clrender.integrators.direct import DirectIntegrator
-from clrender.integrators.polygonal import PolygonalIntegrator
+from clrender.integrators.polygonal import PolygonalIntegrator, ResidualIntegrator
 from clrender.integrators import registry
-from clrender.realtime import residual
 from clrender.runtime import features, kernel_args, opencl
 from clrender.runtime.includes import condition_names
 from clrender.scene import settings
@@ -141,7 +140,8 @@ def _declared(source, kernel):
 @pytest.mark.parametrize("entry, kernel, own, passes", [
     ("estimators/polygonal_area.cl", PolygonalIntegrator.kernel_name, PolygonalIntegrator.params, True),
     ("integrator_direct.cl", DirectIntegrator.kernel_name, DirectIntegrator.params, True),
-    (residual.RESIDUAL.kernel_file, residual.RESIDUAL_KERNEL, residual.RESIDUAL_PARAMS, False),
+    (ResidualIntegrator.estimator.kernel_file, ResidualIntegrator.kernel_name, ResidualIntegrator.params,
+     ResidualIntegrator.sums_passes),
 ])
 def test_kernels_declare_the_parameters_of_the_host_spec(entry, kernel, own, passes):
     source = opencl.assemble(entry, {"RESIDUAL_PASS": 1, "NEED_LIGHT_SAMPLES": 1} if "residual" in entry else {})

@@ -6,13 +6,6 @@ are phong_lobe's, shared with the offline integrators.
 
 import numpy as np
 
-# viewer.py and tests/test_boundary_forms.py import these from here.
-from ..phong_lobe import glossy_analytic, table_defines
-
-__all__ = ["glossy_analytic", "interpolate_row", "proxy_transform", "proxy_value", "shading_frame",
-           "table_defines"]
-
-
 # --- the formula of ltc.glsl / ltc.cl, in numpy (float64) -----------------
 
 def interpolate_row(row, cos_view):

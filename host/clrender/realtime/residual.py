@@ -22,11 +22,6 @@ import numpy as np
 from ..camera import camera_args
 from ..integrators.polygonal import ResidualIntegrator
 
-# tests/test_features.py holds the kernel's declaration to these.
-RESIDUAL = ResidualIntegrator.estimator
-RESIDUAL_KERNEL = ResidualIntegrator.kernel_name
-RESIDUAL_PARAMS = ResidualIntegrator.params
-
 DEBUG_DEFINES = {"position": "RESIDUAL_DEBUG_POSITION", "normal": "RESIDUAL_DEBUG_NORMAL"}
 
 

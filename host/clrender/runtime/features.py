@@ -2,7 +2,8 @@
 what it implies or requires, and which kernel files read it.
 
 A program is built with only the features its scene uses.  The host names
-the ones it chooses (Integrator.defines, realtime/residual.py); `complete`,
+the ones it chooses (Integrator.defines; the residual pass's are
+integrators/polygonal.py's ResidualIntegrator's); `complete`,
 called by opencl.assemble, adds what they imply (STRATEGY_MIS compiles in
 the BSDF's sampling, BONUS the Phong lobe) and refuses a program whose
 defines do not make sense: a name not in the table, a flag with a value
