@@ -423,21 +423,8 @@ def per_node_sah_cost(lo, hi, bins=16, max_leaf=8):
     return total / root
 
 
-@pytest.fixture(params=["one build", "two subtrees at once"])
-def builds(request, monkeypatch):
-    """build_bvh as one level-by-level build, or (as on big scenes with 2 or
-    more CPUs) as the root's split and its two subtrees built on threads."""
-    from clrender.accel import bvh as bvh_module
-    if request.param == "two subtrees at once":
-        monkeypatch.setattr(bvh_module, "PARALLEL_MIN_TRIANGLES", 0)
-        monkeypatch.setattr(bvh_module.os, "cpu_count", lambda: 2)
-    else:
-        monkeypatch.setattr(bvh_module, "PARALLEL_MIN_TRIANGLES", 10 ** 12)
-    return request.param
-
-
 @pytest.mark.parametrize("name", ["icosphere", "torus"])
-def test_sah_cost_near_a_per_node_build(name, builds):
+def test_sah_cost_near_a_per_node_build(name):
     """The level-by-level build is as good a tree as the textbook build of
     the same algorithm node by node: SAH cost within 5 %."""
     mesh = closed_meshes()[name]
@@ -448,7 +435,7 @@ def test_sah_cost_near_a_per_node_build(name, builds):
 
 
 @pytest.mark.parametrize("name", ["icosphere", "torus"])
-def test_closed_mesh_hits_match_every_pack_bit_for_bit(name, builds):
+def test_closed_mesh_hits_match_every_pack_bit_for_bit(name):
     """On sampled rays (from outside aimed at the mesh, from inside its box,
     some with a finite tmax), the tree's closest hit is the least distance
     over every pack of the buffer, bit for bit, and its triangle that one or

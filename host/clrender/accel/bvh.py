@@ -11,9 +11,7 @@ before the next level starts (1.3 M triangles: about 170 bytes a triangle
 at the peak, the result included).
 """
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-import os
 
 import numpy as np
 
@@ -24,8 +22,6 @@ TRAVERSAL_COST = 1.0
 # Beyond this depth nodes are split at the object median, which halves them:
 # the tree stays within the kernel's traversal stack of 64 entries.
 MEDIAN_DEPTH = 40
-# Below this a build takes about 0.1 s: threads would gain nothing.
-PARALLEL_MIN_TRIANGLES = 100_000
 
 
 @dataclass
@@ -144,89 +140,19 @@ def _split_order(b, best_split, median, make_leaf, count, offsets):
     return source, to_left
 
 
-def _split_level(box_lo, box_hi, count, depth):
-    """One level's decisions over its nodes (`count` triangles each, grouped
-    in node order in the (3, M) boxes): each node's box, whether it becomes
-    a leaf, and _split_order's gather indices and left counts."""
-    k = len(count)
-    offsets = np.cumsum(count) - count
-    lo = np.minimum.reduceat(box_lo, offsets, axis=1).T
-    hi = np.maximum.reduceat(box_hi, offsets, axis=1).T
-    c_lo = np.empty((k, 3), dtype=np.float32)
-    c_hi = np.empty((k, 3), dtype=np.float32)
-    for c in range(3):
-        centre = 0.5 * (box_lo[c] + box_hi[c])
-        c_lo[:, c] = np.minimum.reduceat(centre, offsets)
-        c_hi[:, c] = np.maximum.reduceat(centre, offsets)
-    del centre
-    extent = c_hi - c_lo
-
-    # SAH over `bins` buckets along each node's longest centroid axis
-    # (all three axes cost 3x the time for ~3 % better trees); deep
-    # levels hold many small nodes, for which fewer buckets lose nothing
-    # and save most of the work.
-    bins = int(np.clip(box_lo.shape[1] // (2 * k), MIN_BINS, MAX_BINS))
-    b = _bin_of_each(box_lo, box_hi, count, c_lo, extent, bins)
-    best_split, best_cost = _best_splits(box_lo, box_hi, b, count, bins)
-    node_area = _half_area(lo, hi)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        split_cost = TRAVERSAL_COST + np.where(node_area > 0, best_cost / node_area, np.inf)
-    splittable = np.isfinite(best_cost) & (depth < MEDIAN_DEPTH)
-    make_leaf = (count <= 1) | ((count <= MAX_LEAF) & (~splittable | (count <= split_cost)))
-    median = ~make_leaf & ~splittable
-    source, to_left = _split_order(b, best_split, median, make_leaf, count, offsets)
-    return offsets, lo, hi, make_leaf, source, to_left
-
-
-def build_bvh(tri_lo, tri_hi, threads=None):
+def build_bvh(tri_lo, tri_hi):
     """BVH over boxes (T, 3); returns the depth-first flattened tree.  float32
     boxes that are transposes of C-ordered (3, T) arrays are used without a
-    copy (they are read, never written).  With 2 or more `threads` (default:
-    the CPUs) a big build splits the root as the one-thread build does and
-    builds its two subtrees at once (numpy runs without the GIL): 1.6x on
-    2 cores.  Its deeper levels may pick other bin counts than one build
-    over both would, so its tree is its own, as good by the SAH."""
+    copy (they are read, never written)."""
     n = len(tri_lo)
     if n == 0:
         raise ValueError("cannot build a BVH over no triangles")
-    box_lo, box_hi = _outward_float32(np.asarray(tri_lo).T, np.asarray(tri_hi).T)
-    if (threads or os.cpu_count() or 1) < 2 or n < PARALLEL_MIN_TRIANGLES:
-        return _build(box_lo, box_hi, 0)
-    _, lo, hi, make_leaf, source, to_left = _split_level(box_lo, box_hi, np.array([n]), 0)
-    if make_leaf[0]:
-        return _build(box_lo, box_hi, 0)
-    sides = source[:to_left[0]], source[to_left[0]:]
-    with ThreadPoolExecutor(2) as pool:
-        left, right = pool.map(lambda side: _build(np.take(box_lo, side, axis=1), np.take(box_hi, side, axis=1), 1),
-                               sides)
-    return _joined(lo[0], hi[0], left, right, *sides)
-
-
-def _joined(lo, hi, left, right, left_ids, right_ids):
-    """The FlatBVH of a root with box (lo, hi) over two subtrees built apart
-    (their orders index their own triangles, `*_ids` of the whole)."""
-    nodes = np.concatenate([np.zeros((2, 4), np.float32), left.nodes, right.nodes])
-    nodes[0, :3], nodes[1, :3] = lo, hi
-    bits = nodes.view(np.int32)
-    left_at, right_at = 1, 1 + left.node_count
-    left_slots = len(left.order)
-    for at, size, slots in ((left_at, left.node_count, 0), (right_at, right.node_count, left_slots)):
-        rows = slice(2 * at, 2 * (at + size))
-        inner = bits[rows][1::2, 3] == 0          # a leaf's count is never 0
-        bits[rows][0::2, 3] += np.where(inner, at, slots).astype(np.int32)
-    bits[0, 3], bits[1, 3] = right_at, 0
-    order = np.concatenate([left_ids[left.order], right_ids[right.order]]).astype(np.int64)
-    return FlatBVH(nodes, order, 1 + max(left.depth, right.depth))
-
-
-def _build(box_lo, box_hi, depth):
-    """The FlatBVH of (3, T) float32 boxes, its root at `depth`."""
-    n = box_lo.shape[1]
     # The triangles of the nodes still to split, as (3, M) columns grouped
     # by node in node order (each node's slice is its leaf slots
     # start .. start + count in the final order).  A node that becomes a
     # leaf writes its triangles out and drops them, so every level gathers
     # only what is left, nearly sequentially.
+    box_lo, box_hi = _outward_float32(np.asarray(tri_lo).T, np.asarray(tri_hi).T)
     prims = np.arange(n, dtype=np.int32)
     order = np.empty(n, dtype=np.int64)
 
@@ -236,10 +162,35 @@ def _build(box_lo, box_hi, depth):
     start = np.zeros(1, dtype=np.int64)
     count = np.full(1, n, dtype=np.int64)
     next_index = 1
-    first_depth = depth
+    depth = 0
     while len(count):
         k = len(count)
-        offsets, lo, hi, make_leaf, source, to_left = _split_level(box_lo, box_hi, count, depth)
+        offsets = np.cumsum(count) - count
+        lo = np.minimum.reduceat(box_lo, offsets, axis=1).T
+        hi = np.maximum.reduceat(box_hi, offsets, axis=1).T
+        c_lo = np.empty((k, 3), dtype=np.float32)
+        c_hi = np.empty((k, 3), dtype=np.float32)
+        for c in range(3):
+            centre = 0.5 * (box_lo[c] + box_hi[c])
+            c_lo[:, c] = np.minimum.reduceat(centre, offsets)
+            c_hi[:, c] = np.maximum.reduceat(centre, offsets)
+        del centre
+        extent = c_hi - c_lo
+
+        # SAH over `bins` buckets along each node's longest centroid axis
+        # (all three axes cost 3x the time for ~3 % better trees); deep
+        # levels hold many small nodes, for which fewer buckets lose nothing
+        # and save most of the work.
+        bins = int(np.clip(box_lo.shape[1] // (2 * k), MIN_BINS, MAX_BINS))
+        b = _bin_of_each(box_lo, box_hi, count, c_lo, extent, bins)
+        best_split, best_cost = _best_splits(box_lo, box_hi, b, count, bins)
+        node_area = _half_area(lo, hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            split_cost = TRAVERSAL_COST + np.where(node_area > 0, best_cost / node_area, np.inf)
+        splittable = np.isfinite(best_cost) & (depth < MEDIAN_DEPTH)
+        make_leaf = (count <= 1) | ((count <= MAX_LEAF) & (~splittable | (count <= split_cost)))
+        median = ~make_leaf & ~splittable
+
         inner = ~make_leaf
         inner_count = int(inner.sum())
         first_child = np.full(k, -1, dtype=np.int64)
@@ -256,6 +207,8 @@ def _build(box_lo, box_hi, depth):
         leaf_slots = np.repeat(start - offsets, count)[leaf_prims] + np.flatnonzero(leaf_prims)
         order[leaf_slots] = prims[leaf_prims]
         del leaf_prims, leaf_slots
+        source, to_left = _split_order(b, best_split, median, make_leaf, count, offsets)
+        del b
         # (np.take keeps the rows contiguous; box_lo[:, source] would not.)
         box_lo = np.take(box_lo, source, axis=1)
         box_hi = np.take(box_hi, source, axis=1)
@@ -274,7 +227,7 @@ def _build(box_lo, box_hi, depth):
     counts = np.concatenate(rec_count)
     left = np.concatenate(rec_left)
     del rec_lo, rec_hi, rec_first, rec_count, rec_left
-    return _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth - first_depth)
+    return _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth)
 
 
 def _flatten_depth_first(lo, hi, first, counts, left, level_start, order, depth):

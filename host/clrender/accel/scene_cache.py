@@ -20,7 +20,7 @@ from ..user_cache import scene_cache_enabled, user_cache_dir
 
 # Raise whenever bvh.py or wide_bvh.py would build another tree or buffer
 # from the same triangles: files of other versions are then never read.
-BUILDER_VERSION = 3
+BUILDER_VERSION = 2
 # Below this a build and collapse take about 0.1 s or less: a file would save nothing.
 MIN_TRIANGLES = 50_000
 

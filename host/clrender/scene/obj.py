@@ -15,10 +15,8 @@ file through `parse_lines`, the exact per-line reader, which names the first
 bad line.
 """
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import math
-import os
 from pathlib import Path
 import warnings
 
@@ -408,23 +406,22 @@ def _xyz_of(data, lines, starts, lengths, tag_bytes):
     return _xyz(*_lines_of(data, lines, starts, lengths, tag_bytes))
 
 
-def _read_numbers(pool, data, kinds, starts, lengths):
-    """Positions, normals, the fan triangles' corners and each face's first
-    triangle; chunks of lines go to the threads of `pool` (numpy's text
-    reader and array operations run without the GIL: 1.6x on 2 cores)."""
-    pos = pool.submit(_xyz_of, data, np.flatnonzero(kinds == _VERTEX), starts, lengths, 1)
-    nrm = pool.submit(_xyz_of, data, np.flatnonzero(kinds == _NORMAL), starts, lengths, 2)
+def _read_numbers(data, kinds, starts, lengths):
+    """Positions, normals, the fan triangles' corners, the face lines and
+    each face's first triangle.  (Chunks on two threads were slower: numpy's
+    text reader and the masks contend for memory and the GIL.)"""
+    pos = _xyz_of(data, np.flatnonzero(kinds == _VERTEX), starts, lengths, 1)
+    nrm = _xyz_of(data, np.flatnonzero(kinds == _NORMAL), starts, lengths, 2)
     face_lines = np.flatnonzero(kinds == _FACE)
     positions_before = np.cumsum(kinds == _VERTEX)[face_lines]
     normals_before = np.cumsum(kinds == _NORMAL)[face_lines]
-    chunks = [pool.submit(_face_chunk, data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
+    chunks = [_face_chunk(data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
                           positions_before[at:at + _FACE_LINES_PER_CHUNK],
                           normals_before[at:at + _FACE_LINES_PER_CHUNK])
               for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK)]
-    chunks = [c.result() for c in chunks]
     counts = np.concatenate([np.zeros(0, np.int64)] + [c[0] for c in chunks])
     tris = np.concatenate([np.zeros((0, 3, 2), np.int32)] + [c[1] for c in chunks])
-    return pos.result(), nrm.result(), tris, face_lines, np.concatenate(([0], np.cumsum(counts - 2)))
+    return pos, nrm, tris, face_lines, np.concatenate(([0], np.cumsum(counts - 2)))
 
 
 def cached_tables(path, data):
@@ -475,8 +472,7 @@ def bulk_tables(path, data):
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
             structure.append((i, tokens[0], tokens[1:]))
 
-    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-        pos, nrm, tris, face_lines, first_tri = _read_numbers(pool, data, kinds, starts, lengths)
+    pos, nrm, tris, face_lines, first_tri = _read_numbers(data, kinds, starts, lengths)
 
     # Shapes as parse_lines makes them: [name, material, first face, end face].
     shapes = []
