@@ -5,13 +5,13 @@ an OBJ written into a temporary folder, rendered with `method = "ratio"` at
 
 Each measurement runs in a fresh process, as a user's would: parse
 (load_scene), build (the BVH and packed arrays: Scene.arrays), device (buffers
-and kernel) and the first pass, three times:
+and kernel) and the first pass, --repeats times each (medians printed):
   no cache   CLRENDER_SCENE_CACHE=0
-  cold       the scene cache on, without this scene's file (built and written)
-  cached     the scene cache on, the file written by the cold run
-then Mitsuba 3 on the same OBJ in two fresh processes (the peer, `llvm_ad_rgb`:
+  cold       the scene caches on, without this scene's files (parsed, built and written)
+  cached     the scene caches on, the files written by the cold run
+then Mitsuba 3 on the same OBJ in --repeats + 1 fresh processes (the peer, `llvm_ad_rgb`:
 mi.load_dict, which parses the OBJ and builds its BVH, and the first
-1-spp mi.render with its JIT; the second process finds Dr.Jit's kernel
+1-spp mi.render with its JIT; later processes find Dr.Jit's kernel
 cache warm; skipped with a note where Mitsuba or libLLVM >= 16 is missing),
 then once more, without the cache, for memory: peak traced bytes
 (tracemalloc) and peak RSS (the interpreter and its libraries included) of
@@ -19,7 +19,7 @@ the parse and of the build (everything the parse left included), per
 triangle.  The kernel's program cache stays as it is, so
 only the first run of a new machine compiles.
 
-    python benchmarks/bench_big_scene.py [--subdivisions 8] [--spheres 1] [--keep DIR]
+    python benchmarks/bench_big_scene.py [--subdivisions 8] [--spheres 1] [--repeats 3] [--keep DIR]
 
 (--subdivisions 9 --spheres 2: 10.5 M triangles.)
 """
@@ -29,6 +29,7 @@ import json
 import os
 from pathlib import Path
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -96,6 +97,12 @@ def child(toml, mode):
     import clrender
     from clrender.accel import scene_cache
     out = {}
+    if mode in ("cold", "memory"):
+        # The parsed OBJ's file goes too, before the parse reads it.
+        from clrender.scene import obj_cache
+        entry = obj_cache.entry((Path(toml).parent / "big.obj").read_bytes())
+        if entry:
+            entry.path.unlink(missing_ok=True)
     if mode == "memory":
         import tracemalloc
         out["start_rss_bytes"] = rss("VmRSS")
@@ -107,7 +114,7 @@ def child(toml, mode):
         out["parse_traced_peak_bytes"] = tracemalloc.get_traced_memory()[1]
         out["parse_peak_rss_bytes"] = rss()
     if mode in ("cold", "memory"):
-        # This scene's file goes: before the cold run, so that its build
+        # This scene's BVH file goes: before the cold run, so that its build
         # writes it anew; in the last run, so that none is left behind.
         from clrender.runtime.device_scene import camera_relative
         pos32 = camera_relative(scene.desc).positions.astype(np.float32)
@@ -186,6 +193,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--subdivisions", type=int, default=8)
     parser.add_argument("--spheres", type=int, default=1, help="icospheres in a row (default 1)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each kind, medians printed (default 3)")
     parser.add_argument("--keep", help="write the scene into this folder and keep it")
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -199,17 +207,25 @@ def main():
               f"{cpu_name()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
         print(f"{'run':10s} {'parse s':>8s} {'build s':>8s} {'device s':>9s} {'1st pass s':>10s} {'total s':>8s}")
         for mode in ("no cache", "cold", "cached"):
-            r = run_child(toml, mode)
-            total = r["parse_s"] + r["build_s"] + r["device_s"] + r["first_pass_s"]
-            print(f"{mode:10s} {r['parse_s']:8.2f} {r['build_s']:8.2f} {r['device_s']:9.2f} "
-                  f"{r['first_pass_s']:10.2f} {total:8.2f}")
-        for run in ("first", "second"):
+            runs = [run_child(toml, mode) for _ in range(args.repeats)]
+            for r in runs:
+                r["total_s"] = r["parse_s"] + r["build_s"] + r["device_s"] + r["first_pass_s"]
+            m = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+            print(f"{mode:10s} {m['parse_s']:8.2f} {m['build_s']:8.2f} {m['device_s']:9.2f} "
+                  f"{m['first_pass_s']:10.2f} {m['total_s']:8.2f}   (totals "
+                  + ", ".join(f"{r['total_s']:.2f}" for r in runs) + ")")
+        runs = []
+        for _ in range(args.repeats + 1):
             r = run_mitsuba(toml)
             if isinstance(r, str):
                 print(f"Mitsuba 3: skipped ({r})")
                 break
-            print(f"{'Mitsuba ' + run:14s} load (parse and BVH) {r['load_s']:.2f} s, first pass "
-                  f"{r['first_pass_s']:.2f} s, total {r['load_s'] + r['first_pass_s']:.2f} s")
+            runs.append(r)
+        if runs:
+            totals = [r["load_s"] + r["first_pass_s"] for r in runs]
+            print(f"Mitsuba 3: load (parse and BVH) and first pass, first process {totals[0]:.2f} s "
+                  f"(Dr.Jit's kernel cache cold or warm as found), then median {statistics.median(totals[1:]):.2f} s "
+                  f"(totals " + ", ".join(f"{t:.2f}" for t in totals) + ")")
         r = run_child(toml, "memory")
 
         def size(key):

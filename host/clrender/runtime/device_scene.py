@@ -240,30 +240,20 @@ class HostArrays:
         self.num_emitters = len(desc.emitters)
 
 
-def _aligned(array, align):
-    """`array`, contiguous at an address that is a multiple of `align` bytes:
-    itself where it is, else a copy."""
-    array = np.ascontiguousarray(array)
-    if array.ctypes.data % align == 0:
-        return array
-    memory = np.empty(array.nbytes + align, np.uint8)
-    start = -memory.ctypes.data % align
-    copy = memory[start:start + array.nbytes].view(array.dtype).reshape(array.shape)
-    copy[...] = array
-    return copy
-
-
 class DeviceScene:
     """OpenCL buffers of HostArrays, and the kernels' scene arguments
     (runtime/kernel_args.py, SCENE: a buffer per array of the same name)."""
 
     def __init__(self, context, arrays):
         import pyopencl as cl
-        # The device is the CPU: buffers over the host arrays are not copies
-        # (copying 1.3 M triangles' took 0.15 s); the arrays are kept with them.
-        # PoCL reads them in place, with the vector loads of aligned memory.
-        align = max(context.devices[0].mem_base_addr_align // 8, 64)
-        flags = cl.mem_flags.READ_ONLY | cl.mem_flags.USE_HOST_PTR
-        self.host = {p.name: _aligned(getattr(arrays, p.name), align) for p in SCENE if p.is_buffer}
-        self.buffers = {name: cl.Buffer(context, flags, hostbuf=host) for name, host in self.host.items()}
+        # The device is the CPU: a buffer over an aligned host array (as the
+        # scene cache's are) is that memory, not a copy (copying 1.3 M
+        # triangles' took 0.15 s), and the array is kept with it; PoCL's
+        # vector loads need the alignment, so other arrays are copied.
+        align = context.devices[0].mem_base_addr_align // 8
+        self.host = {p.name: np.ascontiguousarray(getattr(arrays, p.name)) for p in SCENE if p.is_buffer}
+        self.buffers = {
+            name: cl.Buffer(context, cl.mem_flags.READ_ONLY | (cl.mem_flags.USE_HOST_PTR if host.ctypes.data % align == 0
+                                                               else cl.mem_flags.COPY_HOST_PTR), hostbuf=host)
+            for name, host in self.host.items()}
         self.args = SCENE.values(**{p.name: self.buffers.get(p.name, getattr(arrays, p.name)) for p in SCENE})
