@@ -96,7 +96,7 @@ typedef struct {
 } BsdfP;
 
 // The Phong terms are loaded only when a material is Phong (HAS_PHONG): the
-// polygonal estimators without BONUS read kd alone.
+// polygonal estimators without PHONG_LOBE read kd alone.
 BsdfP bsdf_of_packet(const Scene* s, intP shape)
 {
     BsdfP b;

@@ -5,7 +5,7 @@
 // the real-time residual kernel (estimators/polygonal_residual.cl,
 // RESIDUAL_PASS) takes the same light sample sums.  A work-item renders a packet of
 // PACKET_WIDTH neighbouring pixels, a tile (common.h): the sampler, the
-// camera and shadow rays, the shading (with BONUS the Phong lobe's f cos
+// camera and shadow rays, the shading (with PHONG_LOBE the Phong lobe's f cos
 // too), the closed form G (polygon.cl, polygon_phong.cl), the light samples
 // (by area, or by solid angle under LIGHT_SOLID_ANGLE) and the estimators
 // are packet arithmetic; per-lane scalar code remains for small triangles
@@ -25,7 +25,7 @@
 // f cos of each lane (polygonal_shading of polygonal_lights.cl).
 float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, float3P wi)
 {
-#if defined(BONUS) && !defined(GLOSSY_LTC)
+#if defined(PHONG_LOBE) && !defined(GLOSSY_LTC)
     return bsdf_eval_cos_packet(b, sh->n, wo, wi);
 #else
     floatP cos_i = f3p_dot(sh->n, wi);
@@ -40,7 +40,7 @@ float3P polygonal_shading_packet(const Scene* s, const BsdfP* b, const SurfaceP*
 float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP* sh, float3P wo, maskP shaded)
 {
     float3P G = f3p_splat((float3)(0.0f));
-#if defined(BONUS) && defined(GLOSSY_LTC)
+#if defined(PHONG_LOBE) && defined(GLOSSY_LTC)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (MASK_LANE(shaded, l)) {
             Bsdf one = bsdf_of(s, LANE_I(b->material, l));
@@ -48,7 +48,7 @@ float3P polygonal_analytic_packet(const Scene* s, const BsdfP* b, const SurfaceP
             f3p_set_lane(&G, l, polygonal_analytic(s, &hit, &one, f3p_lane(wo, l)));
         }
     }
-#elif !defined(BONUS)
+#elif !defined(PHONG_LOBE)
     for (int e = 0; e < s->num_emitters; ++e) {
         int first = emitter_first_tri(s, e);
         floatP form_factor = emitter_form_factor_packet(s, first, emitter_tri_count(s, e), sh->p, sh->n, shaded);

@@ -2,7 +2,7 @@
 // form G, and light samples giving the unshadowed integrand g and the
 // shadowed h = V g, shared by the offline integrator and the real-time
 // residual pass.  The shading is Lambertian (the diffuse part of the
-// material) unless BONUS adds the analytic Phong lobe (Arvo 1995), or with
+// material) unless PHONG_LOBE adds the analytic Phong lobe (Arvo 1995), or with
 // GLOSSY_LTC its linearly transformed cosine proxy (ltc.cl): then G and g
 // shade the lobe by the proxy, h by the true lobe, and the residual carries
 // the proxy's error along with the shadows.  Under GLOSSY_LTC the lobe's h
@@ -18,11 +18,11 @@
 #include "emitters/triangle_mesh.cl"
 #include_if NEED_ANALYTIC "polygon.cl"
 #include_if GLOSSY_LTC "ltc.cl"
-#include_if NEED_ANALYTIC && BONUS && !GLOSSY_LTC "polygon_phong.cl"
+#include_if NEED_ANALYTIC && PHONG_LOBE && !GLOSSY_LTC "polygon_phong.cl"
 
 float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 {
-#if defined(BONUS) && !defined(GLOSSY_LTC)
+#if defined(PHONG_LOBE) && !defined(GLOSSY_LTC)
     return bsdf_eval_cos(b, n, wo, wi);
 #else
     return bsdf_diffuse_eval_cos(b, n, wi);
@@ -34,25 +34,25 @@ float3 polygonal_shading(const Bsdf* b, float3 n, float3 wo, float3 wi)
 float3 polygonal_analytic(const Scene* s, const SurfaceHit* sh, const Bsdf* b, float3 wo)
 {
     float3 total = (float3)(0.0f);
-#if defined(BONUS) && defined(GLOSSY_LTC)
+#if defined(PHONG_LOBE) && defined(GLOSSY_LTC)
     Ltc m = ltc_at(b->exponent, sh->n, wo);
-#elif defined(BONUS)
+#elif defined(PHONG_LOBE)
     float3 wr = reflect_about(wo, sh->n);
     int exponent = (int)b->exponent;
 #endif
     for (int e = 0; e < s->num_emitters; ++e) {
         int first = emitter_first_tri(s, e);
         float form_factor = emitter_form_factor(s, first, emitter_tri_count(s, e), sh->p, sh->n);
-#if defined(BONUS) && defined(GLOSSY_LTC)
+#if defined(PHONG_LOBE) && defined(GLOSSY_LTC)
         float lobe = b->phong ? ltc_emitter_integral(s, first, emitter_tri_count(s, e), sh->p, &m) : 0.0f;
-#elif defined(BONUS)
+#elif defined(PHONG_LOBE)
         float moment = b->phong ? emitter_phong_moment(s, first, emitter_tri_count(s, e), sh->p, sh->n, wr, exponent)
                                 : 0.0f;
         float lobe = (b->exponent + 2.0f) * INV_TWO_PI_F * moment;
 #endif
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
         float3 value = b->kd * form_factor;
-#ifdef BONUS
+#ifdef PHONG_LOBE
         value += b->ks * lobe;
 #endif
         total += emitter_radiance(s, e) * value;

@@ -14,14 +14,16 @@
 // under a light much larger than its height).  Otherwise, or with
 // NO_BOUNDARY_EDGES, the triangles are clipped and summed one by one.
 //
-// GLOSSY (defined by the host only when a material is Phong and the scene
-// asks for bonus = true) adds the analytic Phong lobe, triangle by triangle;
-// GLOSSY_LTC (glossyAnalytic = "ltc") instead its linearly transformed
-// cosine proxy (ltc.glsl), at the cost of one more Lambert evaluation, with
-// the boundary-edge shortcut in the transformed space.
+// PHONG_LOBE (defined by the host only when a material is Phong and the
+// scene asks for bonus = true; the offline kernels' PHONG_LOBE) adds the
+// analytic Phong lobe, triangle by triangle; with GLOSSY_LTC
+// (glossyAnalytic = "ltc") instead its linearly transformed cosine proxy
+// (ltc.glsl), at the cost of one more Lambert evaluation, with the
+// boundary-edge shortcut in the transformed space.  GLOSSY_LTC implies
+// PHONG_LOBE (runtime/features.py), as in cl_kernels/polygonal_lights.cl.
 
 #include "polygon.glsl"
-#include_if GLOSSY "polygon_phong.glsl"
+#include_if PHONG_LOBE && !GLOSSY_LTC "polygon_phong.glsl"
 #include_if GLOSSY_LTC "ltc.glsl"
 
 // Scene data, vec4 records (host/clrender/realtime/raster.py, pack_emitters):
@@ -50,7 +52,7 @@ vec4 fetch(int i)
 #endif
 
 uniform float alpha;
-#if defined(GLOSSY) || defined(GLOSSY_LTC)
+#ifdef PHONG_LOBE
 uniform vec3 eye;
 #endif
 
@@ -175,7 +177,7 @@ void main()
 #else
     vec3 p = v_position;
     vec3 n = normalize(v_normal);
-#ifdef GLOSSY
+#if defined(PHONG_LOBE) && !defined(GLOSSY_LTC)
     vec3 wo = normalize(eye - p);
     vec3 wr = 2.0 * dot(n, wo) * n - wo;
     int exponent = int(v_ks.w);
@@ -189,7 +191,7 @@ void main()
     for (int e = 0; e < NUM_EMITTERS; ++e) {
         // Uniform emission: E = pi Ke, so L = Kd / pi * E * F = Kd Ke F.
         vec3 value = v_kd * emitter_form_factor(e, p, n);
-#ifdef GLOSSY
+#if defined(PHONG_LOBE) && !defined(GLOSSY_LTC)
         if (phong) {
             ivec4 index = ivec4(fetch(4 * e + 3));
             float moment = 0.0;

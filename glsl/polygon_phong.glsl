@@ -1,8 +1,9 @@
 // The Phong-lobe moment of a polygonal light in GLSL 3.30 (bonus = true):
 // the formulas are in ../cl_kernels/shared/phong_forms.h (once for OpenCL
 // and GLSL), in polygon.glsl's dialect.  Included (after polygon.glsl) by
-// glsl/analytic.frag only when GLOSSY is defined; tests/test_glsl_phong.py
-// checks the result against the OpenCL build and tests/phong_reference.py.
+// glsl/analytic.frag only under PHONG_LOBE && !GLOSSY_LTC (Arvo's moment, not
+// the LTC proxy); tests/test_glsl_phong.py checks the result against the
+// OpenCL build and tests/phong_reference.py.
 
 #include "polygon.glsl"
 

@@ -3,6 +3,7 @@ to the kernel sources, its checks at assembly, the estimator registry
 (integrators/registry.py) and the one kernel-argument spec
 (runtime/kernel_args.py) against the kernels' declared signatures."""
 
+import os
 import re
 from pathlib import Path
 
@@ -27,12 +28,40 @@ _DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)")
 _WORD = re.compile(r"\b[A-Z][A-Z0-9_]+\b")
 
 
+_INCLUDE = re.compile(r'^\s*#include(?:_if\s+.+?)?\s+"([^"]+)"')
+
+
 def _sources():
     """name -> text of every kernel file, with the generated ones."""
     out = {p.relative_to(KERNELS).as_posix(): p.read_text() for p in KERNELS.rglob("*") if p.suffix in (".cl", ".h")}
     out[closed_form_constants.GENERATED_NAME] = closed_form_constants.source("opencl")
     out[kernel_args.GENERATED_NAME] = kernel_args.source("opencl")
     return out
+
+
+def _glsl_sources():
+    """name -> text of every file a shader can pull in: glsl/'s files and the
+    shared headers they include (named relative to glsl/, as the expander
+    names them), with the generated ones in GLSL."""
+    generated = {closed_form_constants.GENERATED_NAME: closed_form_constants.source("glsl")}
+    out = {}
+    pending = [p for p in GLSL.iterdir() if p.is_file()]
+    while pending:
+        path = pending.pop()
+        name = path if isinstance(path, str) else Path(os.path.relpath(path, GLSL)).as_posix()
+        if name in out:
+            continue
+        out[name] = generated[path] if isinstance(path, str) else path.read_text()
+        for line in out[name].splitlines():
+            match = _INCLUDE.match(line)
+            if match:
+                included = match.group(1)
+                pending.append(included if included in generated
+                               else Path(os.path.normpath(path.parent / included)))
+    return out
+
+
+SOURCES = {"opencl": _sources, "glsl": _glsl_sources}
 
 
 def _code(text):
@@ -43,7 +72,7 @@ def _own_defines():
     """Names a source file #defines itself, other than defaults under
     `#ifndef NAME` (which the host may override)."""
     own = set()
-    texts = list(_sources().values()) + [p.read_text() for p in GLSL.rglob("*") if p.is_file()]
+    texts = list(_sources().values()) + list(_glsl_sources().values())
     for text in texts:
         lines = _code(text).splitlines()
         for i, line in enumerate(lines):
@@ -53,40 +82,54 @@ def _own_defines():
     return own
 
 
-def _tested_names():
-    """name -> files whose preprocessor conditions or #include_if lines test it."""
+def _tested_names(sources):
+    """name -> files whose preprocessor conditions or #include_if lines test
+    it; GLSL's built-in GL_* extension macros are not features."""
     found = {}
-    for name, text in _sources().items():
+    for name, text in sources.items():
         for line in _code(text).splitlines():
             match = _CONDITIONAL.match(line)
             words = _WORD.findall(match.group(2)) if match else []
             include = _INCLUDE_IF.match(line)
             words += condition_names(include.group(1)) if include else []
             for word in words:
-                found.setdefault(word, set()).add(name)
+                if not word.startswith("GL_"):
+                    found.setdefault(word, set()).add(name)
     return found
 
 
-def test_the_table_names_every_host_define_and_exactly_the_files_that_read_it():
+@pytest.mark.parametrize("language", features.LANGUAGE_NAMES)
+def test_the_table_names_every_host_define_and_exactly_the_files_that_read_it(language):
     table = features.table()
-    tested = _tested_names()
+    sources = SOURCES[language]()
+    tested = _tested_names(sources)
     own = _own_defines()
     host_defined = {name: files for name, files in tested.items() if name not in own}
-    assert set(host_defined) - set(table) == set(), "kernel conditions on names the table lacks"
+    here = {name for name, f in table.items() if language in f.languages}
+    assert set(host_defined) - here == set(), f"{language} conditions on names the table lacks for it"
     for name, feature in table.items():
         if feature.value:
-            readers = {f for f, text in _sources().items() if re.search(rf"\b{name}\b", _code(text))}
+            readers = {f for f, text in sources.items() if re.search(rf"\b{name}\b", _code(text))}
         else:
             readers = host_defined.get(name, set())
-        assert readers == set(feature.readers), name
+        assert readers == set(feature.readers_in(language)), (language, name)
+        assert (language in feature.languages) == bool(readers), (language, name)
         assert feature.meaning
+
+
+def test_implications_and_requirements_are_features_of_a_shared_language():
+    table = features.table()
+    for name, feature in table.items():
+        assert set(feature.languages) <= set(features.LANGUAGE_NAMES), name
+        for other in feature.implies + feature.requires:
+            assert other in table and set(table[other].languages) & set(feature.languages), (name, other)
 
 
 def test_implied_features_are_added_transitively():
     done = features.complete({"STRATEGY_MIS": 1, "GLOSSY_LTC": 1, "LTC_SIZE": 4, "LTC_ROWS": 1,
                               "LTC_EXPONENTS": "{1.0f}", "LTC_TABLE": "{}", "TRACE_SHADOWS": 1,
                               "NEED_LIGHT_SAMPLES": 1})
-    assert {"NEED_BSDF_SAMPLING", "BONUS", "HAS_PHONG", "NEED_OCCLUSION", "EMITTER_SAMPLING"} <= set(done)
+    assert {"NEED_BSDF_SAMPLING", "PHONG_LOBE", "HAS_PHONG", "NEED_OCCLUSION", "EMITTER_SAMPLING"} <= set(done)
     assert done["LTC_SIZE"] == 4
 
 
@@ -97,11 +140,57 @@ def test_implied_features_are_added_transitively():
     ({"MIS_POWER": 1, "STRATEGY_BSDF": 1}, "requires STRATEGY_MIS"),
     ({"SAMPLER_SOBOL": 1, "SAMPLER_INDEPENDENT": 1}, "one sampler at most"),
     ({"STRATEGY_AREA": 1, "STRATEGY_MIS": 1}, "one strategy at most"),
-    ({"BONUS": 2}, "is a flag"),
+    ({"PHONG_LOBE": 2}, "is a flag"),
 ])
 def test_assembly_refuses_defines_that_make_no_sense(defines, message):
     with pytest.raises(ClrenderError, match=message):
         opencl.assemble("integrator_direct.cl", defines)
+
+
+def _one_line_error(build, *args):
+    with pytest.raises(ClrenderError) as info:
+        build(*args)
+    assert "\n" not in str(info.value)
+    return str(info.value)
+
+
+def test_assembly_refuses_an_undeclared_define_in_either_language():
+    from clrender.realtime.shaders import ShaderSource
+    message = _one_line_error(opencl.assemble, "integrator_direct.cl", {"NO_SUCH_FEATURE": 1})
+    assert "unknown feature define(s) NO_SUCH_FEATURE" in message and "runtime/features.py" in message
+    message = _one_line_error(ShaderSource, "analytic.frag", {"NUM_EMITTERS": 1, "DATA_SIZE": 4, "GLOSSY": 1})
+    assert "unknown feature define(s) GLOSSY" in message and "glsl/analytic.frag" in message
+    # Declared, but for the other language only.
+    message = _one_line_error(ShaderSource, "analytic.frag", {"NUM_EMITTERS": 1, "DATA_SIZE": 4, "HAS_PHONG": 1})
+    assert "HAS_PHONG not declared for GLSL" in message
+    message = _one_line_error(opencl.assemble, "integrator_direct.cl", {"DATA_IN_TEXTURE": 1})
+    assert "DATA_IN_TEXTURE not declared for OpenCL" in message
+
+
+@pytest.mark.parametrize("defines, message", [
+    ({"GLOSSY_LTC": 1, "LTC_SIZE": 4, "LTC_ROWS": 1, "LTC_EXPONENTS": "float[1](1.0)"}, "requires LTC_BASE"),
+    ({"DATA_SIZE": 4, "DATA_IN_TEXTURE": 1}, "one scene data at most"),
+    ({"SRGB": 2}, "is a flag"),
+])
+def test_shader_assembly_refuses_defines_that_make_no_sense(defines, message):
+    from clrender.realtime.shaders import ShaderSource
+    with pytest.raises(ClrenderError, match=message):
+        ShaderSource("analytic.frag", dict(defines, NUM_EMITTERS=1))
+
+
+def test_shader_features_are_completed_in_glsl():
+    """GLOSSY_LTC implies PHONG_LOBE in both languages; HAS_PHONG, which
+    PHONG_LOBE implies in OpenCL, is no GLSL feature and is not added."""
+    from clrender.realtime.shaders import ShaderSource
+    ltc = {"GLOSSY_LTC": 1, "LTC_BASE": 8, "LTC_SIZE": 4, "LTC_ROWS": 1, "LTC_EXPONENTS": "float[1](1.0)"}
+    shader = ShaderSource("analytic.frag", dict(ltc, NUM_EMITTERS=1, DATA_IN_TEXTURE=1))
+    assert shader.defines["PHONG_LOBE"] == 1 and "HAS_PHONG" not in shader.defines
+    assert "ltc.glsl" in shader.files and "polygon_phong.glsl" not in shader.files
+    arvo = ShaderSource("analytic.frag", {"NUM_EMITTERS": 1, "DATA_SIZE": 4, "PHONG_LOBE": 1})
+    assert "polygon_phong.glsl" in arvo.files and "ltc.glsl" not in arvo.files
+    assert "#define PHONG_LOBE 1" in arvo.text
+    done = features.complete({"PHONG_LOBE": 1})
+    assert done["HAS_PHONG"] == 1
 
 
 def test_settings_choices_are_the_registry():

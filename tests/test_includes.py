@@ -61,19 +61,19 @@ def test_once_only_relative_and_line_markers(tmp_path, language):
 
 
 def test_include_if_and_missing_files(tmp_path):
-    write(tmp_path, {"a.glsl": '#include_if GLOSSY "b.glsl"\nbody\n', "b.glsl": "glossy\n",
+    write(tmp_path, {"a.glsl": '#include_if PHONG_LOBE "b.glsl"\nbody\n', "b.glsl": "glossy\n",
                      "bad.cl": '// 1\n#include "nowhere.h"\n'})
     assert "glossy" not in Expander(tmp_path, "glsl").expand("a.glsl")
-    assert "glossy" in Expander(tmp_path, "glsl", {"GLOSSY": 1}).expand("a.glsl")
+    assert "glossy" in Expander(tmp_path, "glsl", {"PHONG_LOBE": 1}).expand("a.glsl")
     with pytest.raises(ClrenderError) as info:
         Expander(tmp_path, "opencl").expand("bad.cl")
     assert "nowhere.h" in str(info.value) and "bad.cl" in str(info.value)
 
 
 @pytest.mark.parametrize("defines, taken", [
-    ({}, False), ({"BONUS": 1}, True), ({"BONUS": 1, "GLOSSY_LTC": 1}, False), ({"GLOSSY_LTC": 1}, False)])
+    ({}, False), ({"PHONG_LOBE": 1}, True), ({"PHONG_LOBE": 1, "GLOSSY_LTC": 1}, False), ({"GLOSSY_LTC": 1}, False)])
 def test_include_if_conditions_join_defined_and_undefined_names(tmp_path, defines, taken):
-    write(tmp_path, {"a.cl": '#include_if BONUS && !GLOSSY_LTC "b.cl"  // why\nbody\n', "b.cl": "phong\n"})
+    write(tmp_path, {"a.cl": '#include_if PHONG_LOBE && !GLOSSY_LTC "b.cl"  // why\nbody\n', "b.cl": "phong\n"})
     assert ("phong" in Expander(tmp_path, "opencl", defines).expand("a.cl")) == taken
 
 

@@ -355,24 +355,24 @@ def test_glossy_path_only_when_needed(gl):
     from clrender.realtime.viewer import HybridView
     diffuse = HybridView(gl, load_description(course_twin(STAR)), warn=False)
     try:
-        assert not diffuse.glossy and "GLOSSY" not in diffuse.raster.defines
+        assert not diffuse.glossy and "PHONG_LOBE" not in diffuse.raster.defines
         assert not diffuse.residual.glossy
         # Compiled without the glossy path: no Phong source, no eye uniform.
         files = ShaderSource("analytic.frag").files
         assert files[:2] == ["analytic.frag", "polygon.glsl"] and not any("phong" in f for f in files)
         assert "eye" not in diffuse.raster.surface_program
-        assert "#define BONUS" not in diffuse.residual.program_source()
+        assert "#define PHONG_LOBE" not in diffuse.residual.program_source()
     finally:
         diffuse.close()
     bonus = HybridView(gl, load_description(course_twin(STAR_BONUS), ARVO), warn=False)
     try:
         # Raster and residual shade the same BSDF, the full Phong one.
         assert glossy_raster_available()
-        assert bonus.glossy and bonus.residual.glossy and bonus.raster.defines.get("GLOSSY") == 1
+        assert bonus.glossy and bonus.residual.glossy and bonus.raster.defines.get("PHONG_LOBE") == 1
         assert "polygon_phong.glsl" in ShaderSource("analytic.frag", bonus.raster.defines).files
         assert "eye" in bonus.raster.surface_program
         source = bonus.residual.program_source()
-        assert "#define BONUS" in source and "#define HAS_PHONG" in source
+        assert "#define PHONG_LOBE" in source and "#define HAS_PHONG" in source
     finally:
         bonus.close()
 

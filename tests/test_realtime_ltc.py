@@ -487,16 +487,16 @@ def test_programs_take_the_chosen_closed_form(gl):
     path = course_twin(STAR_BONUS)
     view = HybridView(gl, load_description(path, warn=False), warn=False)
     try:
-        assert view.glossy_analytic == "ltc" and "GLOSSY" not in view.raster.defines
+        assert view.glossy_analytic == "ltc" and view.raster.defines.get("PHONG_LOBE") == 1
         files = ShaderSource("analytic.frag", view.raster.defines).files
         assert "ltc.glsl" in files and "polygon_phong.glsl" not in files
         source = view.residual.program_source()
-        assert "#define GLOSSY_LTC" in source and "#define BONUS" in source
+        assert "#define GLOSSY_LTC" in source and "#define PHONG_LOBE" in source
     finally:
         view.close()
     arvo = HybridView(gl, load_description(path, {"renderer.glossyAnalytic": "arvo"}, warn=False), warn=False)
     try:
-        assert arvo.raster.defines.get("GLOSSY") == 1 and "GLOSSY_LTC" not in arvo.raster.defines
+        assert arvo.raster.defines.get("PHONG_LOBE") == 1 and "GLOSSY_LTC" not in arvo.raster.defines
         assert "#define GLOSSY_LTC" not in arvo.residual.program_source()
     finally:
         arvo.close()

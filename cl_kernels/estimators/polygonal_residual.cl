@@ -5,7 +5,7 @@
 // PIXEL_JITTER undefined so that the rays go through pixel centers, where
 // the raster pass shades its fragments.  Emitters and misses get 0: the
 // raster pass shows them exactly.  For bonus = true scenes with a Phong
-// material the host defines BONUS and HAS_PHONG (as the offline integrator
+// material the host defines PHONG_LOBE and HAS_PHONG (as the offline integrator
 // does), so h and g use the full Phong BSDF, as the glossy raster pass shades G.
 //
 // RESIDUAL_DEBUG_POSITION (tests only) writes the hit point and the hit

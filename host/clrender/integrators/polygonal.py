@@ -71,7 +71,7 @@ class PolygonalIntegrator(Integrator):
         if self.shadowed:
             defines["TRACE_SHADOWS"] = 1
         if self.bonus:
-            defines["BONUS"] = 1
+            defines["PHONG_LOBE"] = 1
         if self.ltc:
             defines.update(phong_lobe.cl_defines(self.desc))
         if self.alpha == "auto":

@@ -171,15 +171,17 @@ class Raster:
         self.glossy = bool(glossy)
         self.glossy_analytic = glossy_analytic if self.glossy else None
         records = scene.records
+        # Feature #defines (runtime/features.py), named as in the OpenCL
+        # kernels where the concept is one: PHONG_LOBE, GLOSSY_LTC.
         self.defines = {"NUM_EMITTERS": scene.num_emitters}
+        if self.glossy:
+            self.defines["PHONG_LOBE"] = 1
         if self.glossy_analytic == "ltc":
             exponents, rows = scene.ltc_rows()
             self.defines.update(GLOSSY_LTC=1, LTC_BASE=len(records), LTC_SIZE=rows.shape[1],
                                 LTC_ROWS=len(exponents),
                                 LTC_EXPONENTS=glsl_float_array(exponents))
             records = np.concatenate([records, rows.reshape(-1, 4)]).astype(np.float32)
-        elif self.glossy:
-            self.defines["GLOSSY"] = 1
         if data_in_texture is None:
             data_in_texture = 16 * len(records) > ctx.info["GL_MAX_UNIFORM_BLOCK_SIZE"]
         self.defines.update({"DATA_IN_TEXTURE": 1} if data_in_texture else {"DATA_SIZE": len(records)})

@@ -1,14 +1,17 @@
 """GLSL sources of glsl/, assembled with feature #defines and includes.
 
 GLSL has no #include: runtime/includes.py expands `#include "file"` lines
-(and `#include_if NAME "file"`, taken only when NAME is defined), the one
-expander opencl.assemble uses too, and the feature #defines go right after
-the #version line.  `#line L S` directives keep compiler messages pointing
+(and `#include_if CONDITION "file"`, taken only when CONDITION holds), the
+one expander opencl.assemble uses too.  The feature #defines are checked
+and completed by the table both languages share (runtime/features.py,
+language "glsl": a define not declared for GLSL is refused) and go right
+after the #version line.  `#line L S` directives keep compiler messages pointing
 at the right file: source string S is the S-th file of `files`.
 """
 
 from ..errors import ClrenderError
 from ..resources import source_dir
+from ..runtime import features
 from ..runtime.includes import Expander
 
 
@@ -19,7 +22,7 @@ def glsl_exists(name):
 class ShaderSource:
     def __init__(self, name, defines=None, text=None):
         """glsl/`name`, or `text` (its includes still read from glsl/) named `name`."""
-        self.defines = dict(defines or {})
+        self.defines = features.complete(defines or {}, f"glsl/{name}", language="glsl")
         if text is None:
             if not glsl_exists(name):
                 raise ClrenderError("no such shader", f"glsl/{name}")

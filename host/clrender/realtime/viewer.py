@@ -41,7 +41,7 @@ def check_scene(desc):
 
 def glossy_mode(desc, warn=True):
     """Whether raster and residual shade the Phong lobe: bonus = true and a
-    Phong material (the offline integrator's BONUS), with the GLSL port of
+    Phong material (the offline integrator's PHONG_LOBE), with the GLSL port of
     the analytic Phong moment (glsl/polygon_phong.glsl) in the raster pass.
     `warn` is kept for the callers; nothing is left to warn about."""
     return wants_glossy(desc) and glossy_raster_available()

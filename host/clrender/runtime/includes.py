@@ -3,7 +3,7 @@
 Neither PoCL (given one source string) nor GLSL resolves includes, so the
 host expands them: `#include "file"`, and `#include_if CONDITION "file"`,
 taken only when CONDITION holds: feature #defines joined by `&&`, each one
-defined or, after `!`, not defined (`#include_if BONUS && !GLOSSY_LTC "f"`).
+defined or, after `!`, not defined (`#include_if PHONG_LOBE && !GLOSSY_LTC "f"`).
 Paths are relative to the including file as in C (glsl/ reaches the shared
 headers as ../cl_kernels/shared/).  Each file is expanded once per program,
 at its first include (once-only, as `#pragma once`), so every file includes
