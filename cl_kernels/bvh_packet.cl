@@ -199,11 +199,101 @@ floatP packet_triangle(const RayP* r, __global const TrianglePack* p, int k, flo
 // light).  Below a node that fewer than PACKET_SPLIT_LANES lanes entered,
 // the rays have diverged: the lanes go on one by one (single-ray traversal of
 // that subtree, bvh.cl) and the packet with the rest of its stack; so does
-// the one lane that entered a pack.  Stack
-// entries carry the bit mask of the lanes that entered them, complemented
-// (negative) below the split count.
+// the one lane that entered a pack.
 #define PACKET_SPLIT_LANES (PACKET_WIDTH / 4 > 1 ? PACKET_WIDTH / 4 : 1)
 #define ALL_LANES ((1 << PACKET_WIDTH) - 1)
+
+// The packet's stack.  Entry i is three values, in three arrays indexed
+// alike (stack, stack_t, stack_lanes), each with two kinds told apart by
+// its sign:
+//  - stack[i], what was entered, as a node's child[] holds it (wide_bvh.py):
+//    a node index (>= 0) or the complement of a pack index (< 0):
+//    entry_is_pack, entry_pack.
+//  - stack_t[i], the nearest lane's entry distance (the root's: the
+//    smallest tmin).
+//  - stack_lanes[i], the lanes that entered it as the bits of their mask
+//    (mask_bits), and how they go on: with the packet, the bits themselves
+//    (>= 0: lanes_packet), or one by one as single rays of bvh.cl, the bits
+//    complemented (< 0: lanes_single), which fewer than PACKET_SPLIT_LANES
+//    lanes do, and the one lane of width 1 from the root.
+// These helpers are the only code that reads or writes the signs.
+bool entry_is_pack(int entry)
+{
+    return entry < 0;
+}
+
+// The pack index of a pack entry (entry_is_pack).
+int entry_pack(int entry)
+{
+    return ~entry;
+}
+
+// The lanes of mask bits `bits`, going on with the packet, and one by one.
+int lanes_packet(int bits)
+{
+    return bits;
+}
+
+int lanes_single(int bits)
+{
+    return ~bits;
+}
+
+bool lanes_are_single(int lanes)
+{
+    return lanes < 0;
+}
+
+// The mask bits of the lanes of a lanes_single value.
+int lanes_single_bits(int lanes)
+{
+    return ~lanes;
+}
+
+// Whether the bits of a lane mask (mask_bits) hold one lane: a pack that
+// one lane entered costs that lane one 8-triangle test of bvh.cl instead of
+// one packet test a triangle.
+bool one_lane(int bits)
+{
+    return (bits & (bits - 1)) == 0;
+}
+
+// Whether a popped entry goes to its lanes one by one: lanes that go on as
+// single rays, below a node, or in a pack that one of them entered (a pack
+// that more entered is one packet test a triangle).
+bool entry_goes_single(int entry, int lanes)
+{
+    return lanes_are_single(lanes) && (!entry_is_pack(entry) || one_lane(lanes_single_bits(lanes)));
+}
+
+// The stack with the root alone on it, entered by every lane at distance t:
+// with the packet, or at width 1 as the single ray of bvh.cl.  Returns the
+// size, 1.
+int stack_push_root(int* stack, float* stack_t, int* stack_lanes, float t)
+{
+    stack[0] = 0;
+    stack_t[0] = t;
+    stack_lanes[0] = PACKET_WIDTH == 1 ? lanes_single(ALL_LANES) : lanes_packet(ALL_LANES);
+    return 1;
+}
+
+// Pushes entry `entry` at distance t with lanes `lanes` among the entries
+// pushed since `first`, farthest first, so that the nearest is popped next;
+// returns the new size.
+int stack_push_sorted(int* stack, float* stack_t, int* stack_lanes, int first, int sp, int entry, float t, int lanes)
+{
+    int at = sp++;
+    while (at > first && stack_t[at - 1] < t) {
+        stack[at] = stack[at - 1];
+        stack_t[at] = stack_t[at - 1];
+        stack_lanes[at] = stack_lanes[at - 1];
+        at--;
+    }
+    stack[at] = entry;
+    stack_t[at] = t;
+    stack_lanes[at] = lanes;
+    return sp;
+}
 
 // The packet's rays as intervals: per axis the range of the active lanes'
 // origins and reciprocal directions, and their smallest tmin and largest
@@ -268,8 +358,8 @@ __attribute__((always_inline)) int8 packet_boxes_bound(const PacketBounds* b, __
     return enter <= leave * 1.0000004f;
 }
 
-// The smallest entry over the lanes; *lanes: the bits of the lanes that
-// enter (finite entries, mask_bits), complemented when fewer than
+// The smallest entry over the lanes; *lanes: the lanes that enter (finite
+// entries) as a stack_lanes value, lanes_single when fewer than
 // PACKET_SPLIT_LANES do.
 float lanes_entry(floatP enter, int* lanes)
 {
@@ -278,16 +368,8 @@ float lanes_entry(floatP enter, int* lanes)
         *lanes = 0;
         return INFINITY;
     }
-    *lanes = popcount(entered) < PACKET_SPLIT_LANES ? ~entered : entered;
+    *lanes = popcount(entered) < PACKET_SPLIT_LANES ? lanes_single(entered) : lanes_packet(entered);
     return lanes_min(enter);
-}
-
-// Whether the bits of a lane mask (mask_bits) hold one lane: a pack that
-// one lane entered costs that lane one 8-triangle test of bvh.cl instead of
-// one packet test a triangle.
-bool one_lane(int bits)
-{
-    return (bits & (bits - 1)) == 0;
 }
 
 // Lane l as the single ray of bvh.cl: make_ray_packet computed what
@@ -307,173 +389,144 @@ Ray ray_lane(const RayP* r, int l)
     return one;
 }
 
-// Pushes entry `entry` at distance t among the entries pushed since `first`,
-// farthest first, so that the nearest is popped next; returns the new size.
-int push_sorted(int* stack, float* stack_t, int* stack_lanes, int first, int sp, int entry, float t, int lanes)
-{
-    int at = sp++;
-    while (at > first && stack_t[at - 1] < t) {
-        stack[at] = stack[at - 1];
-        stack_t[at] = stack_t[at - 1];
-        stack_lanes[at] = stack_lanes[at - 1];
-        at--;
-    }
-    stack[at] = entry;
-    stack_t[at] = t;
-    stack_lanes[at] = lanes;
-    return sp;
-}
-
-// Closest hit of every lane of `active`, nearest children first (by the
-// nearest lane's entry); a popped entry is skipped when every lane has a
-// closer hit.
-void packet_closest(const Scene* s, const RayP* r, maskP active, HitP* hit)
+// The one traversal of a packet, for both queries: `any_hit` false, the
+// closest hit of every lane of `active` into *hit (packet_closest); true,
+// which lanes of `active` hit anything, ignoring the triangles of each
+// lane's shape `ignore_shape` (-1 ignores none), the mask returned
+// (packet_occluded).  Always inlined into the two, with a constant
+// `any_hit`, so that each compiles to its own loop without the other's code.
+//
+// Both visit the nearest children first (by the nearest lane's entry).  Each
+// lane's tmax shrinks to its closest hit so far, or drops to -INFINITY at an
+// any hit (as for the lanes not in `active`): a lane is done when tmax <
+// tmin.  The closest hit skips a popped entry that every lane has a closer
+// hit than; the any hit stops when no lane is left (an occluder near the
+// origins stops the lanes sooner; single rays gain nothing from the order:
+// bvh_occluded_from; docs/performance.md).
+__attribute__((always_inline)) maskP packet_traverse(const Scene* s, const RayP* r, maskP active, const bool any_hit,
+                                                     intP ignore_shape, HitP* hit)
 {
     __global const WideNode* nodes = bvh_wide_nodes(s);
     __global const TrianglePack* packs = bvh_packs(s);
     int stack[BVH_STACK_SIZE];
     float stack_t[BVH_STACK_SIZE];
     int stack_lanes[BVH_STACK_SIZE];
-    int sp = 0;
     floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
-    hit->tri = (intP)(-1);
-    hit->t = hit->b1 = hit->b2 = (floatP)(0.0f);
-    stack[sp] = 0;
-    stack_t[sp] = lanes_min(r->tmin);
-    stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
-    float farthest = lanes_max(tmax);
-    PacketBounds bounds = packet_bounds(r, active);
-    // Where the lanes' directions straddle an axis the bounds reject almost
-    // nothing (diffuse bounces): they are not tested.
-    bool shared_signs = (bounds.inv_lo.x > 0.0f || bounds.inv_hi.x < 0.0f) &&
-                        (bounds.inv_lo.y > 0.0f || bounds.inv_hi.y < 0.0f) &&
-                        (bounds.inv_lo.z > 0.0f || bounds.inv_hi.z < 0.0f);
+    maskP occluded = MASK_NONE;
+    if (!any_hit) {
+        hit->tri = (intP)(-1);
+        hit->t = hit->b1 = hit->b2 = (floatP)(0.0f);
+    }
+    int sp = stack_push_root(stack, stack_t, stack_lanes, lanes_min(r->tmin));
+    float farthest = lanes_max(tmax);     // the closest hit's: the largest tmax over the lanes
+    // The closest hit tests the packet's intervals against a node's boxes
+    // before each child (packet_boxes_bound), except where the lanes'
+    // directions straddle an axis and they reject almost nothing (diffuse
+    // bounces); not the any hit (shadow packets: PacketBounds).
+    PacketBounds bounds;
+    bool shared_signs = false;
+    if (!any_hit) {
+        bounds = packet_bounds(r, active);
+        shared_signs = (bounds.inv_lo.x > 0.0f || bounds.inv_hi.x < 0.0f) &&
+                       (bounds.inv_lo.y > 0.0f || bounds.inv_hi.y < 0.0f) &&
+                       (bounds.inv_lo.z > 0.0f || bounds.inv_hi.z < 0.0f);
+    }
     while (sp > 0) {
         int entry = stack[--sp];
-        if (stack_t[sp] > farthest) {
+        int lanes = stack_lanes[sp];
+        if (!any_hit && stack_t[sp] > farthest) {
             continue;
         }
-        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
-            for (int lanes = ~stack_lanes[sp]; lanes != 0;) {
-                int l = bits_take_first(&lanes);
+        if (entry_goes_single(entry, lanes)) {
+            // The lanes that entered, not yet done.
+            for (int bits = lanes_single_bits(lanes); bits != 0;) {
+                int l = bits_take_first(&bits);
                 if (!(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
                     continue;
                 }
                 Ray one = ray_lane(r, l);
-                one.tmax = LANE_F(tmax, l);
-                Hit h;
-                if (bvh_closest_from(s, &one, entry, &h)) {
-                    LANE_F(tmax, l) = h.t;
-                    LANE_F(hit->t, l) = h.t;
-                    LANE_F(hit->b1, l) = h.b1;
-                    LANE_F(hit->b2, l) = h.b2;
-                    LANE_I(hit->tri, l) = h.tri;
+                if (any_hit) {
+#ifdef NEED_OCCLUSION
+                    if (bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
+                        MASK_SET_LANE(occluded, l, MASK_LANE(active, l));
+                        LANE_F(tmax, l) = -INFINITY;
+                    }
+#endif
+                } else {
+                    one.tmax = LANE_F(tmax, l);
+                    Hit h;
+                    if (bvh_closest_from(s, &one, entry, &h)) {
+                        LANE_F(tmax, l) = h.t;
+                        LANE_F(hit->t, l) = h.t;
+                        LANE_F(hit->b1, l) = h.b1;
+                        LANE_F(hit->b2, l) = h.b2;
+                        LANE_I(hit->tri, l) = h.tri;
+                    }
                 }
             }
-            farthest = lanes_max(tmax);
-            continue;
-        }
-        if (entry < 0) {
-            __global const TrianglePack* p = packs + ~entry;
+        } else if (entry_is_pack(entry)) {
+            __global const TrianglePack* p = packs + entry_pack(entry);
+            __global const int* shape = (__global const int*)&p->shape;
             int count = p->info.s1, first = p->info.s0;
             for (int k = 0; k < count; ++k) {
                 floatP b1, b2;
                 floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
-                maskP closer = t < tmax;
-                tmax = closer ? t : tmax;
-                hit->t = closer ? t : hit->t;
-                hit->b1 = closer ? b1 : hit->b1;
-                hit->b2 = closer ? b2 : hit->b2;
-                hit->tri = closer ? (intP)(first + k) : hit->tri;
+                if (any_hit) {
+                    maskP blocked = (t != INFINITY) & (ignore_shape != shape[k]);
+                    occluded |= blocked;
+                    tmax = blocked ? (floatP)(-INFINITY) : tmax;
+                } else {
+                    maskP closer = t < tmax;
+                    tmax = closer ? t : tmax;
+                    hit->t = closer ? t : hit->t;
+                    hit->b1 = closer ? b1 : hit->b1;
+                    hit->b2 = closer ? b2 : hit->b2;
+                    hit->tri = closer ? (intP)(first + k) : hit->tri;
+                }
             }
-            farthest = lanes_max(tmax);
-            continue;
-        }
-        __global const WideNode* node = nodes + entry;
-        __global const int* child = (__global const int*)&node->child;
-        Int8Lanes may_enter;
-        may_enter.v = shared_signs ? packet_boxes_bound(&bounds, node, farthest) : (int8)(-1);
-        // Push the children entered, farthest first, so the nearest is popped next.
-        int first = sp;
-        for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
-            if (may_enter.s[c] == 0) {
-                continue;
+        } else {
+            __global const WideNode* node = nodes + entry;
+            __global const int* child = (__global const int*)&node->child;
+            Int8Lanes may_enter;
+            if (!any_hit) {
+                may_enter.v = shared_signs ? packet_boxes_bound(&bounds, node, farthest) : (int8)(-1);
             }
-            int lanes;
-            float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
-            if (t != INFINITY) {
-                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
-            }
-        }
-    }
-}
-
-#ifdef NEED_OCCLUSION
-// Which lanes of `active` hit anything in (tmin, tmax), ignoring the
-// triangles of each lane's shape `ignore_shape` (-1 ignores none).  A lane
-// stops at its first hit; the packet stops when no lane is left.  Nearest
-// children first, as in packet_closest: an occluder near the origins stops
-// the lanes sooner (single rays gain nothing from it: bvh_occluded_from;
-// docs/performance.md).
-maskP packet_occluded(const Scene* s, const RayP* r, maskP active, intP ignore_shape)
-{
-    maskP occluded = MASK_NONE;
-    __global const WideNode* nodes = bvh_wide_nodes(s);
-    __global const TrianglePack* packs = bvh_packs(s);
-    int stack[BVH_STACK_SIZE];
-    float stack_t[BVH_STACK_SIZE];
-    int stack_lanes[BVH_STACK_SIZE];
-    int sp = 0;
-    floatP tmax = active ? r->tmax : (floatP)(-INFINITY);
-    stack[sp] = 0;
-    stack_lanes[sp++] = PACKET_WIDTH == 1 ? ~ALL_LANES : ALL_LANES;   // one lane: bvh.cl from the root
-    while (sp > 0) {
-        int entry = stack[--sp];
-        if (stack_lanes[sp] < 0 && (entry >= 0 || one_lane(~stack_lanes[sp]))) {
-            // The lanes that entered, not yet blocked (done lanes have tmax = -INFINITY).
-            for (int lanes = ~stack_lanes[sp]; lanes != 0;) {
-                int l = bits_take_first(&lanes);
-                if (!(LANE_F(tmax, l) >= LANE_F(r->tmin, l))) {
+            // Push the children entered, farthest first, so the nearest is popped next.
+            int first = sp;
+            for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
+                if (!any_hit && may_enter.s[c] == 0) {
                     continue;
                 }
-                Ray one = ray_lane(r, l);
-                if (bvh_occluded_from(s, &one, entry, LANE_I(ignore_shape, l))) {
-                    LANE_I(occluded, l) = LANE_I(active, l);
-                    LANE_F(tmax, l) = -INFINITY;
+                int child_lanes;
+                float t = lanes_entry(packet_box(r, node, c, tmax), &child_lanes);
+                if (t != INFINITY) {
+                    sp = stack_push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, child_lanes);
                 }
             }
+            continue;
+        }
+        // After a pack or single lanes, whose hits lowered tmax.
+        if (any_hit) {
             if (mask_none(tmax >= r->tmin)) {
                 break;
             }
-            continue;
-        }
-        if (entry < 0) {
-            __global const TrianglePack* p = packs + ~entry;
-            __global const int* shape = (__global const int*)&p->shape;
-            for (int k = 0; k < p->info.s1; ++k) {
-                floatP b1, b2;
-                floatP t = packet_triangle(r, p, k, tmax, &b1, &b2);
-                maskP blocked = (t != INFINITY) & (ignore_shape != shape[k]);
-                occluded |= blocked;
-                tmax = blocked ? (floatP)(-INFINITY) : tmax;
-            }
-            if (mask_none(tmax >= r->tmin)) {
-                break;
-            }
-            continue;
-        }
-        __global const WideNode* node = nodes + entry;
-        __global const int* child = (__global const int*)&node->child;
-        int first = sp;
-        for (int c = 0; c < BVH_WIDTH && child[c] != BVH_EMPTY; ++c) {
-            int lanes;
-            float t = lanes_entry(packet_box(r, node, c, tmax), &lanes);
-            if (t != INFINITY) {
-                sp = push_sorted(stack, stack_t, stack_lanes, first, sp, child[c], t, lanes);
-            }
+        } else {
+            farthest = lanes_max(tmax);
         }
     }
     return occluded;
+}
+
+void packet_closest(const Scene* s, const RayP* r, maskP active, HitP* hit)
+{
+    packet_traverse(s, r, active, false, (intP)(-1), hit);
+}
+
+#ifdef NEED_OCCLUSION
+maskP packet_occluded(const Scene* s, const RayP* r, maskP active, intP ignore_shape)
+{
+    HitP unused;
+    return packet_traverse(s, r, active, true, ignore_shape, &unused);
 }
 #endif
 
