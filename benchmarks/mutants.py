@@ -81,8 +81,8 @@ MUTANTS = [
            "float3P residual = f3p_scale(f3p_sub(sums.h, f3p_scale(sums.g, (floatP)(0.98f * alpha))),",
            ("tests/test_polygonal.py", "tests/test_sampler_estimators.py")),
     Mutant("shadow-tmax", "packet shadow rays' tmax x 0.99", "cl_kernels/bvh_packet.cl",
-           "intP packet_occluded(const Scene* s, const RayP* r, intP active, intP ignore_shape)\n{\n",
-           "intP packet_occluded(const Scene* s, const RayP* r_full, intP active, intP ignore_shape)\n{\n"
+           "maskP packet_occluded(const Scene* s, const RayP* r, maskP active, intP ignore_shape)\n{\n",
+           "maskP packet_occluded(const Scene* s, const RayP* r_full, maskP active, intP ignore_shape)\n{\n"
            "    RayP shortened = *r_full;\n    shortened.tmax = 0.99f * shortened.tmax;\n"
            "    const RayP* r = &shortened;\n",
            ("tests/test_bvh.py", "tests/test_polygonal.py", "tests/test_direct.py")),
