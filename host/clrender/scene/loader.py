@@ -154,7 +154,7 @@ def build_description(path, settings, obj):
     material_names = []
     materials = []
     shapes = []
-    positions, normals, tri_shape = [], [], []
+    tri_shape = []
     first = 0
     for shape_index, obj_shape in enumerate(obj.shapes):
         name = obj_shape.material
@@ -166,11 +166,10 @@ def build_description(path, settings, obj):
             materials.append(obj.materials[name])
         count = len(obj_shape.positions)
         shapes.append(Shape(obj_shape.name, material_names.index(name), first, count))
-        positions.append(obj_shape.positions)
-        normals.append(obj_shape.normals)
         tri_shape.append(np.full(count, shape_index, dtype=np.int32))
         first += count
-    geometry = Geometry(np.concatenate(positions), np.concatenate(normals), np.concatenate(tri_shape))
+    # The shapes' arrays are consecutive slices of the file's: no copy.
+    geometry = Geometry(obj.positions, obj.normals, np.concatenate(tri_shape))
 
     emitters = []
     parts = []

@@ -15,7 +15,7 @@ file through `parse_lines`, the exact per-line reader, which names the first
 bad line.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 from pathlib import Path
 import warnings
@@ -57,8 +57,19 @@ class ObjShape:
 @dataclass
 class ObjFile:
     path: Path
-    shapes: list
-    materials: dict = field(default_factory=dict)
+    shapes: list                   # ObjShapes, whose arrays are consecutive slices of these:
+    materials: dict
+    positions: np.ndarray          # (T, 3, 3) every shape's corner positions, in shape order
+    normals: np.ndarray            # (T, 3, 3)
+
+
+def _obj_file(path, pos, nrm, corners, shapes, materials):
+    """The ObjFile of `v` and `vn` rows, (T, 3, 2) corner (position, normal)
+    indices (normal -1 for none) and shapes [name, material, first, end
+    triangle]: every corner gathered at once, the shapes views of the result."""
+    tri_pos, tri_nrm = _corners(pos, nrm, corners)
+    return ObjFile(path, [ObjShape(name, material, tri_pos[first:end], tri_nrm[first:end])
+                          for name, material, first, end in shapes], materials, tri_pos, tri_nrm)
 
 
 @dataclass
@@ -75,8 +86,7 @@ class ObjTables:
         materials = {}
         for lib in self.mtllibs:
             materials.update(read_mtl(path.parent / lib))
-        return ObjFile(path, [_shape(name, material, self.positions, self.normals, self.corners[first:end])
-                              for name, material, first, end in self.shapes], materials)
+        return _obj_file(path, self.positions, self.normals, self.corners, self.shapes, materials)
 
 
 def _floats(tokens, count, path, lineno, what):
@@ -215,14 +225,17 @@ def parse_lines(path, text):
 
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    result = [_shape(s["name"], s["material"], pos, nrm, np.asarray(s["tris"], dtype=np.int64))
-              for s in shapes if s["tris"]]
-    return ObjFile(path, result, materials)
+    shapes = [s for s in shapes if s["tris"]]
+    ends = np.cumsum([len(s["tris"]) for s in shapes], dtype=np.int64)
+    corners = np.asarray([t for s in shapes for t in s["tris"]], dtype=np.int64).reshape(-1, 3, 2)
+    return _obj_file(path, pos, nrm, corners, [[s["name"], s["material"], int(end - len(s["tris"])), int(end)]
+                                               for s, end in zip(shapes, ends)], materials)
 
 
-def _shape(name, material, pos, nrm, idx):
-    """An ObjShape from (T, 3, 2) corner (position, normal) indices, normal -1 for none:
-    such corners get the triangle's geometric normal."""
+def _corners(pos, nrm, idx):
+    """(T, 3, 3) corner positions and normals from (T, 3, 2) corner
+    (position, normal) indices, normal -1 for none: such corners get the
+    triangle's geometric normal."""
     tri_pos = pos[idx[..., 0]]
     missing = idx[..., 1] < 0
     tri_nrm = nrm[np.where(missing, 0, idx[..., 1])] if len(nrm) else np.zeros_like(tri_pos)
@@ -235,7 +248,7 @@ def _shape(name, material, pos, nrm, idx):
         rows = missing[lacking]
         tri_nrm[lacking[:, None].repeat(3, 1)[rows], np.nonzero(rows)[1]] = \
             np.repeat(geometric[:, None, :], 3, axis=1)[rows]
-    return ObjShape(name, material, tri_pos, tri_nrm)
+    return tri_pos, tri_nrm
 
 
 class NotBulk(Exception):
