@@ -54,6 +54,23 @@ def test_the_error_estimate_is_the_measured_error():
     assert 1 / 1.4 < record.relmse_estimate / measured < 1.4, (record.relmse_estimate, measured)
 
 
+def test_the_error_estimate_at_a_few_passes_a_half():
+    """At 3 passes a half on the shadowed grid twin, whose noise is shadow
+    edges: the estimate over seeds within 1.25x of the measured error.
+    With mean^2 alone in its denominator it reads 0.7x (mean^2 is ref^2
+    plus the mean's variance): this fails without the correction."""
+    path, overrides = BIAS_SCENES["grid"]
+    ref, _, floor = reference(path, overrides, 256)
+    ratios = []
+    for seed in (3, 4, 5):
+        scene = clrender.load_scene(path, dict(SMALL, **overrides))
+        image, _, record = api.render_recorded(scene, seed=seed, passes=6, target_error=1e-12)
+        measured = errors(image, ref)["relmse"] - floor
+        assert floor < 0.05 * measured
+        ratios.append(record.relmse_estimate / measured)
+    assert 1 / 1.25 < np.mean(ratios) < 1.25, ratios
+
+
 def test_a_target_error_stops_the_render_near_it():
     path, overrides = STAR_AREA
     ref, _, floor = reference(path, overrides, 256)

@@ -7,9 +7,10 @@ of the render's seed, half B the same passes of a second seed
 (`half_seeds`).  The halves are independent randomizations of the same
 sample sequence (two Sobol scrambles, or two independent streams), so the
 variance of a pixel's mean is estimated by (mean_A - mean_B)^2 / 4, in
-float64, and its relative MSE as that over (mean^2 + RELMSE_EPSILON), the
-report's relMSE (report/metrics.py).  Halves of one scramble (even and odd
-passes) would not do: their points are stratified against each other, and
+float64, and its relative MSE, the report's relMSE, as that over an
+estimate of ref^2 + RELMSE_EPSILON (report/metrics.py,
+estimated_relmse_terms).  Halves of one scramble (even and odd passes)
+would not do: their points are stratified against each other, and
 that estimate was 5x the measured error of the Sobol mean.  A block of
 BLOCK x BLOCK pixels stops once its estimated relative RMS error is at
 most `renderer.noiseThreshold` (after `renderer.minPasses`); the image
@@ -28,7 +29,7 @@ import time
 import numpy as np
 
 from .errors import ClrenderError
-from .report.metrics import RELMSE_EPSILON
+from .report.metrics import estimated_relmse_terms
 
 BLOCK = 8
 # Each round adds about this fraction of the passes done so far (at least one
@@ -116,7 +117,7 @@ def pixel_variance(sum_a, sum_b, halves):
 def pixel_relmse(sum_a, sum_b, halves):
     """Per pixel and channel, the estimated relMSE of the mean of both halves."""
     mean, variance = pixel_variance(sum_a, sum_b, halves)
-    return variance / (mean * mean + RELMSE_EPSILON)
+    return estimated_relmse_terms(variance, mean, variance)
 
 
 def half_seeds(seed):
@@ -202,7 +203,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
         record.stopped = "noise threshold"
     record.passes = int(2 * halves.max())
     mean, record.variance = pixel_variance(sum_a, sum_b, halves[blocks.of_pixel])
-    record.relmse_estimate = float((record.variance / (mean * mean + RELMSE_EPSILON)).mean())
+    record.relmse_estimate = float(estimated_relmse_terms(record.variance, mean, record.variance).mean())
     return mean, nonfinite, record
 
 

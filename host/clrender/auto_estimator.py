@@ -67,7 +67,7 @@ from . import adaptive, user_cache
 from .errors import ClrenderError
 from .integrators import registry
 from .io import cache_file
-from .report.metrics import RELMSE_EPSILON
+from .report.metrics import estimated_relmse_terms
 
 PILOT_PASSES = 8                 # per sequence
 PILOT_SHARE = 0.05
@@ -87,7 +87,7 @@ SAMPLE_COUNTS = (1, 4)
 SMALL_BUDGET_PASSES = 16
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 1
+PILOT_VERSION = 2
 CACHE_KIND = "auto"
 
 
@@ -247,7 +247,7 @@ def measure(scene, seed, active):
     fixed = min(first, fixed_cost())
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
-    relmse = ((a - b) ** 2 / 2.0 / (mean * mean + RELMSE_EPSILON)).mean()
+    relmse = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean()
     # Noise can leave the difference at or below 0 where passes are nearly free.
     return float(relmse), max(whole - fixed, 0.05 * whole)
 

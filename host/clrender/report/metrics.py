@@ -29,6 +29,18 @@ def errors(image, reference):
     }
 
 
+def estimated_relmse_terms(variance, mean, mean_variance):
+    """Per pixel and channel, the relMSE terms (errors()'s) of an estimate of
+    `variance`, with the reference estimated by `mean`, whose own variance
+    is `mean_variance`.  E[mean^2] = ref^2 + mean_variance, so mean^2 alone
+    makes the noisiest pixels of a few passes read as more converged than
+    they are (the image's estimate 1.3-1.9x low at 3 passes a half);
+    mean^2 - mean_variance is unbiased but, that noisy, swings the estimate
+    to 2.5-6x high, so the correction stops at half of mean^2."""
+    square = mean * mean
+    return variance / (np.maximum(square - mean_variance, 0.5 * square) + RELMSE_EPSILON)
+
+
 def reference_floor(half_a, half_b):
     """Relative MSE of the mean of two independent half references against
     the true image, estimated as E[(A - B)^2] / 4 (each half has twice the
