@@ -3,118 +3,58 @@ to the kernel sources, its checks at assembly, the estimator registry
 (integrators/registry.py) and the one kernel-argument spec
 (runtime/kernel_args.py) against the kernels' declared signatures."""
 
-import os
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from clrender import closed_form_constants
 from clrender.errors import ClrenderError
 from clrender.integrators.direct import DirectIntegrator
 from clrender.integrators.polygonal import PolygonalIntegrator, ResidualIntegrator
 from clrender.integrators import registry
-from clrender.runtime import features, kernel_args, opencl
-from clrender.runtime.includes import condition_names
+from clrender.runtime import feature_readers, features, kernel_args, opencl
 from clrender.scene import settings
 
 KERNELS = Path(__file__).resolve().parents[1] / "cl_kernels"
-GLSL = KERNELS.parent / "glsl"
-
-_CONDITIONAL = re.compile(r"^\s*#\s*(ifdef|ifndef|if|elif)\b(.*)$")
-_INCLUDE_IF = re.compile(r'^\s*#include_if\s+(.+?)\s+"[^"]+"')
-_DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)")
-_WORD = re.compile(r"\b[A-Z][A-Z0-9_]+\b")
-
-
-_INCLUDE = re.compile(r'^\s*#include(?:_if\s+.+?)?\s+"([^"]+)"')
-
-
-def _sources():
-    """name -> text of every kernel file, with the generated ones."""
-    out = {p.relative_to(KERNELS).as_posix(): p.read_text() for p in KERNELS.rglob("*") if p.suffix in (".cl", ".h")}
-    out[closed_form_constants.GENERATED_NAME] = closed_form_constants.source("opencl")
-    out[kernel_args.GENERATED_NAME] = kernel_args.source("opencl")
-    return out
-
-
-def _glsl_sources():
-    """name -> text of every file a shader can pull in: glsl/'s files and the
-    shared headers they include (named relative to glsl/, as the expander
-    names them), with the generated ones in GLSL."""
-    generated = {closed_form_constants.GENERATED_NAME: closed_form_constants.source("glsl")}
-    out = {}
-    pending = [p for p in GLSL.iterdir() if p.is_file()]
-    while pending:
-        path = pending.pop()
-        name = path if isinstance(path, str) else Path(os.path.relpath(path, GLSL)).as_posix()
-        if name in out:
-            continue
-        out[name] = generated[path] if isinstance(path, str) else path.read_text()
-        for line in out[name].splitlines():
-            match = _INCLUDE.match(line)
-            if match:
-                included = match.group(1)
-                pending.append(included if included in generated
-                               else Path(os.path.normpath(path.parent / included)))
-    return out
-
-
-SOURCES = {"opencl": _sources, "glsl": _glsl_sources}
-
-
-def _code(text):
-    return "\n".join(line.split("//", 1)[0] for line in text.splitlines())
-
-
-def _own_defines():
-    """Names a source file #defines itself, other than defaults under
-    `#ifndef NAME` (which the host may override)."""
-    own = set()
-    texts = list(_sources().values()) + list(_glsl_sources().values())
-    for text in texts:
-        lines = _code(text).splitlines()
-        for i, line in enumerate(lines):
-            match = _DEFINE.match(line)
-            if match and not (i > 0 and re.match(rf"^\s*#\s*ifndef\s+{match.group(1)}\s*$", lines[i - 1])):
-                own.add(match.group(1))
-    return own
-
-
-def _tested_names(sources):
-    """name -> files whose preprocessor conditions or #include_if lines test
-    it; GLSL's built-in GL_* extension macros are not features."""
-    found = {}
-    for name, text in sources.items():
-        for line in _code(text).splitlines():
-            match = _CONDITIONAL.match(line)
-            words = _WORD.findall(match.group(2)) if match else []
-            include = _INCLUDE_IF.match(line)
-            words += condition_names(include.group(1)) if include else []
-            for word in words:
-                if not word.startswith("GL_"):
-                    found.setdefault(word, set()).add(name)
-    return found
 
 
 @pytest.mark.parametrize("language", features.LANGUAGE_NAMES)
-def test_the_table_names_every_host_define_and_exactly_the_files_that_read_it(language):
+def test_the_table_declares_every_host_define_and_each_is_read(language):
+    """Every name the kernels (or the shaders) test and do not define
+    themselves is a feature of that language; every feature is read by a
+    file of each of its languages and of no other (its readers found in
+    the sources, runtime/feature_readers.py)."""
     table = features.table()
-    sources = SOURCES[language]()
-    tested = _tested_names(sources)
-    own = _own_defines()
-    host_defined = {name: files for name, files in tested.items() if name not in own}
     here = {name for name, f in table.items() if language in f.languages}
-    assert set(host_defined) - here == set(), f"{language} conditions on names the table lacks for it"
+    assert set(feature_readers.host_tested(language)) - here == set(), \
+        f"{language} conditions on names the table lacks for it"
     for name, feature in table.items():
-        if feature.value:
-            readers = {f for f, text in sources.items() if re.search(rf"\b{name}\b", _code(text))}
-        else:
-            readers = host_defined.get(name, set())
-        assert readers == set(feature.readers_in(language)), (language, name)
-        assert (language in feature.languages) == bool(readers), (language, name)
+        assert (language in feature.languages) == bool(feature.readers_in(language)), (language, name)
         assert feature.meaning
+
+
+def test_readers_are_found_in_the_sources(tmp_path, monkeypatch):
+    """A kernel file that tests a define is one of its readers; a define a
+    file sets for itself, and GLSL's GL_* macros, are nobody's feature."""
+    kernels = tmp_path / "cl_kernels"
+    kernels.mkdir()
+    (tmp_path / "glsl").mkdir()
+    (kernels / "a.cl").write_text("#ifdef TRACE_SHADOWS\n#endif\n#if defined(OWN) && GL_ARB_x\n#endif\n")
+    (kernels / "b.cl").write_text("#define OWN 1\n#include_if !TRACE_SHADOWS \"a.cl\"\nint n = LTC_SIZE;\n")
+    monkeypatch.setattr(feature_readers, "source_dir", lambda name: tmp_path / name)
+    for cached in (feature_readers.sources, feature_readers._own_defines, feature_readers.host_tested,
+                   feature_readers.readers):
+        cached.cache_clear()
+    try:
+        tested = feature_readers.host_tested("opencl")
+        assert tested["TRACE_SHADOWS"] == {"a.cl", "b.cl"}
+        assert "OWN" not in tested and "GL_ARB_x" not in tested
+        assert feature_readers.readers("LTC_SIZE", "opencl", value=True) == ("b.cl",)
+    finally:
+        for cached in (feature_readers.sources, feature_readers._own_defines, feature_readers.host_tested,
+                       feature_readers.readers):
+            cached.cache_clear()
 
 
 def test_implications_and_requirements_are_features_of_a_shared_language():
@@ -214,7 +154,7 @@ def test_registry_entries_name_their_file_features_and_keys(entry):
         assert re.search(r"^float3P polygonal_estimate\(", text, re.M)
         assert "integrator_polygonal.cl" in opencl.program_files(entry.kernel_file, dict.fromkeys(entry.features, 1))
     if entry.define:
-        assert entry.define in table and entry.kernel_file in table[entry.define].readers
+        assert entry.define in table and entry.kernel_file in table[entry.define].readers_in("opencl")
 
 
 def _declared(source, kernel):

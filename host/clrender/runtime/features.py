@@ -24,11 +24,11 @@ features exist (GLOSSY_LTC requires LTC_TABLE in OpenCL, LTC_BASE in GLSL).
 
 The estimators' features come from their registry entries
 (integrators/registry.py); the direct strategies' defines are the entries'
-`define`s.  tests/test_features.py holds the table to the sources of both
-languages: every name the kernels or the shaders test is here (GLSL's
-built-in GL_* extension macros are not features), and `readers` and
-`glsl_readers` list exactly the files that test it (or, for a value, use
-it).
+`define`s.  Which files read a feature is found in the sources
+(`Feature.readers_in`, runtime/feature_readers.py); tests/test_features.py
+holds the table to them: every name the kernels or the shaders test is
+declared here for that language (GLSL's built-in GL_* extension macros are
+not features), and every feature is read in each of its languages.
 """
 
 from dataclasses import dataclass
@@ -46,111 +46,96 @@ LANGUAGE_NAMES = {"opencl": "OpenCL", "glsl": "GLSL"}
 class Feature:
     name: str
     meaning: str
-    readers: tuple                  # OpenCL: files under cl_kernels/ (or generated) that read it
     implies: tuple = ()             # added by complete()
     requires: tuple = ()            # must be given: an error otherwise
     group: str = None               # at most one define of a group
     value: bool = False             # a value (a number, a table), not a flag
     languages: tuple = OPENCL       # where it exists: "opencl", "glsl"
-    glsl_readers: tuple = ()        # GLSL: files as glsl/ names them (or generated) that read it
 
     def readers_in(self, language):
-        return self.readers if language == "opencl" else self.glsl_readers
+        """The files of `language` that read it, found in the sources
+        (runtime/feature_readers.py): a table of them by hand went stale."""
+        from .feature_readers import readers
+        return readers(self.name, language, self.value)
 
 
 def _static():
     return (
         # -- both languages --------------------------------------------------
         Feature("PHONG_LOBE", "polygonal lights shade the analytic Phong lobe too (renderer.bonus and a "
-                "Phong material; Arvo's moment unless GLOSSY_LTC)",
-                ("integrator_polygonal.cl", "polygonal_lights.cl"), implies=("HAS_PHONG",),
-                languages=BOTH, glsl_readers=("analytic.frag",)),
+                "Phong material; Arvo's moment unless GLOSSY_LTC)", implies=("HAS_PHONG",),
+                languages=BOTH),
         Feature("GLOSSY_LTC", "the lobe's closed form by its LTC proxy (glossyAnalytic = ltc); OpenCL: one "
-                "pixel wide", ("integrator_polygonal.cl", "polygonal_lights.cl"), implies=("PHONG_LOBE",),
+                "pixel wide", implies=("PHONG_LOBE",),
                 requires=("LTC_SIZE", "LTC_ROWS", "LTC_EXPONENTS", "LTC_TABLE", "LTC_BASE"),
-                languages=BOTH, glsl_readers=("analytic.frag",)),
-        Feature("LTC_SIZE", "texels per exponent row of the LTC table", ("ltc.cl", "shared/ltc_forms.h"),
-                value=True, languages=BOTH, glsl_readers=("analytic.frag", "../cl_kernels/shared/ltc_forms.h")),
-        Feature("LTC_ROWS", "exponent rows of the LTC table", ("ltc.cl",), value=True,
-                languages=BOTH, glsl_readers=("analytic.frag",)),
+                languages=BOTH),
+        Feature("LTC_SIZE", "texels per exponent row of the LTC table",
+                value=True, languages=BOTH),
+        Feature("LTC_ROWS", "exponent rows of the LTC table", value=True,
+                languages=BOTH),
         Feature("LTC_EXPONENTS", "the rows' exponents (an OpenCL initialiser; a GLSL float[] constructor)",
-                ("ltc.cl",), value=True, languages=BOTH, glsl_readers=("analytic.frag",)),
-        Feature("PHONG_RECURRENCE_MAX", "overrides the Phong recurrence's exponent limit (benchmarks)",
-                ("closed_form_constants.h", "polygon_phong.cl", "shared/phong_forms.h"), value=True,
-                languages=BOTH, glsl_readers=("closed_form_constants.h", "../cl_kernels/shared/phong_forms.h")),
+                value=True, languages=BOTH),
+        Feature("PHONG_RECURRENCE_MAX", "overrides the Phong recurrence's exponent limit (benchmarks)", value=True,
+                languages=BOTH),
         # -- OpenCL ----------------------------------------------------------
         Feature("PACKET_WIDTH", "samples (pixels) per work-item, 1, 4, 8 or 16; 1 when undefined",
-                ("bsdf.cl", "bvh_packet.cl", "camera.cl", "common.h", "emitters/dispatch.cl", "emitters/emitter.cl",
-                 "emitters/sphere.cl", "emitters/triangle_mesh.cl", "estimators/polygonal_residual.cl",
-                 "integrator_polygonal.cl", "polygon_phong.cl", "sampler.cl", "sampling.cl", "width_probe.cl"),
                 value=True),
         Feature("PACKET_TILE_X", "width of the pixel tile of a packet (opencl.packet_tile)",
-                ("camera.cl", "common.h"), requires=("PACKET_WIDTH",), value=True),
+                requires=("PACKET_WIDTH",), value=True),
         Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile, the "
-                "form factors and Phong-lobe moments of a tile",
-                ("bsdf.cl", "camera.cl", "emitters/emitter.cl", "emitters/triangle_mesh.cl", "ltc.cl", "polygon.cl",
-                 "polygon_phong.cl", "sampling.cl")),
-        Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)",
-                ("camera.cl",)),
-        Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", ("sampler.cl",), group="sampler"),
-        Feature("SAMPLER_INDEPENDENT", "Philox-4x32-10 counter-based random numbers (rng.cl)",
-                ("sampler.cl",), group="sampler"),
-        Feature("NEED_OCCLUSION", "shadow-ray (any-hit) traversal", ("bvh.cl", "bvh_packet.cl",
-                "integrator_direct.cl", "integrator_polygonal.cl", "polygonal_lights.cl")),
-        Feature("HAS_PHONG", "the Phong lobe of the BSDF (a scene material is Phong)", ("bsdf.cl",)),
-        Feature("NEED_BSDF_SAMPLING", "sampling the BSDF and its pdf", ("bsdf.cl",)),
-        Feature("EMITTER_SAMPLING", "the emitter interface's sampling routines and pdfs (cl_kernels/emitters/)",
-                ("emitters/emitter.cl", "emitters/sphere.cl", "emitters/triangle_mesh.cl", "integrator_direct.cl")),
-        Feature("NEED_ANALYTIC", "polygonal lights: the closed form G of the unshadowed light",
-                ("integrator_polygonal.cl", "ltc.cl", "polygon.cl", "polygon_phong.cl", "polygonal_lights.cl")),
+                "form factors and Phong-lobe moments of a tile"),
+        Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)"),
+        Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", group="sampler"),
+        Feature("SAMPLER_INDEPENDENT", "Philox-4x32-10 counter-based random numbers (rng.cl)", group="sampler"),
+        Feature("NEED_OCCLUSION", "shadow-ray (any-hit) traversal"),
+        Feature("HAS_PHONG", "the Phong lobe of the BSDF (a scene material is Phong)"),
+        Feature("NEED_BSDF_SAMPLING", "sampling the BSDF and its pdf"),
+        Feature("EMITTER_SAMPLING", "the emitter interface's sampling routines and pdfs (cl_kernels/emitters/)"),
+        Feature("NEED_ANALYTIC", "polygonal lights: the closed form G of the unshadowed light"),
         Feature("NEED_LIGHT_SAMPLES", "polygonal lights: light samples, the sums of g and h = V g",
-                ("integrator_polygonal.cl", "ltc.cl", "polygonal_lights.cl"),
                 implies=("EMITTER_SAMPLING",)),
         Feature("LIGHT_SOLID_ANGLE", "polygonal light samples by solid angle (lightSampling)",
-                ("emitters/triangle_mesh.cl", "integrator_polygonal.cl", "polygonal_lights.cl"),
                 requires=("NEED_LIGHT_SAMPLES",)),
         Feature("TRACE_SHADOWS", "polygonal light samples trace their shadow rays (h = V g)",
-                ("integrator_polygonal.cl",), implies=("NEED_OCCLUSION",), requires=("NEED_LIGHT_SAMPLES",)),
-        Feature("LTC_TABLE", "the rows' (a, b, c, A) texels (initialiser)", ("ltc.cl",), value=True),
+                implies=("NEED_OCCLUSION",), requires=("NEED_LIGHT_SAMPLES",)),
+        Feature("LTC_TABLE", "the rows' (a, b, c, A) texels (initialiser)", value=True),
         Feature("ALPHA_AUTO", "controlVariates: per-pixel regression alpha by cross-fitting",
-                ("estimators/polygonal_control_variates.cl",), requires=("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES")),
+                requires=("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES")),
         Feature("RESIDUAL_PASS", "the real-time residual program (render_residual, no render_polygonal)",
-                ("integrator_polygonal.cl",), requires=("NEED_LIGHT_SAMPLES",)),
+                requires=("NEED_LIGHT_SAMPLES",)),
         Feature("RESIDUAL_DEBUG_POSITION", "tests: the residual pass writes hit points",
-                ("estimators/polygonal_residual.cl",), requires=("RESIDUAL_PASS",), group="residual debug"),
+                requires=("RESIDUAL_PASS",), group="residual debug"),
         Feature("RESIDUAL_DEBUG_NORMAL", "tests: the residual pass writes geometric normals",
-                ("estimators/polygonal_residual.cl",), requires=("RESIDUAL_PASS",), group="residual debug"),
+                requires=("RESIDUAL_PASS",), group="residual debug"),
         Feature("HAS_SPHERE_EMITTERS", "direct: sphere emitters are sampled (by area or cone)",
-                ("emitters/dispatch.cl",), implies=("EMITTER_SAMPLING",)),
+                implies=("EMITTER_SAMPLING",)),
         Feature("SPHERE_LIGHTS_BY_AREA", "direct, strategy area: sphere lights by surface area (else by their cone)",
-                ("emitters/sphere.cl",), requires=("HAS_SPHERE_EMITTERS",)),
+                requires=("HAS_SPHERE_EMITTERS",)),
         Feature("HAS_MESH_EMITTERS", "direct: mesh emitters are sampled by area",
-                ("emitters/dispatch.cl",), implies=("EMITTER_SAMPLING", "NEED_OCCLUSION")),
-        Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)", ("integrator_direct.cl",),
+                implies=("EMITTER_SAMPLING", "NEED_OCCLUSION")),
+        Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)",
                 requires=("STRATEGY_MIS",)),
         # -- GLSL (the raster and composite passes, realtime/raster.py) ------
-        Feature("NUM_EMITTERS", "emitters of the scene data (their records come first)", (), value=True,
-                languages=GLSL, glsl_readers=("analytic.frag",)),
-        Feature("DATA_SIZE", "vec4 records of the scene data's uniform block", (), value=True,
-                group="scene data", languages=GLSL, glsl_readers=("analytic.frag",)),
-        Feature("DATA_IN_TEXTURE", "the scene data in a float texture (they do not fit a uniform block)", (),
-                group="scene data", languages=GLSL, glsl_readers=("analytic.frag",)),
-        Feature("LTC_BASE", "the first record of the LTC table in the scene data", (), value=True,
-                languages=GLSL, glsl_readers=("analytic.frag",)),
+        Feature("NUM_EMITTERS", "emitters of the scene data (their records come first)", value=True,
+                languages=GLSL),
+        Feature("DATA_SIZE", "vec4 records of the scene data's uniform block", value=True,
+                group="scene data", languages=GLSL),
+        Feature("DATA_IN_TEXTURE", "the scene data in a float texture (they do not fit a uniform block)",
+                group="scene data", languages=GLSL),
+        Feature("LTC_BASE", "the first record of the LTC table in the scene data", value=True,
+                languages=GLSL),
         Feature("NO_BOUNDARY_EDGES", "planar emitters clipped and summed triangle by triangle (no boundary-edge "
-                "shortcut; tests)", (), languages=GLSL, glsl_readers=("analytic.frag",)),
-        Feature("DEBUG_POSITION", "tests: the raster pass writes positions and shapes",
-                (), languages=GLSL, glsl_readers=("analytic.frag", "emitter.frag")),
-        Feature("SRGB", "the composite pass writes sRGB (the window; else linear)",
-                (), languages=GLSL, glsl_readers=("composite.frag",)),
+                "shortcut; tests)", languages=GLSL),
+        Feature("DEBUG_POSITION", "tests: the raster pass writes positions and shapes", languages=GLSL),
+        Feature("SRGB", "the composite pass writes sRGB (the window; else linear)", languages=GLSL),
     )
 
 
 def _strategies():
     from ..integrators.registry import estimators
-    return tuple(Feature(e.define, f'direct, samplingStrategy = "{e.name}"', (e.kernel_file,),
+    return tuple(Feature(e.define, f'direct, samplingStrategy = "{e.name}"',
                          implies=e.features, group="strategy")
-                 for e in estimators("direct"))
+                for e in estimators("direct"))
 
 
 def table():
