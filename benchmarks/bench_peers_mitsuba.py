@@ -294,32 +294,28 @@ def target_error_times(args, path, overrides, clrender_set, reference, levels):
     from the cache that a first render wrote)."""
     from clrender.api import load_scene, render_recorded
     from clrender.report.metrics import errors
-    from clrender.user_cache import SCENE_CACHE_ENV
+    from clrender.user_cache import scene_cache_off
     scene = load_scene(path, {**overrides, **clrender_set, **DEFAULT_KEYS})
     render_recorded(scene, seed=0x7FFF0001, target_error=1.0)      # every candidate's kernel built
-    before = os.environ.get(SCENE_CACHE_ENV)
-    for name, switch in (("default", "0"), ("default_repeat", "1")):
-        os.environ[SCENE_CACHE_ENV] = switch
-        for row in levels:
-            if switch == "1":
-                render_recorded(scene, seed=0x7FFF0002, target_error=row["target_relmse"])   # writes the pilot
-            measured = []
-            for repeat in range(args.repeats):
-                start = time.perf_counter()
-                image, _, record = render_recorded(scene, seed=11 + 100000 * repeat,
-                                                   target_error=row["target_relmse"])
-                seconds = time.perf_counter() - start
-                measured.append({"seconds": seconds, "relmse": errors(image, reference)["relmse"],
-                                 "passes": record.passes, "estimate": record.relmse_estimate,
-                                 "estimator": record.estimator})
-            charged = statistics.median(m["seconds"] * max(1.0, m["relmse"] / row["target_relmse"])
-                                        for m in measured)
-            row[name] = {"measured": measured, "seconds": charged, "ratio": charged / row["mitsuba_seconds"],
-                         "relmse": statistics.median(m["relmse"] for m in measured)}
-    if before is None:
-        os.environ.pop(SCENE_CACHE_ENV)
-    else:
-        os.environ[SCENE_CACHE_ENV] = before
+
+    def timed_renders(row):
+        measured = []
+        for repeat in range(args.repeats):
+            start = time.perf_counter()
+            image, _, record = render_recorded(scene, seed=11 + 100000 * repeat, target_error=row["target_relmse"])
+            seconds = time.perf_counter() - start
+            measured.append({"seconds": seconds, "relmse": errors(image, reference)["relmse"],
+                             "passes": record.passes, "estimate": record.relmse_estimate,
+                             "estimator": record.estimator})
+        charged = statistics.median(m["seconds"] * max(1.0, m["relmse"] / row["target_relmse"]) for m in measured)
+        return {"measured": measured, "seconds": charged, "ratio": charged / row["mitsuba_seconds"],
+                "relmse": statistics.median(m["relmse"] for m in measured)}
+
+    for row in levels:
+        with scene_cache_off():
+            row["default"] = timed_renders(row)
+        render_recorded(scene, seed=0x7FFF0002, target_error=row["target_relmse"])     # writes the pilot
+        row["default_repeat"] = timed_renders(row)
 
 
 # Samples per second: clrender's area estimator with one light sample, the

@@ -6,8 +6,8 @@ A file holds its key (a SHA-256 content digest: the name of what it holds)
 and a CRC-32 of everything after it: a file that is short, long, or differs
 in any byte (up to a chance of 2^-32 for many scattered ones) reads as None
 (its caller redoes the work and writes it again), never as wrong arrays.
-(SHA-256 runs at 1.3 GB/s on the Zen 5 machine with SHA-NI, BLAKE2b at 0.65,
-CRC-32 at 5: the check of a 1.3 M-triangle BVH takes 0.02 s.)  Files are written
+(CRC-32 for the check, not a second digest: it is several times faster,
+docs/performance.md, "Big scenes".)  Files are written
 atomically (io/atomic.py), so a run stopped half-way leaves none.  (numpy's
 .npz has no digest and pickles its header; this format is a few lines.)
 """

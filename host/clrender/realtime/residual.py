@@ -160,8 +160,8 @@ class ResidualRenderer:
 # One launch of a banded pass: about one 30 Hz frame, the moving frames' budget,
 # so that a pass whose view has moved on is given up within one of them; a
 # still frame (a few ms) overlaps at most one band whatever its length, and
-# few launches per pass keep PoCL's per-launch cost down (16 ms bands halved
-# the passes a second on a loaded 2-core machine).
+# few launches per pass keep PoCL's per-launch cost down (shorter bands
+# cost passes a second: docs/realtime.md).
 BAND_BUDGET_MS = 33.0
 
 
@@ -321,7 +321,7 @@ class ResidualAccumulator:
             if n_b and self._surface is not None and self._surface[0]:
                 # Sums by ufuncs into one scratch array, not BLAS dot products,
                 # whose threads spin against the kernels' and llvmpipe's on a
-                # loaded machine (100 ms instead of 1).
+                # loaded machine.
                 pixels, raster = self._surface
                 d, rows = self._scratch, slice(None, None, ERROR_ROW_STRIDE)
                 np.multiply(self._even[rows], 1.0 / n_a + 1.0 / n_b, out=d)   # A - B = even (1/nA + 1/nB) - total / nB

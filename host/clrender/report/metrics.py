@@ -34,9 +34,9 @@ def estimated_relmse_terms(variance, mean, mean_variance):
     `variance`, with the reference estimated by `mean`, whose own variance
     is `mean_variance`.  E[mean^2] = ref^2 + mean_variance, so mean^2 alone
     makes the noisiest pixels of a few passes read as more converged than
-    they are (the image's estimate 1.3-1.9x low at 3 passes a half);
-    mean^2 - mean_variance is unbiased but, that noisy, swings the estimate
-    to 2.5-6x high, so the correction stops at half of mean^2."""
+    they are; mean^2 - mean_variance is unbiased but, that noisy, swings the
+    estimate far high, so the correction stops at half of mean^2
+    (docs/sampling.md, "Adaptive sampling", has the measurements)."""
     square = mean * mean
     return variance / (np.maximum(square - mean_variance, 0.5 * square) + RELMSE_EPSILON)
 

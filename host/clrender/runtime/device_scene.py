@@ -247,9 +247,9 @@ class DeviceScene:
     def __init__(self, context, arrays):
         import pyopencl as cl
         # The device is the CPU: a buffer over an aligned host array (as the
-        # scene cache's are) is that memory, not a copy (copying 1.3 M
-        # triangles' took 0.15 s), and the array is kept with it; PoCL's
-        # vector loads need the alignment, so other arrays are copied.
+        # scene cache's are) is that memory, not a copy of a big scene's
+        # arrays, and the array is kept with it; PoCL's vector loads need
+        # the alignment, so other arrays are copied.
         align = context.devices[0].mem_base_addr_align // 8
         self.host = {p.name: np.ascontiguousarray(getattr(arrays, p.name)) for p in SCENE if p.is_buffer}
         self.buffers = {

@@ -6,8 +6,8 @@ parses OBJ itself: every `o` (or `g`) object is one shape, faces are
 fan-triangulated, `v//vn` corner normals are kept.
 
 Speed: `read_obj` parses the file's bytes in bulk with numpy, because a
-Python loop per line took 12 s on a 1.3 M-triangle file and Python string
-splitting 4.5 s: lines are classified by their first bytes, each kind's lines
+Python loop per line, or Python's string splitting, was most of a big
+scene's wait (docs/performance.md, "Big scenes"): lines are classified by their first bytes, each kind's lines
 copied out once, and their numbers read by numpy's text reader, which calls
 the same correctly rounded conversion as float() (and int()), so values are
 identical.  Any line, number or error the bulk pass does not take sends the
