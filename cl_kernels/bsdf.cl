@@ -1,9 +1,6 @@
 // BSDFs, evaluated with the receiver cosine included (f * cos).
-// Material layout (host/clrender/runtime/device_scene.py), three float4:
-//   [0] = (scale * Kd, kind: 0 diffuse, 1 Phong)
-//   [1] = (scale * Ks, Phong exponent n)
-//   [2] = (Ke, specular sampling weight Ls / (Ld + Ls))
-// where scale = 0.99 / max_channel(Kd + Ks) when that exceeds 1 (TinyRender).
+// The material record's fields (material_kd, material_ks, ...) are declared
+// in host/clrender/runtime/records.py, MATERIAL.
 
 #include "common.h"
 #include_if PACKET_TRAVERSAL "sampling.cl"
@@ -18,15 +15,12 @@ typedef struct {
 
 Bsdf bsdf_of(const Scene* s, int material)
 {
-    float4 m0 = s->materials[3 * material];
-    float4 m1 = s->materials[3 * material + 1];
-    float4 m2 = s->materials[3 * material + 2];
     Bsdf b;
-    b.kd = m0.xyz;
-    b.ks = m1.xyz;
-    b.exponent = m1.w;
-    b.spec_weight = m2.w;
-    b.phong = m0.w > 0.5f;
+    b.kd = material_kd(s, material);
+    b.ks = material_ks(s, material);
+    b.exponent = material_exponent(s, material);
+    b.spec_weight = material_spec_weight(s, material);
+    b.phong = material_phong(s, material);
     return b;
 }
 
@@ -103,7 +97,7 @@ BsdfP bsdf_of_packet(const Scene* s, intP shape)
     if (lanes_uniform(shape)) {
         int m = s->shape_material[LANE_I(shape, 0)];
         b.material = (intP)(m);
-        b.kd = f3p_splat(s->materials[3 * m].xyz);
+        b.kd = f3p_splat(material_kd(s, m));
 #ifdef HAS_PHONG
         Bsdf one = bsdf_of(s, m);
         b.ks = f3p_splat(one.ks);
@@ -116,7 +110,7 @@ BsdfP bsdf_of_packet(const Scene* s, intP shape)
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         int m = s->shape_material[LANE_I(shape, l)];
         LANE_I(b.material, l) = m;
-        f3p_set_lane(&b.kd, l, s->materials[3 * m].xyz);
+        f3p_set_lane(&b.kd, l, material_kd(s, m));
 #ifdef HAS_PHONG
         Bsdf one = bsdf_of(s, m);
         f3p_set_lane(&b.ks, l, one.ks);

@@ -218,11 +218,11 @@ bool lanes_uniform(intP v)
 // and CAMERA_PARAMS / CAMERA_ARGS, generated from the host's one list of the
 // kernels' arguments (host/clrender/runtime/kernel_args.py).
 #include "kernel_args.h"
+#include "records.h"
 
-// Emitter triangle t as emitter_tris stores it (the layout:
-// emitters/emitter.cl): its first vertex (relative to the scene origin),
-// its two exact edges v1 - v0 and v2 - v1, and its unit emitting normal.
-// The one loader of these records.
+// Emitter triangle t (runtime/records.py, LIGHT_TRIANGLE): its first vertex
+// (relative to the scene origin), its two exact edges v1 - v0 and v2 - v1,
+// and its unit emitting normal.
 typedef struct {
     float3 v0, e0, e1, n;
 } LightTriangle;
@@ -230,10 +230,10 @@ typedef struct {
 LightTriangle light_triangle(const Scene* s, int t)
 {
     LightTriangle tri;
-    tri.v0 = s->emitter_tris[4 * t].xyz;
-    tri.e0 = s->emitter_tris[4 * t + 1].xyz;
-    tri.e1 = s->emitter_tris[4 * t + 2].xyz;
-    tri.n = s->emitter_tris[4 * t + 3].xyz;
+    tri.v0 = light_triangle_v0(s, t);
+    tri.e0 = light_triangle_e0(s, t);
+    tri.e1 = light_triangle_e1(s, t);
+    tri.n = light_triangle_normal(s, t);
     return tri;
 }
 

@@ -127,25 +127,25 @@ float ltc_min_stretch(const Ltc* m)
 // up, else triangle by triangle.
 float ltc_emitter_integral(const Scene* s, int first, int count, float3 p, const Ltc* m)
 {
-    int block = emitter_boundary_block(s, first);
+    int block = light_triangle_boundary_block(s, first);
     if (block >= 0) {
-        float4 bounds = s->emitter_tris[block];
-        float radius = ltc_min_stretch(m) * bounds.w;
-        float dist = length(ltc_transform(m, bounds.xyz - p));
+        float radius = ltc_min_stretch(m) * boundary_radius(s, block);
+        float dist = length(ltc_transform(m, boundary_center(s, block) - p));
         if (2.0f * radius >= POLYGON_SMALL_RATIO * (dist + radius)) {
-            float3 start = s->emitter_tris[block + 2].xyz - p;
-            if (dot(start, s->emitter_tris[block + 1].xyz) >= 0.0f) {
+            float3 start = boundary_edge_start(s, boundary_edge_at(block, 0)) - p;
+            if (dot(start, boundary_normal(s, block)) >= 0.0f) {
                 return 0.0f;   // behind the emitting face
             }
             // The heights z' = N . v are the untransformed ones: the same snap.
             float inv_scale = polygon_inverse_scale(length(ltc_transform(m, start)));
             float3P horizon = f3p_splat((float3)(0.0f, 0.0f, 1.0f));
             BoundaryClipP clip = boundary_clip_packet(horizon, horizon, 1,
-                                                      boundary_snap_packet(bounds, f3p_splat(p), inv_scale));
+                                                      boundary_snap_packet(s, block, f3p_splat(p), inv_scale));
             floatP sum = 0.0f;
             for (int k = 0; k < boundary_edge_count(s, block); ++k) {
-                float3 a = ltc_transform(m, s->emitter_tris[block + 2 + 2 * k].xyz - p) * inv_scale;
-                float3 e = ltc_transform(m, s->emitter_tris[block + 3 + 2 * k].xyz) * inv_scale;
+                int at = boundary_edge_at(block, k);
+                float3 a = ltc_transform(m, boundary_edge_start(s, at) - p) * inv_scale;
+                float3 e = ltc_transform(m, boundary_edge_vector(s, at)) * inv_scale;
                 boundary_lambert_add_packet(&clip, f3p_splat(a), f3p_splat(e), horizon, LANE_IDS == 0, &sum);
             }
             maskP closed = boundary_closed_packet(&clip);

@@ -454,31 +454,30 @@ void boundary_lambert_add_packet(BoundaryClipP* clip, float3P a, float3P e, floa
     }
 }
 
-// For a planar emitter the host adds a block of records (device_scene.py,
-// boundary_blocks): emitter_tris[4 first + 1].w = as_float(index of the
-// block, -1 if none); the block holds (bounding centre, radius), (emitting
-// normal, as_float(edge count)), then (start, exact edge vector) per
-// boundary edge.  The closed forms of such an emitter run over its boundary
-// alone, clipped per lane: the edges two of its triangles share would
-// cancel, but only up to a sliver an ulp of the light's size wide, which
-// under a light much larger than its height is a large relative error (see
-// emitter_outlines), and their cost would grow with the triangle count.
-int emitter_boundary_block(const Scene* s, int first)
-{
-    return as_int(s->emitter_tris[4 * first + 1].w);
-}
+// For a planar emitter the host adds a block of records to emitter_tris
+// (device_scene.py, boundary_blocks; runtime/records.py, BOUNDARY and
+// BOUNDARY_EDGE): its offset is light_triangle_boundary_block of the
+// emitter's first triangle (-1 if none); the block holds its bounds, normal
+// and edge count, then (start, exact edge vector) per boundary edge.  The
+// closed forms of such an emitter run over its boundary alone, clipped per
+// lane: the edges two of its triangles share would cancel, but only up to a
+// sliver an ulp of the light's size wide, which under a light much larger
+// than its height is a large relative error (see emitter_outlines), and
+// their cost would grow with the triangle count.
 
-int boundary_edge_count(const Scene* s, int block)
+// The offset of boundary edge k of the block at `block`.
+int boundary_edge_at(int block, int k)
 {
-    return as_int(s->emitter_tris[block + 1].w);
+    return block + BOUNDARY_ROWS + BOUNDARY_EDGE_ROWS * k;
 }
 
 // BoundaryClipP's snap for points p, with the vertices scaled by inv_scale:
 // BOUNDARY_SNAP_ULPS ulps of the largest distance of a vertex or of p to
 // the camera origin (the scale of their rounding).
-floatP boundary_snap_packet(float4 bounds, float3P p, floatP inv_scale)
+floatP boundary_snap_packet(const Scene* s, int block, float3P p, floatP inv_scale)
 {
-    return (BOUNDARY_SNAP_ULPS * FLT_EPSILON) * (length(bounds.xyz) + bounds.w + f3p_length(p)) * inv_scale;
+    return (BOUNDARY_SNAP_ULPS * FLT_EPSILON) *
+           (length(boundary_center(s, block)) + boundary_radius(s, block) + f3p_length(p)) * inv_scale;
 }
 
 // The lanes of `active` that take block `block`'s boundary: the emitter is
@@ -489,22 +488,23 @@ floatP boundary_snap_packet(float4 bounds, float3P p, floatP inv_scale)
 maskP boundary_lanes_packet(const Scene* s, int block, float3P p, maskP active, maskP* behind, floatP* inv_scale,
                            floatP* snap)
 {
-    float4 bounds = s->emitter_tris[block];
-    float radius = bounds.w;
-    maskP large = 2.0f * radius >= POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(bounds.xyz), p)) + radius);
-    float3P start = f3p_sub(f3p_splat(s->emitter_tris[block + 2].xyz), p);
-    *behind = active & large & (f3p_dot(start, f3p_splat(s->emitter_tris[block + 1].xyz)) >= 0.0f);
+    float radius = boundary_radius(s, block);
+    maskP large = 2.0f * radius >=
+                  POLYGON_SMALL_RATIO * (f3p_length(f3p_sub(f3p_splat(boundary_center(s, block)), p)) + radius);
+    float3P start = f3p_sub(f3p_splat(boundary_edge_start(s, boundary_edge_at(block, 0))), p);
+    *behind = active & large & (f3p_dot(start, f3p_splat(boundary_normal(s, block))) >= 0.0f);
     maskP normal;
     *inv_scale = polygon_inverse_scale_packet(f3p_length(start), &normal);
-    *snap = boundary_snap_packet(bounds, p, *inv_scale);
+    *snap = boundary_snap_packet(s, block, p, *inv_scale);
     return active & large & ~*behind & normal;
 }
 
 // Boundary edge k of the block relative to the points, times inv_scale.
 void boundary_edge_packet(const Scene* s, int block, int k, float3P p, floatP inv_scale, float3P* a, float3P* e)
 {
-    *a = f3p_scale(f3p_sub(f3p_splat(s->emitter_tris[block + 2 + 2 * k].xyz), p), inv_scale);
-    *e = f3p_scale(f3p_splat(s->emitter_tris[block + 3 + 2 * k].xyz), inv_scale);
+    int at = boundary_edge_at(block, k);
+    *a = f3p_scale(f3p_sub(f3p_splat(boundary_edge_start(s, at)), p), inv_scale);
+    *e = f3p_scale(f3p_splat(boundary_edge_vector(s, at)), inv_scale);
 }
 
 // The form factor of block `block`'s emitter for the lanes of `lanes`
@@ -535,7 +535,7 @@ floatP emitter_form_factor_packet(const Scene* s, int first, int count, float3P 
 {
     floatP form_factor = 0.0f;
     maskP triangle_lanes = active;
-    int block = emitter_boundary_block(s, first);
+    int block = light_triangle_boundary_block(s, first);
     if (block >= 0) {
         maskP behind, closed;
         floatP inv_scale, snap;

@@ -148,7 +148,7 @@ floatP emitter_phong_moment_packet(const Scene* s, int first, int count, float3P
 {
     floatP moment = 0.0f;
     maskP triangle_lanes = active;
-    int block = emitter_boundary_block(s, first);
+    int block = light_triangle_boundary_block(s, first);
     if (block >= 0) {
         maskP behind, closed;
         floatP inv_scale, snap;

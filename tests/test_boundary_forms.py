@@ -19,6 +19,7 @@ import pytest
 import cltest
 import phong_reference as ref
 from clrender.runtime.device_scene import HostArrays
+from clrender.runtime.records import BOUNDARY, LIGHT_TRIANGLE
 from clrender.scene.loader import load_description
 from polygon_reference import in_plane, square_fan, toothed_frame, toothed_ring
 from test_polygon_phong import tolerance
@@ -143,9 +144,9 @@ def kernel_values(scene, width):
 def stored_triangles(arrays, emitter, p):
     """The emitter's triangles as the kernels read them, relative to each
     float32 point, in float64: a0 (points, T, 3), e0, e1 (T, 3)."""
-    rows = arrays.emitter_tris.astype(np.float64).reshape(-1, 4)
     ts = range(emitter.first_tri, emitter.first_tri + emitter.tri_count)
-    v0, e0, e1 = (np.stack([rows[4 * t + i, :3] for t in ts]) for i in range(3))
+    v0, e0, e1 = (LIGHT_TRIANGLE.column(arrays.emitter_tris, name, ts).astype(np.float64)
+                  for name in ("v0", "e0", "e1"))
     p32 = (p - arrays.origin).astype(np.float32).astype(np.float64)
     return v0[None] - p32[:, None], e0, e1
 
@@ -208,9 +209,9 @@ def test_the_lights_take_the_boundary_and_cross_the_horizon(scene):
     it cut by their horizon (the case the boundary sum clips)."""
     desc, arrays, points = scene
     for e, (p, n, _), (name, flat, *_) in zip(desc.emitters, points, LIGHTS):
-        block = arrays.emitter_tris[4 * e.first_tri + 1].view(np.int32)[3]
+        block = LIGHT_TRIANGLE.column(arrays.emitter_tris, "boundary_block", e.first_tri)
         assert block >= 0, name
-        edges = arrays.emitter_tris[block + 1].view(np.int32)[3]
+        edges = BOUNDARY.column(arrays.emitter_tris, "edge_count", at=block)
         assert edges < 3 * len(flat), name
         assert crossing_lanes(arrays, e, p, n).mean() > 0.5, name
 
@@ -328,9 +329,9 @@ def on_the_horizon(scene):
     desc, arrays, _ = scene
     light = [name for name, *_ in LIGHTS].index("upright ring")
     e = desc.emitters[light]
-    rows = arrays.emitter_tris.reshape(-1, 4, 4)[e.first_tri:e.first_tri + e.tri_count]
-    corners = np.concatenate([rows[:, 0, :3], rows[:, 0, :3] + rows[:, 1, :3],
-                              rows[:, 0, :3] + rows[:, 1, :3] + rows[:, 2, :3]]).astype(np.float32)
+    v0, e0, e1 = (LIGHT_TRIANGLE.column(arrays.emitter_tris, name, range(e.first_tri, e.first_tri + e.tri_count))
+                  for name in ("v0", "e0", "e1"))
+    corners = np.concatenate([v0, v0 + e0, v0 + e0 + e1]).astype(np.float32)
     rng = np.random.default_rng(27)
     heights = rng.choice(np.unique(corners[:, 1]), POINTS // 2).astype(np.float64) + arrays.origin[1]
     y = np.repeat(heights, 2)

@@ -155,9 +155,9 @@ def pixels_seeing_emitters(desc, width, height):
     hits = np.zeros(dirs.shape[:3], bool)
     for e in desc.emitters:
         if e.is_sphere:
-            oc = origin - e.center
+            oc = origin - e.kind_values["sphere_center"]
             b = dirs @ oc
-            hits |= b * b - (oc @ oc - (1.001 * e.radius) ** 2) >= 0.0
+            hits |= b * b - (oc @ oc - (1.001 * e.kind_values["sphere_radius"]) ** 2) >= 0.0
         else:
             hits |= pixels_seeing(desc, [desc.shapes[e.shape].name], width, height)[..., None]
     return hits.any(axis=2)

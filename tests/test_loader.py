@@ -62,8 +62,9 @@ def test_course_scene_loads(toml):
     for emitter, obj in zip(desc.emitters, emitting):
         corners = positions[obj["corners"]]
         center = corners.mean(axis=0)
-        np.testing.assert_allclose(emitter.center, center, rtol=1e-12, atol=1e-12)
-        assert emitter.radius == pytest.approx(corners[:, 0].max() - center[0], rel=1e-12)
+        if emitter.is_sphere:
+            np.testing.assert_allclose(emitter.kind_values["sphere_center"], center, rtol=1e-12, atol=1e-12)
+            assert emitter.kind_values["sphere_radius"] == pytest.approx(corners[:, 0].max() - center[0], rel=1e-12)
         ke = [float(v) for v in materials[obj["material"]]["Ke"]]
         np.testing.assert_array_equal(emitter.radiance, ke)
     width = desc.film["width"]

@@ -14,6 +14,7 @@ import pytest
 
 import cltest
 from clrender.runtime.device_scene import HostArrays
+from clrender.runtime.records import LIGHT_TRIANGLE
 from clrender.scene.loader import load_description
 from polygon_reference import parallel_rectangle_form_factor, star_triangles
 from test_stability import EPS32, TARGET_MEDIAN, TARGET_P99, reference64
@@ -106,12 +107,9 @@ def emitter_triangles(arrays, emitter, p):
     """The emitter's triangles as the kernels store them (float32 first
     vertex relative to the origin, exact float32 edges), relative to each
     float32 point, in float64: (a0, e0, e1) per point and triangle."""
-    rows = arrays.emitter_tris.astype(np.float64).reshape(-1, 4)
-    e = emitter
-    first, count = e.first_tri, e.tri_count
-    v0 = np.stack([rows[4 * t, :3] for t in range(first, first + count)])
-    e0 = np.stack([rows[4 * t + 1, :3] for t in range(first, first + count)])
-    e1 = np.stack([rows[4 * t + 2, :3] for t in range(first, first + count)])
+    ts = range(emitter.first_tri, emitter.first_tri + emitter.tri_count)
+    v0, e0, e1 = (LIGHT_TRIANGLE.column(arrays.emitter_tris, name, ts).astype(np.float64)
+                  for name in ("v0", "e0", "e1"))
     p32 = (p - arrays.origin).astype(np.float32).astype(np.float64)
     return v0[None] - p32[:, None], e0, e1
 
@@ -198,7 +196,7 @@ def test_tilted_star_takes_the_boundary_sum(tmp_path):
     tilt = np.array([0.2, -1.0, 0.1])
     desc, arrays, _, _ = built = make_scene(tmp_path, star_normal=tilt / np.linalg.norm(tilt))
     first = desc.emitters[0].first_tri
-    assert arrays.emitter_tris[4 * first + 1].view(np.int32)[3] >= 0
+    assert LIGHT_TRIANGLE.column(arrays.emitter_tris, "boundary_block", first) >= 0
     rng = np.random.default_rng(6)
     p, n = receivers(rng, 128, STAR_HEIGHT, rng.uniform(0.3, 3.0, 128), spread=1.5)
     check(built, 0, p, n)

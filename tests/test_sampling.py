@@ -849,10 +849,10 @@ EMITTER_KERNELS = r"""
 // emitting side, else 0 (Moller-Trumbore).
 float test_front_distance(const Scene* s, int t, float3 p, float3 w)
 {
-    float3 v0 = s->emitter_tris[4 * t].xyz;
-    float3 e0 = s->emitter_tris[4 * t + 1].xyz;
-    float3 e1 = e0 + s->emitter_tris[4 * t + 2].xyz;
-    if (dot(w, s->emitter_tris[4 * t + 3].xyz) >= 0.0f) {
+    float3 v0 = light_triangle_v0(s, t);
+    float3 e0 = light_triangle_e0(s, t);
+    float3 e1 = e0 + light_triangle_e1(s, t);
+    if (dot(w, light_triangle_normal(s, t)) >= 0.0f) {
         return 0.0f;
     }
     float3 q = cross(w, e1);
@@ -907,7 +907,7 @@ __kernel void t_pdf_{row}(__global const float4* d, int e, float4 p, SCENE_PARAM
     for (int t = emitter_first_tri(&s, e); t < emitter_first_tri(&s, e) + emitter_tri_count(&s, e); ++t) {
         float dist = test_front_distance(&s, t, p.xyz, w);
         if (dist > 0.0f) {
-            DirectionSample at = direction_sample_to(p.xyz, p.xyz + dist * w, s.emitter_tris[4 * t + 3].xyz, w);
+            DirectionSample at = direction_sample_to(p.xyz, p.xyz + dist * w, light_triangle_normal(&s, t), w);
             total += {pdf}(&s, e, p.xyz, &at);
         }
     }
@@ -947,7 +947,7 @@ __kernel void t_pdf_{row}(__global const float4* d, int e, float4 p, SCENE_PARAM
         }
         DirectionSampleP at;
         at.p = f3p_add(origin, f3p_scale(w, dist));
-        at.n = f3p_splat(s.emitter_tris[4 * t + 3].xyz);
+        at.n = f3p_splat(light_triangle_normal(&s, t));
         at.wi = w;
         at.dist = dist;
         at.pdf = (floatP)(0.0f);
@@ -1023,8 +1023,8 @@ def emitter_cone(desc, emitter, p):
     """A unit axis from p towards the emitter and a half-angle holding it."""
     e = desc.emitters[emitter]
     if e.is_sphere:
-        d = np.asarray(e.center, float) - p
-        return d / np.linalg.norm(d), np.arcsin(e.radius / np.linalg.norm(d))
+        d = np.asarray(e.kind_values["sphere_center"], float) - p
+        return d / np.linalg.norm(d), np.arcsin(e.kind_values["sphere_radius"] / np.linalg.norm(d))
     shape = desc.shapes[e.shape]
     corners = desc.geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count].reshape(-1, 3) - p
     dirs = unit(corners)

@@ -39,6 +39,8 @@ def changed(value):
         return value + 1
     if isinstance(value, tuple):
         return tuple(changed(item) for item in value)
+    if isinstance(value, dict):
+        return {key: changed(item) for key, item in value.items()} if value else {"added": 1}
     if isinstance(value, np.ndarray):
         out = value.copy()
         out.reshape(-1)[0] = changed(out.reshape(-1)[0])

@@ -54,7 +54,7 @@ def test_sphere_twin_light_is_a_sphere_and_mesh_lights_are_not():
     sphere = load_description(course_twin("a3/sphere/tinyrender/sphere_area.toml"), warn=False)
     (light,) = sphere.emitters
     assert light.is_sphere and sphere.shapes[light.shape].tri_count >= 20
-    assert light.radius == pytest.approx(0.25, rel=1e-6)
+    assert light.kind_values["sphere_radius"] == pytest.approx(0.25, rel=1e-6)
     for scene in ("a4/grid/tinyrender/grid_cv.toml", "a4/polygon/tinyrender/polygon_analytic_realtime.toml",
                   "a4/star/tinyrender/star_analytic_realtime.toml"):
         assert not any(e.is_sphere for e in load_description(course_twin(scene), warn=False).emitters)

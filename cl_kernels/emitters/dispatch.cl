@@ -1,8 +1,7 @@
 // The emitter interface over the kinds a scene has, on every lane of a
-// packet (the direct integrator's): the host defines HAS_SPHERE_EMITTERS and
-// HAS_MESH_EMITTERS for the kinds present (integrators/direct.py), and only
-// their files are compiled in.  A new kind adds its file, its define and its
-// arm below.
+// packet (the direct integrator's): the host defines HAS_<KIND>_EMITTERS
+// for the kinds present (host/clrender/emitter_kinds.py), and only their
+// files are compiled in.  A new kind adds its file and its arm below.
 
 #include "emitter.cl"
 #include_if HAS_SPHERE_EMITTERS "sphere.cl"
@@ -14,16 +13,16 @@
 // lanes (of_kind), so that it never bisects a sphere's 500 triangles and
 // its lanes are more often uniform.  Mesh lights go by area (the direct
 // integrator's only mesh routine).
-maskP emitter_is_sphere_packet(const Scene* s, intP e)
+maskP emitter_kind_packet(const Scene* s, intP e, int kind)
 {
     if (lanes_uniform(e)) {
-        return mask_from_bool(emitter_is_sphere(s, LANE_I(e, 0)));
+        return mask_from_bool(emitter_kind(s, LANE_I(e, 0)) == kind);
     }
-    maskP sphere;
+    maskP is_kind;
     for (int l = 0; l < PACKET_WIDTH; ++l) {
-        MASK_SET_LANE(sphere, l, emitter_is_sphere(s, LANE_I(e, l)));
+        MASK_SET_LANE(is_kind, l, emitter_kind(s, LANE_I(e, l)) == kind);
     }
-    return sphere;
+    return is_kind;
 }
 
 // e on the lanes of `kind`, elsewhere the emitter of the first lane of `kind`
@@ -36,7 +35,7 @@ intP of_kind(intP e, maskP kind)
 DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P p, floatP u0, floatP u1)
 {
 #if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-    maskP sphere = emitter_is_sphere_packet(s, e);
+    maskP sphere = emitter_kind_packet(s, e, EMITTER_KIND_SPHERE);
     if (mask_none(sphere)) {
         return triangle_mesh_sample_area_direction_packet(s, e, p, u0, u1);
     }
@@ -56,7 +55,7 @@ DirectionSampleP emitter_sample_direction_packet(const Scene* s, intP e, float3P
 floatP emitter_pdf_direction_packet(const Scene* s, intP e, float3P p, const DirectionSampleP* ds)
 {
 #if defined(HAS_SPHERE_EMITTERS) && defined(HAS_MESH_EMITTERS)
-    maskP sphere = emitter_is_sphere_packet(s, e);
+    maskP sphere = emitter_kind_packet(s, e, EMITTER_KIND_SPHERE);
     if (mask_none(sphere)) {
         return triangle_mesh_pdf_area_direction_packet(s, e, p, ds);
     }

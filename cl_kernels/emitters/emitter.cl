@@ -3,31 +3,14 @@
 // conversion.  Kinds: triangle_mesh.cl, sphere.cl; dispatch.cl picks among
 // the kinds a scene has.
 //
-// Records (host/clrender/runtime/device_scene.py):
-//   emitters[3e]     = (Ke, as_float(first emitter triangle))
-//   emitters[3e + 1] = (TinyRender sphere center, radius)
-//   emitters[3e + 2] = (as_float(triangle count), area, as_float(shape), as_float(is sphere))
-//   emitter_tris[4t .. 4t+3] = (v0, as_float(emitter)), (v1 - v0), (v2 - v1), (unit normal, area)
+// The records' fields and accessors (emitter_radiance, emitter_shape,
+// emitter_kind, ...) are declared in host/clrender/runtime/records.py, the
+// kinds and their own fields in host/clrender/emitter_kinds.py.
 // Triangle windings are counter-clockwise around the emitting normal.
 
 #include "../common.h"
 #include_if EMITTER_SAMPLING "../sampling.cl"
 #include_if PACKET_TRAVERSAL "../camera.cl"
-
-float3 emitter_radiance(const Scene* s, int e)
-{
-    return s->emitters[3 * e].xyz;
-}
-
-int emitter_shape(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e + 2].z);
-}
-
-bool emitter_is_sphere(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e + 2].w) != 0;
-}
 
 #ifdef PACKET_TRAVERSAL
 // Ke of the emitter each lane sees, 0 elsewhere.

@@ -1,6 +1,6 @@
 // Sphere emitters of the direct integrator.  TinyRender treats an emitter
 // shape as the sphere (center = mean of its face corners, radius =
-// aabb.max.x - center.x) that the host stores in emitters[3e + 1]; the
+// aabb.max.x - center.x) of its record (emitter_sphere_center, _radius); the
 // shape's mesh is what rays hit.  A direction by the cone the sphere
 // subtends, or by a point uniform on its surface, each with its pdf, on
 // every lane of a packet (the direct integrator's packets; width 1 is the
@@ -10,16 +10,6 @@
 
 #include "emitter.cl"
 #include "../sampling.cl"
-
-float3 emitter_sphere_center(const Scene* s, int e)
-{
-    return s->emitters[3 * e + 1].xyz;
-}
-
-float emitter_sphere_radius(const Scene* s, int e)
-{
-    return s->emitters[3 * e + 1].w;
-}
 
 void emitter_sphere_packet(const Scene* s, intP e, float3P* center, floatP* radius)
 {

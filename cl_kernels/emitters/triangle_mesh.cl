@@ -1,8 +1,8 @@
 // Triangle-mesh emitters: their triangles, a point by area and a direction
 // by solid angle, each with its pdf.  The emitter's triangles are
-// emitter_tris[first .. first + count - 1] (emitter.cl), each loaded by
-// light_triangle (common.h); emitter_tri_cdf holds their cumulative area
-// shares.
+// emitter_tris[first .. first + count - 1] (emitter_first_tri,
+// emitter_tri_count), each loaded by light_triangle (common.h);
+// emitter_tri_cdf holds their cumulative area shares.
 //
 // Each routine has a packet form (the renderer's) and a scalar one, for the
 // light samples of the programs one pixel wide that shade the Phong lobe by
@@ -14,21 +14,6 @@
 // (sampling.cl).  (Lane 0 would change those programs' images.)
 
 #include "emitter.cl"
-
-int emitter_first_tri(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e].w);
-}
-
-int emitter_tri_count(const Scene* s, int e)
-{
-    return as_int(s->emitters[3 * e + 2].x);
-}
-
-float emitter_area(const Scene* s, int e)
-{
-    return s->emitters[3 * e + 2].y;
-}
 
 #ifdef EMITTER_SAMPLING
 typedef struct {

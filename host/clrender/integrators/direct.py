@@ -9,6 +9,7 @@ samplingStrategy picks the estimator (see docs/direct.md):
                        heuristic, or misHeuristic = "power"
 """
 
+from ..emitter_kinds import KINDS
 from ..errors import ClrenderError
 from ..phong_lobe import has_phong
 from ..runtime.kernel_args import Param, ParamList
@@ -53,12 +54,10 @@ class DirectIntegrator(Integrator):
         return "misHeuristic" in self.estimator.keys
 
     @property
-    def has_sphere_emitters(self):
-        return any(e.is_sphere for e in self.desc.emitters)
-
-    @property
-    def has_mesh_emitters(self):
-        return any(not e.is_sphere for e in self.desc.emitters)
+    def emitter_kinds(self):
+        """The kinds (emitter_kinds.KINDS rows) of the scene's emitters."""
+        present = {e.kind for e in self.desc.emitters}
+        return [kind for kind in KINDS if kind.name in present]
 
     def defines(self):
         defines = super().defines()
@@ -67,12 +66,10 @@ class DirectIntegrator(Integrator):
             defines["HAS_PHONG"] = 1
         if self.samples_emitters:
             defines["EMITTER_SAMPLING"] = 1
-            if self.has_sphere_emitters:
-                defines["HAS_SPHERE_EMITTERS"] = 1
-                if self.strategy == "area":
-                    defines["SPHERE_LIGHTS_BY_AREA"] = 1
-            if self.has_mesh_emitters:
-                defines["HAS_MESH_EMITTERS"] = 1
+            for kind in self.emitter_kinds:
+                defines[kind.define] = 1
+            if "HAS_SPHERE_EMITTERS" in defines and self.strategy == "area":
+                defines["SPHERE_LIGHTS_BY_AREA"] = 1
         if self.weighs_by_heuristic and self.renderer["misHeuristic"] == "power":
             defines["MIS_POWER"] = 1
         return defines

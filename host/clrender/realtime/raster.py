@@ -19,6 +19,7 @@ import numpy as np
 from ..camera import camera_vectors
 from ..phong_lobe import has_phong, scene_rows
 from ..runtime.device_scene import camera_relative, emitter_outlines, material_records
+from ..runtime.records import MATERIAL
 from .shaders import build_program, glsl_exists
 
 TEXTURE_WIDTH = 4096              # scene data that do not fit a uniform block go in a texture
@@ -122,9 +123,9 @@ class RasterScene:
         vertices = np.zeros((corners, 14), dtype=np.float32)
         vertices[:, 0:3] = relative.positions.reshape(-1, 3)
         vertices[:, 3:6] = geometry.normals.reshape(-1, 3)
-        kd = records[3 * tri_material, :3]
-        ks = records[3 * tri_material + 1, :4]
-        ke = records[3 * tri_material + 2, :3]
+        kd, ke = (MATERIAL.column(records, name, tri_material) for name in ("kd", "ke"))
+        ks = np.concatenate([MATERIAL.column(records, "ks", tri_material),
+                             MATERIAL.column(records, "exponent", tri_material)[:, None]], axis=1)
         vertices[:, 6:9] = np.repeat(np.where(emissive[:, None], ke, kd), 3, axis=0)
         vertices[:, 9:13] = np.repeat(np.where(emissive[:, None], 0.0, ks), 3, axis=0)
         vertices[:, 13] = np.repeat(tri_shape, 3).astype(np.float32)

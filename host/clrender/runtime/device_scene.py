@@ -1,5 +1,6 @@
-"""Scene arrays in the layouts the kernels read (see cl_kernels/common.h,
-bsdf.cl, emitters.cl, bvh.cl), and their OpenCL buffers.
+"""Scene arrays in the layouts the kernels read (the records of
+runtime/records.py; the BVH of accel/wide_bvh.py, read by bvh.cl), and
+their OpenCL buffers.
 
 Every position the device sees (OpenCL buffers and the raster pass's GL
 buffers alike) is camera-relative: camera_relative subtracts the scene
@@ -16,8 +17,10 @@ import numpy as np
 from ..accel import scene_cache
 from ..accel.bvh import build_bvh
 from ..accel.wide_bvh import collapse
+from ..emitter_kinds import KINDS, kind_index
 from ..progress import stage
 from .kernel_args import SCENE
+from .records import BOUNDARY, BOUNDARY_EDGE, EMITTER, LIGHT_TRIANGLE, MATERIAL
 
 # Rec. 709 luminance, as TinyRender's getLuminance.
 LUMINANCE = np.array([0.212671, 0.715160, 0.072169])
@@ -42,23 +45,21 @@ def _float4_gathered(corners, order, chunk=1 << 16):
     return out
 
 
-def _int_bits(values):
-    return np.asarray(values, dtype=np.int32).view(np.float32)
-
-
 def material_records(materials):
-    """Three float4 per material: (scale Kd, phong), (scale Ks, n), (Ke, specular weight)."""
-    out = np.zeros((3 * max(len(materials), 1), 4), dtype=np.float32)
-    for i, m in enumerate(materials):
+    """The MATERIAL records (runtime/records.py): Kd and Ks scaled by 0.99 /
+    max channel of Kd + Ks where that exceeds 1 (TinyRender), and the
+    specular lobe's sampling weight by luminance."""
+    columns = {name: [] for name in MATERIAL.slots}
+    for m in materials:
         kd, ks = np.asarray(m.kd), np.asarray(m.ks) if m.is_phong else np.zeros(3)
         peak = float(np.max(kd + ks))
         scale = 0.99 / peak if peak > 1.0 else 1.0
         kd, ks = scale * kd, scale * ks
         ld, ls = float(LUMINANCE @ kd), float(LUMINANCE @ ks)
-        out[3 * i] = (*kd, 1.0 if m.is_phong else 0.0)
-        out[3 * i + 1] = (*ks, m.ns)
-        out[3 * i + 2] = (*m.ke, ls / (ld + ls) if ld + ls > 0 else 0.0)
-    return out
+        for name, value in (("kd", kd), ("phong", m.is_phong), ("ks", ks), ("exponent", m.ns), ("ke", m.ke),
+                            ("spec_weight", ls / (ld + ls) if ld + ls > 0 else 0.0)):
+            columns[name].append(value)
+    return MATERIAL.pack(len(materials), **columns)
 
 
 @dataclass
@@ -67,7 +68,7 @@ class RelativePositions:
     origin: np.ndarray              # (3,) world position of the device's origin
     positions: np.ndarray           # (T, 3, 3) triangle corners
     emitter_v0: np.ndarray          # (E, 3) first vertex of each emitter triangle
-    emitter_centers: np.ndarray     # (N, 3) TinyRender sphere centres
+    emitter_points: dict            # kind field name -> (N, 3): the emitter kinds' "point" fields (0: another kind)
 
 
 def camera_relative(desc):
@@ -75,9 +76,23 @@ def camera_relative(desc):
     positional is shifted by the scene camera's eye (edges, normals and
     radii are differences and stay as they are)."""
     origin = np.asarray(desc.camera["eye"], dtype=np.float64)
-    centers = np.array([np.asarray(e.center, np.float64) for e in desc.emitters]).reshape(-1, 3)
-    return RelativePositions(origin, desc.geometry.positions - origin, desc.emitter_tris.v0 - origin,
-                             centers - origin)
+    points = {f.name: np.array([np.asarray(e.kind_values[f.name], np.float64) - origin if f.name in e.kind_values
+                                else np.zeros(3) for e in desc.emitters]).reshape(-1, 3)
+              for kind in KINDS for row in kind.rows for f in row if f.type == "point"}
+    return RelativePositions(origin, desc.geometry.positions - origin, desc.emitter_tris.v0 - origin, points)
+
+
+def emitter_records(desc, relative):
+    """The EMITTER records: the fields every emitter has, and each kind's
+    own (emitter_kinds.py; 0 in the emitters of other kinds)."""
+    emitters = desc.emitters
+    own = {f.name: relative.emitter_points[f.name] if f.type == "point"
+           else [e.kind_values.get(f.name, 0) for e in emitters]
+           for kind in KINDS for row in kind.rows for f in row}
+    return EMITTER.pack(len(emitters), radiance=[e.radiance for e in emitters],
+                        first_tri=[e.first_tri for e in emitters], tri_count=[e.tri_count for e in emitters],
+                        area=[e.area for e in emitters], shape=[e.shape for e in emitters],
+                        kind=[kind_index(e.kind) for e in emitters], **own)
 
 
 # Relative to the emitter's diameter: how far a vertex may lie off the plane
@@ -154,22 +169,19 @@ def emitter_outlines(desc, relative):
 
 
 def boundary_blocks(outlines, base):
-    """float4 records appended to emitter_tris from index `base` (the layout
-    of polygon.cl, emitter_form_factor): per planar emitter (centre, radius),
-    (normal, edge count), then (start, edge vector) per boundary edge; and
-    each emitter's block index (-1 when not planar)."""
+    """float4 records appended to emitter_tris from offset `base`: per
+    planar emitter a BOUNDARY record, then a BOUNDARY_EDGE record per
+    boundary edge (runtime/records.py); and each emitter's block offset (-1
+    when not planar)."""
     blocks, index = [], []
     for o in outlines:
         if not o.planar:
             index.append(-1)
             continue
         index.append(base + sum(len(b) for b in blocks))
-        block = np.zeros((2 + 2 * len(o.starts), 4), dtype=np.float32)
-        block[0] = (*o.center, o.radius)
-        block[1, :3] = o.normal
-        block[1, 3] = _int_bits(len(o.starts))
-        block[2::2, :3], block[3::2, :3] = o.starts, o.vectors
-        blocks.append(block)
+        blocks.append(np.concatenate([
+            BOUNDARY.pack(1, center=[o.center], radius=[o.radius], normal=[o.normal], edge_count=[len(o.starts)]),
+            BOUNDARY_EDGE.pack(len(o.starts), start=o.starts, vector=o.vectors)]))
     return (np.concatenate(blocks) if blocks else np.zeros((0, 4), np.float32)), index
 
 
@@ -215,28 +227,16 @@ class HostArrays:
 
         et = desc.emitter_tris
         count = max(len(et.area), 1)
-        tris = np.zeros((count, 4, 4), dtype=np.float32)
-        if len(et.area):
-            tris[:, 0, :3] = relative.emitter_v0
-            tris[:, 0, 3] = _int_bits(et.emitter)
-            tris[:, 1, :3] = et.e0
-            tris[:, 2, :3] = et.e1
-            tris[:, 3, :3] = et.normal
-            tris[:, 3, 3] = et.area
-        blocks, block_index = boundary_blocks(emitter_outlines(desc, relative), 4 * count)
+        blocks, block_index = boundary_blocks(emitter_outlines(desc, relative), LIGHT_TRIANGLE.stride * count)
+        boundary_block = np.full(len(et.area), -1)
         for e, block in zip(desc.emitters, block_index):
-            tris[e.first_tri, 1, 3] = _int_bits(block)
-        self.emitter_tris = np.concatenate([tris.reshape(-1, 4), blocks])
+            boundary_block[e.first_tri] = block
+        tris = LIGHT_TRIANGLE.pack(len(et.area), v0=relative.emitter_v0, emitter=et.emitter, e0=et.e0,
+                                   boundary_block=boundary_block, e1=et.e1, normal=et.normal, area=et.area)
+        self.emitter_tris = np.concatenate([tris, blocks])
         self.emitter_tri_cdf = np.ones(count, dtype=np.float32)
         self.emitter_tri_cdf[:len(et.cdf)] = et.cdf
-        records = np.zeros((3 * max(len(desc.emitters), 1), 4), dtype=np.float32)
-        for i, e in enumerate(desc.emitters):
-            records[3 * i, :3] = e.radiance
-            records[3 * i, 3] = _int_bits(e.first_tri)
-            records[3 * i + 1, :3] = relative.emitter_centers[i]
-            records[3 * i + 1, 3] = e.radius
-            records[3 * i + 2] = (_int_bits(e.tri_count), e.area, _int_bits(e.shape), _int_bits(int(e.is_sphere)))
-        self.emitters = records
+        self.emitters = emitter_records(desc, relative)
         self.num_emitters = len(desc.emitters)
 
 

@@ -24,7 +24,8 @@ features exist (GLOSSY_LTC requires LTC_TABLE in OpenCL, LTC_BASE in GLSL).
 
 The estimators' features come from their registry entries
 (integrators/registry.py); the direct strategies' defines are the entries'
-`define`s.  Which files read a feature is found in the sources
+`define`s; the emitter kinds' HAS_<KIND>_EMITTERS are their rows'
+(emitter_kinds.py).  Which files read a feature is found in the sources
 (`Feature.readers_in`, runtime/feature_readers.py); tests/test_features.py
 holds the table to them: every name the kernels or the shaders test is
 declared here for that language (GLSL's built-in GL_* extension macros are
@@ -107,12 +108,8 @@ def _static():
                 requires=("RESIDUAL_PASS",), group="residual debug"),
         Feature("RESIDUAL_DEBUG_NORMAL", "tests: the residual pass writes geometric normals",
                 requires=("RESIDUAL_PASS",), group="residual debug"),
-        Feature("HAS_SPHERE_EMITTERS", "direct: sphere emitters are sampled (by area or cone)",
-                implies=("EMITTER_SAMPLING",)),
         Feature("SPHERE_LIGHTS_BY_AREA", "direct, strategy area: sphere lights by surface area (else by their cone)",
                 requires=("HAS_SPHERE_EMITTERS",)),
-        Feature("HAS_MESH_EMITTERS", "direct: mesh emitters are sampled by area",
-                implies=("EMITTER_SAMPLING", "NEED_OCCLUSION")),
         Feature("MIS_POWER", "direct MIS by the power heuristic (else balance)",
                 requires=("STRATEGY_MIS",)),
         # -- GLSL (the raster and composite passes, realtime/raster.py) ------
@@ -138,9 +135,14 @@ def _strategies():
                 for e in estimators("direct"))
 
 
+def _emitter_kinds():
+    from ..emitter_kinds import KINDS
+    return tuple(Feature(kind.define, kind.meaning, implies=kind.implies) for kind in KINDS)
+
+
 def table():
     """name -> Feature."""
-    return {f.name: f for f in _static() + _strategies()}
+    return {f.name: f for f in _static() + _emitter_kinds() + _strategies()}
 
 
 def complete(defines, where="kernel program", language="opencl"):

@@ -10,7 +10,7 @@ at its first include (once-only, as `#pragma once`), so every file includes
 what it needs and a program is named by its entry file alone.  The generated
 files are answered from the host in the language being assembled:
 closed_form_constants.h (closed_form_constants.py) and, for OpenCL,
-kernel_args.h (runtime/kernel_args.py).
+kernel_args.h (runtime/kernel_args.py) and records.h (runtime/records.py).
 
 Line markers keep compiler messages pointing at the file and line:
 OpenCL `#line L "file"`; GLSL `#line L S`, S the source-string number of the
@@ -31,9 +31,9 @@ LANGUAGES = ("opencl", "glsl")
 
 def _generated():
     """Name -> source(language) of the files the host writes."""
-    from . import kernel_args
+    from . import kernel_args, records
     return {closed_form_constants.GENERATED_NAME: closed_form_constants.source,
-            kernel_args.GENERATED_NAME: kernel_args.source}
+            kernel_args.GENERATED_NAME: kernel_args.source, records.GENERATED_NAME: records.source}
 
 
 def condition_names(condition):

@@ -7,15 +7,11 @@ import tomllib
 
 import numpy as np
 
+from .. import emitter_kinds
 from ..errors import ClrenderError
 from ..progress import stage
 from .obj import read_obj
 from . import settings as schema
-
-# A shape counts as a sphere light when every vertex lies within this relative
-# distance of TinyRender's sphere (center = corner mean, radius = aabb.max.x -
-# center.x); otherwise it is a mesh light, sampled by triangle area.
-SPHERE_TOLERANCE = 0.02
 
 
 @dataclass
@@ -34,9 +30,12 @@ class Emitter:
     first_tri: int              # into the emitter triangle arrays
     tri_count: int
     area: float
-    is_sphere: bool
-    center: np.ndarray          # TinyRender sphere center
-    radius: float
+    kind: str                   # its emitter_kinds.KINDS row
+    kind_values: dict           # the fields that kind adds to the record, world frame
+
+    @property
+    def is_sphere(self):
+        return self.kind == "sphere"
 
 
 @dataclass
@@ -55,14 +54,6 @@ class EmitterTriangles:
     area: np.ndarray            # (E,)
     cdf: np.ndarray             # (E,) per emitter: cumulative area / emitter area
     emitter: np.ndarray         # (E,) emitter index
-
-
-def tinyrender_sphere(positions):
-    """TinyRender's sphere: mean of all triangle corners, radius from the x extent."""
-    corners = positions.reshape(-1, 3)
-    center = corners.mean(axis=0)
-    radius = corners[:, 0].max() - center[0]
-    return center, float(radius)
 
 
 def _emitter_triangles(positions, normals):
@@ -184,13 +175,10 @@ def build_description(path, settings, obj):
         total = float(area.sum())
         if total <= 0.0:
             raise ClrenderError(f"emitter {shape.name!r} has zero area", obj.path, "Ke")
-        center, radius = tinyrender_sphere(tri_pos)
-        distance = np.linalg.norm(tri_pos.reshape(-1, 3) - center, axis=1)
-        is_sphere = radius > 0.0 and shape.tri_count >= 20 and bool(
-            np.all(np.abs(distance - radius) <= SPHERE_TOLERANCE * radius))
+        kind, kind_values = emitter_kinds.recognize(tri_pos)
         shape.emitter = len(emitters)
         emitters.append(Emitter(shape_index, np.asarray(material.ke, dtype=np.float64), emitter_first,
-                                shape.tri_count, total, is_sphere, center, radius))
+                                shape.tri_count, total, kind.name, kind_values))
         cdf = np.cumsum(area) / total
         cdf[-1] = 1.0
         parts.append((v0, e0, e1, unit, area, cdf, np.full(shape.tri_count, len(emitters) - 1)))
