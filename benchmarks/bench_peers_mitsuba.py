@@ -347,7 +347,7 @@ def measure_scene(args, mi, path):
     samplers = args.samplers.split(",")
     scenes = peer_mitsuba.load_scenes(mi, desc, samplers, 1, args.mitsuba_bsdf_samples)
     ref_scene = peer_mitsuba.load_scenes(mi, desc, (args.reference_sampler,), 1, args.mitsuba_bsdf_samples)
-    key = scene_key(desc, (mi.__version__, args.reference_sampler, args.mitsuba_bsdf_samples, "back copies"))
+    key = scene_key(desc, (mi.__version__, args.reference_sampler, args.mitsuba_bsdf_samples, "back copies", peer_mitsuba.BACK_OFFSET))
     reference, halves_m, ref_seconds = mitsuba_reference(mi, ref_scene[args.reference_sampler], key,
                                                          args.reference_spp, args.reference_chunk, cache_dir)
     from clrender.report.metrics import reference_floor

@@ -15,7 +15,12 @@ an emitter's Ke from both sides.  So each emitter gets a back copy, moved a
 hair behind it and turned around, that emits the same Ke but is never
 chosen by emitter sampling (sampling_weight 0): it only makes the back of
 the light look as clrender draws it, and lights nothing that clrender's
-one-sided emission would not.
+one-sided emission would not.  The hair is BACK_OFFSET of the scene's
+size: the back copy's silhouette moves with it, and a camera that sees
+the back of a light sees the pixels along its edges covered by that much
+more or less, which is a difference between the two converged images
+(docs/results.md has the logo's), yet it must stay far enough behind that
+Mitsuba's float32 hits never take the front for the back.
 
 Mitsuba is imported lazily (the optional `peer` or `bench` extra).
 """
@@ -38,7 +43,7 @@ LLVM_CANDIDATES = ["/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/x86_64-l
                    "/usr/lib/llvm-19/lib/libLLVM*.so*", "/usr/lib/x86_64-linux-gnu/libLLVM-1[6-9]*.so*",
                    "/usr/lib/x86_64-linux-gnu/libLLVM-2*.so*"]
 # Back copies of emitters sit this fraction of the scene's size behind them.
-BACK_OFFSET = 1e-5
+BACK_OFFSET = 1e-7
 
 
 def import_mitsuba():
