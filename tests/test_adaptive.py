@@ -113,8 +113,11 @@ def test_adaptive_images_are_unbiased_by_block_means(name, budget):
     ref, ref_var, _ = reference(path, overrides, 128)
     ref, ref_var = ref.reshape(-1, 3).sum(axis=1), ref_var.reshape(-1, 3).sum(axis=1)
 
+    y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
+    of_pixel = (y // adaptive.BLOCK) * blocks.across + x // adaptive.BLOCK
+
     def block_sum(values):
-        return np.bincount(blocks.of_pixel, values, minlength=blocks.count)
+        return np.bincount(of_pixel, values, minlength=blocks.count)
     diff = block_sum(renders.mean(axis=0) - ref)
     variance = block_sum(renders.var(axis=0, ddof=1) / seeds + ref_var)
     keep = variance > 0

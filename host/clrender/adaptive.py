@@ -32,6 +32,10 @@ from .errors import ClrenderError
 from .report.metrics import estimated_relmse_terms
 
 BLOCK = 8
+# A round adds its sums and estimates its errors this many blocks at a time:
+# the temporaries of a batch stay in the CPU's caches, where those of the
+# whole film would be fresh memory, page-faulted in, every round.
+BATCH_BLOCKS = 256
 # Each round adds about this fraction of the passes done so far (at least one
 # pass per half, at most CHUNK_PASSES): the stop lands at most this far past
 # the pass where the target was met, with a round's overhead amortized.
@@ -69,23 +73,39 @@ class RenderRecord:
 
 
 class Blocks:
-    """The film's BLOCK x BLOCK pixel blocks and the packet tiles in each."""
+    """The film's BLOCK x BLOCK pixel blocks and the packet tiles in each.
+
+    A render in rounds keeps its sums in block layout, (blocks, BLOCK *
+    BLOCK), a plane of them per channel: the blocks in row order, each
+    one's pixels in the order the kernels write its packet tiles' lanes
+    (the tiles in row order within the block, each one's lanes in row
+    order), 0 at the positions past the film.  The kernels' sums of the
+    listed tiles come in that layout (runs_of lists them block by block);
+    a block's pixels are one contiguous run, so a round adds and estimates
+    whole blocks; the film layout, taken once at the end, is a transpose
+    of it (film_layout).  A cluster worker's sums, of its own packet
+    width, are put in this one's (own_layout)."""
 
     def __init__(self, scene):
         width, height = scene.width, scene.height
         tile_x, tile_y = scene.packet_tile
         if BLOCK % tile_x or BLOCK % tile_y:
             raise AssertionError(f"packet tile {tile_x}x{tile_y} does not divide the {BLOCK}-pixel block")
-        self.across = -(-width // BLOCK)
-        self.count = self.across * -(-height // BLOCK)
-        y, x = np.divmod(np.arange(width * height), width)
-        self.of_pixel = (y // BLOCK) * self.across + x // BLOCK
-        self.pixels = np.bincount(self.of_pixel, minlength=self.count)
-        tiles = scene.film_tiles()
-        ty, tx = np.divmod(tiles.astype(np.int64), scene.tiles_across)
-        self.of_tile = (ty * tile_y // BLOCK) * self.across + tx * tile_x // BLOCK
-        self.tiles = tiles
-        self.tile_counts = np.bincount(self.of_tile, minlength=self.count)
+        self.width, self.height, self.tile = width, height, (tile_x, tile_y)
+        self.across, self.down = -(-width // BLOCK), -(-height // BLOCK)
+        self.count = self.across * self.down
+        by, bx = np.divmod(np.arange(self.count), self.across)
+        self.pixels = np.minimum(BLOCK, width - bx * BLOCK) * np.minimum(BLOCK, height - by * BLOCK)
+        # The film tile (Scene.film_tiles) in each of a block's tile slots, in
+        # row order within the block; -1 where the slot is past the film's tiles.
+        slot_y, slot_x = np.divmod(np.arange((BLOCK // tile_y) * (BLOCK // tile_x)), BLOCK // tile_x)
+        tx = (bx * (BLOCK // tile_x))[:, None] + slot_x
+        ty = (by * (BLOCK // tile_y))[:, None] + slot_y
+        inside = (tx < scene.tiles_across) & (ty < -(-height // tile_y))
+        self.slot_tiles = np.where(inside, ty * scene.tiles_across + tx, -1)
+        self.tile_counts = inside.sum(axis=1)
+        # The block-layout position of each of a block's pixels, in row order.
+        self.lanes_in_rows = _regroup(np.arange(BLOCK * BLOCK)[None], self.tile, to_rows=True)[0]
         self.path = scene.path
 
     def neighbourhood_max(self, values):
@@ -96,28 +116,85 @@ class Blocks:
         rows, cols = grid.shape[0] - 2, grid.shape[1] - 2
         return np.max([grid[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0).reshape(-1)
 
-    def tiles_of(self, active):
-        """The tile list (row order) of the blocks where `active` is true."""
-        return self.tiles[active[self.of_tile]]
-
     def runs_of(self, active, held):
-        """(the tile list of the active blocks, the passes each tile's block holds)."""
-        listed = active[self.of_tile]
-        return self.tiles[listed], held[self.of_tile[listed]]
+        """(the tile list of the active blocks, block by block, the passes each tile's block holds)."""
+        slots = self.slot_tiles[active]
+        listed = slots >= 0
+        return slots[listed], np.broadcast_to(held[active][:, None], slots.shape)[listed]
+
+    def block_layout(self, lane_sums, active):
+        """The kernel's sums of the tiles of runs_of(active), a row per lane
+        (rendering.render_tiles), in block layout: (active blocks, BLOCK *
+        BLOCK, columns).  The kernels write 0 for lanes past the film."""
+        columns = lane_sums.shape[1]
+        slots = self.slot_tiles[active]
+        listed = slots >= 0
+        if listed.all():
+            return lane_sums.reshape(len(slots), BLOCK * BLOCK, columns)
+        tile_x, tile_y = self.tile
+        by_slot = np.zeros(slots.shape + (tile_x * tile_y, columns))
+        by_slot[listed] = lane_sums.reshape(-1, tile_x * tile_y, columns)
+        return by_slot.reshape(len(slots), BLOCK * BLOCK, columns)
+
+    def own_layout(self, tile, sums):
+        """Block-layout sums (blocks, BLOCK * BLOCK, columns) of the lanes of
+        packet tile `tile` in this one's: a cluster worker's packet width
+        may be another."""
+        if tile == self.tile:
+            return sums
+        return _regroup(_regroup(sums, tile, to_rows=True), self.tile, to_rows=False)
+
+    def film_layout(self, planes):
+        """Block-layout values of every block, (..., blocks, BLOCK * BLOCK)
+        (planes: the channels), as a contiguous (H * W, ...) array in film
+        order (y * W + x), the channels last."""
+        channels = planes.shape[:-2]
+        c = len(channels)
+        tile_x, tile_y = self.tile
+        grid = planes.reshape(channels + (self.down, self.across, BLOCK // tile_y, BLOCK // tile_x, tile_y, tile_x))
+        # Film rows: block row, tile row within the block, lane row; columns alike.
+        grid = grid.transpose((c, c + 2, c + 4, c + 1, c + 3, c + 5) + tuple(range(c)))
+        film = grid.reshape((self.down * BLOCK, self.across * BLOCK) + channels)[:self.height, :self.width]
+        return np.ascontiguousarray(film).reshape((-1,) + channels)
+
+    def block_means(self, values):
+        """Each block's mean of block-layout values (blocks, BLOCK * BLOCK),
+        0 past the film.  The pixels are added one after another in film
+        order (a sum would add them pairwise, and round otherwise): the
+        decisions, and so the image of a seed, do not depend on the layout."""
+        total = np.zeros(self.count)
+        for lane in self.lanes_in_rows:
+            total += values[:, lane]
+        return total / self.pixels
+
+
+def _regroup(values, tile, to_rows):
+    """Values of blocks, (blocks, BLOCK * BLOCK, ...), from the lane order of
+    packet tile `tile` (Blocks) to row order within each block, or back."""
+    tile_x, tile_y = tile
+    if to_rows:
+        grouped = (BLOCK // tile_y, BLOCK // tile_x, tile_y, tile_x)
+    else:
+        grouped = (BLOCK // tile_y, tile_y, BLOCK // tile_x, tile_x)
+    return values.reshape((len(values),) + grouped + values.shape[2:]).swapaxes(2, 3).reshape(values.shape)
 
 
 def pixel_variance(sum_a, sum_b, halves):
-    """Per pixel and channel: the mean of both halves and the estimated
-    variance of that mean; `halves`: each pixel's passes per half, (N,) int."""
-    n = np.maximum(halves, 1)[:, None].astype(np.float64)
+    """Per pixel and channel of block-layout sums (3, blocks, BLOCK *
+    BLOCK): the mean of both halves and the estimated variance of that
+    mean; `halves`: each block's passes per half, (blocks,) int."""
+    n = np.maximum(halves, 1).astype(np.float64)[:, None]
     mean_a, mean_b = sum_a / n, sum_b / n
     return 0.5 * (mean_a + mean_b), (mean_a - mean_b) ** 2 / 4.0
 
 
 def pixel_relmse(sum_a, sum_b, halves):
-    """Per pixel and channel, the estimated relMSE of the mean of both halves."""
+    """Per pixel of block-layout sums (3, blocks, BLOCK * BLOCK), the
+    channel mean of the estimated relMSE of the mean of both halves."""
     mean, variance = pixel_variance(sum_a, sum_b, halves)
-    return estimated_relmse_terms(variance, mean, variance)
+    red, green, blue = estimated_relmse_terms(variance, mean, variance)
+    # (r + g) + b, the order in which a mean over the channels adds them.
+    return (red + green + blue) / 3
 
 
 def half_seeds(seed):
@@ -138,18 +215,19 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     """The float64 (H * W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`.  `render_sums([(seed, first, count), ...], active,
-    held)` gives, per run, (film pixel indices, their float64 sums) of
-    passes first + held[b] .. + count - 1 of each block b where `active` is
-    true (rendering.render_tiles here, or on a cluster); `max_passes`
-    bounds every pixel's passes, both halves together (rounded down to even)."""
+    held)` gives, per run, (a packet tile, the float64 sums in its block
+    layout, Blocks) of passes first + held[b] .. + count - 1 of each block
+    b where `active` is true (rendering.block_sums here, or on a cluster);
+    `max_passes` bounds every pixel's passes, both halves together
+    (rounded down to even)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
-    pixels = len(blocks.of_pixel)
-    sum_a = np.zeros((pixels, 3))
-    sum_b = np.zeros((pixels, 3))
-    nonfinite = np.zeros(pixels)
-    pixel_rel = np.zeros(pixels)                         # channel mean of each pixel's relMSE
+    # Halves A and B in block layout, converted to the film's only at the
+    # end: per half the planes of R, G, B and of the non-finite samples, so
+    # that each operation runs over long rows of one channel.
+    sums = np.zeros((2, 4, blocks.count, BLOCK * BLOCK))
+    pixel_rel = np.zeros((blocks.count, BLOCK * BLOCK))  # channel mean of each pixel's relMSE
     halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
     max_half = max_passes // 2
     min_half = min(max(1, -(-min_passes // 2)), max_half)
@@ -171,14 +249,18 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
                 record.stopped = "time"
                 break
         chunks = [(half_seed, first_pass, c) for half_seed in half_seeds(seed)]
-        for half_sum, (touched, sums) in zip((sum_a, sum_b), render_sums(chunks, active, halves)):
-            half_sum[touched] += sums[:, :3]
-            nonfinite[touched] += sums[:, 3]
+        runs = [blocks.own_layout(tile, run) for tile, run in render_sums(chunks, active, halves)]
         halves[active] += c
         record.tile_launches += tiles
-        pixel_rel[touched] = pixel_relmse(sum_a[touched], sum_b[touched],
-                                          halves[blocks.of_pixel[touched]]).mean(axis=1)
-        estimate = float(pixel_rel.mean())
+        rows = np.flatnonzero(active)
+        for at in range(0, len(rows), BATCH_BLOCKS):
+            batch = rows[at:at + BATCH_BLOCKS]
+            if batch[-1] - batch[0] == len(batch) - 1:
+                batch = slice(batch[0], batch[-1] + 1)     # consecutive blocks: in place, no copies
+            for half, run in zip(sums, runs):
+                half[:, batch] += np.moveaxis(run[at:at + BATCH_BLOCKS], -1, 0)
+            pixel_rel[batch] = pixel_relmse(sums[0][:3, batch], sums[1][:3, batch], halves[batch])
+        estimate = float(blocks.film_layout(pixel_rel).mean())
         record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
         if bar is not None:
             bar.update(2 * int(halves.max()) - bar.n)
@@ -188,8 +270,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
             break
         open_blocks = halves < max_half
         if adaptive and halves.min() >= min_half:
-            block_rel = blocks.neighbourhood_max(
-                np.bincount(blocks.of_pixel, pixel_rel, minlength=blocks.count) / blocks.pixels)
+            block_rel = blocks.neighbourhood_max(blocks.block_means(pixel_rel))
             # Two rounds in a row under the threshold: a block whose halves
             # both missed a rare bright sample looks converged by chance.
             below = block_rel <= threshold * threshold
@@ -202,9 +283,15 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     if record.stopped == "passes" and (halves < max_half).any():
         record.stopped = "noise threshold"
     record.passes = int(2 * halves.max())
-    mean, record.variance = pixel_variance(sum_a, sum_b, halves[blocks.of_pixel])
-    record.relmse_estimate = float(estimated_relmse_terms(record.variance, mean, record.variance).mean())
-    return mean, nonfinite, record
+    mean, variance, terms = (np.empty((3, blocks.count, BLOCK * BLOCK)) for _ in range(3))
+    for at in range(0, blocks.count, BATCH_BLOCKS):
+        batch = slice(at, at + BATCH_BLOCKS)
+        mean[:, batch], variance[:, batch] = pixel_variance(sums[0][:3, batch], sums[1][:3, batch], halves[batch])
+        terms[:, batch] = estimated_relmse_terms(variance[:, batch], mean[:, batch], variance[:, batch])
+    record.variance = blocks.film_layout(variance)
+    record.relmse_estimate = float(blocks.film_layout(terms).mean())
+    # Counts of samples: exact in float64, whatever the order of the additions.
+    return blocks.film_layout(mean), blocks.film_layout(sums[0, 3] + sums[1, 3]), record
 
 
 def _run_length(held, first, max_half):

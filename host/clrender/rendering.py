@@ -315,15 +315,13 @@ def render_pass_sum(scene, seed, first, count, bar=None):
 
 
 def block_sums(scene, blocks, seed, first, count, active, held):
-    """(film pixel indices, their float64 sums) of passes first + held[b] ..
-    + count - 1 of each pixel block b of `blocks` (adaptive.Blocks) where
-    `active` is true: the unit of work of a render in rounds (`blocks` of
-    the scene's built kernel's packet width)."""
+    """(the packet tile, the float64 sums in its block layout,
+    adaptive.Blocks.block_layout) of passes first + held[b] .. + count - 1
+    of each pixel block b of `blocks` where `active` is true: the unit of
+    work of a render in rounds (`blocks` of the scene's built kernel's
+    packet width; a cluster worker's may differ from the client's)."""
     tiles, offsets = blocks.runs_of(active, held)
-    pixels = scene.tile_pixels(tiles)
-    lane_sums = render_tiles(scene, seed, first, count, tiles, offsets)
-    inside = pixels >= 0
-    return pixels[inside], lane_sums[inside]
+    return blocks.tile, blocks.block_layout(render_tiles(scene, seed, first, count, tiles, offsets), active)
 
 
 def pass_chunks(total, first_pass=0):
