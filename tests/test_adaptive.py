@@ -82,6 +82,20 @@ def test_a_target_error_stops_the_render_near_it():
     assert target / 1.5 < measured < 1.5 * target, (measured, record.passes)
 
 
+def test_a_render_to_a_target_sizes_its_rounds_by_the_estimate():
+    """Far from the target a round doubles the passes, near it goes
+    TARGET_REACH of the way (relMSE ~ 1 / passes), and an estimate from
+    fewer than TARGET_TRUSTED_PASSES a half is not trusted: ROUND_GROWTH alone."""
+    held, first, plenty = np.array([100, 140]), 1, 10 ** 6
+    assert adaptive._run_length(held, first, plenty) == 8
+    assert adaptive._run_length(held, first, plenty, reach=10.0) == 100
+    assert adaptive._run_length(held, first, plenty, reach=1.5) == int(adaptive.TARGET_REACH * 100 * 0.5)
+    assert adaptive._run_length(held, first, plenty, reach=1.01) == 8
+    few = np.array([adaptive.TARGET_TRUSTED_PASSES - 1])
+    assert adaptive._run_length(few, first, plenty, reach=10.0) == 1
+    assert adaptive._run_length(held, first, 150, reach=10.0) == 10       # no block past max_half
+
+
 @pytest.mark.parametrize("budget", [{}, {"target_error": 1e-4}], ids=["threshold", "target error"])
 @pytest.mark.parametrize("name", BIAS_SCENES)
 def test_adaptive_images_are_unbiased_by_block_means(name, budget):

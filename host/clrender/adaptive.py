@@ -40,6 +40,13 @@ BATCH_BLOCKS = 256
 # pass per half, at most CHUNK_PASSES): the stop lands at most this far past
 # the pass where the target was met, with a round's overhead amortized.
 ROUND_GROWTH = 0.34
+# A render to a target error goes this fraction of the way to the passes its
+# estimate says the target needs in one round: an estimate from a few
+# passes is noisy, and one that overshoots costs the passes past the target.
+TARGET_REACH = 0.7
+# ... once each half holds this many passes: the estimate of fewer is far
+# above the error where most pixels' samples are still 0 or the light.
+TARGET_TRUSTED_PASSES = 4
 # A render to a target error or a time samples, each round, the blocks whose
 # error falls fastest per pass: all but this lowest fraction of them.
 GAIN_QUANTILE = 0.25
@@ -241,7 +248,8 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
         # A render to a target checks its error from the first pass of each
         # half on (a low target may need only a few); the blocks' decisions
         # still wait for minPasses.
-        c = _run_length(halves[active], 1 if budgeted else min_half, max_half)
+        reach = record.rounds[-1][2] / target_error if target_error is not None and record.rounds else None
+        c = _run_length(halves[active], 1 if budgeted else min_half, max_half, reach)
         tiles = int(blocks.tile_counts[active].sum()) * 2 * c
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
@@ -294,12 +302,19 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     return blocks.film_layout(mean), blocks.film_layout(sums[0, 3] + sums[1, 3]), record
 
 
-def _run_length(held, first, max_half):
+def _run_length(held, first, max_half, reach=None):
     """Passes per half of a round: `first` at first, then about
     ROUND_GROWTH of the fewest passes an active block holds (1 to 8), so
-    that no block passes max_half."""
+    that no block passes max_half.  A render to a target error whose
+    estimate is `reach` times the target goes TARGET_REACH of the way to
+    the passes where relMSE, falling as 1 / passes, would meet it, at most
+    doubling them: rounds of a few passes each cost a launch and the host's
+    estimate, and the blocks a round leaves out (_most_gain) should not
+    fall far behind."""
     least = int(held.min())
     c = first if least == 0 else min(8, max(1, int(least * ROUND_GROWTH)))
+    if least >= TARGET_TRUSTED_PASSES and reach is not None:
+        c = max(c, min(least, int(TARGET_REACH * least * (reach - 1.0))))
     return int(min(c, max_half - held.max()))
 
 
