@@ -12,7 +12,8 @@ and kernel) and the first pass, --repeats times each (medians printed):
 then Mitsuba 3 on the same OBJ in --repeats + 1 fresh processes (the peer, `llvm_ad_rgb`:
 mi.load_dict, which parses the OBJ and builds its BVH, and the first
 1-spp mi.render with its JIT; later processes find Dr.Jit's kernel
-cache warm; skipped with a note where Mitsuba or libLLVM >= 16 is missing),
+cache warm; skipped with a note where Mitsuba or libLLVM >= 16 is missing,
+or with --no-mitsuba),
 then once more, without the cache, for memory: peak traced bytes
 (tracemalloc) and peak RSS (the interpreter and its libraries included) of
 the parse and of the build (everything the parse left included), per
@@ -20,6 +21,7 @@ triangle.  The kernel's program cache stays as it is, so
 only the first run of a new machine compiles.
 
     python benchmarks/bench_big_scene.py [--subdivisions 8] [--spheres 1] [--repeats 3] [--keep DIR]
+                                         [--no-mitsuba]
 
 (--subdivisions 9 --spheres 2: 10.5 M triangles.)
 """
@@ -92,10 +94,20 @@ def rss(field="VmHWM"):
     return 1024 * int(re.search(field + r":\s+(\d+) kB", status).group(1))
 
 
+def remove_bvh_file(scene):
+    """This scene's BVH file goes: before the cold run, so that its build
+    writes it anew; after the last run, so that none is left behind."""
+    from clrender.accel import scene_cache
+    from clrender.runtime.device_scene import camera_relative
+    pos32 = camera_relative(scene.desc).positions.astype(np.float32)
+    geometry = scene.desc.geometry
+    scene_cache.cache_path(scene_cache.geometry_key(pos32, geometry.normals, geometry.tri_shape)).unlink(
+        missing_ok=True)
+
+
 def child(toml, mode):
     """One fresh process's measurement, printed as JSON."""
     import clrender
-    from clrender.accel import scene_cache
     out = {}
     if mode in ("cold", "memory"):
         # The parsed OBJ's file goes too, before the parse reads it.
@@ -113,13 +125,8 @@ def child(toml, mode):
     if mode == "memory":
         out["parse_traced_peak_bytes"] = tracemalloc.get_traced_memory()[1]
         out["parse_peak_rss_bytes"] = rss()
-    if mode in ("cold", "memory"):
-        # This scene's BVH file goes: before the cold run, so that its build
-        # writes it anew; in the last run, so that none is left behind.
-        from clrender.runtime.device_scene import camera_relative
-        pos32 = camera_relative(scene.desc).positions.astype(np.float32)
-        scene_cache.cache_path(scene_cache.geometry_key(pos32, scene.desc.geometry.tri_shape)).unlink(missing_ok=True)
-        del pos32
+    if mode == "cold":
+        remove_bvh_file(scene)
     if mode == "memory":
         tracemalloc.reset_peak()
         Path("/proc/self/clear_refs").write_text("5")      # the peak RSS starts again from the current
@@ -130,6 +137,8 @@ def child(toml, mode):
         out["build_traced_peak_bytes"] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         out["build_peak_rss_bytes"] = rss()
+        # After the measurement: the digest is no part of a build without the cache.
+        remove_bvh_file(scene)
         print(json.dumps(out))
         return
     start = time.perf_counter()
@@ -195,6 +204,7 @@ def main():
     parser.add_argument("--spheres", type=int, default=1, help="icospheres in a row (default 1)")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each kind, medians printed (default 3)")
     parser.add_argument("--keep", help="write the scene into this folder and keep it")
+    parser.add_argument("--no-mitsuba", action="store_true", help="leave out the Mitsuba 3 runs")
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -213,9 +223,9 @@ def main():
             m = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
             print(f"{mode:10s} {m['parse_s']:8.2f} {m['build_s']:8.2f} {m['device_s']:9.2f} "
                   f"{m['first_pass_s']:10.2f} {m['total_s']:8.2f}   (totals "
-                  + ", ".join(f"{r['total_s']:.2f}" for r in runs) + ")")
+                  + ", ".join(f"{r['total_s']:.2f}" for r in runs) + f"; load average {os.getloadavg()[0]:.2f})")
         runs = []
-        for _ in range(args.repeats + 1):
+        for _ in range(0 if args.no_mitsuba else args.repeats + 1):
             r = run_mitsuba(toml)
             if isinstance(r, str):
                 print(f"Mitsuba 3: skipped ({r})")

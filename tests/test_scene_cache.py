@@ -1,8 +1,11 @@
 """The scene cache (accel/scene_cache.py): a second HostArrays of the same
-geometry reads the BVH from disk, equal to a build in every array; a file
-that is short, long, or has any byte changed is rebuilt and written again;
+geometry reads the BVH and the triangle arrays from disk, equal to a build
+in every array and aligned for the device buffers; a file that is short,
+long, or has any byte changed is rebuilt and written again;
 CLRENDER_SCENE_CACHE=0 neither reads nor writes.  Each test has its own
 cache folder (CLRENDER_CACHE) and caches every scene, however small."""
+
+import json
 
 import numpy as np
 import pytest
@@ -49,37 +52,70 @@ def test_second_load_reads_the_cache(builds, tmp_path, monkeypatch):
     assert builds[0] == 1 and len(cache_files(tmp_path)) == 1
     second = HostArrays(load_description(SCENE, warn=False))
     assert builds[0] == 1
+    # second's arrays are the file, mapped: written again, it is a new file, and they stay as read.
+    cache_files(tmp_path)[0].unlink()
+    HostArrays(desc)
     monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     built = HostArrays(desc)
-    assert builds[0] == 2
+    assert builds[0] == 3
     assert_same_arrays(first, built)
     assert_same_arrays(second, built)
 
 
+def test_arrays_are_aligned(builds):
+    """DeviceScene makes its buffers over 128-byte aligned arrays without a
+    copy: those read from a file, and the gathered corners and normals of a build."""
+    desc = load_description(SCENE, warn=False)
+    built, read = HostArrays(desc), HostArrays(desc)
+    assert builds[0] == 1
+    for name in scene_cache.layout(0, 0):
+        assert getattr(read, name).ctypes.data % cache_file.ALIGN == 0, name
+    for name in ("tri_verts", "tri_normals"):
+        assert getattr(built, name).ctypes.data % cache_file.ALIGN == 0, name
+
+
 def test_other_geometry_or_camera_is_another_file(builds, tmp_path):
-    HostArrays(load_description(SCENE, warn=False))
+    first = HostArrays(load_description(SCENE, warn=False))
     # The BVH is built camera-relative: another eye is other input.
     HostArrays(load_description(SCENE, {"camera.eye": [0.0, 2.6, 10.0]}, warn=False))
     assert builds[0] == 2 and len(cache_files(tmp_path)) == 2
+    # The file holds the normals too: other normals on the same corners are another file.
+    desc = load_description(SCENE, warn=False)
+    desc.geometry.normals = -desc.geometry.normals
+    flipped = HostArrays(desc)
+    assert builds[0] == 3 and len(cache_files(tmp_path)) == 3
+    assert np.array_equal(flipped.tri_normals[:, :3], -first.tri_normals[:, :3])
 
 
 def damaged(data):
     """Ways a file can differ from what was written: cut short anywhere, a
-    byte more, one byte changed in the prefix, the header, the padding or an array."""
+    byte more, one byte changed in the prefix, the header, the padding or
+    the first or last byte of each array."""
     prefix = cache_file.PREFIX_BYTES
     header_end = prefix + int(np.frombuffer(data[prefix - 8:prefix], dtype="<u8")[0])
+    body = -(-header_end // cache_file.ALIGN) * cache_file.ALIGN
+    table = json.loads(data[prefix:header_end])["arrays"]
+    assert {name for name, *_ in table} == set(scene_cache.layout(0, 0))
+    arrays = {}
+    for name, dtype, shape, offset in table:
+        size = np.dtype(dtype).itemsize * int(np.prod(shape))
+        arrays[f"first byte of {name}"], arrays[f"last byte of {name}"] = body + offset, body + offset + size - 1
     yield "empty", b""
     yield "in the prefix", data[:prefix // 2]
     yield "short by a byte", data[:-1]
     yield "a byte more", data + b"\0"
-    for at in (0, len(cache_file.MAGIC), prefix - 1, prefix, header_end - 1, header_end,
-               len(data) // 2, len(data) - 1):
+    places = {"magic": 0, "key": len(cache_file.MAGIC), "header length": prefix - 1, "header": prefix,
+              "header end": header_end - 1, "padding": header_end, "middle": len(data) // 2, "end": len(data) - 1}
+    for what, at in {**places, **arrays}.items():
         changed = bytearray(data)
         changed[at] ^= 0x01
-        yield f"byte {at} changed", bytes(changed)
+        yield f"{what} (byte {at}) changed", bytes(changed)
 
 
-def test_damaged_file_is_rebuilt_never_used(builds, tmp_path):
+# The check and the digest are made of pieces: also of many, not at array boundaries.
+@pytest.mark.parametrize("piece", [cache_file.PIECE, 1000])
+def test_damaged_file_is_rebuilt_never_used(builds, tmp_path, monkeypatch, piece):
+    monkeypatch.setattr(cache_file, "PIECE", piece)
     desc = load_description(SCENE, warn=False)
     good = HostArrays(desc)
     (path,) = cache_files(tmp_path)

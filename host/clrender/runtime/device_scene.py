@@ -26,19 +26,12 @@ from .records import BOUNDARY, BOUNDARY_EDGE, EMITTER, LIGHT_TRIANGLE, MATERIAL
 LUMINANCE = np.array([0.212671, 0.715160, 0.072169])
 
 
-def _float4(xyz, w=None):
-    out = np.zeros((len(xyz), 4), dtype=np.float32)
-    out[:, :3] = xyz
-    if w is not None:
-        out[:, 3] = w
-    return out
-
-
 def _float4_gathered(corners, order, chunk=1 << 16):
-    """_float4 of corners[order].reshape(-1, 3), gathered a chunk at a time:
-    a whole gathered copy of a big mesh's float64 normals would cost 72
-    bytes a triangle at the peak."""
-    out = np.zeros((3 * len(order), 4), dtype=np.float32)
+    """corners[order].reshape(-1, 3) as float32 float4 rows (w = 0), gathered
+    a chunk at a time (a whole gathered copy of a big mesh's float64 normals
+    would cost 72 bytes a triangle at the peak) into aligned memory, which
+    DeviceScene's buffer uses in place."""
+    out = scene_cache.aligned_zeros((3 * len(order), 4), np.float32)
     view = out.reshape(len(order), 3, 4)
     for start in range(0, len(order), chunk):
         view[start:start + chunk, :, :3] = corners[order[start:start + chunk]]
@@ -64,22 +57,28 @@ def material_records(materials):
 
 @dataclass
 class RelativePositions:
-    """The positions of a scene description minus `origin`, float64."""
+    """The positions of a scene description minus `origin`, float64 (the
+    triangle corners in the dtype asked for)."""
     origin: np.ndarray              # (3,) world position of the device's origin
     positions: np.ndarray           # (T, 3, 3) triangle corners
     emitter_v0: np.ndarray          # (E, 3) first vertex of each emitter triangle
     emitter_points: dict            # kind field name -> (N, 3): the emitter kinds' "point" fields (0: another kind)
 
 
-def camera_relative(desc):
+def camera_relative(desc, corners=np.float64):
     """The one place where positions leave the world frame: everything
     positional is shifted by the scene camera's eye (edges, normals and
-    radii are differences and stay as they are)."""
+    radii are differences and stay as they are).  The triangle corners
+    come in dtype `corners`, each rounded once from its float64
+    difference: the kernels' float32 ones need no float64 copy of a big
+    mesh, which is fresh memory for the page faults."""
     origin = np.asarray(desc.camera["eye"], dtype=np.float64)
+    positions = np.empty(desc.geometry.positions.shape, corners)
+    np.subtract(desc.geometry.positions, origin, out=positions, casting="same_kind")
     points = {f.name: np.array([np.asarray(e.kind_values[f.name], np.float64) - origin if f.name in e.kind_values
                                 else np.zeros(3) for e in desc.emitters]).reshape(-1, 3)
               for kind in KINDS for row in kind.rows for f in row if f.type == "point"}
-    return RelativePositions(origin, desc.geometry.positions - origin, desc.emitter_tris.v0 - origin, points)
+    return RelativePositions(origin, positions, desc.emitter_tris.v0 - origin, points)
 
 
 def emitter_records(desc, relative):
@@ -192,15 +191,17 @@ class HostArrays:
 
     def __init__(self, desc):
         geometry = desc.geometry
-        relative = camera_relative(desc)
+        relative = camera_relative(desc, np.float32)
         self.origin = relative.origin
-        pos32 = relative.positions.astype(np.float32)
-        relative.positions = None          # float64, 72 bytes a triangle: not needed again
+        pos32 = relative.positions
+        relative.positions = None          # freed with pos32, below
         tri_shape = geometry.tri_shape.astype(np.int32)
-        cache = scene_cache.entry(pos32, tri_shape)
+        cache = scene_cache.entry(pos32, geometry.normals, tri_shape)
         cached = cache.read() if cache else None
         if cached is not None:
-            order, self.bvh_nodes = cached
+            # The triangle arrays too, in the BVH's order: no gather.
+            vars(self).update(cached)
+            del pos32
         else:
             # Boxes as (3, T) rows, which build_bvh takes as they are (its own layout).
             lo = np.stack([pos32[:, :, axis].min(axis=1) for axis in range(3)])
@@ -209,18 +210,17 @@ class HostArrays:
                 bvh = build_bvh(lo.T, hi.T)
             del lo, hi
             order = bvh.order
-        self.tri_verts = _float4_gathered(pos32, order)
-        del pos32
-        if cached is None:
+            self.tri_verts = _float4_gathered(pos32, order)
+            del pos32
             # The collapse reads the corners from tri_verts, as a (T, 3, 3) view.
             with stage("collapsing the BVH to 8 wide"):
                 self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order])
             del bvh
+            self.tri_order = order
+            self.tri_normals = _float4_gathered(geometry.normals, order)
+            self.tri_shape = tri_shape[order]
             if cache:
-                cache.write(order, self.bvh_nodes)
-        self.tri_order = order
-        self.tri_normals = _float4_gathered(geometry.normals, order)
-        self.tri_shape = tri_shape[order]
+                cache.write(vars(self))
         self.shape_material = np.array([s.material for s in desc.shapes], dtype=np.int32)
         self.shape_emitter = np.array([s.emitter for s in desc.shapes], dtype=np.int32)
         self.materials = material_records(desc.materials)
