@@ -109,9 +109,9 @@ def traverse(tris32, bvh, origins, dirs, tmax, packet_width=None):
     return out[:, 0], out[:, 1].view(np.int32), out[:, 2] > 0
 
 
-def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2):
+def check_traversal(tris, origins, dirs, tmax, min_hit_fraction=0.2, builder=build_bvh):
     tris32 = tris.astype(np.float32)
-    bvh = build_bvh(tris32.min(axis=1), tris32.max(axis=1))
+    bvh = builder(tris32.min(axis=1), tris32.max(axis=1))
     # Brute force on the same float32 data the kernel sees.
     t_ref, i_ref = brute_force(tris32.astype(np.float64), origins.astype(np.float32).astype(np.float64),
                                dirs.astype(np.float32).astype(np.float64), tmax)
@@ -196,12 +196,17 @@ def test_flattening_invariants():
     rng = np.random.default_rng(5)
     tris = rng.uniform(-1, 1, size=(5000, 1, 3)) + rng.normal(scale=0.02, size=(5000, 3, 3))
     lo, hi = tris.min(axis=1), tris.max(axis=1)
-    bvh = build_bvh(lo, hi)
+    assert_flattened(build_bvh(lo, hi), lo, hi)
+
+
+def assert_flattened(bvh, lo, hi):
+    """Every triangle in one leaf, inside its box; depth-first, children
+    inside their parents; the depth the levels of the deepest node."""
     bits = bvh.nodes.view(np.int32)
     counts = bits[1::2, 3]
     firsts = bits[0::2, 3]
     # Every triangle sits in exactly one leaf, inside that leaf's box.
-    covered = np.zeros(len(tris), int)
+    covered = np.zeros(len(lo), int)
     for node in np.flatnonzero(counts > 0):
         slots = np.arange(firsts[node], firsts[node] + counts[node])
         covered[slots] += 1
@@ -214,6 +219,10 @@ def test_flattening_invariants():
             assert child > node
             assert np.all(bvh.nodes[2 * child, :3] >= bvh.nodes[2 * node, :3])
             assert np.all(bvh.nodes[2 * child + 1, :3] <= bvh.nodes[2 * node + 1, :3])
+    level = np.zeros(len(counts), int)
+    for node in np.flatnonzero(counts == 0):
+        level[[node + 1, firsts[node]]] = level[node] + 1
+    assert bvh.depth == level.max() + 1
 
 
 def test_wide_bvh_covers_every_triangle_once_within_its_bounds():
@@ -435,7 +444,7 @@ def test_sah_cost_near_a_per_node_build(name):
 
 
 @pytest.mark.parametrize("name", ["icosphere", "torus"])
-def test_closed_mesh_hits_match_every_pack_bit_for_bit(name):
+def test_closed_mesh_hits_match_every_pack_bit_for_bit(name, builder=build_bvh):
     """On sampled rays (from outside aimed at the mesh, from inside its box,
     some with a finite tmax), the tree's closest hit is the least distance
     over every pack of the buffer, bit for bit, and its triangle that one or
@@ -453,7 +462,7 @@ def test_closed_mesh_hits_match_every_pack_bit_for_bit(name):
     origins = np.concatenate([outside, inside])
     dirs = np.concatenate([aimed / np.linalg.norm(aimed, axis=1, keepdims=True), wander])
     tmax = np.where(rng.random(count) < 0.2, rng.uniform(0.05, 1.0, count), np.inf)
-    bvh = check_traversal(tris, origins, dirs, tmax)
+    bvh = check_traversal(tris, origins, dirs, tmax, builder=builder)
 
     tris32 = tris.astype(np.float32)
     t_tree, tri_tree, _ = traverse(tris32, bvh, origins, dirs, tmax)

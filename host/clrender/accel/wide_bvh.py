@@ -15,6 +15,8 @@ four cache lines, not five):
            triangle), int8 shape of each lane, int8 (first triangle, count, 0...)
 """
 
+import sys
+
 import numpy as np
 
 WIDTH = 8
@@ -100,6 +102,22 @@ def _plan(left, tris, area, levels):
             cost[is_inner] = np.minimum(single[:, None], spread)
         below = cost
     return split, as_slot, as_pack
+
+
+def plan(left, right, tris, area, levels):
+    """_plan's choices: from bvh_device.MIN_TRIANGLES triangles on computed
+    on the OpenCL device (bvh_device.plan_collapse, the same bit for bit),
+    else, and where the device's compiler crashes (one line on stderr), in
+    numpy."""
+    from . import bvh_device
+    if tris[0] < bvh_device.MIN_TRIANGLES:
+        return _plan(left, tris, area, levels)
+    from ..runtime.compile_child import CompilerCrash
+    try:
+        return bvh_device.plan_collapse(right, tris, area)
+    except CompilerCrash as exc:
+        print(f"clrender: {exc}; the BVH is collapsed in numpy instead", file=sys.stderr)
+        return _plan(left, tris, area, levels)
 
 
 def _rank_in_groups(group):
@@ -194,7 +212,7 @@ def collapse(bvh, tri_verts, tri_shape):
     strided view, e.g. of float4 rows, will do) and tri_shape (T,) int32 in
     the BVH's triangle order.  Returns the float4 buffer described above."""
     left, right, first_tri, tri_count, area, levels, lo, hi = _binary_tree(bvh)
-    split, as_slot, as_pack = _plan(left, tri_count, area, levels)
+    split, as_slot, as_pack = plan(left, right, tri_count, area, levels)
     del area, levels
     wide_levels = _wide_levels(left, right, split, as_slot, as_pack)
     del left, right, split, as_slot, as_pack

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..accel import scene_cache
-from ..accel.bvh import build_bvh
+from ..accel.bvh_device import build_bvh
 from ..accel.wide_bvh import collapse
 from ..emitter_kinds import KINDS, kind_index
 from ..progress import stage

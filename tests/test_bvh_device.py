@@ -1,0 +1,124 @@
+"""The BVH built on the OpenCL device (accel/bvh_device.py,
+cl_kernels/bvh_build.cl) against the same truths as the numpy build
+(tests/test_bvh.py): its SAH cost within 5 % of the textbook build node by
+node, every triangle in one leaf inside its box, hits equal to brute force
+and to every pack bit for bit.  The collapse's plan on the device
+(cl_kernels/bvh_collapse.cl) is numpy's bit for bit.  A scene takes both
+from MIN_TRIANGLES on, numpy below and where the device's compiler crashes."""
+
+import numpy as np
+import pytest
+
+import test_bvh
+from clrender.accel import bvh, bvh_device, wide_bvh
+from clrender.runtime import opencl
+from test_packet_widths import crash_at
+
+
+@pytest.mark.parametrize("name", ["icosphere", "torus"])
+def test_sah_cost_near_a_per_node_build(name):
+    mesh = test_bvh.closed_meshes()[name]
+    tris = mesh.vertices[mesh.faces].astype(np.float32)
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    built = test_bvh.sah_cost(bvh_device.build_on_device(lo, hi))
+    reference = test_bvh.per_node_sah_cost(lo, hi)
+    assert abs(built / reference - 1) <= 0.05, (built, reference)
+
+
+@pytest.mark.parametrize("count", [1, 2, 9, 5000])
+def test_the_tree_is_flattened_depth_first(count):
+    rng = np.random.default_rng(count)
+    tris = rng.uniform(-1, 1, size=(count, 1, 3)) + rng.normal(scale=0.02, size=(count, 3, 3))
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    test_bvh.assert_flattened(bvh_device.build_on_device(lo, hi), lo, hi)
+
+
+def test_coincident_centroids_split_at_the_median():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(scale=0.5, size=(2, 300, 3))
+    tris = np.stack([a, b, -(a + b)], axis=1)
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    tree = bvh_device.build_on_device(lo, hi)
+    test_bvh.assert_flattened(tree, lo, hi)
+    assert tree.depth < 64
+
+
+@pytest.mark.parametrize("name", ["icosphere", "torus"])
+def test_closed_mesh_hits_match_brute_force_and_every_pack(name):
+    test_bvh.test_closed_mesh_hits_match_every_pack_bit_for_bit(name, builder=bvh_device.build_on_device)
+
+
+def boxes(count):
+    rng = np.random.default_rng(1)
+    lo = rng.uniform(-1, 1, size=(count, 3)).astype(np.float32)
+    return lo, lo + np.float32(0.01)
+
+
+def test_a_scene_builds_on_the_device_from_min_triangles(monkeypatch):
+    calls = []
+    monkeypatch.setattr(bvh_device, "build_on_device", lambda lo, hi: calls.append("device") or "tree")
+    monkeypatch.setattr(bvh, "build_bvh", lambda lo, hi: calls.append("numpy") or "tree")
+    bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES - 1))
+    bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES))
+    assert calls == ["numpy", "device"]
+
+
+def test_a_compiler_crash_builds_and_collapses_in_numpy(monkeypatch, tmp_path, capsys):
+    # The device chosen first (its choice builds a probe); then no program
+    # built in this process or marked built on this machine: the build goes
+    # through the (crashing) child.
+    opencl.get_context()
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(opencl, "_programs", {})
+    crash_at(monkeypatch, 1)
+    monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", 0)
+    lo, hi = boxes(500)
+    tree = bvh_device.build_bvh(lo, hi)
+    reference = bvh.build_bvh(lo, hi)
+    np.testing.assert_array_equal(tree.nodes, reference.nodes)
+    corners = np.repeat(lo[tree.order][:, None], 3, axis=1)
+    shapes = np.zeros(len(lo), np.int32)
+    collapsed = wide_bvh.collapse(tree, corners, shapes)
+    monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", 10 ** 9)
+    np.testing.assert_array_equal(collapsed.view(np.int32), wide_bvh.collapse(tree, corners, shapes).view(np.int32))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2 and "the BVH is built in numpy instead" in lines[0], lines
+    assert "the BVH is collapsed in numpy instead" in lines[1], lines
+
+
+def binary_tree(tris):
+    tris = tris.astype(np.float32)
+    return wide_bvh._binary_tree(bvh.build_bvh(tris.min(axis=1), tris.max(axis=1)))
+
+
+@pytest.mark.parametrize("case", ["soup", "sizes", "zero area"])
+def test_the_collapse_plan_is_numpy_s_bit_for_bit(case):
+    """The device's dynamic programme makes wide_bvh._plan's choices, ties
+    included (every cost 0 where every box is a point)."""
+    from clrender.accel import wide_bvh
+    rng = np.random.default_rng(len(case))
+    count = 20000
+    if case == "zero area":
+        tris = np.zeros((count, 3, 3))
+    else:
+        scale = rng.lognormal(-3.0, 1.5 if case == "sizes" else 0.1, (count, 1, 1))
+        tris = rng.uniform(-1, 1, size=(count, 1, 3)) + scale * rng.normal(size=(count, 3, 3))
+    left, right, _, tri_count, area, levels, _, _ = binary_tree(tris)
+    for numpy_choice, device_choice in zip(wide_bvh._plan(left, tri_count, area, levels),
+                                           bvh_device.plan_collapse(right, tri_count, area)):
+        assert numpy_choice.dtype == device_choice.dtype
+        np.testing.assert_array_equal(numpy_choice, device_choice)
+
+
+def test_a_big_tree_is_planned_on_the_device(monkeypatch):
+    rng = np.random.default_rng(4)
+    tris = (rng.uniform(-1, 1, size=(3000, 1, 3)) + rng.normal(scale=0.02, size=(3000, 3, 3))).astype(np.float32)
+    tree = bvh.build_bvh(tris.min(axis=1), tris.max(axis=1))
+    args = (tree, tris[tree.order], np.zeros(len(tris), np.int32))
+    in_numpy = wide_bvh.collapse(*args)
+    calls = []
+    planned = bvh_device.plan_collapse
+    monkeypatch.setattr(bvh_device, "plan_collapse", lambda *a: calls.append(1) or planned(*a))
+    monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", len(tris))
+    np.testing.assert_array_equal(wide_bvh.collapse(*args).view(np.int32), in_numpy.view(np.int32))
+    assert calls == [1]
