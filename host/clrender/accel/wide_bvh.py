@@ -34,6 +34,8 @@ PACK_FLOAT4 = 22
 # equally fast).
 NODE_COST = 1.0
 PACK_COST = 1.5
+# Packs whose corners are gathered at once: a few MB of temporaries.
+PACK_CHUNK = 1 << 14
 
 
 def _binary_tree(bvh):
@@ -251,9 +253,11 @@ def collapse(bvh, tri_verts, tri_shape):
     lane = np.arange(WIDTH, dtype=np.int32)
     tri = first[:, None] + np.minimum(lane[None, :], n_tri[:, None] - 1)   # (P, 8), padded lanes repeat
     pack_verts = pack_rows[:, :9 * WIDTH].reshape(pack_count, 9, WIDTH)   # v0.xyz v1.xyz v2.xyz
-    for corner in range(3):
-        for axis in range(3):
-            pack_verts[:, 3 * corner + axis] = tri_verts[:, corner, axis][tri]
+    # Whole triangles gathered a chunk of packs at a time, then turned lane-minor:
+    # nine gathers of one coordinate each walk the corners nine times.
+    for start in range(0, pack_count, PACK_CHUNK):
+        lanes = tri[start:start + PACK_CHUNK]
+        pack_verts[start:start + len(lanes)] = tri_verts[lanes.ravel()].reshape(len(lanes), WIDTH, 9).transpose(0, 2, 1)
     pack_rows[:, 9 * WIDTH:10 * WIDTH].view(np.int32)[:] = np.where(lane[None, :] < n_tri[:, None], tri_shape[tri], -1)
     pack_info = pack_rows[:, 10 * WIDTH:].view(np.int32)
     pack_info[:] = 0
