@@ -203,11 +203,12 @@ class HostArrays:
             vars(self).update(cached)
             del pos32
         else:
-            # Boxes as (3, T) rows, which build_bvh takes as they are (its own layout).
-            lo = np.stack([pos32[:, :, axis].min(axis=1) for axis in range(3)])
-            hi = np.stack([pos32[:, :, axis].max(axis=1) for axis in range(3)])
+            # Corner by corner: a reduction over each triangle's three
+            # corners walks the strided corners far slower.
+            lo = np.minimum(np.minimum(pos32[:, 0], pos32[:, 1]), pos32[:, 2])
+            hi = np.maximum(np.maximum(pos32[:, 0], pos32[:, 1]), pos32[:, 2])
             with stage(f"building the BVH of {len(pos32)} triangles"):
-                bvh = build_bvh(lo.T, hi.T)
+                bvh = build_bvh(lo, hi)
             del lo, hi
             order = bvh.order
             self.tri_verts = _float4_gathered(pos32, order)
