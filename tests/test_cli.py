@@ -108,6 +108,7 @@ def test_no_cache_leaves_the_scene_caches_alone(tmp_path, monkeypatch):
     caches; without it, the same render writes both (every scene cached here)."""
     from clrender import cli as cli_module
     from clrender.accel import scene_cache
+    from clrender.io import cache_file
     from clrender.scene import obj_cache
     from clrender.user_cache import SCENE_CACHE_ENV
     monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
@@ -120,4 +121,5 @@ def test_no_cache_leaves_the_scene_caches_alone(tmp_path, monkeypatch):
     assert not (tmp_path / "cache" / "scene").exists()
     monkeypatch.setenv(SCENE_CACHE_ENV, "1")
     assert cli_module.main(args) == 0
+    cache_file.wait_for_writes()
     assert sorted(p.suffix for p in (tmp_path / "cache" / "scene").iterdir()) == [".bvh", ".obj"]

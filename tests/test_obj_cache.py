@@ -6,6 +6,7 @@ cache folder and caches every file, however small."""
 
 import pytest
 
+from clrender.io import cache_file
 from clrender.scene import obj, obj_cache
 from clrender.user_cache import SCENE_CACHE_ENV
 
@@ -24,6 +25,7 @@ def parses(tmp_path, monkeypatch):
 
 
 def cache_files(tmp_path):
+    cache_file.wait_for_writes()
     return sorted((tmp_path / "cache" / "scene").glob("*.obj"))
 
 
@@ -65,6 +67,7 @@ def test_damaged_file_is_parsed_again_never_used(parses, tmp_path):
         cached.write_bytes(bad)
         assert_same(obj.read_obj(path), expected)
         assert parses[0] == n, what
+        cache_file.wait_for_writes()
         assert cached.read_bytes() == data, what        # written again, whole
 
 

@@ -43,6 +43,7 @@ def assert_same_arrays(a, b):
 
 
 def cache_files(tmp_path):
+    cache_file.wait_for_writes()
     return sorted((tmp_path / "cache" / "scene").glob("*.bvh"))
 
 
@@ -125,6 +126,7 @@ def test_damaged_file_is_rebuilt_never_used(builds, tmp_path, monkeypatch, piece
         again = HostArrays(desc)
         assert builds[0] == n, what
         assert_same_arrays(good, again)
+        cache_file.wait_for_writes()
         assert path.read_bytes() == data, what        # written again, whole
 
 

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ClrenderError
 from ..io import cache_file
 from ..user_cache import scene_cache_enabled, user_cache_dir
 
@@ -79,9 +78,11 @@ def read(path, key, triangles):
 
 
 def write(path, key, arrays):
-    """Write the arrays of layout() from `arrays` (name -> array; others are not written)."""
+    """Write the arrays of layout() from `arrays` (name -> array; others
+    are not written), in the background (cache_file.write_in_background)."""
     names = layout(len(arrays["tri_order"]), len(arrays["bvh_nodes"]))
-    cache_file.write(path, key, {name: np.asarray(arrays[name], dtype=dtype) for name, (dtype, _) in names.items()})
+    cache_file.write_in_background(path, key, {name: np.asarray(arrays[name], dtype=dtype)
+                                               for name, (dtype, _) in names.items()})
 
 
 @dataclass
@@ -95,10 +96,7 @@ class CacheEntry:
         return read(self.path, self.key, self.triangles)
 
     def write(self, arrays):
-        try:
-            write(self.path, self.key, arrays)
-        except (OSError, ClrenderError):
-            pass        # a cache that cannot be written costs only the next build
+        write(self.path, self.key, arrays)
 
 
 def entry(positions, normals, tri_shape):

@@ -18,10 +18,12 @@ import hashlib
 import json
 import mmap
 import os
+import threading
 import zlib
 
 import numpy as np
 
+from ..errors import ClrenderError
 from .atomic import atomic_paths
 
 MAGIC = b"clrender cache file 4\n"
@@ -116,12 +118,42 @@ def write(path, key, arrays, meta=None):
                 handle.write(part)
 
 
+# path -> the thread writing it (write_in_background).
+_writing = {}
+
+
+def write_in_background(path, key, arrays, meta=None):
+    """write() in a thread of its own, so that a render does not wait for
+    the cache files of its scene before its first pixel (hashing and
+    writing release the GIL).  A file that cannot be written is left out: a
+    cache costs only the next build.  The arrays must not change until it
+    is written; read() of the same path waits for it, and the interpreter's
+    exit joins it (a write cut short leaves no file: io/atomic.py)."""
+    def run():
+        try:
+            write(path, key, arrays, meta)
+        except (OSError, ClrenderError):
+            pass
+    thread = threading.Thread(target=run, name=f"clrender: writing {path.name}")
+    _writing[path] = thread
+    thread.start()
+
+
+def wait_for_writes():
+    """Until every write_in_background has ended."""
+    while _writing:
+        _writing.pop(next(iter(_writing))).join()
+
+
 def read(path, key):
     """(arrays, meta) of the file for `key`, or None where there is none or
     it is not exactly what write() wrote.  The arrays are read-only views of
     the file mapped into memory, not copies of it (on ALIGN boundaries, as
     their offsets in the file are).  Every writer replaces a file whole
     (io/atomic.py), so a mapped file is never changed under its reader."""
+    writing = _writing.pop(path, None)
+    if writing is not None:
+        writing.join()
     try:
         with open(path, "rb") as handle:
             if os.fstat(handle.fileno()).st_size < PREFIX_BYTES:

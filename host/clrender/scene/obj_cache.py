@@ -11,7 +11,6 @@ edited .mtl is always seen.  CLRENDER_SCENE_CACHE=0 turns it off.
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ClrenderError
 from ..io import cache_file
 from ..user_cache import scene_cache_enabled, user_cache_dir
 
@@ -42,11 +41,8 @@ class CacheEntry:
         return {**arrays, **lists}
 
     def write(self, fields):
-        try:
-            cache_file.write(self.path, self.key, {name: fields[name] for name in ARRAYS},
-                             {name: fields[name] for name in LISTS})
-        except (OSError, ClrenderError):
-            pass        # a cache that cannot be written costs only the next parse
+        cache_file.write_in_background(self.path, self.key, {name: fields[name] for name in ARRAYS},
+                                       {name: fields[name] for name in LISTS})
 
 
 def entry(data):
