@@ -1,8 +1,10 @@
-"""bvh.py's binned-SAH BVH built by compiled code on the OpenCL device
-(cl_kernels/bvh_build.cl): for a big mesh the numpy build's dozen array
-passes a level are the wait before the first pixel, where compiled code
-walks each node's triangles three times.  The result is a FlatBVH as
-bvh.build_bvh returns, depth-first, by the same rules.
+"""bvh.py's binned-SAH BVH and wide_bvh.py's collapse plan computed by
+compiled code on the OpenCL device (cl_kernels/bvh_build.cl,
+bvh_collapse.cl): for a big mesh the numpy build's dozen array passes a
+level are the wait before the first pixel, where compiled code walks each
+node's triangles three times.  The build is a FlatBVH as bvh.build_bvh
+returns, depth-first, by the same rules; the plan is wide_bvh._plan's, bit
+for bit.
 """
 
 import sys
@@ -14,8 +16,10 @@ from .scene_cache import aligned_zeros
 
 # Below this many triangles numpy builds faster than the program loads.
 MIN_TRIANGLES = 50_000
-# A node pops one entry and pushes two: a stack one deeper than the tree.
-STACK = 96
+# Both walks keep an entry per pending subtree, one more than the tree's
+# depth at most: MEDIAN_DEPTH levels, then median splits that halve a node
+# (32 levels more at most for 32-bit triangle indices).
+STACK = bvh.MEDIAN_DEPTH + 34
 
 
 def _program(context, filename, defines):
