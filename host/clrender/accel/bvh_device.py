@@ -46,14 +46,15 @@ def _collapse_program(context):
 
 def build_bvh(tri_lo, tri_hi):
     """The BVH of a scene's boxes (T, 3): on the default OpenCL device from
-    MIN_TRIANGLES on, else (and where the device's compiler crashes on the
-    builder: one line on stderr) bvh.build_bvh."""
+    MIN_TRIANGLES on, else (and where the device does not build the
+    builder's program: its compiler crashes, or it lacks what the program
+    needs; one line on stderr) bvh.build_bvh."""
     if len(tri_lo) < MIN_TRIANGLES:
         return bvh.build_bvh(tri_lo, tri_hi)
-    from ..runtime.compile_child import CompilerCrash
+    from ..errors import ClrenderError
     try:
         return build_on_device(tri_lo, tri_hi)
-    except CompilerCrash as exc:
+    except ClrenderError as exc:        # its program crashed the compiler or did not build
         print(f"clrender: {exc}; the BVH is built in numpy instead", file=sys.stderr)
         return bvh.build_bvh(tri_lo, tri_hi)
 

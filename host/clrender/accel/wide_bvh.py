@@ -109,15 +109,15 @@ def _plan(left, tris, area, levels):
 def plan(left, right, tris, area, levels):
     """_plan's choices: from bvh_device.MIN_TRIANGLES triangles on computed
     on the OpenCL device (bvh_device.plan_collapse, the same bit for bit),
-    else, and where the device's compiler crashes (one line on stderr), in
-    numpy."""
+    else, and where the device does not build its program (a compiler
+    crash, or no double precision: one line on stderr), in numpy."""
     from . import bvh_device
     if tris[0] < bvh_device.MIN_TRIANGLES:
         return _plan(left, tris, area, levels)
-    from ..runtime.compile_child import CompilerCrash
+    from ..errors import ClrenderError
     try:
         return bvh_device.plan_collapse(right, tris, area)
-    except CompilerCrash as exc:
+    except ClrenderError as exc:        # its program crashed the compiler or did not build
         print(f"clrender: {exc}; the BVH is collapsed in numpy instead", file=sys.stderr)
         return _plan(left, tris, area, levels)
 
