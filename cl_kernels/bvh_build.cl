@@ -1,11 +1,13 @@
-// The binned-SAH BVH of accel/bvh.py, built node by node by one work-item
-// per subtree (accel/bvh_device.py): compiled code walks each node's
+// A binned-SAH BVH as accel/bvh.py builds it, built node by node by one
+// work-item (accel/bvh_device.py): compiled code walks each node's
 // triangles three times (bounds, bins, partition), where the numpy build
-// pays a dozen array passes and their temporaries per level.  The same
-// rules: BVH_BINS bins along the longest centroid axis (fewer for small
-// nodes), a leaf of at most BVH_MAX_LEAF triangles where no split is
-// cheaper, the object median where no bin split exists or below
-// BVH_MEDIAN_DEPTH.  The nodes are written depth-first as FlatBVH holds
+// pays a dozen array passes and their temporaries per level.  bvh.py's
+// rules, with a node's bins from its own count (numpy's from its level's
+// mean) and its costs in float: BVH_BINS bins along the longest centroid
+// axis (fewer for small nodes), a leaf of at most BVH_MAX_LEAF triangles
+// where no split is cheaper, the object median where no bin split exists
+// or below BVH_MEDIAN_DEPTH.  Not numpy's tree node for node, but one as
+// good (tests/test_bvh_device.py).  The nodes are written depth-first as FlatBVH holds
 // them: node i at rows 2i and 2i + 1, (lo, first triangle or right
 // child) and (hi, triangle count or 0), the left child next after its
 // parent.
@@ -33,24 +35,24 @@ float axis_of(float4 v, int axis)
     return axis == 0 ? v.x : (axis == 1 ? v.y : v.z);
 }
 
-// Builds the subtree of order[first .. first + count - 1] into nodes from
-// node `root` on; returns the nodes it wrote, and in *levels the levels of
-// the subtree's deepest node below the tree's root, plus one.  lo, hi: each triangle's box;
-// scratch: as long as order.
-int build_subtree(__global const float4* lo, __global const float4* hi, __global int* order, __global int* scratch,
-                  __global float4* nodes, int root, int first, int count, int depth0, int* levels)
+// The whole tree, by one work-item: over the `count` triangles whose boxes
+// are lo, hi (order: their indices, 0 .. count - 1, reordered into the
+// leaves' order; scratch as long); written = (the nodes written, the levels
+// of the deepest plus one).
+__kernel void build_tree(__global const float4* lo, __global const float4* hi, __global int* order,
+                         __global int* scratch, __global float4* nodes, int count, __global int2* written)
 {
-    *levels = 0;
+    int levels = 0;
     BuildTask stack[BVH_STACK];
     int top = 0;
-    int next = root;
-    BuildTask task = {-1, first, count, depth0};
-    stack[top++] = task;
+    int next = 0;
+    BuildTask root = {-1, 0, count, 0};
+    stack[top++] = root;
     __global int* bits = (__global int*)nodes;
     while (top > 0) {
         BuildTask t = stack[--top];
         int slot = next++;
-        *levels = max(*levels, t.depth + 1);
+        levels = max(levels, t.depth + 1);
         if (t.parent >= 0) {
             bits[8 * t.parent + 3] = slot;    // the parent's right child
         }
@@ -156,18 +158,5 @@ int build_subtree(__global const float4* lo, __global const float4* hi, __global
         stack[top++] = right_task;
         stack[top++] = left_task;
     }
-    return next - root;
-}
-
-// One subtree per work-item: roots[i] = (first node, first triangle,
-// triangle count, depth); written[i] = (the nodes it wrote, its levels).
-__kernel void build_subtrees(__global const float4* lo, __global const float4* hi, __global int* order,
-                             __global int* scratch, __global float4* nodes, __global const int4* roots,
-                             __global int2* written)
-{
-    int i = get_global_id(0);
-    int4 r = roots[i];
-    int levels;
-    int count = build_subtree(lo, hi, order, scratch, nodes, r.x, r.y, r.z, r.w, &levels);
-    written[i] = (int2)(count, levels);
+    *written = (int2)(next, levels);
 }

@@ -33,14 +33,44 @@ def test_the_tree_is_flattened_depth_first(count):
     test_bvh.assert_flattened(bvh_device.build_on_device(lo, hi), lo, hi)
 
 
-def test_coincident_centroids_split_at_the_median():
+def test_coincident_boxes_split_at_the_median():
+    """Every box the same (no bin split exists): median splits, halving
+    each node, so the depth is that of a balanced tree."""
     rng = np.random.default_rng(3)
-    a, b = rng.normal(scale=0.5, size=(2, 300, 3))
-    tris = np.stack([a, b, -(a + b)], axis=1)
+    tris = np.repeat(rng.normal(size=(1, 3, 3)), 300, axis=0)
     lo, hi = tris.min(axis=1), tris.max(axis=1)
     tree = bvh_device.build_on_device(lo, hi)
     test_bvh.assert_flattened(tree, lo, hi)
-    assert tree.depth < 64
+    leaf_counts = tree.nodes[1::2, 3].view(np.int32)
+    assert tree.depth == 1 + int(np.ceil(np.log2(300 / bvh.MAX_LEAF))) and leaf_counts.max() <= bvh.MAX_LEAF
+
+
+def test_below_the_median_depth_nodes_split_at_the_median(monkeypatch):
+    """Past MEDIAN_DEPTH (here 2) a node splits at its median even where a
+    bin split exists: the tree stays valid and its levels grow as a
+    balanced tree's."""
+    monkeypatch.setattr(bvh, "MEDIAN_DEPTH", 2)
+    rng = np.random.default_rng(8)
+    # A long thin cluster and a far triangle: SAH would peel the far one off.
+    tris = np.concatenate([rng.normal(scale=0.01, size=(999, 3, 3)), np.full((1, 3, 3), 50.0)])
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    tree = bvh_device.build_on_device(lo, hi)
+    test_bvh.assert_flattened(tree, lo, hi)
+    bits = tree.nodes.view(np.int32)
+    link, count = bits[0::2, 3], bits[1::2, 3]
+
+    def walk(node, depth):
+        """(triangles under node): every inner node at MEDIAN_DEPTH or
+        deeper has children within one triangle of each other."""
+        if count[node] > 0:
+            return int(count[node])
+        left, right = walk(node + 1, depth + 1), walk(link[node], depth + 1)
+        if depth >= bvh.MEDIAN_DEPTH:
+            assert abs(left - right) <= 1, (node, depth, left, right)
+        return left + right
+    assert walk(0, 0) == len(tris)
+    # The root took the far triangle off by SAH (above the median depth).
+    assert count[link[0]] == 1 or count[1] == 1
 
 
 @pytest.mark.parametrize("name", ["icosphere", "torus"])
@@ -56,11 +86,28 @@ def boxes(count):
 
 def test_a_scene_builds_on_the_device_from_min_triangles(monkeypatch):
     calls = []
-    monkeypatch.setattr(bvh_device, "build_on_device", lambda lo, hi: calls.append("device") or "tree")
-    monkeypatch.setattr(bvh, "build_bvh", lambda lo, hi: calls.append("numpy") or "tree")
+    monkeypatch.setattr(bvh_device, "build_on_device", lambda *args: calls.append("device") or "tree")
+    monkeypatch.setattr(bvh, "build_bvh", lambda *args: calls.append("numpy") or "tree")
     bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES - 1))
     bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES))
     assert calls == ["numpy", "device"]
+    # One work-item builds the tree: numpy on a device other than a CPU.
+    monkeypatch.setattr(bvh_device, "on_cpu", lambda context: False)
+    bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES))
+    assert calls[-1] == "numpy"
+
+
+def test_a_scene_builds_on_its_own_device(monkeypatch):
+    from clrender.rendering import Scene
+    from clrender.runtime import device_scene
+    from clrender.scene.loader import load_description
+    from conftest import SCENES
+    seen = []
+    build = device_scene.build_bvh
+    monkeypatch.setattr(device_scene, "build_bvh", lambda lo, hi, context: seen.append(context) or build(lo, hi, context))
+    scene = Scene(load_description(SCENES / "star" / "star.toml", warn=False))
+    scene.arrays
+    assert seen == [scene.context[0]]
 
 
 def test_a_compiler_crash_builds_and_collapses_in_numpy(monkeypatch, tmp_path, capsys):

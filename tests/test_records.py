@@ -78,6 +78,8 @@ def test_a_declaration_that_does_not_fit_is_refused():
     with pytest.raises(ValueError, match="does not fit"):
         Record("bad", "materials", ((Field("a", "float", ""), Field("b", "float3", "")),))
     with pytest.raises(ValueError, match="does not fit"):
+        Record("bad", "materials", ((Field("a", "float3", ""), Field("b", "float", ""), Field("c", "float", "")),))
+    with pytest.raises(ValueError, match="does not fit"):
         Record("bad", "materials", ((Field("a", "float", ""),), (Field("a", "int", ""),)))
     record = RECORDS[0]
     columns = random_columns(record, np.random.default_rng(1))
@@ -94,3 +96,29 @@ def test_kernels_read_records_only_through_their_accessors():
              for path in sorted(KERNELS.rglob("*")) if path.suffix in (".cl", ".h")
              for n, line in enumerate(path.read_text().splitlines(), 1) if raw.search(line)]
     assert not found, "\n".join(found)
+
+
+def test_a_kind_s_own_fields_are_zero_in_other_kinds_emitters(monkeypatch):
+    """Each kind's fields in the emitter record, of every type, hold its
+    emitters' values and 0 in the others' (a scene with sphere and mesh
+    lights, and a made-up kind with a float3 field that no emitter has)."""
+    from clrender import emitter_kinds
+    from clrender.runtime import device_scene, records
+    from clrender.scene.loader import load_description
+    from conftest import SCENES
+    extra = emitter_kinds.EmitterKind("extra", "HAS_EXTRA_EMITTERS", "", (), (
+        (emitter_kinds.KindField("extra_axis", "float3", ""), emitter_kinds.KindField("extra_size", "float", "")),),
+        lambda positions: None)
+    kinds = emitter_kinds.KINDS[:1] + (extra,) + emitter_kinds.KINDS[1:]
+    monkeypatch.setattr(emitter_kinds, "KINDS", kinds)
+    monkeypatch.setattr(records, "KINDS", kinds)
+    monkeypatch.setattr(device_scene, "KINDS", kinds)
+    emitter = records._emitter_record()
+    monkeypatch.setattr(device_scene, "EMITTER", emitter)
+    desc = load_description(SCENES / "mis" / "mis.toml", warn=False)
+    assert {e.kind for e in desc.emitters} == {"sphere", "mesh"}
+    packed = device_scene.emitter_records(desc, device_scene.camera_relative(desc))
+    assert not emitter.column(packed, "extra_axis").any() and not emitter.column(packed, "extra_size").any()
+    radius = emitter.column(packed, "sphere_radius")
+    for i, e in enumerate(desc.emitters):
+        assert (radius[i] > 0) == e.is_sphere

@@ -53,12 +53,15 @@ def test_second_load_reads_the_cache(builds, tmp_path, monkeypatch):
     assert builds[0] == 1 and len(cache_files(tmp_path)) == 1
     second = HostArrays(load_description(SCENE, warn=False))
     assert builds[0] == 1
-    # second's arrays are the file, mapped: written again, it is a new file, and they stay as read.
-    cache_files(tmp_path)[0].unlink()
-    HostArrays(desc)
+    # second's arrays are the file, mapped: the file replaced by other
+    # arrays (every writer replaces a file whole), they stay as read.
+    (path,) = cache_files(tmp_path)
+    scene_cache.write(path, bytes(32), {name: np.zeros_like(getattr(first, name)) for name in scene_cache.layout(0, 0)})
+    cache_file.wait_for_writes()
+    assert not cache_file.read(path, bytes(32))[0]["tri_verts"].any()
     monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     built = HostArrays(desc)
-    assert builds[0] == 3
+    assert builds[0] == 2
     assert_same_arrays(first, built)
     assert_same_arrays(second, built)
 

@@ -116,7 +116,7 @@ class Scene:
     @property
     def arrays(self):
         if self._arrays is None:
-            self._arrays = HostArrays(self.desc)
+            self._arrays = HostArrays(self.desc, self.context[0])
         return self._arrays
 
     @property

@@ -3,8 +3,9 @@ compiled code on the OpenCL device (cl_kernels/bvh_build.cl,
 bvh_collapse.cl): for a big mesh the numpy build's dozen array passes a
 level are the wait before the first pixel, where compiled code walks each
 node's triangles three times.  The build is a FlatBVH as bvh.build_bvh
-returns, depth-first, by the same rules; the plan is wide_bvh._plan's, bit
-for bit.
+returns, depth-first, by its rules (a node's bins from its own count, its
+costs in float: as good a tree, not the same one); the plan is
+wide_bvh._plan's, bit for bit.
 """
 
 import sys
@@ -12,7 +13,7 @@ import sys
 import numpy as np
 
 from . import bvh
-from .scene_cache import aligned_zeros
+from ..io.cache_file import aligned_zeros
 
 # Below this many triangles numpy builds faster than the program loads.
 MIN_TRIANGLES = 50_000
@@ -44,19 +45,34 @@ def _collapse_program(context):
         "COLLAPSE_PACK_COST": repr(float(wide_bvh.PACK_COST)), "COLLAPSE_STACK": STACK})
 
 
-def build_bvh(tri_lo, tri_hi):
-    """The BVH of a scene's boxes (T, 3): on the default OpenCL device from
-    MIN_TRIANGLES on, else (and where the device does not build the
-    builder's program: its compiler crashes, or it lacks what the program
-    needs; one line on stderr) bvh.build_bvh."""
-    if len(tri_lo) < MIN_TRIANGLES:
+def build_bvh(tri_lo, tri_hi, context=None):
+    """The BVH of a scene's boxes (T, 3): from MIN_TRIANGLES on, on the CPU
+    device of `context` (the default device when None), else, on another
+    kind of device (one work-item builds the tree) and where the device
+    does not build or run the builder (its compiler crashes, it lacks what
+    the program needs; one line on stderr), bvh.build_bvh."""
+    if len(tri_lo) < MIN_TRIANGLES or not on_cpu(context):
         return bvh.build_bvh(tri_lo, tri_hi)
-    from ..errors import ClrenderError
     try:
-        return build_on_device(tri_lo, tri_hi)
-    except ClrenderError as exc:        # its program crashed the compiler or did not build
+        return build_on_device(tri_lo, tri_hi, context)
+    except device_failures() as exc:
         print(f"clrender: {exc}; the BVH is built in numpy instead", file=sys.stderr)
         return bvh.build_bvh(tri_lo, tri_hi)
+
+
+def on_cpu(context):
+    """Whether `context` (the default one when None) is a CPU device's."""
+    import pyopencl as cl
+    from ..runtime import opencl
+    device = (context if context is not None else opencl.get_context()[0]).devices[0]
+    return bool(device.type & cl.device_type.CPU)
+
+
+def device_failures():
+    """What a device that does not build or run a program raises."""
+    import pyopencl as cl
+    from ..errors import ClrenderError
+    return ClrenderError, cl.Error
 
 
 def build_on_device(tri_lo, tri_hi, context=None):
@@ -76,17 +92,14 @@ def build_on_device(tri_lo, tri_hi, context=None):
     # At most 2 T - 1 nodes (a leaf holds a triangle at least); the pages
     # past the ones written are never touched.
     nodes = aligned_zeros((2 * (2 * n - 1), 4), np.float32)
-    written = aligned_zeros((1, 2), np.int32)
-    roots = np.array([[0, 0, n, 0]], dtype=np.int32)
-    mf = cl.mem_flags
+    written = aligned_zeros(2, np.int32)
     order_buf, nodes_buf, written_buf = (_shared(context, a) for a in (order, nodes, written))
-    kernel = cl.Kernel(_build_program(context), "build_subtrees")
-    kernel(queue, (len(roots),), (1,), *(_shared(context, b) for b in boxes), order_buf,
-           cl.Buffer(context, mf.READ_WRITE, order.nbytes), nodes_buf,
-           cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=roots), written_buf)
+    kernel = cl.Kernel(_build_program(context), "build_tree")
+    kernel(queue, (1,), (1,), *(_shared(context, b) for b in boxes), order_buf,
+           cl.Buffer(context, cl.mem_flags.READ_WRITE, order.nbytes), nodes_buf, np.int32(n), written_buf)
     for host, buffer in ((written, written_buf), (order, order_buf), (nodes, nodes_buf)):
         _read_back(queue, buffer, host)
-    count, depth = (int(v) for v in written[0])
+    count, depth = (int(v) for v in written)
     return bvh.FlatBVH(nodes[:2 * count], order.astype(np.int64), depth)
 
 
@@ -114,6 +127,7 @@ def plan_collapse(right, tris, area, context=None):
     computed on the OpenCL device of `context` (the default one when None):
     the same (split, as_slot, as_pack), bit for bit."""
     import pyopencl as cl
+    from ..errors import ClrenderError
     from . import wide_bvh
     context, queue = _context_and_queue(context)
     n = len(right)
@@ -130,7 +144,7 @@ def plan_collapse(right, tris, area, context=None):
     for host, buffer in zip(outputs, buffers):
         _read_back(queue, buffer, host)
     if deepest[0] == 0:
-        raise ValueError(f"the binary BVH is deeper than the collapse's stack of {STACK}")
+        raise ClrenderError(f"the binary BVH is deeper than the collapse's stack of {STACK}")
     return split, as_slot.view(bool), as_pack.view(bool)
 
 

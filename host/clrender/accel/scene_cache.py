@@ -20,9 +20,10 @@ import numpy as np
 from ..io import cache_file
 from ..user_cache import scene_cache_enabled, user_cache_dir
 
-# Raise whenever bvh.py or wide_bvh.py would build another tree or buffer
-# from the same triangles, or the arrays kept change: files of other
-# versions are then never read.
+# Raise whenever the builders (bvh.py, bvh_device.py and its kernels) or
+# the collapse (wide_bvh.py) would make another tree or buffer from the
+# same triangles, or the arrays kept change: files of other versions are
+# then never read.
 BUILDER_VERSION = 3
 # Below this a build and collapse take about 0.1 s or less: a file would save nothing.
 MIN_TRIANGLES = 50_000
@@ -40,17 +41,6 @@ def geometry_key(positions, normals, tri_shape):
 
 def cache_path(key):
     return user_cache_dir("scene") / f"{key.hex()[:32]}.bvh"
-
-
-def aligned_zeros(shape, dtype):
-    """Zeros starting on a cache_file.ALIGN boundary, as the arrays read
-    from a file do: DeviceScene makes its buffer over such an array
-    without a copy."""
-    dtype = np.dtype(dtype)
-    size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-    memory = np.zeros(size + cache_file.ALIGN, np.uint8)
-    first = -memory.ctypes.data % cache_file.ALIGN
-    return memory[first:first + size].view(dtype).reshape(shape)
 
 
 def layout(triangles, nodes):

@@ -106,18 +106,17 @@ def _plan(left, tris, area, levels):
     return split, as_slot, as_pack
 
 
-def plan(left, right, tris, area, levels):
-    """_plan's choices: from bvh_device.MIN_TRIANGLES triangles on computed
-    on the OpenCL device (bvh_device.plan_collapse, the same bit for bit),
-    else, and where the device does not build its program (a compiler
-    crash, or no double precision: one line on stderr), in numpy."""
+def plan(left, right, tris, area, levels, context=None):
+    """_plan's choices: from bvh_device.MIN_TRIANGLES triangles on, on the
+    CPU device of `context` (bvh_device.plan_collapse, the same bit for
+    bit), else, and where the device does not build or run its program (a
+    compiler crash, no double precision: one line on stderr), in numpy."""
     from . import bvh_device
-    if tris[0] < bvh_device.MIN_TRIANGLES:
+    if tris[0] < bvh_device.MIN_TRIANGLES or not bvh_device.on_cpu(context):
         return _plan(left, tris, area, levels)
-    from ..errors import ClrenderError
     try:
-        return bvh_device.plan_collapse(right, tris, area)
-    except ClrenderError as exc:        # its program crashed the compiler or did not build
+        return bvh_device.plan_collapse(right, tris, area, context)
+    except bvh_device.device_failures() as exc:
         print(f"clrender: {exc}; the BVH is collapsed in numpy instead", file=sys.stderr)
         return _plan(left, tris, area, levels)
 
@@ -209,12 +208,13 @@ def _numbering(levels):
     return numbers, child_numbers
 
 
-def collapse(bvh, tri_verts, tri_shape):
+def collapse(bvh, tri_verts, tri_shape, context=None):
     """bvh: FlatBVH (binary, depth-first); tri_verts (T, 3, 3) float32 (a
     strided view, e.g. of float4 rows, will do) and tri_shape (T,) int32 in
-    the BVH's triangle order.  Returns the float4 buffer described above."""
+    the BVH's triangle order; `context`: the OpenCL context a big tree is
+    planned on (plan).  Returns the float4 buffer described above."""
     left, right, first_tri, tri_count, area, levels, lo, hi = _binary_tree(bvh)
-    split, as_slot, as_pack = plan(left, right, tri_count, area, levels)
+    split, as_slot, as_pack = plan(left, right, tri_count, area, levels, context)
     del area, levels
     wide_levels = _wide_levels(left, right, split, as_slot, as_pack)
     del left, right, split, as_slot, as_pack

@@ -118,6 +118,17 @@ def write(path, key, arrays, meta=None):
                 handle.write(part)
 
 
+def aligned_zeros(shape, dtype):
+    """Zeros starting on an ALIGN boundary, as the arrays read from a file
+    do: a buffer of the CPU device is made over such an array without a
+    copy (runtime/device_scene.py, accel/bvh_device.py)."""
+    dtype = np.dtype(dtype)
+    size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    memory = np.zeros(size + ALIGN, np.uint8)
+    first = -memory.ctypes.data % ALIGN
+    return memory[first:first + size].view(dtype).reshape(shape)
+
+
 # path -> the thread writing it (write_in_background).
 _writing = {}
 

@@ -18,6 +18,7 @@ from ..accel import scene_cache
 from ..accel.bvh_device import build_bvh
 from ..accel.wide_bvh import collapse
 from ..emitter_kinds import KINDS, kind_index
+from ..io import cache_file
 from ..progress import stage
 from .kernel_args import SCENE
 from .records import BOUNDARY, BOUNDARY_EDGE, EMITTER, LIGHT_TRIANGLE, MATERIAL
@@ -31,7 +32,7 @@ def _float4_gathered(corners, order, chunk=1 << 16):
     a chunk at a time (a whole gathered copy of a big mesh's float64 normals
     would cost 72 bytes a triangle at the peak) into aligned memory, which
     DeviceScene's buffer uses in place."""
-    out = scene_cache.aligned_zeros((3 * len(order), 4), np.float32)
+    out = cache_file.aligned_zeros((3 * len(order), 4), np.float32)
     view = out.reshape(len(order), 3, 4)
     for start in range(0, len(order), chunk):
         view[start:start + chunk, :, :3] = corners[order[start:start + chunk]]
@@ -85,9 +86,11 @@ def emitter_records(desc, relative):
     """The EMITTER records: the fields every emitter has, and each kind's
     own (emitter_kinds.py; 0 in the emitters of other kinds)."""
     emitters = desc.emitters
-    own = {f.name: relative.emitter_points[f.name] if f.type == "point"
-           else [e.kind_values.get(f.name, 0) for e in emitters]
-           for kind in KINDS for row in kind.rows for f in row}
+    own = {}
+    for f in (f for kind in KINDS for row in kind.rows for f in row):
+        absent = np.zeros(3) if EMITTER.slots[f.name][0].width == 3 else 0
+        own[f.name] = (relative.emitter_points[f.name] if f.type == "point"
+                       else [e.kind_values.get(f.name, absent) for e in emitters])
     return EMITTER.pack(len(emitters), radiance=[e.radiance for e in emitters],
                         first_tri=[e.first_tri for e in emitters], tri_count=[e.tri_count for e in emitters],
                         area=[e.area for e in emitters], shape=[e.shape for e in emitters],
@@ -186,10 +189,11 @@ def boundary_blocks(outlines, base):
 
 class HostArrays:
     """Everything the kernels read, as numpy arrays, BVH built once (or read
-    from the scene cache, accel/scene_cache.py); positions relative to
-    `origin` (camera_relative)."""
+    from the scene cache, accel/scene_cache.py; a big one on the device of
+    `context`, the default one when None: accel/bvh_device.py); positions
+    relative to `origin` (camera_relative)."""
 
-    def __init__(self, desc):
+    def __init__(self, desc, context=None):
         geometry = desc.geometry
         relative = camera_relative(desc, np.float32)
         self.origin = relative.origin
@@ -208,14 +212,15 @@ class HostArrays:
             lo = np.minimum(np.minimum(pos32[:, 0], pos32[:, 1]), pos32[:, 2])
             hi = np.maximum(np.maximum(pos32[:, 0], pos32[:, 1]), pos32[:, 2])
             with stage(f"building the BVH of {len(pos32)} triangles"):
-                bvh = build_bvh(lo, hi)
+                bvh = build_bvh(lo, hi, context)
             del lo, hi
             order = bvh.order
             self.tri_verts = _float4_gathered(pos32, order)
             del pos32
             # The collapse reads the corners from tri_verts, as a (T, 3, 3) view.
             with stage("collapsing the BVH to 8 wide"):
-                self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order])
+                self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order],
+                                          context)
             del bvh
             self.tri_order = order
             self.tri_normals = _float4_gathered(geometry.normals, order)
