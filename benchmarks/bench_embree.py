@@ -119,7 +119,8 @@ class ClrenderTracer:
 
     def __init__(self, tris):
         import pyopencl as cl
-        from clrender.accel.bvh import build_bvh
+        # The renderer's own build: on the device for big meshes (accel/bvh_device.py).
+        from clrender.accel.bvh_device import build_bvh
         from clrender.accel.wide_bvh import collapse
         from clrender.runtime import opencl
         from clrender.runtime.kernel_args import SCENE
