@@ -70,3 +70,13 @@ def fresh_scene_cache(monkeypatch, tmp_path):
     from clrender.user_cache import SCENE_CACHE_ENV
     monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
     monkeypatch.delenv(SCENE_CACHE_ENV, raising=False)
+
+
+@pytest.fixture
+def fresh_builds(monkeypatch, tmp_path):
+    """No program built in this process or marked built on this machine:
+    every build goes through the child again."""
+    from clrender.runtime import opencl, packet_widths
+    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(opencl, "_programs", {})
+    monkeypatch.delenv(packet_widths.WIDTH_ENV, raising=False)

@@ -110,13 +110,8 @@ def test_a_scene_builds_on_its_own_device(monkeypatch):
     assert seen == [scene.context[0]]
 
 
-def test_a_compiler_crash_builds_and_collapses_in_numpy(monkeypatch, tmp_path, capsys):
-    # The device chosen first (its choice builds a probe); then no program
-    # built in this process or marked built on this machine: the build goes
-    # through the (crashing) child.
-    opencl.get_context()
-    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(opencl, "_programs", {})
+def test_a_compiler_crash_builds_and_collapses_in_numpy(monkeypatch, fresh_builds, capsys):
+    opencl.get_context()        # the device chosen (its probe built) before the builds crash
     crash_at(monkeypatch, 1)
     monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", 0)
     lo, hi = boxes(500)

@@ -31,15 +31,6 @@ def device():
     return opencl.get_context()[0].devices[0]
 
 
-@pytest.fixture
-def fresh_builds(monkeypatch, tmp_path):
-    """No program built in this process or marked built on this machine:
-    every build goes through the child again."""
-    monkeypatch.setenv("CLRENDER_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(opencl, "_programs", {})
-    monkeypatch.delenv(packet_widths.WIDTH_ENV, raising=False)
-
-
 def crash_at(monkeypatch, *widths):
     monkeypatch.setattr(compile_child, "child_command", lambda: FAKE_CHILD)
     monkeypatch.setenv("FAKE_CRASH_WIDTHS", ",".join(map(str, widths)))

@@ -46,18 +46,26 @@ def _collapse_program(context):
 
 
 def build_bvh(tri_lo, tri_hi, context=None):
-    """The BVH of a scene's boxes (T, 3): from MIN_TRIANGLES on, on the CPU
-    device of `context` (the default device when None), else, on another
-    kind of device (one work-item builds the tree) and where the device
-    does not build or run the builder (its compiler crashes, it lacks what
-    the program needs; one line on stderr), bvh.build_bvh."""
-    if len(tri_lo) < MIN_TRIANGLES or not on_cpu(context):
-        return bvh.build_bvh(tri_lo, tri_hi)
+    """The BVH of a scene's boxes (T, 3): on the device of `context` where
+    on_device_or_numpy says, else bvh.build_bvh."""
+    return on_device_or_numpy(len(tri_lo), lambda: build_on_device(tri_lo, tri_hi, context),
+                              lambda: bvh.build_bvh(tri_lo, tri_hi), "built", context)
+
+
+def on_device_or_numpy(triangles, on_device, in_numpy, done, context):
+    """on_device() for a tree of MIN_TRIANGLES triangles or more on a CPU
+    device (`context`, the default one when None), else in_numpy(): on
+    another kind of device one work-item would do the work, and in_numpy()
+    too where the device does not build or run the program (its compiler
+    crashes, it lacks double precision; one line on stderr saying what the
+    BVH is `done` in numpy instead)."""
+    if triangles < MIN_TRIANGLES or not on_cpu(context):
+        return in_numpy()
     try:
-        return build_on_device(tri_lo, tri_hi, context)
+        return on_device()
     except device_failures() as exc:
-        print(f"clrender: {exc}; the BVH is built in numpy instead", file=sys.stderr)
-        return bvh.build_bvh(tri_lo, tri_hi)
+        print(f"clrender: {exc}; the BVH is {done} in numpy instead", file=sys.stderr)
+        return in_numpy()
 
 
 def on_cpu(context):

@@ -15,8 +15,6 @@ four cache lines, not five):
            triangle), int8 shape of each lane, int8 (first triangle, count, 0...)
 """
 
-import sys
-
 import numpy as np
 
 WIDTH = 8
@@ -107,18 +105,12 @@ def _plan(left, tris, area, levels):
 
 
 def plan(left, right, tris, area, levels, context=None):
-    """_plan's choices: from bvh_device.MIN_TRIANGLES triangles on, on the
-    CPU device of `context` (bvh_device.plan_collapse, the same bit for
-    bit), else, and where the device does not build or run its program (a
-    compiler crash, no double precision: one line on stderr), in numpy."""
+    """_plan's choices, on the device of `context` where
+    bvh_device.on_device_or_numpy says (bvh_device.plan_collapse: the same
+    bit for bit)."""
     from . import bvh_device
-    if tris[0] < bvh_device.MIN_TRIANGLES or not bvh_device.on_cpu(context):
-        return _plan(left, tris, area, levels)
-    try:
-        return bvh_device.plan_collapse(right, tris, area, context)
-    except bvh_device.device_failures() as exc:
-        print(f"clrender: {exc}; the BVH is collapsed in numpy instead", file=sys.stderr)
-        return _plan(left, tris, area, levels)
+    return bvh_device.on_device_or_numpy(int(tris[0]), lambda: bvh_device.plan_collapse(right, tris, area, context),
+                                         lambda: _plan(left, tris, area, levels), "collapsed", context)
 
 
 def _rank_in_groups(group):
