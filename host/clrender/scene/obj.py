@@ -23,7 +23,7 @@ import warnings
 import numpy as np
 
 from ..errors import ClrenderError
-from . import obj_cache
+from . import obj_cache, obj_device
 
 
 @dataclass
@@ -361,9 +361,9 @@ def _per_corner(per_line, counts):
     return per_line[0] if per_line[0] == per_line[-1] else np.repeat(per_line, counts)
 
 
-def _faces(text, offsets, positions_before, normals_before):
-    """Corner counts (F,) and (C, 2) int32 corner (position, normal) indices of
-    `f` lines, normal -1 for none; `*_before` are the counts defined before each line.
+def _faces(text, offsets):
+    """Corner counts (F,) and (C, 2) int64 raw OBJ corner (position, normal)
+    indices of `f` lines, normal 0 for none.
 
     A corner is parts between slashes ("v", "v/vt", "v//vn", "v/vt/vn"), of
     which the per-line reader takes part 0 and part 2: a part's number is the
@@ -389,15 +389,25 @@ def _faces(text, offsets, positions_before, normals_before):
     has_normal = ~first & np.where(two, after_first, ~after_first & after_second)
     text[slash] = _SPACE
     numbers = _numbers(text, np.int64)
-    if len(numbers) != len(part_start):
-        raise NotBulk
-    index = np.full((int(counts.sum()), 2), -1, np.int32)
-    index[:, 0] = _resolved(numbers[first], _per_corner(positions_before, counts))
-    corner = (np.cumsum(first) - 1)[has_normal]
+    if len(numbers) != len(part_start) or not numbers.all():
+        raise NotBulk                   # index 0 too: an error that parse_lines names
+    raw = np.zeros((int(counts.sum()), 2), np.int64)
+    raw[:, 0] = numbers[first]
+    raw[(np.cumsum(first) - 1)[has_normal], 1] = numbers[has_normal]
+    return counts, raw
+
+
+def _corner_indices(counts, raw, positions_before, normals_before):
+    """(C, 2) int32 0-based corner (position, normal) indices, normal -1 for
+    none, of raw OBJ ones (normal 0 for none) on `f` lines with `counts`
+    corners and `*_before` `v` and `vn` lines before each."""
+    index = np.full(raw.shape, -1, np.int32)
+    index[:, 0] = _resolved(raw[:, 0], _per_corner(positions_before, counts))
+    corner = np.flatnonzero(raw[:, 1])
     normals_before = _per_corner(normals_before, counts)
-    index[corner, 1] = _resolved(numbers[has_normal], normals_before if np.isscalar(normals_before)
+    index[corner, 1] = _resolved(raw[corner, 1], normals_before if np.isscalar(normals_before)
                                  else normals_before[corner])
-    return counts, index
+    return index
 
 
 def _fan(counts):
@@ -409,10 +419,15 @@ def _fan(counts):
     return np.stack([first, first + k, first + k + 1], axis=1)
 
 
+def _triangles(counts, corners):
+    """(T, 3, 2) fan-triangle corners of faces with `counts` corners `corners`."""
+    return corners.reshape(-1, 3, 2) if (counts == 3).all() else corners[_fan(counts)]
+
+
 def _face_chunk(data, lines, starts, lengths, positions_before, normals_before):
     """Corner counts and (T, 3, 2) int32 fan-triangle corners of some face lines."""
-    counts, corners = _faces(*_lines_of(data, lines, starts, lengths, 1), positions_before, normals_before)
-    return counts, corners.reshape(-1, 3, 2) if (counts == 3).all() else corners[_fan(counts)]
+    counts, raw = _faces(*_lines_of(data, lines, starts, lengths, 1))
+    return counts, _triangles(counts, _corner_indices(counts, raw, positions_before, normals_before))
 
 
 def _xyz_of(data, lines, starts, lengths, tag_bytes):
@@ -421,19 +436,29 @@ def _xyz_of(data, lines, starts, lengths, tag_bytes):
 
 def _read_numbers(data, kinds, starts, lengths):
     """Positions, normals, the fan triangles' corners, the face lines and
-    each face's first triangle.  (Chunks on two threads were slower: numpy's
-    text reader and the masks contend for memory and the GIL.)"""
-    pos = _xyz_of(data, np.flatnonzero(kinds == _VERTEX), starts, lengths, 1)
-    nrm = _xyz_of(data, np.flatnonzero(kinds == _NORMAL), starts, lengths, 2)
+    each face's first triangle: on the device for a big file
+    (scene/obj_device.py), else by numpy's text reader.  (Chunks on two
+    threads were slower: numpy's text reader and the masks contend for
+    memory and the GIL.)"""
+    vertex_lines = np.flatnonzero(kinds == _VERTEX)
+    normal_lines = np.flatnonzero(kinds == _NORMAL)
     face_lines = np.flatnonzero(kinds == _FACE)
     positions_before = np.cumsum(kinds == _VERTEX)[face_lines]
     normals_before = np.cumsum(kinds == _NORMAL)[face_lines]
-    chunks = [_face_chunk(data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
-                          positions_before[at:at + _FACE_LINES_PER_CHUNK],
-                          normals_before[at:at + _FACE_LINES_PER_CHUNK])
-              for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK)]
-    counts = np.concatenate([np.zeros(0, np.int64)] + [c[0] for c in chunks])
-    tris = np.concatenate([np.zeros((0, 3, 2), np.int32)] + [c[1] for c in chunks])
+    try:
+        pos, nrm, counts, corners = obj_device.read_numbers(data, starts, starts + lengths, vertex_lines,
+                                                            normal_lines, face_lines, positions_before,
+                                                            normals_before)
+        tris = _triangles(counts, corners)
+    except obj_device.Rejected:
+        pos = _xyz_of(data, vertex_lines, starts, lengths, 1)
+        nrm = _xyz_of(data, normal_lines, starts, lengths, 2)
+        chunks = [_face_chunk(data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
+                              positions_before[at:at + _FACE_LINES_PER_CHUNK],
+                              normals_before[at:at + _FACE_LINES_PER_CHUNK])
+                  for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK)]
+        counts = np.concatenate([np.zeros(0, np.int64)] + [c[0] for c in chunks])
+        tris = np.concatenate([np.zeros((0, 3, 2), np.int32)] + [c[1] for c in chunks])
     return pos, nrm, tris, face_lines, np.concatenate(([0], np.cumsum(counts - 2)))
 
 
