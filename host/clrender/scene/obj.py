@@ -17,12 +17,14 @@ bad line.
 
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 import warnings
 
 import numpy as np
 
 from ..errors import ClrenderError
+from ..io.cache_file import aligned_zeros
 from . import obj_cache, obj_device
 
 
@@ -163,11 +165,35 @@ def _resolve(index, count, path, lineno):
 
 def read_obj(path):
     path = Path(path)
-    data = read_bytes(path, "OBJ file", "input.objfile")
+    data = read_aligned(path, "OBJ file", "input.objfile")
     try:
-        return cached_tables(path, data).obj_file(path)
+        tables = cached_tables(path, data)
     except (NotBulk, ClrenderError):
-        return parse_lines(path, decode(data, path, "OBJ file", "input.objfile"))
+        return parse_lines(path, decode(bytes(data), path, "OBJ file", "input.objfile"))
+    del data                            # not held through the corners' gather: a big mesh's peak memory
+    try:
+        return tables.obj_file(path)
+    except ClrenderError:
+        # A material library's error: the per-line reader reports the file's first error.
+        return parse_lines(path, read_text(path, "OBJ file", "input.objfile"))
+
+
+def read_aligned(path, what, key):
+    """The file's bytes as a uint8 array starting on a cache_file.ALIGN
+    boundary: the CPU device reads them in place (obj_device.py), where it
+    would copy a bytes object's."""
+    try:
+        with open(path, "rb") as file:
+            data = aligned_zeros(os.fstat(file.fileno()).st_size, np.uint8)
+            read = file.readinto(data)
+            while read < len(data):
+                more = file.readinto(data[read:])
+                if not more:
+                    return data[:read]
+                read += more
+            return data
+    except OSError as exc:
+        raise ClrenderError(f"cannot read {what} ({exc.strerror})", path, key) from None
 
 
 def parse_lines(path, text):
@@ -481,22 +507,23 @@ def parse_bulk(path, data):
 
 
 def bulk_tables(path, data):
-    """The ObjTables of the file's bytes, or NotBulk."""
-    if not data.isascii():
-        raise NotBulk
-    if not data:
-        return ObjTables(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 2), np.int32), [], [])
+    """The ObjTables of the file's bytes (bytes, or a uint8 array), or NotBulk."""
     buf = np.frombuffer(data, np.uint8)
+    if not len(buf):
+        return ObjTables(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 2), np.int32), [], [])
+    if buf.max() >= 0x80:
+        raise NotBulk                   # not ASCII
     # Tab, newline and CR before a newline are the only control bytes read here;
     # others split lines or tokens in ways only parse_lines follows.
     ends = np.flatnonzero(buf == _NEWLINE)
     controls = np.count_nonzero(buf < _SPACE) - len(ends)
     if controls:
-        returns = data.count(b"\r")
-        if returns != data.count(b"\r\n") or controls != data.count(b"\t") + returns:
+        returns = buf == ord("\r")
+        if (returns[-1] or returns[:-1].sum() != (returns[:-1] & (buf[1:] == _NEWLINE)).sum()
+                or controls != np.count_nonzero(buf == ord("\t")) + returns.sum()):
             raise NotBulk
-    if not data.endswith(b"\n"):
-        ends = np.append(ends, len(data))
+    if buf[-1] != _NEWLINE:
+        ends = np.append(ends, len(buf))
     starts = np.concatenate(([0], ends[:-1] + 1))
     lengths = ends - starts
     kinds = _line_kinds(buf, starts, lengths)
@@ -504,7 +531,7 @@ def bulk_tables(path, data):
     # written otherwise than "v x y z" (e.g. indented) are left to parse_lines.
     structure = []
     for i in np.flatnonzero(kinds == _OTHER).tolist():
-        tokens = data[starts[i]:ends[i]].decode().split("#", 1)[0].split()
+        tokens = bytes(buf[starts[i]:ends[i]]).decode().split("#", 1)[0].split()
         if tokens and tokens[0] in ("v", "vn", "f"):
             raise NotBulk
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
