@@ -44,14 +44,18 @@ def _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines, posit
     import pyopencl as cl
     context, queue = host_work.context_and_queue(context)
     program = host_work.program(context, "obj_numbers.cl", {})
-    text = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.USE_HOST_PTR,
-                     hostbuf=np.frombuffer(data, np.uint8))
+    text = host_work.shared(context, np.frombuffer(data, np.uint8), cl.mem_flags.READ_ONLY)
     rejected = aligned_zeros(1, np.int32)
     rejected_buffer = host_work.shared(context, rejected)
 
+    copies = []                         # the host memory of the buffers below, held until the kernels end
+
     def read_only(array, dtype):
-        return cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                         hostbuf=np.ascontiguousarray(array, dtype))
+        """A buffer over an aligned copy: the copies PoCL makes itself stay
+        in the process after their buffers are released."""
+        copies.append(aligned_zeros(array.shape, dtype))
+        copies[-1][...] = array
+        return host_work.shared(context, copies[-1], cl.mem_flags.READ_ONLY)
 
     def run(kernel, lines, tag_bytes, inputs, output, *flags):
         """Kernel `kernel` over `lines` (buffers are never empty: none for no lines)."""
