@@ -1,9 +1,12 @@
-"""Time read_obj's bulk parse against the per-line reader on a big generated OBJ.
+"""Time read_obj's bulk parse, its numbers read on the OpenCL device
+(scene/obj_device.py) and by numpy's text reader, against the per-line
+reader on a big generated OBJ.
 
 The mesh is a UV sphere (a grid of quads, each split into two triangles) of
 about --triangles triangles, written as `v`, `vn` and `f a//a b//b c//c` lines
 in a temporary folder.  Prints the file's size, each parser's median time of
---repeat runs, triangles per second, the ratio and the CPU.
+--repeat runs (the device's after one run that loads its program),
+triangles per second, the ratios and the CPU.
 
     python benchmarks/bench_obj_parse.py [--triangles 1300000] [--repeat 3]
 """
@@ -16,7 +19,8 @@ import time
 
 import numpy as np
 
-from clrender.scene.obj import parse_bulk, parse_lines, read_text
+from clrender.scene import obj_device
+from clrender.scene.obj import parse_bulk, parse_lines, read_aligned, read_text
 
 
 def cpu_name():
@@ -69,16 +73,24 @@ def main():
         start = time.perf_counter()
         text = read_text(path, "OBJ file", "input.objfile")
         read = time.perf_counter() - start
-        bulk, new = median_time(parse_bulk, path, text, args.repeat)
+        data = read_aligned(path, "OBJ file", "input.objfile")
+        parse_bulk(path, data)
+        on_device, device = median_time(parse_bulk, path, data, args.repeat)
+        minimum, obj_device.MIN_BYTES = obj_device.MIN_BYTES, len(data) + 1
+        bulk, new = median_time(parse_bulk, path, data, args.repeat)
+        obj_device.MIN_BYTES = minimum
         lines, old = median_time(parse_lines, path, text, args.repeat)
-    same = all(np.array_equal(a.positions, b.positions) and np.array_equal(a.normals, b.normals)
-               for a, b in zip(new.shapes, old.shapes)) and len(new.shapes) == len(old.shapes)
+    same = all(len(x.shapes) == len(old.shapes) and all(
+        np.array_equal(a.positions, b.positions) and np.array_equal(a.normals, b.normals)
+        for a, b in zip(x.shapes, old.shapes)) for x in (new, device))
     print(f"CPU: {cpu_name()}")
     print(f"file: {size / 1e6:.1f} MB, {count} triangles, {len(text.splitlines())} lines "
           f"(read as text in {read:.2f} s, not counted below)")
     print(f"per-line parse: {lines:7.2f} s  {count / lines / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
     print(f"bulk parse:     {bulk:7.2f} s  {count / bulk / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
-    print(f"ratio: {lines / bulk:.1f}x faster; identical results: {same}")
+    print(f"bulk on device: {on_device:7.2f} s  {count / on_device / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
+    print(f"ratios: bulk {lines / bulk:.1f}x, on device {lines / on_device:.1f}x faster than per line; "
+          f"identical results: {same}")
 
 
 if __name__ == "__main__":
