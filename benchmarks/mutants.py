@@ -86,6 +86,15 @@ MUTANTS = [
            "    RayP shortened = *r_full;\n    shortened.tmax = 0.99f * shortened.tmax;\n"
            "    const RayP* r = &shortened;\n",
            ("tests/test_bvh.py", "tests/test_polygonal.py", "tests/test_direct.py")),
+    Mutant("obj-decimal-reciprocal", "OBJ decimals times 10^-k instead of over 10^k (1 ulp off)",
+           "cl_kernels/obj_numbers.cl",
+           "magnitude = (double)mantissa / POWERS_OF_TEN[-exponent];",
+           "magnitude = (double)mantissa * (1.0 / POWERS_OF_TEN[-exponent]);",
+           ("tests/test_obj_device.py",)),
+    Mutant("obj-negative-index", "OBJ negative indices one further back", "cl_kernels/obj_numbers.cl",
+           "*index = raw > 0 ? raw - 1 : raw + before;",
+           "*index = raw > 0 ? raw - 1 : raw + before - 1;",
+           ("tests/test_obj_device.py",)),
     Mutant("owen-scramble", "Sobol pairs without their Owen scramble", "cl_kernels/sampler.cl",
            "    *x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, (uintP)(1u))));\n"
            "    *y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), "
