@@ -91,7 +91,8 @@ def assert_same(a, b):
 
 
 @pytest.mark.parametrize("case", sorted(VALID))
-def test_bulk_equals_per_line(tmp_path, case):
+def test_bulk_equals_per_line(tmp_path, monkeypatch, case):
+    monkeypatch.setattr(obj_module, "_SCAN_PIECE", 3)     # lines and CRLFs across the scan's pieces
     path = write(tmp_path, VALID[case])
     text = path.read_text()
     expected = parse_lines(path, text)

@@ -286,6 +286,8 @@ _SKIP, _VERTEX, _NORMAL, _FACE, _OTHER = range(5)
 _NEWLINE, _SPACE, _SLASH = ord("\n"), ord(" "), ord("/")
 # Face lines per step of the bulk reader: its byte masks stay a few MB.
 _FACE_LINES_PER_CHUNK = 1 << 18
+# Bytes per step of the scan for newlines: its masks stay in the caches.
+_SCAN_PIECE = 1 << 20
 
 
 def _line_kinds(buf, starts, lengths):
@@ -506,6 +508,19 @@ def parse_bulk(path, data):
     return bulk_tables(path, data).obj_file(path)
 
 
+def _newlines_and_controls(buf):
+    """The positions of the newlines of the bytes `buf`, and how many other
+    control bytes it has, a piece at a time: the masks of the whole file
+    would be fresh memory, page-faulted in (on the Zen 5 VM 0.25-0.65 s for
+    a 100 MB file, against 0.08-0.16 s)."""
+    ends, controls = [np.zeros(0, np.int64)], 0
+    for at in range(0, len(buf), _SCAN_PIECE):
+        piece = buf[at:at + _SCAN_PIECE]
+        ends.append(np.flatnonzero(piece == _NEWLINE) + at)
+        controls += np.count_nonzero(piece < _SPACE) - len(ends[-1])
+    return np.concatenate(ends), controls
+
+
 def bulk_tables(path, data):
     """The ObjTables of the file's bytes (bytes, or a uint8 array), or NotBulk."""
     buf = np.frombuffer(data, np.uint8)
@@ -515,8 +530,7 @@ def bulk_tables(path, data):
         raise NotBulk                   # not ASCII
     # Tab, newline and CR before a newline are the only control bytes read here;
     # others split lines or tokens in ways only parse_lines follows.
-    ends = np.flatnonzero(buf == _NEWLINE)
-    controls = np.count_nonzero(buf < _SPACE) - len(ends)
+    ends, controls = _newlines_and_controls(buf)
     if controls:
         returns = buf == ord("\r")
         if (returns[-1] or returns[:-1].sum() != (returns[:-1] & (buf[1:] == _NEWLINE)).sum()
