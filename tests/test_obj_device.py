@@ -161,3 +161,25 @@ def test_a_compiler_crash_reads_in_numpy(tmp_path, monkeypatch, fresh_builds, ca
     assert_same(read_obj(path), parse_lines(path, path.read_text()))
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "the OBJ file is read in numpy instead" in lines[0], lines
+
+
+def test_the_file_is_read_on_the_scene_s_device(monkeypatch):
+    """load_scene's device reads the numbers."""
+    import clrender
+    from clrender.runtime import host_work
+    from conftest import SCENES
+    monkeypatch.setattr(obj_device, "MIN_BYTES", 0)
+    seen = []
+    context_and_queue = host_work.context_and_queue
+    monkeypatch.setattr(host_work, "context_and_queue", lambda spec: seen.append(spec) or context_and_queue(spec))
+    spec = ":".join(map(str, opencl.device_indices(opencl.select_device())))
+    clrender.load_scene(SCENES / "star" / "star.toml", device=spec)
+    assert seen and set(seen) == {spec}
+
+
+def test_no_such_device_reads_in_numpy(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(obj_device, "MIN_BYTES", 0)
+    path = write(tmp_path, random_mesh(np.random.default_rng(4)))
+    assert_same(read_obj(path, device="no device is named so"), parse_lines(path, path.read_text()))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "no OpenCL device matches" in lines[0] and "in numpy instead" in lines[0], lines

@@ -28,7 +28,8 @@ def load_scene(path, overrides=None, device=None, packet_width=None):
     from .catalog import resolve_scene
     if isinstance(path, Scene):
         return path.with_overrides(overrides or {})
-    return Scene(load_description(resolve_scene(path), overrides), device=device, packet_width=packet_width)
+    return Scene(load_description(resolve_scene(path), overrides, device=device), device=device,
+                 packet_width=packet_width)
 
 
 def render(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0, target_error=None,

@@ -31,7 +31,7 @@ def view_scene(scene, overrides=None, output=None, png=False, headless=False, pa
     seed = check_seed(seed)
     if screenshot is not None:
         check_writable(screenshot, "--screenshot")
-    desc = load_description(scene, overrides)
+    desc = load_description(scene, overrides, device=device)
     if headless:
         if passes is None:
             passes = 1 if desc.renderer["test"] else 0

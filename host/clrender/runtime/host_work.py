@@ -11,21 +11,20 @@ import sys
 
 
 def on_device_or_numpy(large_enough, on_device, in_numpy, what, context):
-    """on_device() where `large_enough` and `context` (the default one when
-    None) is a CPU device's, else in_numpy(); in_numpy() too where the device
-    does not build or run the program, after one line on stderr that says
-    `what` numpy does instead."""
-    if not large_enough or not on_cpu(context):
-        return in_numpy()
+    """on_device() where `large_enough` and `context` (a context, or a
+    device spec: opencl.get_context's) is a CPU device's, else in_numpy();
+    in_numpy() too where there is no such device or it does not build or run
+    the program, after one line on stderr that says `what` numpy does instead."""
     try:
-        return on_device()
+        if large_enough and on_cpu(context):
+            return on_device()
     except device_failures() as exc:
         print(f"clrender: {exc}; {what} in numpy instead", file=sys.stderr)
-        return in_numpy()
+    return in_numpy()
 
 
 def on_cpu(context):
-    """Whether `context` (the default one when None) is a CPU device's."""
+    """Whether `context` (a context or a device spec) is a CPU device's."""
     import pyopencl as cl
     device = context_and_queue(context)[0].devices[0]
     return bool(device.type & cl.device_type.CPU)
@@ -69,9 +68,10 @@ def read_back(queue, buffer, array):
 
 
 def context_and_queue(context):
-    """`context` and a queue on it; the default context and its queue when None."""
+    """`context` and a queue on it; for a device spec (None: the default
+    device) the process's context and queue of that device."""
     import pyopencl as cl
     from . import opencl
-    if context is None:
-        return opencl.get_context()
+    if context is None or isinstance(context, str):
+        return opencl.get_context(context)
     return context, cl.CommandQueue(context)

@@ -119,7 +119,9 @@ def read_toml(path):
         raise ClrenderError(f"not a text scene file (invalid UTF-8 at byte {exc.start})", path) from None
 
 
-def load_description(path, overrides=None, warn=True):
+def load_description(path, overrides=None, warn=True, device=None):
+    """The SceneDescription of the TOML file `path`; `device`, the OpenCL
+    device's spec the scene renders on, reads a big OBJ's numbers."""
     path = Path(path)
     data = schema.apply_overrides(read_toml(path), overrides)
     if warn:
@@ -135,7 +137,7 @@ def load_description(path, overrides=None, warn=True):
     if not obj_path.is_file():
         raise ClrenderError(f"OBJ file {obj_path} not found", path, "input.objfile")
     with stage(f"{obj_path.name}: reading OBJ"):
-        obj = read_obj(obj_path)
+        obj = read_obj(obj_path, device)
     if not obj.shapes:
         raise ClrenderError("the OBJ file holds no faces", obj_path)
     return build_description(path, settings, obj)

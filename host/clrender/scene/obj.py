@@ -163,11 +163,13 @@ def _resolve(index, count, path, lineno):
     return index
 
 
-def read_obj(path):
+def read_obj(path, device=None):
+    """The ObjFile of the OBJ file `path`; a big file's numbers are read on
+    `device` (a spec: runtime/opencl.py's get_context) where it is a CPU."""
     path = Path(path)
     data = read_aligned(path, "OBJ file", "input.objfile")
     try:
-        tables = cached_tables(path, data)
+        tables = cached_tables(path, data, device)
     except (NotBulk, ClrenderError):
         return parse_lines(path, decode(bytes(data), path, "OBJ file", "input.objfile"))
     del data                            # not held through the corners' gather: a big mesh's peak memory
@@ -462,7 +464,7 @@ def _xyz_of(data, lines, starts, lengths, tag_bytes):
     return _xyz(*_lines_of(data, lines, starts, lengths, tag_bytes))
 
 
-def _read_numbers(data, kinds, starts, lengths):
+def _read_numbers(data, kinds, starts, lengths, device):
     """Positions, normals, the fan triangles' corners, the face lines and
     each face's first triangle: on the device for a big file
     (scene/obj_device.py), else by numpy's text reader.  (Chunks on two
@@ -476,7 +478,7 @@ def _read_numbers(data, kinds, starts, lengths):
     try:
         pos, nrm, counts, corners = obj_device.read_numbers(data, starts, starts + lengths, vertex_lines,
                                                             normal_lines, face_lines, positions_before,
-                                                            normals_before)
+                                                            normals_before, device)
         tris = _triangles(counts, corners)
     except obj_device.Rejected:
         pos = _xyz_of(data, vertex_lines, starts, lengths, 1)
@@ -490,13 +492,13 @@ def _read_numbers(data, kinds, starts, lengths):
     return pos, nrm, tris, face_lines, np.concatenate(([0], np.cumsum(counts - 2)))
 
 
-def cached_tables(path, data):
-    """bulk_tables(path, data), from the parsed-OBJ cache where it holds them."""
+def cached_tables(path, data, device=None):
+    """bulk_tables(path, data, device), from the parsed-OBJ cache where it holds them."""
     cache = obj_cache.entry(data)
     found = cache and cache.read()
     if found:
         return ObjTables(**found)
-    tables = bulk_tables(path, data)
+    tables = bulk_tables(path, data, device)
     if cache:
         cache.write(vars(tables))
     return tables
@@ -521,8 +523,9 @@ def _newlines_and_controls(buf):
     return np.concatenate(ends), controls
 
 
-def bulk_tables(path, data):
-    """The ObjTables of the file's bytes (bytes, or a uint8 array), or NotBulk."""
+def bulk_tables(path, data, device=None):
+    """The ObjTables of the file's bytes (bytes, or a uint8 array), or
+    NotBulk; a big file's numbers read on `device` (obj_device.py)."""
     buf = np.frombuffer(data, np.uint8)
     if not len(buf):
         return ObjTables(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 2), np.int32), [], [])
@@ -551,7 +554,7 @@ def bulk_tables(path, data):
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
             structure.append((i, tokens[0], tokens[1:]))
 
-    pos, nrm, tris, face_lines, first_tri = _read_numbers(data, kinds, starts, lengths)
+    pos, nrm, tris, face_lines, first_tri = _read_numbers(data, kinds, starts, lengths, device)
 
     # Shapes as parse_lines makes them: [name, material, first face, end face].
     shapes = []

@@ -20,19 +20,19 @@ class Rejected(Exception):
 
 
 def read_numbers(data, starts, ends, vertex_lines, normal_lines, face_lines, positions_before,
-                 normals_before, context=None):
+                 normals_before, device=None):
     """For the lines numbered `*_lines` of the file's bytes `data`, whose
     text (after the tag) runs from starts[k] to ends[k]: the (V, 3) `v` and
     (N, 3) `vn` numbers, each `f` line's corner count and the (C, 2) int32
     0-based (position, normal) index of each corner, normal -1 where it has
-    none, where `*_before` `v` and `vn` lines come before each `f` line.
-    Rejected for a line of a form the kernels do not read or an index out
+    none, where `*_before` `v` and `vn` lines come before each `f` line, on
+    `device` (a spec: opencl.get_context's).  Rejected for a line of a form the kernels do not read or an index out
     of range, and where host_work.on_device_or_numpy says numpy reads."""
     return host_work.on_device_or_numpy(
         len(data) >= MIN_BYTES,
         lambda: _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines,
-                           positions_before, normals_before, context),
-        _raise_rejected, "the OBJ file is read", context)
+                           positions_before, normals_before, device),
+        _raise_rejected, "the OBJ file is read", device)
 
 
 def _raise_rejected():
@@ -40,9 +40,9 @@ def _raise_rejected():
 
 
 def _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines, positions_before, normals_before,
-               context):
+               device):
     import pyopencl as cl
-    context, queue = host_work.context_and_queue(context)
+    context, queue = host_work.context_and_queue(device)
     program = host_work.program(context, "obj_numbers.cl", {})
     text = host_work.shared(context, np.frombuffer(data, np.uint8), cl.mem_flags.READ_ONLY)
     rejected = aligned_zeros(1, np.int32)
