@@ -57,24 +57,32 @@ def _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines, posit
         copies[-1][...] = array
         return host_work.shared(context, copies[-1], cl.mem_flags.READ_ONLY)
 
-    def run(kernel, lines, tag_bytes, inputs, output, *flags):
+    def line_ranges(lines, tag_bytes):
+        """Buffers of where each line's text starts (after its tag) and ends."""
+        begin = aligned_zeros(len(lines), np.int64)
+        np.take(starts, lines, out=begin)
+        begin += tag_bytes
+        copies.append(begin)
+        return [host_work.shared(context, begin, cl.mem_flags.READ_ONLY), read_only(ends[lines], np.int64)]
+
+    def run(kernel, lines, ranges, inputs, output, *flags):
         """Kernel `kernel` over `lines` (buffers are never empty: none for no lines)."""
         if len(lines):
             buffer = host_work.shared(context, output)
-            cl.Kernel(program, kernel)(queue, (len(lines),), None, text, read_only(starts[lines] + tag_bytes, np.int64),
-                                       read_only(ends[lines], np.int64), np.int32(len(lines)),
+            cl.Kernel(program, kernel)(queue, (len(lines),), None, text, *ranges, np.int32(len(lines)),
                                        *(read_only(a, dtype) for a, dtype in inputs), buffer, *flags)
             host_work.read_back(queue, buffer, output)
         return output
 
-    positions, normals = (run("read_xyz", lines, tag_bytes, (), aligned_zeros((len(lines), 3), np.float64),
-                              rejected_buffer)
+    positions, normals = (run("read_xyz", lines, len(lines) and line_ranges(lines, tag_bytes), (),
+                              aligned_zeros((len(lines), 3), np.float64), rejected_buffer)
                           for lines, tag_bytes in ((vertex_lines, 1), (normal_lines, 2)))
-    counts = run("count_corners", face_lines, 1, (), aligned_zeros(len(face_lines), np.int32))
+    face_ranges = len(face_lines) and line_ranges(face_lines, 1)
+    counts = run("count_corners", face_lines, face_ranges, (), aligned_zeros(len(face_lines), np.int32))
     if len(counts) and counts.min() < 3:
         raise Rejected                  # a face of fewer corners: an error parse_lines names
     first = np.cumsum(counts, dtype=np.int64) - counts
-    corners = run("read_corners", face_lines, 1,
+    corners = run("read_corners", face_lines, face_ranges,
                   ((first, np.int64), (positions_before, np.int32), (normals_before, np.int32)),
                   aligned_zeros((int(counts.sum()), 2), np.int32), rejected_buffer)
     host_work.read_back(queue, rejected_buffer, rejected)
