@@ -2,16 +2,18 @@
 cl_kernels/bvh_build.cl) against the same truths as the numpy build
 (tests/test_bvh.py): its SAH cost within 5 % of the textbook build node by
 node, every triangle in one leaf inside its box, hits equal to brute force
-and to every pack bit for bit.  The collapse's plan on the device
-(cl_kernels/bvh_collapse.cl) is numpy's bit for bit.  A scene takes both
-from MIN_TRIANGLES on, numpy below and where the device's compiler crashes."""
+and to every pack bit for bit.  The collapse on the device
+(cl_kernels/bvh_collapse.cl), its plan and its whole buffer, is numpy's bit
+for bit.  A scene takes both from MIN_TRIANGLES on, numpy below and where
+the device's compiler crashes or its program fails."""
 
 import numpy as np
 import pytest
 
 import test_bvh
 from clrender.accel import bvh, bvh_device, wide_bvh
-from clrender.runtime import opencl
+from clrender.io.cache_file import aligned_zeros
+from clrender.runtime import host_work, opencl
 from test_packet_widths import crash_at
 
 
@@ -92,7 +94,7 @@ def test_a_scene_builds_on_the_device_from_min_triangles(monkeypatch):
     bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES))
     assert calls == ["numpy", "device"]
     # One work-item builds the tree: numpy on a device other than a CPU.
-    monkeypatch.setattr(bvh_device, "on_cpu", lambda context: False)
+    monkeypatch.setattr(host_work, "on_cpu", lambda context: False)
     bvh_device.build_bvh(*boxes(bvh_device.MIN_TRIANGLES))
     assert calls[-1] == "numpy"
 
@@ -128,16 +130,16 @@ def test_a_compiler_crash_builds_and_collapses_in_numpy(monkeypatch, fresh_build
     assert "the BVH is collapsed in numpy instead" in lines[1], lines
 
 
-def binary_tree(tris):
+def tree_of(tris, builder=bvh.build_bvh):
     tris = tris.astype(np.float32)
-    return wide_bvh._binary_tree(bvh.build_bvh(tris.min(axis=1), tris.max(axis=1)))
+    return builder(tris.min(axis=1), tris.max(axis=1))
 
 
 @pytest.mark.parametrize("case", ["soup", "sizes", "zero area"])
 def test_the_collapse_plan_is_numpy_s_bit_for_bit(case):
-    """The device's dynamic programme makes wide_bvh._plan's choices, ties
-    included (every cost 0 where every box is a point)."""
-    from clrender.accel import wide_bvh
+    """The device's dynamic programme (over the tree's own nodes: its
+    triangle counts and areas computed there) makes wide_bvh._plan's
+    choices, ties included (every cost 0 where every box is a point)."""
     rng = np.random.default_rng(len(case))
     count = 20000
     if case == "zero area":
@@ -145,22 +147,108 @@ def test_the_collapse_plan_is_numpy_s_bit_for_bit(case):
     else:
         scale = rng.lognormal(-3.0, 1.5 if case == "sizes" else 0.1, (count, 1, 1))
         tris = rng.uniform(-1, 1, size=(count, 1, 3)) + scale * rng.normal(size=(count, 3, 3))
-    left, right, _, tri_count, area, levels, _, _ = binary_tree(tris)
+    tree = tree_of(tris)
+    left, _, _, tri_count, area, levels, _, _ = wide_bvh._binary_tree(tree)
     for numpy_choice, device_choice in zip(wide_bvh._plan(left, tri_count, area, levels),
-                                           bvh_device.plan_collapse(right, tri_count, area)):
+                                           bvh_device.plan_collapse(tree.nodes)):
         assert numpy_choice.dtype == device_choice.dtype
         np.testing.assert_array_equal(numpy_choice, device_choice)
 
 
-def test_a_big_tree_is_planned_on_the_device(monkeypatch):
-    rng = np.random.default_rng(4)
-    tris = (rng.uniform(-1, 1, size=(3000, 1, 3)) + rng.normal(scale=0.02, size=(3000, 3, 3))).astype(np.float32)
-    tree = bvh.build_bvh(tris.min(axis=1), tris.max(axis=1))
+def soup(count, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1, 1, size=(count, 1, 3)) + rng.normal(scale=0.08, size=(count, 3, 3))
+
+
+def coincident_centroids(count=300):
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(scale=0.5, size=(2, count, 3))
+    return np.stack([a, b, -(a + b)], axis=1)
+
+
+def closed_mesh(name):
+    mesh = test_bvh.closed_meshes()[name]
+    return mesh.vertices[mesh.faces]
+
+
+COLLAPSED = {
+    "torus": lambda: closed_mesh("torus"),
+    "icosphere": lambda: closed_mesh("icosphere"),
+    "1 triangle": lambda: soup(1),
+    "7 triangles": lambda: soup(7),
+    "500 triangles": lambda: soup(500),
+    "20000 triangles": lambda: soup(20000),
+    # Eight coincident triangles: the root is a leaf, the wide root's one pack.
+    "a single pack": lambda: np.repeat(soup(1), 8, axis=0),
+    "9 zero-area boxes": lambda: np.zeros((9, 3, 3)),
+    "1000 zero-area boxes": lambda: np.zeros((1000, 3, 3)),
+    "coincident centroids": coincident_centroids,
+}
+
+
+@pytest.mark.parametrize("case", COLLAPSED)
+def test_the_device_collapse_is_numpy_s_bit_for_bit(case):
+    """The whole buffer the device writes is wide_bvh._collapse's, word for
+    word: header, node bounds and children (unused lanes NaN and EMPTY),
+    the numbering, the packs' corners, shapes (-1 past a pack's triangles)
+    and info, over the corners' float4 rows as the scene holds them."""
+    tris = COLLAPSED[case]().astype(np.float32)
+    tree = tree_of(tris)
+    rows = aligned_zeros((len(tris), 3, 4), np.float32)     # read in place, as a scene's
+    rows[:, :, :3] = tris[tree.order]
+    corners = rows[:, :, :3]
+    shapes = np.random.default_rng(5).integers(0, 4, len(tris)).astype(np.int32)
+    in_numpy = wide_bvh._collapse(tree, corners, shapes)
+    on_device = bvh_device.collapse(tree, corners, shapes)
+    assert on_device.dtype == in_numpy.dtype and on_device.shape == in_numpy.shape
+    np.testing.assert_array_equal(on_device.view(np.uint32), in_numpy.view(np.uint32))
+
+
+def test_the_device_collapses_any_corners_and_its_own_tree():
+    """Corners in float64 or in (T, 3, 3) float32 anywhere (copied, where
+    a scene's float4 rows are read in place), and a tree the device built:
+    the buffer is still numpy's."""
+    tris = soup(5000, seed=2)
+    tree = tree_of(tris, bvh_device.build_on_device)
+    shapes = np.arange(len(tris), dtype=np.int32)
+    for corners in (tris[tree.order], tris[tree.order].astype(np.float32)):
+        np.testing.assert_array_equal(bvh_device.collapse(tree, corners, shapes).view(np.uint32),
+                                      wide_bvh._collapse(tree, corners, shapes).view(np.uint32))
+
+
+def test_a_wide_tree_too_deep_is_refused_on_the_device_too(monkeypatch):
+    tris = soup(20000)
+    tree = tree_of(tris)
+    args = (tree, tris[tree.order].astype(np.float32), np.zeros(len(tris), np.int32))
+    monkeypatch.setattr(wide_bvh, "STACK_SIZE", 15)
+    with pytest.raises(ValueError) as in_numpy:
+        wide_bvh._collapse(*args)
+    with pytest.raises(ValueError) as on_device:
+        bvh_device.collapse(*args)
+    assert str(on_device.value) == str(in_numpy.value)
+
+
+def test_a_big_tree_is_collapsed_on_the_device(monkeypatch):
+    tris = soup(3000, seed=4).astype(np.float32)
+    tree = tree_of(tris)
     args = (tree, tris[tree.order], np.zeros(len(tris), np.int32))
     in_numpy = wide_bvh.collapse(*args)
     calls = []
-    planned = bvh_device.plan_collapse
-    monkeypatch.setattr(bvh_device, "plan_collapse", lambda *a: calls.append(1) or planned(*a))
+    collapsed = bvh_device.collapse
+    monkeypatch.setattr(bvh_device, "collapse", lambda *a: calls.append(1) or collapsed(*a))
     monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", len(tris))
     np.testing.assert_array_equal(wide_bvh.collapse(*args).view(np.int32), in_numpy.view(np.int32))
     assert calls == [1]
+
+
+def test_a_collapse_the_device_cannot_walk_is_done_in_numpy(monkeypatch, capsys):
+    """A binary tree deeper than the program's stack (here of 3 entries)
+    fails on the device, not the collapse: numpy's buffer, one line."""
+    tris = soup(3000, seed=4).astype(np.float32)
+    tree = tree_of(tris)
+    args = (tree, tris[tree.order], np.zeros(len(tris), np.int32))
+    monkeypatch.setattr(bvh_device, "STACK", 3)
+    monkeypatch.setattr(bvh_device, "MIN_TRIANGLES", 0)
+    np.testing.assert_array_equal(wide_bvh.collapse(*args).view(np.int32), wide_bvh._collapse(*args).view(np.int32))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "the BVH is collapsed in numpy instead" in lines[0], lines

@@ -104,15 +104,6 @@ def _plan(left, tris, area, levels):
     return split, as_slot, as_pack
 
 
-def plan(left, right, tris, area, levels, context=None):
-    """_plan's choices, on the device of `context` where
-    bvh_device.on_device_or_numpy says (bvh_device.plan_collapse: the same
-    bit for bit)."""
-    from . import bvh_device
-    return bvh_device.on_device_or_numpy(int(tris[0]), lambda: bvh_device.plan_collapse(right, tris, area, context),
-                                         lambda: _plan(left, tris, area, levels), "collapsed", context)
-
-
 def _rank_in_groups(group):
     """Position of each element within its run of equal values (group sorted)."""
     index = np.arange(len(group))
@@ -203,16 +194,33 @@ def _numbering(levels):
 def collapse(bvh, tri_verts, tri_shape, context=None):
     """bvh: FlatBVH (binary, depth-first); tri_verts (T, 3, 3) float32 (a
     strided view, e.g. of float4 rows, will do) and tri_shape (T,) int32 in
-    the BVH's triangle order; `context`: the OpenCL context a big tree is
-    planned on (plan).  Returns the float4 buffer described above."""
+    the BVH's triangle order.  Returns the float4 buffer described above:
+    _collapse's, on the device of `context` where
+    runtime/host_work.py says, from bvh_device.MIN_TRIANGLES on
+    (bvh_device.collapse: the same bit for bit)."""
+    from . import bvh_device
+    from ..runtime import host_work
+    return host_work.on_device_or_numpy(len(tri_shape) >= bvh_device.MIN_TRIANGLES,
+                                        lambda: bvh_device.collapse(bvh, tri_verts, tri_shape, context),
+                                        lambda: _collapse(bvh, tri_verts, tri_shape), "the BVH is collapsed", context)
+
+
+def check_depth(levels):
+    """Refuses a wide tree of `levels` levels that the traversal's stack
+    might not hold."""
+    if (WIDTH - 1) * levels + 1 > STACK_SIZE:
+        raise ValueError(f"the 8-wide BVH is {levels} levels deep: more than the "
+                         f"traversal stack of {STACK_SIZE} entries holds")
+
+
+def _collapse(bvh, tri_verts, tri_shape):
+    """collapse in numpy: the reference the device's is held to."""
     left, right, first_tri, tri_count, area, levels, lo, hi = _binary_tree(bvh)
-    split, as_slot, as_pack = plan(left, right, tri_count, area, levels, context)
+    split, as_slot, as_pack = _plan(left, tri_count, area, levels)
     del area, levels
     wide_levels = _wide_levels(left, right, split, as_slot, as_pack)
     del left, right, split, as_slot, as_pack
-    if (WIDTH - 1) * len(wide_levels) + 1 > STACK_SIZE:
-        raise ValueError(f"the 8-wide BVH is {len(wide_levels)} levels deep: more than the "
-                         f"traversal stack of {STACK_SIZE} entries holds")
+    check_depth(len(wide_levels))
     numbers, child_numbers = _numbering(wide_levels)
     w_index = np.concatenate([numbers[d][owner] for d, (owner, _, _) in enumerate(wide_levels)])
     lane_index = np.concatenate([_rank_in_groups(owner) for owner, _, _ in wide_levels])

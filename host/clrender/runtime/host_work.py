@@ -56,6 +56,20 @@ def shared(context, array, flags=None):
     return cl.Buffer(context, access | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
 
 
+def aligned(array, dtype):
+    """`array` as `dtype`, contiguous and on a cache_file.ALIGN boundary:
+    itself where it is, else an aligned copy (PoCL would copy it itself, and
+    its copies stay in the process after their buffers are released).  The
+    caller holds it until the kernels reading it end: a buffer's host memory
+    is let go with the buffer, while a kernel may still read it."""
+    from ..io.cache_file import ALIGN, aligned_zeros
+    if array.dtype == dtype and array.flags.c_contiguous and array.ctypes.data % ALIGN == 0:
+        return array
+    copy = aligned_zeros(array.shape, dtype)
+    copy[...] = array
+    return copy
+
+
 def read_back(queue, buffer, array):
     """The device's writes to `buffer` (`shared` over `array`) in `array`:
     mapped, which on the CPU device is that memory (copied only where a

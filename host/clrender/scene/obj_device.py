@@ -51,10 +51,7 @@ def _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines, posit
     copies = []                         # the host memory of the buffers below, held until the kernels end
 
     def read_only(array, dtype):
-        """A buffer over an aligned copy: the copies PoCL makes itself stay
-        in the process after their buffers are released."""
-        copies.append(aligned_zeros(array.shape, dtype))
-        copies[-1][...] = array
+        copies.append(host_work.aligned(array, dtype))
         return host_work.shared(context, copies[-1], cl.mem_flags.READ_ONLY)
 
     def line_ranges(lines, tag_bytes):
