@@ -95,6 +95,14 @@ MUTANTS = [
            "*index = raw > 0 ? raw - 1 : raw + before;",
            "*index = raw > 0 ? raw - 1 : raw + before - 1;",
            ("tests/test_obj_device.py",)),
+    Mutant("coverage-mean-scale", "silhouette coverage variate: G x 1.01", "cl_kernels/emitter_coverage.cl",
+           "f3p_set_lane(&variate, l, G.xyz - convert_float3(g));",
+           "f3p_set_lane(&variate, l, 1.01f * G.xyz - convert_float3(g));",
+           ("tests/test_emitter_coverage.py",)),
+    Mutant("coverage-film-y", "silhouette coverage: film point half a pixel low", "cl_kernels/emitter_coverage.cl",
+           "double y = (double)LANE_I(px->y, l) + (double)LANE_F(px->jitter_y, l);",
+           "double y = (double)LANE_I(px->y, l) + (double)LANE_F(px->jitter_y, l) + 0.5;",
+           ("tests/test_emitter_coverage.py",)),
     Mutant("owen-scramble", "Sobol pairs without their Owen scramble", "cl_kernels/sampler.cl",
            "    *x = reverse_bits32(laine_karras_permutation(i, hash_combine(key, (uintP)(1u))));\n"
            "    *y = reverse_bits32(laine_karras_permutation(sobol_dimension1_reversed(i), "

@@ -29,16 +29,10 @@ Camera make_camera(float4 origin, float4 forward, float4 right, float4 up, int w
 }
 
 #ifdef PACKET_TRAVERSAL
-// The camera rays of pixels (x, y) of a packet: jittered inside the pixel,
-// or through its centre when the host leaves PIXEL_JITTER undefined.
-RayP camera_ray_packet(const Camera* c, intP x, intP y, Sampler* sampler)
+// The camera rays of pixels (x, y) of a packet through the film points
+// (x + jitter_x, y + jitter_y), in pixels.
+RayP camera_ray_packet(const Camera* c, intP x, intP y, floatP jitter_x, floatP jitter_y)
 {
-#ifdef PIXEL_JITTER
-    floatP jitter_x, jitter_y;
-    sampler_next_pair(sampler, &jitter_x, &jitter_y);
-#else
-    floatP jitter_x = (floatP)(0.5f), jitter_y = (floatP)(0.5f);
-#endif
     floatP sx = 2.0f * (CONVERT_FLOATP(x) + jitter_x) / (float)c->width - 1.0f;
     floatP sy = 1.0f - 2.0f * (CONVERT_FLOATP(y) + jitter_y) / (float)c->height;
     float3P dir = f3p_normalize(f3p_add(f3p_add(f3p_splat(c->forward), f3p_scale(f3p_splat(c->right), sx)),
@@ -58,6 +52,7 @@ typedef struct {
     HitP hit;
     SurfaceP sh;
     intP emitter;      // the emitter of the hit shape, -1 for none or a miss
+    floatP jitter_x, jitter_y;   // the camera ray's film point in its pixel, in [0, 1)
 } PixelPacket;
 
 // The offline kernels' work-item renders entry get_global_id(0) of the tile
@@ -84,7 +79,14 @@ PixelPacket pixel_packet_hits(const Scene* s, const Camera* cam, int2 tile, uint
     px.y = tile.y * PACKET_TILE_Y + LANE_IDS / PACKET_TILE_X;
     px.in_film = (px.x < cam->width) & (px.y < cam->height);
     *sampler = sampler_start_pixel_sample(seed, CONVERT_UINTP(px.y * cam->width + px.x), (uintP)(pass));
-    px.ray = camera_ray_packet(cam, px.x, px.y, sampler);
+    // Jittered inside the pixel, or through its centre when the host leaves
+    // PIXEL_JITTER undefined.
+#ifdef PIXEL_JITTER
+    sampler_next_pair(sampler, &px.jitter_x, &px.jitter_y);
+#else
+    px.jitter_x = px.jitter_y = (floatP)(0.5f);
+#endif
+    px.ray = camera_ray_packet(cam, px.x, px.y, px.jitter_x, px.jitter_y);
     packet_closest(s, &px.ray, px.in_film, &px.hit);
     px.sh = surface_at_packet(s, &px.ray, &px.hit);
     if (lanes_uniform(px.hit.tri)) {

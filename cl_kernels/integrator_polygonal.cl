@@ -17,6 +17,7 @@
 #include "bsdf.cl"
 #include "emitters/triangle_mesh.cl"
 #include "polygonal_lights.cl"
+#include_if EMITTER_COVERAGE "emitter_coverage.cl"
 
 #if defined(GLOSSY_LTC) && PACKET_WIDTH != 1
 #error "glossyAnalytic = ltc renders one pixel per work-item"
@@ -213,8 +214,9 @@ float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, f
 
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64.
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes,
-                               __global const uint2* tiles, int samples,
-                               float alpha, __global double4* sums)
+                               __global const uint2* tiles, int samples, float alpha,
+                               __global const float4* pixel_coverage, __global const double4* coverage_edges,
+                               int coverage_triangles, __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
@@ -232,7 +234,12 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint firs
             BsdfP b = bsdf_of_packet(&s, px.sh.shape);
             radiance = polygonal_estimate(&s, &px.sh, &b, wo, shaded, &sampler, samples, alpha);
         }
-        film_sums_add(&film, f3p_select(shaded, radiance, emitted), k);
+        radiance = f3p_select(shaded, radiance, emitted);
+#ifdef EMITTER_COVERAGE
+        radiance = f3p_add(radiance, coverage_variate(&px, pixel_coverage, coverage_edges, coverage_triangles,
+                                                      cam.width));
+#endif
+        film_sums_add(&film, radiance, k);
     }
     write_film_sums(&px, &film, sums);
 }

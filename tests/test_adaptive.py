@@ -19,10 +19,14 @@ SMALL = {"film.width": 96, "film.height": 64}
 STAR_AREA = (SCENES / "star" / "star.toml", {"renderer.method": "area", "renderer.visSamples": 1})
 # The stopping rule's bias, checked on a shadowed polygonal scene (the grid
 # twin), a glossy one with the control variates (the star) and the direct
-# integrator's MIS scene.
+# integrator's MIS scene.  The polygonal ones without the silhouettes'
+# coverage variate (its mean: test_emitter_coverage.py): with it a few
+# pixels' rare samples hold a block's noise, and a z of 8 seeds and the
+# reference's one-sample variances is far from normal there.
+WITHOUT_COVERAGE = {"renderer.emitterCoverage": False}
 BIAS_SCENES = {
-    "grid": (TWINS / "grid" / "grid_area.toml", {}),
-    "star": (SCENES / "star" / "star.toml", {}),
+    "grid": (TWINS / "grid" / "grid_area.toml", WITHOUT_COVERAGE),
+    "star": (SCENES / "star" / "star.toml", WITHOUT_COVERAGE),
     "mis": (SCENES / "mis" / "mis.toml", {}),
 }
 THRESHOLD = 0.05

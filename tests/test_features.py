@@ -179,7 +179,7 @@ def test_kernels_declare_the_parameters_of_the_host_spec(entry, kernel, own, pas
 
 
 def test_arguments_take_their_declared_types():
-    own = PolygonalIntegrator.params
+    own = ResidualIntegrator.params
     samples, alpha = own.values(samples=3, alpha=1)
     assert samples.dtype == np.int32 and alpha.dtype == np.float32 and alpha == 1.0
     with pytest.raises(ClrenderError, match="samples"):

@@ -284,7 +284,7 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
     tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
     args = scene.integrator.launch_args(
         scene.device_scene.args, camera_args(scene.desc.camera, width, height, scene.arrays.origin),
-        {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf)
+        {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf, context)
     done = 0
     while done < len(tiles):
         # The speed measured on earlier launches of this scene sizes the

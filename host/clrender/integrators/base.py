@@ -82,13 +82,15 @@ class Integrator:
     def check_passes(self, last_pass):
         check_sample_indices(last_pass, self.inner_samples(), self.desc.path)
 
-    def extra_args(self):
-        """The values of `params`, each in its OpenCL type."""
+    def extra_args(self, context):
+        """The values of `params`, each in its OpenCL type (buffers on `context`)."""
         return self.params.values()
 
-    def launch_args(self, scene_args, camera_args, run, out):
+    def launch_args(self, scene_args, camera_args, run, out, context):
         """The kernel's arguments in kernel_args.kernel_params order: the
         scene's and the camera's as DeviceScene.args and camera.camera_args
         give them, the run's (kernel_args.run_params) from the dict `run` by
-        name, its own (extra_args), then the output buffer `out`."""
-        return [*scene_args, *camera_args, *run_params(self.sums_passes).values(**run), *self.extra_args(), out]
+        name, its own (extra_args, buffers on `context`), then the output
+        buffer `out`."""
+        return [*scene_args, *camera_args, *run_params(self.sums_passes).values(**run), *self.extra_args(context),
+                out]

@@ -87,6 +87,6 @@ class DirectIntegrator(Integrator):
     def inner_samples(self):
         return max(self.renderer["emitterSamples"], self.renderer["bsdfSamples"], 1)
 
-    def extra_args(self):
+    def extra_args(self, context):
         return self.params.values(emitter_samples=self.renderer["emitterSamples"],
                                   bsdf_samples=self.renderer["bsdfSamples"])

@@ -5,6 +5,10 @@ its kernel file, the program's entry (cl_kernels/estimators/polygonal_*.cl),
 and the features it compiles in.  ResidualIntegrator: the real-time mode's
 ray-traced pass, the same light sample sums."""
 
+import functools
+
+import numpy as np
+
 from .. import phong_lobe
 from ..errors import ClrenderError
 from ..runtime.kernel_args import Param, ParamList
@@ -15,11 +19,14 @@ from .base import Integrator
 class PolygonalIntegrator(Integrator):
     kernel_name = "render_polygonal"
     estimator_key = "method"
-    params = ParamList(Param("samples", "int"), Param("alpha", "float"))
+    params = ParamList(Param("samples", "int"), Param("alpha", "float"),
+                       Param("pixel_coverage", "__global const float4*"),
+                       Param("coverage_edges", "__global const double4*"), Param("coverage_triangles", "int"))
     packets = True
 
     def __init__(self, desc):
         super().__init__(desc)
+        self._coverage_buffers = {}     # per context (its int_ptr): _coverage_args
         if not desc.emitters:
             raise ClrenderError("a polygonal scene needs at least one emitter (a material with Ke)",
                                 desc.path, "renderer.type")
@@ -63,8 +70,22 @@ class PolygonalIntegrator(Integrator):
         """The LTC proxy's lobe samples are scalar code: one pixel wide."""
         return 1 if self.ltc else None
 
+    @functools.cached_property
+    def coverage(self):
+        """The silhouettes' pixel coverage (emitter_coverage.py) where
+        renderer.emitterCoverage and jittered pixels ask for it and a
+        silhouette crosses a pixel, else None."""
+        if not (self.renderer["emitterCoverage"] and self.pixel_jitter):
+            return None
+        from ..emitter_coverage import coverage
+        # Ke as the emitter records hold it (float32), so that G is g's mean.
+        found = coverage(self.desc, np.array([e.radiance for e in self.desc.emitters], np.float32))
+        return found if found.crossed else None
+
     def defines(self):
         defines = super().defines()
+        if self.coverage is not None:
+            defines["EMITTER_COVERAGE"] = 1
         defines.update(dict.fromkeys(self.estimator.features, 1))
         if self.renderer["lightSampling"] == "solidAngle" and "lightSampling" in self.estimator.keys:
             defines["LIGHT_SOLID_ANGLE"] = 1
@@ -102,9 +123,27 @@ class PolygonalIntegrator(Integrator):
     def inner_samples(self):
         return max(self.samples(), 1)
 
-    def extra_args(self):
+    def extra_args(self, context):
         alpha = self.alpha
-        return self.params.values(samples=max(self.samples(), 1), alpha=1.0 if alpha == "auto" else alpha)
+        return self.params.values(samples=max(self.samples(), 1), alpha=1.0 if alpha == "auto" else alpha,
+                                  **self._coverage_args(context))
+
+    def _coverage_args(self, context):
+        """The coverage's buffers on `context`, made once per context (one
+        float4 and one double4 of zeros where there is no coverage: OpenCL
+        has no empty buffer)."""
+        import pyopencl as cl
+        made = self._coverage_buffers
+        if context.int_ptr not in made:
+            found = self.coverage
+            pixels = found.pixels if found is not None else np.zeros((1, 4), np.float32)
+            edges = found.triangles.reshape(-1, 4) if found is not None else np.zeros((1, 4))
+            flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            made[context.int_ptr] = {
+                "pixel_coverage": cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(pixels)),
+                "coverage_edges": cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(edges)),
+                "coverage_triangles": 0 if found is None else len(found.triangles)}
+        return made[context.int_ptr]
 
 
 class ResidualIntegrator(PolygonalIntegrator):
@@ -117,6 +156,7 @@ class ResidualIntegrator(PolygonalIntegrator):
     kernel_name = "render_residual"
     estimator = registry.lookup("realtime", "residual")
     sums_passes = False
+    params = ParamList(Param("samples", "int"), Param("alpha", "float"))
 
     def __init__(self, desc, samples=1, alpha=1.0, glossy=False, glossy_analytic="arvo"):
         super().__init__(desc)
@@ -143,3 +183,6 @@ class ResidualIntegrator(PolygonalIntegrator):
 
     def samples(self):
         return self._samples
+
+    def extra_args(self, context):
+        return self.params.values(samples=max(self.samples(), 1), alpha=self.alpha)

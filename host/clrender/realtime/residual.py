@@ -140,7 +140,7 @@ class ResidualRenderer:
         out_buf = self._out[key]
         args = self.integrator.launch_args(scene.device_scene.args,
                                            camera_args(camera, width, height, scene.arrays.origin),
-                                           {"seed": self.seed, "pass": pass_index}, out_buf)
+                                           {"seed": self.seed, "pass": pass_index}, out_buf, context)
         from ..runtime.opencl import packet_tile
         tile_x, tile_y = packet_tile(self.packet_width)
         start, stop = rows or (0, height)

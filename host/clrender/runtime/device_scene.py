@@ -149,25 +149,39 @@ def emitter_outlines(desc, relative):
     out = []
     for e in desc.emitters:
         sl = slice(e.first_tri, e.first_tri + e.tri_count)
-        v0, e0, e1, normal = relative.emitter_v0[sl], et.e0[sl], et.e1[sl], et.normal[sl]
-        corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1).reshape(-1, 3)
-        lo, hi = corners.min(axis=0), corners.max(axis=0)
-        center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-        # The plane: the area-weighted mean normal (the triangles' normals
-        # are unit, their areas in emitter_tris), through the first vertex.
-        weighted = (normal * et.area[sl, None]).sum(axis=0)
-        length = float(np.linalg.norm(weighted))
-        n0 = weighted / length if length > 0.0 else normal[0]
-        offsets = (corners - v0[0]) @ n0
-        planar = bool(np.all(normal @ n0 > 0.0)
-                      and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
+        corners, center, radius, n0, planar = _emitter_plane(relative.emitter_v0[sl], et.e0[sl], et.e1[sl],
+                                                             et.normal[sl], et.area[sl])
         starts = vectors = np.zeros((0, 3))
         if planar:
-            vectors = np.stack([e0, e1, -(e0 + e1)], axis=1).reshape(-1, 3)
+            vectors = np.stack([et.e0[sl], et.e1[sl], -(et.e0[sl] + et.e1[sl])], axis=1).reshape(-1, 3)
             keep = boundary_edges(corners, vectors)
             starts, vectors = corners[keep], vectors[keep]
         out.append(EmitterOutline(center, radius, n0, planar, starts, vectors))
     return out
+
+
+def emitter_is_planar(desc, index):
+    """Whether emitter `index` is planar, by emitter_outlines' test."""
+    e, et = desc.emitters[index], desc.emitter_tris
+    sl = slice(e.first_tri, e.first_tri + e.tri_count)
+    return _emitter_plane(et.v0[sl], et.e0[sl], et.e1[sl], et.normal[sl], et.area[sl])[4]
+
+
+def _emitter_plane(v0, e0, e1, normal, area):
+    """An emitter's corners (3T, 3), bounding-box centre and radius, plane
+    normal, and whether it is planar, from its triangles' first vertices,
+    edges, unit normals and areas."""
+    corners = np.stack([v0, v0 + e0, v0 + e0 + e1], axis=1).reshape(-1, 3)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    # The plane: the area-weighted mean normal, through the first vertex.
+    weighted = (normal * area[:, None]).sum(axis=0)
+    length = float(np.linalg.norm(weighted))
+    n0 = weighted / length if length > 0.0 else normal[0]
+    offsets = (corners - v0[0]) @ n0
+    planar = bool(np.all(normal @ n0 > 0.0)
+                  and np.all(np.abs(offsets) <= PLANAR_TOLERANCE * max(2.0 * radius, 1e-30)))
+    return corners, center, radius, n0, planar
 
 
 def boundary_blocks(outlines, base):

@@ -86,6 +86,8 @@ def _static():
         Feature("PACKET_TRAVERSAL", "packet kernels: camera rays, hits and the film of a pixel tile, the "
                 "form factors and Phong-lobe moments of a tile"),
         Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)"),
+        Feature("EMITTER_COVERAGE", "polygonal lights: the pixel coverage of planar emitters' silhouettes as "
+                "a control variate of the camera samples (renderer.emitterCoverage)", requires=("PIXEL_JITTER",)),
         Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", group="sampler"),
         Feature("SAMPLER_INDEPENDENT", "Philox-4x32-10 counter-based random numbers (rng.cl)", group="sampler"),
         Feature("NEED_OCCLUSION", "shadow-ray (any-hit) traversal"),

@@ -52,6 +52,8 @@ SCHEMA = {
         "visSamples": ("int", 1, None),
         "lightSampling": ("str", "area", LIGHT_SAMPLING),
         "pixelJitter": ("bool", True, None),
+        # clrender's own: planar emitters' silhouettes' pixel coverage in closed form (emitter_coverage.py).
+        "emitterCoverage": ("bool", True, None),
         "sampler": ("str", "sobol", SAMPLERS),
         "glossyAnalytic": ("str", "auto", GLOSSY_ANALYTIC),
         # clrender's own: blocks of pixels stop at a noise threshold (adaptive.py).

@@ -1,0 +1,162 @@
+"""The pixel coverage of planar emitters' silhouettes in closed form, as a
+control variate of the camera samples (renderer.emitterCoverage; type
+"polygonal", jittered pixels).
+
+A camera sample of a pixel that an emitter's silhouette crosses sees the
+emitter (Ke) or what lies behind it: at few passes that is most of such a
+pixel's error, for Mitsuba as for clrender (docs/results.md, the logo).
+The kernel adds G - g to each camera sample of such a pixel
+(cl_kernels/emitter_coverage.cl): g is the radiance of the emitters whose
+projection holds the sample's film point (occlusion ignored), and G its
+mean over the pixel, Ke times the pixel's area inside the projected
+triangles, computed here exactly, in float64, by clipping the pixel to each
+triangle.  E[g] = G, so the image's expectation is the same; where the
+sample sees the emitter, f - g + G is G, with no variance.  Pixels that no
+silhouette crosses are left alone (g is G there, or 0).
+
+Only planar emitters whose vertices all lie in front of the camera take part
+(a triangle across the camera's plane projects to no triangle), and only
+their triangles that project to more than a line.  A planar emitter's
+triangles do not overlap, so a film point lies in one of them at most.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import camera_vectors
+
+# Relative to the nearest vertex's distance: how far in front of the camera
+# every vertex of a taking-part emitter must lie.
+NEAR = 1e-6
+# A pixel is crossed where an emitter covers more than this fraction of it
+# and less than all but this fraction (elsewhere the variate would change
+# nothing but the rounding).
+EDGE_FRACTION = 1e-9
+# Vertices of a pixel clipped to a triangle: 4, and one more per edge.
+_MOST_VERTICES = 8
+
+
+@dataclass
+class Coverage:
+    """What the kernel reads: per pixel (G.rgb, 1 where a silhouette crosses
+    it, else 0), and per taking-part triangle four double4 rows (its three
+    edges' (a, b, c), a x + b y + c >= 0 inside, in pixels; its emitter's Ke)."""
+    pixels: np.ndarray          # (H * W, 4) float32
+    triangles: np.ndarray       # (K, 4, 4) float64
+
+    @property
+    def crossed(self):
+        return int(np.count_nonzero(self.pixels[:, 3]))
+
+
+def coverage(desc, radiance32):
+    """The Coverage of the scene's camera and film; radiance32 (E, 3): each
+    emitter's Ke as the kernels read it (float32), so that G is g's mean."""
+    width, height = desc.film["width"], desc.film["height"]
+    film, emitter = screen_triangles(desc, width, height)
+    edges = edge_functions(film)
+    ke = np.asarray(radiance32, dtype=np.float64)[emitter]
+    triangles = np.zeros((len(film), 4, 4))
+    triangles[:, :3, :3] = edges
+    triangles[:, 3, :3] = ke
+    covered = [np.zeros(width * height) for _ in range(len(radiance32))]
+    for k, (pixel, area) in enumerate(triangle_pixel_areas(film, edges, width, height)):
+        covered[emitter[k]][pixel] += area
+    pixels = np.zeros((width * height, 4))
+    for e, fraction in enumerate(covered):
+        pixels[:, :3] += fraction[:, None] * np.asarray(radiance32[e], dtype=np.float64)
+        pixels[:, 3] = np.maximum(pixels[:, 3], (fraction > EDGE_FRACTION) & (fraction < 1.0 - EDGE_FRACTION))
+    return Coverage(pixels.astype(np.float32), triangles)
+
+
+def screen_triangles(desc, width, height):
+    """The taking-part emitter triangles as (K, 3, 2) film points, in pixels
+    (x right, y down, as camera.cl's rays), and each one's emitter."""
+    from .runtime.device_scene import emitter_is_planar
+    eye = np.asarray(desc.camera["eye"], dtype=np.float64)
+    _, forward, right, up = camera_vectors(desc.camera, width, height, eye)
+    et = desc.emitter_tris
+    corners = np.stack([et.v0, et.v0 + et.e0, et.v0 + et.e0 + et.e1], axis=1) - eye
+    depth = corners @ forward
+    film, emitter = [], []
+    for e, em in enumerate(desc.emitters):
+        sl = slice(em.first_tri, em.first_tri + em.tri_count)
+        near = NEAR * float(np.sqrt((corners[sl] ** 2).sum(axis=-1)).min())
+        if not emitter_is_planar(desc, e) or depth[sl].min() <= near:
+            continue
+        sx = (corners[sl] @ right) / (right @ right) / depth[sl]
+        sy = (corners[sl] @ up) / (up @ up) / depth[sl]
+        points = np.stack([(sx + 1.0) * (0.5 * width), (1.0 - sy) * (0.5 * height)], axis=-1)
+        d1, d2 = points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]
+        keep = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] != 0.0
+        film.append(points[keep])
+        emitter += [e] * int(keep.sum())
+    return (np.concatenate(film) if film else np.zeros((0, 3, 2))), np.array(emitter, dtype=np.int64)
+
+
+def edge_functions(film):
+    """(K, 3, 3) (a, b, c) of each triangle's edges: a x + b y + c >= 0 on
+    the inside, whatever the triangle's winding."""
+    a, b = film, np.roll(film, -1, axis=1)
+    d1, d2 = film[:, 1] - film[:, 0], film[:, 2] - film[:, 0]
+    side = np.sign(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])[:, None]
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    return np.stack([-side * dy, side * dx, side * (dy * a[..., 0] - dx * a[..., 1])], axis=-1)
+
+
+def triangle_pixel_areas(film, edges, width, height):
+    """Per triangle: the film pixels (y * W + x) it overlaps and the area of
+    each inside it (a pixel is 1 x 1): 1 for a pixel wholly inside, the
+    clipped polygon's area for one its edges cross."""
+    for tri, edge in zip(film, edges):
+        x0, y0 = np.maximum(np.floor(tri.min(axis=0)).astype(int), 0)
+        x1 = min(int(np.floor(tri[:, 0].max())), width - 1)
+        y1 = min(int(np.floor(tri[:, 1].max())), height - 1)
+        if x1 < x0 or y1 < y0:
+            yield np.zeros(0, np.int64), np.zeros(0)
+            continue
+        ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+        xs, ys = xs.ravel().astype(np.float64), ys.ravel().astype(np.float64)
+        square = np.stack([np.stack([xs, ys], -1), np.stack([xs + 1, ys], -1),
+                           np.stack([xs + 1, ys + 1], -1), np.stack([xs, ys + 1], -1)], axis=1)
+        side = square @ edge[:, :2].T + edge[:, 2]                 # (pixels, 4 corners, 3 edges)
+        inside = (side >= 0.0).all(axis=(1, 2))
+        outside = (side < 0.0).all(axis=1).any(axis=1)
+        crossed = ~inside & ~outside
+        area = inside.astype(np.float64)
+        area[crossed] = clipped_area(square[crossed], edge)
+        pixel = (ys * width + xs).astype(np.int64)
+        touched = area > 0.0
+        yield pixel[touched], area[touched]
+
+
+def clipped_area(squares, edge):
+    """Areas of the convex quadrilaterals `squares` (M, 4, 2) clipped to the
+    half-planes `edge` (3, 3) (Sutherland and Hodgman, all at once)."""
+    m = len(squares)
+    polygon = np.zeros((m, _MOST_VERTICES, 2))
+    polygon[:, :4] = squares
+    count = np.full(m, 4)
+    slots = np.arange(_MOST_VERTICES)
+    for a, b, c in edge:
+        valid = slots < count[:, None]
+        following = np.where(slots + 1 < count[:, None], slots + 1, 0)
+        after = np.take_along_axis(polygon, following[..., None].repeat(2, axis=-1), axis=1)
+        d0 = polygon @ np.array([a, b]) + c
+        d1 = after @ np.array([a, b]) + c
+        keep = valid & (d0 >= 0.0)
+        cross = valid & ((d0 >= 0.0) != (d1 >= 0.0))
+        t = np.divide(d0, d0 - d1, out=np.zeros_like(d0), where=cross)
+        meet = polygon + t[..., None] * (after - polygon)
+        # Each edge gives its start where inside, then its crossing where it crosses.
+        points = np.stack([polygon, meet], axis=2).reshape(m, 2 * _MOST_VERTICES, 2)
+        emitted = np.stack([keep, cross], axis=2).reshape(m, 2 * _MOST_VERTICES)
+        order = np.argsort(~emitted, axis=1, kind="stable")[:, :_MOST_VERTICES]
+        polygon = np.take_along_axis(points, order[..., None].repeat(2, axis=-1), axis=1)
+        count = np.minimum(emitted.sum(axis=1), _MOST_VERTICES)
+    valid = slots < count[:, None]
+    following = np.where(slots + 1 < count[:, None], slots + 1, 0)
+    after = np.take_along_axis(polygon, following[..., None].repeat(2, axis=-1), axis=1)
+    cross = polygon[..., 0] * after[..., 1] - polygon[..., 1] * after[..., 0]
+    return np.abs(0.5 * np.where(valid, cross, 0.0).sum(axis=1))

@@ -1,0 +1,100 @@
+"""The silhouettes' pixel coverage (emitter_coverage.py) against brute-force
+quadrature of the pixel, and the control variate it gives the camera
+samples (cl_kernels/emitter_coverage.cl) against renders without it: the
+same mean within the computed noise, much less variance where a
+silhouette crosses a pixel."""
+
+import numpy as np
+import pytest
+
+import clrender
+from clrender import emitter_coverage
+from conftest import SCENES
+
+LOGO = SCENES / "logo" / "logo.toml"
+# A quarter of the logo's film: the same silhouettes, fewer pixels.
+SMALL_AREA = {"film.width": 150, "film.height": 100, "renderer.method": "area", "renderer.emitterSamples": 1,
+              "renderer.traceShadows": False}
+
+
+def quadrature(film, width, height, n):
+    """Each pixel's area inside the triangles `film` (K, 3, 2), by n x n
+    points at the centres of a grid over it: within 6 / n of the area (each
+    edge crosses at most 2 n of its cells)."""
+    edges = emitter_coverage.edge_functions(film)
+    u = (np.arange(n) + 0.5) / n
+    jx, jy = (a.ravel() for a in np.meshgrid(u, u))
+    out = np.zeros(width * height)
+    for y in range(height):
+        for x in range(width):
+            px, py = x + jx, y + jy
+            inside = np.zeros(len(px), bool)
+            for e in edges:
+                inside |= np.all(e[:, 0, None] * px + e[:, 1, None] * py + e[:, 2, None] >= 0.0, axis=0)
+            out[y * width + x] = inside.mean()
+    return out
+
+
+def clipped(film, width, height):
+    total = np.zeros(width * height)
+    for pixel, area in emitter_coverage.triangle_pixel_areas(film, emitter_coverage.edge_functions(film),
+                                                             width, height):
+        total[pixel] += area
+    return total
+
+
+def test_the_pixel_area_inside_random_triangles():
+    rng = np.random.default_rng(3)
+    width, height, n = 6, 5, 256
+    for _ in range(6):
+        film = rng.uniform([-1, -1], [width + 1, height + 1], size=(1, 3, 2))
+        np.testing.assert_allclose(clipped(film, width, height), quadrature(film, width, height, n), atol=6 / n)
+
+
+def test_exact_cases():
+    # Half a pixel by its diagonal, a pixel wholly inside, a tiny triangle inside one pixel, either winding.
+    half = np.array([[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
+    np.testing.assert_array_equal(clipped(half, 3, 3), np.eye(1, 9, 4).ravel() * 0.5)
+    np.testing.assert_array_equal(clipped(half[:, ::-1], 3, 3), np.eye(1, 9, 4).ravel() * 0.5)
+    big = np.array([[[-10.0, -10.0], [30.0, -10.0], [-10.0, 30.0]]])
+    assert clipped(big, 3, 3)[0] == 1.0
+    tiny = np.array([[[1.25, 1.25], [1.75, 1.25], [1.25, 1.75]]])
+    assert clipped(tiny, 3, 3)[4] == pytest.approx(0.125, abs=1e-15)
+    assert clipped(tiny, 3, 3).sum() == pytest.approx(0.125, abs=1e-15)
+
+
+def renders(overrides, seeds, passes):
+    scene = clrender.load_scene(LOGO, {**SMALL_AREA, **overrides})
+    images = np.array([clrender.render(scene, seed=s, passes=passes) for s in seeds], dtype=np.float64)
+    return scene, images.reshape(len(seeds), -1, 3)
+
+
+def test_the_variate_keeps_the_mean_and_cuts_the_band_s_variance():
+    """The pixels a silhouette crosses: their mean over the band (each seed's
+    render one sample of it) agrees with and without the variate within 4
+    standard errors, and their per-pixel variance falls at least 20-fold
+    (about 1000-fold on the logo)."""
+    with_it, on = renders({}, range(8), 4)
+    _, off = renders({"renderer.emitterCoverage": False}, range(100, 132), 4)
+    crossed = np.flatnonzero(with_it.integrator.coverage.pixels[:, 3])
+    assert len(crossed) > 100
+    band_on, band_off = on[:, crossed].mean(axis=(1, 2)), off[:, crossed].mean(axis=(1, 2))
+    se = np.sqrt(band_on.var(ddof=1) / len(band_on) + band_off.var(ddof=1) / len(band_off))
+    assert abs(band_on.mean() - band_off.mean()) < 4 * se, (band_on.mean(), band_off.mean(), se)
+    assert on[:, crossed].var(axis=0, ddof=1).mean() * 20 < off[:, crossed].var(axis=0, ddof=1).mean()
+    # Elsewhere the variate adds nothing: pixels no silhouette crosses render alike, seed for seed.
+    _, same_seeds_off = renders({"renderer.emitterCoverage": False}, range(8), 4)
+    others = np.setdiff1d(np.arange(on.shape[1]), crossed)
+    np.testing.assert_array_equal(on[:, others], same_seeds_off[:, others])
+
+
+@pytest.mark.parametrize("overrides", [{"renderer.emitterCoverage": False}, {"renderer.pixelJitter": False}])
+def test_left_out_where_not_asked_for(overrides):
+    scene = clrender.load_scene(LOGO, {**SMALL_AREA, **overrides})
+    assert scene.integrator.coverage is None
+    assert "EMITTER_COVERAGE" not in scene.integrator.defines()
+
+
+def test_left_out_where_no_silhouette_is_seen():
+    scene = clrender.load_scene(LOGO, {**SMALL_AREA, "camera.at": [9.2, 10.0, 12.0]})     # facing away
+    assert scene.integrator.coverage is None
