@@ -72,16 +72,18 @@ def renders(overrides, seeds, passes):
 def test_the_variate_keeps_the_mean_and_cuts_the_band_s_variance():
     """The pixels a silhouette crosses: their mean over the band (each seed's
     render one sample of it) agrees with and without the variate within 4
-    standard errors, and their per-pixel variance falls at least 20-fold
-    (about 1000-fold on the logo)."""
+    standard errors (about 0.3 % of it: G 1 % off fails), and their
+    per-pixel variance falls at least 20-fold (about 1000-fold on the logo)."""
     with_it, on = renders({}, range(8), 4)
-    _, off = renders({"renderer.emitterCoverage": False}, range(100, 132), 4)
+    _, off = renders({"renderer.emitterCoverage": False}, range(100, 164), 16)
     crossed = np.flatnonzero(with_it.integrator.coverage.pixels[:, 3])
     assert len(crossed) > 100
     band_on, band_off = on[:, crossed].mean(axis=(1, 2)), off[:, crossed].mean(axis=(1, 2))
     se = np.sqrt(band_on.var(ddof=1) / len(band_on) + band_off.var(ddof=1) / len(band_off))
     assert abs(band_on.mean() - band_off.mean()) < 4 * se, (band_on.mean(), band_off.mean(), se)
-    assert on[:, crossed].var(axis=0, ddof=1).mean() * 20 < off[:, crossed].var(axis=0, ddof=1).mean()
+    per_sample_on = on[:, crossed].var(axis=0, ddof=1).mean() * 4          # the variance of one camera sample
+    per_sample_off = off[:, crossed].var(axis=0, ddof=1).mean() * 16
+    assert per_sample_on * 20 < per_sample_off
     # Elsewhere the variate adds nothing: pixels no silhouette crosses render alike, seed for seed.
     _, same_seeds_off = renders({"renderer.emitterCoverage": False}, range(8), 4)
     others = np.setdiff1d(np.arange(on.shape[1]), crossed)
