@@ -36,11 +36,9 @@ def quadrature(film, width, height, n):
 
 
 def clipped(film, width, height):
-    total = np.zeros(width * height)
-    for pixel, area in emitter_coverage.triangle_pixel_areas(film, emitter_coverage.edge_functions(film),
-                                                             width, height):
-        total[pixel] += area
-    return total
+    """Each pixel's area inside the triangles, by clipping."""
+    y, x = np.divmod(np.arange(width * height), width)
+    return sum(emitter_coverage.pixel_areas(edge, x, y) for edge in emitter_coverage.edge_functions(film))
 
 
 def test_the_pixel_area_inside_random_triangles():
@@ -49,6 +47,18 @@ def test_the_pixel_area_inside_random_triangles():
     for _ in range(6):
         film = rng.uniform([-1, -1], [width + 1, height + 1], size=(1, 3, 2))
         np.testing.assert_allclose(clipped(film, width, height), quadrature(film, width, height, n), atol=6 / n)
+
+
+def test_the_edges_pixels_hold_every_partly_covered_one():
+    rng = np.random.default_rng(4)
+    width, height = 9, 7
+    for _ in range(20):
+        film = rng.uniform([-2, -2], [width + 2, height + 2], size=(1, 3, 2))
+        if rng.random() < 0.3:
+            film = np.round(film)                       # edges along pixel sides and through corners
+        area = clipped(film, width, height)
+        partly = np.flatnonzero((area > 1e-12) & (area < 1 - 1e-12))
+        assert np.isin(partly, emitter_coverage.edge_pixels(film, width, height)).all()
 
 
 def test_exact_cases():

@@ -56,17 +56,20 @@ def coverage(desc, radiance32):
     width, height = desc.film["width"], desc.film["height"]
     film, emitter = screen_triangles(desc, width, height)
     edges = edge_functions(film)
-    ke = np.asarray(radiance32, dtype=np.float64)[emitter]
     triangles = np.zeros((len(film), 4, 4))
     triangles[:, :3, :3] = edges
-    triangles[:, 3, :3] = ke
-    covered = [np.zeros(width * height) for _ in range(len(radiance32))]
-    for k, (pixel, area) in enumerate(triangle_pixel_areas(film, edges, width, height)):
-        covered[emitter[k]][pixel] += area
+    triangles[:, 3, :3] = np.asarray(radiance32, dtype=np.float64)[emitter]
+    # Only the pixels an edge passes through can be partly covered.
+    candidates = edge_pixels(film, width, height)
+    y, x = np.divmod(candidates, width)
+    covered = np.zeros((len(radiance32), len(candidates)))
+    lo, hi = np.floor(film.min(axis=1)), np.floor(film.max(axis=1))
+    for k in range(len(film)):
+        near = np.flatnonzero((x >= lo[k, 0]) & (x <= hi[k, 0]) & (y >= lo[k, 1]) & (y <= hi[k, 1]))
+        covered[emitter[k], near] += pixel_areas(edges[k], x[near], y[near])
     pixels = np.zeros((width * height, 4))
-    for e, fraction in enumerate(covered):
-        pixels[:, :3] += fraction[:, None] * np.asarray(radiance32[e], dtype=np.float64)
-        pixels[:, 3] = np.maximum(pixels[:, 3], (fraction > EDGE_FRACTION) & (fraction < 1.0 - EDGE_FRACTION))
+    pixels[candidates, :3] = covered.T @ np.asarray(radiance32, dtype=np.float64)
+    pixels[candidates, 3] = ((covered > EDGE_FRACTION) & (covered < 1.0 - EDGE_FRACTION)).any(axis=0)
     return Coverage(pixels.astype(np.float32), triangles)
 
 
@@ -105,30 +108,48 @@ def edge_functions(film):
     return np.stack([-side * dy, side * dx, side * (dy * a[..., 0] - dx * a[..., 1])], axis=-1)
 
 
-def triangle_pixel_areas(film, edges, width, height):
-    """Per triangle: the film pixels (y * W + x) it overlaps and the area of
-    each inside it (a pixel is 1 x 1): 1 for a pixel wholly inside, the
-    clipped polygon's area for one its edges cross."""
-    for tri, edge in zip(film, edges):
-        x0, y0 = np.maximum(np.floor(tri.min(axis=0)).astype(int), 0)
-        x1 = min(int(np.floor(tri[:, 0].max())), width - 1)
-        y1 = min(int(np.floor(tri[:, 1].max())), height - 1)
-        if x1 < x0 or y1 < y0:
-            yield np.zeros(0, np.int64), np.zeros(0)
-            continue
-        ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
-        xs, ys = xs.ravel().astype(np.float64), ys.ravel().astype(np.float64)
-        square = np.stack([np.stack([xs, ys], -1), np.stack([xs + 1, ys], -1),
-                           np.stack([xs + 1, ys + 1], -1), np.stack([xs, ys + 1], -1)], axis=1)
-        side = square @ edge[:, :2].T + edge[:, 2]                 # (pixels, 4 corners, 3 edges)
-        inside = (side >= 0.0).all(axis=(1, 2))
-        outside = (side < 0.0).all(axis=1).any(axis=1)
-        crossed = ~inside & ~outside
-        area = inside.astype(np.float64)
-        area[crossed] = clipped_area(square[crossed], edge)
-        pixel = (ys * width + xs).astype(np.int64)
-        touched = area > 0.0
-        yield pixel[touched], area[touched]
+def edge_pixels(film, width, height):
+    """The film pixels (y * W + x, unique) that the triangles' edges pass
+    through: per edge, the pixel columns it spans and in each the rows
+    between its heights at the column's sides (one row more each way, for
+    the rounding: a pixel too many only costs its clipping)."""
+    start, end = film.reshape(-1, 2), np.roll(film, -1, axis=1).reshape(-1, 2)
+    left, right = np.minimum(start[:, 0], end[:, 0]), np.maximum(start[:, 0], end[:, 0])
+    first = np.clip(np.floor(left), 0, width - 1).astype(np.int64)
+    last = np.clip(np.floor(right), 0, width - 1).astype(np.int64)
+    spans = np.maximum(last - first + 1, 0)
+    edge = np.repeat(np.arange(len(start)), spans)
+    column = first[edge] + np.arange(spans.sum()) - np.repeat(np.cumsum(spans) - spans, spans)
+    delta = end - start
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = [np.clip((np.clip(column + side, left[edge], right[edge]) - start[edge, 0]) / delta[edge, 0], 0.0, 1.0)
+             for side in (0, 1)]
+    heights = [np.where(delta[edge, 0] != 0.0, start[edge, 1] + ti * delta[edge, 1], start[edge, 1] + side * delta[edge, 1])
+               for side, ti in enumerate(t)]
+    top = np.clip(np.floor(np.minimum(*heights)) - 1, 0, height - 1).astype(np.int64)
+    bottom = np.clip(np.floor(np.maximum(*heights)) + 1, 0, height - 1).astype(np.int64)
+    inside = (right[edge] >= 0) & (left[edge] < width) & (np.maximum(*heights) >= -1) & (np.minimum(*heights) < height + 1)
+    column, top, bottom = column[inside], top[inside], bottom[inside]
+    rows = bottom - top + 1
+    pixel_column = np.repeat(column, rows)
+    pixel_row = np.repeat(top, rows) + np.arange(rows.sum()) - np.repeat(np.cumsum(rows) - rows, rows)
+    return np.unique(pixel_row * width + pixel_column)
+
+
+def pixel_areas(edge, xs, ys):
+    """The area inside the triangle of edges `edge` (3, 3) of each pixel
+    (xs, ys) (a pixel is 1 x 1): 1 for a pixel wholly inside, 0 for one
+    wholly outside an edge, else the clipped polygon's."""
+    xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+    square = np.stack([np.stack([xs, ys], -1), np.stack([xs + 1, ys], -1),
+                       np.stack([xs + 1, ys + 1], -1), np.stack([xs, ys + 1], -1)], axis=1)
+    side = square @ edge[:, :2].T + edge[:, 2]                 # (pixels, 4 corners, 3 edges)
+    inside = (side >= 0.0).all(axis=(1, 2))
+    outside = (side < 0.0).all(axis=1).any(axis=1)
+    crossed = ~inside & ~outside
+    area = inside.astype(np.float64)
+    area[crossed] = clipped_area(square[crossed], edge)
+    return area
 
 
 def clipped_area(squares, edge):

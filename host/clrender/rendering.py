@@ -99,6 +99,8 @@ class Scene:
         scene = Scene(desc, device=self.device, packet_width=self._packet_width)
         if desc.camera == self.desc.camera:
             scene._arrays, scene._device_scene = self.arrays, self.device_scene
+            if desc.film == self.desc.film:
+                scene.integrator.adopt(self.integrator)
         return scene
 
     @property

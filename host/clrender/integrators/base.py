@@ -82,6 +82,10 @@ class Integrator:
     def check_passes(self, last_pass):
         check_sample_indices(last_pass, self.inner_samples(), self.desc.path)
 
+    def adopt(self, other):
+        """Take over what `other`, the integrator of the same geometry,
+        camera and film under other renderer keys, made of them."""
+
     def extra_args(self, context):
         """The values of `params`, each in its OpenCL type (buffers on `context`)."""
         return self.params.values()

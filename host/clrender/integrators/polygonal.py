@@ -75,12 +75,22 @@ class PolygonalIntegrator(Integrator):
         """The silhouettes' pixel coverage (emitter_coverage.py) where
         renderer.emitterCoverage and jittered pixels ask for it and a
         silhouette crosses a pixel, else None."""
-        if not (self.renderer["emitterCoverage"] and self.pixel_jitter):
+        if not self._wants_coverage():
             return None
         from ..emitter_coverage import coverage
         # Ke as the emitter records hold it (float32), so that G is g's mean.
         found = coverage(self.desc, np.array([e.radiance for e in self.desc.emitters], np.float32))
         return found if found.crossed else None
+
+    def _wants_coverage(self):
+        return self.renderer["emitterCoverage"] and self.pixel_jitter
+
+    def adopt(self, other):
+        """The coverage and its buffers (another estimator of the scene: the
+        pilot of method = "auto" makes one of each)."""
+        if isinstance(other, PolygonalIntegrator) and self._wants_coverage() and other._wants_coverage():
+            self.__dict__["coverage"] = other.coverage
+            self._coverage_buffers = other._coverage_buffers
 
     def defines(self):
         defines = super().defines()
