@@ -94,3 +94,16 @@ def test_a_list_may_name_an_included_file():
     for definition in ("float triangle_form_factor(", "float polygon_edge_sum(",
                        "float triangle_phong_moment(", "__constant float3 RADON_NODES["):
         assert source.count(definition) == 1, definition
+
+
+def test_an_assembled_program_follows_its_files(tmp_path, monkeypatch):
+    """opencl.assemble keeps what it assembled, and assembles again once a
+    file of the program changed (an edit, a generated header's text)."""
+    write(tmp_path, TREE)
+    monkeypatch.setattr(opencl, "source_dir", lambda name: tmp_path)
+    monkeypatch.setattr(opencl, "_assembled", {})
+    first = opencl.assemble("main.cl", {})
+    assert "// c 2" in first and opencl.assemble("main.cl", {}) == first
+    (tmp_path / "shared" / "c.h").write_text("// c 1\n// c two, edited\n")
+    assert "// c two, edited" in opencl.assemble("main.cl", {})
+    assert opencl.assemble("main.cl", {"HAS_PHONG": 1}) != opencl.assemble("main.cl", {})
