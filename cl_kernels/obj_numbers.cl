@@ -34,6 +34,25 @@ inline long skip_blanks(__global const uchar* text, long at, long end)
     return at;
 }
 
+// The integer at text[*at] ([+-] 1 to most_digits digits) in *value, *at
+// moved past its digits; false for no digit or more than most_digits.
+bool read_integer(__global const uchar* text, long* at, long end, int most_digits, int* value)
+{
+    long i = *at;
+    bool negative = i < end && text[i] == '-';
+    i += i < end && (text[i] == '-' || text[i] == '+');
+    int magnitude = 0, digits = 0;
+    for (; i < end && is_digit(text[i]); ++i) {
+        if (++digits > most_digits) {
+            return false;
+        }
+        magnitude = 10 * magnitude + (text[i] - '0');
+    }
+    *value = negative ? -magnitude : magnitude;
+    *at = i;
+    return digits > 0;
+}
+
 // The decimal token at text[*at] ([+-] digits [. digits] [eE [+-] digits],
 // a digit at least before the exponent) in *value, *at moved past it; false
 // where the token is of another form or not exactly convertible here.
@@ -72,22 +91,11 @@ bool read_decimal(__global const uchar* text, long* at, long end, double* value)
     }
     if (i < end && (text[i] == 'e' || text[i] == 'E')) {
         ++i;
-        bool negative_exponent = false;
-        if (i < end && (text[i] == '-' || text[i] == '+')) {
-            negative_exponent = text[i] == '-';
-            ++i;
-        }
-        int power = 0, power_digits = 0;
-        for (; i < end && is_digit(text[i]); ++i) {
-            if (++power_digits > EXPONENT_DIGITS) {
-                return false;
-            }
-            power = 10 * power + (text[i] - '0');
-        }
-        if (power_digits == 0) {
+        int power;
+        if (!read_integer(text, &i, end, EXPONENT_DIGITS, &power)) {
             return false;
         }
-        exponent += negative_exponent ? -power : power;
+        exponent += power;
     }
     if ((i < end && !is_blank(text[i])) || mantissa > EXACT_MANTISSA) {
         return false;
@@ -112,22 +120,11 @@ bool read_decimal(__global const uchar* text, long* at, long end, double* value)
 bool read_index(__global const uchar* text, long* at, long end, int* index)
 {
     long i = *at;
-    bool negative = false;
-    if (i < end && (text[i] == '-' || text[i] == '+')) {
-        negative = text[i] == '-';
-        ++i;
-    }
-    int value = 0, digits = 0;
-    for (; i < end && is_digit(text[i]); ++i) {
-        if (++digits > INDEX_DIGITS) {
-            return false;
-        }
-        value = 10 * value + (text[i] - '0');
-    }
-    if (digits == 0 || value == 0) {
+    int value;
+    if (!read_integer(text, &i, end, INDEX_DIGITS, &value) || value == 0) {
         return false;
     }
-    *index = negative ? -value : value;
+    *index = value;
     *at = i;
     return true;
 }
