@@ -196,3 +196,26 @@ def test_bad_budgets_are_one_line_errors():
             clrender.render(scene, **kwargs)
     with pytest.raises(ClrenderError, match="renderer.spp"):
         clrender.render(clrender.load_scene(STAR_AREA[0], {"renderer.adaptive": True, "renderer.spp": 1}))
+
+
+def test_the_first_round_goes_where_the_pilot_says():
+    """A render to a target with method = "auto" starts at TARGET_REACH of
+    the passes its pilot's relMSE (falling as 1 / passes) says the target
+    needs, not at one pass a half; then stops at the target as any render."""
+    from clrender import auto_estimator
+    assert adaptive.first_round(None) == 1 and adaptive.first_round(0.5) == 1
+    assert adaptive.first_round(15.0) == int(adaptive.TARGET_REACH * 15.0 / 2)
+    path, _ = STAR_AREA
+    scene = clrender.load_scene(path, dict(SMALL, **{"renderer.method": "auto", "renderer.traceShadows": True,
+                                                     "renderer.adaptive": True}))
+    target = 2e-4
+    image, _, record = api.render_recorded(scene, seed=5, target_error=target)
+    best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes())
+    predicted = best.passes_for(target)
+    assert trials and predicted > 8
+    assert record.rounds[0][0] == 2 * adaptive.first_round(predicted)
+    assert record.stopped == "target error" and record.relmse_estimate <= target
+    # Without the pilot (a named method), the first round is one pass a half.
+    named = clrender.load_scene(path, dict(SMALL, **{"renderer.method": best.overrides["renderer.method"],
+                                                     "renderer.traceShadows": True, "renderer.adaptive": True}))
+    assert api.render_recorded(named, seed=5, target_error=target)[2].rounds[0][0] == 2

@@ -218,7 +218,7 @@ def check_budget(target_error, seconds):
 
 
 def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, threshold=None, min_passes=2,
-                  target_error=None, seconds=None, first_pass=0, bar=None):
+                  target_error=None, seconds=None, first_pass=0, bar=None, predicted_passes=None):
     """The float64 (H * W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`.  `render_sums([(seed, first, count), ...], active,
@@ -226,7 +226,8 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     layout, Blocks) of passes first + held[b] .. + count - 1 of each block
     b where `active` is true (rendering.block_sums here, or on a cluster);
     `max_passes` bounds every pixel's passes, both halves together
-    (rounded down to even)."""
+    (rounded down to even); `predicted_passes`, the passes a pilot's estimate
+    says target_error needs, sizes the first round (first_round)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
@@ -249,7 +250,8 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
         # half on (a low target may need only a few); the blocks' decisions
         # still wait for minPasses.
         reach = record.rounds[-1][2] / target_error if target_error is not None and record.rounds else None
-        c = _run_length(halves[active], 1 if budgeted else min_half, max_half, reach)
+        first = first_round(predicted_passes) if budgeted else min_half
+        c = _run_length(halves[active], first, max_half, reach)
         tiles = int(blocks.tile_counts[active].sum()) * 2 * c
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
@@ -300,6 +302,17 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     record.relmse_estimate = float(blocks.film_layout(terms).mean())
     # Counts of samples: exact in float64, whatever the order of the additions.
     return blocks.film_layout(mean), blocks.film_layout(sums[0, 3] + sums[1, 3]), record
+
+
+def first_round(predicted_passes):
+    """Passes per half of a render to a target's first round: one, or
+    TARGET_REACH of the passes a pilot's estimate (method = "auto") says the
+    target needs.  The halves' own estimate of one pass each reads far above
+    the error (34x on the grid twin at 2 passes), so without the pilot's the
+    rounds climb 1 + 1 passes at a time to TARGET_TRUSTED_PASSES."""
+    if predicted_passes is None:
+        return 1
+    return max(1, int(TARGET_REACH * predicted_passes / 2))
 
 
 def _run_length(held, first, max_half, reach=None):

@@ -56,6 +56,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     from . import adaptive
     adaptive.check_budget(target_error, seconds)
     trials = []
+    predicted = None        # the passes the pilot's estimate says a target error needs
     if scene.desc.renderer["type"] == "polygonal" and scene.desc.renderer["method"] == "auto":
         from . import auto_estimator
         seed = check_seed(seed)
@@ -63,6 +64,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
                                                           if passes is None else passes)
         scene = scene.with_overrides(best.overrides)
         passes = best_passes if target_error is None and seconds is None else passes
+        predicted = best.passes_for(target_error) if target_error is not None and trials else None
     renderer = scene.desc.renderer
     if not renderer["adaptive"] and target_error is None and seconds is None:
         image, counts = render_counting_nonfinite(scene, seed, progress, passes, cluster, first_pass)
@@ -93,7 +95,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
         mean, counts, record = adaptive.render_rounds(
             blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=threshold,
             min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
-            first_pass=first_pass, bar=bar)
+            first_pass=first_pass, bar=bar, predicted_passes=predicted)
     return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record.described(scene, trials)
 
 

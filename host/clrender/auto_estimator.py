@@ -102,6 +102,13 @@ class Trial:
     def efficiency(self):
         return math.inf if self.relmse <= 0 else 1.0 / (self.relmse * self.seconds)
 
+    def passes_for(self, target_error):
+        """The passes at which this estimator's relMSE, falling as 1 / passes
+        from the pilot's, would be target_error (None: the pilot measured none)."""
+        if self.relmse <= 0 or not math.isfinite(self.relmse):
+            return None
+        return self.relmse * PILOT_PASSES / target_error
+
     @property
     def name(self):
         method = self.overrides["renderer.method"]
