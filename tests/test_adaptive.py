@@ -201,10 +201,12 @@ def test_bad_budgets_are_one_line_errors():
 def test_the_first_round_goes_where_the_pilot_says():
     """A render to a target with method = "auto" starts at TARGET_REACH of
     the passes its pilot's relMSE (falling as 1 / passes) says the target
-    needs, not at one pass a half; then stops at the target as any render."""
+    needs, up to TARGET_TRUSTED_PASSES a half, not at one pass a half; then
+    stops at the target as any render."""
     from clrender import auto_estimator
     assert adaptive.first_round(None) == 1 and adaptive.first_round(0.5) == 1
-    assert adaptive.first_round(15.0) == int(adaptive.TARGET_REACH * 15.0 / 2)
+    assert adaptive.first_round(6.0) == int(adaptive.TARGET_REACH * 6.0 / 2)
+    assert adaptive.first_round(1000.0) == adaptive.TARGET_TRUSTED_PASSES
     path, _ = STAR_AREA
     scene = clrender.load_scene(path, dict(SMALL, **{"renderer.method": "auto", "renderer.traceShadows": True,
                                                      "renderer.adaptive": True}))

@@ -307,12 +307,15 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
 def first_round(predicted_passes):
     """Passes per half of a render to a target's first round: one, or
     TARGET_REACH of the passes a pilot's estimate (method = "auto") says the
-    target needs.  The halves' own estimate of one pass each reads far above
-    the error (34x on the grid twin at 2 passes), so without the pilot's the
-    rounds climb 1 + 1 passes at a time to TARGET_TRUSTED_PASSES."""
+    target needs, up to TARGET_TRUSTED_PASSES.  The halves' own estimate of
+    one pass each reads far above the error (34x on the grid twin at 2
+    passes), so without the pilot's the rounds climb 1 + 1 passes at a time
+    to TARGET_TRUSTED_PASSES; a longer first round gives every block the
+    passes that adaptive sampling would have spared the converged ones (the
+    star at Mitsuba's 256-spp error: 2.4-3.3 s against 0.75-0.93 s)."""
     if predicted_passes is None:
         return 1
-    return max(1, int(TARGET_REACH * predicted_passes / 2))
+    return max(1, min(TARGET_TRUSTED_PASSES, int(TARGET_REACH * predicted_passes / 2)))
 
 
 def _run_length(held, first, max_half, reach=None):
