@@ -88,7 +88,8 @@ def main():
           f"(read as text in {read:.2f} s, not counted below)")
     print(f"per-line parse: {lines:7.2f} s  {count / lines / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
     print(f"bulk parse:     {bulk:7.2f} s  {count / bulk / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
-    print(f"bulk on device: {on_device:7.2f} s  {count / on_device / 1e6:6.2f} M triangles/s  (median of {args.repeat})")
+    print(f"bulk on device: {on_device:7.2f} s  {count / on_device / 1e6:6.2f} M triangles/s  "
+          f"(median of {args.repeat})")
     print(f"ratios: bulk {lines / bulk:.1f}x, on device {lines / on_device:.1f}x faster than per line; "
           f"identical results: {same}")
 

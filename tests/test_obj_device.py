@@ -47,7 +47,8 @@ def decimal_tokens(rng):
     significant digits, powers of ten within 10^-22..10^22."""
     tokens = ["%.6f" % x for x in rng.normal(scale=100, size=300)]
     tokens += ["%.9g" % x for x in rng.uniform(-1, 1, 300) * 10.0 ** rng.integers(-8, 9, 300)]
-    tokens += ["%.3e" % x for x in rng.choice([-1, 1], 300) * rng.uniform(1, 10, 300) * 10.0 ** rng.integers(-18, 19, 300)]
+    signed = rng.choice([-1, 1], 300) * rng.uniform(1, 10, 300)
+    tokens += ["%.3e" % x for x in signed * 10.0 ** rng.integers(-18, 19, 300)]
     tokens += ["%d" % x for x in rng.integers(-10 ** 12, 10 ** 12, 100)]
     tokens += ["-0", "-0.000000", "0", "+.5", "-.25", "5.", "1E3", "1e+2", "2e-0", "9007199254740992",
                "0.000000000000000000001", "1e22", "1e-22", "00012.5000", "+0.0", "123456789012345e7",

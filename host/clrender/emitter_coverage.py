@@ -117,23 +117,26 @@ def edge_pixels(film, width, height):
     left, right = np.minimum(start[:, 0], end[:, 0]), np.maximum(start[:, 0], end[:, 0])
     first = np.clip(np.floor(left), 0, width - 1).astype(np.int64)
     last = np.clip(np.floor(right), 0, width - 1).astype(np.int64)
-    spans = np.maximum(last - first + 1, 0)
-    edge = np.repeat(np.arange(len(start)), spans)
-    column = first[edge] + np.arange(spans.sum()) - np.repeat(np.cumsum(spans) - spans, spans)
-    delta = end - start
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = [np.clip((np.clip(column + side, left[edge], right[edge]) - start[edge, 0]) / delta[edge, 0], 0.0, 1.0)
-             for side in (0, 1)]
-    heights = [np.where(delta[edge, 0] != 0.0, start[edge, 1] + ti * delta[edge, 1], start[edge, 1] + side * delta[edge, 1])
-               for side, ti in enumerate(t)]
-    top = np.clip(np.floor(np.minimum(*heights)) - 1, 0, height - 1).astype(np.int64)
-    bottom = np.clip(np.floor(np.maximum(*heights)) + 1, 0, height - 1).astype(np.int64)
-    inside = (right[edge] >= 0) & (left[edge] < width) & (np.maximum(*heights) >= -1) & (np.minimum(*heights) < height + 1)
-    column, top, bottom = column[inside], top[inside], bottom[inside]
-    rows = bottom - top + 1
-    pixel_column = np.repeat(column, rows)
-    pixel_row = np.repeat(top, rows) + np.arange(rows.sum()) - np.repeat(np.cumsum(rows) - rows, rows)
-    return np.unique(pixel_row * width + pixel_column)
+    column, edge = _counted_from(first, np.maximum(last - first + 1, 0))
+    delta = end[edge] - start[edge]
+    vertical = delta[:, 0] == 0.0
+    slope = np.divide(delta[:, 1], delta[:, 0], out=np.zeros(len(edge)), where=~vertical)
+    heights = [np.where(vertical, start[edge, 1] + side * delta[:, 1],
+                        start[edge, 1] + (np.clip(column + side, left[edge], right[edge]) - start[edge, 0]) * slope)
+               for side in (0, 1)]
+    low, high = np.minimum(*heights), np.maximum(*heights)
+    seen = (right[edge] >= 0) & (left[edge] < width) & (high >= -1) & (low < height + 1)
+    top = np.clip(np.floor(low[seen]) - 1, 0, height - 1).astype(np.int64)
+    bottom = np.clip(np.floor(high[seen]) + 1, 0, height - 1).astype(np.int64)
+    row, owner = _counted_from(top, bottom - top + 1)
+    return np.unique(row * width + column[seen][owner])
+
+
+def _counted_from(first, counts):
+    """first[k], first[k] + 1, ... (counts[k] of them) for every k in turn,
+    and the k of each."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    return first[owner] + np.arange(counts.sum()) - (np.cumsum(counts) - counts)[owner], owner
 
 
 def pixel_areas(edge, xs, ys):

@@ -26,8 +26,10 @@ def on_device_or_numpy(large_enough, on_device, in_numpy, what, context):
 def on_cpu(context):
     """Whether `context` (a context or a device spec) is a CPU device's."""
     import pyopencl as cl
-    device = context_and_queue(context)[0].devices[0]
-    return bool(device.type & cl.device_type.CPU)
+    from . import opencl
+    if context is None or isinstance(context, str):
+        context = opencl.get_context(context)[0]
+    return bool(context.devices[0].type & cl.device_type.CPU)
 
 
 def device_failures():

@@ -26,8 +26,9 @@ def read_numbers(data, starts, ends, vertex_lines, normal_lines, face_lines, pos
     (N, 3) `vn` numbers, each `f` line's corner count and the (C, 2) int32
     0-based (position, normal) index of each corner, normal -1 where it has
     none, where `*_before` `v` and `vn` lines come before each `f` line, on
-    `device` (a spec: opencl.get_context's).  Rejected for a line of a form the kernels do not read or an index out
-    of range, and where host_work.on_device_or_numpy says numpy reads."""
+    `device` (a spec: opencl.get_context's).  Rejected for a line of a form
+    the kernels do not read or an index out of range, and where
+    host_work.on_device_or_numpy says numpy reads."""
     return host_work.on_device_or_numpy(
         len(data) >= MIN_BYTES,
         lambda: _on_device(data, starts, ends, vertex_lines, normal_lines, face_lines,
