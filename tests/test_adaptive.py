@@ -152,31 +152,30 @@ def test_adaptive_images_are_unbiased_by_block_means(name, budget):
 
 
 def test_a_converged_block_is_not_rendered_again(monkeypatch):
-    """Every launch of a render by the noise threshold: the blocks it
-    renders only shrink, a block once stopped is never launched again, and
-    each block's passes continue the ones it holds."""
+    """Every launch of a render by the noise threshold: the tiles it
+    renders only shrink, a tile once left out is never launched again, and
+    each tile's passes continue the ones it holds."""
     launched = []
-    real = api.block_sums
+    real = api.render_tiles
 
-    def recording(scene, blocks, seed, first, count, active, held):
-        launched.append((seed, count, active.copy(), held.copy()))
-        return real(scene, blocks, seed, first, count, active, held)
-    monkeypatch.setattr(api, "block_sums", recording)
+    def recording(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
+        launched.append((seed, count, np.array(tiles), np.array(offsets)))
+        return real(scene, seed, first, count, tiles, offsets, bar, on_device)
+    monkeypatch.setattr(api, "render_tiles", recording)
     path, overrides = BIAS_SCENES["star"]
     scene = clrender.load_scene(path, dict(SMALL, **overrides, **{"renderer.adaptive": True,
                                                                  "renderer.spp": 64, "renderer.minPasses": 4}))
     _, _, record = api.render_recorded(scene, seed=6)
     seeds = adaptive.half_seeds(6)
     assert [seed for seed, *_ in launched] == list(seeds) * (len(launched) // 2)
-    held = np.zeros(len(launched[0][2]), dtype=np.int64)
-    for (_, count, active, held_then), (_, _, after, _) in zip(launched[::2], launched[2::2] + [(0, 0, None, 0)]):
-        np.testing.assert_array_equal(held_then[active], held[active])
-        held[active] += count
+    held = np.zeros(len(scene.film_tiles()), dtype=np.int64)
+    for (_, count, tiles, offsets), (_, _, after, _) in zip(launched[::2], launched[2::2] + [(0, 0, None, 0)]):
+        np.testing.assert_array_equal(offsets, held[tiles])
+        held[tiles] += count
         if after is not None:
-            assert not (after & ~active).any()
-    assert launched[0][2].all() and not launched[-1][2].all()
-    blocks = adaptive.Blocks(scene)
-    assert record.tile_launches == sum(count * int(blocks.tile_counts[active].sum()) for _, count, active, _ in launched)
+            assert np.isin(after, tiles).all()
+    assert len(launched[0][2]) == len(held) and len(launched[-1][2]) < len(held)
+    assert record.tile_launches == sum(count * len(tiles) for _, count, tiles, _ in launched)
     assert record.passes == 2 * held.max()
 
 

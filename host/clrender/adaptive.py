@@ -29,13 +29,8 @@ import time
 import numpy as np
 
 from .errors import ClrenderError
-from .report.metrics import estimated_relmse_terms
 
 BLOCK = 8
-# A round adds its sums and estimates its errors this many blocks at a time:
-# the temporaries of a batch stay in the CPU's caches, where those of the
-# whole film would be fresh memory, page-faulted in, every round.
-BATCH_BLOCKS = 256
 # Each round adds about this fraction of the passes done so far (at least one
 # pass per half, at most CHUNK_PASSES): the stop lands at most this far past
 # the pass where the target was met, with a round's overhead amortized.
@@ -56,14 +51,13 @@ GAIN_QUANTILE = 0.25
 class RenderRecord:
     """What a render did: passes (the most any pixel got), the estimated
     relMSE of the image from the two halves (None for a render of fixed
-    passes) and each pixel's estimated variance, the rounds' (passes so far,
-    blocks sampled, estimate), and why it stopped."""
+    passes), the rounds' (passes so far, blocks sampled, estimate), and why
+    it stopped."""
     passes: int = 0
     relmse_estimate: float = None
     rounds: list = field(default_factory=list)
     stopped: str = "passes"
     tile_launches: int = 0      # packet tiles times passes rendered
-    variance: np.ndarray = None  # (H * W, 3): the estimated variance of each pixel's mean
     estimator: str = ""          # the integrator's summary (method = "auto": the one it chose)
     trials: list = field(default_factory=list)   # method = "auto": auto_estimator.Trial, best first
 
@@ -82,16 +76,12 @@ class RenderRecord:
 class Blocks:
     """The film's BLOCK x BLOCK pixel blocks and the packet tiles in each.
 
-    A render in rounds keeps its sums in block layout, (blocks, BLOCK *
-    BLOCK), a plane of them per channel: the blocks in row order, each
-    one's pixels in the order the kernels write its packet tiles' lanes
-    (the tiles in row order within the block, each one's lanes in row
-    order), 0 at the positions past the film.  The kernels' sums of the
-    listed tiles come in that layout (runs_of lists them block by block);
-    a block's pixels are one contiguous run, so a round adds and estimates
-    whole blocks; the film layout, taken once at the end, is a transpose
-    of it (film_layout).  A cluster worker's sums, of its own packet
-    width, are put in this one's (own_layout)."""
+    The blocks are in row order; a block's packet tiles are its slots, in
+    row order within it.  A launch of a round renders the listed tiles of
+    the blocks still sampled (runs_of, block by block), and its sums are
+    added into the halves' at each tile's block and slot (half_sums.py),
+    whatever the packet width that rendered them (a cluster worker's may
+    be another)."""
 
     def __init__(self, scene):
         width, height = scene.width, scene.height
@@ -111,8 +101,6 @@ class Blocks:
         inside = (tx < scene.tiles_across) & (ty < -(-height // tile_y))
         self.slot_tiles = np.where(inside, ty * scene.tiles_across + tx, -1)
         self.tile_counts = inside.sum(axis=1)
-        # The block-layout position of each of a block's pixels, in row order.
-        self.lanes_in_rows = _regroup(np.arange(BLOCK * BLOCK)[None], self.tile, to_rows=True)[0]
         self.path = scene.path
 
     def neighbourhood_max(self, values):
@@ -143,67 +131,6 @@ class Blocks:
         by_slot[listed] = lane_sums.reshape(-1, tile_x * tile_y, columns)
         return by_slot.reshape(len(slots), BLOCK * BLOCK, columns)
 
-    def own_layout(self, tile, sums):
-        """Block-layout sums (blocks, BLOCK * BLOCK, columns) of the lanes of
-        packet tile `tile` in this one's: a cluster worker's packet width
-        may be another."""
-        if tile == self.tile:
-            return sums
-        return _regroup(_regroup(sums, tile, to_rows=True), self.tile, to_rows=False)
-
-    def film_layout(self, planes):
-        """Block-layout values of every block, (..., blocks, BLOCK * BLOCK)
-        (planes: the channels), as a contiguous (H * W, ...) array in film
-        order (y * W + x), the channels last."""
-        channels = planes.shape[:-2]
-        c = len(channels)
-        tile_x, tile_y = self.tile
-        grid = planes.reshape(channels + (self.down, self.across, BLOCK // tile_y, BLOCK // tile_x, tile_y, tile_x))
-        # Film rows: block row, tile row within the block, lane row; columns alike.
-        grid = grid.transpose((c, c + 2, c + 4, c + 1, c + 3, c + 5) + tuple(range(c)))
-        film = grid.reshape((self.down * BLOCK, self.across * BLOCK) + channels)[:self.height, :self.width]
-        return np.ascontiguousarray(film).reshape((-1,) + channels)
-
-    def block_means(self, values):
-        """Each block's mean of block-layout values (blocks, BLOCK * BLOCK),
-        0 past the film.  The pixels are added one after another in film
-        order (a sum would add them pairwise, and round otherwise): the
-        decisions, and so the image of a seed, do not depend on the layout."""
-        total = np.zeros(self.count)
-        for lane in self.lanes_in_rows:
-            total += values[:, lane]
-        return total / self.pixels
-
-
-def _regroup(values, tile, to_rows):
-    """Values of blocks, (blocks, BLOCK * BLOCK, ...), from the lane order of
-    packet tile `tile` (Blocks) to row order within each block, or back."""
-    tile_x, tile_y = tile
-    if to_rows:
-        grouped = (BLOCK // tile_y, BLOCK // tile_x, tile_y, tile_x)
-    else:
-        grouped = (BLOCK // tile_y, tile_y, BLOCK // tile_x, tile_x)
-    return values.reshape((len(values),) + grouped + values.shape[2:]).swapaxes(2, 3).reshape(values.shape)
-
-
-def pixel_variance(sum_a, sum_b, halves):
-    """Per pixel and channel of block-layout sums (3, blocks, BLOCK *
-    BLOCK): the mean of both halves and the estimated variance of that
-    mean; `halves`: each block's passes per half, (blocks,) int."""
-    n = np.maximum(halves, 1).astype(np.float64)[:, None]
-    mean_a, mean_b = sum_a / n, sum_b / n
-    return 0.5 * (mean_a + mean_b), (mean_a - mean_b) ** 2 / 4.0
-
-
-def pixel_relmse(sum_a, sum_b, halves):
-    """Per pixel of block-layout sums (3, blocks, BLOCK * BLOCK), the
-    channel mean of the estimated relMSE of the mean of both halves."""
-    mean, variance = pixel_variance(sum_a, sum_b, halves)
-    red, green, blue = estimated_relmse_terms(variance, mean, variance)
-    # (r + g) + b, the order in which a mean over the channels adds them.
-    return (red + green + blue) / 3
-
-
 def half_seeds(seed):
     """The seeds of halves A and B: the render's own, and one derived from it."""
     import hashlib
@@ -217,25 +144,24 @@ def check_budget(target_error, seconds):
         raise ClrenderError(f"expected seconds > 0, got {seconds!r}", key="--time")
 
 
-def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, threshold=None, min_passes=2,
+def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, threshold=None, min_passes=2,
                   target_error=None, seconds=None, first_pass=0, bar=None, predicted_passes=None):
-    """The float64 (H * W, 3) mean, the non-finite sample counts per pixel
+    """The float32 (H, W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
-    film of `blocks`.  `render_sums([(seed, first, count), ...], active,
-    held)` gives, per run, (a packet tile, the float64 sums in its block
-    layout, Blocks) of passes first + held[b] .. + count - 1 of each block
-    b where `active` is true (rendering.block_sums here, or on a cluster);
-    `max_passes` bounds every pixel's passes, both halves together
-    (rounded down to even); `predicted_passes`, the passes a pilot's estimate
-    says target_error needs, sizes the first round (first_round)."""
+    film of `blocks`, its halves' sums kept in `sums` (half_sums.make).
+    `render_sums([(seed, first, count), ...], active, held, sums)` adds
+    into half i of `sums` the sums of run i, passes first + held[b] .. +
+    count - 1 of each block b where `active` is true (api.render_recorded:
+    here, or on a cluster); `max_passes` bounds every pixel's passes, both
+    halves together (rounded down to even); `predicted_passes`, the passes
+    a pilot's estimate says target_error needs, sizes the first round
+    (first_round)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
-    # Halves A and B in block layout, converted to the film's only at the
-    # end: per half the planes of R, G, B and of the non-finite samples, so
-    # that each operation runs over long rows of one channel.
-    sums = np.zeros((2, 4, blocks.count, BLOCK * BLOCK))
-    pixel_rel = np.zeros((blocks.count, BLOCK * BLOCK))  # channel mean of each pixel's relMSE
+    # Each block's sum over its pixels of their estimated relMSE, kept for
+    # the blocks a round sampled: the image's estimate is their sum over the film's pixels.
+    rel_totals = np.zeros(blocks.count)
     halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
     max_half = max_passes // 2
     min_half = min(max(1, -(-min_passes // 2)), max_half)
@@ -258,19 +184,12 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
             if elapsed + elapsed / record.tile_launches * tiles > seconds:
                 record.stopped = "time"
                 break
-        chunks = [(half_seed, first_pass, c) for half_seed in half_seeds(seed)]
-        runs = [blocks.own_layout(tile, run) for tile, run in render_sums(chunks, active, halves)]
+        render_sums([(half_seed, first_pass, c) for half_seed in half_seeds(seed)], active, halves, sums)
         halves[active] += c
         record.tile_launches += tiles
         rows = np.flatnonzero(active)
-        for at in range(0, len(rows), BATCH_BLOCKS):
-            batch = rows[at:at + BATCH_BLOCKS]
-            if batch[-1] - batch[0] == len(batch) - 1:
-                batch = slice(batch[0], batch[-1] + 1)     # consecutive blocks: in place, no copies
-            for half, run in zip(sums, runs):
-                half[:, batch] += np.moveaxis(run[at:at + BATCH_BLOCKS], -1, 0)
-            pixel_rel[batch] = pixel_relmse(sums[0][:3, batch], sums[1][:3, batch], halves[batch])
-        estimate = float(blocks.film_layout(pixel_rel).mean())
+        rel_totals[rows] = sums.block_totals(rows, halves)
+        estimate = float(rel_totals.sum()) / (blocks.width * blocks.height)
         record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
         if bar is not None:
             bar.update(2 * int(halves.max()) - bar.n)
@@ -280,7 +199,7 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
             break
         open_blocks = halves < max_half
         if adaptive and halves.min() >= min_half:
-            block_rel = blocks.neighbourhood_max(blocks.block_means(pixel_rel))
+            block_rel = blocks.neighbourhood_max(rel_totals / blocks.pixels)
             # Two rounds in a row under the threshold: a block whose halves
             # both missed a rare bright sample looks converged by chance.
             below = block_rel <= threshold * threshold
@@ -293,15 +212,10 @@ def render_rounds(blocks, seed, max_passes, render_sums, adaptive=False, thresho
     if record.stopped == "passes" and (halves < max_half).any():
         record.stopped = "noise threshold"
     record.passes = int(2 * halves.max())
-    mean, variance, terms = (np.empty((3, blocks.count, BLOCK * BLOCK)) for _ in range(3))
-    for at in range(0, blocks.count, BATCH_BLOCKS):
-        batch = slice(at, at + BATCH_BLOCKS)
-        mean[:, batch], variance[:, batch] = pixel_variance(sums[0][:3, batch], sums[1][:3, batch], halves[batch])
-        terms[:, batch] = estimated_relmse_terms(variance[:, batch], mean[:, batch], variance[:, batch])
-    record.variance = blocks.film_layout(variance)
-    record.relmse_estimate = float(blocks.film_layout(terms).mean())
-    # Counts of samples: exact in float64, whatever the order of the additions.
-    return blocks.film_layout(mean), blocks.film_layout(sums[0, 3] + sums[1, 3]), record
+    # The last round's estimate is the image's: no block has changed since.
+    record.relmse_estimate = record.rounds[-1][2]
+    image, counts = sums.film(halves)
+    return image, counts, record
 
 
 def first_round(predicted_passes):

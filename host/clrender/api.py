@@ -12,7 +12,7 @@ import numpy as np
 from .integrators.base import MAX_SAMPLE_INDEX
 from .progress import progress_bar
 from .rendering import (CHUNK_PASSES, SLICE_SECONDS, Scene, block_sums, check_seed, pass_chunks,
-                        render_pass_sum)
+                        render_pass_sum, render_tiles)
 from .scene.loader import load_description
 
 __all__ = ["CHUNK_PASSES", "SLICE_SECONDS", "Scene", "block_sums", "check_seed", "load_scene", "pass_chunks", "render",
@@ -53,7 +53,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
                     seconds=None):
     """render() without its warning: (image, the number of non-finite
     samples per pixel as a float64 (H * W,) array, adaptive.RenderRecord)."""
-    from . import adaptive
+    from . import adaptive, half_sums
     adaptive.check_budget(target_error, seconds)
     trials = []
     predicted = None        # the passes the pilot's estimate says a target error needs
@@ -84,19 +84,25 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     threshold = renderer["noiseThreshold"] if target_error is None else \
         min(renderer["noiseThreshold"], math.sqrt(target_error))
 
-    def render_sums(chunks, active, held):
+    def render_sums(chunks, active, held, sums):
         if cluster is not None:
             from .cluster import render_on_cluster
-            return list(render_on_cluster(cluster, scene, seed, [(f, c, active, s, held) for s, f, c in chunks]))
-        return [block_sums(scene, blocks, half_seed, first, count, active, held)
-                for half_seed, first, count in chunks]
+            runs = render_on_cluster(cluster, scene, seed, [(f, c, active, s, held) for s, f, c in chunks])
+            for half, (tile, run) in enumerate(runs):
+                sums.add(half, tile, run, half_sums.destinations(tile, active))
+            return
+        tiles, offsets = blocks.runs_of(active, held)
+        targets = half_sums.listed_destinations(blocks, active)
+        for half, (half_seed, first, count) in enumerate(chunks):
+            lanes = render_tiles(scene, half_seed, first, count, tiles, offsets, on_device=sums.on_device)
+            sums.add(half, blocks.tile, lanes, targets)
 
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
-        mean, counts, record = adaptive.render_rounds(
-            blocks, seed, passes, render_sums, adaptive=renderer["adaptive"], threshold=threshold,
-            min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
+        image, counts, record = adaptive.render_rounds(
+            blocks, half_sums.make(scene, blocks), seed, passes, render_sums, adaptive=renderer["adaptive"],
+            threshold=threshold, min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar, predicted_passes=predicted)
-    return mean.astype(np.float32).reshape(scene.height, scene.width, 3), counts, record.described(scene, trials)
+    return image, counts, record.described(scene, trials)
 
 
 def render_counting_nonfinite(scene, seed=0, progress=False, passes=None, cluster=None, first_pass=0):

@@ -75,6 +75,11 @@ def digest_into(h, value):
                         f"name its type in rendering.digest_into")
 
 
+# Scenes under other settings a Scene keeps (with_overrides): more than
+# method = "auto"'s candidates and TinyRender's estimator (auto_estimator).
+KEPT_OVERRIDDEN = 16
+
+
 class Scene:
     def __init__(self, desc, device=None, packet_width=None):
         """`packet_width`: pixels per work-item of a packet kernel (1, 4, 8
@@ -90,17 +95,26 @@ class Scene:
         self._kernel = None
         self._film_layout = None
         self._content_digest = None
+        self._overridden = {}
 
     def with_overrides(self, overrides):
         """This scene under other settings (`--set` keys), e.g. another
         estimator: no file is read again, and the BVH and device buffers are
-        shared while the camera (their origin) stays the same."""
+        shared while the camera (their origin) stays the same.  The same
+        overrides give the same Scene again, its kernel and digest with it:
+        method = "auto" makes every candidate's on every render."""
+        key = repr(sorted(overrides.items()))
+        if key in self._overridden:
+            return self._overridden[key]
         desc = self.desc.with_overrides(overrides)
         scene = Scene(desc, device=self.device, packet_width=self._packet_width)
         if desc.camera == self.desc.camera:
             scene._arrays, scene._device_scene = self.arrays, self.device_scene
             if desc.film == self.desc.film:
                 scene.integrator.adopt(self.integrator)
+        if len(self._overridden) >= KEPT_OVERRIDDEN:
+            self._overridden.pop(next(iter(self._overridden)))     # the oldest, with its buffers
+        self._overridden[key] = scene
         return scene
 
     @property
@@ -181,7 +195,7 @@ class Scene:
         import pyopencl as cl
         if self._output_buffer is None:
             lanes = len(self.film_tiles()) * self.packet_width
-            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.WRITE_ONLY, 32 * lanes)
+            self._output_buffer = cl.Buffer(self.context[0], cl.mem_flags.READ_WRITE, 32 * lanes)
         return self._output_buffer
 
     def tile_pixels(self, tiles):
@@ -263,14 +277,16 @@ def _launch_tiles(tile_pixels, tiles_left, seconds_per_tile):
     return max(1, min(tiles_left, tiles))
 
 
-def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
+def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
     """The float64 sums of passes [first + offset, first + offset + count) of
     each listed packet tile (indices of Scene.film_tiles; `offsets` per tile,
     default 0), a row per lane in list order (Scene.tile_pixels says whose):
     radiance in the first three columns, in the fourth the number of
     non-finite samples (written as 0 by the kernels).  The kernel sums the
     passes of each pixel itself, in float64 and pass order, so one launch
-    per slice of tiles covers them all."""
+    per slice of tiles covers them all.  `on_device`: left in
+    Scene.output_buffer, which is returned, for the next command on the
+    scene's queue to read (half_sums.py)."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
@@ -278,9 +294,8 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
     entries[:, 0] = tiles
     if offsets is not None:
         entries[:, 1] = offsets
-    sums = np.empty((len(tiles) * scene.packet_width, 4), dtype=np.float64)
     if len(tiles) == 0:
-        return sums
+        return np.empty((0, 4), dtype=np.float64)
     width, height = scene.width, scene.height
     sums_buf = scene.output_buffer()
     tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
@@ -300,6 +315,9 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None):
         done += n
         if bar is not None:
             bar.update(count * n / len(tiles))
+    if on_device:
+        return sums_buf
+    sums = np.empty((len(tiles) * scene.packet_width, 4), dtype=np.float64)
     cl.enqueue_copy(queue, sums, sums_buf)
     return sums
 

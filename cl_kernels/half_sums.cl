@@ -1,0 +1,84 @@
+// The two halves' sums of a render in rounds (host/clrender/half_sums.py),
+// kept on the device between rounds: each launch's lane sums are added in,
+// each round's error estimate and the finished image are read from them.
+// The host's constants: BLOCK (pixels a block side) and RELMSE_EPSILON.
+//
+// A half's sums are (blocks, BLOCK * BLOCK, 4) doubles: every block's
+// pixels in row order (whatever the packet tile that rendered them), R, G,
+// B and the count of non-finite samples.  The arithmetic is numpy's in
+// half_sums.NumpyHalfSums, operation for operation and without
+// contraction, so that the images and decisions are the same bit for bit.
+
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#pragma OPENCL FP_CONTRACT OFF
+
+#define BLOCK_PIXELS (BLOCK * BLOCK)
+
+// Lane `lane` of the tiles of launch `lanes` (tile_x x tile_y lanes a tile,
+// in row order) added at its block's pixel: the tile's destination is
+// block * (tiles a block) + its slot, the slots in row order in the block.
+__kernel void add_lanes(__global const double* lanes, __global const int* destinations, int tile_x, int tile_y,
+                        __global double* sums)
+{
+    int lane = get_global_id(0);
+    int tile_lanes = tile_x * tile_y;
+    int tile = lane / tile_lanes, in_tile = lane % tile_lanes;
+    int slots_across = BLOCK / tile_x, block_slots = slots_across * (BLOCK / tile_y);
+    int destination = destinations[tile];
+    int block = destination / block_slots, slot = destination % block_slots;
+    int y = (slot / slots_across) * tile_y + in_tile / tile_x;
+    int x = (slot % slots_across) * tile_x + in_tile % tile_x;
+    long to = ((long)block * BLOCK_PIXELS + y * BLOCK + x) * 4;
+    for (int c = 0; c < 4; ++c) {
+        sums[to + c] += lanes[(long)lane * 4 + c];
+    }
+}
+
+// One channel's estimated relMSE term (report/metrics.py,
+// estimated_relmse_terms) of a pixel whose halves' means are a and b.
+inline double relmse_term(double a, double b)
+{
+    double mean = 0.5 * (a + b);
+    double difference = a - b;
+    double variance = difference * difference / 4.0;
+    double square = mean * mean;
+    double corrected = square - variance;
+    double half_square = 0.5 * square;
+    double floor = corrected > half_square ? corrected : half_square;
+    return variance / (floor + RELMSE_EPSILON);
+}
+
+// Each listed block's sum over its pixels, in row order, of the channel
+// mean of the relMSE terms of the mean of both halves: a work-item a block.
+__kernel void block_relmse(__global const double* half_a, __global const double* half_b,
+                           __global const int* listed, __global const long* halves, __global double* totals)
+{
+    int i = get_global_id(0);
+    int block = listed[i];
+    double n = (double)max(halves[block], 1L);
+    double total = 0.0;
+    for (int p = 0; p < BLOCK_PIXELS; ++p) {
+        long at = ((long)block * BLOCK_PIXELS + p) * 4;
+        double red = relmse_term(half_a[at] / n, half_b[at] / n);
+        double green = relmse_term(half_a[at + 1] / n, half_b[at + 1] / n);
+        double blue = relmse_term(half_a[at + 2] / n, half_b[at + 2] / n);
+        total += (red + green + blue) / 3.0;
+    }
+    totals[i] = total;
+}
+
+// The image, the mean of both halves as floats, and each pixel's non-finite
+// samples, in film order: a work-item a pixel.
+__kernel void film_mean(__global const double* half_a, __global const double* half_b, __global const long* halves,
+                        int width, int blocks_across, __global float* image, __global double* counts)
+{
+    int pixel = get_global_id(0);
+    int x = pixel % width, y = pixel / width;
+    int block = (y / BLOCK) * blocks_across + x / BLOCK;
+    double n = (double)max(halves[block], 1L);
+    long at = ((long)block * BLOCK_PIXELS + (y % BLOCK) * BLOCK + x % BLOCK) * 4;
+    for (int c = 0; c < 3; ++c) {
+        image[(long)pixel * 3 + c] = (float)(0.5 * (half_a[at + c] / n + half_b[at + c] / n));
+    }
+    counts[pixel] = half_a[at + 3] + half_b[at + 3];
+}

@@ -1,0 +1,165 @@
+"""The two halves' sums of a render in rounds (adaptive.py), where they are
+kept between rounds: on the OpenCL device (DeviceHalfSums,
+cl_kernels/half_sums.cl), or in numpy where the device cannot build or run
+that program (NumpyHalfSums; runtime/host_work.py's policy).
+
+Per round a render adds each half's launch into its sums (`add`), reads
+the estimated relMSE of the blocks it sampled (`block_totals`), and at the
+end the image (`film`).  On the device the launch's sums never come back to
+the host, and a round's estimate reads one number a block: the host's
+copies, strided additions and per-pixel estimates were about a third of a
+render to a low target (docs/performance.md).  Both compute in float64,
+the same operations in the same order, so their images and decisions are
+the same bit for bit (tests/test_half_sums.py).
+
+A run's lanes are those of its listed packet tiles (tile_x x tile_y lanes
+each, in row order), a row of four sums (R, G, B, non-finite samples) per
+lane; `destinations` gives each tile's block and slot, block *
+tiles_per_block + slot, the slots in row order within the block.  So the
+sums of any packet width, a cluster worker's included, land at the same
+pixels.
+"""
+
+import numpy as np
+
+from . import adaptive
+from .report.metrics import RELMSE_EPSILON, estimated_relmse_terms
+
+
+def destinations(tile, active):
+    """Every slot of each active block (blocks.slot_tiles order): the
+    destinations of a run in adaptive.Blocks.block_layout, padded."""
+    per_block = (adaptive.BLOCK // tile[0]) * (adaptive.BLOCK // tile[1])
+    rows = np.flatnonzero(active)
+    return (rows[:, None] * per_block + np.arange(per_block)).reshape(-1)
+
+
+def listed_destinations(blocks, active):
+    """The destinations of the tiles of blocks.runs_of(active), in its order."""
+    slots = blocks.slot_tiles[active]
+    listed = slots >= 0
+    per_block = slots.shape[1]
+    return (np.flatnonzero(active)[:, None] * per_block + np.arange(per_block))[listed]
+
+
+def make(scene, blocks):
+    """The halves' sums of a render of `scene` in rounds: on its device,
+    numpy's where that fails (one line on stderr)."""
+    from .runtime import host_work
+    context, queue = scene.context
+    return host_work.on_device_or_numpy(True, lambda: DeviceHalfSums(context, queue, blocks),
+                                        lambda: NumpyHalfSums(blocks), "a render's sums are kept", context)
+
+
+class NumpyHalfSums:
+    """The halves' sums in host memory, (2, blocks, BLOCK * BLOCK, 4), each
+    block's pixels in row order."""
+
+    on_device = False
+
+    def __init__(self, blocks):
+        self.blocks = blocks
+        self.sums = np.zeros((2, blocks.count, adaptive.BLOCK * adaptive.BLOCK, 4))
+
+    def add(self, half, tile, lanes, targets):
+        """Add `lanes` (tiles * tile_x * tile_y, 4), host sums, at `targets`."""
+        tile_x, tile_y = tile
+        per_block = (adaptive.BLOCK // tile_x) * (adaptive.BLOCK // tile_y)
+        block, slot = np.divmod(np.asarray(targets, dtype=np.int64), per_block)
+        in_tile = np.arange(tile_x * tile_y)
+        slot_y, slot_x = np.divmod(slot, adaptive.BLOCK // tile_x)
+        y = (slot_y * tile_y)[:, None] + in_tile // tile_x
+        x = (slot_x * tile_x)[:, None] + in_tile % tile_x
+        flat = (block[:, None] * (adaptive.BLOCK * adaptive.BLOCK) + y * adaptive.BLOCK + x).reshape(-1)
+        view = self.sums[half].reshape(-1, 4)
+        view[flat] += np.asarray(lanes).reshape(-1, 4)
+
+    def block_totals(self, listed, halves):
+        """Each listed block's sum over its pixels, in row order, of the
+        channel mean of the estimated relMSE terms of the mean of both halves."""
+        n = np.maximum(halves[listed], 1).astype(np.float64)[:, None, None]
+        a, b = self.sums[0][listed, :, :3] / n, self.sums[1][listed, :, :3] / n
+        variance = (a - b) ** 2 / 4.0
+        terms = estimated_relmse_terms(variance, 0.5 * (a + b), variance)
+        rel = (terms[..., 0] + terms[..., 1] + terms[..., 2]) / 3
+        # One pixel after another (a sum would add them pairwise), as the device does.
+        totals = np.zeros(len(listed))
+        for pixel in range(adaptive.BLOCK * adaptive.BLOCK):
+            totals += rel[:, pixel]
+        return totals
+
+    def film(self, halves):
+        """(the float32 (H, W, 3) mean of both halves, the float64 (H * W,) non-finite sample counts)."""
+        blocks = self.blocks
+        n = np.maximum(halves, 1).astype(np.float64)[:, None, None]
+        mean = (0.5 * (self.sums[0, ..., :3] / n + self.sums[1, ..., :3] / n)).astype(np.float32)
+        counts = self.sums[0, ..., 3] + self.sums[1, ..., 3]
+        return _film_order(blocks, mean), _film_order(blocks, counts[..., None]).reshape(-1)
+
+
+def _film_order(blocks, values):
+    """(blocks, BLOCK * BLOCK, C) values, each block's pixels in row order, as (H, W, C)."""
+    size = adaptive.BLOCK
+    grid = values.reshape(blocks.down, blocks.across, size, size, -1).transpose(0, 2, 1, 3, 4)
+    return np.ascontiguousarray(grid.reshape(blocks.down * size, blocks.across * size, -1)
+                                [:blocks.height, :blocks.width])
+
+
+class DeviceHalfSums:
+    """The halves' sums in two device buffers of the numpy layout."""
+
+    on_device = True
+
+    def __init__(self, context, queue, blocks):
+        import pyopencl as cl
+        from .runtime import host_work
+        self.context, self.queue, self.blocks = context, queue, blocks
+        program = host_work.program(context, "half_sums.cl", {"BLOCK": adaptive.BLOCK,
+                                                               "RELMSE_EPSILON": repr(RELMSE_EPSILON)})
+        self.add_lanes = cl.Kernel(program, "add_lanes")
+        self.block_relmse = cl.Kernel(program, "block_relmse")
+        self.film_mean = cl.Kernel(program, "film_mean")
+        size = blocks.count * adaptive.BLOCK * adaptive.BLOCK * 4 * 8
+        self.halves = [cl.Buffer(context, cl.mem_flags.READ_WRITE, size) for _ in range(2)]
+        for buffer in self.halves:
+            cl.enqueue_fill_buffer(queue, buffer, np.float64(0.0), 0, size)
+
+    def _buffer(self, array, dtype):
+        import pyopencl as cl
+        return cl.Buffer(self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=np.ascontiguousarray(array, dtype=dtype))
+
+    def add(self, half, tile, lanes, targets):
+        """Add `lanes` at `targets`: a device buffer (a launch's output,
+        read before the queue's next launch writes it) or host sums."""
+        import pyopencl as cl
+        if len(targets) == 0:
+            return
+        if not isinstance(lanes, cl.Buffer):
+            lanes = self._buffer(lanes, np.float64)
+        self.add_lanes(self.queue, (len(targets) * tile[0] * tile[1],), None, lanes,
+                       self._buffer(targets, np.int32), np.int32(tile[0]), np.int32(tile[1]), self.halves[half])
+
+    def block_totals(self, listed, halves):
+        import pyopencl as cl
+        totals = np.empty(len(listed))
+        if len(listed) == 0:
+            return totals
+        out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, totals.nbytes)
+        self.block_relmse(self.queue, (len(listed),), None, self.halves[0], self.halves[1],
+                          self._buffer(listed, np.int32), self._buffer(halves, np.int64), out)
+        cl.enqueue_copy(self.queue, totals, out)
+        return totals
+
+    def film(self, halves):
+        import pyopencl as cl
+        blocks = self.blocks
+        pixels = blocks.width * blocks.height
+        image, counts = np.empty((blocks.height, blocks.width, 3), np.float32), np.empty(pixels)
+        image_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, image.nbytes)
+        counts_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, counts.nbytes)
+        self.film_mean(self.queue, (pixels,), None, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
+                       np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
+        cl.enqueue_copy(self.queue, image, image_buf)
+        cl.enqueue_copy(self.queue, counts, counts_buf)
+        return image, counts
