@@ -2,6 +2,9 @@
 // kept on the device between rounds: each launch's lane sums are added in,
 // each round's error estimate and the finished image are read from them.
 // The host's constants: BLOCK (pixels a block side) and RELMSE_EPSILON.
+// Every kernel runs `count` work-items of a global size rounded up to a
+// multiple of the host's fixed local size: PoCL compiles a kernel anew for
+// each work-group size it picks, and it picks by the global size.
 //
 // A half's sums are (blocks, BLOCK * BLOCK, 4) doubles: every block's
 // pixels in row order (whatever the packet tile that rendered them), R, G,
@@ -17,10 +20,13 @@
 // Lane `lane` of the tiles of launch `lanes` (tile_x x tile_y lanes a tile,
 // in row order) added at its block's pixel: the tile's destination is
 // block * (tiles a block) + its slot, the slots in row order in the block.
-__kernel void add_lanes(__global const double* lanes, __global const int* destinations, int tile_x, int tile_y,
-                        __global double* sums)
+__kernel void add_lanes(int count, __global const double* lanes, __global const int* destinations, int tile_x,
+                        int tile_y, __global double* sums)
 {
     int lane = get_global_id(0);
+    if (lane >= count) {
+        return;
+    }
     int tile_lanes = tile_x * tile_y;
     int tile = lane / tile_lanes, in_tile = lane % tile_lanes;
     int slots_across = BLOCK / tile_x, block_slots = slots_across * (BLOCK / tile_y);
@@ -50,10 +56,13 @@ inline double relmse_term(double a, double b)
 
 // Each listed block's sum over its pixels, in row order, of the channel
 // mean of the relMSE terms of the mean of both halves: a work-item a block.
-__kernel void block_relmse(__global const double* half_a, __global const double* half_b,
+__kernel void block_relmse(int count, __global const double* half_a, __global const double* half_b,
                            __global const int* listed, __global const long* halves, __global double* totals)
 {
     int i = get_global_id(0);
+    if (i >= count) {
+        return;
+    }
     int block = listed[i];
     double n = (double)max(halves[block], 1L);
     double total = 0.0;
@@ -69,10 +78,14 @@ __kernel void block_relmse(__global const double* half_a, __global const double*
 
 // The image, the mean of both halves as floats, and each pixel's non-finite
 // samples, in film order: a work-item a pixel.
-__kernel void film_mean(__global const double* half_a, __global const double* half_b, __global const long* halves,
-                        int width, int blocks_across, __global float* image, __global double* counts)
+__kernel void film_mean(int count, __global const double* half_a, __global const double* half_b,
+                        __global const long* halves, int width, int blocks_across, __global float* image,
+                        __global double* counts)
 {
     int pixel = get_global_id(0);
+    if (pixel >= count) {
+        return;
+    }
     int x = pixel % width, y = pixel / width;
     int block = (y / BLOCK) * blocks_across + x / BLOCK;
     double n = (double)max(halves[block], 1L);

@@ -287,22 +287,33 @@ def pilot(options, scenes, base, seed, budget_passes):
     return trials, count, ratio
 
 
+# The files' and generated headers' stamps -> kernel_sources_digest: a
+# render of method = "auto" keys its pilot by it every time.
+_sources_digests = {}
+
+
 def kernel_sources_digest():
     """A digest of every kernel source file and generated header: the
     candidates' programs are assembled from them (runtime/includes.py)."""
     from .resources import source_dir
     from .runtime import includes
-    h = hashlib.sha256()
     root = source_dir("cl_kernels")
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        data = path.read_bytes()
-        h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode())
-        h.update(data)
-    for name, source in sorted(includes._generated().items()):
-        text = source("opencl").encode()
-        h.update(f"{name}:{len(text)}:".encode())
-        h.update(text)
-    return h.hexdigest()
+    paths = sorted(p for p in root.rglob("*") if p.is_file())
+    generated = sorted((name, source("opencl")) for name, source in includes._generated().items())
+    stamps = (tuple((p, info.st_size, info.st_mtime_ns) for p in paths for info in [p.stat()]), tuple(generated))
+    if stamps not in _sources_digests:
+        h = hashlib.sha256()
+        for path in paths:
+            data = path.read_bytes()
+            h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode())
+            h.update(data)
+        for name, source in generated:
+            text = source.encode()
+            h.update(f"{name}:{len(text)}:".encode())
+            h.update(text)
+        _sources_digests.clear()
+        _sources_digests[stamps] = h.hexdigest()
+    return _sources_digests[stamps]
 
 
 def pilot_key(scenes, options, base):

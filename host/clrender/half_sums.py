@@ -26,6 +26,11 @@ from . import adaptive
 from .report.metrics import RELMSE_EPSILON, estimated_relmse_terms
 
 
+# The kernels' work-group size, the same for every launch: PoCL compiles a
+# kernel for each work-group size, and picks one by the global size.
+LOCAL_SIZE = 64
+
+
 def destinations(tile, active):
     """Every slot of each active block (blocks.slot_tiles order): the
     destinations of a run in adaptive.Blocks.block_layout, padded."""
@@ -129,6 +134,11 @@ class DeviceHalfSums:
         return cl.Buffer(self.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                          hostbuf=np.ascontiguousarray(array, dtype=dtype))
 
+    def _run(self, kernel, count, *args):
+        """`count` work-items of `kernel` in work-groups of LOCAL_SIZE (the kernels skip those past count)."""
+        groups = -(-count // LOCAL_SIZE)
+        kernel(self.queue, (groups * LOCAL_SIZE,), (LOCAL_SIZE,), np.int32(count), *args)
+
     def add(self, half, tile, lanes, targets):
         """Add `lanes` at `targets`: a device buffer (a launch's output,
         read before the queue's next launch writes it) or host sums."""
@@ -137,8 +147,8 @@ class DeviceHalfSums:
             return
         if not isinstance(lanes, cl.Buffer):
             lanes = self._buffer(lanes, np.float64)
-        self.add_lanes(self.queue, (len(targets) * tile[0] * tile[1],), None, lanes,
-                       self._buffer(targets, np.int32), np.int32(tile[0]), np.int32(tile[1]), self.halves[half])
+        self._run(self.add_lanes, len(targets) * tile[0] * tile[1], lanes, self._buffer(targets, np.int32),
+                  np.int32(tile[0]), np.int32(tile[1]), self.halves[half])
 
     def block_totals(self, listed, halves):
         import pyopencl as cl
@@ -146,8 +156,8 @@ class DeviceHalfSums:
         if len(listed) == 0:
             return totals
         out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, totals.nbytes)
-        self.block_relmse(self.queue, (len(listed),), None, self.halves[0], self.halves[1],
-                          self._buffer(listed, np.int32), self._buffer(halves, np.int64), out)
+        self._run(self.block_relmse, len(listed), self.halves[0], self.halves[1], self._buffer(listed, np.int32),
+                  self._buffer(halves, np.int64), out)
         cl.enqueue_copy(self.queue, totals, out)
         return totals
 
@@ -158,8 +168,8 @@ class DeviceHalfSums:
         image, counts = np.empty((blocks.height, blocks.width, 3), np.float32), np.empty(pixels)
         image_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, image.nbytes)
         counts_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, counts.nbytes)
-        self.film_mean(self.queue, (pixels,), None, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
-                       np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
+        self._run(self.film_mean, pixels, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
+                  np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
         cl.enqueue_copy(self.queue, image, image_buf)
         cl.enqueue_copy(self.queue, counts, counts_buf)
         return image, counts
