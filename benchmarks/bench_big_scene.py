@@ -99,10 +99,8 @@ def remove_bvh_file(scene):
     writes it anew; after the last run, so that none is left behind."""
     from clrender.accel import scene_cache
     from clrender.runtime.device_scene import camera_relative
-    pos32 = camera_relative(scene.desc).positions.astype(np.float32)
-    geometry = scene.desc.geometry
-    scene_cache.cache_path(scene_cache.geometry_key(pos32, geometry.normals, geometry.tri_shape)).unlink(
-        missing_ok=True)
+    origin = camera_relative(scene.desc, np.float32).origin
+    scene_cache.cache_path(scene_cache.geometry_key(scene.desc.geometry, origin)).unlink(missing_ok=True)
 
 
 def child(toml, mode):

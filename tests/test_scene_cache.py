@@ -85,7 +85,7 @@ def test_other_geometry_or_camera_is_another_file(builds, tmp_path):
     assert builds[0] == 2 and len(cache_files(tmp_path)) == 2
     # The file holds the normals too: other normals on the same corners are another file.
     desc = load_description(SCENE, warn=False)
-    desc.geometry.normals = -desc.geometry.normals
+    desc.geometry.vertex_normals = -desc.geometry.vertex_normals      # every corner has a `vn`
     flipped = HostArrays(desc)
     assert builds[0] == 3 and len(cache_files(tmp_path)) == 3
     assert np.array_equal(flipped.tri_normals[:, :3], -first.tri_normals[:, :3])

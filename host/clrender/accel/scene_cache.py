@@ -1,14 +1,15 @@
 """The built BVH of a scene on disk, so that rendering the same geometry
-again does not build it again: the triangle order, the 8-wide buffer
-(wide_bvh.py) and the triangle arrays of HostArrays in that order (corners,
+again does not build it again: the 8-wide buffer (wide_bvh.py) and the
+triangle arrays of HostArrays in the BVH's order (corners,
 normals, shapes: gathering them again would take longer than reading
 them), in the user cache's folder "scene" (user_cache.py; beside the
 reference images), as an io/cache_file.py file: one that is not exactly
 what was written is rebuilt, never used.
 
 A file is named by a digest of everything its arrays are made from (the
-camera-relative float32 corners, the float64 normals and the shape of each
-triangle) and BUILDER_VERSION.  CLRENDER_SCENE_CACHE=0 turns this cache and
+OBJ's tables and corner indices, obj.CornerTables, the origin the corners
+are taken relative to, and the shape of each triangle) and
+BUILDER_VERSION.  CLRENDER_SCENE_CACHE=0 turns this cache and
 the parsed-OBJ one off (user_cache.py).
 """
 
@@ -24,19 +25,20 @@ from ..user_cache import scene_cache_enabled, user_cache_dir
 # the collapse (wide_bvh.py) would make another tree or buffer from the
 # same triangles, or the arrays kept change: files of other versions are
 # then never read.
-BUILDER_VERSION = 3
+BUILDER_VERSION = 4
 # Below this a build and collapse take about 0.1 s or less: a file would save nothing.
 MIN_TRIANGLES = 50_000
 
 
-def geometry_key(positions, normals, tri_shape):
-    """Digest of what the arrays are made from: (T, 3, 3) float32 corners,
-    (T, 3, 3) float64 normals and (T,) int32 shapes."""
-    positions = np.ascontiguousarray(positions, dtype=np.float32)
-    normals = np.ascontiguousarray(normals, dtype=np.float64)
-    tri_shape = np.ascontiguousarray(tri_shape, dtype=np.int32)
-    return cache_file.digest(f"bvh v{BUILDER_VERSION} {positions.shape} {normals.shape}".encode(),
-                             positions, normals, tri_shape)
+def geometry_key(geometry, origin):
+    """Digest of what the arrays are made from: the float64 `v` and `vn`
+    tables, the int32 corner indices and shapes of scene.loader.Geometry
+    `geometry`, and the float64 `origin` of its camera-relative corners."""
+    arrays = [np.ascontiguousarray(a, dtype=t) for a, t in ((origin, np.float64), (geometry.vertices, np.float64),
+                                                            (geometry.vertex_normals, np.float64),
+                                                            (geometry.corners, np.int32),
+                                                            (geometry.tri_shape, np.int32))]
+    return cache_file.digest(f"bvh v{BUILDER_VERSION} {[a.shape for a in arrays]}".encode(), *arrays)
 
 
 def cache_path(key):
@@ -45,7 +47,7 @@ def cache_path(key):
 
 def layout(triangles, nodes):
     """name -> (dtype, shape) of the arrays of a file: HostArrays' of the same names."""
-    return {"tri_order": ("<i8", (triangles,)), "bvh_nodes": ("<f4", (nodes, 4)),
+    return {"bvh_nodes": ("<f4", (nodes, 4)),
             "tri_verts": ("<f4", (3 * triangles, 4)), "tri_normals": ("<f4", (3 * triangles, 4)),
             "tri_shape": ("<i4", (triangles,))}
 
@@ -70,7 +72,7 @@ def read(path, key, triangles):
 def write(path, key, arrays):
     """Write the arrays of layout() from `arrays` (name -> array; others
     are not written), in the background (cache_file.write_in_background)."""
-    names = layout(len(arrays["tri_order"]), len(arrays["bvh_nodes"]))
+    names = layout(len(arrays["tri_shape"]), len(arrays["bvh_nodes"]))
     cache_file.write_in_background(path, key, {name: np.asarray(arrays[name], dtype=dtype)
                                                for name, (dtype, _) in names.items()})
 
@@ -89,10 +91,11 @@ class CacheEntry:
         write(self.path, self.key, arrays)
 
 
-def entry(positions, normals, tri_shape):
-    """The cache entry of these triangles, or None where the cache is off
-    or the scene too small to gain from it."""
-    if not scene_cache_enabled() or len(positions) < MIN_TRIANGLES:
+def entry(geometry, origin):
+    """The cache entry of these triangles (geometry_key), or None where the
+    cache is off or the scene too small to gain from it."""
+    triangles = len(geometry.tri_shape)
+    if not scene_cache_enabled() or triangles < MIN_TRIANGLES:
         return None
-    key = geometry_key(positions, normals, tri_shape)
-    return CacheEntry(cache_path(key), key, len(positions))
+    key = geometry_key(geometry, origin)
+    return CacheEntry(cache_path(key), key, triangles)

@@ -122,7 +122,7 @@ class RasterScene:
         corners = len(tri_shape) * 3
         vertices = np.zeros((corners, 14), dtype=np.float32)
         vertices[:, 0:3] = relative.positions.reshape(-1, 3)
-        vertices[:, 3:6] = geometry.normals.reshape(-1, 3)
+        vertices[:, 3:6] = geometry.corner_normals(dtype=np.float32).reshape(-1, 3)
         kd, ke = (MATERIAL.column(records, name, tri_material) for name in ("kd", "ke"))
         ks = np.concatenate([MATERIAL.column(records, "ks", tri_material),
                              MATERIAL.column(records, "exponent", tri_material)[:, None]], axis=1)

@@ -27,15 +27,16 @@ from .records import BOUNDARY, BOUNDARY_EDGE, EMITTER, LIGHT_TRIANGLE, MATERIAL
 LUMINANCE = np.array([0.212671, 0.715160, 0.072169])
 
 
-def _float4_gathered(corners, order, chunk=1 << 16):
-    """corners[order].reshape(-1, 3) as float32 float4 rows (w = 0), gathered
-    a chunk at a time (a whole gathered copy of a big mesh's float64 normals
-    would cost 72 bytes a triangle at the peak) into aligned memory, which
-    DeviceScene's buffer uses in place."""
+def _float4_gathered(corners_of, order, chunk=1 << 16):
+    """corners_of(rows), (len(rows), 3, 3), of the triangles `order`, as
+    float32 float4 rows (w = 0), a chunk of rows at a time (a whole
+    gathered copy of a big mesh's corners would cost 36 bytes a triangle
+    more at the peak), into aligned memory, which DeviceScene's buffer uses
+    in place."""
     out = cache_file.aligned_zeros((3 * len(order), 4), np.float32)
     view = out.reshape(len(order), 3, 4)
     for start in range(0, len(order), chunk):
-        view[start:start + chunk, :, :3] = corners[order[start:start + chunk]]
+        view[start:start + chunk, :, :3] = corners_of(order[start:start + chunk])
     return out
 
 
@@ -74,8 +75,7 @@ def camera_relative(desc, corners=np.float64):
     difference: the kernels' float32 ones need no float64 copy of a big
     mesh, which is fresh memory for the page faults."""
     origin = np.asarray(desc.camera["eye"], dtype=np.float64)
-    positions = np.empty(desc.geometry.positions.shape, corners)
-    np.subtract(desc.geometry.positions, origin, out=positions, casting="same_kind")
+    positions = desc.geometry.corner_positions(origin=origin, dtype=corners)
     points = {f.name: np.array([np.asarray(e.kind_values[f.name], np.float64) - origin if f.name in e.kind_values
                                 else np.zeros(3) for e in desc.emitters]).reshape(-1, 3)
               for kind in KINDS for row in kind.rows for f in row if f.type == "point"}
@@ -214,7 +214,7 @@ class HostArrays:
         pos32 = relative.positions
         relative.positions = None          # freed with pos32, below
         tri_shape = geometry.tri_shape.astype(np.int32)
-        cache = scene_cache.entry(pos32, geometry.normals, tri_shape)
+        cache = scene_cache.entry(geometry, self.origin)
         cached = cache.read() if cache else None
         if cached is not None:
             # The triangle arrays too, in the BVH's order: no gather.
@@ -229,15 +229,15 @@ class HostArrays:
                 bvh = build_bvh(lo, hi, context)
             del lo, hi
             order = bvh.order
-            self.tri_verts = _float4_gathered(pos32, order)
+            self.tri_verts = _float4_gathered(pos32.__getitem__, order)
             del pos32
             # The collapse reads the corners from tri_verts, as a (T, 3, 3) view.
             with stage("collapsing the BVH to 8 wide"):
                 self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order],
                                           context)
             del bvh
-            self.tri_order = order
-            self.tri_normals = _float4_gathered(geometry.normals, order)
+            self.tri_normals = _float4_gathered(lambda rows: geometry.corner_normals(rows=rows, dtype=np.float32),
+                                                order)
             self.tri_shape = tri_shape[order]
             if cache:
                 cache.write(vars(self))

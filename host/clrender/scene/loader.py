@@ -10,7 +10,7 @@ import numpy as np
 from .. import emitter_kinds
 from ..errors import ClrenderError
 from ..progress import stage
-from .obj import read_obj
+from .obj import CornerTables, read_obj
 from . import settings as schema
 
 
@@ -39,9 +39,9 @@ class Emitter:
 
 
 @dataclass
-class Geometry:
-    positions: np.ndarray       # (T, 3, 3) float64
-    normals: np.ndarray         # (T, 3, 3) float64
+class Geometry(CornerTables):
+    """The scene's triangles (obj.CornerTables: the OBJ's tables and corner
+    indices) and each one's shape."""
     tri_shape: np.ndarray       # (T,) int32
 
 
@@ -157,12 +157,13 @@ def build_description(path, settings, obj):
         if name not in material_names:
             material_names.append(name)
             materials.append(obj.materials[name])
-        count = len(obj_shape.positions)
+        count = obj_shape.end - obj_shape.first
         shapes.append(Shape(obj_shape.name, material_names.index(name), first, count))
         tri_shape.append(np.full(count, shape_index, dtype=np.int32))
         first += count
     # The shapes' arrays are consecutive slices of the file's: no copy.
-    geometry = Geometry(obj.positions, obj.normals, np.concatenate(tri_shape))
+    tables = obj.tables
+    geometry = Geometry(tables.vertices, tables.vertex_normals, tables.corners, np.concatenate(tri_shape))
 
     emitters = []
     parts = []
@@ -171,8 +172,9 @@ def build_description(path, settings, obj):
         material = materials[shape.material]
         if not material.is_emitter:
             continue
-        tri_pos = geometry.positions[shape.first_tri:shape.first_tri + shape.tri_count]
-        tri_nrm = geometry.normals[shape.first_tri:shape.first_tri + shape.tri_count]
+        end = shape.first_tri + shape.tri_count
+        tri_pos = geometry.corner_positions(shape.first_tri, end)
+        tri_nrm = geometry.corner_normals(shape.first_tri, end)
         v0, e0, e1, unit, area = _emitter_triangles(tri_pos, tri_nrm)
         total = float(area.sum())
         if total <= 0.0:

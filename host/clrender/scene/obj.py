@@ -16,6 +16,7 @@ bad line.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 import os
 from pathlib import Path
@@ -49,29 +50,94 @@ class Material:
 
 
 @dataclass
+class CornerTables:
+    """Triangles as the OBJ file gives them: its `v` and `vn` rows and each
+    corner's (position, normal) indices, so that a big mesh is not held
+    per corner in float64 (144 bytes a triangle).  The per-corner arrays
+    are made from them where they are needed: in float32 relative to the
+    camera for the kernels (device_scene.camera_relative), a range for an
+    emitter's triangles, or all of them in float64 (`positions`,
+    `normals`, kept once made: small scenes, tests)."""
+    vertices: np.ndarray           # (V, 3) float64 `v` rows
+    vertex_normals: np.ndarray     # (N, 3) float64 `vn` rows
+    corners: np.ndarray            # (T, 3, 2) int32 (position, normal) of each corner, normal -1 for none
+
+    def corner_positions(self, first=0, end=None, origin=None, dtype=np.float64):
+        """(T, 3, 3) corner positions of triangles first .. end - 1, less
+        `origin`, in `dtype`: each the float64 difference rounded once."""
+        table = self.vertices if origin is None else self.vertices - origin
+        return table.astype(dtype, copy=False)[self.corners[first:end, :, 0]]
+
+    def corner_normals(self, first=0, end=None, dtype=np.float64, rows=None):
+        """(T, 3, 3) corner normals of triangles first .. end - 1 (or of the
+        triangles `rows`) in `dtype`, each rounded once from float64: a
+        corner without one gets the triangle's geometric normal."""
+        index = self.corners[first:end] if rows is None else self.corners[rows]
+        missing = index[..., 1] < 0
+        table = self.vertex_normals.astype(dtype, copy=False)
+        normals = table[np.where(missing, 0, index[..., 1])] if len(table) else np.zeros(index.shape[:2] + (3,), dtype)
+        lacking = np.flatnonzero(missing.any(axis=1))
+        if len(lacking):
+            corners = self.vertices[index[lacking, :, 0]]
+            geometric = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+            length = np.linalg.norm(geometric, axis=1, keepdims=True)
+            geometric = np.divide(geometric, length, out=np.zeros_like(geometric), where=length > 0)
+            rows = missing[lacking]
+            normals[lacking[:, None].repeat(3, 1)[rows], np.nonzero(rows)[1]] = \
+                np.repeat(geometric[:, None, :], 3, axis=1)[rows]
+        return normals
+
+    @cached_property
+    def positions(self):
+        """(T, 3, 3) float64 corner positions."""
+        return self.corner_positions()
+
+    @cached_property
+    def normals(self):
+        """(T, 3, 3) float64 corner normals."""
+        return self.corner_normals()
+
+
+@dataclass
 class ObjShape:
     name: str
     material: str
-    positions: np.ndarray          # (T, 3, 3) float64 corner positions
-    normals: np.ndarray            # (T, 3, 3) float64 corner normals
+    first: int                     # its triangles: first .. end - 1 of the file's
+    end: int
+    tables: CornerTables
+
+    @property
+    def positions(self):
+        return self.tables.positions[self.first:self.end]
+
+    @property
+    def normals(self):
+        return self.tables.normals[self.first:self.end]
 
 
 @dataclass
 class ObjFile:
     path: Path
-    shapes: list                   # ObjShapes, whose arrays are consecutive slices of these:
+    shapes: list                   # ObjShapes, consecutive ranges of the file's triangles
     materials: dict
-    positions: np.ndarray          # (T, 3, 3) every shape's corner positions, in shape order
-    normals: np.ndarray            # (T, 3, 3)
+    tables: CornerTables
+
+    @property
+    def positions(self):
+        return self.tables.positions
+
+    @property
+    def normals(self):
+        return self.tables.normals
 
 
 def _obj_file(path, pos, nrm, corners, shapes, materials):
     """The ObjFile of `v` and `vn` rows, (T, 3, 2) corner (position, normal)
     indices (normal -1 for none) and shapes [name, material, first, end
-    triangle]: every corner gathered at once, the shapes views of the result."""
-    tri_pos, tri_nrm = _corners(pos, nrm, corners)
-    return ObjFile(path, [ObjShape(name, material, tri_pos[first:end], tri_nrm[first:end])
-                          for name, material, first, end in shapes], materials, tri_pos, tri_nrm)
+    triangle]."""
+    tables = CornerTables(pos, nrm, np.asarray(corners, dtype=np.int32))
+    return ObjFile(path, [ObjShape(name, material, first, end, tables) for name, material, first, end in shapes],
+                   materials, tables)
 
 
 @dataclass
@@ -172,7 +238,6 @@ def read_obj(path, device=None):
         tables = cached_tables(path, data, device)
     except (NotBulk, ClrenderError):
         return parse_lines(path, decode(bytes(data), path, "OBJ file", "input.objfile"))
-    del data                            # not held through the corners' gather: a big mesh's peak memory
     try:
         return tables.obj_file(path)
     except ClrenderError:
@@ -258,25 +323,6 @@ def parse_lines(path, text):
     corners = np.asarray([t for s in shapes for t in s["tris"]], dtype=np.int64).reshape(-1, 3, 2)
     return _obj_file(path, pos, nrm, corners, [[s["name"], s["material"], int(end - len(s["tris"])), int(end)]
                                                for s, end in zip(shapes, ends)], materials)
-
-
-def _corners(pos, nrm, idx):
-    """(T, 3, 3) corner positions and normals from (T, 3, 2) corner
-    (position, normal) indices, normal -1 for none: such corners get the
-    triangle's geometric normal."""
-    tri_pos = pos[idx[..., 0]]
-    missing = idx[..., 1] < 0
-    tri_nrm = nrm[np.where(missing, 0, idx[..., 1])] if len(nrm) else np.zeros_like(tri_pos)
-    lacking = np.flatnonzero(missing.any(axis=1))
-    if len(lacking):
-        corners = tri_pos[lacking]
-        geometric = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        length = np.linalg.norm(geometric, axis=1, keepdims=True)
-        geometric = np.divide(geometric, length, out=np.zeros_like(geometric), where=length > 0)
-        rows = missing[lacking]
-        tri_nrm[lacking[:, None].repeat(3, 1)[rows], np.nonzero(rows)[1]] = \
-            np.repeat(geometric[:, None, :], 3, axis=1)[rows]
-    return tri_pos, tri_nrm
 
 
 class NotBulk(Exception):
