@@ -74,18 +74,18 @@ class CornerTables:
         corner without one gets the triangle's geometric normal."""
         index = self.corners[first:end] if rows is None else self.corners[rows]
         missing = index[..., 1] < 0
-        table = self.vertex_normals.astype(dtype, copy=False)
-        normals = table[np.where(missing, 0, index[..., 1])] if len(table) else np.zeros(index.shape[:2] + (3,), dtype)
+        table = self.vertex_normals
+        normals = table[np.where(missing, 0, index[..., 1])] if len(table) else np.zeros(index.shape[:2] + (3,))
         lacking = np.flatnonzero(missing.any(axis=1))
         if len(lacking):
             corners = self.vertices[index[lacking, :, 0]]
             geometric = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
             length = np.linalg.norm(geometric, axis=1, keepdims=True)
             geometric = np.divide(geometric, length, out=np.zeros_like(geometric), where=length > 0)
-            rows = missing[lacking]
-            normals[lacking[:, None].repeat(3, 1)[rows], np.nonzero(rows)[1]] = \
-                np.repeat(geometric[:, None, :], 3, axis=1)[rows]
-        return normals
+            without = missing[lacking]
+            normals[lacking[:, None].repeat(3, 1)[without], np.nonzero(without)[1]] = \
+                np.repeat(geometric[:, None, :], 3, axis=1)[without]
+        return normals.astype(dtype, copy=False)
 
     @cached_property
     def positions(self):
