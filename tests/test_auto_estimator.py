@@ -135,9 +135,9 @@ def counting_measure(monkeypatch):
     """auto_estimator.measure, its calls counted in the returned list's length."""
     calls, real = [], auto_estimator.measure
 
-    def measure(scene, seed, active, overhead):
+    def measure(scene, seed, active):
         calls.append(scene.desc.renderer["method"])
-        return real(scene, seed, active, overhead)
+        return real(scene, seed, active)
     monkeypatch.setattr(auto_estimator, "measure", measure)
     return calls
 

@@ -87,7 +87,7 @@ SAMPLE_COUNTS = (1, 4)
 SMALL_BUDGET_PASSES = 16
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 3
+PILOT_VERSION = 2
 CACHE_KIND = "auto"
 
 
@@ -215,52 +215,48 @@ def pilot_tiles(scene, active):
     return tiles[active[(ty * tile_y // CELL) * cell_grid(scene)[0] + tx * tile_x // CELL]]
 
 
-def _timed(scene, sequence_seed, passes, tiles):
-    """(the sums of passes 0 .. passes - 1 of `tiles`, their process CPU
-    seconds: PoCL's threads are this process's, which another job on the
-    machine inflates less than wall time)."""
-    from .rendering import render_tiles
-    start = time.process_time()
-    sums = render_tiles(scene, sequence_seed, 0, passes, tiles)
-    return sums, time.process_time() - start
-
-
-def launch_overhead(scene, seed, active):
-    """The seconds of a launch of one tile and one pass of `scene` (the
-    launch, the read-back and the host's work, most of a launch on a small
-    pilot; the kernel loops over the passes), the least of two: `measure`
-    takes it from every candidate's launches, as it is the same for each."""
-    scene.kernel()
-    tiles = pilot_tiles(scene, active)[:1]
-    # A tile's launch is most overhead: the speed it measures would
-    # slice the next launch of every tile into several.
-    speed = scene.seconds_per_tile
-    seconds = min(_timed(scene, seed, 1, tiles)[1] for _ in range(2))
-    scene.seconds_per_tile = speed
-    return seconds
-
-
-def measure(scene, seed, active, overhead):
+def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the cells where `active` is
     true, and their seconds.  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
     than 1 / n included.  The seconds are the passes' own: the faster of
-    the two launches (one that another job delayed, or the first one's
-    code generation, would take a candidate's passes for free) less a
-    launch's `overhead` (launch_overhead)."""
-    # The build (which may narrow the packet width, and so the tiles) is not
-    # the estimator's cost.
+    the two launches less the faster of two launches of one tile and one
+    pass (the launch, the read-back and the host's work, most of a launch
+    on a small pilot; the kernel loops over the passes), in the process's CPU seconds
+    (PoCL's threads are this process's), which another job on the machine
+    inflates less than wall time."""
+    from .rendering import render_tiles
+    # The build (which may narrow the packet width, and so the tiles), and
+    # PoCL's code generation at a kernel's first launches, are not the
+    # estimator's cost.
     scene.kernel()
     tiles = pilot_tiles(scene, active)
     inside = scene.tile_pixels(tiles) >= 0
-    (a, whole_a), (b, whole_b) = (_timed(scene, s, PILOT_PASSES, tiles) for s in adaptive.half_seeds(seed))
+
+    def timed(sequence_seed, passes, which):
+        start = time.process_time()
+        sums = render_tiles(scene, sequence_seed, 0, passes, which)
+        return sums, time.process_time() - start
+
+    def fixed_cost():
+        # A tile's launch is most overhead: the speed it measures would
+        # slice the next launch of every tile into several.
+        speed = scene.seconds_per_tile
+        seconds = timed(seed, 1, tiles[:1])[1]
+        scene.seconds_per_tile = speed
+        return seconds
+    first = fixed_cost()
+    (a, whole_a), (b, whole_b) = (timed(s, PILOT_PASSES, tiles) for s in adaptive.half_seeds(seed))
     whole = min(whole_a, whole_b)
+    # The least of two: one that another job delayed, or the first one's
+    # code generation, would take a candidate's passes for free.
+    fixed = min(first, fixed_cost())
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     relmse = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean()
     # Noise can leave the difference at or below 0 where passes are nearly free.
-    return float(relmse), max(whole - overhead, 0.05 * whole)
+    return float(relmse), max(whole - fixed, 0.05 * whole)
 
 
 def cost_ratio(trials, base):
@@ -274,8 +270,7 @@ def pilot(options, scenes, base, seed, budget_passes):
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
     first = pilot_cells(grid, MIN_PILOT_CELLS)
-    overhead = launch_overhead(scenes[0], seed, first)
-    trials = [Trial(o, *measure(s, seed, first, overhead)) for o, s in zip(options, scenes)]
+    trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
     if count > MIN_PILOT_CELLS:
@@ -286,7 +281,7 @@ def pilot(options, scenes, base, seed, budget_passes):
             # would draw: relMSE is a mean over pixels, seconds add up.
             combined = []
             for o, s, t in zip(options, scenes, trials):
-                relmse, seconds = measure(s, seed, more, overhead)
+                relmse, seconds = measure(s, seed, more)
                 combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds))
             trials = combined
     return trials, count, ratio
