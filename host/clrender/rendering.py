@@ -96,6 +96,8 @@ class Scene:
         self._film_layout = None
         self._content_digest = None
         self._overridden = {}
+        self._context = None
+        self._camera_args = None
 
     def with_overrides(self, overrides):
         """This scene under other settings (`--set` keys), e.g. another
@@ -137,7 +139,16 @@ class Scene:
 
     @property
     def context(self):
-        return opencl.get_context(self.device)
+        """(context, queue) of the scene's device, found once: every launch asks."""
+        if self._context is None:
+            self._context = opencl.get_context(self.device)
+        return self._context
+
+    def camera_args(self):
+        """The kernels' camera arguments of the scene's own camera (camera.camera_args), made once."""
+        if self._camera_args is None:
+            self._camera_args = camera_args(self.desc.camera, self.width, self.height, self.arrays.origin)
+        return self._camera_args
 
     @property
     def device_scene(self):
@@ -296,11 +307,10 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
         entries[:, 1] = offsets
     if len(tiles) == 0:
         return np.empty((0, 4), dtype=np.float64)
-    width, height = scene.width, scene.height
     sums_buf = scene.output_buffer()
     tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
     args = scene.integrator.launch_args(
-        scene.device_scene.args, camera_args(scene.desc.camera, width, height, scene.arrays.origin),
+        scene.device_scene.args, scene.camera_args(),
         {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf, context)
     done = 0
     while done < len(tiles):
