@@ -296,24 +296,25 @@ def kernel_sources_digest():
     """A digest of every kernel source file and generated header: the
     candidates' programs are assembled from them (runtime/includes.py)."""
     from .resources import source_dir
-    from .runtime import includes
+    from .runtime import includes, opencl
     root = source_dir("cl_kernels")
-    paths = sorted(p for p in root.rglob("*") if p.is_file())
-    generated = sorted((name, source("opencl")) for name, source in includes._generated().items())
-    stamps = (tuple((p, info.st_size, info.st_mtime_ns) for p in paths for info in [p.stat()]), tuple(generated))
-    if stamps not in _sources_digests:
+    files = [p.relative_to(root).as_posix() for p in sorted(p for p in root.rglob("*") if p.is_file())]
+    generated = sorted(includes._generated())
+    stamps = tuple(opencl.source_stamps(root, files + generated))
+    key = (tuple(files), stamps)
+    if key not in _sources_digests:
         h = hashlib.sha256()
-        for path in paths:
-            data = path.read_bytes()
-            h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode())
+        for name in files:
+            data = (root / name).read_bytes()
+            h.update(f"{name}:{len(data)}:".encode())
             h.update(data)
-        for name, source in generated:
+        for name, source in zip(generated, stamps[len(files):]):
             text = source.encode()
             h.update(f"{name}:{len(text)}:".encode())
             h.update(text)
         _sources_digests.clear()
-        _sources_digests[stamps] = h.hexdigest()
-    return _sources_digests[stamps]
+        _sources_digests[key] = h.hexdigest()
+    return _sources_digests[key]
 
 
 def pilot_key(scenes, options, base):

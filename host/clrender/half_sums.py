@@ -40,11 +40,9 @@ def destinations(tile, active):
 
 
 def listed_destinations(blocks, active):
-    """The destinations of the tiles of blocks.runs_of(active), in its order."""
-    slots = blocks.slot_tiles[active]
-    listed = slots >= 0
-    per_block = slots.shape[1]
-    return (np.flatnonzero(active)[:, None] * per_block + np.arange(per_block))[listed]
+    """The destinations of the tiles of blocks.runs_of(active), in its order:
+    destinations' less the slots past the film."""
+    return destinations(blocks.tile, active)[(blocks.slot_tiles[active] >= 0).reshape(-1)]
 
 
 def make(scene, blocks):

@@ -151,15 +151,15 @@ def packet_tile(width):
     return x, width // x
 
 
-# (entries, defines) -> (lines, files, _stamps of the files): a render of
+# (entries, defines) -> (lines, files, source_stamps of the files): a render of
 # method = "auto" assembles the program of its choice, and of its pilot's
 # key, every time (10 ms each); a file edited since is read again.
 _assembled = {}
 
 
-def _stamps(root, files):
-    """What tells whether the files changed: a written file's size and
-    time, a generated one's text."""
+def source_stamps(root, files):
+    """What tells whether the files (names under `root`, or generated
+    headers') changed: a written file's size and time, a generated one's text."""
     from .includes import _generated
     generated = _generated()
     stamps = []
@@ -176,14 +176,14 @@ def _expand(entries, defines):
     root = source_dir("cl_kernels")
     key = (entries if isinstance(entries, str) else tuple(entries), tuple(sorted(defines.items())))
     found = _assembled.get(key)
-    if found is not None and found[2] == _stamps(root, found[1]):
+    if found is not None and found[2] == source_stamps(root, found[1]):
         return list(found[0]), list(found[1])
     completed = features.complete(defines)
     lines = [f"#define {name} {value}" for name, value in sorted(completed.items())]
     expander = Expander(root, "opencl", completed)
     for name in [entries] if isinstance(entries, str) else entries:
         lines += expander.expand(name)
-    _assembled[key] = (lines, expander.files, _stamps(root, expander.files))
+    _assembled[key] = (lines, expander.files, source_stamps(root, expander.files))
     return list(lines), list(expander.files)
 
 

@@ -161,7 +161,7 @@ def build_description(path, settings, obj):
         shapes.append(Shape(obj_shape.name, material_names.index(name), first, count))
         tri_shape.append(np.full(count, shape_index, dtype=np.int32))
         first += count
-    # The shapes' arrays are consecutive slices of the file's: no copy.
+    # The shapes are consecutive ranges of the file's triangles: its tables, not copied.
     tables = obj.tables
     geometry = Geometry(tables.vertices, tables.vertex_normals, tables.corners, np.concatenate(tri_shape))
 
