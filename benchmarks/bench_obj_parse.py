@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from clrender.scene import obj_device
-from clrender.scene.obj import parse_bulk, parse_lines, read_aligned, read_text
+from clrender.scene.obj import parse_bulk, parse_lines, read_mapped, read_text
 
 
 def cpu_name():
@@ -73,7 +73,7 @@ def main():
         start = time.perf_counter()
         text = read_text(path, "OBJ file", "input.objfile")
         read = time.perf_counter() - start
-        data = read_aligned(path, "OBJ file", "input.objfile")
+        data = read_mapped(path, "OBJ file", "input.objfile")
         parse_bulk(path, data)
         on_device, device = median_time(parse_bulk, path, data, args.repeat)
         minimum, obj_device.MIN_BYTES = obj_device.MIN_BYTES, len(data) + 1

@@ -60,9 +60,9 @@ def material_records(materials):
 @dataclass
 class RelativePositions:
     """The positions of a scene description minus `origin`, float64 (the
-    triangle corners in the dtype asked for)."""
+    triangle corners in the dtype asked for, or None)."""
     origin: np.ndarray              # (3,) world position of the device's origin
-    positions: np.ndarray           # (T, 3, 3) triangle corners
+    positions: np.ndarray           # (T, 3, 3) triangle corners, or None
     emitter_v0: np.ndarray          # (E, 3) first vertex of each emitter triangle
     emitter_points: dict            # kind field name -> (N, 3): the emitter kinds' "point" fields (0: another kind)
 
@@ -73,9 +73,10 @@ def camera_relative(desc, corners=np.float64):
     radii are differences and stay as they are).  The triangle corners
     come in dtype `corners`, each rounded once from its float64
     difference: the kernels' float32 ones need no float64 copy of a big
-    mesh, which is fresh memory for the page faults."""
+    mesh, which is fresh memory for the page faults.  corners=None leaves
+    them out (a scene whose BVH file holds them)."""
     origin = np.asarray(desc.camera["eye"], dtype=np.float64)
-    positions = desc.geometry.corner_positions(origin=origin, dtype=corners)
+    positions = None if corners is None else desc.geometry.corner_positions(origin=origin, dtype=corners)
     points = {f.name: np.array([np.asarray(e.kind_values[f.name], np.float64) - origin if f.name in e.kind_values
                                 else np.zeros(3) for e in desc.emitters]).reshape(-1, 3)
               for kind in KINDS for row in kind.rows for f in row if f.type == "point"}
@@ -209,18 +210,16 @@ class HostArrays:
 
     def __init__(self, desc, context=None):
         geometry = desc.geometry
-        relative = camera_relative(desc, np.float32)
+        relative = camera_relative(desc, corners=None)
         self.origin = relative.origin
-        pos32 = relative.positions
-        relative.positions = None          # freed with pos32, below
         tri_shape = geometry.tri_shape.astype(np.int32)
         cache = scene_cache.entry(geometry, self.origin)
         cached = cache.read() if cache else None
         if cached is not None:
             # The triangle arrays too, in the BVH's order: no gather.
             vars(self).update(cached)
-            del pos32
         else:
+            pos32 = geometry.corner_positions(origin=self.origin, dtype=np.float32)
             # Corner by corner: a reduction over each triangle's three
             # corners walks the strided corners far slower.
             lo = np.minimum(np.minimum(pos32[:, 0], pos32[:, 1]), pos32[:, 2])

@@ -10,6 +10,7 @@ import numpy as np
 from .. import emitter_kinds
 from ..errors import ClrenderError
 from ..progress import stage
+from ..runtime.heap import return_freed_arrays
 from .obj import CornerTables, read_obj
 from . import settings as schema
 
@@ -136,6 +137,7 @@ def load_description(path, overrides=None, warn=True, device=None):
     obj_path = (path.parent / objfile).resolve()
     if not obj_path.is_file():
         raise ClrenderError(f"OBJ file {obj_path} not found", path, "input.objfile")
+    return_freed_arrays()
     with stage(f"{obj_path.name}: reading OBJ"):
         obj = read_obj(obj_path, device)
     if not obj.shapes:

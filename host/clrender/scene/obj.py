@@ -18,6 +18,7 @@ bad line.
 from dataclasses import dataclass
 from functools import cached_property
 import math
+import mmap
 import os
 from pathlib import Path
 import warnings
@@ -25,7 +26,6 @@ import warnings
 import numpy as np
 
 from ..errors import ClrenderError
-from ..io.cache_file import aligned_zeros
 from . import obj_cache, obj_device
 
 
@@ -233,7 +233,7 @@ def read_obj(path, device=None):
     """The ObjFile of the OBJ file `path`; a big file's numbers are read on
     `device` (a spec: runtime/opencl.py's get_context) where it is a CPU."""
     path = Path(path)
-    data = read_aligned(path, "OBJ file", "input.objfile")
+    data = read_mapped(path, "OBJ file", "input.objfile")
     try:
         tables = cached_tables(path, data, device)
     except (NotBulk, ClrenderError):
@@ -245,20 +245,19 @@ def read_obj(path, device=None):
         return parse_lines(path, read_text(path, "OBJ file", "input.objfile"))
 
 
-def read_aligned(path, what, key):
-    """The file's bytes as a uint8 array starting on a cache_file.ALIGN
-    boundary: the CPU device reads them in place (obj_device.py), where it
-    would copy a bytes object's."""
+def read_mapped(path, what, key):
+    """The file's bytes as a uint8 array over a private mapping of it,
+    which starts on a page (the CPU device reads it in place, obj_device.py)
+    and costs no copy: read into fresh memory, a big file's pages were
+    faulted in first (0.01-0.26 s for 100 MB on the Zen 5 VM, where the
+    mapping's digest takes 0.05 s).  A file cut short while it is read stops
+    the process (SIGBUS), as for any mapped file."""
     try:
         with open(path, "rb") as file:
-            data = aligned_zeros(os.fstat(file.fileno()).st_size, np.uint8)
-            read = file.readinto(data)
-            while read < len(data):
-                more = file.readinto(data[read:])
-                if not more:
-                    return data[:read]
-                read += more
-            return data
+            size = os.fstat(file.fileno()).st_size
+            if not size:
+                return np.zeros(0, np.uint8)
+            return np.frombuffer(mmap.mmap(file.fileno(), size, access=mmap.ACCESS_COPY), np.uint8)
     except OSError as exc:
         raise ClrenderError(f"cannot read {what} ({exc.strerror})", path, key) from None
 
@@ -338,9 +337,10 @@ _FACE_LINES_PER_CHUNK = 1 << 18
 _SCAN_PIECE = 1 << 20
 
 
-def _line_kinds(buf, starts, lengths):
+def _line_kinds(buf, starts, ends):
     def byte(k):
-        return np.where(lengths > k, buf[np.minimum(starts + k, len(buf) - 1)], _NEWLINE)
+        at = starts + k
+        return np.where(at < ends, buf[np.minimum(at, len(buf) - 1)], _NEWLINE)
 
     c0, c1, c2 = byte(0), byte(1), byte(2)
     blank1 = (c1 == _SPACE) | (c1 == ord("\t"))
@@ -355,7 +355,7 @@ def _line_kinds(buf, starts, lengths):
     return kinds
 
 
-def _lines_of(data, lines, starts, lengths, tag_bytes):
+def _lines_of(data, lines, starts, ends, tag_bytes):
     """The lines numbered `lines` (ascending) as one writable byte array with
     their tags blanked, and each line's offset in it.  Lines of a kind come
     in runs (an object's vertices, then its faces), so the copy is one slice per run."""
@@ -365,10 +365,10 @@ def _lines_of(data, lines, starts, lengths, tag_bytes):
     first = lines[np.concatenate(([0], breaks))]
     last = lines[np.concatenate((breaks - 1, [len(lines) - 1]))]
     text = bytearray(b"".join(data[a:b] for a, b in zip(starts[first].tolist(),
-                                                        (starts[last] + lengths[last] + 1).tolist())))
+                                                        (ends[last] + 1).tolist())))
     if b"#" in text:
         raise NotBulk                   # a comment after the numbers
-    sizes = lengths[lines] + 1
+    sizes = ends[lines] - starts[lines] + 1
     offsets = np.cumsum(sizes) - sizes
     text = np.frombuffer(text, np.uint8)
     for k in range(tag_bytes):
@@ -500,17 +500,17 @@ def _triangles(counts, corners):
     return corners.reshape(-1, 3, 2) if (counts == 3).all() else corners[_fan(counts)]
 
 
-def _face_chunk(data, lines, starts, lengths, positions_before, normals_before):
+def _face_chunk(data, lines, starts, ends, positions_before, normals_before):
     """Corner counts and (T, 3, 2) int32 fan-triangle corners of some face lines."""
-    counts, raw = _faces(*_lines_of(data, lines, starts, lengths, 1))
+    counts, raw = _faces(*_lines_of(data, lines, starts, ends, 1))
     return counts, _triangles(counts, _corner_indices(counts, raw, positions_before, normals_before))
 
 
-def _xyz_of(data, lines, starts, lengths, tag_bytes):
-    return _xyz(*_lines_of(data, lines, starts, lengths, tag_bytes))
+def _xyz_of(data, lines, starts, ends, tag_bytes):
+    return _xyz(*_lines_of(data, lines, starts, ends, tag_bytes))
 
 
-def _read_numbers(data, kinds, starts, lengths, device):
+def _read_numbers(data, kinds, starts, ends, device):
     """Positions, normals, the fan triangles' corners, the face lines and
     each face's first triangle: on the device for a big file
     (scene/obj_device.py), else by numpy's text reader.  (Chunks on two
@@ -519,17 +519,17 @@ def _read_numbers(data, kinds, starts, lengths, device):
     vertex_lines = np.flatnonzero(kinds == _VERTEX)
     normal_lines = np.flatnonzero(kinds == _NORMAL)
     face_lines = np.flatnonzero(kinds == _FACE)
-    positions_before = np.cumsum(kinds == _VERTEX)[face_lines]
-    normals_before = np.cumsum(kinds == _NORMAL)[face_lines]
+    positions_before = np.cumsum(kinds == _VERTEX, dtype=np.int32)[face_lines]
+    normals_before = np.cumsum(kinds == _NORMAL, dtype=np.int32)[face_lines]
     try:
-        pos, nrm, counts, corners = obj_device.read_numbers(data, starts, starts + lengths, vertex_lines,
+        pos, nrm, counts, corners = obj_device.read_numbers(data, starts, ends, vertex_lines,
                                                             normal_lines, face_lines, positions_before,
                                                             normals_before, device)
         tris = _triangles(counts, corners)
     except obj_device.Rejected:
-        pos = _xyz_of(data, vertex_lines, starts, lengths, 1)
-        nrm = _xyz_of(data, normal_lines, starts, lengths, 2)
-        chunks = [_face_chunk(data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, lengths,
+        pos = _xyz_of(data, vertex_lines, starts, ends, 1)
+        nrm = _xyz_of(data, normal_lines, starts, ends, 2)
+        chunks = [_face_chunk(data, face_lines[at:at + _FACE_LINES_PER_CHUNK], starts, ends,
                               positions_before[at:at + _FACE_LINES_PER_CHUNK],
                               normals_before[at:at + _FACE_LINES_PER_CHUNK])
                   for at in range(0, len(face_lines), _FACE_LINES_PER_CHUNK)]
@@ -588,8 +588,7 @@ def bulk_tables(path, data, device=None):
     if buf[-1] != _NEWLINE:
         ends = np.append(ends, len(buf))
     starts = np.concatenate(([0], ends[:-1] + 1))
-    lengths = ends - starts
-    kinds = _line_kinds(buf, starts, lengths)
+    kinds = _line_kinds(buf, starts, ends)
     # Lines of other kinds, in order: o, g, usemtl and mtllib matter; v, vn and f
     # written otherwise than "v x y z" (e.g. indented) are left to parse_lines.
     structure = []
@@ -600,7 +599,7 @@ def bulk_tables(path, data, device=None):
         if tokens and tokens[0] in ("o", "g", "usemtl", "mtllib"):
             structure.append((i, tokens[0], tokens[1:]))
 
-    pos, nrm, tris, face_lines, first_tri = _read_numbers(data, kinds, starts, lengths, device)
+    pos, nrm, tris, face_lines, first_tri = _read_numbers(data, kinds, starts, ends, device)
 
     # Shapes as parse_lines makes them: [name, material, first face, end face].
     shapes = []

@@ -1,0 +1,59 @@
+"""runtime/heap.py: arrays of a few MB that a big scene frees go back to the
+system (glibc's dynamic mmap threshold would keep them in the heap)."""
+
+import ctypes
+import platform
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
+
+# A fresh process: a 16 MB array freed (glibc then raises its threshold to
+# 16 MB), then 20 arrays of 8 MB, each followed by a small object that stays,
+# written and freed.  Prints the MB the resident set gave back.
+SCRIPT = """
+import re, sys
+from pathlib import Path
+import numpy as np
+from clrender.runtime.heap import return_freed_arrays
+if sys.argv[1] == "fixed":
+    return_freed_arrays()
+def rss_mb():
+    return int(re.search(r"VmRSS:\\s+(\\d+)", Path("/proc/self/status").read_text()).group(1)) / 1024
+big = np.ones(1 << 21)
+del big
+arrays, kept = [], []
+for _ in range(20):
+    arrays.append(np.ones(1 << 20))
+    kept.append(bytearray(4096))
+before = rss_mb()
+del arrays
+print(before - rss_mb())
+"""
+
+
+def given_back_mb(mode, env=None):
+    done = subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True, text=True, check=True,
+                          env=env)
+    return float(done.stdout)
+
+
+def test_freed_arrays_leave_the_resident_set():
+    assert given_back_mb("fixed") > 150
+
+
+def test_without_it_glibc_keeps_them():
+    """The case the module exists for: if this fails, glibc returns them by
+    itself and runtime/heap.py can go."""
+    assert given_back_mb("default") < 40
+
+
+def test_the_users_setting_is_kept(monkeypatch):
+    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", str(64 << 20))
+    calls = []
+    monkeypatch.setattr(ctypes, "CDLL", lambda *a: calls.append(a))
+    from clrender.runtime.heap import return_freed_arrays
+    return_freed_arrays()
+    assert calls == []
