@@ -1,16 +1,22 @@
-// A binned-SAH BVH as accel/bvh.py builds it, built node by node by one
-// work-item (accel/bvh_device.py): compiled code walks each node's
-// triangles three times (bounds, bins, partition), where the numpy build
-// pays a dozen array passes and their temporaries per level.  bvh.py's
-// rules, with a node's bins from its own count (numpy's from its level's
-// mean) and its costs in float: BVH_BINS bins along the longest centroid
-// axis (fewer for small nodes), a leaf of at most BVH_MAX_LEAF triangles
-// where no split is cheaper, the object median where no bin split exists
-// or below BVH_MEDIAN_DEPTH.  Not numpy's tree node for node, but one as
-// good (tests/test_bvh_device.py).  The nodes are written depth-first as FlatBVH holds
-// them: node i at rows 2i and 2i + 1, (lo, first triangle or right
-// child) and (hi, triangle count or 0), the left child next after its
-// parent.
+// A binned-SAH BVH as accel/bvh.py builds it (accel/bvh_device.py):
+// compiled code walks each node's triangles three times (bounds, bins,
+// partition), where the numpy build pays a dozen array passes and their
+// temporaries per level.  bvh.py's rules, with a node's bins from its own
+// count (numpy's from its level's mean) and its costs in float: BVH_BINS
+// bins along the longest centroid axis (fewer for small nodes), a leaf of
+// at most BVH_MAX_LEAF triangles where no split is cheaper, the object
+// median where no bin split exists or below BVH_MEDIAN_DEPTH.  Not numpy's
+// tree node for node, but one as good (tests/test_bvh_device.py).  The
+// nodes are written depth-first as FlatBVH holds them: node i at rows 2i
+// and 2i + 1, (lo, first triangle or right child) and (hi, triangle count
+// or 0), the left child next after its parent.
+//
+// On every core: one work-item builds the top of the tree (build_top)
+// and leaves each node of at most `defer_at` triangles to be built as a
+// subtree of its own, a work-item each (build_subtrees), in a region of
+// the node array that no other subtree's can reach; the host moves the
+// subtrees into their depth-first places.  Every node is the one a single
+// walk would build, so the tree does not depend on `defer_at`.
 //
 // Defines from the host: BVH_BINS, BVH_MIN_BINS, BVH_MAX_LEAF,
 // BVH_MEDIAN_DEPTH, BVH_TRAVERSAL_COST, BVH_STACK.
@@ -24,6 +30,12 @@ typedef struct {
     int depth;
 } BuildTask;
 
+typedef struct {
+    int slot;          // the node the top left for it (its parent points there)
+    int first, count;  // its triangles
+    int depth;
+} Subtree;
+
 float half_area3(float3 d)
 {
     d = fmax(d, (float3)(0.0f));
@@ -35,26 +47,41 @@ float axis_of(float4 v, int axis)
     return axis == 0 ? v.x : (axis == 1 ? v.y : v.z);
 }
 
-// The whole tree, by one work-item: over the `count` triangles whose boxes
-// are lo, hi (order: their indices, 0 .. count - 1, reordered into the
-// leaves' order; scratch as long); written = (the nodes written, the levels
-// of the deepest plus one).
-__kernel void build_tree(__global const float4* lo, __global const float4* hi, __global int* order,
-                         __global int* scratch, __global float4* nodes, int count, __global int2* written)
+// The nodes of the subtree `root`, depth-first from node `base` on, by
+// one work-item: over the boxes lo, hi of the triangles order[root.first
+// ..] (reordered into the leaves' order; scratch's same slots as a
+// buffer).  A node of at most `defer_at` triangles is not built but listed
+// in `deferred` (at most max_deferred; more set `overflow`).  Returns (the
+// nodes written, the levels of the deepest plus one).
+int2 build_nodes(__global const float4* lo, __global const float4* hi, __global int* order,
+                 __global int* scratch, __global float4* nodes, BuildTask root, int base, int max_nodes,
+                 int defer_at, __global Subtree* deferred, int max_deferred, int* n_deferred, int* overflow)
 {
     int levels = 0;
     BuildTask stack[BVH_STACK];
     int top = 0;
     int next = 0;
-    BuildTask root = {-1, 0, count, 0};
     stack[top++] = root;
     __global int* bits = (__global int*)nodes;
     while (top > 0) {
         BuildTask t = stack[--top];
-        int slot = next++;
+        if (next == max_nodes) {
+            *overflow = 1;
+            break;
+        }
+        int slot = base + next++;
         levels = max(levels, t.depth + 1);
         if (t.parent >= 0) {
             bits[8 * t.parent + 3] = slot;    // the parent's right child
+        }
+        if (t.count <= defer_at) {
+            if (*n_deferred == max_deferred) {
+                *overflow = 1;
+                break;
+            }
+            Subtree subtree = {slot, t.first, t.count, t.depth};
+            deferred[(*n_deferred)++] = subtree;
+            continue;
         }
         float3 box_lo = (float3)(INFINITY), box_hi = (float3)(-INFINITY);
         float3 c_lo = (float3)(INFINITY), c_hi = (float3)(-INFINITY);
@@ -158,5 +185,35 @@ __kernel void build_tree(__global const float4* lo, __global const float4* hi, _
         stack[top++] = right_task;
         stack[top++] = left_task;
     }
-    *written = (int2)(next, levels);
+    return (int2)(next, levels);
+}
+
+// The top of the tree over `count` triangles (order: 0 .. count - 1), at
+// most max_top nodes from node 0, every node of at most `defer_at`
+// triangles listed in `deferred`; written = (the top's nodes, its levels,
+// the subtrees listed, 1 where max_top or max_deferred was too few).
+__kernel void build_top(__global const float4* lo, __global const float4* hi, __global int* order,
+                        __global int* scratch, __global float4* nodes, int count, int max_top, int defer_at,
+                        __global Subtree* deferred, int max_deferred, __global int4* written)
+{
+    BuildTask root = {-1, 0, count, 0};
+    int n_deferred = 0, overflow = 0;
+    int2 top = build_nodes(lo, hi, order, scratch, nodes, root, 0, max_top, defer_at, deferred, max_deferred,
+                           &n_deferred, &overflow);
+    *written = (int4)(top, n_deferred, overflow);
+}
+
+// Work-item j: subtree j of `deferred`, from node region_base + 2 first on
+// (a subtree of c triangles has at most 2c - 1 nodes, so the regions of
+// subtrees of disjoint triangles never meet); written[j] = its (nodes,
+// levels).
+__kernel void build_subtrees(__global const float4* lo, __global const float4* hi, __global int* order,
+                             __global int* scratch, __global float4* nodes, __global const Subtree* deferred,
+                             int region_base, __global int2* written)
+{
+    Subtree s = deferred[get_global_id(0)];
+    BuildTask root = {-1, s.first, s.count, s.depth};
+    int n_deferred = 0, overflow = 0;
+    written[get_global_id(0)] = build_nodes(lo, hi, order, scratch, nodes, root, region_base + 2 * s.first,
+                                            2 * s.count, 0, deferred, 0, &n_deferred, &overflow);
 }

@@ -35,6 +35,24 @@ def test_the_tree_is_flattened_depth_first(count):
     test_bvh.assert_flattened(bvh_device.build_on_device(lo, hi), lo, hi)
 
 
+@pytest.mark.parametrize("count", [1, 5, 20, 700, 5000])
+def test_the_tree_does_not_depend_on_its_subtrees(count):
+    """The top and its subtrees, each built by a work-item and moved into
+    place, make the tree of one walk bit for bit: from one subtree (the
+    root) to one per triangle (top leaves and subtrees of one triangle),
+    and where the top is every node (20 triangles, 64 subtrees)."""
+    rng = np.random.default_rng(count)
+    tris = rng.uniform(-1, 1, size=(count, 1, 3)) + rng.normal(scale=0.02, size=(count, 3, 3))
+    lo, hi = tris.min(axis=1), tris.max(axis=1)
+    one = bvh_device.build_on_device(lo, hi, subtrees=1)
+    test_bvh.assert_flattened(one, lo, hi)
+    for subtrees in (2, 7, 64, count):
+        tree = bvh_device.build_on_device(lo, hi, subtrees=subtrees)
+        np.testing.assert_array_equal(tree.nodes.view(np.int32), one.nodes.view(np.int32))
+        np.testing.assert_array_equal(tree.order, one.order)
+        assert tree.depth == one.depth
+
+
 def test_coincident_boxes_split_at_the_median():
     """Every box the same (no bin split exists): median splits, halving
     each node, so the depth is that of a balanced tree."""

@@ -6,7 +6,7 @@ scene's load and build make no float64 per-corner copy of its mesh."""
 
 import numpy as np
 
-from clrender.runtime.device_scene import HostArrays, camera_relative
+from clrender.runtime.device_scene import HostArrays, _normals_gathered, camera_relative
 from clrender.scene.loader import load_description
 from clrender.scene.obj import read_obj
 
@@ -74,3 +74,19 @@ def test_a_scene_holds_no_float64_copy_per_corner():
     np.testing.assert_array_equal(
         in_row_order(arrays.tri_verts.reshape(-1, 3, 4)[:, :, :3], arrays.tri_normals.reshape(-1, 3, 4)[:, :, :3]),
         in_row_order(camera_relative(desc, np.float32).positions, desc.geometry.normals.astype(np.float32)))
+
+
+def test_the_kernels_normals_are_the_corners_normals(tmp_path):
+    """The float4 normals taken from the `vn` table (device_scene.py), in
+    chunks smaller than the mesh and in another order, are corner_normals'
+    in float32 with w = 0, the geometric ones of corners without `vn`
+    included."""
+    (tmp_path / "m.mtl").write_text("newmtl red\nKd 1 0 0\n")
+    path = tmp_path / "s.obj"
+    path.write_text(OBJ)
+    tables = read_obj(path).tables
+    order = np.array([2, 0, 1])
+    for chunk in (1, 2, 3):
+        normals = _normals_gathered(tables, order, chunk).reshape(-1, 3, 4)
+        np.testing.assert_array_equal(normals[:, :, :3], tables.corner_normals(rows=order, dtype=np.float32))
+        assert not normals[:, :, 3].any()

@@ -57,3 +57,21 @@ def test_the_users_setting_is_kept(monkeypatch):
     from clrender.runtime.heap import return_freed_arrays
     return_freed_arrays()
     assert calls == []
+
+
+def rss_mb():
+    import re
+    from pathlib import Path
+    return int(re.search(r"VmRSS:\s+(\d+)", Path("/proc/self/status").read_text()).group(1)) / 1024
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="madvise on Linux only")
+def test_pages_given_back_leave_the_resident_set_and_read_as_zeros():
+    import numpy as np
+    from clrender.runtime.heap import give_back
+    array = np.ones(8 << 20)                 # 64 MiB, resident once written
+    before = rss_mb()
+    give_back(array[1 << 20:])
+    assert before - rss_mb() > 50
+    # Past the first and before the last partial page (4 kB: 512 values), zeros.
+    assert (array[:1 << 20] == 1).all() and not array[(1 << 20) + 512:-512].any()

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import bvh
 from ..io.cache_file import ALIGN, aligned_zeros
-from ..runtime import host_work
+from ..runtime import heap, host_work
 
 # Below this many triangles numpy builds faster than the program loads.
 MIN_TRIANGLES = 50_000
@@ -21,6 +21,10 @@ MIN_TRIANGLES = 50_000
 # depth at most: MEDIAN_DEPTH levels, then median splits that halve a node
 # (32 levels more at most for 32-bit triangle indices).
 STACK = bvh.MEDIAN_DEPTH + 34
+# The build's top leaves subtrees of at most 1 / SUBTREES of the triangles,
+# each built by a work-item of its own: enough for the compute units to
+# share them evenly.
+SUBTREES = 64
 
 
 def _build_program(context):
@@ -47,32 +51,92 @@ def build_bvh(tri_lo, tri_hi, context=None):
                                         lambda: bvh.build_bvh(tri_lo, tri_hi), "the BVH is built", context)
 
 
-def build_on_device(tri_lo, tri_hi, context=None):
+def build_on_device(tri_lo, tri_hi, context=None, subtrees=SUBTREES):
     """bvh.build_bvh of boxes (T, 3), built on the OpenCL device of
-    `context` (the default one when None)."""
+    `context` (the default one when None): the top of the tree by one
+    work-item, down to nodes of at most T / `subtrees` triangles, each of
+    which one work-item builds (cl_kernels/bvh_build.cl).  The tree is the
+    same, bit for bit, for any `subtrees` (1: one walk builds it all)."""
     import pyopencl as cl
     n = len(tri_lo)
     if n == 0:
         raise ValueError("cannot build a BVH over no triangles")
     context, queue = host_work.context_and_queue(context)
+    program = _build_program(context)
     lo32, hi32 = bvh._outward_float32(np.asarray(tri_lo).T, np.asarray(tri_hi).T)
     boxes = [aligned_zeros((n, 4), np.float32) for _ in range(2)]
     boxes[0][:, :3], boxes[1][:, :3] = lo32.T, hi32.T
     del lo32, hi32
     order = aligned_zeros(n, np.int32)
     order[:] = np.arange(n, dtype=np.int32)
-    # At most 2 T - 1 nodes (a leaf holds a triangle at least); the pages
-    # past the ones written are never touched.
-    nodes = aligned_zeros((2 * (2 * n - 1), 4), np.float32)
-    written = aligned_zeros(2, np.int32)
-    order_buf, nodes_buf, written_buf = (host_work.shared(context, a) for a in (order, nodes, written))
-    kernel = cl.Kernel(_build_program(context), "build_tree")
-    kernel(queue, (1,), (1,), *(host_work.shared(context, b) for b in boxes), order_buf,
-           cl.Buffer(context, cl.mem_flags.READ_WRITE, order.nbytes), nodes_buf, np.int32(n), written_buf)
-    for host, buffer in ((written, written_buf), (order, order_buf), (nodes, nodes_buf)):
+    # The top's nodes are more than `subtrees` at no depth (they hold more
+    # than T / subtrees triangles each, and no two of a depth share one),
+    # nor are the subtrees it leaves (one per top node, and the root).
+    max_top = subtrees * (STACK + 1) + 1
+    # After the top, each subtree's region: at most 2 c - 1 nodes for c
+    # triangles, from node max_top + 2 first on (the pages past the nodes
+    # written are never touched).
+    nodes = aligned_zeros((2 * (max_top + 2 * n), 4), np.float32)
+    deferred = aligned_zeros((max_top, 4), np.int32)
+    written = aligned_zeros(4, np.int32)
+    order_buf, nodes_buf, deferred_buf, written_buf = (host_work.shared(context, a)
+                                                       for a in (order, nodes, deferred, written))
+    # Both kernels' first five arguments.
+    tree = [*(host_work.shared(context, b) for b in boxes), order_buf,
+            cl.Buffer(context, cl.mem_flags.READ_WRITE, order.nbytes), nodes_buf]
+    cl.Kernel(program, "build_top")(queue, (1,), (1,), *tree, np.int32(n), np.int32(max_top),
+                                    np.int32(-(-n // subtrees)), deferred_buf, np.int32(max_top), written_buf)
+    host_work.read_back(queue, written_buf, written)
+    top_count, levels, count, overflow = (int(v) for v in written)
+    if overflow:
+        raise AssertionError(f"the BVH's top overflowed its {max_top} nodes")
+    sizes = aligned_zeros((max(count, 1), 2), np.int32)
+    if count:
+        sizes_buf = host_work.shared(context, sizes)
+        cl.Kernel(program, "build_subtrees")(queue, (count,), (1,), *tree, deferred_buf, np.int32(max_top),
+                                             sizes_buf)
+        host_work.read_back(queue, sizes_buf, sizes)
+        levels = max(levels, int(sizes[:count, 1].max()))
+    for host, buffer in ((order, order_buf), (nodes, nodes_buf)):
         host_work.read_back(queue, buffer, host)
-    count, depth = (int(v) for v in written)
-    return bvh.FlatBVH(nodes[:2 * count], order.astype(np.int64), depth)
+    total = _place_subtrees(nodes, top_count, deferred[:count], sizes[:count, 0], max_top)
+    # The subtrees' regions past the tree: about 0.6 of its bytes, resident until the tree is freed.
+    heap.give_back(nodes[2 * total:])
+    return bvh.FlatBVH(nodes[:2 * total], order.astype(np.int64), levels)
+
+
+def _place_subtrees(nodes, top_count, deferred, sizes, region_base):
+    """Move the subtrees' nodes (`deferred` rows: the top's slot for each,
+    its first triangle, count, depth; `sizes` nodes each, built from node
+    region_base + 2 first on) and the top's `top_count` nodes into their
+    depth-first places from node 0 on, each pointer to a right child
+    moved with it; returns the tree's node count.  In the subtrees' order,
+    which is the depth-first one: each moves down, onto nothing not yet
+    moved."""
+    bits = nodes.view(np.int32).reshape(-1, 8)
+    slots = deferred[:, 0].astype(np.int64)
+    grown = np.cumsum(sizes.astype(np.int64) - 1)
+    # Where each subtree's root lands: its slot, after the subtrees before it.
+    places = slots + grown - (sizes - 1)
+    top = bits[:top_count].copy()
+    for place, start, size in zip(places.tolist(), (region_base + 2 * deferred[:, 1].astype(np.int64)).tolist(),
+                                  sizes.tolist()):
+        moved = bits[place:place + size]
+        moved[...] = bits[start:start + size]
+        inner = moved[:, 7] == 0
+        moved[inner, 3] += place - start
+    # A top node's place: its slot, after the subtrees left at smaller slots.
+    kept = np.ones(top_count, dtype=bool)
+    kept[slots] = False
+    old = np.flatnonzero(kept)
+    where = np.empty(top_count, dtype=np.int64)
+    where[old] = old + np.concatenate(([0], grown))[np.searchsorted(slots, old)]
+    where[slots] = places
+    kept_nodes = top[old]
+    inner = kept_nodes[:, 7] == 0
+    kept_nodes[inner, 3] = where[kept_nodes[inner, 3]]
+    bits[where[old]] = kept_nodes
+    return top_count + (int(grown[-1]) if len(sizes) else 0)
 
 
 def collapse(bvh, tri_verts, tri_shape, context=None):

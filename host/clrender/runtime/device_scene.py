@@ -40,6 +40,27 @@ def _float4_gathered(corners_of, order, chunk=1 << 16):
     return out
 
 
+def _normals_gathered(geometry, order, chunk=1 << 16):
+    """The corner normals of the triangles `order` as _float4_gathered
+    makes them (the same values: CornerTables.corner_normals in float32),
+    taken as float4 rows of the `vn` table straight into place: three
+    times faster than gathering (rows, 3, 3) float64 and storing them
+    strided.  Corners without a normal get corner_normals' geometric one."""
+    table = np.zeros((max(len(geometry.vertex_normals), 1), 4), np.float32)
+    table[:len(geometry.vertex_normals), :3] = geometry.vertex_normals
+    out = cache_file.aligned_zeros((3 * len(order), 4), np.float32)
+    for start in range(0, len(order), chunk):
+        rows = order[start:start + chunk]
+        index = geometry.corners[rows, :, 1]
+        missing = index < 0
+        place = out[3 * start:3 * (start + len(rows))]
+        np.take(table, index.ravel(), axis=0, out=place, mode="clip")
+        lacking = np.flatnonzero(missing.any(axis=1))
+        if len(lacking):
+            place.reshape(-1, 3, 4)[lacking, :, :3] = geometry.corner_normals(rows=rows[lacking], dtype=np.float32)
+    return out
+
+
 def material_records(materials):
     """The MATERIAL records (runtime/records.py): Kd and Ks scaled by 0.99 /
     max channel of Kd + Ks where that exceeds 1 (TinyRender), and the
@@ -235,8 +256,7 @@ class HostArrays:
                 self.bvh_nodes = collapse(bvh, self.tri_verts.reshape(-1, 3, 4)[:, :, :3], tri_shape[order],
                                           context)
             del bvh
-            self.tri_normals = _float4_gathered(lambda rows: geometry.corner_normals(rows=rows, dtype=np.float32),
-                                                order)
+            self.tri_normals = _normals_gathered(geometry, order)
             self.tri_shape = tri_shape[order]
             if cache:
                 cache.write(vars(self))
