@@ -2,6 +2,7 @@
 system (glibc's dynamic mmap threshold would keep them in the heap)."""
 
 import ctypes
+import os
 import platform
 import subprocess
 import sys
@@ -11,8 +12,9 @@ import pytest
 pytestmark = pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
 
 # A fresh process: a 16 MB array freed (glibc then raises its threshold to
-# 16 MB), then 20 arrays of 8 MB, each followed by a small object that stays,
-# written and freed.  Prints the MB the resident set gave back.
+# 16 MB), then 20 arrays of 8 MB, each followed by an object of 512 kB that
+# stays (from the heap's top, above the array: a fresh heap has no hole
+# that big below), written and freed.  Prints the MB the resident set gave back.
 SCRIPT = """
 import re, sys
 from pathlib import Path
@@ -27,14 +29,18 @@ del big
 arrays, kept = [], []
 for _ in range(20):
     arrays.append(np.ones(1 << 20))
-    kept.append(bytearray(4096))
+    kept.append(bytearray(1 << 19))
 before = rss_mb()
 del arrays
 print(before - rss_mb())
 """
 
 
-def given_back_mb(mode, env=None):
+def given_back_mb(mode):
+    """SCRIPT's figure, without the MALLOC_ settings of this process: Dask
+    sets MALLOC_TRIM_THRESHOLD_ in it (for its workers), which also stops
+    glibc from raising the mmap threshold."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
     done = subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True, text=True, check=True,
                           env=env)
     return float(done.stdout)

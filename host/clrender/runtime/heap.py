@@ -5,7 +5,9 @@ freed, only above a threshold that it raises each time such a mapping is
 freed, up to 32 MiB.  A big mesh's arrays of 1-30 MB then come from the
 heap, which keeps what they free while small objects pin it: about 105 MiB
 after the parse of a 1.31 M-triangle OBJ and 120 MiB after its build
-(docs/performance.md, "Big scenes").  Setting the threshold fixes it there.
+(docs/performance.md, "Big scenes").  Setting the threshold fixes it there
+(as any MALLOC_ setting does: Dask sets MALLOC_TRIM_THRESHOLD_ for its
+workers, and with it their mmap threshold stays at 128 kB).
 And an array's pages that its owner is done with, before the array is
 freed, can be given back (`give_back`).
 """
