@@ -1,9 +1,9 @@
-"""runtime/heap.py: arrays of a few MB that a big scene frees go back to the
-system (glibc's dynamic mmap threshold would keep them in the heap)."""
+"""runtime/heap.py: the arrays of a few MB that a big scene's parse or build
+frees go back to the system (glibc's dynamic mmap threshold would keep them
+in the heap), and after it a render's arrays are reused from the heap."""
 
-import ctypes
-import os
 import platform
+import os
 import subprocess
 import sys
 
@@ -14,55 +14,60 @@ pytestmark = pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc
 # A fresh process: a 16 MB array freed (glibc then raises its threshold to
 # 16 MB), then 20 arrays of 8 MB, each followed by an object of 512 kB that
 # stays (from the heap's top, above the array: a fresh heap has no hole
-# that big below), written and freed.  Prints the MB the resident set gave back.
+# that big below), written and freed, within big_arrays_given_back
+# ("within"), after it ("after") or without it ("default").  Prints the MB
+# the resident set gave back.
 SCRIPT = """
-import re, sys
+import contextlib, re, sys
 from pathlib import Path
 import numpy as np
-from clrender.runtime.heap import return_freed_arrays
-if sys.argv[1] == "fixed":
-    return_freed_arrays()
+from clrender.runtime.heap import big_arrays_given_back
 def rss_mb():
     return int(re.search(r"VmRSS:\\s+(\\d+)", Path("/proc/self/status").read_text()).group(1)) / 1024
-big = np.ones(1 << 21)
-del big
-arrays, kept = [], []
-for _ in range(20):
-    arrays.append(np.ones(1 << 20))
-    kept.append(bytearray(1 << 19))
-before = rss_mb()
-del arrays
-print(before - rss_mb())
+if sys.argv[1] == "after":
+    with big_arrays_given_back():
+        pass
+with big_arrays_given_back() if sys.argv[1] == "within" else contextlib.nullcontext():
+    big = np.ones(1 << 21)
+    del big
+    arrays, kept = [], []
+    for _ in range(20):
+        arrays.append(np.ones(1 << 20))
+        kept.append(bytearray(1 << 19))
+    before = rss_mb()
+    del arrays
+    print(before - rss_mb())
 """
 
 
-def given_back_mb(mode):
-    """SCRIPT's figure, without the MALLOC_ settings of this process: Dask
-    sets MALLOC_TRIM_THRESHOLD_ in it (for its workers), which also stops
-    glibc from raising the mmap threshold."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+def given_back_mb(mode, **env):
+    """SCRIPT's figure, without the MALLOC_ settings of this process (Dask
+    sets MALLOC_TRIM_THRESHOLD_ in it, for its workers), with `env`'s."""
+    env = {**{k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}, **env}
     done = subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True, text=True, check=True,
                           env=env)
     return float(done.stdout)
 
 
-def test_freed_arrays_leave_the_resident_set():
-    assert given_back_mb("fixed") > 150
+def test_within_freed_arrays_leave_the_resident_set():
+    assert given_back_mb("within") > 150
 
 
 def test_without_it_glibc_keeps_them():
     """The case the module exists for: if this fails, glibc returns them by
-    itself and runtime/heap.py can go."""
+    itself and big_arrays_given_back can go."""
     assert given_back_mb("default") < 40
 
 
-def test_the_users_setting_is_kept(monkeypatch):
-    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", str(64 << 20))
-    calls = []
-    monkeypatch.setattr(ctypes, "CDLL", lambda *a: calls.append(a))
-    from clrender.runtime.heap import return_freed_arrays
-    return_freed_arrays()
-    assert calls == []
+def test_after_it_a_renders_arrays_are_kept_for_reuse():
+    assert given_back_mb("after") < 40
+
+
+def test_the_users_settings_are_kept():
+    """MALLOC_TRIM_THRESHOLD_ as Dask sets it: glibc then maps every array
+    of 128 kB or more (no raise), and the module changes nothing."""
+    assert given_back_mb("default", MALLOC_TRIM_THRESHOLD_="65536") > 150
+    assert given_back_mb("after", MALLOC_TRIM_THRESHOLD_="65536") > 150
 
 
 def rss_mb():

@@ -17,6 +17,7 @@ from .errors import ClrenderError
 from .integrators import make_integrator
 from .runtime import opencl, packet_widths
 from .runtime.device_scene import DeviceScene, HostArrays
+from .runtime.heap import big_arrays_given_back
 
 
 # Attributes of a scene description that name it rather than render it,
@@ -134,7 +135,8 @@ class Scene:
     @property
     def arrays(self):
         if self._arrays is None:
-            self._arrays = HostArrays(self.desc, self.context[0])
+            with big_arrays_given_back():
+                self._arrays = HostArrays(self.desc, self.context[0])
         return self._arrays
 
     @property

@@ -10,7 +10,7 @@ import numpy as np
 from .. import emitter_kinds
 from ..errors import ClrenderError
 from ..progress import stage
-from ..runtime.heap import return_freed_arrays
+from ..runtime.heap import big_arrays_given_back
 from .obj import CornerTables, read_obj
 from . import settings as schema
 
@@ -137,8 +137,7 @@ def load_description(path, overrides=None, warn=True, device=None):
     obj_path = (path.parent / objfile).resolve()
     if not obj_path.is_file():
         raise ClrenderError(f"OBJ file {obj_path} not found", path, "input.objfile")
-    return_freed_arrays()
-    with stage(f"{obj_path.name}: reading OBJ"):
+    with stage(f"{obj_path.name}: reading OBJ"), big_arrays_given_back():
         obj = read_obj(obj_path, device)
     if not obj.shapes:
         raise ClrenderError("the OBJ file holds no faces", obj_path)
