@@ -507,20 +507,45 @@ void boundary_edge_packet(const Scene* s, int block, int k, float3P p, floatP in
     *e = f3p_scale(f3p_splat(boundary_edge_vector(s, at)), inv_scale);
 }
 
+// The lanes for which the block's whole emitter is above the plane through
+// p of normal `plane` (a horizon, a lobe's plane): its bounding sphere, by a
+// margin (1e-4 of the distances) far beyond the rounding of the clip's
+// heights, so that no vertex is clipped or snapped there, and the clip of
+// every edge is the edge itself.
+maskP boundary_above_packet(const Scene* s, int block, float3P p, float3P plane)
+{
+    float3P to_center = f3p_sub(f3p_splat(boundary_center(s, block)), p);
+    float radius = boundary_radius(s, block);
+    floatP plane_length = f3p_length(plane);
+    return f3p_dot(to_center, plane) - radius * plane_length >=
+           1e-4f * (f3p_length(to_center) + radius) * plane_length;
+}
+
 // The form factor of block `block`'s emitter for the lanes of `lanes`
 // (boundary_lanes_packet, inv_scale and snap its), its boundary clipped to
 // each lane's horizon; *closed: the lanes whose crossings paired up.
 floatP boundary_form_factor_packet(const Scene* s, int block, float3P p, float3P n, floatP inv_scale, floatP snap,
                                    maskP lanes, maskP* closed)
 {
-    BoundaryClipP clip = boundary_clip_packet(n, n, 1, snap);
     floatP sum = 0.0f;
-    for (int k = 0; k < boundary_edge_count(s, block); ++k) {
-        float3P a, e;
-        boundary_edge_packet(s, block, k, p, inv_scale, &a, &e);
-        boundary_lambert_add_packet(&clip, a, e, n, lanes, &sum);
+    if (mask_none(lanes & ~boundary_above_packet(s, block, p, n))) {
+        // Nothing to clip: the sum the clip makes of unclipped edges, term for term.
+        for (int k = 0; k < boundary_edge_count(s, block); ++k) {
+            float3P a, e;
+            boundary_edge_packet(s, block, k, p, inv_scale, &a, &e);
+            floatP term = polygon_plane_term_packet(polygon_cross_packet(a, e), a, f3p_add(a, e), n);
+            sum = lanes ? sum + term : sum;
+        }
+        *closed = MASK_ALL;
+    } else {
+        BoundaryClipP clip = boundary_clip_packet(n, n, 1, snap);
+        for (int k = 0; k < boundary_edge_count(s, block); ++k) {
+            float3P a, e;
+            boundary_edge_packet(s, block, k, p, inv_scale, &a, &e);
+            boundary_lambert_add_packet(&clip, a, e, n, lanes, &sum);
+        }
+        *closed = boundary_closed_packet(&clip);
     }
-    *closed = boundary_closed_packet(&clip);
     floatP value = -sum * (0.5f * M_1_PI_F);
     return value > 0.0f ? value : 0.0f;
 }

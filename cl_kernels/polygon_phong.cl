@@ -117,23 +117,41 @@ floatP triangle_phong_moment_packet(float3P a0, float3P e0, float3P e1, float3P 
 floatP boundary_phong_moment_packet(const Scene* s, int block, float3P p, float3P n, float3P wr, int k,
                                     floatP inv_scale, floatP snap, maskP lanes, maskP* closed)
 {
-    BoundaryClipP clip = boundary_clip_packet(n, wr, k > 0 ? 2 : 1, snap);
     floatP azimuth = 0.0f;   // sum_i D_i
     floatP lateral = 0.0f;   // sum_i (N.nu_i) E_i
-    for (int edge = 0; edge < boundary_edge_count(s, block); ++edge) {
-        float3P a, e;
-        boundary_edge_packet(s, block, edge, p, inv_scale, &a, &e);
-        EdgePiecesP pieces;
-        boundary_clip_edge_packet(&clip, a, e, lanes, &pieces);
-        for (int i = 0; i < pieces.count; ++i) {
-            floatP lateral_term, azimuth_term;
-            maskP has_edge = phong_edge_terms_packet(pieces.a[i], pieces.b[i], pieces.e[i], pieces.c[i], n, wr, k,
-                                                    pieces.mask[i], &lateral_term, &azimuth_term);
-            lateral = has_edge ? lateral + pieces.sign[i] * lateral_term : lateral;
-            azimuth = has_edge ? azimuth + pieces.sign[i] * azimuth_term : azimuth;
-        }
+    maskP above = boundary_above_packet(s, block, p, n);
+    if (k > 0) {
+        above &= boundary_above_packet(s, block, p, wr);
     }
-    *closed = boundary_closed_packet(&clip);
+    if (mask_none(lanes & ~above)) {
+        // Nothing to clip: the sums the clip makes of unclipped edges, term for term.
+        for (int edge = 0; edge < boundary_edge_count(s, block); ++edge) {
+            float3P a, e;
+            boundary_edge_packet(s, block, edge, p, inv_scale, &a, &e);
+            floatP lateral_term, azimuth_term;
+            maskP has_edge = phong_edge_terms_packet(a, f3p_add(a, e), e, polygon_cross_packet(a, e), n, wr, k,
+                                                    lanes, &lateral_term, &azimuth_term);
+            lateral = has_edge ? lateral + lateral_term : lateral;
+            azimuth = has_edge ? azimuth + azimuth_term : azimuth;
+        }
+        *closed = MASK_ALL;
+    } else {
+        BoundaryClipP clip = boundary_clip_packet(n, wr, k > 0 ? 2 : 1, snap);
+        for (int edge = 0; edge < boundary_edge_count(s, block); ++edge) {
+            float3P a, e;
+            boundary_edge_packet(s, block, edge, p, inv_scale, &a, &e);
+            EdgePiecesP pieces;
+            boundary_clip_edge_packet(&clip, a, e, lanes, &pieces);
+            for (int i = 0; i < pieces.count; ++i) {
+                floatP lateral_term, azimuth_term;
+                maskP has_edge = phong_edge_terms_packet(pieces.a[i], pieces.b[i], pieces.e[i], pieces.c[i], n, wr,
+                                                        k, pieces.mask[i], &lateral_term, &azimuth_term);
+                lateral = has_edge ? lateral + pieces.sign[i] * lateral_term : lateral;
+                azimuth = has_edge ? azimuth + pieces.sign[i] * azimuth_term : azimuth;
+            }
+        }
+        *closed = boundary_closed_packet(&clip);
+    }
     floatP value = (-f3p_dot(n, wr) * azimuth - lateral) / (float)(k + 2);
     return value > 0.0f ? value : 0.0f;
 }

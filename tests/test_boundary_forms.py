@@ -10,7 +10,8 @@ float64 references that clip triangle by triangle (the frame's 16 coarse
 triangles, the same region): the exact edge formula (test_stability's
 edge64) for the form factor and the polar quadrature of
 tests/phong_reference.py for the Phong moment; and every width against the
-widest bit for bit."""
+widest bit for bit.  Packets whose every lane has the whole light above its
+planes skip the clip: their lanes equal the clip's bit for bit."""
 
 import numpy as np
 import pyopencl as cl
@@ -370,3 +371,42 @@ def test_vertices_on_the_horizon(scene, width):
         M = sum(ref.phong_moment_quadrature(*tri, n_light[t], n[i], wr32[i], 10) for t, tri in enumerate(tris)
                 if any(v @ n[i] > 0.0 and v @ wr32[i] > 0.0 for v in (tri[0], tri[0] + tri[1], tri[0] + tri[1] + tri[2])))
         assert abs(M_kernel[i] - M) <= tolerance(tris, M, 10), (i, M_kernel[i], M)
+
+
+def facing_receivers(rng, center, facing, count):
+    """Points 3-5 in front of a light of radius under 1.6, normals and lobe
+    axes within a few degrees of the direction to its centre: every
+    corner is far above each point's horizon and lobe plane."""
+    facing = unit(np.asarray(facing, np.float64))
+    away = unit(facing + 0.3 * rng.normal(size=(count, 3)))
+    away -= 2.0 * np.minimum(away @ facing, 0.0)[:, None] * facing      # on the emitting side
+    p = np.asarray(center) + rng.uniform(3.0, 5.0, (count, 1)) * away
+    d = unit(np.asarray(center) - p)
+    return p, unit(d + 0.05 * rng.normal(size=(count, 3))), unit(d + 0.05 * rng.normal(size=(count, 3)))
+
+
+@pytest.mark.parametrize("width", [w for w in cltest.packet_width_params() if w.values[0] > 1])
+def test_packets_above_every_plane_skip_the_clip_bit_for_bit(scene, width):
+    """The same facing points in packets of their own (no lane crosses a
+    plane: the unclipped sums) and each packet with one crossing point in
+    lane 0 (every edge through the clip): the same values, bit for bit, for
+    the form factor and the moments, and positive."""
+    desc, arrays, points = scene
+    rng = np.random.default_rng(28)
+    for light, (e, (p_cross, n_cross, wr_cross)) in enumerate(zip(desc.emitters, points)):
+        crossing = np.flatnonzero(crossing_lanes(arrays, e, p_cross, n_cross))
+        packets = 4
+        p, n, wr = facing_receivers(rng, LIGHTS[light][3], LIGHTS[light][4], packets * width)
+        a0, e0, e1 = stored_triangles(arrays, e, p)
+        corners = np.concatenate([a0, a0 + e0, a0 + e0 + e1], axis=1)
+        assert np.einsum("ptk,pk->pt", corners, n).min() > 1.0, LIGHTS[light][0]
+        assert np.einsum("ptk,pk->pt", corners, wr).min() > 1.0, LIGHTS[light][0]
+        mixed = [x.copy() for x in (p, n, wr)]
+        for x, y in zip(mixed, (p_cross, n_cross, wr_cross)):
+            x[::width] = y[crossing[:packets]]
+        for k in (0, 10):
+            alone = run_kernel(scene, width, light, p, n, wr, k)
+            clipped = run_kernel(scene, width, light, *mixed, k)
+            keep = np.arange(len(p)) % width != 0
+            for a, b in zip(alone, clipped):
+                assert np.array_equal(a[keep], b[keep]) and np.all(a > 0.0), (LIGHTS[light][0], k)
