@@ -827,6 +827,11 @@ EMITTER_PAIRS = [
      (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "mesh", 1,
      (0.5, 0.0, 0.5)),
+    # Lights of 40 and 100 triangles: the cdf scanned, and bisected (emitter_sample_area_packet).
+    ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "fans", 0,
+     (0.3, 0.0, 0.2)),
+    ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "fans", 1,
+     (0.3, 0.0, 0.2)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 0, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_solid_angle", "triangle_mesh_pdf_solid_angle", "mesh", 1, (0.1, 3.2, 0.1)),  # inside the lamp
@@ -992,8 +997,23 @@ def sphere_obj(center, radius):
     return "\n".join(lines) + "\n"
 
 
+def fans_obj(counts=(40, 100)):
+    """Planar lamps facing down, each a fan of `count` triangles of uneven
+    areas (radii 0.5-1.5 around it), at heights 2 and 3."""
+    rng = np.random.default_rng(5)
+    lines, v = ["mtllib m.mtl"], 0
+    for lamp, (count, height) in enumerate(zip(counts, (2.0, 3.0))):
+        lines += [f"o lamp{lamp}", "usemtl glow", f"v 0 {height} 0"]
+        angles = np.linspace(0.0, 2.0 * np.pi, count + 1)[:-1]
+        radii = rng.uniform(0.5, 1.5, count)
+        lines += [f"v {r * np.cos(a):.6f} {height} {r * np.sin(a):.6f}" for r, a in zip(radii, angles)]
+        lines += [f"f {v + 1} {v + 2 + k} {v + 2 + (k + 1) % count}" for k in range(count)]
+        v += count + 1
+    return "\n".join(lines) + "\n"
+
+
 SPHERE_CENTER, SPHERE_RADIUS = np.array([0.5, -0.2, 1.2]), 0.6
-EMITTER_SCENES = {"sphere": sphere_obj(SPHERE_CENTER, SPHERE_RADIUS), "mesh": MESH_OBJ}
+EMITTER_SCENES = {"sphere": sphere_obj(SPHERE_CENTER, SPHERE_RADIUS), "mesh": MESH_OBJ, "fans": fans_obj()}
 
 
 @pytest.fixture(scope="module")
@@ -1001,7 +1021,7 @@ def emitter_prog():
     source = LANE_HELPERS + EMITTER_KERNELS + "".join(
         (PACKET_TEMPLATE if k in PACKET_ROWS else EMITTER_TEMPLATE)
         .replace("{row}", str(k)).replace("{sample}", sample).replace("{pdf}", pdf)
-        .replace("{mesh}", "1" if scene == "mesh" else "0")
+        .replace("{mesh}", "0" if scene == "sphere" else "1")
         for k, (sample, pdf, scene, _, _) in enumerate(ALL_PAIRS))
     return cltest.build(FILES, source, DEFINES)
 

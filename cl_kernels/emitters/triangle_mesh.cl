@@ -107,8 +107,10 @@ float3P triangle_point_packet(float3P v0, float3P e0, float3P e1, floatP u_tri, 
 
 // A light of at most this many triangles, the same on every lane, has its
 // cdf searched by a scan (cdf_scan_packet) and its triangle gathered by
-// selects, instead of a bisection and loads per lane (cdf_search_packet).
-#define AREA_SAMPLE_SCAN_TRIS 16
+// selects, instead of a bisection and loads per lane (cdf_search_packet):
+// on scenes/logo's 48, a pass of area sampling took 10-11 ms against
+// 13.5-14.5 with the bisection (width 16, AMD EPYC Zen 5).
+#define AREA_SAMPLE_SCAN_TRIS 64
 
 AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)
 {
