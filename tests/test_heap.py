@@ -2,8 +2,10 @@
 frees go back to the system (glibc's dynamic mmap threshold would keep them
 in the heap), and after it a render's arrays are reused from the heap."""
 
-import platform
 import os
+from pathlib import Path
+import platform
+import re
 import subprocess
 import sys
 
@@ -71,8 +73,6 @@ def test_the_users_settings_are_kept():
 
 
 def rss_mb():
-    import re
-    from pathlib import Path
     return int(re.search(r"VmRSS:\s+(\d+)", Path("/proc/self/status").read_text()).group(1)) / 1024
 
 

@@ -33,16 +33,21 @@ MOST_MAPPING_BYTES = 32 << 20
 MADV_DONTNEED = 4                  # madvise's advice number (Linux)
 
 
+def _libc_function(name, *argtypes):
+    """The C library's function `name`, or None where it has none."""
+    try:
+        function = getattr(ctypes.CDLL(None), name)
+    except (OSError, AttributeError):
+        return None
+    function.argtypes = argtypes
+    return function
+
+
 def _mallopt():
     """glibc's mallopt, or None: no glibc, or the process's own settings."""
     if "GLIBC_TUNABLES" in os.environ or any(k.startswith("MALLOC_") for k in os.environ):
         return None
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
-        return None
-    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
-    return mallopt
+    return _libc_function("mallopt", ctypes.c_int, ctypes.c_int)
 
 
 @contextmanager
@@ -69,7 +74,6 @@ def give_back(array):
     start = array.ctypes.data
     first = -(-start // mmap.PAGESIZE) * mmap.PAGESIZE
     end = (start + array.nbytes) // mmap.PAGESIZE * mmap.PAGESIZE
-    if end > first:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.madvise.argtypes = (ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int)
-        libc.madvise(first, end - first, MADV_DONTNEED)
+    madvise = _libc_function("madvise", ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int) if end > first else None
+    if madvise:
+        madvise(first, end - first, MADV_DONTNEED)
