@@ -168,6 +168,12 @@ class ClrenderTracer:
     def items(self, n):
         return (-(-n // self.width),) if self.packets else (n,)
 
+    def local_size(self):
+        """As the renderer launches its kernels (rendering.Scene.local_size):
+        packets in work-groups of one work-item. With PoCL's own choice the
+        torus' 6017 bounce packets took 18.7 ms against 14.5 (a core idles)."""
+        return (1,) if self.packets else None
+
     def closest(self, rays, transfers=False, host=None):
         cl = self.cl
         if transfers:
@@ -176,7 +182,8 @@ class ClrenderTracer:
         padded = -(-n // self.width) * self.width
         t_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * padded)
         i_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * padded)
-        self.kernels[self.packets][0](self.queue, self.items(n), None, *self.scene_args, o, d, t_buf, i_buf)
+        self.kernels[self.packets][0](self.queue, self.items(n), self.local_size(), *self.scene_args, o, d, t_buf,
+                                      i_buf)
         self.queue.finish()
         if not (transfers or host is None):
             return None
@@ -195,7 +202,7 @@ class ClrenderTracer:
             rays = self.upload(*host)
         o, d, n = rays
         out_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, 4 * -(-n // self.width) * self.width)
-        self.kernels[self.packets][1](self.queue, self.items(n), None, *self.scene_args, o, d, out_buf)
+        self.kernels[self.packets][1](self.queue, self.items(n), self.local_size(), *self.scene_args, o, d, out_buf)
         self.queue.finish()
         if not (transfers or host is None):
             return None
