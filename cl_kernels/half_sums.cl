@@ -76,11 +76,11 @@ __kernel void block_relmse(int count, __global const double* half_a, __global co
     totals[i] = total;
 }
 
-// The image, the mean of both halves as floats, and each pixel's non-finite
-// samples, in film order: a work-item a pixel.
+// The image, the mean of both halves (or of half A alone, `sequence`) as
+// floats, and each pixel's non-finite samples, in film order: a work-item a pixel.
 __kernel void film_mean(int count, __global const double* half_a, __global const double* half_b,
-                        __global const long* halves, int width, int blocks_across, __global float* image,
-                        __global double* counts)
+                        __global const long* halves, int sequence, int width, int blocks_across,
+                        __global float* image, __global double* counts)
 {
     int pixel = get_global_id(0);
     if (pixel >= count) {
@@ -91,7 +91,8 @@ __kernel void film_mean(int count, __global const double* half_a, __global const
     double n = (double)max(halves[block], 1L);
     long at = ((long)block * BLOCK_PIXELS + (y % BLOCK) * BLOCK + x % BLOCK) * 4;
     for (int c = 0; c < 3; ++c) {
-        image[(long)pixel * 3 + c] = (float)(0.5 * (half_a[at + c] / n + half_b[at + c] / n));
+        double a = half_a[at + c] / n;
+        image[(long)pixel * 3 + c] = (float)(sequence ? a : 0.5 * (a + half_b[at + c] / n));
     }
-    counts[pixel] = half_a[at + 3] + half_b[at + 3];
+    counts[pixel] = sequence ? half_a[at + 3] : half_a[at + 3] + half_b[at + 3];
 }

@@ -16,6 +16,10 @@ import cltest
 from conftest import SCENES, TWINS
 
 SMALL = {"film.width": 96, "film.height": 64}
+# A film of enough sentinel cells for a render to a target to start as one
+# sequence (adaptive.MIN_SENTINELS): 24 x 16 blocks, 96 cells.  SMALL's 24
+# cells are too few: there renders to a target go in halves from the first pass.
+MEDIUM = {"film.width": 192, "film.height": 128}
 STAR_AREA = (SCENES / "star" / "star.toml", {"renderer.method": "area", "renderer.visSamples": 1})
 # The stopping rule's bias, checked on a shadowed polygonal scene (the grid
 # twin), a glossy one with the control variates (the star) and the direct
@@ -32,15 +36,15 @@ BIAS_SCENES = {
 THRESHOLD = 0.05
 
 
-def fixed(path, overrides, seed, passes):
-    scene = clrender.load_scene(path, dict(SMALL, **overrides))
+def fixed(path, overrides, seed, passes, film=SMALL):
+    scene = clrender.load_scene(path, dict(film, **overrides))
     image, _ = api.render_counting_nonfinite(scene, seed=seed, passes=passes)
     return image.astype(np.float64)
 
 
-def reference(path, overrides, passes):
+def reference(path, overrides, passes, film=SMALL):
     """The mean of two independent fixed renders and its relMSE floor."""
-    a, b = fixed(path, overrides, 901, passes), fixed(path, overrides, 902, passes)
+    a, b = fixed(path, overrides, 901, passes, film), fixed(path, overrides, 902, passes, film)
     return 0.5 * (a + b), (a - b) ** 2 / 4.0, reference_floor(a, b)
 
 
@@ -116,19 +120,33 @@ def test_adaptive_images_are_unbiased_by_block_means(name, budget):
     # all its pixels share: the seeds' spread of a block then has few degrees
     # of freedom whatever its pixels, and z is t-like; more seeds keep its
     # mean square near 1.
-    seeds = 8 if budget else 4
+    check_unbiased(name, budget, SMALL, 8 if budget else 4)
+
+
+@pytest.mark.parametrize("target", [3e-3, 1e-4], ids=["within one sequence", "past it"])
+def test_renders_of_one_sequence_are_unbiased_by_block_means(target):
+    """As above, on a film of enough sentinel cells that a render to a target
+    starts as one sequence (adaptive.py): stopped by the sentinels'
+    estimate, and stopped in halves after half B's catch-up."""
+    check_unbiased("grid", {"target_error": target}, MEDIUM, 8, every_block=target < 1e-3)
+
+
+def check_unbiased(name, budget, film, seeds, every_block=False):
     path, overrides = BIAS_SCENES[name]
-    settings = dict(SMALL, **overrides, **{"renderer.adaptive": True, "renderer.noiseThreshold": THRESHOLD,
-                                          "renderer.spp": 64})
+    settings = dict(film, **overrides, **{"renderer.adaptive": True, "renderer.noiseThreshold": THRESHOLD,
+                                         "renderer.spp": 64})
     scene = clrender.load_scene(path, settings)
     blocks = adaptive.Blocks(scene)
     renders = []
     for seed in range(seeds):
         image, _, record = api.render_recorded(scene, seed=seed, **budget)
-        assert min(r[1] for r in record.rounds) < record.rounds[0][1], "every block took every pass"
+        if film is SMALL or every_block:
+            assert min(r[1] for r in record.rounds) < record.rounds[0][1], "every block took every pass"
+        else:
+            assert record.stopped == "target error" and record.rounds[-1][1] == blocks.count
         renders.append(image.reshape(-1, 3).astype(np.float64).sum(axis=1))
     renders = np.array(renders)
-    ref, ref_var, _ = reference(path, overrides, 128)
+    ref, ref_var, _ = reference(path, overrides, 128, film)
     ref, ref_var = ref.reshape(-1, 3).sum(axis=1), ref_var.reshape(-1, 3).sum(axis=1)
 
     y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
@@ -220,3 +238,106 @@ def test_the_first_round_goes_where_the_pilot_says():
     named = clrender.load_scene(path, dict(SMALL, **{"renderer.method": best.overrides["renderer.method"],
                                                      "renderer.traceShadows": True, "renderer.adaptive": True}))
     assert api.render_recorded(named, seed=5, target_error=target)[2].rounds[0][0] == 2
+
+
+def medium(path, overrides):
+    return clrender.load_scene(path, dict(overrides, **MEDIUM))
+
+
+def test_sentinels_are_one_uniform_block_of_each_cell():
+    """Every cell of SENTINEL_SIDE x SENTINEL_SIDE blocks (edge cells
+    smaller) holds one sentinel, and over seeds each block of a cell is
+    chosen as often as the others (chi-square, 3 degrees of freedom, a
+    1e-3 tail); a film of too few cells has none."""
+    scene = medium(*BIAS_SCENES["grid"])
+    blocks = adaptive.Blocks(scene)
+    side = adaptive.SENTINEL_SIDE
+    by, bx = np.divmod(np.arange(blocks.count), blocks.across)
+    cell = (by // side) * -(-blocks.across // side) + bx // side
+    counts = np.zeros(blocks.count)
+    seeds = 400
+    for seed in range(seeds):
+        mask = adaptive.sentinel_blocks(blocks, seed)
+        assert (np.bincount(cell[mask], minlength=cell.max() + 1) == 1).all()
+        counts += mask
+    first_cell = counts[cell == 0]
+    assert len(first_cell) == side * side
+    chi2 = ((first_cell - seeds / 4) ** 2 / (seeds / 4)).sum()
+    assert chi2 < 16.27, first_cell
+    assert adaptive.sentinel_blocks(adaptive.Blocks(clrender.load_scene(*BIAS_SCENES["grid"][:1],
+                                                                        dict(SMALL))), 1) is None
+
+
+def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypatch):
+    """Met within its first passes, a render to a target is passes 0 .. n - 1
+    of its seed on every block (the fixed render of that seed, to float32
+    rounding: not the mean of two halves), and the second seed renders only
+    the sentinel blocks' tiles."""
+    launched = []
+    real = api.render_tiles
+
+    def recording(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
+        launched.append((seed, np.array(tiles)))
+        return real(scene, seed, first, count, tiles, offsets, bar, on_device)
+    monkeypatch.setattr(api, "render_tiles", recording)
+    path, overrides = BIAS_SCENES["grid"]
+    scene = medium(path, overrides)
+    image, _, record = api.render_recorded(scene, seed=8, target_error=2e-2)
+    assert record.stopped == "target error" and record.rounds[-1][0] == record.passes
+    fixed_image, _ = api.render_counting_nonfinite(scene, seed=8, passes=record.passes)
+    np.testing.assert_allclose(image, fixed_image, rtol=1e-6, atol=1e-7)
+    seed_a, seed_b = adaptive.half_seeds(8)
+    blocks = adaptive.Blocks(scene)
+    sentinel_tiles = blocks.slot_tiles[adaptive.sentinel_blocks(blocks, seed_b)]
+    for seed, tiles in launched:
+        if seed == seed_a:
+            assert len(tiles) == len(scene.film_tiles())
+        else:
+            assert seed == seed_b and set(tiles) == set(sentinel_tiles[sentinel_tiles >= 0])
+
+
+def test_the_one_sequence_estimate_is_its_measured_error():
+    """At 2 and 4 passes on the shadowed grid twin: the sentinels' estimate
+    of one sequence's relMSE over seeds within 1.3x of the measured error of
+    its image.  The halves' variance (the mean of two sequences) would read
+    0.5x: this fails without the factor 2."""
+    path, overrides = BIAS_SCENES["grid"]
+    scene = medium(path, overrides)
+    a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
+    b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
+    a, b = a.astype(np.float64), b.astype(np.float64)
+    ref, floor = 0.5 * (a + b), reference_floor(a, b)
+    for passes in (2, 4):
+        ratios = []
+        for seed in (3, 4, 5, 6):
+            image, _, record = api.render_recorded(scene, seed=seed, passes=passes, target_error=1e-12)
+            assert record.passes == passes and record.rounds[-1][1] == adaptive.Blocks(scene).count
+            measured = errors(image, ref)["relmse"] - floor
+            assert floor < 0.05 * measured
+            ratios.append(record.relmse_estimate / measured)
+        assert 1 / 1.3 < np.mean(ratios) < 1.3, (passes, ratios)
+
+
+def test_past_min_passes_the_second_half_catches_up():
+    """An adaptive render to a target its sentinels do not see met by
+    minPasses goes on in two halves: its rounds' passes jump from minPasses
+    (one sequence) to twice that, and its image is the mean of both halves
+    (so not the fixed render of its seed)."""
+    path, overrides = BIAS_SCENES["star"]
+    scene = medium(path, dict(overrides, **{"renderer.adaptive": True, "renderer.minPasses": 4}))
+    image, _, record = api.render_recorded(scene, seed=9, passes=16, target_error=1e-9)
+    assert [r[0] for r in record.rounds[:2]] == [1, 2] and 4 in [r[0] for r in record.rounds]
+    after = [r[0] for r in record.rounds][[r[0] for r in record.rounds].index(4) + 1:]
+    assert after[0] == 8 and record.passes == 16 and record.stopped == "passes"
+    fixed_image, _ = api.render_counting_nonfinite(scene, seed=9, passes=8)
+    assert np.abs(image - fixed_image).max() > 1e-3
+
+
+def test_every_packet_width_gives_the_same_image_of_one_sequence():
+    widths = cltest.buildable_widths()
+    path, overrides = BIAS_SCENES["star"]
+    settings = dict(overrides, **MEDIUM, **{"renderer.adaptive": True, "renderer.minPasses": 4})
+    images = {w: clrender.render(clrender.load_scene(path, settings, packet_width=w), seed=7, passes=12,
+                                 target_error=1e-9) for w in widths}
+    for w in widths[1:]:
+        np.testing.assert_array_equal(images[w], images[widths[0]])

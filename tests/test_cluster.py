@@ -48,6 +48,17 @@ def test_cluster_image_equals_single_process_bit_for_bit(cluster, path, override
     assert here.max() > 0
 
 
+def test_a_render_to_a_target_on_a_cluster_equals_single_process_bit_for_bit(cluster):
+    """One sequence checked by its sentinels, half B's catch-up, then halves
+    (adaptive.py), on a film of enough sentinel cells."""
+    scene = clrender.load_scene(SCENES / "star" / "star.toml", {
+        "film.width": 128, "film.height": 128, "renderer.adaptive": True, "renderer.minPasses": 4})
+    here = clrender.render(scene, seed=12, passes=12, target_error=1e-9)
+    there = clrender.render(scene, seed=12, passes=12, target_error=1e-9, cluster=cluster)
+    np.testing.assert_array_equal(there, here)
+    assert here.max() > 0
+
+
 def test_worker_killed_mid_render_changes_nothing(tmp_path):
     scene = clrender.load_scene(SCENES / "star" / "star.toml", dict(SMALL, **{"renderer.spp": 96}))
     expected = clrender.render(scene, seed=4)

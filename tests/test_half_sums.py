@@ -131,6 +131,10 @@ def test_the_estimates_and_the_image_are_the_per_pixel_formulas_over_the_film(ke
     image, counts = sums.film(halves)
     np.testing.assert_array_equal(image.reshape(-1, 3), (0.5 * (mean_a + mean_b)).astype(np.float32))
     np.testing.assert_array_equal(counts, film_sums[0][:, 3] + film_sums[1][:, 3])
+    # One sequence (adaptive.py): half A's mean and counts alone.
+    image, counts = sums.film(halves, sequence=True)
+    np.testing.assert_array_equal(image.reshape(-1, 3), mean_a.astype(np.float32))
+    np.testing.assert_array_equal(counts, film_sums[0][:, 3])
 
 
 def test_the_device_keeps_numpys_sums_over_rounds():
@@ -151,8 +155,9 @@ def test_the_device_keeps_numpys_sums_over_rounds():
         numpy_totals, device_totals = (sums.block_totals(rows, halves) for sums in kept)
         np.testing.assert_array_equal(device_totals, numpy_totals)
         active &= rng.random(blocks.count) < 0.7
-    for a, b in zip(*(sums.film(halves) for sums in kept)):
-        np.testing.assert_array_equal(a, b)
+    for sequence in (False, True):
+        for a, b in zip(*(sums.film(halves, sequence) for sums in kept)):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_a_device_that_cannot_build_the_program_keeps_them_in_numpy(monkeypatch, capsys):

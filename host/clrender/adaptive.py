@@ -20,6 +20,18 @@ packets stay full).  BLOCK is a multiple of every packet tile, so the
 decisions, and the image of a seed, are the same for every packet width
 and on a cluster.  The stopping rule's bias is measured in
 tests/test_adaptive.py (docs/sampling.md, "Adaptive sampling").
+
+A render to a target error starts as one sequence: half A renders every
+block, half B only the sentinel blocks (one in each SENTINEL_SIDE x
+SENTINEL_SIDE cell of blocks, picked by the seed), and the image is half
+A's alone.  The
+sentinels' two independent sequences estimate the error of A's image, and
+A's passes stay stratified across all of them, where the mean of two
+halves of n / 2 passes each has 1.3-2.5x the error of one sequence of n at
+a few passes (docs/sampling.md, "What the halves cost at few passes").
+Past the passes where blocks decide (`renderer.minPasses`, adaptive
+renders; or the passes a pilot predicts), half B catches up on every
+block and the rounds go on in halves.
 """
 
 from dataclasses import dataclass, field
@@ -45,6 +57,14 @@ TARGET_TRUSTED_PASSES = 4
 # A render to a target error or a time samples, each round, the blocks whose
 # error falls fastest per pass: all but this lowest fraction of them.
 GAIN_QUANTILE = 0.25
+# A render to a target error's first rounds, one sequence (module
+# docstring): half B samples one block in each SENTINEL_SIDE x SENTINEL_SIDE
+# blocks.  One in 8 cost an eighth more, but on the star at 4 passes its
+# estimate spread 0.56-1.33x the measured error over 8 seeds (0.89-1.17x for
+# one in 4: the error gathers in few blocks).
+SENTINEL_SIDE = 2
+# ... if the film has at least this many cells: on fewer, the halves' estimate over every block.
+MIN_SENTINELS = 64
 
 
 @dataclass
@@ -137,6 +157,24 @@ def half_seeds(seed):
     return seed, int.from_bytes(hashlib.sha256(f"clrender half B {seed}".encode()).digest()[:4], "little")
 
 
+def sentinel_blocks(blocks, seed):
+    """The (blocks.count,) mask of the sentinel blocks of a render of
+    `seed`: one block, uniform at random, in each SENTINEL_SIDE x
+    SENTINEL_SIDE cell of blocks, so that their mean relMSE estimates the
+    film's without bias and stratified over it; None for a film of fewer
+    than MIN_SENTINELS cells."""
+    by, bx = np.divmod(np.arange(blocks.count), blocks.across)
+    cell = (by // SENTINEL_SIDE) * -(-blocks.across // SENTINEL_SIDE) + bx // SENTINEL_SIDE
+    if cell[-1] + 1 < MIN_SENTINELS:
+        return None
+    # The block of each cell whose uniform key is largest: a uniform choice.
+    order = np.lexsort((np.random.default_rng([seed, SENTINEL_SIDE]).random(blocks.count), cell))
+    last_of_cell = np.append(cell[order][1:] != cell[order][:-1], True)
+    mask = np.zeros(blocks.count, dtype=bool)
+    mask[order[last_of_cell]] = True
+    return mask
+
+
 def check_budget(target_error, seconds):
     if target_error is not None and not (isinstance(target_error, (int, float)) and 0 < target_error < math.inf):
         raise ClrenderError(f"expected a relMSE > 0, got {target_error!r}", key="--target-error")
@@ -149,28 +187,54 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     """The float32 (H, W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`, its halves' sums kept in `sums` (half_sums.make).
-    `render_sums([(seed, first, count), ...], active, held, sums)` adds
-    into half i of `sums` the sums of run i, passes first + held[b] .. +
-    count - 1 of each block b where `active` is true (api.render_recorded:
-    here, or on a cluster); `max_passes` bounds every pixel's passes, both
-    halves together (rounded down to even); `predicted_passes`, the passes
-    a pilot's estimate says target_error needs, sizes the first round
-    (first_round)."""
+    `render_sums([(half, seed, first, count, active, held), ...], sums)`
+    adds into half `half` of `sums` the sums of passes first + held[b] ..
+    + count - 1 of `seed` of each block b where `active` is true
+    (api.render_recorded: here, or on a cluster); `max_passes` bounds every
+    pixel's passes, both halves together (rounded down to even);
+    `predicted_passes`, the passes of one sequence that a pilot's estimate
+    says target_error needs, sizes the first round (first_round)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
+    record = RenderRecord()
+    start = time.perf_counter()
+    seed_a, seed_b = half_seeds(seed)
+    halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
+    everywhere = np.ones(blocks.count, dtype=bool)
+    # One sequence while no block decides (adaptive renders decide from
+    # min_passes on), and only where the pilot does not already say the
+    # target lies past that.
+    sequence_bound = min(min_passes, max_passes // 2) if adaptive else max_passes
+    sentinels = sentinel_blocks(blocks, seed_b) if target_error is not None else None
+    if sentinels is not None and (predicted_passes is None or predicted_passes <= sequence_bound):
+        passes = _one_sequence(blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error,
+                               seconds, first_pass, bar, predicted_passes, record, start)
+        if record.stopped != "passes" or not adaptive:
+            record.passes = passes
+            record.relmse_estimate = record.rounds[-1][2]
+            image, counts = sums.film(np.full(blocks.count, passes, dtype=np.int64), sequence=True)
+            return image, counts, record
+        # Half B catches up on the other blocks: from here on, two halves.
+        render_sums([(1, seed_b, first_pass, passes, ~sentinels, halves)], sums)
+        record.tile_launches += int(blocks.tile_counts[~sentinels].sum()) * passes
+        halves[:] = passes
+    max_half = max_passes // 2
     # Each block's sum over its pixels of their estimated relMSE, kept for
     # the blocks a round sampled: the image's estimate is their sum over the film's pixels.
     rel_totals = np.zeros(blocks.count)
-    halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
-    max_half = max_passes // 2
+    active = halves < max_half
+    if halves.any():
+        rel_totals = sums.block_totals(np.flatnonzero(everywhere), halves)
+        estimate = float(rel_totals.sum()) / (blocks.width * blocks.height)
+        record.rounds.append((2 * int(halves.max()), blocks.count, estimate))
+        if estimate <= target_error:
+            record.stopped = "target error"
+            active[:] = False
     min_half = min(max(1, -(-min_passes // 2)), max_half)
     stopped = np.zeros(blocks.count, dtype=bool)         # under the threshold, for good
     below_before = np.zeros(blocks.count, dtype=bool)
     budgeted = target_error is not None or seconds is not None
-    record = RenderRecord()
-    start = time.perf_counter()
-    active = np.ones(blocks.count, dtype=bool)
     while active.any():
         # A render to a target checks its error from the first pass of each
         # half on (a low target may need only a few); the blocks' decisions
@@ -184,16 +248,15 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
             if elapsed + elapsed / record.tile_launches * tiles > seconds:
                 record.stopped = "time"
                 break
-        render_sums([(half_seed, first_pass, c) for half_seed in half_seeds(seed)], active, halves, sums)
+        render_sums([(half, half_seed, first_pass, c, active, halves)
+                     for half, half_seed in enumerate((seed_a, seed_b))], sums)
         halves[active] += c
         record.tile_launches += tiles
         rows = np.flatnonzero(active)
         rel_totals[rows] = sums.block_totals(rows, halves)
         estimate = float(rel_totals.sum()) / (blocks.width * blocks.height)
         record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
-        if bar is not None:
-            bar.update(2 * int(halves.max()) - bar.n)
-            bar.set_postfix_str(f"relMSE ~{estimate:.2g}, {int(active.sum())}/{blocks.count} blocks", refresh=False)
+        _show(bar, 2 * int(halves.max()), estimate, f"{int(active.sum())}/{blocks.count} blocks")
         if target_error is not None and estimate <= target_error:
             record.stopped = "target error"
             break
@@ -216,6 +279,60 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     record.relmse_estimate = record.rounds[-1][2]
     image, counts = sums.film(halves)
     return image, counts, record
+
+
+def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, target_error, seconds, first_pass,
+                  bar, predicted_passes, record, start):
+    """The first rounds of a render to a target error (module docstring):
+    passes of `seed_a` on every block and of `seed_b` on the sentinels,
+    until the sentinels' estimate of the error of A's image meets the
+    target (record.stopped), `bound` passes or the time.  Returns the
+    passes each block of half A holds.  The estimate is the sentinels'
+    mean relMSE of one sequence: twice the halves' (the variance of one
+    sequence, not of the mean of two)."""
+    everywhere = np.ones(blocks.count, dtype=bool)
+    sentinel_rows = np.flatnonzero(sentinels)
+    sentinel_pixels = float(blocks.pixels[sentinels].sum())
+    launch_tiles = int(blocks.tile_counts.sum() + blocks.tile_counts[sentinels].sum())
+    passes = 0
+    while passes < bound:
+        reach = record.rounds[-1][2] / target_error if record.rounds else None
+        c = min(_sequence_step(passes, reach, predicted_passes), bound - passes)
+        if seconds is not None and record.tile_launches:
+            elapsed = time.perf_counter() - start
+            if elapsed + elapsed / record.tile_launches * launch_tiles * c > seconds:
+                record.stopped = "time"
+                return passes
+        held = np.full(blocks.count, passes, dtype=np.int64)
+        render_sums([(0, seed_a, first_pass, c, everywhere, held), (1, seed_b, first_pass, c, sentinels, held)],
+                    sums)
+        passes += c
+        record.tile_launches += launch_tiles * c
+        held += c
+        estimate = 2.0 * float(sums.block_totals(sentinel_rows, held).sum()) / sentinel_pixels
+        record.rounds.append((passes, blocks.count, estimate))
+        _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
+        if estimate <= target_error:
+            record.stopped = "target error"
+            return passes
+    return passes
+
+
+def _sequence_step(passes, reach, predicted_passes):
+    """Passes of a round of one sequence: the pilot's prediction at first
+    (relMSE falling as 1 / passes from its 8, which a few passes fall
+    short of: not an overshoot), else one; then TARGET_REACH of the way
+    to where the estimate, falling as 1 / passes, meets the target, at
+    most doubling the passes."""
+    if passes == 0:
+        return max(1, math.ceil(predicted_passes)) if predicted_passes is not None else 1
+    return max(1, min(passes, int(TARGET_REACH * passes * (reach - 1.0))))
+
+
+def _show(bar, passes, estimate, note):
+    if bar is not None:
+        bar.update(passes - bar.n)
+        bar.set_postfix_str(f"relMSE ~{estimate:.2g}, {note}", refresh=False)
 
 
 def first_round(predicted_passes):

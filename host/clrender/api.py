@@ -84,18 +84,18 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     threshold = renderer["noiseThreshold"] if target_error is None else \
         min(renderer["noiseThreshold"], math.sqrt(target_error))
 
-    def render_sums(chunks, active, held, sums):
+    def render_sums(runs, sums):
         if cluster is not None:
             from .cluster import render_on_cluster
-            runs = render_on_cluster(cluster, scene, seed, [(f, c, active, s, held) for s, f, c in chunks])
-            for half, (tile, run) in enumerate(runs):
+            results = render_on_cluster(cluster, scene, seed, [(first, count, active, half_seed, held)
+                                                               for _, half_seed, first, count, active, held in runs])
+            for (half, *_, active, _), (tile, run) in zip(runs, results):
                 sums.add(half, tile, run, half_sums.destinations(tile, active))
             return
-        tiles, offsets = blocks.runs_of(active, held)
-        targets = half_sums.listed_destinations(blocks, active)
-        for half, (half_seed, first, count) in enumerate(chunks):
+        for half, half_seed, first, count, active, held in runs:
+            tiles, offsets = blocks.runs_of(active, held)
             lanes = render_tiles(scene, half_seed, first, count, tiles, offsets, on_device=sums.on_device)
-            sums.add(half, blocks.tile, lanes, targets)
+            sums.add(half, blocks.tile, lanes, half_sums.listed_destinations(blocks, active))
 
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         image, counts, record = adaptive.render_rounds(

@@ -91,12 +91,15 @@ class NumpyHalfSums:
             totals += rel[:, pixel]
         return totals
 
-    def film(self, halves):
-        """(the float32 (H, W, 3) mean of both halves, the float64 (H * W,) non-finite sample counts)."""
+    def film(self, halves, sequence=False):
+        """(the float32 (H, W, 3) mean of both halves, or of half A alone
+        (`sequence`: adaptive.py's one sequence), the float64 (H * W,)
+        non-finite sample counts)."""
         blocks = self.blocks
         n = np.maximum(halves, 1).astype(np.float64)[:, None, None]
-        mean = (0.5 * (self.sums[0, ..., :3] / n + self.sums[1, ..., :3] / n)).astype(np.float32)
-        counts = self.sums[0, ..., 3] + self.sums[1, ..., 3]
+        a = self.sums[0, ..., :3] / n
+        mean = (a if sequence else 0.5 * (a + self.sums[1, ..., :3] / n)).astype(np.float32)
+        counts = self.sums[0, ..., 3] if sequence else self.sums[0, ..., 3] + self.sums[1, ..., 3]
         return _film_order(blocks, mean), _film_order(blocks, counts[..., None]).reshape(-1)
 
 
@@ -159,7 +162,7 @@ class DeviceHalfSums:
         cl.enqueue_copy(self.queue, totals, out)
         return totals
 
-    def film(self, halves):
+    def film(self, halves, sequence=False):
         import pyopencl as cl
         blocks = self.blocks
         pixels = blocks.width * blocks.height
@@ -167,7 +170,7 @@ class DeviceHalfSums:
         image_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, image.nbytes)
         counts_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, counts.nbytes)
         self._run(self.film_mean, pixels, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
-                  np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
+                  np.int32(sequence), np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
         cl.enqueue_copy(self.queue, image, image_buf)
         cl.enqueue_copy(self.queue, counts, counts_buf)
         return image, counts
