@@ -4,6 +4,8 @@ passes (block means), the launches of converged blocks, and the same image
 at every packet width.  The truths are independent renders of fixed passes
 (api.render_counting_nonfinite, another seed), never the adaptive path."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -341,3 +343,22 @@ def test_every_packet_width_gives_the_same_image_of_one_sequence():
                                  target_error=1e-9) for w in widths}
     for w in widths[1:]:
         np.testing.assert_array_equal(images[w], images[widths[0]])
+
+
+def test_a_sequence_starts_where_the_pilot_says_at_the_samplers_rate():
+    """One sequence's first round: the passes where the pilot's relMSE at
+    its 8, falling as passes^-1.5 (Sobol) or 1 / passes (independent),
+    meets the target; one pass without a pilot."""
+    from clrender import auto_estimator
+    assert adaptive._sequence_passes(None, 1.5) is None
+    assert adaptive._sequence_passes(1.0, 1.5) == pytest.approx(2.0)
+    assert adaptive._sequence_passes(3.0, 1.0) == pytest.approx(3.0)
+    path, _ = STAR_AREA
+    settings = dict(MEDIUM, **{"renderer.method": "auto", "renderer.traceShadows": True, "renderer.adaptive": True})
+    for sampler, rate in (("sobol", adaptive.SOBOL_RATE), ("independent", 1.0)):
+        scene = clrender.load_scene(path, dict(settings, **{"renderer.sampler": sampler}))
+        best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes())
+        target = best.relmse * auto_estimator.PILOT_PASSES / 3.2      # the pilot's 1 / passes says 3.2
+        image, _, record = api.render_recorded(scene, seed=5, target_error=target)
+        assert record.rounds[0][0] == math.ceil(adaptive._sequence_passes(3.2, rate)), (sampler, record.rounds)
+        assert record.rounds[0][1] == adaptive.Blocks(scene).count

@@ -65,6 +65,10 @@ GAIN_QUANTILE = 0.25
 SENTINEL_SIDE = 2
 # ... if the film has at least this many cells: on fewer, the halves' estimate over every block.
 MIN_SENTINELS = 64
+# One Sobol sequence's relMSE at a few passes falls about as passes^-1.5
+# (the course grid with area sampling, 2 -> 4 -> 8 passes: 1.66, 1.59; the
+# logo: 1.32-1.48); independent samples' as 1 / passes.
+SOBOL_RATE = 1.5
 
 
 @dataclass
@@ -183,7 +187,8 @@ def check_budget(target_error, seconds):
 
 
 def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, threshold=None, min_passes=2,
-                  target_error=None, seconds=None, first_pass=0, bar=None, predicted_passes=None):
+                  target_error=None, seconds=None, first_pass=0, bar=None, predicted_passes=None,
+                  sequence_rate=1.0):
     """The float32 (H, W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`, its halves' sums kept in `sums` (half_sums.make).
@@ -192,8 +197,10 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     + count - 1 of `seed` of each block b where `active` is true
     (api.render_recorded: here, or on a cluster); `max_passes` bounds every
     pixel's passes, both halves together (rounded down to even);
-    `predicted_passes`, the passes of one sequence that a pilot's estimate
-    says target_error needs, sizes the first round (first_round)."""
+    `predicted_passes`, the passes of one sequence at which a pilot's
+    relMSE at PILOT_PASSES, falling as 1 / passes, would be target_error,
+    sizes the first round (first_round, _sequence_step, with the
+    sampler's `sequence_rate`)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
@@ -209,7 +216,8 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     sentinels = sentinel_blocks(blocks, seed_b) if target_error is not None else None
     if sentinels is not None and (predicted_passes is None or predicted_passes <= sequence_bound):
         passes = _one_sequence(blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error,
-                               seconds, first_pass, bar, predicted_passes, record, start)
+                               seconds, first_pass, bar, _sequence_passes(predicted_passes, sequence_rate),
+                               record, start)
         if record.stopped != "passes" or not adaptive:
             record.passes = passes
             record.relmse_estimate = record.rounds[-1][2]
@@ -318,12 +326,21 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
     return passes
 
 
+def _sequence_passes(predicted_passes, rate):
+    """The passes of one sequence at which the pilot's relMSE, falling as
+    passes^-rate below its PILOT_PASSES, meets the target that it meets at
+    `predicted_passes` falling as 1 / passes (None: no pilot)."""
+    from .auto_estimator import PILOT_PASSES
+    if predicted_passes is None:
+        return None
+    return PILOT_PASSES * (min(predicted_passes, PILOT_PASSES) / PILOT_PASSES) ** (1.0 / rate)
+
+
 def _sequence_step(passes, reach, predicted_passes):
     """Passes of a round of one sequence: the pilot's prediction at first
-    (relMSE falling as 1 / passes from its 8, which a few passes fall
-    short of: not an overshoot), else one; then TARGET_REACH of the way
-    to where the estimate, falling as 1 / passes, meets the target, at
-    most doubling the passes."""
+    (_sequence_passes), else one; then TARGET_REACH of the way to where
+    the estimate, falling as 1 / passes, meets the target, at most
+    doubling the passes."""
     if passes == 0:
         return max(1, math.ceil(predicted_passes)) if predicted_passes is not None else 1
     return max(1, min(passes, int(TARGET_REACH * passes * (reach - 1.0))))
