@@ -93,8 +93,8 @@ def build_parser():
     r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
     r.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     r.add_argument("--target-error", type=float, metavar="RELMSE",
-                   help="stop once the image's estimated relMSE (from two halves of the passes) is at most "
-                        "RELMSE, e.g. 1e-3; renderer.spp no longer bounds the passes")
+                   help="stop once the image's estimated relMSE (from a second, independent sequence of "
+                        "passes) is at most RELMSE, e.g. 1e-3; renderer.spp no longer bounds the passes")
     r.add_argument("--time", type=float, metavar="SECONDS", help="stop before SECONDS of rendering are up")
     r.add_argument("--no-cache", action="store_true",
                    help="neither read nor write the scene caches (the parsed OBJ and the built BVH of big "
