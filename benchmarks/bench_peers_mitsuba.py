@@ -296,7 +296,9 @@ def target_error_times(args, path, overrides, clrender_set, reference, levels):
     from clrender.report.metrics import errors
     from clrender.user_cache import scene_cache_off
     scene = load_scene(path, {**overrides, **clrender_set, **DEFAULT_KEYS})
-    render_recorded(scene, seed=0x7FFF0001, target_error=1.0)      # every candidate's kernel built
+    with scene_cache_off():
+        # Every candidate's kernel built: with a pilot in the cache, only the chosen one's would be.
+        render_recorded(scene, seed=0x7FFF0001, target_error=1.0)
 
     def timed_renders(row):
         measured = []
