@@ -245,3 +245,38 @@ def test_the_off_switch_neither_reads_nor_writes(own_cache, monkeypatch):
     best, trials, _ = auto_estimator.choose(scene, 1, 16)
     assert len(calls) > piloted and not any(t.cached for t in trials)
     assert path.read_bytes() == written
+
+
+def allocated_over_uniform(path, overrides, passes=8, seeds=(11, 12, 13, 14, 15, 16)):
+    """Of whole-film renders of `passes` (the spread of six seeds): the
+    relMSE of passes shared among the pilot's CELL x CELL cells in
+    proportion to their standard deviations, (the pixels' mean of each
+    cell's RMS relative error)^2, over the relMSE of uniform passes."""
+    scene = clrender.load_scene(path, {**SMALL, **overrides})
+    images = np.array([api.render_counting_nonfinite(scene, seed=s, passes=passes)[0].reshape(-1, 3)
+                       .astype(np.float64) for s in seeds])
+    mean = images.mean(axis=0)
+    terms = (images.var(axis=0, ddof=1) / (mean * mean + RELMSE_EPSILON)).mean(axis=1)
+    y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
+    cell = (y // auto_estimator.CELL) * -(-scene.width // auto_estimator.CELL) + x // auto_estimator.CELL
+    pixels = np.bincount(cell)
+    cell_rms = (pixels * np.sqrt(np.bincount(cell, terms) / pixels)).sum() / len(terms)
+    return cell_rms ** 2 / terms.mean()
+
+
+def test_an_adaptive_render_ranks_by_the_cells_rms_error():
+    """For an adaptive render the candidates rank by 1 / (cell_rms^2 x
+    seconds), the error of passes that go where the error is; otherwise by
+    1 / (relMSE x seconds).  The pilot's cell_rms^2 / relMSE of every
+    candidate is within 1.25x of whole-film renders' (six seeds): 0.22-0.34
+    on the shadowed grid twin, where uniform passes would read 1."""
+    path = TWINS / "grid" / "grid_area.toml"
+    for adaptive_render in (True, False):
+        scene = clrender.load_scene(path, {**SMALL, "renderer.method": "auto", "renderer.adaptive": adaptive_render})
+        _, trials, _ = auto_estimator.choose(scene, seed=1, budget_passes=16)
+        error = [t.cell_rms ** 2 if adaptive_render else t.relmse for t in trials]
+        efficiency = [1 / (e * t.seconds) for e, t in zip(error, trials)]
+        assert efficiency == sorted(efficiency, reverse=True) and all(t.adaptive == adaptive_render for t in trials)
+    for t in trials:
+        whole = allocated_over_uniform(path, t.overrides)
+        assert whole < 0.5 and 1 / 1.25 < (t.cell_rms ** 2 / t.relmse) / whole < 1.25, (t.name, whole)

@@ -3,8 +3,12 @@ count of best measured efficiency on this scene and this device.
 
 A pilot renders each candidate (`pilot_options`) on the same few pixel
 cells, PILOT_PASSES passes of each of two independent seeds (`measure`),
-and measures its efficiency, 1 / (relMSE x seconds) of one such sequence.
-The render then uses the best candidate; the pilot's samples are discarded
+and measures its efficiency, 1 / (relMSE x seconds) of one such sequence;
+for an adaptive render, whose passes go where the error is, 1 / (m^2 x
+seconds), m the pixels' mean over the pilot's cells of each cell's RMS
+relative error: the relMSE of passes shared among the cells in proportion
+to their standard deviations (Neyman allocation), which adaptive sampling
+approaches.  The render then uses the best candidate; the pilot's samples are discarded
 (its seeds are not the render's), so the image is that estimator's,
 unbiased.  Without shadows the closed form is exact and no pilot runs.
 The budget of a render of `spp` passes is the time that `spp` passes of
@@ -55,6 +59,7 @@ another key is ignored and written again; CLRENDER_SCENE_CACHE=0 (`render
 --no-cache`) neither reads nor writes one.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import hashlib
 import json
@@ -87,7 +92,7 @@ SAMPLE_COUNTS = (1, 4)
 SMALL_BUDGET_PASSES = 16
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 2
+PILOT_VERSION = 3
 CACHE_KIND = "auto"
 
 
@@ -96,11 +101,14 @@ class Trial:
     overrides: dict
     relmse: float                # of a sequence of PILOT_PASSES passes
     seconds: float               # of those passes on the pilot's cells (CPU)
+    cell_rms: float = 0.0        # the pixels' mean over the cells of each cell's RMS relative error
     cached: bool = False         # read from the pilot cache: measured by an earlier render
+    adaptive: bool = False       # ranked for an adaptive render: its error is cell_rms^2 (module docstring)
 
     @property
     def efficiency(self):
-        return math.inf if self.relmse <= 0 else 1.0 / (self.relmse * self.seconds)
+        error = self.cell_rms ** 2 if self.adaptive else self.relmse
+        return math.inf if error <= 0 else 1.0 / (error * self.seconds)
 
     def passes_for(self, target_error):
         """The passes at which this estimator's relMSE, falling as 1 / passes
@@ -218,7 +226,8 @@ def pilot_tiles(scene, active):
 def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the cells where `active` is
-    true, and their seconds.  Two independent seeds, each a sequence of its
+    true, their seconds, and the pixels' mean over those cells of each
+    cell's RMS relative error (Trial.cell_rms).  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
     than 1 / n included.  The seconds are the passes' own: the faster of
     the two launches less the faster of two launches of one tile and one
@@ -254,9 +263,13 @@ def measure(scene, seed, active):
     fixed = min(first, fixed_cost())
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
-    relmse = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean()
+    terms = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean(axis=1)
+    y, x = np.divmod(scene.tile_pixels(tiles)[inside], scene.width)
+    _, cell = np.unique((y // CELL) * cell_grid(scene)[0] + x // CELL, return_inverse=True)
+    pixels = np.bincount(cell)
+    cell_rms = float((pixels * np.sqrt(np.bincount(cell, terms) / pixels)).sum() / len(terms))
     # Noise can leave the difference at or below 0 where passes are nearly free.
-    return float(relmse), max(whole - fixed, 0.05 * whole)
+    return float(terms.mean()), max(whole - fixed, 0.05 * whole), cell_rms
 
 
 def cost_ratio(trials, base):
@@ -281,8 +294,9 @@ def pilot(options, scenes, base, seed, budget_passes):
             # would draw: relMSE is a mean over pixels, seconds add up.
             combined = []
             for o, s, t in zip(options, scenes, trials):
-                relmse, seconds = measure(s, seed, more)
-                combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds))
+                relmse, seconds, cell_rms = measure(s, seed, more)
+                combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds,
+                                      (n1 * t.cell_rms + n2 * cell_rms) / (n1 + n2)))
             trials = combined
     return trials, count, ratio
 
@@ -359,11 +373,12 @@ def read_trials(path, key, options, base, grid, budget_passes, seed, pilot_seed)
         if len(rows) != len(options) or not 0 < ratio <= 1:
             return None
         trials = []
-        for option, (overrides, relmse, seconds) in zip(options, rows):
-            relmse, seconds = float(relmse), float(seconds)
-            if overrides != option or not (0 <= relmse < math.inf and 0 < seconds < math.inf):
+        for option, (overrides, relmse, seconds, cell_rms) in zip(options, rows):
+            relmse, seconds, cell_rms = float(relmse), float(seconds), float(cell_rms)
+            if overrides != option or not (0 <= relmse < math.inf and 0 < seconds < math.inf
+                                           and 0 <= cell_rms < math.inf):
                 return None
-            trials.append(Trial(option, relmse, seconds, cached=True))
+            trials.append(Trial(option, relmse, seconds, cell_rms, cached=True))
     except (KeyError, TypeError, ValueError):
         return None
     if wanted_cells(grid, budget_passes, ratio) > count:
@@ -375,7 +390,7 @@ def read_trials(path, key, options, base, grid, budget_passes, seed, pilot_seed)
 
 def write_trials(path, key, trials, count, ratio, pilot_seed):
     meta = {"pilot_seed": pilot_seed, "cells": count, "cost_ratio": ratio,
-            "trials": [[t.overrides, t.relmse, t.seconds] for t in trials]}
+            "trials": [[t.overrides, t.relmse, t.seconds, t.cell_rms] for t in trials]}
     try:
         cache_file.write(path, key, {}, meta)
     except (OSError, ClrenderError):
@@ -402,7 +417,8 @@ def choose(scene, seed, budget_passes):
         if user_cache.scene_cache_enabled():
             write_trials(path, key, trials, count, ratio, pilot_seed)
     base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
-    trials = sorted(trials, key=lambda t: -t.efficiency)
+    ranked_adaptive = bool(scene.desc.renderer["adaptive"])
+    trials = sorted((dataclasses.replace(t, adaptive=ranked_adaptive) for t in trials), key=lambda t: -t.efficiency)
     best = trials[0]
     passes = max(2, round(budget_passes * base_seconds / max(best.seconds, 1e-9)))
     return best, trials, passes
@@ -414,5 +430,6 @@ def describe(trials):
         return []
     top = trials[0].efficiency
     lines = ["  (measured by an earlier render: the pilot cache)"] if trials[0].cached else []
-    return lines + [f"  {t.name}: relMSE {t.relmse:.3g} in {t.seconds * 1e3:.0f} ms, efficiency "
+    return lines + [f"  {t.name}: relMSE {t.relmse:.3g}" + (f" (cells' RMS {t.cell_rms:.3g})" if t.adaptive else "")
+                    + f" in {t.seconds * 1e3:.0f} ms, efficiency "
                     f"{t.efficiency / top if math.isfinite(top) else 1.0:.2f} of the best" for t in trials]
