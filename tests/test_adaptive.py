@@ -362,3 +362,49 @@ def test_a_sequence_starts_where_the_pilot_says_at_the_samplers_rate():
         image, _, record = api.render_recorded(scene, seed=5, target_error=target)
         assert record.rounds[0][0] == math.ceil(adaptive._sequence_passes(3.2, rate)), (sampler, record.rounds)
         assert record.rounds[0][1] == adaptive.Blocks(scene).count
+
+
+def test_sentinel_weights_estimate_the_films_sum_without_bias_at_its_edges():
+    """On a film of 25 x 17 blocks (cells of 1 and 2 blocks along its last
+    column and row), sum(weight x block total) over many seeds' sentinels
+    has the film's sum as its mean, within 4 standard errors, for totals
+    that are 10x larger on the edge blocks (weighting every sentinel as a
+    whole cell's 4 blocks reads 1.6x)."""
+    scene = clrender.load_scene(BIAS_SCENES["grid"][0], {"film.width": 200, "film.height": 136})
+    blocks = adaptive.Blocks(scene)
+    assert (blocks.across, blocks.down) == (25, 17)
+    by, bx = np.divmod(np.arange(blocks.count), blocks.across)
+    totals = np.where((bx == blocks.across - 1) | (by == blocks.down - 1), 10.0, 1.0) * (1 + 0.1 * by)
+    estimates = np.array([(adaptive.sentinel_weights(blocks, adaptive.sentinel_blocks(blocks, seed)) * totals).sum()
+                          for seed in range(3000)])
+    error = estimates.std(ddof=1) / np.sqrt(len(estimates))
+    assert abs(estimates.mean() - totals.sum()) < 4 * error, (estimates.mean(), totals.sum(), error)
+
+
+def test_the_catch_up_keeps_to_the_time_budget(monkeypatch):
+    """An adaptive render to a target whose half B catch-up would pass its
+    time stops before it: its image is the one sequence's, and the catch-up
+    is never launched (a clock that reads 100 s after the start, a budget of
+    150 s, one pass of one sequence: the catch-up's 3/4 of the tiles would
+    take 60 s more)."""
+    class Clock:
+        calls = 0
+
+        @classmethod
+        def perf_counter(cls):
+            cls.calls += 1
+            return 0.0 if cls.calls == 1 else 100.0
+    monkeypatch.setattr(adaptive, "time", Clock)
+    path, overrides = BIAS_SCENES["grid"]
+    scene = medium(path, dict(overrides, **{"renderer.adaptive": True, "renderer.minPasses": 1}))
+    image, _, record = api.render_recorded(scene, seed=3, passes=8, target_error=1e-9, seconds=150.0)
+    assert record.stopped == "time" and record.passes == 1 and [r[0] for r in record.rounds] == [1]
+    fixed_image, _ = api.render_counting_nonfinite(scene, seed=3, passes=1)
+    np.testing.assert_allclose(image, fixed_image, rtol=1e-6, atol=1e-7)
+
+
+def test_a_target_far_below_the_estimate_doubles_the_passes():
+    """A target of 1e-300 (its estimate's ratio to it overflows) still
+    doubles the passes each round, one sequence and halves alike."""
+    assert adaptive._sequence_step(3, float("inf"), None) == 3
+    assert adaptive._run_length(np.array([6]), 1, 100, reach=float("inf")) == 6

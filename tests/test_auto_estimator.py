@@ -264,19 +264,30 @@ def allocated_over_uniform(path, overrides, passes=8, seeds=(11, 12, 13, 14, 15,
     return cell_rms ** 2 / terms.mean()
 
 
-def test_an_adaptive_render_ranks_by_the_cells_rms_error():
-    """For an adaptive render the candidates rank by 1 / (cell_rms^2 x
-    seconds), the error of passes that go where the error is; otherwise by
-    1 / (relMSE x seconds).  The pilot's cell_rms^2 / relMSE of every
-    candidate is within 1.25x of whole-film renders' (six seeds): 0.22-0.34
-    on the shadowed grid twin, where uniform passes would read 1."""
+def test_an_adaptive_render_to_a_target_ranks_by_the_cells_rms_error(monkeypatch):
+    """For an adaptive render to a target error or a time the candidates
+    rank by 1 / (cell_rms^2 x seconds), the error of passes that go where
+    the error falls fastest; otherwise (a threshold alone, or no adaptive
+    sampling) by 1 / (relMSE x seconds).  The pilot's cell_rms^2 / relMSE
+    of every candidate is within 1.25x of whole-film renders' (six seeds):
+    0.22-0.34 on the shadowed grid twin, where uniform passes would read 1."""
     path = TWINS / "grid" / "grid_area.toml"
-    for adaptive_render in (True, False):
+    asked = []
+    real = auto_estimator.choose
+
+    def recording(scene, seed, budget_passes, allocated=False):
+        asked.append(allocated)
+        return real(scene, seed, budget_passes, allocated)
+    monkeypatch.setattr(auto_estimator, "choose", recording)
+    for adaptive_render, budget, allocated in ((True, {"target_error": 1.0}, True), (True, {"seconds": 1.0}, True),
+                                               (True, {}, False), (False, {"target_error": 1.0}, False)):
         scene = clrender.load_scene(path, {**SMALL, "renderer.method": "auto", "renderer.adaptive": adaptive_render})
-        _, trials, _ = auto_estimator.choose(scene, seed=1, budget_passes=16)
-        error = [t.cell_rms ** 2 if adaptive_render else t.relmse for t in trials]
+        _, _, record = api.render_recorded(scene, seed=1, **budget)
+        trials = record.trials
+        assert asked[-1] == allocated and all(t.allocated == allocated for t in trials)
+        error = [t.cell_rms ** 2 if allocated else t.relmse for t in trials]
         efficiency = [1 / (e * t.seconds) for e, t in zip(error, trials)]
-        assert efficiency == sorted(efficiency, reverse=True) and all(t.adaptive == adaptive_render for t in trials)
+        assert efficiency == sorted(efficiency, reverse=True)
     for t in trials:
         whole = allocated_over_uniform(path, t.overrides)
         assert whole < 0.5 and 1 / 1.25 < (t.cell_rms ** 2 / t.relmse) / whole < 1.25, (t.name, whole)

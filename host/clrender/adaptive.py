@@ -29,9 +29,11 @@ sentinels' two independent sequences estimate the error of A's image, and
 A's passes stay stratified across all of them, where the mean of two
 halves of n / 2 passes each has 1.3-2.5x the error of one sequence of n at
 a few passes (docs/sampling.md, "What the halves cost at few passes").
-Past the passes where blocks decide (`renderer.minPasses`, adaptive
-renders; or the passes a pilot predicts), half B catches up on every
-block and the rounds go on in halves.
+An adaptive render stays one sequence for at most `renderer.minPasses`
+passes: there half B catches up on every block, the blocks decide from
+then on, and the rounds go on in halves.  One whose pilot predicts more
+passes than that, or a film of too few sentinel cells, is in halves from
+the first round.
 """
 
 from dataclasses import dataclass, field
@@ -161,14 +163,19 @@ def half_seeds(seed):
     return seed, int.from_bytes(hashlib.sha256(f"clrender half B {seed}".encode()).digest()[:4], "little")
 
 
+def _sentinel_cells(blocks):
+    """The SENTINEL_SIDE x SENTINEL_SIDE cell of each block, in row order."""
+    by, bx = np.divmod(np.arange(blocks.count), blocks.across)
+    return (by // SENTINEL_SIDE) * -(-blocks.across // SENTINEL_SIDE) + bx // SENTINEL_SIDE
+
+
 def sentinel_blocks(blocks, seed):
     """The (blocks.count,) mask of the sentinel blocks of a render of
     `seed`: one block, uniform at random, in each SENTINEL_SIDE x
-    SENTINEL_SIDE cell of blocks, so that their mean relMSE estimates the
-    film's without bias and stratified over it; None for a film of fewer
-    than MIN_SENTINELS cells."""
-    by, bx = np.divmod(np.arange(blocks.count), blocks.across)
-    cell = (by // SENTINEL_SIDE) * -(-blocks.across // SENTINEL_SIDE) + bx // SENTINEL_SIDE
+    SENTINEL_SIDE cell of blocks, so that their relMSE, weighted by
+    sentinel_weights, estimates the film's without bias and stratified
+    over it; None for a film of fewer than MIN_SENTINELS cells."""
+    cell = _sentinel_cells(blocks)
     if cell[-1] + 1 < MIN_SENTINELS:
         return None
     # The block of each cell whose uniform key is largest: a uniform choice.
@@ -177,6 +184,16 @@ def sentinel_blocks(blocks, seed):
     mask = np.zeros(blocks.count, dtype=bool)
     mask[order[last_of_cell]] = True
     return mask
+
+
+def sentinel_weights(blocks, sentinels):
+    """Each block's weight in the film's estimate from the `sentinels`
+    (sentinel_blocks): the number of blocks of its cell where it is a
+    sentinel (each of them had that chance in that many of being picked,
+    so sum(weight x block total) estimates the film's sum without bias,
+    at the film's edge too, where a cell holds 1 or 2), 0 elsewhere."""
+    cell = _sentinel_cells(blocks)
+    return np.where(sentinels, np.bincount(cell)[cell], 0)
 
 
 def check_budget(target_error, seconds):
@@ -196,8 +213,8 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     adds into half `half` of `sums` the sums of passes first + held[b] ..
     + count - 1 of `seed` of each block b where `active` is true
     (api.render_recorded: here, or on a cluster); `max_passes` bounds every
-    pixel's passes, both halves together (rounded down to even);
-    `predicted_passes`, the passes of one sequence at which a pilot's
+    pixel's passes, both halves together (rounded down to even), or half
+    A's alone while it is one sequence; `predicted_passes`, the passes of one sequence at which a pilot's
     relMSE at PILOT_PASSES, falling as 1 / passes, would be target_error,
     sizes the first round (first_round, _sequence_step, with the
     sampler's `sequence_rate`)."""
@@ -218,6 +235,11 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
         passes = _one_sequence(blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error,
                                seconds, first_pass, bar, _sequence_passes(predicted_passes, sequence_rate),
                                record, start)
+        catch_up_tiles = int(blocks.tile_counts[~sentinels].sum()) * passes
+        if record.stopped == "passes" and adaptive and seconds is not None:
+            elapsed = time.perf_counter() - start
+            if elapsed + elapsed / record.tile_launches * catch_up_tiles > seconds:
+                record.stopped = "time"
         if record.stopped != "passes" or not adaptive:
             record.passes = passes
             record.relmse_estimate = record.rounds[-1][2]
@@ -225,7 +247,7 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
             return image, counts, record
         # Half B catches up on the other blocks: from here on, two halves.
         render_sums([(1, seed_b, first_pass, passes, ~sentinels, halves)], sums)
-        record.tile_launches += int(blocks.tile_counts[~sentinels].sum()) * passes
+        record.tile_launches += catch_up_tiles
         halves[:] = passes
     max_half = max_passes // 2
     # Each block's sum over its pixels of their estimated relMSE, kept for
@@ -295,12 +317,12 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
     passes of `seed_a` on every block and of `seed_b` on the sentinels,
     until the sentinels' estimate of the error of A's image meets the
     target (record.stopped), `bound` passes or the time.  Returns the
-    passes each block of half A holds.  The estimate is the sentinels'
-    mean relMSE of one sequence: twice the halves' (the variance of one
-    sequence, not of the mean of two)."""
+    passes each block of half A holds.  The estimate is the film's mean
+    relMSE of one sequence from the sentinels' (sentinel_weights): twice
+    the halves' (the variance of one sequence, not of the mean of two)."""
     everywhere = np.ones(blocks.count, dtype=bool)
     sentinel_rows = np.flatnonzero(sentinels)
-    sentinel_pixels = float(blocks.pixels[sentinels].sum())
+    weights = sentinel_weights(blocks, sentinels)[sentinel_rows]
     launch_tiles = int(blocks.tile_counts.sum() + blocks.tile_counts[sentinels].sum())
     passes = 0
     while passes < bound:
@@ -317,7 +339,8 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
         passes += c
         record.tile_launches += launch_tiles * c
         held += c
-        estimate = 2.0 * float(sums.block_totals(sentinel_rows, held).sum()) / sentinel_pixels
+        estimate = 2.0 * float((weights * sums.block_totals(sentinel_rows, held)).sum()) / (
+            blocks.width * blocks.height)
         record.rounds.append((passes, blocks.count, estimate))
         _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
@@ -343,7 +366,7 @@ def _sequence_step(passes, reach, predicted_passes):
     doubling the passes."""
     if passes == 0:
         return max(1, math.ceil(predicted_passes)) if predicted_passes is not None else 1
-    return max(1, min(passes, int(TARGET_REACH * passes * (reach - 1.0))))
+    return max(1, int(min(passes, TARGET_REACH * passes * (reach - 1.0))))
 
 
 def _show(bar, passes, estimate, note):
@@ -378,7 +401,7 @@ def _run_length(held, first, max_half, reach=None):
     least = int(held.min())
     c = first if least == 0 else min(8, max(1, int(least * ROUND_GROWTH)))
     if least >= TARGET_TRUSTED_PASSES and reach is not None:
-        c = max(c, min(least, int(TARGET_REACH * least * (reach - 1.0))))
+        c = max(c, int(min(least, TARGET_REACH * least * (reach - 1.0))))
     return int(min(c, max_half - held.max()))
 
 

@@ -60,8 +60,10 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     if scene.desc.renderer["type"] == "polygonal" and scene.desc.renderer["method"] == "auto":
         from . import auto_estimator
         seed = check_seed(seed)
-        best, trials, best_passes = auto_estimator.choose(scene, seed, scene.integrator.passes()
-                                                          if passes is None else passes)
+        budgeted = target_error is not None or seconds is not None
+        best, trials, best_passes = auto_estimator.choose(
+            scene, seed, scene.integrator.passes() if passes is None else passes,
+            allocated=scene.desc.renderer["adaptive"] and budgeted)
         scene = scene.with_overrides(best.overrides)
         passes = best_passes if target_error is None and seconds is None else passes
         predicted = best.passes_for(target_error) if target_error is not None and trials else None
@@ -87,8 +89,9 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     def render_sums(runs, sums):
         if cluster is not None:
             from .cluster import render_on_cluster
-            results = render_on_cluster(cluster, scene, seed, [(first, count, active, half_seed, held)
-                                                               for _, half_seed, first, count, active, held in runs])
+            results = list(render_on_cluster(cluster, scene, seed, [(first, count, active, half_seed, held)
+                                                                    for _, half_seed, first, count, active, held
+                                                                    in runs]))
             for (half, *_, active, _), (tile, run) in zip(runs, results):
                 sums.add(half, tile, run, half_sums.destinations(tile, active))
             return

@@ -4,8 +4,8 @@ count of best measured efficiency on this scene and this device.
 A pilot renders each candidate (`pilot_options`) on the same few pixel
 cells, PILOT_PASSES passes of each of two independent seeds (`measure`),
 and measures its efficiency, 1 / (relMSE x seconds) of one such sequence;
-for an adaptive render, whose passes go where the error is, 1 / (m^2 x
-seconds), m the pixels' mean over the pilot's cells of each cell's RMS
+for an adaptive render to a target error or a time, whose passes go where
+the error falls fastest (adaptive._most_gain), 1 / (m^2 x seconds), m the pixels' mean over the pilot's cells of each cell's RMS
 relative error: the relMSE of passes shared among the cells in proportion
 to their standard deviations (Neyman allocation), which adaptive sampling
 approaches.  The render then uses the best candidate; the pilot's samples are discarded
@@ -103,11 +103,11 @@ class Trial:
     seconds: float               # of those passes on the pilot's cells (CPU)
     cell_rms: float = 0.0        # the pixels' mean over the cells of each cell's RMS relative error
     cached: bool = False         # read from the pilot cache: measured by an earlier render
-    adaptive: bool = False       # ranked for an adaptive render: its error is cell_rms^2 (module docstring)
+    allocated: bool = False      # ranked for passes shared as the cells' noise asks: error cell_rms^2
 
     @property
     def efficiency(self):
-        error = self.cell_rms ** 2 if self.adaptive else self.relmse
+        error = self.cell_rms ** 2 if self.allocated else self.relmse
         return math.inf if error <= 0 else 1.0 / (error * self.seconds)
 
     def passes_for(self, target_error):
@@ -397,9 +397,12 @@ def write_trials(path, key, trials, count, ratio, pilot_seed):
         pass        # a cache that cannot be written costs only the next pilot
 
 
-def choose(scene, seed, budget_passes):
+def choose(scene, seed, budget_passes, allocated=False):
     """(the chosen Trial, every Trial best first, the passes of the chosen
-    estimator that fit the budget of `budget_passes` TinyRender passes)."""
+    estimator that fit the budget of `budget_passes` TinyRender passes);
+    `allocated`: ranked for an adaptive render to a target error or a time
+    (Trial.allocated).  A threshold alone gives every block the same error,
+    whose passes cost what uniform ones do: relMSE ranks those."""
     options = candidates(scene)
     if len(options) == 1:
         return Trial(options[0], 0.0, 0.0), [], budget_passes
@@ -417,8 +420,7 @@ def choose(scene, seed, budget_passes):
         if user_cache.scene_cache_enabled():
             write_trials(path, key, trials, count, ratio, pilot_seed)
     base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
-    ranked_adaptive = bool(scene.desc.renderer["adaptive"])
-    trials = sorted((dataclasses.replace(t, adaptive=ranked_adaptive) for t in trials), key=lambda t: -t.efficiency)
+    trials = sorted((dataclasses.replace(t, allocated=allocated) for t in trials), key=lambda t: -t.efficiency)
     best = trials[0]
     passes = max(2, round(budget_passes * base_seconds / max(best.seconds, 1e-9)))
     return best, trials, passes
@@ -430,6 +432,6 @@ def describe(trials):
         return []
     top = trials[0].efficiency
     lines = ["  (measured by an earlier render: the pilot cache)"] if trials[0].cached else []
-    return lines + [f"  {t.name}: relMSE {t.relmse:.3g}" + (f" (cells' RMS {t.cell_rms:.3g})" if t.adaptive else "")
+    return lines + [f"  {t.name}: relMSE {t.relmse:.3g}" + (f" (cells' RMS {t.cell_rms:.3g})" if t.allocated else "")
                     + f" in {t.seconds * 1e3:.0f} ms, efficiency "
                     f"{t.efficiency / top if math.isfinite(top) else 1.0:.2f} of the best" for t in trials]
