@@ -225,7 +225,6 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     start = time.perf_counter()
     seed_a, seed_b = half_seeds(seed)
     halves = np.zeros(blocks.count, dtype=np.int64)      # passes per half of each block
-    everywhere = np.ones(blocks.count, dtype=bool)
     # One sequence while no block decides (adaptive renders decide from
     # min_passes on), and only where the pilot does not already say the
     # target lies past that.
@@ -255,8 +254,8 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     rel_totals = np.zeros(blocks.count)
     active = halves < max_half
     if halves.any():
-        rel_totals = sums.block_totals(np.flatnonzero(everywhere), halves)
-        estimate = float(rel_totals.sum()) / (blocks.width * blocks.height)
+        rel_totals = sums.block_totals(np.arange(blocks.count), halves)
+        estimate = _film_relmse(blocks, rel_totals)
         record.rounds.append((2 * int(halves.max()), blocks.count, estimate))
         if estimate <= target_error:
             record.stopped = "target error"
@@ -284,7 +283,7 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
         record.tile_launches += tiles
         rows = np.flatnonzero(active)
         rel_totals[rows] = sums.block_totals(rows, halves)
-        estimate = float(rel_totals.sum()) / (blocks.width * blocks.height)
+        estimate = _film_relmse(blocks, rel_totals)
         record.rounds.append((2 * int(halves.max()), int(active.sum()), estimate))
         _show(bar, 2 * int(halves.max()), estimate, f"{int(active.sum())}/{blocks.count} blocks")
         if target_error is not None and estimate <= target_error:
@@ -339,8 +338,7 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
         passes += c
         record.tile_launches += launch_tiles * c
         held += c
-        estimate = 2.0 * float((weights * sums.block_totals(sentinel_rows, held)).sum()) / (
-            blocks.width * blocks.height)
+        estimate = 2.0 * _film_relmse(blocks, weights * sums.block_totals(sentinel_rows, held))
         record.rounds.append((passes, blocks.count, estimate))
         _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
@@ -367,6 +365,11 @@ def _sequence_step(passes, reach, predicted_passes):
     if passes == 0:
         return max(1, math.ceil(predicted_passes)) if predicted_passes is not None else 1
     return max(1, int(min(passes, TARGET_REACH * passes * (reach - 1.0))))
+
+
+def _film_relmse(blocks, block_totals):
+    """The film's mean relMSE from its blocks' (or weighted sentinels') sums over their pixels."""
+    return float(block_totals.sum()) / (blocks.width * blocks.height)
 
 
 def _show(bar, passes, estimate, note):

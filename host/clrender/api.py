@@ -65,7 +65,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             scene, seed, scene.integrator.passes() if passes is None else passes,
             allocated=scene.desc.renderer["adaptive"] and budgeted)
         scene = scene.with_overrides(best.overrides)
-        passes = best_passes if target_error is None and seconds is None else passes
+        passes = passes if budgeted else best_passes
         predicted = best.passes_for(target_error) if target_error is not None and trials else None
     renderer = scene.desc.renderer
     if not renderer["adaptive"] and target_error is None and seconds is None:
@@ -95,10 +95,14 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             for (half, *_, active, _), (tile, run) in zip(runs, results):
                 sums.add(half, tile, run, half_sums.destinations(tile, active))
             return
+        layouts = {}        # the halves of a round share their blocks and offsets: listed once
         for half, half_seed, first, count, active, held in runs:
-            tiles, offsets = blocks.runs_of(active, held)
+            key = (id(active), id(held))
+            if key not in layouts:
+                layouts[key] = blocks.runs_of(active, held), half_sums.listed_destinations(blocks, active)
+            (tiles, offsets), targets = layouts[key]
             lanes = render_tiles(scene, half_seed, first, count, tiles, offsets, on_device=sums.on_device)
-            sums.add(half, blocks.tile, lanes, half_sums.listed_destinations(blocks, active))
+            sums.add(half, blocks.tile, lanes, targets)
 
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         image, counts, record = adaptive.render_rounds(
