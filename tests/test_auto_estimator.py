@@ -38,10 +38,13 @@ def own_cache(tmp_path, monkeypatch):
 
 
 def dome_scene(tmp_path):
-    """A floor with a box on it under a light of DOME_TRIANGLES curved (so
-    not planar: every triangle's closed form is summed) triangles: the
-    closed forms cost far more than a light sample, so area sampling wins."""
-    rings, sectors = 10, 24
+    """A floor with a box on it under a dome light of 896 curved triangles
+    (not planar: every triangle's closed form is summed): the closed forms
+    cost far more than a light sample, so area sampling wins, by about 4x.
+    The light is out of the frame: the aliasing of its silhouette, the same
+    for every estimator, would be most of the film's error, and whether
+    the pilot's cells hold those few pixels would decide the ranking."""
+    rings, sectors = 14, 32
     verts, faces = [], []
     for i in range(rings + 1):
         polar = 0.5 * np.pi * i / rings
@@ -67,7 +70,7 @@ def dome_scene(tmp_path):
     lines += [f"f {base + a} {base + b} {base + c}" for a, b, c in faces]
     (tmp_path / "s.obj").write_text("\n".join(lines) + "\n")
     (tmp_path / "s.mtl").write_text("newmtl floor\nKd 0.6 0.6 0.6\nnewmtl light\nKe 3 3 3\n")
-    (tmp_path / "s.toml").write_text(scene_toml("s.obj", (3, 3, 3), (0, 0.3, 0), 45, 96, 64,
+    (tmp_path / "s.toml").write_text(scene_toml("s.obj", (3, 3, 3), (0, 0.0, 0), 40, 96, 64,
                                                 'type = "polygonal"\nmethod = "auto"\n'))
     return tmp_path / "s.toml"
 
