@@ -827,7 +827,8 @@ EMITTER_PAIRS = [
      (0.5, 0.0, 0.5)),
     ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "mesh", 1,
      (0.5, 0.0, 0.5)),
-    # Lights of 40 and 100 triangles: the cdf scanned, and bisected (emitter_sample_area_packet).
+    # Lights of 40 and 100 triangles: the cdf scanned and the triangle loaded lane by lane, and
+    # bisected (emitter_sample_area_packet); the mesh's lamps of 2 and 4 take the scan and selects.
     ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "fans", 0,
      (0.3, 0.0, 0.2)),
     ("triangle_mesh_sample_area_direction_packet", "triangle_mesh_pdf_area_direction_packet", "fans", 1,

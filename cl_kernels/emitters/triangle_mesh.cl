@@ -111,6 +111,11 @@ float3P triangle_point_packet(float3P v0, float3P e0, float3P e1, floatP u_tri, 
 // on scenes/logo's 48, a pass of area sampling took 10-11 ms against
 // 13.5-14.5 with the bisection (width 16, AMD EPYC Zen 5).
 #define AREA_SAMPLE_SCAN_TRIS 64
+// Up to this many, the scanned triangle is gathered by selects, above it
+// by loads lane by lane: a pass of area sampling on scenes/logo's 48 took
+// 8.0-8.5 ms against 8.7-8.9 by selects, on the star's 10 and the course
+// grid's 2 the loads were 1.3-1.4x slower (width 16, AMD EPYC Zen 5).
+#define AREA_SAMPLE_SELECT_TRIS 16
 
 AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)
 {
@@ -123,13 +128,22 @@ AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP
         int count = emitter_tri_count(s, one);
         __global const float* cdf = s->emitter_tri_cdf + first;
         intP k = cdf_scan_packet(cdf, count, u0);
-        cdf_lo = cdf_hi = 0.0f;
-        tri = light_triangle_none();
-        for (int j = 0; j < count; ++j) {
-            maskP chosen = k == j;
-            cdf_lo = k == j + 1 ? (floatP)(cdf[j]) : cdf_lo;
-            cdf_hi = chosen ? (floatP)(cdf[j]) : cdf_hi;
-            tri = light_triangle_select(chosen, light_triangle_splat(light_triangle(s, first + j)), tri);
+        if (count <= AREA_SAMPLE_SELECT_TRIS) {
+            cdf_lo = cdf_hi = 0.0f;
+            tri = light_triangle_none();
+            for (int j = 0; j < count; ++j) {
+                maskP chosen = k == j;
+                cdf_lo = k == j + 1 ? (floatP)(cdf[j]) : cdf_lo;
+                cdf_hi = chosen ? (floatP)(cdf[j]) : cdf_hi;
+                tri = light_triangle_select(chosen, light_triangle_splat(light_triangle(s, first + j)), tri);
+            }
+        } else {
+            for (int l = 0; l < PACKET_WIDTH; ++l) {
+                int kl = LANE_I(k, l);
+                LANE_F(cdf_lo, l) = kl > 0 ? cdf[kl - 1] : 0.0f;
+                LANE_F(cdf_hi, l) = cdf[kl];
+                light_triangle_set_lane(&tri, l, light_triangle(s, first + kl));
+            }
         }
         as.pdf_area = (floatP)(emitter_pdf_area(s, one));
     } else {
