@@ -70,7 +70,7 @@ def dome_scene(tmp_path):
     lines += [f"f {base + a} {base + b} {base + c}" for a, b, c in faces]
     (tmp_path / "s.obj").write_text("\n".join(lines) + "\n")
     (tmp_path / "s.mtl").write_text("newmtl floor\nKd 0.6 0.6 0.6\nnewmtl light\nKe 3 3 3\n")
-    (tmp_path / "s.toml").write_text(scene_toml("s.obj", (3, 3, 3), (0, 0.0, 0), 40, 96, 64,
+    (tmp_path / "s.toml").write_text(scene_toml("s.obj", (3, 3, 3), (0, 0, 0), 40, 96, 64,
                                                 'type = "polygonal"\nmethod = "auto"\n'))
     return tmp_path / "s.toml"
 

@@ -343,7 +343,7 @@ def render_pass_sum(scene, seed, first, count, bar=None):
     scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles
     tiles, rows = scene.film_layout()
     # A gather into film order: numpy's masked scatter of the rows took 9.3
-    # ms a pass at 600x400, the gather 1.3 (AMD EPYC Zen 5).
+    # ms a chunk at 600x400, the gather 1.3 (AMD EPYC Zen 5).
     return np.take(render_tiles(scene, seed, first, count, tiles, bar=bar), rows, axis=0)
 
 
