@@ -110,3 +110,14 @@ def test_left_out_where_not_asked_for(overrides):
 def test_left_out_where_no_silhouette_is_seen():
     scene = clrender.load_scene(LOGO, {**SMALL_AREA, "camera.at": [9.2, 10.0, 12.0]})     # facing away
     assert scene.integrator.coverage is None
+
+
+def test_left_out_for_a_light_seen_edge_on():
+    """The star's light lies in a plane through the eye (|cos| 1.5e-6 after
+    the OBJ's rounding): its projection is a line, where the variate only
+    adds noise.  Turned out of that plane by 1e-3, it takes part again."""
+    star = SCENES / "star" / "star.toml"
+    assert clrender.load_scene(star, {"renderer.traceShadows": False}).integrator.coverage is None
+    eye = np.array([5.0, 4.0, 4.0]) + 1e-3 * 6.5 * np.array([0.2, -1.0, 0.1]) / np.linalg.norm([0.2, -1.0, 0.1])
+    turned = clrender.load_scene(star, {"renderer.traceShadows": False, "camera.eye": eye.tolist()})
+    assert turned.integrator.coverage is not None and turned.integrator.coverage.crossed > 100

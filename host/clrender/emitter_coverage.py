@@ -15,8 +15,9 @@ sample sees the emitter, f - g + G is G, with no variance.  Pixels that no
 silhouette crosses are left alone (g is G there, or 0).
 
 Only planar emitters whose vertices all lie in front of the camera take part
-(a triangle across the camera's plane projects to no triangle), and only
-their triangles that project to more than a line.  A planar emitter's
+(a triangle across the camera's plane projects to no triangle), not seen
+edge-on (EDGE_ON), and only their triangles that project to more than a
+line.  A planar emitter's
 triangles do not overlap, so a film point lies in one of them at most.
 """
 
@@ -29,6 +30,13 @@ from .camera import camera_vectors
 # Relative to the nearest vertex's distance: how far in front of the camera
 # every vertex of a taking-part emitter must lie.
 NEAR = 1e-6
+# A planar emitter whose plane passes this close to the eye (the largest
+# |cos| between its normal and a vertex's direction from the eye) is seen
+# edge-on: its projection is a line up to the rounding, where the
+# variate's test in double and the float32 camera rays disagree, and it
+# adds only noise (the shipped star's light: 1.5e-6, one render of eight
+# at 4 passes had 96 % of its error in one sample there).
+EDGE_ON = 1e-5
 # A pixel is crossed where an emitter covers more than this fraction of it
 # and less than all but this fraction (elsewhere the variate would change
 # nothing but the rounding).
@@ -86,7 +94,7 @@ def screen_triangles(desc, width, height):
     for e, em in enumerate(desc.emitters):
         sl = slice(em.first_tri, em.first_tri + em.tri_count)
         near = NEAR * float(np.sqrt((corners[sl] ** 2).sum(axis=-1)).min())
-        if not emitter_is_planar(desc, e) or depth[sl].min() <= near:
+        if not emitter_is_planar(desc, e) or depth[sl].min() <= near or _edge_on(et, sl, corners[sl]):
             continue
         sx = (corners[sl] @ right) / (right @ right) / depth[sl]
         sy = (corners[sl] @ up) / (up @ up) / depth[sl]
@@ -96,6 +104,15 @@ def screen_triangles(desc, width, height):
         film.append(points[keep])
         emitter += [e] * int(keep.sum())
     return (np.concatenate(film) if film else np.zeros((0, 3, 2))), np.array(emitter, dtype=np.int64)
+
+
+def _edge_on(et, sl, corners):
+    """Whether the planar emitter of triangles `sl` (vertices `corners`,
+    relative to the eye) is seen edge-on (EDGE_ON)."""
+    normals = np.cross(et.e0[sl].astype(np.float64), et.e1[sl].astype(np.float64))
+    lengths = np.linalg.norm(normals, axis=-1)
+    normal = normals[np.argmax(lengths)] / lengths.max()        # of its largest triangle
+    return float(np.max(np.abs(corners @ normal) / np.linalg.norm(corners, axis=-1))) < EDGE_ON
 
 
 def edge_functions(film):
