@@ -39,7 +39,8 @@ def own_cache(tmp_path, monkeypatch):
 
 def dome_scene(tmp_path):
     """A floor with a box on it under a dome light of 896 curved triangles
-    (not planar: every triangle's closed form is summed): the closed forms
+    (32 of them, at its apex, of no area; not planar: every triangle's
+    closed form is summed): the closed forms
     cost far more than a light sample, so area sampling wins, by about 4x.
     The light is out of the frame: the aliasing of its silhouette, the same
     for every estimator, would be most of the film's error, and whether

@@ -113,11 +113,14 @@ def test_left_out_where_no_silhouette_is_seen():
 
 
 def test_left_out_for_a_light_seen_edge_on():
-    """The star's light lies in a plane through the eye (|cos| 1.5e-6 after
+    """The star's light lies in a plane through the eye (|cos| 9e-8 after
     the OBJ's rounding): its projection is a line, where the variate only
-    adds noise.  Turned out of that plane by 1e-3, it takes part again."""
+    adds noise.  With the eye moved out of that plane by 3 EDGE_ON times
+    its distance to the light, the light takes part again."""
     star = SCENES / "star" / "star.toml"
     assert clrender.load_scene(star, {"renderer.traceShadows": False}).integrator.coverage is None
-    eye = np.array([5.0, 4.0, 4.0]) + 1e-3 * 6.5 * np.array([0.2, -1.0, 0.1]) / np.linalg.norm([0.2, -1.0, 0.1])
-    turned = clrender.load_scene(star, {"renderer.traceShadows": False, "camera.eye": eye.tolist()})
+    normal = np.array([0.2, -1.0, 0.1]) / np.linalg.norm([0.2, -1.0, 0.1])
+    eye = np.array([5.0, 4.0, 4.0])
+    moved = eye + 3 * emitter_coverage.EDGE_ON * np.linalg.norm(eye - [0.0, 2.6, 0.0]) * normal
+    turned = clrender.load_scene(star, {"renderer.traceShadows": False, "camera.eye": moved.tolist()})
     assert turned.integrator.coverage is not None and turned.integrator.coverage.crossed > 100

@@ -106,15 +106,16 @@ float3P triangle_point_packet(float3P v0, float3P e0, float3P e1, floatP u_tri, 
 }
 
 // A light of at most this many triangles, the same on every lane, has its
-// cdf searched by a scan (cdf_scan_packet) and its triangle gathered by
-// selects, instead of a bisection and loads per lane (cdf_search_packet):
-// on scenes/logo's 48, a pass of area sampling took 10-11 ms against
-// 13.5-14.5 with the bisection (width 16, AMD EPYC Zen 5).
+// cdf searched by a scan (cdf_scan_packet) instead of a bisection per lane
+// (cdf_search_packet): on scenes/logo's 48, a pass of area sampling took
+// 10-11 ms against 13.5-14.5 with the bisection (then with the selects
+// below; width 16, AMD EPYC Zen 5).
 #define AREA_SAMPLE_SCAN_TRIS 64
 // Up to this many, the scanned triangle is gathered by selects, above it
 // by loads lane by lane: a pass of area sampling on scenes/logo's 48 took
-// 8.0-8.5 ms against 8.7-8.9 by selects, on the star's 10 and the course
-// grid's 2 the loads were 1.3-1.4x slower (width 16, AMD EPYC Zen 5).
+// 8.7-10.1 ms against 9.6-13.7 by selects (three processes of each,
+// alternated), on the star's 10 and the course grid's 2 the loads were
+// 1.3-1.4x slower (width 16, AMD EPYC Zen 5).
 #define AREA_SAMPLE_SELECT_TRIS 16
 
 AreaSampleP emitter_sample_area_packet(const Scene* s, intP e, floatP u0, floatP u1)

@@ -34,7 +34,7 @@ NEAR = 1e-6
 # |cos| between its normal and a vertex's direction from the eye) is seen
 # edge-on: its projection is a line up to the rounding, where the
 # variate's test in double and the float32 camera rays disagree, and it
-# adds only noise (the shipped star's light: 1.5e-6, one render of eight
+# adds only noise (the shipped star's light: 9e-8, one render of eight
 # at 4 passes had 96 % of its error in one sample there).
 EDGE_ON = 1e-5
 # A pixel is crossed where an emitter covers more than this fraction of it
@@ -84,7 +84,7 @@ def coverage(desc, radiance32):
 def screen_triangles(desc, width, height):
     """The taking-part emitter triangles as (K, 3, 2) film points, in pixels
     (x right, y down, as camera.cl's rays), and each one's emitter."""
-    from .runtime.device_scene import emitter_is_planar
+    from .runtime.device_scene import emitter_plane
     eye = np.asarray(desc.camera["eye"], dtype=np.float64)
     _, forward, right, up = camera_vectors(desc.camera, width, height, eye)
     et = desc.emitter_tris
@@ -94,7 +94,8 @@ def screen_triangles(desc, width, height):
     for e, em in enumerate(desc.emitters):
         sl = slice(em.first_tri, em.first_tri + em.tri_count)
         near = NEAR * float(np.sqrt((corners[sl] ** 2).sum(axis=-1)).min())
-        if not emitter_is_planar(desc, e) or depth[sl].min() <= near or _edge_on(et, sl, corners[sl]):
+        normal, planar = emitter_plane(desc, e)
+        if not planar or depth[sl].min() <= near or _edge_on(normal, corners[sl]):
             continue
         sx = (corners[sl] @ right) / (right @ right) / depth[sl]
         sy = (corners[sl] @ up) / (up @ up) / depth[sl]
@@ -106,12 +107,12 @@ def screen_triangles(desc, width, height):
     return (np.concatenate(film) if film else np.zeros((0, 3, 2))), np.array(emitter, dtype=np.int64)
 
 
-def _edge_on(et, sl, corners):
-    """Whether the planar emitter of triangles `sl` (vertices `corners`,
-    relative to the eye) is seen edge-on (EDGE_ON)."""
-    normals = np.cross(et.e0[sl].astype(np.float64), et.e1[sl].astype(np.float64))
-    lengths = np.linalg.norm(normals, axis=-1)
-    normal = normals[np.argmax(lengths)] / lengths.max()        # of its largest triangle
+def _edge_on(normal, corners):
+    """Whether a planar emitter of plane normal `normal` (the mean of its
+    triangles': one triangle's is noisier, by the OBJ's rounding over its
+    edges) and vertices `corners` (relative to the eye) is seen edge-on
+    (EDGE_ON)."""
+    normal = np.asarray(normal, dtype=np.float64)
     return float(np.max(np.abs(corners @ normal) / np.linalg.norm(corners, axis=-1))) < EDGE_ON
 
 

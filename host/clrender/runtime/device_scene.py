@@ -182,11 +182,12 @@ def emitter_outlines(desc, relative):
     return out
 
 
-def emitter_is_planar(desc, index):
-    """Whether emitter `index` is planar, by emitter_outlines' test."""
+def emitter_plane(desc, index):
+    """(emitter `index`'s plane normal, the area-weighted mean of its
+    triangles', and whether it is planar, by emitter_outlines' test)."""
     e, et = desc.emitters[index], desc.emitter_tris
     sl = slice(e.first_tri, e.first_tri + e.tri_count)
-    return _emitter_plane(et.v0[sl], et.e0[sl], et.e1[sl], et.normal[sl], et.area[sl])[4]
+    return _emitter_plane(et.v0[sl], et.e0[sl], et.e1[sl], et.normal[sl], et.area[sl])[3:]
 
 
 def _emitter_plane(v0, e0, e1, normal, area):
