@@ -61,9 +61,9 @@ TARGET_TRUSTED_PASSES = 4
 GAIN_QUANTILE = 0.25
 # A render to a target error's first rounds, one sequence (module
 # docstring): half B samples one block in each SENTINEL_SIDE x SENTINEL_SIDE
-# blocks.  One in 8 cost an eighth more, but on the star at 4 passes its
-# estimate spread 0.56-1.33x the measured error over 8 seeds (0.89-1.17x for
-# one in 4: the error gathers in few blocks).
+# blocks.  One in 8 would cost an eighth of half A's passes less, but its
+# estimate spreads far wider on the star, where the error gathers in few
+# blocks (docs/sampling.md, "One sequence, checked by sentinels").
 SENTINEL_SIDE = 2
 # ... if the film has at least this many cells: on fewer, the halves' estimate over every block.
 MIN_SENTINELS = 64

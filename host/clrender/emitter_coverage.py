@@ -32,10 +32,10 @@ from .camera import camera_vectors
 NEAR = 1e-6
 # A planar emitter whose plane passes this close to the eye (the largest
 # |cos| between its normal and a vertex's direction from the eye) is seen
-# edge-on: its projection is a line up to the rounding, where the
-# variate's test in double and the float32 camera rays disagree, and it
-# adds only noise (the shipped star's light: 9e-8, one render of eight
-# at 4 passes had 96 % of its error in one sample there).
+# edge-on: its projected triangles are lines up to the rounding, where the
+# variate's test can put a film point in two of them, and it adds only
+# noise (the shipped star's light: 9e-8, one render of eight at 4 passes
+# had 96 % of its error in one sample there).
 EDGE_ON = 1e-5
 # A pixel is crossed where an emitter covers more than this fraction of it
 # and less than all but this fraction (elsewhere the variate would change
