@@ -55,22 +55,25 @@ inline double relmse_term(double a, double b)
 }
 
 // Each listed block's sum over its pixels, in row order, of the channel
-// mean of the relMSE terms of the mean of both halves: a work-item a block.
+// mean of the relMSE terms of the mean of both halves, each half's sums
+// over its own passes (halves_a, halves_b: a block's): a work-item a block.
 __kernel void block_relmse(int count, __global const double* half_a, __global const double* half_b,
-                           __global const int* listed, __global const long* halves, __global double* totals)
+                           __global const int* listed, __global const long* halves_a,
+                           __global const long* halves_b, __global double* totals)
 {
     int i = get_global_id(0);
     if (i >= count) {
         return;
     }
     int block = listed[i];
-    double n = (double)max(halves[block], 1L);
+    double n_a = (double)max(halves_a[block], 1L);
+    double n_b = (double)max(halves_b[block], 1L);
     double total = 0.0;
     for (int p = 0; p < BLOCK_PIXELS; ++p) {
         long at = ((long)block * BLOCK_PIXELS + p) * 4;
-        double red = relmse_term(half_a[at] / n, half_b[at] / n);
-        double green = relmse_term(half_a[at + 1] / n, half_b[at + 1] / n);
-        double blue = relmse_term(half_a[at + 2] / n, half_b[at + 2] / n);
+        double red = relmse_term(half_a[at] / n_a, half_b[at] / n_b);
+        double green = relmse_term(half_a[at + 1] / n_a, half_b[at + 1] / n_b);
+        double blue = relmse_term(half_a[at + 2] / n_a, half_b[at + 2] / n_b);
         total += (red + green + blue) / 3.0;
     }
     totals[i] = total;

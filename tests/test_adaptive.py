@@ -302,18 +302,25 @@ def test_the_one_sequence_estimate_is_its_measured_error():
     """At 2 and 4 passes on the shadowed grid twin: the sentinels' estimate
     of one sequence's relMSE over seeds within 1.3x of the measured error of
     its image.  The halves' variance (the mean of two sequences) would read
-    0.5x: this fails without the factor 2."""
+    0.5x: this fails without the factor 2.  At 4 passes the sentinels hold
+    2 (adaptive._sentinel_passes): without the ratio of their errors,
+    2^SOBOL_RATE, the estimate would read 1.9x."""
     path, overrides = BIAS_SCENES["grid"]
     scene = medium(path, overrides)
     a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
     b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
     a, b = a.astype(np.float64), b.astype(np.float64)
     ref, floor = 0.5 * (a + b), reference_floor(a, b)
-    for passes in (2, 4):
+    blocks = adaptive.Blocks(scene)
+    film_tiles = int(blocks.tile_counts.sum())
+    for passes, sentinel_passes in ((2, 2), (4, 2)):
         ratios = []
         for seed in (3, 4, 5, 6):
             image, _, record = api.render_recorded(scene, seed=seed, passes=passes, target_error=1e-12)
-            assert record.passes == passes and record.rounds[-1][1] == adaptive.Blocks(scene).count
+            assert record.passes == passes and record.rounds[-1][1] == blocks.count
+            sentinels = adaptive.sentinel_blocks(blocks, adaptive.half_seeds(seed)[1])
+            assert record.tile_launches == (film_tiles * passes
+                                            + int(blocks.tile_counts[sentinels].sum()) * sentinel_passes)
             measured = errors(image, ref)["relmse"] - floor
             assert floor < 0.05 * measured
             ratios.append(record.relmse_estimate / measured)

@@ -139,9 +139,9 @@ def counting_measure(monkeypatch):
     """auto_estimator.measure, its calls counted in the returned list's length."""
     calls, real = [], auto_estimator.measure
 
-    def measure(scene, seed, active):
+    def measure(scene, seed, active, fixed):
         calls.append(scene.desc.renderer["method"])
-        return real(scene, seed, active)
+        return real(scene, seed, active, fixed)
     monkeypatch.setattr(auto_estimator, "measure", measure)
     return calls
 
@@ -279,9 +279,9 @@ def test_an_adaptive_render_to_a_target_ranks_by_the_cells_rms_error(monkeypatch
     asked = []
     real = auto_estimator.choose
 
-    def recording(scene, seed, budget_passes, allocated=False):
+    def recording(scene, seed, budget_passes, allocated=False, priced=True):
         asked.append(allocated)
-        return real(scene, seed, budget_passes, allocated)
+        return real(scene, seed, budget_passes, allocated, priced)
     monkeypatch.setattr(auto_estimator, "choose", recording)
     for adaptive_render, budget, allocated in ((True, {"target_error": 1.0}, True), (True, {"seconds": 1.0}, True),
                                                (True, {}, False), (False, {"target_error": 1.0}, False)):

@@ -128,6 +128,14 @@ def test_the_estimates_and_the_image_are_the_per_pixel_formulas_over_the_film(ke
     listed = np.flatnonzero(rng.random(blocks.count) < 0.5)
     np.testing.assert_array_equal(sums.block_totals(listed, halves),
                                   np.bincount(of_pixel, film_rel, minlength=blocks.count)[listed])
+    # Half B over passes of its own (adaptive.py's sentinels of one sequence).
+    halves_b = rng.integers(0, 9, blocks.count)
+    mean_b = film_sums[1][:, :3] / np.maximum(halves_b[of_pixel], 1)[:, None].astype(np.float64)
+    variance = (mean_a - mean_b) ** 2 / 4.0
+    own_rel = estimated_relmse_terms(variance, 0.5 * (mean_a + mean_b), variance).mean(axis=1)
+    np.testing.assert_array_equal(sums.block_totals(listed, halves, halves_b),
+                                  np.bincount(of_pixel, own_rel, minlength=blocks.count)[listed])
+    mean_b = film_sums[1][:, :3] / n
     image, counts = sums.film(halves)
     np.testing.assert_array_equal(image.reshape(-1, 3), (0.5 * (mean_a + mean_b)).astype(np.float32))
     np.testing.assert_array_equal(counts, film_sums[0][:, 3] + film_sums[1][:, 3])

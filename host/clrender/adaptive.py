@@ -71,6 +71,13 @@ MIN_SENTINELS = 64
 # (the course grid with area sampling, 2 -> 4 -> 8 passes: 1.66, 1.59; the
 # logo: 1.32-1.48); independent samples' as 1 / passes.
 SOBOL_RATE = 1.5
+# The sentinels of one sequence hold half of half A's passes from
+# SENTINEL_HALF_FROM to SENTINEL_HALF_LIMIT Sobol passes (_sentinel_passes):
+# half B then costs an eighth of A's passes, not a quarter.  Below 4, one
+# pass of B read the error of two of A at 0.76x over 12 seeds of the grid
+# twin (the same passes: 0.88x; docs/sampling.md).
+SENTINEL_HALF_FROM = 4
+SENTINEL_HALF_LIMIT = 8
 
 
 @dataclass
@@ -231,10 +238,11 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     sequence_bound = min(min_passes, max_passes // 2) if adaptive else max_passes
     sentinels = sentinel_blocks(blocks, seed_b) if target_error is not None else None
     if sentinels is not None and (predicted_passes is None or predicted_passes <= sequence_bound):
-        passes = _one_sequence(blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error,
-                               seconds, first_pass, bar, _sequence_passes(predicted_passes, sequence_rate),
-                               record, start)
-        catch_up_tiles = int(blocks.tile_counts[~sentinels].sum()) * passes
+        passes, sentinel_passes = _one_sequence(
+            blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error, seconds,
+            first_pass, bar, _sequence_passes(predicted_passes, sequence_rate), sequence_rate, record, start)
+        catch_up_tiles = (int(blocks.tile_counts[~sentinels].sum()) * passes
+                          + int(blocks.tile_counts[sentinels].sum()) * (passes - sentinel_passes))
         if record.stopped == "passes" and adaptive and seconds is not None:
             elapsed = time.perf_counter() - start
             if elapsed + elapsed / record.tile_launches * catch_up_tiles > seconds:
@@ -244,8 +252,12 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
             record.relmse_estimate = record.rounds[-1][2]
             image, counts = sums.film(np.full(blocks.count, passes, dtype=np.int64), sequence=True)
             return image, counts, record
-        # Half B catches up on the other blocks: from here on, two halves.
-        render_sums([(1, seed_b, first_pass, passes, ~sentinels, halves)], sums)
+        # Half B catches up on every block: from here on, two halves.
+        catch_up = [(1, seed_b, first_pass, passes, ~sentinels, halves)]
+        if sentinel_passes < passes:
+            catch_up.append((1, seed_b, first_pass, passes - sentinel_passes, sentinels,
+                             np.full(blocks.count, sentinel_passes, dtype=np.int64)))
+        render_sums(catch_up, sums)
         record.tile_launches += catch_up_tiles
         halves[:] = passes
     max_half = max_passes // 2
@@ -311,39 +323,59 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
 
 
 def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, target_error, seconds, first_pass,
-                  bar, predicted_passes, record, start):
+                  bar, predicted_passes, rate, record, start):
     """The first rounds of a render to a target error (module docstring):
-    passes of `seed_a` on every block and of `seed_b` on the sentinels,
-    until the sentinels' estimate of the error of A's image meets the
-    target (record.stopped), `bound` passes or the time.  Returns the
-    passes each block of half A holds.  The estimate is the film's mean
-    relMSE of one sequence from the sentinels' (sentinel_weights): twice
-    the halves' (the variance of one sequence, not of the mean of two)."""
+    passes of `seed_a` on every block and of `seed_b` on the sentinels
+    (half as many, `_sentinel_passes`), until the sentinels' estimate of
+    the error of A's image meets the target (record.stopped), `bound`
+    passes or the time.  Returns the passes each block of half A holds and
+    those each sentinel of half B holds.  The estimate is the film's mean
+    relMSE of A's sequence from the sentinels' (sentinel_weights): the
+    halves' estimate is a quarter of v_A + v_B, and v_B = v_A (n / m)^rate
+    for m passes of B against n of A (`rate`: the sampler's, SOBOL_RATE)."""
     everywhere = np.ones(blocks.count, dtype=bool)
     sentinel_rows = np.flatnonzero(sentinels)
     weights = sentinel_weights(blocks, sentinels)[sentinel_rows]
-    launch_tiles = int(blocks.tile_counts.sum() + blocks.tile_counts[sentinels].sum())
-    passes = 0
+    film_tiles, sentinel_tiles = int(blocks.tile_counts.sum()), int(blocks.tile_counts[sentinels].sum())
+    passes = sentinel_passes = 0
     while passes < bound:
         reach = record.rounds[-1][2] / target_error if record.rounds else None
         c = min(_sequence_step(passes, reach, predicted_passes), bound - passes)
+        c_b = _sentinel_passes(passes + c, sentinel_passes, rate) - sentinel_passes
+        launch_tiles = film_tiles * c + sentinel_tiles * c_b
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
-            if elapsed + elapsed / record.tile_launches * launch_tiles * c > seconds:
+            if elapsed + elapsed / record.tile_launches * launch_tiles > seconds:
                 record.stopped = "time"
-                return passes
-        held = np.full(blocks.count, passes, dtype=np.int64)
-        render_sums([(0, seed_a, first_pass, c, everywhere, held), (1, seed_b, first_pass, c, sentinels, held)],
-                    sums)
+                return passes, sentinel_passes
+        runs = [(0, seed_a, first_pass, c, everywhere, np.full(blocks.count, passes, dtype=np.int64))]
+        if c_b:
+            runs.append((1, seed_b, first_pass, c_b, sentinels,
+                         np.full(blocks.count, sentinel_passes, dtype=np.int64)))
+        render_sums(runs, sums)
         passes += c
-        record.tile_launches += launch_tiles * c
-        held += c
-        estimate = 2.0 * _film_relmse(blocks, weights * sums.block_totals(sentinel_rows, held))
+        sentinel_passes += c_b
+        record.tile_launches += launch_tiles
+        halves_sum = sums.block_totals(sentinel_rows, np.full(blocks.count, passes, dtype=np.int64),
+                                       np.full(blocks.count, sentinel_passes, dtype=np.int64))
+        estimate = 4.0 / (1.0 + (passes / sentinel_passes) ** rate) * _film_relmse(blocks, weights * halves_sum)
         record.rounds.append((passes, blocks.count, estimate))
         _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
             record.stopped = "target error"
-            return passes
+            return passes, sentinel_passes
+    return passes, sentinel_passes
+
+
+def _sentinel_passes(passes, held, rate):
+    """Half B's passes on the sentinels once half A holds `passes` of one
+    sequence and B `held`: half as many, rounded up, where the ratio of
+    their errors is known, (passes / m)^rate: for independent samples
+    always (rate 1, in expectation exactly), for Sobol points from
+    SENTINEL_HALF_FROM to SENTINEL_HALF_LIMIT passes (the rates measured
+    there); elsewhere as many."""
+    if rate == 1.0 or SENTINEL_HALF_FROM <= passes <= SENTINEL_HALF_LIMIT:
+        return max(held, -(-passes // 2))
     return passes
 
 

@@ -63,7 +63,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
         budgeted = target_error is not None or seconds is not None
         best, trials, best_passes = auto_estimator.choose(
             scene, seed, scene.integrator.passes() if passes is None else passes,
-            allocated=scene.desc.renderer["adaptive"] and budgeted)
+            allocated=scene.desc.renderer["adaptive"] and budgeted, priced=not budgeted)
         scene = scene.with_overrides(best.overrides)
         passes = passes if budgeted else best_passes
         predicted = best.passes_for(target_error) if target_error is not None and trials else None
@@ -104,12 +104,14 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             lanes = render_tiles(scene, half_seed, first, count, tiles, offsets, on_device=sums.on_device)
             sums.add(half, blocks.tile, lanes, targets)
 
+    sums = half_sums.make(scene, blocks)
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         image, counts, record = adaptive.render_rounds(
-            blocks, half_sums.make(scene, blocks), seed, passes, render_sums, adaptive=renderer["adaptive"],
+            blocks, sums, seed, passes, render_sums, adaptive=renderer["adaptive"],
             threshold=threshold, min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar, predicted_passes=predicted,
             sequence_rate=adaptive.SOBOL_RATE if renderer["sampler"] == "sobol" else 1.0)
+    sums.release()
     return image, counts, record.described(scene, trials)
 
 

@@ -14,7 +14,10 @@ unbiased.  Without shadows the closed form is exact and no pilot runs.
 The budget of a render of `spp` passes is the time that `spp` passes of
 TinyRender's own estimator (area sampling, the scene's emitterSamples)
 take, measured by the same pilot; the chosen estimator renders as many of
-its passes as fit in that time.
+its passes as fit in that time.  A render to a target error or a time
+prices no passes: there the pilot measures TinyRender's estimator only
+where it is a candidate, and sizes itself by `spp` passes of its cheapest
+candidate.
 
 The pilot's size.  It samples CELL x CELL pixel cells spread evenly over
 the film (`pilot_cells`: a low-discrepancy set, so that a few cells still
@@ -24,7 +27,7 @@ as many cells at the candidates' measured costs (`wanted_cells`), a second
 stage samples the further cells and adds them in (the same seeds, so the
 result is that of one pilot on all of them).  Below SMALL_BUDGET_PASSES
 the pilot leaves out the candidates of fewer light samples (TinyRender's
-estimator, whose seconds price the budget, stays).  At small budgets the
+estimator, where its seconds price the budget, stays).  At small budgets the
 minimum and the launches' and builds' fixed costs keep the pilot above
 PILOT_SHARE (docs/sampling.md has the numbers); the cache below spares it
 on every later render.
@@ -64,6 +67,7 @@ from dataclasses import dataclass
 import hashlib
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -92,7 +96,7 @@ SAMPLE_COUNTS = (1, 4)
 SMALL_BUDGET_PASSES = 16
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 3
+PILOT_VERSION = 4
 CACHE_KIND = "auto"
 
 
@@ -149,7 +153,7 @@ def tinyrender_estimator(scene):
 
 
 def _is_base(overrides, base):
-    return (overrides.get("renderer.method") == "area"
+    return (base is not None and overrides.get("renderer.method") == "area"
             and overrides.get("renderer.emitterSamples") == base["renderer.emitterSamples"])
 
 
@@ -159,9 +163,10 @@ def _samples(overrides):
 
 def pilot_options(options, base, budget_passes):
     """The candidates the pilot measures: `options` with `base`
-    (TinyRender's estimator) among them; below SMALL_BUDGET_PASSES only
-    those of the most light samples, and `base`."""
-    if not any(_is_base(o, base) for o in options):
+    (TinyRender's estimator, None where no budget of passes is priced)
+    among them; below SMALL_BUDGET_PASSES only those of the most light
+    samples, and `base`."""
+    if base is not None and not any(_is_base(o, base) for o in options):
         options = options + [base]
     if budget_passes < SMALL_BUDGET_PASSES:
         most = max(_samples(o) for o in options)
@@ -223,16 +228,36 @@ def pilot_tiles(scene, active):
     return tiles[active[(ty * tile_y // CELL) * cell_grid(scene)[0] + tx * tile_x // CELL]]
 
 
-def measure(scene, seed, active):
+def launch_cost(scene, seed, active):
+    """The process CPU seconds of a launch of one tile and one pass of
+    `scene` on the cells where `active` is true, the least of two: the
+    launch, the read-back and the host's work, most of a launch on a small
+    pilot (the kernel loops over the passes), which `measure` takes off.
+    Measured once a pilot: the candidates' kernels differ in their passes,
+    not in that (0.3-0.45 ms each on the grid and the logo, docs/sampling.md)."""
+    from .rendering import render_tiles
+    scene.kernel()
+    tiles = pilot_tiles(scene, active)[:1]
+    # A tile's launch is most overhead: the speed it measures would slice
+    # the next launch of every tile into several.
+    speed = scene.seconds_per_tile
+    seconds = []
+    for _ in range(2):
+        start = time.process_time()
+        render_tiles(scene, seed, 0, 1, tiles)
+        seconds.append(time.process_time() - start)
+    scene.seconds_per_tile = speed
+    return min(seconds)
+
+
+def measure(scene, seed, active, fixed):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the cells where `active` is
     true, their seconds, and the pixels' mean over those cells of each
     cell's RMS relative error (Trial.cell_rms).  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
     than 1 / n included.  The seconds are the passes' own: the faster of
-    the two launches less the faster of two launches of one tile and one
-    pass (the launch, the read-back and the host's work, most of a launch
-    on a small pilot; the kernel loops over the passes), in the process's CPU seconds
+    the two launches less `fixed` (launch_cost), in the process's CPU seconds
     (PoCL's threads are this process's), which another job on the machine
     inflates less than wall time."""
     from .rendering import render_tiles
@@ -243,24 +268,14 @@ def measure(scene, seed, active):
     tiles = pilot_tiles(scene, active)
     inside = scene.tile_pixels(tiles) >= 0
 
-    def timed(sequence_seed, passes, which):
+    def timed(sequence_seed):
         start = time.process_time()
-        sums = render_tiles(scene, sequence_seed, 0, passes, which)
+        sums = render_tiles(scene, sequence_seed, 0, PILOT_PASSES, tiles)
         return sums, time.process_time() - start
-
-    def fixed_cost():
-        # A tile's launch is most overhead: the speed it measures would
-        # slice the next launch of every tile into several.
-        speed = scene.seconds_per_tile
-        seconds = timed(seed, 1, tiles[:1])[1]
-        scene.seconds_per_tile = speed
-        return seconds
-    first = fixed_cost()
-    (a, whole_a), (b, whole_b) = (timed(s, PILOT_PASSES, tiles) for s in adaptive.half_seeds(seed))
-    whole = min(whole_a, whole_b)
+    (a, whole_a), (b, whole_b) = (timed(s) for s in adaptive.half_seeds(seed))
     # The least of two: one that another job delayed, or the first one's
     # code generation, would take a candidate's passes for free.
-    fixed = min(first, fixed_cost())
+    whole = min(whole_a, whole_b)
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     terms = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean(axis=1)
@@ -273,9 +288,10 @@ def measure(scene, seed, active):
 
 
 def cost_ratio(trials, base):
-    """TinyRender's estimator's seconds over the sum of every trial's."""
-    base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
-    return base_seconds / max(sum(t.seconds for t in trials), 1e-12)
+    """TinyRender's estimator's seconds over the sum of every trial's; the
+    cheapest trial's where the pilot did not measure it (`base` None)."""
+    priced = [t.seconds for t in trials if _is_base(t.overrides, base)] or [min(t.seconds for t in trials)]
+    return priced[0] / max(sum(t.seconds for t in trials), 1e-12)
 
 
 def pilot(options, scenes, base, seed, budget_passes):
@@ -283,7 +299,8 @@ def pilot(options, scenes, base, seed, budget_passes):
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
     first = pilot_cells(grid, MIN_PILOT_CELLS)
-    trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
+    fixed = launch_cost(scenes[0], seed, first)
+    trials = [Trial(o, *measure(s, seed, first, fixed)) for o, s in zip(options, scenes)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
     if count > MIN_PILOT_CELLS:
@@ -294,7 +311,7 @@ def pilot(options, scenes, base, seed, budget_passes):
             # would draw: relMSE is a mean over pixels, seconds add up.
             combined = []
             for o, s, t in zip(options, scenes, trials):
-                relmse, seconds, cell_rms = measure(s, seed, more)
+                relmse, seconds, cell_rms = measure(s, seed, more, fixed)
                 combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds,
                                       (n1 * t.cell_rms + n2 * cell_rms) / (n1 + n2)))
             trials = combined
@@ -306,23 +323,41 @@ def pilot(options, scenes, base, seed, budget_passes):
 _sources_digests = {}
 
 
+def _source_files(root):
+    """(name relative to `root`, size, modification time) of every file
+    under it, sorted: os.scandir's, as its entries carry their stat (a
+    pathlib walk took 1-2 ms of each render of method = "auto")."""
+    found = []
+
+    def walk(folder, prefix):
+        with os.scandir(folder) as entries:
+            for entry in entries:
+                if entry.is_dir():
+                    walk(entry.path, f"{prefix}{entry.name}/")
+                elif entry.is_file():
+                    info = entry.stat()
+                    found.append((prefix + entry.name, info.st_size, info.st_mtime_ns))
+    walk(root, "")
+    return sorted(found)
+
+
 def kernel_sources_digest():
     """A digest of every kernel source file and generated header: the
     candidates' programs are assembled from them (runtime/includes.py)."""
     from .resources import source_dir
     from .runtime import includes, opencl
     root = source_dir("cl_kernels")
-    files = [p.relative_to(root).as_posix() for p in sorted(p for p in root.rglob("*") if p.is_file())]
+    files = _source_files(root)
     generated = sorted(includes._generated())
-    stamps = tuple(opencl.source_stamps(root, files + generated))
+    stamps = tuple(opencl.source_stamps(root, generated))
     key = (tuple(files), stamps)
     if key not in _sources_digests:
         h = hashlib.sha256()
-        for name in files:
+        for name, _, _ in files:
             data = (root / name).read_bytes()
             h.update(f"{name}:{len(data)}:".encode())
             h.update(data)
-        for name, source in zip(generated, stamps[len(files):]):
+        for name, source in zip(generated, stamps):
             text = source.encode()
             h.update(f"{name}:{len(text)}:".encode())
             h.update(text)
@@ -336,7 +371,9 @@ def pilot_key(scenes, options, base):
     module docstring's list."""
     from . import __version__
     device = scenes[0].context[0].devices[0]
-    base_scene = next(s for s, o in zip(scenes, options) if _is_base(o, base))
+    # The scene under TinyRender's estimator, or the first candidate: the
+    # auto scene itself has no program.
+    base_scene = next((s for s, o in zip(scenes, options) if _is_base(o, base)), scenes[0])
     parts = {
         "pilot": [PILOT_VERSION, PILOT_PASSES, __version__],
         "scene": base_scene.content_digest(),
@@ -397,16 +434,20 @@ def write_trials(path, key, trials, count, ratio, pilot_seed):
         pass        # a cache that cannot be written costs only the next pilot
 
 
-def choose(scene, seed, budget_passes, allocated=False):
+def choose(scene, seed, budget_passes, allocated=False, priced=True):
     """(the chosen Trial, every Trial best first, the passes of the chosen
     estimator that fit the budget of `budget_passes` TinyRender passes);
     `allocated`: ranked for an adaptive render to a target error or a time
     (Trial.allocated).  A threshold alone gives every block the same error,
-    whose passes cost what uniform ones do: relMSE ranks those."""
+    whose passes cost what uniform ones do: relMSE ranks those.
+    `priced` false (a render to a target error or a time, whose passes no
+    budget of TinyRender passes bounds): TinyRender's estimator is measured
+    only where it is a candidate, the pilot's budget is `budget_passes` of
+    its cheapest candidate, and the passes returned are `budget_passes`."""
     options = candidates(scene)
     if len(options) == 1:
         return Trial(options[0], 0.0, 0.0), [], budget_passes
-    base = tinyrender_estimator(scene)
+    base = tinyrender_estimator(scene) if priced else None
     options = pilot_options(options, base, budget_passes)
     scenes = [scene.with_overrides(o) for o in options]
     pilot_seed = adaptive.half_seeds(seed ^ 0x5EED)[1]
@@ -419,11 +460,12 @@ def choose(scene, seed, budget_passes, allocated=False):
         trials, count, ratio = pilot(options, scenes, base, pilot_seed, budget_passes)
         if user_cache.scene_cache_enabled():
             write_trials(path, key, trials, count, ratio, pilot_seed)
-    base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
     trials = sorted((dataclasses.replace(t, allocated=allocated) for t in trials), key=lambda t: -t.efficiency)
     best = trials[0]
-    passes = max(2, round(budget_passes * base_seconds / max(best.seconds, 1e-9)))
-    return best, trials, passes
+    if not priced:
+        return best, trials, budget_passes
+    base_seconds = next(t.seconds for t in trials if _is_base(t.overrides, base))
+    return best, trials, max(2, round(budget_passes * base_seconds / max(best.seconds, 1e-9)))
 
 
 def describe(trials):

@@ -5,7 +5,8 @@ that program (NumpyHalfSums; runtime/host_work.py's policy).
 
 Per round a render adds each half's launch into its sums (`add`), reads
 the estimated relMSE of the blocks it sampled (`block_totals`), and at the
-end the image (`film`).  On the device the launch's sums never come back to
+end the image (`film`); then `release` lets the next render of the same
+film reuse the device's buffers.  On the device the launch's sums never come back to
 the host, and a round's estimate reads one number a block: the host's
 copies, strided additions and per-pixel estimates were about a third of a
 render to a low target (docs/performance.md).  Both compute in float64,
@@ -77,11 +78,15 @@ class NumpyHalfSums:
         view = self.sums[half].reshape(-1, 4)
         view[flat] += np.asarray(lanes).reshape(-1, 4)
 
-    def block_totals(self, listed, halves):
+    def block_totals(self, listed, halves, halves_b=None):
         """Each listed block's sum over its pixels, in row order, of the
-        channel mean of the estimated relMSE terms of the mean of both halves."""
-        n = np.maximum(halves[listed], 1).astype(np.float64)[:, None, None]
-        a, b = self.sums[0][listed, :, :3] / n, self.sums[1][listed, :, :3] / n
+        channel mean of the estimated relMSE terms of the mean of both
+        halves, half A's sums over `halves` passes a block, half B's over
+        `halves_b` (default the same)."""
+        halves_b = halves if halves_b is None else halves_b
+        n_a = np.maximum(halves[listed], 1).astype(np.float64)[:, None, None]
+        n_b = np.maximum(halves_b[listed], 1).astype(np.float64)[:, None, None]
+        a, b = self.sums[0][listed, :, :3] / n_a, self.sums[1][listed, :, :3] / n_b
         variance = (a - b) ** 2 / 4.0
         terms = estimated_relmse_terms(variance, 0.5 * (a + b), variance)
         rel = (terms[..., 0] + terms[..., 1] + terms[..., 2]) / 3
@@ -102,6 +107,9 @@ class NumpyHalfSums:
         counts = self.sums[0, ..., 3] if sequence else self.sums[0, ..., 3] + self.sums[1, ..., 3]
         return _film_order(blocks, mean), _film_order(blocks, counts[..., None]).reshape(-1)
 
+    def release(self):
+        """Nothing to keep: host memory."""
+
 
 def _film_order(blocks, values):
     """(blocks, BLOCK * BLOCK, C) values, each block's pixels in row order, as (H, W, C)."""
@@ -109,6 +117,16 @@ def _film_order(blocks, values):
     grid = values.reshape(blocks.down, blocks.across, size, size, -1).transpose(0, 2, 1, 3, 4)
     return np.ascontiguousarray(grid.reshape(blocks.down * size, blocks.across * size, -1)
                                 [:blocks.height, :blocks.width])
+
+
+# A render's device buffers and kernels, kept for the next render of the
+# same film on the same device, where all of them take at most KEEP_BYTES:
+# fresh buffers cost their first touch, and the kernels their invokers'
+# generation (about 3 ms a render on the 600x400 course grid, of a 50 ms
+# render to Mitsuba's 16-spp error; docs/performance.md).  One set at most,
+# so a process holds no more than one small film's worth after a render.
+KEEP_BYTES = 64 << 20
+_kept = {}          # (context, blocks, pixels) -> the kept set
 
 
 class DeviceHalfSums:
@@ -120,15 +138,28 @@ class DeviceHalfSums:
         import pyopencl as cl
         from .runtime import host_work
         self.context, self.queue, self.blocks = context, queue, blocks
-        program = host_work.program(context, "half_sums.cl", {"BLOCK": adaptive.BLOCK,
-                                                               "RELMSE_EPSILON": repr(RELMSE_EPSILON)})
-        self.add_lanes = cl.Kernel(program, "add_lanes")
-        self.block_relmse = cl.Kernel(program, "block_relmse")
-        self.film_mean = cl.Kernel(program, "film_mean")
+        pixels = blocks.width * blocks.height
         size = blocks.count * adaptive.BLOCK * adaptive.BLOCK * 4 * 8
-        self.halves = [cl.Buffer(context, cl.mem_flags.READ_WRITE, size) for _ in range(2)]
+        self._key = (context.int_ptr, blocks.count, pixels)
+        kept = _kept.pop(self._key, None)
+        if kept is None:
+            program = host_work.program(context, "half_sums.cl", {"BLOCK": adaptive.BLOCK,
+                                                                   "RELMSE_EPSILON": repr(RELMSE_EPSILON)})
+            kept = ([cl.Kernel(program, name) for name in ("add_lanes", "block_relmse", "film_mean")],
+                    [cl.Buffer(context, cl.mem_flags.READ_WRITE, size) for _ in range(2)],
+                    [cl.Buffer(context, cl.mem_flags.WRITE_ONLY, pixels * nbytes) for nbytes in (12, 8)])
+        self._kept = kept
+        (self.add_lanes, self.block_relmse, self.film_mean), self.halves, self._film_buffers = kept
+        self._bytes = 2 * size + 20 * pixels
         for buffer in self.halves:
             cl.enqueue_fill_buffer(queue, buffer, np.float64(0.0), 0, size)
+
+    def release(self):
+        """Keep the buffers and kernels for the next render (KEEP_BYTES); the sums are not read again."""
+        if self._kept is not None and self._bytes <= KEEP_BYTES:
+            _kept.clear()
+            _kept[self._key] = self._kept
+        self._kept = None
 
     def _buffer(self, array, dtype):
         import pyopencl as cl
@@ -151,14 +182,16 @@ class DeviceHalfSums:
         self._run(self.add_lanes, len(targets) * tile[0] * tile[1], lanes, self._buffer(targets, np.int32),
                   np.int32(tile[0]), np.int32(tile[1]), self.halves[half])
 
-    def block_totals(self, listed, halves):
+    def block_totals(self, listed, halves, halves_b=None):
         import pyopencl as cl
         totals = np.empty(len(listed))
         if len(listed) == 0:
             return totals
         out = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, totals.nbytes)
+        passes_a = self._buffer(halves, np.int64)
+        passes_b = passes_a if halves_b is None else self._buffer(halves_b, np.int64)
         self._run(self.block_relmse, len(listed), self.halves[0], self.halves[1], self._buffer(listed, np.int32),
-                  self._buffer(halves, np.int64), out)
+                  passes_a, passes_b, out)
         cl.enqueue_copy(self.queue, totals, out)
         return totals
 
@@ -167,8 +200,7 @@ class DeviceHalfSums:
         blocks = self.blocks
         pixels = blocks.width * blocks.height
         image, counts = np.empty((blocks.height, blocks.width, 3), np.float32), np.empty(pixels)
-        image_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, image.nbytes)
-        counts_buf = cl.Buffer(self.context, cl.mem_flags.WRITE_ONLY, counts.nbytes)
+        image_buf, counts_buf = self._film_buffers
         self._run(self.film_mean, pixels, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
                   np.int32(sequence), np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
         cl.enqueue_copy(self.queue, image, image_buf)
