@@ -135,6 +135,32 @@ def test_without_shadows_auto_is_the_closed_form():
     assert best.overrides == {"renderer.method": "analytic"} and trials == []
 
 
+def test_a_budget_of_passes_prices_by_tinyrenders_estimator_and_a_target_does_not(monkeypatch):
+    """A render of spp passes pilots TinyRender's estimator (area, the
+    scene's emitterSamples: 1 here) to price its budget, even below
+    SMALL_BUDGET_PASSES where the 1-sample candidates are left out; a
+    render to a target error or a time (priced=False) pilots only the
+    candidates, and api.render_recorded asks for that."""
+    measured = []
+    real = auto_estimator.measure
+
+    def measure(scene, seed, active, fixed):
+        measured.append((scene.desc.renderer["method"], scene.integrator.samples()))
+        return real(scene, seed, active, fixed)
+    monkeypatch.setattr(auto_estimator, "measure", measure)
+    monkeypatch.setenv(SCENE_CACHE_ENV, "0")
+    scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto", "renderer.emitterSamples": 1,
+                                       "renderer.spp": 4})
+    _, _, passes = auto_estimator.choose(scene, 1, 4)
+    assert ("area", 1) in measured and {n for _, n in measured} == {1, 4}
+    measured.clear()
+    _, trials, passes = auto_estimator.choose(scene, 1, 4, priced=False)
+    assert passes == 4 and {n for _, n in measured} == {4} and len(trials) == len(measured)
+    measured.clear()
+    api.render_recorded(scene, seed=1, target_error=1.0)
+    assert {n for _, n in measured} == {4}
+
+
 def counting_measure(monkeypatch):
     """auto_estimator.measure, its calls counted in the returned list's length."""
     calls, real = [], auto_estimator.measure

@@ -122,8 +122,8 @@ def _film_order(blocks, values):
 # A render's device buffers and kernels, kept for the next render of the
 # same film on the same device, where all of them take at most KEEP_BYTES:
 # fresh buffers cost their first touch, and the kernels their invokers'
-# generation (about 3 ms a render on the 600x400 course grid, of a 50 ms
-# render to Mitsuba's 16-spp error; docs/performance.md).  One set at most,
+# generation (1.9 ms against 0.3 of a 45 ms render to Mitsuba's 16-spp
+# error on the 600x400 course grid; docs/sampling.md).  One set at most,
 # so a process holds no more than one small film's worth after a render.
 KEEP_BYTES = 64 << 20
 _kept = {}          # (context, blocks, pixels) -> the kept set
