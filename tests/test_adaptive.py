@@ -231,7 +231,7 @@ def test_the_first_round_goes_where_the_pilot_says():
                                                      "renderer.adaptive": True}))
     target = 2e-4
     image, _, record = api.render_recorded(scene, seed=5, target_error=target)
-    best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes())
+    best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes(), allocated=True, priced=False)
     predicted = best.passes_for(target)
     assert trials and predicted > 8
     assert record.rounds[0][0] == 2 * adaptive.first_round(predicted)
@@ -298,14 +298,15 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
             assert seed == seed_b and set(tiles) == set(sentinel_tiles[sentinel_tiles >= 0])
 
 
-def test_the_one_sequence_estimate_is_its_measured_error():
-    """At 2 and 4 passes on the shadowed grid twin: the sentinels' estimate
-    of one sequence's relMSE over seeds within 1.3x of the measured error of
-    its image.  The halves' variance (the mean of two sequences) would read
-    0.5x: this fails without the factor 2.  At 4 passes the sentinels hold
-    2 (adaptive._sentinel_passes): without the ratio of their errors,
-    2^SOBOL_RATE, the estimate would read 1.9x."""
-    path, overrides = BIAS_SCENES["grid"]
+@pytest.mark.parametrize("name, counts", [("grid", ((2, 2), (4, 2))), ("star", ((4, 2), (8, 4)))])
+def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
+    """On the shadowed grid and star twins: the sentinels' estimate of one
+    sequence's relMSE over seeds within 1.3x of the measured error of its
+    image.  The halves' variance (the mean of two sequences) would read
+    0.5x: this fails without the factor 2.  From 4 passes the sentinels
+    hold half as many (adaptive._sentinel_passes): without the ratio of
+    their errors, 2^SOBOL_RATE, the estimate would read 1.9x."""
+    path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
     a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
     b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
@@ -313,7 +314,7 @@ def test_the_one_sequence_estimate_is_its_measured_error():
     ref, floor = 0.5 * (a + b), reference_floor(a, b)
     blocks = adaptive.Blocks(scene)
     film_tiles = int(blocks.tile_counts.sum())
-    for passes, sentinel_passes in ((2, 2), (4, 2)):
+    for passes, sentinel_passes in counts:
         ratios = []
         for seed in (3, 4, 5, 6):
             image, _, record = api.render_recorded(scene, seed=seed, passes=passes, target_error=1e-12)
@@ -327,19 +328,54 @@ def test_the_one_sequence_estimate_is_its_measured_error():
         assert 1 / 1.3 < np.mean(ratios) < 1.3, (passes, ratios)
 
 
-def test_past_min_passes_the_second_half_catches_up():
+def test_the_sentinels_hold_half_the_passes_only_where_the_rate_is_known():
+    """adaptive._sentinel_passes: never fewer than B holds, half of A's
+    (rounded up) at every count for independent samples, from 4 to 8 for
+    the polygonal integrator's Sobol points, A's for an unknown rate."""
+    for rate in (1.0, adaptive.SOBOL_RATE, None):
+        held = 0
+        for passes in range(1, 20):
+            now = adaptive._sentinel_passes(passes, held, rate)
+            assert held <= now <= passes
+            halved = rate == 1.0 or (rate is not None and 4 <= passes <= 8)
+            assert now == (max(held, -(-passes // 2)) if halved else passes), (rate, passes)
+            held = now
+    assert adaptive.sentinel_rate({"sampler": "independent", "type": "direct"}) == 1.0
+    assert adaptive.sentinel_rate({"sampler": "sobol", "type": "polygonal"}) == adaptive.SOBOL_RATE
+    assert adaptive.sentinel_rate({"sampler": "sobol", "type": "direct"}) is None
+
+
+def test_past_min_passes_the_second_half_catches_up(monkeypatch):
     """An adaptive render to a target its sentinels do not see met by
     minPasses goes on in two halves: its rounds' passes jump from minPasses
     (one sequence) to twice that, and its image is the mean of both halves
     (so not the fixed render of its seed)."""
     path, overrides = BIAS_SCENES["star"]
     scene = medium(path, dict(overrides, **{"renderer.adaptive": True, "renderer.minPasses": 4}))
+    launched = []
+    real = api.render_tiles
+
+    def recording(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
+        launched.append((seed, first, count, np.array(tiles), np.zeros(len(tiles)) if offsets is None
+                         else np.array(offsets)))
+        return real(scene, seed, first, count, tiles, offsets, bar, on_device)
+    monkeypatch.setattr(api, "render_tiles", recording)
     image, _, record = api.render_recorded(scene, seed=9, passes=16, target_error=1e-9)
     assert [r[0] for r in record.rounds[:2]] == [1, 2] and 4 in [r[0] for r in record.rounds]
     after = [r[0] for r in record.rounds][[r[0] for r in record.rounds].index(4) + 1:]
     assert after[0] == 8 and record.passes == 16 and record.stopped == "passes"
     fixed_image, _ = api.render_counting_nonfinite(scene, seed=9, passes=8)
     assert np.abs(image - fixed_image).max() > 1e-3
+    # Every tile of each half holds passes 0 .. n - 1 of its seed once (the
+    # sentinels' catch-up from the 2 passes they held at 4 of A's included).
+    held = {}
+    for seed, first, count, tiles, offsets in launched:
+        for tile, offset in zip(tiles, offsets):
+            start = first + int(offset)
+            assert held.get((seed, tile), 0) == start, (seed, tile, start)
+            held[(seed, tile)] = start + count
+    assert sum(n for n in held.values()) == record.tile_launches
+    assert {seed for seed, _ in held} == set(adaptive.half_seeds(9))
 
 
 def test_every_packet_width_gives_the_same_image_of_one_sequence():
@@ -364,7 +400,7 @@ def test_a_sequence_starts_where_the_pilot_says_at_the_samplers_rate():
     settings = dict(MEDIUM, **{"renderer.method": "auto", "renderer.traceShadows": True, "renderer.adaptive": True})
     for sampler, rate in (("sobol", adaptive.SOBOL_RATE), ("independent", 1.0)):
         scene = clrender.load_scene(path, dict(settings, **{"renderer.sampler": sampler}))
-        best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes())
+        best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes(), allocated=True, priced=False)
         target = best.relmse * auto_estimator.PILOT_PASSES / 3.2      # the pilot's 1 / passes says 3.2
         image, _, record = api.render_recorded(scene, seed=5, target_error=target)
         assert record.rounds[0][0] == math.ceil(adaptive._sequence_passes(3.2, rate)), (sampler, record.rounds)

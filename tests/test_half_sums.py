@@ -168,8 +168,26 @@ def test_the_device_keeps_numpys_sums_over_rounds():
             np.testing.assert_array_equal(a, b)
 
 
+def test_a_render_reuses_the_kept_buffers_and_renders_the_same_image(monkeypatch):
+    """A render to a target keeps its device buffers and kernels for the
+    next render of the film (half_sums.release), which fills them again:
+    the image of a seed is the same as with fresh ones, bit for bit."""
+    monkeypatch.setattr(half_sums, "_kept", {})
+    scene = clrender.load_scene(SCENES / "star" / "star.toml", {"film.width": 192, "film.height": 128,
+                                                               "renderer.traceShadows": True})
+    first = clrender.render(scene, seed=3, target_error=1e-3)
+    (kept,) = half_sums._kept.values()
+    again = clrender.render(scene, seed=3, target_error=1e-3)
+    assert next(iter(half_sums._kept.values())) is kept
+    half_sums._kept.clear()
+    fresh = clrender.render(scene, seed=3, target_error=1e-3)
+    np.testing.assert_array_equal(again, first)
+    np.testing.assert_array_equal(fresh, first)
+
+
 def test_a_device_that_cannot_build_the_program_keeps_them_in_numpy(monkeypatch, capsys):
     from clrender.runtime import host_work
+    monkeypatch.setattr(half_sums, "_kept", {})       # a kept set would need no program
     scene, blocks = blocks_of((37, 21), 16)
 
     def crash(*args):

@@ -25,7 +25,8 @@ A render to a target error starts as one sequence: half A renders every
 block, half B only the sentinel blocks (one in each SENTINEL_SIDE x
 SENTINEL_SIDE cell of blocks, picked by the seed), and the image is half
 A's alone.  The
-sentinels' two independent sequences estimate the error of A's image, and
+sentinels' two independent sequences (B's of half as many passes where
+the rate of the error is known, _sentinel_passes) estimate the error of A's image, and
 A's passes stay stratified across all of them, where the mean of two
 halves of n / 2 passes each has 1.3-2.5x the error of one sequence of n at
 a few passes (docs/sampling.md, "What the halves cost at few passes").
@@ -212,7 +213,7 @@ def check_budget(target_error, seconds):
 
 def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, threshold=None, min_passes=2,
                   target_error=None, seconds=None, first_pass=0, bar=None, predicted_passes=None,
-                  sequence_rate=1.0):
+                  sequence_rate=1.0, sentinel_rate=None):
     """The float32 (H, W, 3) mean, the non-finite sample counts per pixel
     and the RenderRecord of a render in rounds (module docstring) of the
     film of `blocks`, its halves' sums kept in `sums` (half_sums.make).
@@ -224,7 +225,9 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     A's alone while it is one sequence; `predicted_passes`, the passes of one sequence at which a pilot's
     relMSE at PILOT_PASSES, falling as 1 / passes, would be target_error,
     sizes the first round (first_round, _sequence_step, with the
-    sampler's `sequence_rate`)."""
+    sampler's `sequence_rate`); `sentinel_rate`, where the rate of one
+    sequence's relMSE is known (None elsewhere), lets the sentinels of one
+    sequence hold fewer passes than half A (_sentinel_passes)."""
     if max_passes < 2:
         raise ClrenderError(f"a render in rounds needs at least 2 passes (two halves), got {max_passes}",
                             blocks.path, "renderer.spp")
@@ -240,7 +243,7 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     if sentinels is not None and (predicted_passes is None or predicted_passes <= sequence_bound):
         passes, sentinel_passes = _one_sequence(
             blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error, seconds,
-            first_pass, bar, _sequence_passes(predicted_passes, sequence_rate), sequence_rate, record, start)
+            first_pass, bar, _sequence_passes(predicted_passes, sequence_rate), sentinel_rate, record, start)
         catch_up_tiles = (int(blocks.tile_counts[~sentinels].sum()) * passes
                           + int(blocks.tile_counts[sentinels].sum()) * (passes - sentinel_passes))
         if record.stopped == "passes" and adaptive and seconds is not None:
@@ -326,13 +329,13 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
                   bar, predicted_passes, rate, record, start):
     """The first rounds of a render to a target error (module docstring):
     passes of `seed_a` on every block and of `seed_b` on the sentinels
-    (half as many, `_sentinel_passes`), until the sentinels' estimate of
-    the error of A's image meets the target (record.stopped), `bound`
-    passes or the time.  Returns the passes each block of half A holds and
-    those each sentinel of half B holds.  The estimate is the film's mean
-    relMSE of A's sequence from the sentinels' (sentinel_weights): the
-    halves' estimate is a quarter of v_A + v_B, and v_B = v_A (n / m)^rate
-    for m passes of B against n of A (`rate`: the sampler's, SOBOL_RATE)."""
+    (`_sentinel_passes`: as many, or half as many where `rate` is known),
+    until the sentinels' estimate of the error of A's image meets the
+    target (record.stopped), `bound` passes or the time.  Returns the
+    passes each block of half A holds and those each sentinel of half B
+    holds.  The estimate is the film's mean relMSE of A's sequence from
+    the sentinels' (sentinel_weights): the halves' estimate is a quarter of
+    v_A + v_B, and v_B = v_A (n / m)^rate for m passes of B against n of A."""
     everywhere = np.ones(blocks.count, dtype=bool)
     sentinel_rows = np.flatnonzero(sentinels)
     weights = sentinel_weights(blocks, sentinels)[sentinel_rows]
@@ -358,7 +361,8 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
         record.tile_launches += launch_tiles
         halves_sum = sums.block_totals(sentinel_rows, np.full(blocks.count, passes, dtype=np.int64),
                                        np.full(blocks.count, sentinel_passes, dtype=np.int64))
-        estimate = 4.0 / (1.0 + (passes / sentinel_passes) ** rate) * _film_relmse(blocks, weights * halves_sum)
+        ratio = 1.0 if sentinel_passes == passes else (passes / sentinel_passes) ** rate
+        estimate = 4.0 / (1.0 + ratio) * _film_relmse(blocks, weights * halves_sum)
         record.rounds.append((passes, blocks.count, estimate))
         _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
@@ -367,14 +371,25 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
     return passes, sentinel_passes
 
 
+def sentinel_rate(renderer):
+    """The rate at which one sequence's relMSE falls with passes where it
+    is known (_sentinel_passes): 1 for independent samples, SOBOL_RATE for
+    the polygonal integrator's Sobol points (measured on its scenes); None
+    for the others."""
+    if renderer["sampler"] != "sobol":
+        return 1.0
+    return SOBOL_RATE if renderer["type"] == "polygonal" else None
+
+
 def _sentinel_passes(passes, held, rate):
     """Half B's passes on the sentinels once half A holds `passes` of one
     sequence and B `held`: half as many, rounded up, where the ratio of
     their errors is known, (passes / m)^rate: for independent samples
-    always (rate 1, in expectation exactly), for Sobol points from
-    SENTINEL_HALF_FROM to SENTINEL_HALF_LIMIT passes (the rates measured
-    there); elsewhere as many."""
-    if rate == 1.0 or SENTINEL_HALF_FROM <= passes <= SENTINEL_HALF_LIMIT:
+    always (rate 1, in expectation exactly), for Sobol points of the
+    polygonal integrator (rate SOBOL_RATE) from SENTINEL_HALF_FROM to
+    SENTINEL_HALF_LIMIT passes, where that rate was measured; as many
+    elsewhere (`rate` None: not known)."""
+    if rate == 1.0 or (rate is not None and SENTINEL_HALF_FROM <= passes <= SENTINEL_HALF_LIMIT):
         return max(held, -(-passes // 2))
     return passes
 

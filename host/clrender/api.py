@@ -110,7 +110,8 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             blocks, sums, seed, passes, render_sums, adaptive=renderer["adaptive"],
             threshold=threshold, min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar, predicted_passes=predicted,
-            sequence_rate=adaptive.SOBOL_RATE if renderer["sampler"] == "sobol" else 1.0)
+            sequence_rate=adaptive.SOBOL_RATE if renderer["sampler"] == "sobol" else 1.0,
+            sentinel_rate=adaptive.sentinel_rate(renderer))
     sums.release()
     return image, counts, record.described(scene, trials)
 

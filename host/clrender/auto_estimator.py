@@ -39,8 +39,11 @@ same seed, renders the same image bit for bit (same choice, same passes).
 The file is named by, and holds, a digest of everything the measured
 efficiencies depend on (`pilot_key`): the scene's content digest
 (description and settings, geometry, program: rendering.Scene.content_digest,
-of the scene under TinyRender's estimator, as the auto scene has no
-program), every candidate's overrides, kernel entry file, feature defines
+of the scene under TinyRender's estimator, or the first candidate's where
+the pilot does not measure that one, as the auto scene has no program),
+whether the pilot priced a budget of passes (its stored cost ratio is
+TinyRender's estimator's or the cheapest candidate's), every candidate's
+overrides, kernel entry file, feature defines
 and packet width, the kernel sources (cl_kernels/ and the generated
 headers, of which the candidates' programs are made), the OpenCL device
 (name, platform, platform and driver versions, compute units), clrender's
@@ -209,9 +212,10 @@ def cell_pixels(scene, active):
 def wanted_cells(grid, budget_passes, cost_ratio):
     """The R2 points (pilot_cells) a pilot measures for `budget_passes`:
     PILOT_SHARE of the budget's time over the candidates' 2 x PILOT_PASSES
-    passes, `cost_ratio` the seconds of TinyRender's estimator over the
-    sum of every candidate's on the same cells; MIN_PILOT_CELLS where that
-    is less than STAGE_GAIN times as many."""
+    passes, `cost_ratio` the seconds of TinyRender's estimator (of the
+    cheapest candidate, for a pilot that prices no passes) over the sum of
+    every candidate's on the same cells; MIN_PILOT_CELLS where that is
+    less than STAGE_GAIN times as many."""
     total = grid[0] * grid[1]
     count = min(total, math.ceil(PILOT_SHARE * budget_passes * total * cost_ratio / (2 * PILOT_PASSES)))
     return count if count >= STAGE_GAIN * MIN_PILOT_CELLS else MIN_PILOT_CELLS
@@ -233,8 +237,10 @@ def launch_cost(scene, seed, active):
     `scene` on the cells where `active` is true, the least of two: the
     launch, the read-back and the host's work, most of a launch on a small
     pilot (the kernel loops over the passes), which `measure` takes off.
-    Measured once a pilot: the candidates' kernels differ in their passes,
-    not in that (0.3-0.45 ms each on the grid and the logo, docs/sampling.md)."""
+    Each candidate's own, measured before its passes (the first launch of
+    its kernel pays PoCL's code generation): one measured on another
+    candidate's kernel left a cheap candidate's seconds near nothing
+    (docs/results.md), and its efficiency far too high."""
     from .rendering import render_tiles
     scene.kernel()
     tiles = pilot_tiles(scene, active)[:1]
@@ -299,8 +305,8 @@ def pilot(options, scenes, base, seed, budget_passes):
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
     first = pilot_cells(grid, MIN_PILOT_CELLS)
-    fixed = launch_cost(scenes[0], seed, first)
-    trials = [Trial(o, *measure(s, seed, first, fixed)) for o, s in zip(options, scenes)]
+    fixed = [launch_cost(s, seed, first) for s in scenes]
+    trials = [Trial(o, *measure(s, seed, first, f)) for o, s, f in zip(options, scenes, fixed)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
     if count > MIN_PILOT_CELLS:
@@ -310,8 +316,8 @@ def pilot(options, scenes, base, seed, budget_passes):
             # Its cells' sequences are those a one-stage pilot on all of them
             # would draw: relMSE is a mean over pixels, seconds add up.
             combined = []
-            for o, s, t in zip(options, scenes, trials):
-                relmse, seconds, cell_rms = measure(s, seed, more, fixed)
+            for o, s, t, f in zip(options, scenes, trials, fixed):
+                relmse, seconds, cell_rms = measure(s, seed, more, f)
                 combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds,
                                       (n1 * t.cell_rms + n2 * cell_rms) / (n1 + n2)))
             trials = combined
@@ -383,6 +389,8 @@ def pilot_key(scenes, options, base):
         "candidates": [[sorted(o.items()), s.integrator.entry_file(), sorted(s.integrator.defines().items()),
                         s.packet_width] for o, s in zip(options, scenes)],
         "cells": [CELL, cell_grid(scenes[0]), MIN_PILOT_CELLS],
+        # The stored cost ratio is TinyRender's estimator's, or the cheapest candidate's.
+        "priced": base is not None,
     }
     return cache_file.digest(json.dumps(parts, sort_keys=True, default=str).encode())
 

@@ -159,7 +159,8 @@ class DeviceHalfSums:
         if self._kept is not None and self._bytes <= KEEP_BYTES:
             _kept.clear()
             _kept[self._key] = self._kept
-        self._kept = None
+        self._kept = self.halves = self._film_buffers = None
+        self.add_lanes = self.block_relmse = self.film_mean = None
 
     def _buffer(self, array, dtype):
         import pyopencl as cl

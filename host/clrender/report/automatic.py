@@ -107,7 +107,8 @@ def run_adaptive(base, keys, reference, targets, seed, budget, max_passes=None, 
     target short of it; at sqrt(E) every stopped block is within the target."""
     scene = load_scene(base, keys)
     start = time.perf_counter()
-    render_recorded(scene, WARMUP_SEED, passes=2)          # builds the kernels (and auto's candidates)
+    # Builds the kernels (and, as a render to a target, the candidates of auto's pilots below).
+    render_recorded(scene, WARMUP_SEED, passes=2, target_error=1.0)
     setup = time.perf_counter() - start
     threshold = scene.desc.renderer["noiseThreshold"]
     records, nonfinite, image = [], 0, None
