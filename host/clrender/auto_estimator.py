@@ -296,8 +296,9 @@ def measure(scene, seed, active, fixed):
 def cost_ratio(trials, base):
     """TinyRender's estimator's seconds over the sum of every trial's; the
     cheapest trial's where the pilot did not measure it (`base` None)."""
-    priced = [t.seconds for t in trials if _is_base(t.overrides, base)] or [min(t.seconds for t in trials)]
-    return priced[0] / max(sum(t.seconds for t in trials), 1e-12)
+    seconds = [t.seconds for t in trials]
+    priced = next((t.seconds for t in trials if _is_base(t.overrides, base)), min(seconds))
+    return priced / max(sum(seconds), 1e-12)
 
 
 def pilot(options, scenes, base, seed, budget_passes):
@@ -332,7 +333,8 @@ _sources_digests = {}
 def _source_files(root):
     """(name relative to `root`, size, modification time) of every file
     under it, sorted: os.scandir's, as its entries carry their stat (a
-    pathlib walk took 1-2 ms of each render of method = "auto")."""
+    pathlib walk took 1-2 ms of each render of method = "auto", AMD EPYC
+    Zen 5)."""
     found = []
 
     def walk(folder, prefix):
