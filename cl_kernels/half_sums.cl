@@ -17,26 +17,31 @@
 
 #define BLOCK_PIXELS (BLOCK * BLOCK)
 
-// Lane `lane` of the tiles of launch `lanes` (tile_x x tile_y lanes a tile,
-// in row order) added at its block's pixel: the tile's destination is
+// The lanes of tile `tile` of launch `lanes` (tile_x x tile_y lanes a tile,
+// in row order) added at their block's pixels: the tile's destination is
 // block * (tiles a block) + its slot, the slots in row order in the block.
+// A work-item a tile: a work-item a lane spent most of its time in integer
+// divisions by the tile's size.
 __kernel void add_lanes(int count, __global const double* lanes, __global const int* destinations, int tile_x,
                         int tile_y, __global double* sums)
 {
-    int lane = get_global_id(0);
-    if (lane >= count) {
+    int tile = get_global_id(0);
+    if (tile >= count) {
         return;
     }
-    int tile_lanes = tile_x * tile_y;
-    int tile = lane / tile_lanes, in_tile = lane % tile_lanes;
     int slots_across = BLOCK / tile_x, block_slots = slots_across * (BLOCK / tile_y);
     int destination = destinations[tile];
     int block = destination / block_slots, slot = destination % block_slots;
-    int y = (slot / slots_across) * tile_y + in_tile / tile_x;
-    int x = (slot % slots_across) * tile_x + in_tile % tile_x;
-    long to = ((long)block * BLOCK_PIXELS + y * BLOCK + x) * 4;
-    for (int c = 0; c < 4; ++c) {
-        sums[to + c] += lanes[(long)lane * 4 + c];
+    long corner = (long)block * BLOCK_PIXELS + (slot / slots_across) * tile_y * BLOCK + (slot % slots_across) * tile_x;
+    long from = (long)tile * tile_x * tile_y * 4;
+    for (int y = 0; y < tile_y; ++y) {
+        for (int x = 0; x < tile_x; ++x) {
+            long to = (corner + y * BLOCK + x) * 4;
+            for (int c = 0; c < 4; ++c) {
+                sums[to + c] += lanes[from + c];
+            }
+            from += 4;
+        }
     }
 }
 
@@ -80,22 +85,27 @@ __kernel void block_relmse(int count, __global const double* half_a, __global co
 }
 
 // The image, the mean of both halves (or of half A alone, `sequence`) as
-// floats, and each pixel's non-finite samples, in film order: a work-item a pixel.
+// floats, and each pixel's non-finite samples, in film order: a work-item
+// a block's row of pixels, `count` of them (film rows x blocks across).
 __kernel void film_mean(int count, __global const double* half_a, __global const double* half_b,
                         __global const long* halves, int sequence, int width, int blocks_across,
                         __global float* image, __global double* counts)
 {
-    int pixel = get_global_id(0);
-    if (pixel >= count) {
+    int item = get_global_id(0);
+    if (item >= count) {
         return;
     }
-    int x = pixel % width, y = pixel / width;
-    int block = (y / BLOCK) * blocks_across + x / BLOCK;
+    int y = item / blocks_across, block_x = item % blocks_across;
+    int block = (y / BLOCK) * blocks_across + block_x;
     double n = (double)max(halves[block], 1L);
-    long at = ((long)block * BLOCK_PIXELS + (y % BLOCK) * BLOCK + x % BLOCK) * 4;
-    for (int c = 0; c < 3; ++c) {
-        double a = half_a[at + c] / n;
-        image[(long)pixel * 3 + c] = (float)(sequence ? a : 0.5 * (a + half_b[at + c] / n));
+    int x0 = block_x * BLOCK, pixels = min(BLOCK, width - x0);
+    long at = ((long)block * BLOCK_PIXELS + (y % BLOCK) * BLOCK) * 4;
+    long pixel = (long)y * width + x0;
+    for (int i = 0; i < pixels; ++i, at += 4, ++pixel) {
+        for (int c = 0; c < 3; ++c) {
+            double a = half_a[at + c] / n;
+            image[pixel * 3 + c] = (float)(sequence ? a : 0.5 * (a + half_b[at + c] / n));
+        }
+        counts[pixel] = sequence ? half_a[at + 3] : half_a[at + 3] + half_b[at + 3];
     }
-    counts[pixel] = sequence ? half_a[at + 3] : half_a[at + 3] + half_b[at + 3];
 }

@@ -144,9 +144,9 @@ def test_a_budget_of_passes_prices_by_tinyrenders_estimator_and_a_target_does_no
     measured = []
     real = auto_estimator.measure
 
-    def measure(scene, seed, active, fixed):
+    def measure(scene, seed, active):
         measured.append((scene.desc.renderer["method"], scene.integrator.samples()))
-        return real(scene, seed, active, fixed)
+        return real(scene, seed, active)
     monkeypatch.setattr(auto_estimator, "measure", measure)
     monkeypatch.setenv(SCENE_CACHE_ENV, "0")
     scene = clrender.load_scene(STAR, {**SMALL, "renderer.method": "auto", "renderer.emitterSamples": 1,
@@ -165,9 +165,9 @@ def counting_measure(monkeypatch):
     """auto_estimator.measure, its calls counted in the returned list's length."""
     calls, real = [], auto_estimator.measure
 
-    def measure(scene, seed, active, fixed):
+    def measure(scene, seed, active):
         calls.append(scene.desc.renderer["method"])
-        return real(scene, seed, active, fixed)
+        return real(scene, seed, active)
     monkeypatch.setattr(auto_estimator, "measure", measure)
     return calls
 

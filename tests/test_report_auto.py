@@ -79,8 +79,8 @@ def fixed_cost_measure(real_measure):
     """auto_estimator.measure with its real relMSE and a fixed cost per
     light sample instead of the clock: the pilot's choice then depends on
     the seed alone, so two pilots of one seed must agree."""
-    def measure(scene, seed, active, fixed):
-        relmse, _, cell_rms = real_measure(scene, seed, active, fixed)
+    def measure(scene, seed, active):
+        relmse, _, cell_rms = real_measure(scene, seed, active)
         return relmse, 1e-3 * (1 + scene.integrator.samples()) * int(active.sum()), cell_rms
     return measure
 

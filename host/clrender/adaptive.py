@@ -183,14 +183,17 @@ def sentinel_blocks(blocks, seed):
     SENTINEL_SIDE cell of blocks, so that their relMSE, weighted by
     sentinel_weights, estimates the film's without bias and stratified
     over it; None for a film of fewer than MIN_SENTINELS cells."""
-    cell = _sentinel_cells(blocks)
-    if cell[-1] + 1 < MIN_SENTINELS:
+    side = SENTINEL_SIDE
+    across, down = -(-blocks.across // side), -(-blocks.down // side)
+    if across * down < MIN_SENTINELS:
         return None
-    # The block of each cell whose uniform key is largest: a uniform choice.
-    order = np.lexsort((np.random.default_rng([seed, SENTINEL_SIDE]).random(blocks.count), cell))
-    last_of_cell = np.append(cell[order][1:] != cell[order][:-1], True)
+    cell_y, cell_x = np.divmod(np.arange(across * down), across)
+    # A cell at the film's last column or row holds fewer blocks.
+    cell_width = np.minimum(side, blocks.across - side * cell_x)
+    cell_height = np.minimum(side, blocks.down - side * cell_y)
+    pick_y, pick_x = np.divmod(np.random.default_rng([seed, side]).integers(cell_width * cell_height), cell_width)
     mask = np.zeros(blocks.count, dtype=bool)
-    mask[order[last_of_cell]] = True
+    mask[(side * cell_y + pick_y) * blocks.across + side * cell_x + pick_x] = True
     return mask
 
 

@@ -71,7 +71,6 @@ import hashlib
 import json
 import math
 import os
-import time
 
 import numpy as np
 
@@ -99,7 +98,7 @@ SAMPLE_COUNTS = (1, 4)
 SMALL_BUDGET_PASSES = 16
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 4
+PILOT_VERSION = 5
 CACHE_KIND = "auto"
 
 
@@ -107,7 +106,7 @@ CACHE_KIND = "auto"
 class Trial:
     overrides: dict
     relmse: float                # of a sequence of PILOT_PASSES passes
-    seconds: float               # of those passes on the pilot's cells (CPU)
+    seconds: float               # of those passes on the pilot's cells (their kernels' time)
     cell_rms: float = 0.0        # the pixels' mean over the cells of each cell's RMS relative error
     cached: bool = False         # read from the pilot cache: measured by an earlier render
     allocated: bool = False      # ranked for passes shared as the cells' noise asks: error cell_rms^2
@@ -232,52 +231,27 @@ def pilot_tiles(scene, active):
     return tiles[active[(ty * tile_y // CELL) * cell_grid(scene)[0] + tx * tile_x // CELL]]
 
 
-def launch_cost(scene, seed, active):
-    """The process CPU seconds of a launch of one tile and one pass of
-    `scene` on the cells where `active` is true, the least of two: the
-    launch, the read-back and the host's work, most of a launch on a small
-    pilot (the kernel loops over the passes), which `measure` takes off.
-    Each candidate's own, measured before its passes (the first launch of
-    its kernel pays PoCL's code generation): one measured on another
-    candidate's kernel left a cheap candidate's seconds near nothing
-    (docs/results.md), and its efficiency far too high."""
-    from .rendering import render_tiles
-    scene.kernel()
-    tiles = pilot_tiles(scene, active)[:1]
-    # A tile's launch is most overhead: the speed it measures would slice
-    # the next launch of every tile into several.
-    speed = scene.seconds_per_tile
-    seconds = []
-    for _ in range(2):
-        start = time.process_time()
-        render_tiles(scene, seed, 0, 1, tiles)
-        seconds.append(time.process_time() - start)
-    scene.seconds_per_tile = speed
-    return min(seconds)
-
-
-def measure(scene, seed, active, fixed):
+def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the cells where `active` is
     true, their seconds, and the pixels' mean over those cells of each
     cell's RMS relative error (Trial.cell_rms).  Two independent seeds, each a sequence of its
     own, so E[(A - B)^2] / 2 is one sequence's error, convergence faster
-    than 1 / n included.  The seconds are the passes' own: the faster of
-    the two launches less `fixed` (launch_cost), in the process's CPU seconds
-    (PoCL's threads are this process's), which another job on the machine
-    inflates less than wall time."""
+    than 1 / n included.  The seconds are the passes' own: the kernel's
+    time from its profiled events (the launch, the read-back and the
+    host's work, most of a launch on a small pilot, are not in it), the
+    faster of the two sequences."""
     from .rendering import render_tiles
-    # The build (which may narrow the packet width, and so the tiles), and
-    # PoCL's code generation at a kernel's first launches, are not the
-    # estimator's cost.
+    # The build (which may narrow the packet width, and so the tiles) is
+    # not the estimator's cost.
     scene.kernel()
     tiles = pilot_tiles(scene, active)
     inside = scene.tile_pixels(tiles) >= 0
 
     def timed(sequence_seed):
-        start = time.process_time()
-        sums = render_tiles(scene, sequence_seed, 0, PILOT_PASSES, tiles)
-        return sums, time.process_time() - start
+        seconds = []
+        sums = render_tiles(scene, sequence_seed, 0, PILOT_PASSES, tiles, kernel_seconds=seconds)
+        return sums, sum(seconds)
     (a, whole_a), (b, whole_b) = (timed(s) for s in adaptive.half_seeds(seed))
     # The least of two: one that another job delayed, or the first one's
     # code generation, would take a candidate's passes for free.
@@ -289,8 +263,7 @@ def measure(scene, seed, active, fixed):
     _, cell = np.unique((y // CELL) * cell_grid(scene)[0] + x // CELL, return_inverse=True)
     pixels = np.bincount(cell)
     cell_rms = float((pixels * np.sqrt(np.bincount(cell, terms) / pixels)).sum() / len(terms))
-    # Noise can leave the difference at or below 0 where passes are nearly free.
-    return float(terms.mean()), max(whole - fixed, 0.05 * whole), cell_rms
+    return float(terms.mean()), whole, cell_rms
 
 
 def cost_ratio(trials, base):
@@ -306,8 +279,7 @@ def pilot(options, scenes, base, seed, budget_passes):
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
     first = pilot_cells(grid, MIN_PILOT_CELLS)
-    fixed = [launch_cost(s, seed, first) for s in scenes]
-    trials = [Trial(o, *measure(s, seed, first, f)) for o, s, f in zip(options, scenes, fixed)]
+    trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
     if count > MIN_PILOT_CELLS:
@@ -317,8 +289,8 @@ def pilot(options, scenes, base, seed, budget_passes):
             # Its cells' sequences are those a one-stage pilot on all of them
             # would draw: relMSE is a mean over pixels, seconds add up.
             combined = []
-            for o, s, t, f in zip(options, scenes, trials, fixed):
-                relmse, seconds, cell_rms = measure(s, seed, more, f)
+            for o, s, t in zip(options, scenes, trials):
+                relmse, seconds, cell_rms = measure(s, seed, more)
                 combined.append(Trial(o, (n1 * t.relmse + n2 * relmse) / (n1 + n2), t.seconds + seconds,
                                       (n1 * t.cell_rms + n2 * cell_rms) / (n1 + n2)))
             trials = combined

@@ -180,7 +180,7 @@ class DeviceHalfSums:
             return
         if not isinstance(lanes, cl.Buffer):
             lanes = self._buffer(lanes, np.float64)
-        self._run(self.add_lanes, len(targets) * tile[0] * tile[1], lanes, self._buffer(targets, np.int32),
+        self._run(self.add_lanes, len(targets), lanes, self._buffer(targets, np.int32),
                   np.int32(tile[0]), np.int32(tile[1]), self.halves[half])
 
     def block_totals(self, listed, halves, halves_b=None):
@@ -202,7 +202,8 @@ class DeviceHalfSums:
         pixels = blocks.width * blocks.height
         image, counts = np.empty((blocks.height, blocks.width, 3), np.float32), np.empty(pixels)
         image_buf, counts_buf = self._film_buffers
-        self._run(self.film_mean, pixels, self.halves[0], self.halves[1], self._buffer(halves, np.int64),
+        self._run(self.film_mean, blocks.height * blocks.across, self.halves[0], self.halves[1],
+                  self._buffer(halves, np.int64),
                   np.int32(sequence), np.int32(blocks.width), np.int32(blocks.across), image_buf, counts_buf)
         cl.enqueue_copy(self.queue, image, image_buf)
         cl.enqueue_copy(self.queue, counts, counts_buf)

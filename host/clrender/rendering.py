@@ -292,7 +292,7 @@ def _launch_tiles(tile_pixels, tiles_left, seconds_per_tile):
     return max(1, min(tiles_left, tiles))
 
 
-def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
+def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False, kernel_seconds=None):
     """The float64 sums of passes [first + offset, first + offset + count) of
     each listed packet tile (indices of Scene.film_tiles; `offsets` per tile,
     default 0), a row per lane in list order (Scene.tile_pixels says whose):
@@ -301,7 +301,8 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
     passes of each pixel itself, in float64 and pass order, so one launch
     per slice of tiles covers them all.  `on_device`: left in
     Scene.output_buffer, which is returned, for the next command on the
-    scene's queue to read (half_sums.py)."""
+    scene's queue to read (half_sums.py).  `kernel_seconds`: a list to
+    which each launch's kernel time, from its profiled event, is added."""
     import pyopencl as cl
     context, queue = scene.context
     kernel = scene.kernel()
@@ -323,8 +324,10 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
         per_tile = None if scene.seconds_per_tile is None else scene.seconds_per_tile * count
         n = _launch_tiles(scene.packet_width, len(tiles) - done, per_tile)
         start = time.perf_counter()
-        kernel(queue, (n,), scene.local_size, *args, global_offset=(done,))
+        event = kernel(queue, (n,), scene.local_size, *args, global_offset=(done,))
         queue.finish()
+        if kernel_seconds is not None:
+            kernel_seconds.append(1e-9 * (event.profile.end - event.profile.start))
         scene.seconds_per_tile = (time.perf_counter() - start) / (n * count)
         done += n
         if bar is not None:

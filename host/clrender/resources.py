@@ -7,12 +7,15 @@ install maps only the Python package, so there the top-level folders of the
 checkout are used.
 """
 
+import functools
 import importlib
 from pathlib import Path
 
 
+@functools.cache
 def source_dir(name):
-    """The folder of data package `name` as a filesystem path."""
+    """The folder of data package `name` as a filesystem path (found once:
+    a failed import is most of a millisecond, on every kernel lookup)."""
     try:
         module = importlib.import_module(f"clrender.{name}")
     except ModuleNotFoundError:

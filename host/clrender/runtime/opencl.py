@@ -122,7 +122,9 @@ def get_context(spec=None):
     key = device.int_ptr
     if key not in _contexts:
         context = cl.Context([device])
-        _contexts[key] = (context, cl.CommandQueue(context))
+        # Profiled: the pilot of method = "auto" times its kernels by their
+        # events (auto_estimator.measure), which costs a launch nothing measurable.
+        _contexts[key] = (context, cl.CommandQueue(context, properties=cl.command_queue_properties.PROFILING_ENABLE))
     return _contexts[key]
 
 
