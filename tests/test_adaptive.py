@@ -266,6 +266,22 @@ def test_sentinels_are_one_uniform_block_of_each_cell():
     assert len(first_cell) == side * side
     chi2 = ((first_cell - seeds / 4) ** 2 / (seeds / 4)).sum()
     assert chi2 < 16.27, first_cell
+    # A film of 25 x 17 blocks: its last column's and row's cells hold 2
+    # blocks, its corner cell 1; each still has one sentinel, uniform.
+    edges = adaptive.Blocks(clrender.load_scene(BIAS_SCENES["grid"][0], {"film.width": 200, "film.height": 136}))
+    by, bx = np.divmod(np.arange(edges.count), edges.across)
+    cell = (by // side) * -(-edges.across // side) + bx // side
+    column_cell = cell[side * edges.across - 1]                 # the last column's first cell
+    counts = np.zeros(edges.count)
+    for seed in range(seeds):
+        mask = adaptive.sentinel_blocks(edges, seed)
+        assert (np.bincount(cell[mask], minlength=cell.max() + 1) == 1).all()
+        counts += mask
+    assert counts[-1] == seeds                                   # the corner cell's one block
+    edge_cell = counts[cell == column_cell]
+    assert len(edge_cell) == 2
+    chi2 = ((edge_cell - seeds / 2) ** 2 / (seeds / 2)).sum()
+    assert chi2 < 10.83, edge_cell                               # 1 degree of freedom, a 1e-3 tail
     assert adaptive.sentinel_blocks(adaptive.Blocks(clrender.load_scene(*BIAS_SCENES["grid"][:1],
                                                                         dict(SMALL))), 1) is None
 

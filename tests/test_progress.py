@@ -20,6 +20,24 @@ def test_sliced_pass_equals_one_launch(tmp_path, monkeypatch):
     np.testing.assert_array_equal(clrender.render(scene, seed=5), whole)
 
 
+def test_each_launch_reports_its_kernel_time(tmp_path, monkeypatch):
+    """render_tiles(kernel_seconds=...) gets one profiled time per launch
+    (here one tile each), each positive, together within the wall clock's
+    time of the call (the launches run one after another)."""
+    import time
+    scene = clrender.load_scene(write_scene(tmp_path, toml=GOOD_TOML.replace('"analytic"', '"area"')))
+    tiles, _ = scene.film_layout()
+    rendering.render_tiles(scene, 1, 0, 1, tiles[:1])                 # built and warm
+    monkeypatch.setattr(rendering, "FIRST_SLICE_PIXELS", 1)
+    monkeypatch.setattr(rendering, "SLICE_SECONDS", 0.0)
+    seconds = []
+    start = time.perf_counter()
+    rendering.render_tiles(scene, 1, 0, 2, tiles, kernel_seconds=seconds)
+    wall = time.perf_counter() - start
+    assert len(seconds) == len(tiles)
+    assert min(seconds) > 0 and sum(seconds) <= wall, (seconds, wall)
+
+
 def test_render_shows_a_bar_within_its_pass(tmp_path, monkeypatch, capsys):
     scene = clrender.load_scene(write_scene(tmp_path), {"renderer.spp": 1})
     monkeypatch.setattr(progress, "DELAY_S", 0.0)

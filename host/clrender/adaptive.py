@@ -187,11 +187,15 @@ def sentinel_blocks(blocks, seed):
     across, down = -(-blocks.across // side), -(-blocks.down // side)
     if across * down < MIN_SENTINELS:
         return None
+    # The block of each cell whose uniform key is largest: a uniform choice.
+    # The film is padded to whole cells with keys below every draw (a cell
+    # at its last column or row holds fewer blocks).
+    keys = np.full((down * side, across * side), -1.0)
+    keys[:blocks.down, :blocks.across] = np.random.default_rng([seed, side]).random(blocks.count).reshape(
+        blocks.down, blocks.across)
+    pick = keys.reshape(down, side, across, side).transpose(0, 2, 1, 3).reshape(down * across, side * side)
+    pick_y, pick_x = np.divmod(pick.argmax(axis=1), side)
     cell_y, cell_x = np.divmod(np.arange(across * down), across)
-    # A cell at the film's last column or row holds fewer blocks.
-    cell_width = np.minimum(side, blocks.across - side * cell_x)
-    cell_height = np.minimum(side, blocks.down - side * cell_y)
-    pick_y, pick_x = np.divmod(np.random.default_rng([seed, side]).integers(cell_width * cell_height), cell_width)
     mask = np.zeros(blocks.count, dtype=bool)
     mask[(side * cell_y + pick_y) * blocks.across + side * cell_x + pick_x] = True
     return mask

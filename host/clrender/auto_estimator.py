@@ -240,7 +240,8 @@ def measure(scene, seed, active):
     than 1 / n included.  The seconds are the passes' own: the kernel's
     time from its profiled events (the launch, the read-back and the
     host's work, most of a launch on a small pilot, are not in it), the
-    faster of the two sequences."""
+    faster of the two sequences (event times are the wall clock's: the
+    faster one is the guard against other jobs)."""
     from .rendering import render_tiles
     # The build (which may narrow the packet width, and so the tiles) is
     # not the estimator's cost.
@@ -255,7 +256,8 @@ def measure(scene, seed, active):
     (a, whole_a), (b, whole_b) = (timed(s) for s in adaptive.half_seeds(seed))
     # The least of two: one that another job delayed, or the first one's
     # code generation, would take a candidate's passes for free.
-    whole = min(whole_a, whole_b)
+    # Not 0 where a device's timer reads no time for a short launch.
+    whole = max(min(whole_a, whole_b), 1e-9)
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     terms = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean(axis=1)
@@ -457,5 +459,5 @@ def describe(trials):
     top = trials[0].efficiency
     lines = ["  (measured by an earlier render: the pilot cache)"] if trials[0].cached else []
     return lines + [f"  {t.name}: relMSE {t.relmse:.3g}" + (f" (cells' RMS {t.cell_rms:.3g})" if t.allocated else "")
-                    + f" in {t.seconds * 1e3:.0f} ms, efficiency "
+                    + f" in {t.seconds * 1e3:.3g} ms, efficiency "
                     f"{t.efficiency / top if math.isfinite(top) else 1.0:.2f} of the best" for t in trials]
