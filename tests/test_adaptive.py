@@ -314,14 +314,15 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
             assert seed == seed_b and set(tiles) == set(sentinel_tiles[sentinel_tiles >= 0])
 
 
-@pytest.mark.parametrize("name, counts", [("grid", ((2, 2), (4, 2))), ("star", ((4, 2), (8, 4)))])
+@pytest.mark.parametrize("name, counts", [("grid", ((2, 2), (3, 2), (4, 2))), ("star", ((3, 2), (4, 2), (8, 4)))])
 def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
     """On the shadowed grid and star twins: the sentinels' estimate of one
     sequence's relMSE over seeds within 1.3x of the measured error of its
     image.  The halves' variance (the mean of two sequences) would read
-    0.5x: this fails without the factor 2.  From 4 passes the sentinels
-    hold half as many (adaptive._sentinel_passes): without the ratio of
-    their errors, 2^SOBOL_RATE, the estimate would read 1.9x."""
+    0.5x: this fails without the factor 2.  From 3 passes the sentinels
+    hold half as many, rounded up (adaptive._sentinel_passes): without the
+    ratio of their errors, (n / m)^SOBOL_RATE, the estimate would read
+    1.5-1.9x."""
     path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
     a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
@@ -346,14 +347,14 @@ def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
 
 def test_the_sentinels_hold_half_the_passes_only_where_the_rate_is_known():
     """adaptive._sentinel_passes: never fewer than B holds, half of A's
-    (rounded up) at every count for independent samples, from 4 to 8 for
+    (rounded up) at every count for independent samples, from 3 to 8 for
     the polygonal integrator's Sobol points, A's for an unknown rate."""
     for rate in (1.0, adaptive.SOBOL_RATE, None):
         held = 0
         for passes in range(1, 20):
             now = adaptive._sentinel_passes(passes, held, rate)
             assert held <= now <= passes
-            halved = rate == 1.0 or (rate is not None and 4 <= passes <= 8)
+            halved = rate == 1.0 or (rate is not None and 3 <= passes <= 8)
             assert now == (max(held, -(-passes // 2)) if halved else passes), (rate, passes)
             held = now
     assert adaptive.sentinel_rate({"sampler": "independent", "type": "direct"}) == 1.0

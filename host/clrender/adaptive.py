@@ -74,10 +74,12 @@ MIN_SENTINELS = 64
 SOBOL_RATE = 1.5
 # The sentinels of one sequence hold half of half A's passes from
 # SENTINEL_HALF_FROM to SENTINEL_HALF_LIMIT Sobol passes (_sentinel_passes):
-# half B then costs an eighth of A's passes, not a quarter.  Below 4, one
+# half B then costs an eighth of A's passes, not a quarter.  Below 3, one
 # pass of B read the error of two of A at 0.76x over 12 seeds of the grid
-# twin (the same passes: 0.88x; docs/sampling.md).
-SENTINEL_HALF_FROM = 4
+# twin (the same passes: 0.88x), and 1.54x on the logo (1.22x); two of B
+# beside three of A read 0.91-1.01x on the twins and the project's scenes
+# (the same passes: 0.97-1.16x; docs/sampling.md).
+SENTINEL_HALF_FROM = 3
 SENTINEL_HALF_LIMIT = 8
 
 
