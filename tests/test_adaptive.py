@@ -322,7 +322,7 @@ def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
     0.5x: this fails without the factor 2.  From 3 passes the sentinels
     hold half as many, rounded up (adaptive._sentinel_passes): without the
     ratio of their errors, (n / m)^SOBOL_RATE, the estimate would read
-    1.5-1.9x."""
+    1.4-1.9x."""
     path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
     a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)

@@ -123,7 +123,7 @@ def get_context(spec=None):
     if key not in _contexts:
         context = cl.Context([device])
         # Profiled: the pilot of method = "auto" times its kernels by their
-        # events (auto_estimator.measure), which costs a launch nothing measurable.
+        # events (auto_estimator.measure).
         _contexts[key] = (context, cl.CommandQueue(context, properties=cl.command_queue_properties.PROFILING_ENABLE))
     return _contexts[key]
 
