@@ -125,11 +125,13 @@ def test_adaptive_images_are_unbiased_by_block_means(name, budget):
     check_unbiased(name, budget, SMALL, 8 if budget else 4)
 
 
-@pytest.mark.parametrize("target", [3e-3, 1e-4], ids=["within one sequence", "past it"])
+@pytest.mark.parametrize("target", [4e-3, 1e-4], ids=["within one sequence", "past it"])
 def test_renders_of_one_sequence_are_unbiased_by_block_means(target):
     """As above, on a film of enough sentinel cells that a render to a target
     starts as one sequence (adaptive.py): stopped by the sentinels'
-    estimate, and stopped in halves after half B's catch-up."""
+    estimate, its last pass on only some cells in some seeds (those of the
+    largest estimates: adaptive._partial_cells), and stopped in halves
+    after half B's catch-up."""
     check_unbiased("grid", {"target_error": target}, MEDIUM, 8, every_block=target < 1e-3)
 
 
@@ -140,13 +142,16 @@ def check_unbiased(name, budget, film, seeds, every_block=False):
     scene = clrender.load_scene(path, settings)
     blocks = adaptive.Blocks(scene)
     renders = []
+    partial = 0         # renders of one sequence whose last pass went to some cells only
     for seed in range(seeds):
         image, _, record = api.render_recorded(scene, seed=seed, **budget)
         if film is SMALL or every_block:
             assert min(r[1] for r in record.rounds) < record.rounds[0][1], "every block took every pass"
         else:
-            assert record.stopped == "target error" and record.rounds[-1][1] == blocks.count
+            assert record.stopped == "target error"
+            partial += min(r[1] for r in record.rounds) < blocks.count
         renders.append(image.reshape(-1, 3).astype(np.float64).sum(axis=1))
+    assert film is SMALL or every_block or partial >= 2, partial
     renders = np.array(renders)
     ref, ref_var, _ = reference(path, overrides, 128, film)
     ref, ref_var = ref.reshape(-1, 3).sum(axis=1), ref_var.reshape(-1, 3).sum(axis=1)
@@ -288,30 +293,76 @@ def test_sentinels_are_one_uniform_block_of_each_cell():
 
 def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypatch):
     """Met within its first passes, a render to a target is passes 0 .. n - 1
-    of its seed on every block (the fixed render of that seed, to float32
-    rounding: not the mean of two halves), and the second seed renders only
-    the sentinel blocks' tiles."""
+    of its seed on every block, and its last pass n on whole sentinel
+    cells only: each block is the fixed render of that seed at its passes,
+    to float32 rounding (not the mean of two halves); the second seed
+    renders only the sentinel blocks' tiles."""
     launched = []
     real = api.render_tiles
 
     def recording(scene, seed, first, count, tiles, offsets=None, bar=None, on_device=False):
-        launched.append((seed, np.array(tiles)))
+        launched.append((seed, count, np.array(tiles), np.zeros(len(tiles), dtype=int) if offsets is None
+                         else np.array(offsets)))
         return real(scene, seed, first, count, tiles, offsets, bar, on_device)
     monkeypatch.setattr(api, "render_tiles", recording)
     path, overrides = BIAS_SCENES["grid"]
     scene = medium(path, overrides)
-    image, _, record = api.render_recorded(scene, seed=8, target_error=2e-2)
-    assert record.stopped == "target error" and record.rounds[-1][0] == record.passes
-    fixed_image, _ = api.render_counting_nonfinite(scene, seed=8, passes=record.passes)
-    np.testing.assert_allclose(image, fixed_image, rtol=1e-6, atol=1e-7)
-    seed_a, seed_b = adaptive.half_seeds(8)
     blocks = adaptive.Blocks(scene)
-    sentinel_tiles = blocks.slot_tiles[adaptive.sentinel_blocks(blocks, seed_b)]
-    for seed, tiles in launched:
+    image, _, record = api.render_recorded(scene, seed=8, target_error=4e-3)
+    assert record.stopped == "target error" and record.rounds[-1][0] == record.passes
+    assert record.rounds[-1][1] < blocks.count, "the last pass went to every block"
+    seed_a, seed_b = adaptive.half_seeds(8)
+    sentinels = adaptive.sentinel_blocks(blocks, seed_b)
+    sentinel_tiles = blocks.slot_tiles[sentinels]
+    film_tiles = len(scene.film_tiles())
+    tile_passes = np.zeros(film_tiles, dtype=int)
+    cells = adaptive._sentinel_cells(blocks)
+    for seed, count, tiles, offsets in launched:
         if seed == seed_a:
-            assert len(tiles) == len(scene.film_tiles())
+            np.testing.assert_array_equal(offsets, tile_passes[tiles])      # each pass once, in order
+            tile_passes[tiles] += count
+            of_block = np.flatnonzero(np.isin(blocks.slot_tiles, tiles).any(axis=1))
+            assert set(tiles) == set(blocks.slot_tiles[of_block][blocks.slot_tiles[of_block] >= 0])
+            assert np.isin(cells, cells[of_block]).sum() == len(of_block), "a pass to part of a cell"
         else:
-            assert seed == seed_b and set(tiles) == set(sentinel_tiles[sentinel_tiles >= 0])
+            assert seed == seed_b and set(tiles) <= set(sentinel_tiles[sentinel_tiles >= 0])
+    block_passes = tile_passes[np.maximum(blocks.slot_tiles, 0)].max(axis=1)
+    assert set(block_passes) == {record.passes - 1, record.passes}
+    y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
+    pixel_passes = block_passes[(y // adaptive.BLOCK) * blocks.across + x // adaptive.BLOCK]
+    for passes in (record.passes - 1, record.passes):
+        fixed_image, _ = api.render_counting_nonfinite(scene, seed=8, passes=passes)
+        at = pixel_passes == passes
+        np.testing.assert_allclose(image.reshape(-1, 3)[at], fixed_image.reshape(-1, 3)[at], rtol=1e-6, atol=1e-7)
+    assert record.tile_launches == sum(count * len(tiles) for _, count, tiles, _ in launched)
+
+
+def test_the_last_pass_goes_to_the_cells_of_largest_neighbourhood_estimate():
+    """adaptive._partial_cells on a film of 8 x 4 sentinel cells: the open
+    cells in order of their 3 x 3 neighbourhoods' estimates (a lone high
+    cell among low ones ranks below a cell of a high neighbourhood), as
+    many as the estimates' fall as passes^-rate says the target needs,
+    between PARTIAL_FIRST / 4 and PARTIAL_FIRST of the cells at first, and
+    at most twice as many as hold the pass already."""
+    scene = clrender.load_scene(BIAS_SCENES["grid"][0], {"film.width": 128, "film.height": 64})
+    blocks = adaptive.Blocks(scene)
+    cells = np.arange(32)                                  # one sentinel a cell, in cell order
+    estimates = np.full(32, 1.0)
+    estimates[[9, 10, 17, 18]] = 5.0                       # a high neighbourhood
+    estimates[30] = 8.0                                    # a lone high cell at the film's edge
+    done = np.zeros(32, dtype=bool)
+    total = estimates.sum()
+    fall = 1.0 - (3 / 4) ** 1.5
+    chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, total - 0.5 * fall)
+    assert len(chosen) == math.ceil(adaptive.PARTIAL_FIRST / 4 * 32)          # 0.5 x fall: one cell would do
+    chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, 0.0)
+    assert len(chosen) == math.ceil(adaptive.PARTIAL_FIRST * 32)
+    assert set(chosen) <= {9, 10, 17, 18} and 30 not in chosen
+    done[[9, 10, 17, 18]] = True
+    chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, 0.0)
+    assert len(chosen) == 8 and not done[chosen].any()
+    needed = total - fall * (estimates[[9, 10, 17, 18]].sum())
+    assert len(adaptive._partial_cells(blocks, cells, estimates, np.zeros(32, dtype=bool), 3, 1.5, needed)) == 4
 
 
 @pytest.mark.parametrize("name, counts", [("grid", ((2, 2), (3, 2), (4, 2))), ("star", ((3, 2), (4, 2), (8, 4)))])
@@ -343,6 +394,31 @@ def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
             assert floor < 0.05 * measured
             ratios.append(record.relmse_estimate / measured)
         assert 1 / 1.3 < np.mean(ratios) < 1.3, (passes, ratios)
+
+
+@pytest.mark.parametrize("name, target", [("grid", 4e-3), ("star", 2e-3)])
+def test_the_estimate_after_a_last_pass_on_some_cells_is_the_measured_error(name, target):
+    """Renders to a target whose last pass goes only to the cells of largest
+    estimate (in at least 6 of 8 seeds, adaptive._partial_cells): their
+    estimate over seeds within 1.3x of their images' measured error,
+    though the cells left out are those whose sentinels read low."""
+    path, overrides = BIAS_SCENES[name]
+    scene = medium(path, overrides)
+    a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
+    b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
+    a, b = a.astype(np.float64), b.astype(np.float64)
+    ref, floor = 0.5 * (a + b), reference_floor(a, b)
+    blocks = adaptive.Blocks(scene)
+    ratios, partial = [], 0
+    for seed in range(3, 11):
+        image, _, record = api.render_recorded(scene, seed=seed, target_error=target)
+        assert record.stopped == "target error"
+        partial += min(r[1] for r in record.rounds) < blocks.count
+        measured = errors(image, ref)["relmse"] - floor
+        assert floor < 0.05 * measured
+        ratios.append(record.relmse_estimate / measured)
+    assert partial >= 6, partial
+    assert 1 / 1.3 < np.mean(ratios) < 1.3, ratios
 
 
 def test_the_sentinels_hold_half_the_passes_only_where_the_rate_is_known():
@@ -408,7 +484,8 @@ def test_every_packet_width_gives_the_same_image_of_one_sequence():
 def test_a_sequence_starts_where_the_pilot_says_at_the_samplers_rate():
     """One sequence's first round: the passes where the pilot's relMSE at
     its 8, falling as passes^-1.5 (Sobol) or 1 / passes (independent),
-    meets the target; one pass without a pilot."""
+    meets the target, rounded down (the pass past them goes only where it
+    is needed); one pass without a pilot."""
     from clrender import auto_estimator
     assert adaptive._sequence_passes(None, 1.5) is None
     assert adaptive._sequence_passes(1.0, 1.5) == pytest.approx(2.0)
@@ -420,7 +497,7 @@ def test_a_sequence_starts_where_the_pilot_says_at_the_samplers_rate():
         best, trials, _ = auto_estimator.choose(scene, 5, scene.integrator.passes(), allocated=True, priced=False)
         target = best.relmse * auto_estimator.PILOT_PASSES / 3.2      # the pilot's 1 / passes says 3.2
         image, _, record = api.render_recorded(scene, seed=5, target_error=target)
-        assert record.rounds[0][0] == math.ceil(adaptive._sequence_passes(3.2, rate)), (sampler, record.rounds)
+        assert record.rounds[0][0] == math.floor(adaptive._sequence_passes(3.2, rate)), (sampler, record.rounds)
         assert record.rounds[0][1] == adaptive.Blocks(scene).count
 
 
@@ -463,8 +540,22 @@ def test_the_catch_up_keeps_to_the_time_budget(monkeypatch):
     np.testing.assert_allclose(image, fixed_image, rtol=1e-6, atol=1e-7)
 
 
+def test_the_rounds_of_one_sequence_stop_short_of_the_last_pass():
+    """The rounds over the whole film stop at the passes before the target:
+    the pilot's prediction rounded down (up below 1 pass, PARTIAL_FROM), then
+    TARGET_REACH of the way to the passes where the estimate, falling as
+    passes^-rate, meets it, rounded down, at least one pass."""
+    rate = adaptive.SOBOL_RATE
+    assert adaptive.PARTIAL_FROM == 1
+    assert [adaptive._sequence_step(0, None, p, rate) for p in (None, 0.4, 1.0, 3.7)] == [1, 1, 1, 3]
+    # 2 passes at 2.44x the target: it is met at 2 x 2.44^(1 / 1.5) = 3.62, 3.13 of the way.
+    assert adaptive._sequence_step(2, 2.44, None, rate) == 1
+    assert adaptive._sequence_step(4, 1.2, None, rate) == 1
+    assert adaptive._sequence_step(4, 5.0, None, rate) == 4
+
+
 def test_a_target_far_below_the_estimate_doubles_the_passes():
     """A target of 1e-300 (its estimate's ratio to it overflows) still
     doubles the passes each round, one sequence and halves alike."""
-    assert adaptive._sequence_step(3, float("inf"), None) == 3
+    assert adaptive._sequence_step(3, float("inf"), None, adaptive.SOBOL_RATE) == 3
     assert adaptive._run_length(np.array([6]), 1, 100, reach=float("inf")) == 6

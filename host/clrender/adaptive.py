@@ -81,6 +81,11 @@ SOBOL_RATE = 1.5
 # (the same passes: 0.97-1.16x; docs/sampling.md).
 SENTINEL_HALF_FROM = 3
 SENTINEL_HALF_LIMIT = 8
+# From this many passes of one sequence, a pass that would take its estimate
+# past the target goes only to the sentinel cells of largest estimate
+# (_partial_cells): PARTIAL_FIRST of them in its first round.
+PARTIAL_FROM = 1
+PARTIAL_FIRST = 0.1
 
 
 @dataclass
@@ -250,11 +255,12 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     sequence_bound = min(min_passes, max_passes // 2) if adaptive else max_passes
     sentinels = sentinel_blocks(blocks, seed_b) if target_error is not None else None
     if sentinels is not None and (predicted_passes is None or predicted_passes <= sequence_bound):
-        passes, sentinel_passes = _one_sequence(
+        held_a, held_b = _one_sequence(
             blocks, sums, seed_a, seed_b, sentinels, sequence_bound, render_sums, target_error, seconds,
-            first_pass, bar, _sequence_passes(predicted_passes, sequence_rate), sentinel_rate, record, start)
-        catch_up_tiles = (int(blocks.tile_counts[~sentinels].sum()) * passes
-                          + int(blocks.tile_counts[sentinels].sum()) * (passes - sentinel_passes))
+            first_pass, bar, _sequence_passes(predicted_passes, sequence_rate), sequence_rate, sentinel_rate,
+            record, start)
+        passes = int(held_a.max())
+        catch_up_tiles = int((blocks.tile_counts * (held_a - held_b)).sum())
         if record.stopped == "passes" and adaptive and seconds is not None:
             elapsed = time.perf_counter() - start
             if elapsed + elapsed / record.tile_launches * catch_up_tiles > seconds:
@@ -262,13 +268,15 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
         if record.stopped != "passes" or not adaptive:
             record.passes = passes
             record.relmse_estimate = record.rounds[-1][2]
-            image, counts = sums.film(np.full(blocks.count, passes, dtype=np.int64), sequence=True)
+            image, counts = sums.film(held_a, sequence=True)
             return image, counts, record
-        # Half B catches up on every block: from here on, two halves.
+        # Half B catches up on every block: from here on, two halves.  (Half
+        # A holds the same passes everywhere: its last pass went to only some
+        # cells only where that met the target.)
         catch_up = [(1, seed_b, first_pass, passes, ~sentinels, halves)]
+        sentinel_passes = int(held_b.max())
         if sentinel_passes < passes:
-            catch_up.append((1, seed_b, first_pass, passes - sentinel_passes, sentinels,
-                             np.full(blocks.count, sentinel_passes, dtype=np.int64)))
+            catch_up.append((1, seed_b, first_pass, passes - sentinel_passes, sentinels, held_b))
         render_sums(catch_up, sums)
         record.tile_launches += catch_up_tiles
         halves[:] = passes
@@ -335,49 +343,92 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
 
 
 def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, target_error, seconds, first_pass,
-                  bar, predicted_passes, rate, record, start):
+                  bar, predicted_passes, sequence_rate, rate, record, start):
     """The first rounds of a render to a target error (module docstring):
     passes of `seed_a` on every block and of `seed_b` on the sentinels
     (`_sentinel_passes`: as many, or half as many where `rate` is known),
     until the sentinels' estimate of the error of A's image meets the
-    target (record.stopped), `bound` passes or the time.  Returns the
-    passes each block of half A holds and those each sentinel of half B
-    holds.  The estimate is the film's mean relMSE of A's sequence from
-    the sentinels' (sentinel_weights): the halves' estimate is a quarter of
-    v_A + v_B, and v_B = v_A (n / m)^rate for m passes of B against n of A."""
-    everywhere = np.ones(blocks.count, dtype=bool)
+    target (record.stopped), `bound` passes or the time.  From
+    PARTIAL_FROM passes, a pass that the estimate says would take it past
+    the target goes, in rounds, only to the cells that need it
+    (_partial_cells).  Returns the passes each block of half A holds and
+    those each block of half B holds (the sentinels').  The estimate is the
+    film's mean relMSE of A's sequence from the sentinels'
+    (sentinel_weights): the halves' estimate of a block is a quarter of v_A
+    + v_B, and v_B = v_A (n / m)^rate for m passes of B against n of A."""
     sentinel_rows = np.flatnonzero(sentinels)
     weights = sentinel_weights(blocks, sentinels)[sentinel_rows]
-    film_tiles, sentinel_tiles = int(blocks.tile_counts.sum()), int(blocks.tile_counts[sentinels].sum())
-    passes = sentinel_passes = 0
-    while passes < bound:
+    cells = _sentinel_cells(blocks)
+    sentinel_cells = cells[sentinel_rows]
+    held_a = np.zeros(blocks.count, dtype=np.int64)
+    held_b = np.zeros(blocks.count, dtype=np.int64)
+    cell_estimates = None       # each sentinel cell's part of the estimate, from the first round on
+    while True:
+        passes, least = int(held_a.max()), int(held_a.min())
         reach = record.rounds[-1][2] / target_error if record.rounds else None
-        c = min(_sequence_step(passes, reach, predicted_passes), bound - passes)
-        c_b = _sentinel_passes(passes + c, sentinel_passes, rate) - sentinel_passes
-        launch_tiles = film_tiles * c + sentinel_tiles * c_b
+        if least == passes and passes >= bound:
+            return held_a, held_b
+        if least < passes or (passes >= PARTIAL_FROM and reach * (passes / (passes + 1)) ** sequence_rate <= 1.0):
+            c = 1
+            grow = _partial_cells(blocks, sentinel_cells, cell_estimates, held_a[sentinel_rows] > least, least,
+                                  sequence_rate, target_error)
+            active = np.isin(cells, sentinel_cells[grow])
+        else:
+            c = min(_sequence_step(passes, reach, predicted_passes, sequence_rate), bound - passes)
+            active = np.ones(blocks.count, dtype=bool)
+        growing = active & sentinels
+        b_now = int(held_b[growing].max())          # the same on every growing sentinel
+        c_b = _sentinel_passes(least + c, b_now, rate) - b_now
+        launch_tiles = int(blocks.tile_counts[active].sum()) * c + int(blocks.tile_counts[growing].sum()) * c_b
         if seconds is not None and record.tile_launches:
             elapsed = time.perf_counter() - start
             if elapsed + elapsed / record.tile_launches * launch_tiles > seconds:
                 record.stopped = "time"
-                return passes, sentinel_passes
-        runs = [(0, seed_a, first_pass, c, everywhere, np.full(blocks.count, passes, dtype=np.int64))]
+                return held_a, held_b
+        runs = [(0, seed_a, first_pass, c, active, held_a.copy())]
         if c_b:
-            runs.append((1, seed_b, first_pass, c_b, sentinels,
-                         np.full(blocks.count, sentinel_passes, dtype=np.int64)))
+            runs.append((1, seed_b, first_pass, c_b, growing, held_b.copy()))
         render_sums(runs, sums)
-        passes += c
-        sentinel_passes += c_b
+        held_a[active] += c
+        held_b[growing] += c_b
         record.tile_launches += launch_tiles
-        halves_sum = sums.block_totals(sentinel_rows, np.full(blocks.count, passes, dtype=np.int64),
-                                       np.full(blocks.count, sentinel_passes, dtype=np.int64))
-        ratio = 1.0 if sentinel_passes == passes else (passes / sentinel_passes) ** rate
-        estimate = 4.0 / (1.0 + ratio) * _film_relmse(blocks, weights * halves_sum)
-        record.rounds.append((passes, blocks.count, estimate))
-        _show(bar, passes, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
+        halves_sum = sums.block_totals(sentinel_rows, held_a, held_b)
+        a, b = held_a[sentinel_rows], held_b[sentinel_rows]
+        ratio = np.ones(len(a)) if rate is None else (a / b) ** rate      # B = A where the rate is not known
+        cell_estimates = 4.0 / (1.0 + ratio) * weights * halves_sum / (blocks.width * blocks.height)
+        estimate = float(cell_estimates.sum())
+        record.rounds.append((int(held_a.max()), int(active.sum()), estimate))
+        _show(bar, int(held_a.max()), estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
             record.stopped = "target error"
-            return passes, sentinel_passes
-    return passes, sentinel_passes
+            return held_a, held_b
+
+
+def _partial_cells(blocks, sentinel_cells, cell_estimates, done, passes, rate, target_error):
+    """The sentinel cells (indices of `sentinel_cells`, the cell of each
+    sentinel) that get pass `passes` next, where those `done` already hold
+    it: the cells of largest estimate (`cell_estimates`, each cell's part of
+    the film's), the mean over its 3 x 3 neighbourhood of cells, as many as
+    the estimates, falling as passes^-rate, say the target needs; at least
+    PARTIAL_FIRST / 4 of the cells, at most PARTIAL_FIRST of them at first
+    and then twice as many as hold the pass already, as the estimate is
+    measured again after each such round.  The neighbourhood, not the
+    cell's own estimate: the cells left out would be those whose single
+    sentinel read low by chance, and the film's estimate would then read
+    low (docs/sampling.md, "The last pass where it is needed")."""
+    across, down = -(-blocks.across // SENTINEL_SIDE), -(-blocks.down // SENTINEL_SIDE)
+    grid = np.zeros(across * down)
+    grid[sentinel_cells] = cell_estimates
+    grid, inside = np.pad(grid.reshape(down, across), 1), np.pad(np.ones((down, across)), 1)
+    neighbourhood = (sum(grid[i:i + down, j:j + across] for i in range(3) for j in range(3))
+                     / sum(inside[i:i + down, j:j + across] for i in range(3) for j in range(3))).reshape(-1)
+    open_cells = np.flatnonzero(~done)
+    order = open_cells[np.argsort(-neighbourhood[sentinel_cells[open_cells]], kind="stable")]
+    fall = 1.0 - (passes / (passes + 1)) ** rate
+    predicted = cell_estimates.sum() - fall * np.cumsum(cell_estimates[order])
+    needed = int(np.searchsorted(-predicted, -target_error)) + 1
+    allowed = max(math.ceil(PARTIAL_FIRST * len(done)), 2 * int(done.sum()))
+    return order[:min(max(math.ceil(PARTIAL_FIRST / 4 * len(done)), needed), allowed, len(order))]
 
 
 def sentinel_rate(renderer):
@@ -413,13 +464,22 @@ def _sequence_passes(predicted_passes, rate):
     return PILOT_PASSES * (min(predicted_passes, PILOT_PASSES) / PILOT_PASSES) ** (1.0 / rate)
 
 
-def _sequence_step(passes, reach, predicted_passes):
-    """Passes of a round of one sequence: the pilot's prediction at first
-    (_sequence_passes), else one; then TARGET_REACH of the way to where
-    the estimate, falling as 1 / passes, meets the target, at most
-    doubling the passes."""
+def _sequence_step(passes, reach, predicted_passes, rate):
+    """Passes of a round of one sequence over the whole film: the pilot's
+    prediction at first (_sequence_passes), else one; then TARGET_REACH of
+    the way to where the estimate, falling as 1 / passes, meets the target,
+    at most doubling the passes.  Where the passes reached would be at
+    least PARTIAL_FROM, the pass past the target goes only where it is
+    needed (_one_sequence): the prediction rounded down, or TARGET_REACH of
+    the way to the passes before the target, the estimate falling as
+    passes^-rate."""
     if passes == 0:
-        return max(1, math.ceil(predicted_passes)) if predicted_passes is not None else 1
+        if predicted_passes is None:
+            return 1
+        return math.floor(predicted_passes) if predicted_passes >= PARTIAL_FROM else max(1, math.ceil(predicted_passes))
+    if passes + 1 >= PARTIAL_FROM:
+        last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)
+        return max(1, math.floor(min(last_before, 2 * passes)) - passes)
     return max(1, int(min(passes, TARGET_REACH * passes * (reach - 1.0))))
 
 
