@@ -140,12 +140,15 @@ def test_a_budget_of_passes_prices_by_tinyrenders_estimator_and_a_target_does_no
     scene's emitterSamples: 1 here) to price its budget, even below
     SMALL_BUDGET_PASSES where the 1-sample candidates are left out; a
     render to a target error or a time (priced=False) pilots only the
-    candidates, and api.render_recorded asks for that."""
-    measured = []
+    candidates, and api.render_recorded asks for that.  Below
+    SMALL_BUDGET_PASSES the pilot samples SMALL_BUDGET_CELLS cells, from
+    it MIN_PILOT_CELLS."""
+    measured, cells = [], []
     real = auto_estimator.measure
 
     def measure(scene, seed, active):
         measured.append((scene.desc.renderer["method"], scene.integrator.samples()))
+        cells.append(int(active.sum()))
         return real(scene, seed, active)
     monkeypatch.setattr(auto_estimator, "measure", measure)
     monkeypatch.setenv(SCENE_CACHE_ENV, "0")
@@ -153,6 +156,10 @@ def test_a_budget_of_passes_prices_by_tinyrenders_estimator_and_a_target_does_no
                                        "renderer.spp": 4})
     _, _, passes = auto_estimator.choose(scene, 1, 4)
     assert ("area", 1) in measured and {n for _, n in measured} == {1, 4}
+    assert set(cells) == {auto_estimator.SMALL_BUDGET_CELLS}
+    cells.clear()
+    auto_estimator.choose(scene, 1, auto_estimator.SMALL_BUDGET_PASSES)
+    assert set(cells) == {auto_estimator.MIN_PILOT_CELLS}
     measured.clear()
     _, trials, passes = auto_estimator.choose(scene, 1, 4, priced=False)
     assert passes == 4 and {n for _, n in measured} == {4} and len(trials) == len(measured)
@@ -235,7 +242,8 @@ def pilot_file(scene, budget_passes):
     """(the path, the key) of the pilot cache file of `scene` at `budget_passes`."""
     base = auto_estimator.tinyrender_estimator(scene)
     options = auto_estimator.pilot_options(auto_estimator.candidates(scene), base, budget_passes)
-    key = auto_estimator.pilot_key([scene.with_overrides(o) for o in options], options, base)
+    key = auto_estimator.pilot_key([scene.with_overrides(o) for o in options], options, base,
+                                   auto_estimator.first_stage_cells(budget_passes))
     return auto_estimator.cache_path(key), key
 
 

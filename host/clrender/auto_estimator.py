@@ -21,7 +21,9 @@ candidate.
 
 The pilot's size.  It samples CELL x CELL pixel cells spread evenly over
 the film (`pilot_cells`: a low-discrepancy set, so that a few cells still
-cover its regions): first MIN_PILOT_CELLS of them; where the budget is
+cover its regions): first MIN_PILOT_CELLS of them (SMALL_BUDGET_CELLS below
+SMALL_BUDGET_PASSES, where fewer candidates are piloted:
+first_stage_cells); where the budget is
 large enough that PILOT_SHARE of its time buys at least STAGE_GAIN times
 as many cells at the candidates' measured costs (`wanted_cells`), a second
 stage samples the further cells and adds them in (the same seeds, so the
@@ -48,7 +50,7 @@ and packet width, the kernel sources (cl_kernels/ and the generated
 headers, of which the candidates' programs are made), the OpenCL device
 (name, platform, platform and driver versions, compute units), clrender's
 version, PILOT_PASSES, PILOT_VERSION, and the first stage's cells (the
-film's cell grid and MIN_PILOT_CELLS).
+film's cell grid and first_stage_cells).
 The budget is not in the key: one pass's efficiency does not depend on how
 many passes the render takes, only on the cells it was measured on.  The
 file records how many cells were measured and the first stage's cost ratio,
@@ -96,9 +98,14 @@ SAMPLE_COUNTS = (1, 4)
 # scenes measured (docs/sampling.md) 4 light samples were about twice as
 # efficient as 1 for every method.
 SMALL_BUDGET_PASSES = 16
+# ... and the first stage samples this many cells: with only those
+# candidates, 64 cells chose within 0.7 of the best in 10 of 10 pilots on
+# each scene measured, where with all of them 64 chose worse on the star
+# (docs/sampling.md, "The pilot's size").
+SMALL_BUDGET_CELLS = 64
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
-PILOT_VERSION = 5
+PILOT_VERSION = 6
 CACHE_KIND = "auto"
 
 
@@ -208,16 +215,22 @@ def cell_pixels(scene, active):
     return int((np.minimum(CELL, scene.width - CELL * cx) * np.minimum(CELL, scene.height - CELL * cy)).sum())
 
 
+def first_stage_cells(budget_passes):
+    """The R2 points of a pilot's first stage for `budget_passes`."""
+    return SMALL_BUDGET_CELLS if budget_passes < SMALL_BUDGET_PASSES else MIN_PILOT_CELLS
+
+
 def wanted_cells(grid, budget_passes, cost_ratio):
     """The R2 points (pilot_cells) a pilot measures for `budget_passes`:
     PILOT_SHARE of the budget's time over the candidates' 2 x PILOT_PASSES
     passes, `cost_ratio` the seconds of TinyRender's estimator (of the
     cheapest candidate, for a pilot that prices no passes) over the sum of
-    every candidate's on the same cells; MIN_PILOT_CELLS where that is
+    every candidate's on the same cells; the first stage's where that is
     less than STAGE_GAIN times as many."""
     total = grid[0] * grid[1]
+    first = first_stage_cells(budget_passes)
     count = min(total, math.ceil(PILOT_SHARE * budget_passes * total * cost_ratio / (2 * PILOT_PASSES)))
-    return count if count >= STAGE_GAIN * MIN_PILOT_CELLS else MIN_PILOT_CELLS
+    return count if count >= STAGE_GAIN * first else first
 
 
 def pilot_tiles(scene, active):
@@ -280,11 +293,11 @@ def pilot(options, scenes, base, seed, budget_passes):
     """(every Trial in the order of `options`, the R2 points measured, the
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
-    first = pilot_cells(grid, MIN_PILOT_CELLS)
+    first = pilot_cells(grid, first_stage_cells(budget_passes))
     trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
-    if count > MIN_PILOT_CELLS:
+    if count > first_stage_cells(budget_passes):
         more = pilot_cells(grid, count) & ~first
         if more.any():
             n1, n2 = cell_pixels(scenes[0], first), cell_pixels(scenes[0], more)
@@ -348,9 +361,10 @@ def kernel_sources_digest():
     return _sources_digests[key]
 
 
-def pilot_key(scenes, options, base):
-    """The 32-byte cache key of a pilot of `options` (their `scenes`): the
-    module docstring's list."""
+def pilot_key(scenes, options, base, first_cells):
+    """The 32-byte cache key of a pilot of `options` (their `scenes`), whose
+    first stage samples `first_cells` (first_stage_cells): the module
+    docstring's list."""
     from . import __version__
     device = scenes[0].context[0].devices[0]
     # The scene under TinyRender's estimator, or the first candidate: the
@@ -364,7 +378,7 @@ def pilot_key(scenes, options, base):
                    device.max_compute_units],
         "candidates": [[sorted(o.items()), s.integrator.entry_file(), sorted(s.integrator.defines().items()),
                         s.packet_width] for o, s in zip(options, scenes)],
-        "cells": [CELL, cell_grid(scenes[0]), MIN_PILOT_CELLS],
+        "cells": [CELL, cell_grid(scenes[0]), first_cells],
         # The stored cost ratio is TinyRender's estimator's, or the cheapest candidate's.
         "priced": base is not None,
     }
@@ -437,7 +451,7 @@ def choose(scene, seed, budget_passes, allocated=False, priced=True):
     pilot_seed = adaptive.half_seeds(seed ^ 0x5EED)[1]
     trials = None
     if user_cache.scene_cache_enabled():
-        key = pilot_key(scenes, options, base)
+        key = pilot_key(scenes, options, base, first_stage_cells(budget_passes))
         path = cache_path(key)
         trials = read_trials(path, key, options, base, cell_grid(scene), budget_passes, seed, pilot_seed)
     if trials is None:
