@@ -114,3 +114,39 @@ def test_launch_slices_of_any_size_run(tmp_path):
         "    rendering.render_pass_sum(scene, 0, 0, 1)\n")
     result = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+def test_a_launch_sets_only_the_arguments_that_changed(monkeypatch):
+    """Scene.set_changed_args: the first launch sets every argument, the
+    next only those that differ (a value by its bytes, a buffer by
+    identity, an array changed in place after it was set included); and
+    launches of other seeds, passes, offsets and tiles in a row give each
+    the sums of a fresh scene's one launch, bit for bit."""
+    path, overrides = CASES["cv auto"]
+    scene = clrender.load_scene(path, {**overrides, **SMALL})
+    set_calls = []
+
+    class Recorder:
+        def set_arg(self, i, value):
+            set_calls.append(i)
+    monkeypatch.setattr(scene, "kernel", lambda: Recorder())
+    buffer, vector = object(), np.zeros(4, np.float32)
+    scene.set_changed_args([np.int32(1), buffer, vector])
+    assert set_calls == [0, 1, 2]
+    set_calls.clear()
+    vector[0] = 1.0                       # changed in place: still set again
+    scene.set_changed_args([np.int32(2), buffer, vector])
+    assert set_calls == [0, 2]
+    set_calls.clear()
+    scene.set_changed_args([np.int32(2), object(), vector])
+    assert set_calls == [1]
+    monkeypatch.undo()
+
+    from clrender import rendering
+    tiles = scene.film_tiles()
+    launches = [(3, 0, 2, tiles[:7], None), (4, 5, 1, tiles[3:40], np.arange(37)), (3, 0, 2, tiles[:7], None),
+                (9, 2, 3, tiles, None)]
+    sums = [rendering.render_tiles(scene, *launch) for launch in launches]
+    for launch, got in zip(launches, sums):
+        fresh = clrender.load_scene(path, {**overrides, **SMALL})
+        np.testing.assert_array_equal(got, rendering.render_tiles(fresh, *launch))

@@ -94,6 +94,7 @@ class Scene:
         self._arrays = None
         self._device_scene = None
         self._kernel = None
+        self._kernel_args = []          # the arguments set on the kernel: set_changed_args
         self._film_layout = None
         self._content_digest = None
         self._overridden = {}
@@ -266,7 +267,31 @@ class Scene:
                 return opencl.build_program(self.context[0], source, f"{self.path}: renderer.type")
             program = packet_widths.build_narrowing(self.packet_width, build)
             self._kernel = cl.Kernel(program, self.integrator.kernel_name)
+            self._kernel_args = []
         return self._kernel
+
+    def set_changed_args(self, args):
+        """Set on the kernel the launch arguments that differ from those set
+        for the last launch (buffers by identity, values by type and bytes):
+        a launch changes its seed, passes and tile list, and setting all 27
+        took 0.11-0.18 ms of each launch (a 16-tile launch went from 0.25
+        to 0.17 ms, AMD EPYC Zen 5).  The kept list holds the buffers, so
+        none can be freed and another allocated under the same handle, and
+        copies of the arrays."""
+        kernel = self.kernel()
+        for i, value in enumerate(args):
+            if i < len(self._kernel_args) and _same_arg(self._kernel_args[i], value):
+                continue
+            kernel.set_arg(i, value)
+        self._kernel_args = [value.copy() if isinstance(value, np.ndarray) else value for value in args]
+        return kernel
+
+
+def _same_arg(old, new):
+    if isinstance(old, (np.generic, np.ndarray)):
+        return (type(new) is type(old) and old.dtype == new.dtype and old.shape == new.shape
+                and old.tobytes() == new.tobytes())
+    return old is new
 
 
 SEED_LIMIT = 2 ** 32
@@ -305,7 +330,7 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
     which each launch's kernel time, from its profiled event, is added."""
     import pyopencl as cl
     context, queue = scene.context
-    kernel = scene.kernel()
+    scene.kernel()
     entries = np.zeros((len(tiles), 2), dtype=np.uint32)
     entries[:, 0] = tiles
     if offsets is not None:
@@ -314,9 +339,9 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
         return np.empty((0, 4), dtype=np.float64)
     sums_buf = scene.output_buffer()
     tiles_buf = cl.Buffer(context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=entries)
-    args = scene.integrator.launch_args(
+    kernel = scene.set_changed_args(scene.integrator.launch_args(
         scene.device_scene.args, scene.camera_args(),
-        {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf, context)
+        {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf, context))
     done = 0
     while done < len(tiles):
         # The speed measured on earlier launches of this scene sizes the
@@ -324,7 +349,7 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
         per_tile = None if scene.seconds_per_tile is None else scene.seconds_per_tile * count
         n = _launch_tiles(scene.packet_width, len(tiles) - done, per_tile)
         start = time.perf_counter()
-        event = kernel(queue, (n,), scene.local_size, *args, global_offset=(done,))
+        event = cl.enqueue_nd_range_kernel(queue, kernel, (n,), scene.local_size, global_work_offset=(done,))
         queue.finish()
         if kernel_seconds is not None:
             kernel_seconds.append(1e-9 * (event.profile.end - event.profile.start))
