@@ -81,10 +81,9 @@ SOBOL_RATE = 1.5
 # (the same passes: 0.97-1.16x; docs/sampling.md).
 SENTINEL_HALF_FROM = 3
 SENTINEL_HALF_LIMIT = 8
-# From this many passes of one sequence, a pass that would take its estimate
-# past the target goes only to the sentinel cells of largest estimate
-# (_partial_cells): PARTIAL_FIRST of them in its first round.
-PARTIAL_FROM = 1
+# A pass of one sequence that would take its estimate past the target goes
+# only to the sentinel cells of largest estimate (_partial_cells): at most
+# PARTIAL_FIRST of them in its first round.
 PARTIAL_FIRST = 0.1
 
 
@@ -271,8 +270,8 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
             image, counts = sums.film(held_a, sequence=True)
             return image, counts, record
         # Half B catches up on every block: from here on, two halves.  (Half
-        # A holds the same passes everywhere: its last pass went to only some
-        # cells only where that met the target.)
+        # A holds the same passes on every block here: a last pass on some
+        # cells ends at the target, or once every cell holds it.)
         catch_up = [(1, seed_b, first_pass, passes, ~sentinels, halves)]
         sentinel_passes = int(held_b.max())
         if sentinel_passes < passes:
@@ -348,10 +347,9 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
     passes of `seed_a` on every block and of `seed_b` on the sentinels
     (`_sentinel_passes`: as many, or half as many where `rate` is known),
     until the sentinels' estimate of the error of A's image meets the
-    target (record.stopped), `bound` passes or the time.  From
-    PARTIAL_FROM passes, a pass that the estimate says would take it past
-    the target goes, in rounds, only to the cells that need it
-    (_partial_cells).  Returns the passes each block of half A holds and
+    target (record.stopped), `bound` passes or the time.  A pass that the
+    estimate says would take it past the target goes, in rounds, only to
+    the cells that need it (_partial_cells).  Returns the passes each block of half A holds and
     those each block of half B holds (the sentinels').  The estimate is the
     film's mean relMSE of A's sequence from the sentinels'
     (sentinel_weights): the halves' estimate of a block is a quarter of v_A
@@ -368,7 +366,7 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
         reach = record.rounds[-1][2] / target_error if record.rounds else None
         if least == passes and passes >= bound:
             return held_a, held_b
-        if least < passes or (passes >= PARTIAL_FROM and reach * (passes / (passes + 1)) ** sequence_rate <= 1.0):
+        if least < passes or (passes > 0 and reach * (passes / (passes + 1)) ** sequence_rate <= 1.0):
             c = 1
             grow = _partial_cells(blocks, sentinel_cells, cell_estimates, held_a[sentinel_rows] > least, least,
                                   sequence_rate, target_error)
@@ -465,22 +463,16 @@ def _sequence_passes(predicted_passes, rate):
 
 
 def _sequence_step(passes, reach, predicted_passes, rate):
-    """Passes of a round of one sequence over the whole film: the pilot's
-    prediction at first (_sequence_passes), else one; then TARGET_REACH of
-    the way to where the estimate, falling as 1 / passes, meets the target,
-    at most doubling the passes.  Where the passes reached would be at
-    least PARTIAL_FROM, the pass past the target goes only where it is
-    needed (_one_sequence): the prediction rounded down, or TARGET_REACH of
-    the way to the passes before the target, the estimate falling as
-    passes^-rate."""
+    """Passes of a round of one sequence over the whole film, which stops
+    short of the pass past the target (that one goes only where it is
+    needed: _one_sequence): the pilot's prediction (_sequence_passes)
+    rounded down at first, else one; then TARGET_REACH of the way to where
+    the estimate, falling as passes^-rate, meets the target, rounded down,
+    at most doubling the passes; at least one."""
     if passes == 0:
-        if predicted_passes is None:
-            return 1
-        return math.floor(predicted_passes) if predicted_passes >= PARTIAL_FROM else max(1, math.ceil(predicted_passes))
-    if passes + 1 >= PARTIAL_FROM:
-        last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)
-        return max(1, math.floor(min(last_before, 2 * passes)) - passes)
-    return max(1, int(min(passes, TARGET_REACH * passes * (reach - 1.0))))
+        return 1 if predicted_passes is None else max(1, math.floor(predicted_passes))
+    last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)
+    return max(1, math.floor(min(last_before, 2 * passes)) - passes)
 
 
 def _film_relmse(blocks, block_totals):
