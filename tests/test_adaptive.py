@@ -296,7 +296,8 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
     of its seed on every block, and its last pass n on whole sentinel
     cells only: each block is the fixed render of that seed at its passes,
     to float32 rounding (not the mean of two halves); the second seed
-    renders only the sentinel blocks' tiles."""
+    renders only the sentinel blocks' tiles, each of its passes once, as
+    many as adaptive._sentinel_passes says for the passes of its cell."""
     launched = []
     real = api.render_tiles
 
@@ -315,19 +316,29 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
     sentinels = adaptive.sentinel_blocks(blocks, seed_b)
     sentinel_tiles = blocks.slot_tiles[sentinels]
     film_tiles = len(scene.film_tiles())
-    tile_passes = np.zeros(film_tiles, dtype=int)
+    tile_passes = {seed_a: np.zeros(film_tiles, dtype=int), seed_b: np.zeros(film_tiles, dtype=int)}
     cells = adaptive._sentinel_cells(blocks)
     for seed, count, tiles, offsets in launched:
+        np.testing.assert_array_equal(offsets, tile_passes[seed][tiles])      # each pass once, in order
+        tile_passes[seed][tiles] += count
         if seed == seed_a:
-            np.testing.assert_array_equal(offsets, tile_passes[tiles])      # each pass once, in order
-            tile_passes[tiles] += count
             of_block = np.flatnonzero(np.isin(blocks.slot_tiles, tiles).any(axis=1))
             assert set(tiles) == set(blocks.slot_tiles[of_block][blocks.slot_tiles[of_block] >= 0])
             assert np.isin(cells, cells[of_block]).sum() == len(of_block), "a pass to part of a cell"
         else:
             assert seed == seed_b and set(tiles) <= set(sentinel_tiles[sentinel_tiles >= 0])
-    block_passes = tile_passes[np.maximum(blocks.slot_tiles, 0)].max(axis=1)
-    assert set(block_passes) == {record.passes - 1, record.passes}
+
+    def block_passes(seed):
+        listed = blocks.slot_tiles >= 0
+        return np.where(listed, tile_passes[seed][np.where(listed, blocks.slot_tiles, 0)], 0).max(axis=1)
+    passes_a, passes_b = block_passes(seed_a), block_passes(seed_b)
+    assert set(passes_a) == {record.passes - 1, record.passes}
+    sentinel_passes = {}
+    for a in range(1, record.passes + 1):
+        sentinel_passes[a] = adaptive._sentinel_passes(a, sentinel_passes.get(a - 1, 0), adaptive.SOBOL_RATE)
+    np.testing.assert_array_equal(passes_b[sentinels], [sentinel_passes[a] for a in passes_a[sentinels]])
+    assert not passes_b[~sentinels].any()
+    block_passes = passes_a
     y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
     pixel_passes = block_passes[(y // adaptive.BLOCK) * blocks.across + x // adaptive.BLOCK]
     for passes in (record.passes - 1, record.passes):
@@ -338,31 +349,35 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
 
 
 def test_the_last_pass_goes_to_the_cells_of_largest_neighbourhood_estimate():
-    """adaptive._partial_cells on a film of 8 x 4 sentinel cells: the open
+    """adaptive._partial_cells on a film of 16 x 8 sentinel cells: the open
     cells in order of their 3 x 3 neighbourhoods' estimates (a lone high
-    cell among low ones ranks below a cell of a high neighbourhood), as
+    cell among low ones ranks below the cells of a high neighbourhood), as
     many as the estimates' fall as passes^-rate says the target needs,
-    between PARTIAL_FIRST / 4 and PARTIAL_FIRST of the cells at first, and
-    at most twice as many as hold the pass already."""
-    scene = clrender.load_scene(BIAS_SCENES["grid"][0], {"film.width": 128, "film.height": 64})
+    between PARTIAL_LEAST and PARTIAL_FIRST of the cells at first, and at
+    most twice as many as hold the pass already."""
+    scene = clrender.load_scene(BIAS_SCENES["grid"][0], {"film.width": 256, "film.height": 128})
     blocks = adaptive.Blocks(scene)
-    cells = np.arange(32)                                  # one sentinel a cell, in cell order
-    estimates = np.full(32, 1.0)
-    estimates[[9, 10, 17, 18]] = 5.0                       # a high neighbourhood
-    estimates[30] = 8.0                                    # a lone high cell at the film's edge
-    done = np.zeros(32, dtype=bool)
+    count = 128
+    cells = np.arange(count)                               # one sentinel a cell, in cell order
+    estimates = np.full(count, 1.0)
+    high = [35, 36, 37, 51, 52, 53, 67, 68, 69]            # a high neighbourhood of 3 x 3 cells
+    estimates[high] = 6.0
+    estimates[126] = 8.0                                   # a lone higher cell at the film's edge
+    done = np.zeros(count, dtype=bool)
     total = estimates.sum()
     fall = 1.0 - (3 / 4) ** 1.5
     chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, total - 0.5 * fall)
-    assert len(chosen) == math.ceil(adaptive.PARTIAL_FIRST / 4 * 32)          # 0.5 x fall: one cell would do
+    assert len(chosen) == math.ceil(adaptive.PARTIAL_LEAST * count) > 1     # 0.5 x fall: one cell would do
+    assert set(chosen) <= set(high) and 126 not in chosen
     chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, 0.0)
-    assert len(chosen) == math.ceil(adaptive.PARTIAL_FIRST * 32)
-    assert set(chosen) <= {9, 10, 17, 18} and 30 not in chosen
-    done[[9, 10, 17, 18]] = True
+    assert len(chosen) == math.ceil(adaptive.PARTIAL_FIRST * count)
+    assert set(high) <= set(chosen)
+    done[chosen] = True
     chosen = adaptive._partial_cells(blocks, cells, estimates, done, 3, 1.5, 0.0)
-    assert len(chosen) == 8 and not done[chosen].any()
-    needed = total - fall * (estimates[[9, 10, 17, 18]].sum())
-    assert len(adaptive._partial_cells(blocks, cells, estimates, np.zeros(32, dtype=bool), 3, 1.5, needed)) == 4
+    assert len(chosen) == 2 * done.sum() and not done[chosen].any()
+    needed = total - fall * 6.0 * 7.5                      # seven and a half high cells' fall
+    assert len(adaptive._partial_cells(blocks, cells, estimates, np.zeros(count, dtype=bool), 3, 1.5,
+                                       needed)) == 8
 
 
 @pytest.mark.parametrize("name, counts", [("grid", ((2, 2), (3, 2), (4, 2))), ("star", ((3, 2), (4, 2), (8, 4)))])
@@ -400,8 +415,9 @@ def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
 def test_the_estimate_after_a_last_pass_on_some_cells_is_the_measured_error(name, target):
     """Renders to a target whose last pass goes only to the cells of largest
     estimate (in at least 6 of 8 seeds, adaptive._partial_cells): their
-    estimate over seeds within 1.3x of their images' measured error,
-    though the cells left out are those whose sentinels read low."""
+    estimate over seeds within 1.3x of their images' measured error: the
+    cells left out are those whose neighbourhoods read lowest, where
+    selection by the estimate could make it read low."""
     path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
     a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)

@@ -22,7 +22,8 @@ and on a cluster.  The stopping rule's bias is measured in
 tests/test_adaptive.py (docs/sampling.md, "Adaptive sampling").
 
 A render to a target error starts as one sequence: half A renders every
-block, half B only the sentinel blocks (one in each SENTINEL_SIDE x
+block (its last pass only on the cells that need it: _partial_cells),
+half B only the sentinel blocks (one in each SENTINEL_SIDE x
 SENTINEL_SIDE cell of blocks, picked by the seed), and the image is half
 A's alone.  The
 sentinels' two independent sequences (B's of half as many passes where
@@ -83,8 +84,13 @@ SENTINEL_HALF_FROM = 3
 SENTINEL_HALF_LIMIT = 8
 # A pass of one sequence that would take its estimate past the target goes
 # only to the sentinel cells of largest estimate (_partial_cells): at most
-# PARTIAL_FIRST of them in its first round.
+# PARTIAL_FIRST of them in its first round, as such a pass met the target
+# with 2-8 % of the cells of the course grid, the star and the logo at
+# Mitsuba's 16-spp error; at least PARTIAL_LEAST a round, so that rounds of
+# a launch and an estimate each (about 1.5 ms) do not add a few cells at a
+# time (docs/sampling.md, "The last pass where it is needed").
 PARTIAL_FIRST = 0.1
+PARTIAL_LEAST = 0.025
 
 
 @dataclass
@@ -237,8 +243,10 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
     pixel's passes, both halves together (rounded down to even), or half
     A's alone while it is one sequence; `predicted_passes`, the passes of one sequence at which a pilot's
     relMSE at PILOT_PASSES, falling as 1 / passes, would be target_error,
-    sizes the first round (first_round, _sequence_step, with the
-    sampler's `sequence_rate`); `sentinel_rate`, where the rate of one
+    sizes the first round (first_round, _sequence_step); `sequence_rate`,
+    the rate at which one sequence's relMSE falls with passes (1 where it
+    is not known), sizes one sequence's rounds and says when its next pass
+    goes only to some cells (_one_sequence); `sentinel_rate`, where the rate of one
     sequence's relMSE is known (None elsewhere), lets the sentinels of one
     sequence hold fewer passes than half A (_sentinel_passes)."""
     if max_passes < 2:
@@ -344,7 +352,8 @@ def render_rounds(blocks, sums, seed, max_passes, render_sums, adaptive=False, t
 def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, target_error, seconds, first_pass,
                   bar, predicted_passes, sequence_rate, rate, record, start):
     """The first rounds of a render to a target error (module docstring):
-    passes of `seed_a` on every block and of `seed_b` on the sentinels
+    passes of `seed_a` on every block (the last only on some cells) and of
+    `seed_b` on the sentinels
     (`_sentinel_passes`: as many, or half as many where `rate` is known),
     until the sentinels' estimate of the error of A's image meets the
     target (record.stopped), `bound` passes or the time.  A pass that the
@@ -408,7 +417,7 @@ def _partial_cells(blocks, sentinel_cells, cell_estimates, done, passes, rate, t
     it: the cells of largest estimate (`cell_estimates`, each cell's part of
     the film's), the mean over its 3 x 3 neighbourhood of cells, as many as
     the estimates, falling as passes^-rate, say the target needs; at least
-    PARTIAL_FIRST / 4 of the cells, at most PARTIAL_FIRST of them at first
+    PARTIAL_LEAST of the cells, at most PARTIAL_FIRST of them at first
     and then twice as many as hold the pass already, as the estimate is
     measured again after each such round.  The neighbourhood, not the
     cell's own estimate: the cells left out would be those whose single
@@ -426,7 +435,7 @@ def _partial_cells(blocks, sentinel_cells, cell_estimates, done, passes, rate, t
     predicted = cell_estimates.sum() - fall * np.cumsum(cell_estimates[order])
     needed = int(np.searchsorted(-predicted, -target_error)) + 1
     allowed = max(math.ceil(PARTIAL_FIRST * len(done)), 2 * int(done.sum()))
-    return order[:min(max(math.ceil(PARTIAL_FIRST / 4 * len(done)), needed), allowed, len(order))]
+    return order[:min(max(math.ceil(PARTIAL_LEAST * len(done)), needed), allowed, len(order))]
 
 
 def sentinel_rate(renderer):
@@ -472,11 +481,11 @@ def _sequence_step(passes, reach, predicted_passes, rate):
     if passes == 0:
         return 1 if predicted_passes is None else max(1, math.floor(predicted_passes))
     last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)
-    return max(1, math.floor(min(last_before, 2 * passes)) - passes)
+    return max(1, math.floor(min(2 * passes, last_before)) - passes)       # 2 passes where it is NaN
 
 
 def _film_relmse(blocks, block_totals):
-    """The film's mean relMSE from its blocks' (or weighted sentinels') sums over their pixels."""
+    """The film's mean relMSE from its blocks' sums over their pixels."""
     return float(block_totals.sum()) / (blocks.width * blocks.height)
 
 

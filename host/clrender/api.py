@@ -105,13 +105,16 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
             sums.add(half, blocks.tile, lanes, targets)
 
     sums = half_sums.make(scene, blocks)
+    # Where the rate is not measured (the direct integrator's Sobol points),
+    # one sequence's rounds assume 1 / passes, the slower: its last pass
+    # then goes to some cells only where a whole one would surely pass the target.
+    rate = adaptive.sentinel_rate(renderer)
     with progress_bar(passes if bounded else None, scene.path.name, "passes", enabled=progress) as bar:
         image, counts, record = adaptive.render_rounds(
             blocks, sums, seed, passes, render_sums, adaptive=renderer["adaptive"],
             threshold=threshold, min_passes=renderer["minPasses"], target_error=target_error, seconds=seconds,
             first_pass=first_pass, bar=bar, predicted_passes=predicted,
-            sequence_rate=adaptive.SOBOL_RATE if renderer["sampler"] == "sobol" else 1.0,
-            sentinel_rate=adaptive.sentinel_rate(renderer))
+            sequence_rate=1.0 if rate is None else rate, sentinel_rate=rate)
     sums.release()
     return image, counts, record.described(scene, trials)
 

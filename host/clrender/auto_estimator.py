@@ -57,7 +57,8 @@ file records how many cells were measured and the first stage's cost ratio,
 from which a render works out the cells its own budget would measure
 (exactly as a pilot would); it reuses the trials where they were measured
 on at least as many, and pilots again otherwise.  So a budget at most that
-of the cached pilot (every budget at the minimum shares one file) runs no
+of the cached pilot (every budget at the minimum shares one file, one on
+each side of SMALL_BUDGET_PASSES, whose candidates differ) runs no
 pilot, and a larger one measures what it would have measured.  (The
 scene's spp is in the content digest: another spp setting is another key.)
 Nor is the seed: the cached choice was made from another seed's pilot
@@ -293,11 +294,12 @@ def pilot(options, scenes, base, seed, budget_passes):
     """(every Trial in the order of `options`, the R2 points measured, the
     first stage's cost ratio): the pilot of the module docstring."""
     grid = cell_grid(scenes[0])
-    first = pilot_cells(grid, first_stage_cells(budget_passes))
+    first_count = first_stage_cells(budget_passes)
+    first = pilot_cells(grid, first_count)
     trials = [Trial(o, *measure(s, seed, first)) for o, s in zip(options, scenes)]
     ratio = cost_ratio(trials, base)
     count = wanted_cells(grid, budget_passes, ratio)
-    if count > first_stage_cells(budget_passes):
+    if count > first_count:
         more = pilot_cells(grid, count) & ~first
         if more.any():
             n1, n2 = cell_pixels(scenes[0], first), cell_pixels(scenes[0], more)

@@ -273,14 +273,17 @@ class Scene:
     def set_changed_args(self, args):
         """Set on the kernel the launch arguments that differ from those set
         for the last launch (buffers by identity, values by type and bytes):
-        a launch changes its seed, passes and tile list, and setting all 27
-        took 0.11-0.18 ms of each launch (a 16-tile launch went from 0.25
-        to 0.17 ms, AMD EPYC Zen 5).  The kept list holds the buffers, so
-        none can be freed and another allocated under the same handle, and
-        copies of the arrays."""
+        a launch changes its seed, passes and tile list, and setting them
+        all (27 for the polygonal kernel) took a launch's time over its
+        kernel from 0.15 to 0.23 ms at 16 tiles (AMD EPYC Zen 5,
+        docs/performance.md).  The kept list holds the buffers, so none can
+        be freed and another allocated under the same handle, and copies of
+        the arrays; it is emptied while arguments are set, so a launch after
+        one that failed midway sets them all."""
         kernel = self.kernel()
+        before, self._kernel_args = self._kernel_args, []
         for i, value in enumerate(args):
-            if i < len(self._kernel_args) and _same_arg(self._kernel_args[i], value):
+            if i < len(before) and _same_arg(before[i], value):
                 continue
             kernel.set_arg(i, value)
         self._kernel_args = [value.copy() if isinstance(value, np.ndarray) else value for value in args]
