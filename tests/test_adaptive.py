@@ -391,10 +391,7 @@ def test_the_one_sequence_estimate_is_its_measured_error(name, counts):
     1.4-1.9x."""
     path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
-    a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
-    b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
-    a, b = a.astype(np.float64), b.astype(np.float64)
-    ref, floor = 0.5 * (a + b), reference_floor(a, b)
+    ref, _, floor = reference(path, overrides, 256, MEDIUM)
     blocks = adaptive.Blocks(scene)
     film_tiles = int(blocks.tile_counts.sum())
     for passes, sentinel_passes in counts:
@@ -420,10 +417,7 @@ def test_the_estimate_after_a_last_pass_on_some_cells_is_the_measured_error(name
     selection by the estimate could make it read low."""
     path, overrides = BIAS_SCENES[name]
     scene = medium(path, overrides)
-    a, _ = api.render_counting_nonfinite(scene, seed=901, passes=256)
-    b, _ = api.render_counting_nonfinite(scene, seed=902, passes=256)
-    a, b = a.astype(np.float64), b.astype(np.float64)
-    ref, floor = 0.5 * (a + b), reference_floor(a, b)
+    ref, _, floor = reference(path, overrides, 256, MEDIUM)
     blocks = adaptive.Blocks(scene)
     ratios, partial = [], 0
     for seed in range(3, 11):
