@@ -57,6 +57,8 @@ np.save(shots + "/raster.npy", viewer.screenshot())
 report["title0"] = viewer.win.title
 events.dispatch_event("on_key_press", keys.SPACE, 0)
 report["frames_during_first_pass"] = wait_for(lambda: viewer.view.passes >= 1)
+# The worker counts its pass before the GL thread takes its result (and time).
+wait_for(lambda: viewer.view.snapshot is not None and viewer.view.snapshot.count >= 1)
 viewer.step()                              # draw the frame with the pass in it
 np.save(shots + "/one_pass.npy", viewer.screenshot())
 viewer.swap()
