@@ -338,9 +338,8 @@ def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypat
         sentinel_passes[a] = adaptive._sentinel_passes(a, sentinel_passes.get(a - 1, 0), adaptive.SOBOL_RATE)
     np.testing.assert_array_equal(passes_b[sentinels], [sentinel_passes[a] for a in passes_a[sentinels]])
     assert not passes_b[~sentinels].any()
-    block_passes = passes_a
     y, x = np.divmod(np.arange(scene.width * scene.height), scene.width)
-    pixel_passes = block_passes[(y // adaptive.BLOCK) * blocks.across + x // adaptive.BLOCK]
+    pixel_passes = passes_a[(y // adaptive.BLOCK) * blocks.across + x // adaptive.BLOCK]
     for passes in (record.passes - 1, record.passes):
         fixed_image, _ = api.render_counting_nonfinite(scene, seed=8, passes=passes)
         at = pixel_passes == passes

@@ -333,7 +333,7 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
     which each launch's kernel time, from its profiled event, is added."""
     import pyopencl as cl
     context, queue = scene.context
-    scene.kernel()
+    scene.kernel()      # first: a compiler crash may narrow the packet width, and so the output buffer
     entries = np.zeros((len(tiles), 2), dtype=np.uint32)
     entries[:, 0] = tiles
     if offsets is not None:
