@@ -91,6 +91,7 @@ class Scene:
         self._packet_width = packet_width
         self._output_buffer = None
         self.seconds_per_tile = None    # of one pass, measured by render_pass_sum
+        self._unwaited_launch = None    # (event, tile passes) of a launch render_tiles left running
         self._arrays = None
         self._device_scene = None
         self._kernel = None
@@ -345,6 +346,7 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
     kernel = scene.set_changed_args(scene.integrator.launch_args(
         scene.device_scene.args, scene.camera_args(),
         {"seed": seed, "first_pass": first, "passes": count, "tiles": tiles_buf}, sums_buf, context))
+    _take_unwaited_speed(scene)
     done = 0
     while done < len(tiles):
         # The speed measured on earlier launches of this scene sizes the
@@ -353,6 +355,11 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
         n = _launch_tiles(scene.packet_width, len(tiles) - done, per_tile)
         start = time.perf_counter()
         event = cl.enqueue_nd_range_kernel(queue, kernel, (n,), scene.local_size, global_work_offset=(done,))
+        if on_device and bar is None and kernel_seconds is None and done + n == len(tiles):
+            # The next command on the in-order queue reads the output after
+            # it; waiting here would cost the host a wake-up per launch.
+            scene._unwaited_launch = (event, n * count)
+            return sums_buf
         queue.finish()
         if kernel_seconds is not None:
             kernel_seconds.append(1e-9 * (event.profile.end - event.profile.start))
@@ -365,6 +372,18 @@ def render_tiles(scene, seed, first, count, tiles, offsets=None, bar=None, on_de
     sums = np.empty((len(tiles) * scene.packet_width, 4), dtype=np.float64)
     cl.enqueue_copy(queue, sums, sums_buf)
     return sums
+
+
+def _take_unwaited_speed(scene):
+    """seconds_per_tile from the kernel time of the launch that render_tiles
+    left running, once it has run (its wall time was not measured)."""
+    import pyopencl as cl
+    if scene._unwaited_launch is None:
+        return
+    event, tile_passes = scene._unwaited_launch
+    if event.command_execution_status == cl.command_execution_status.COMPLETE:
+        scene.seconds_per_tile = 1e-9 * (event.profile.end - event.profile.start) / tile_passes
+        scene._unwaited_launch = None
 
 
 def render_pass_sum(scene, seed, first, count, bar=None):
