@@ -8,12 +8,19 @@
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 
 // pixel_coverage[y * width + x]: (G.rgb, 1 where a silhouette crosses the
-// pixel); triangles x 4 rows of `edges`: the three edges' (a, b, c), inside
+// pixel); cells[(y / C) * ceil(width / C) + x / C], C = COVERAGE_CELL
+// (the host's emitter_coverage.CELL): 1 where one crosses a pixel of that
+// C x C cell, which holds the packet's whole tile (the cell of its first
+// lane); triangles x 4 rows of `edges`: the three edges' (a, b, c), inside
 // where a x + b y + c >= 0, then Ke.
-float3P coverage_variate(const PixelPacket* px, __global const float4* pixel_coverage,
+float3P coverage_variate(const PixelPacket* px, __global const float4* pixel_coverage, __global const uchar* cells,
                          __global const double4* edges, int triangles, int width)
 {
     float3P variate = f3p_splat((float3)(0.0f));
+    int across = (width + COVERAGE_CELL - 1) / COVERAGE_CELL;
+    if (cells[(LANE_I(px->y, 0) / COVERAGE_CELL) * across + LANE_I(px->x, 0) / COVERAGE_CELL] == 0) {
+        return variate;
+    }
     for (int l = 0; l < PACKET_WIDTH; ++l) {
         if (!MASK_LANE(px->in_film, l)) {
             continue;

@@ -215,8 +215,9 @@ float3P polygonal_estimate(const Scene* s, const SurfaceP* sh, const BsdfP* b, f
 // Passes first_pass .. first_pass + passes - 1, summed per pixel in float64.
 __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint first_pass, uint passes,
                                __global const uint2* tiles, int samples, float alpha,
-                               __global const float4* pixel_coverage, __global const double4* coverage_edges,
-                               int coverage_triangles, __global double4* sums)
+                               __global const float4* pixel_coverage, __global const uchar* coverage_cells,
+                               __global const double4* coverage_edges, int coverage_triangles,
+                               __global double4* sums)
 {
     Scene s = make_scene(SCENE_ARGS);
     Camera cam = make_camera(CAMERA_ARGS);
@@ -236,7 +237,7 @@ __kernel void render_polygonal(SCENE_PARAMS, CAMERA_PARAMS, uint seed, uint firs
         }
         radiance = f3p_select(shaded, radiance, emitted);
 #ifdef EMITTER_COVERAGE
-        radiance = f3p_add(radiance, coverage_variate(&px, pixel_coverage, coverage_edges, coverage_triangles,
+        radiance = f3p_add(radiance, coverage_variate(&px, pixel_coverage, coverage_cells, coverage_edges, coverage_triangles,
                                                       cam.width));
 #endif
         film_sums_add(&film, radiance, k);

@@ -9,6 +9,7 @@ import pytest
 
 import clrender
 from clrender import emitter_coverage
+from clrender.runtime import opencl
 from conftest import SCENES
 
 LOGO = SCENES / "logo" / "logo.toml"
@@ -71,6 +72,25 @@ def test_exact_cases():
     tiny = np.array([[[1.25, 1.25], [1.75, 1.25], [1.25, 1.75]]])
     assert clipped(tiny, 3, 3)[4] == pytest.approx(0.125, abs=1e-15)
     assert clipped(tiny, 3, 3).sum() == pytest.approx(0.125, abs=1e-15)
+
+
+def test_the_cells_mark_those_holding_a_crossed_pixel():
+    """Coverage.cells against a loop over the crossed pixels, on a film
+    whose last row and column of cells are partial, and each packet
+    width's tile inside one cell (the kernel reads its first lane's)."""
+    width, height = 123, 41
+    found = clrender.load_scene(LOGO, {**SMALL_AREA, "film.width": width, "film.height": height}).integrator.coverage
+    assert found.crossed > 20
+    across = -(-width // emitter_coverage.CELL)
+    expected = np.zeros(-(-height // emitter_coverage.CELL) * across, np.uint8)
+    for pixel in np.flatnonzero(found.pixels[:, 3]):
+        y, x = divmod(int(pixel), width)
+        expected[(y // emitter_coverage.CELL) * across + x // emitter_coverage.CELL] = 1
+    np.testing.assert_array_equal(found.cells, expected)
+    assert 0 < expected.sum() < len(expected)
+    for packet_width in opencl.PACKET_WIDTHS:
+        tile_x, tile_y = opencl.packet_tile(packet_width)
+        assert emitter_coverage.CELL % tile_x == 0 and emitter_coverage.CELL % tile_y == 0
 
 
 def renders(overrides, seeds, passes):

@@ -26,6 +26,7 @@ CASES = {
                        {"renderer.method": "controlVariates", "renderer.alpha": 0.7,
                         "renderer.lightSampling": "solidAngle"}),
     "bonus (Phong lobe)": (SCENES / "showcase" / "showcase.toml", {}),
+    "silhouette coverage": (SCENES / "logo" / "logo.toml", {}),
     "independent sampler": (SCENES / "star" / "star.toml", {"renderer.sampler": "independent"}),
     "direct mis": (SCENES / "mis" / "mis.toml", {}),
     "direct mis power": (SCENES / "mis" / "mis_power.toml", {}),

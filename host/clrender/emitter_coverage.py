@@ -43,15 +43,24 @@ EDGE_ON = 1e-5
 EDGE_FRACTION = 1e-9
 # Vertices of a pixel clipped to a triangle: 4, and one more per edge.
 _MOST_VERTICES = 8
+# The kernel first asks whether a silhouette crosses some pixel of a
+# packet's CELL x CELL cell, which holds its whole tile at every packet
+# width (opencl.packet_tile: at most 4 x 4): most tiles then skip their
+# lanes' reads of the film-sized `pixels`, 3 % of a pass's time on the
+# course grid (AMD EPYC Zen 5).  cl_kernels/emitter_coverage.cl reads it.
+CELL = 4
 
 
 @dataclass
 class Coverage:
     """What the kernel reads: per pixel (G.rgb, 1 where a silhouette crosses
-    it, else 0), and per taking-part triangle four double4 rows (its three
-    edges' (a, b, c), a x + b y + c >= 0 inside, in pixels; its emitter's Ke)."""
+    it, else 0), per CELL x CELL cell of pixels (row order) whether one of
+    them is crossed, and per taking-part triangle four double4 rows (its
+    three edges' (a, b, c), a x + b y + c >= 0 inside, in pixels; its
+    emitter's Ke)."""
     pixels: np.ndarray          # (H * W, 4) float32
     triangles: np.ndarray       # (K, 4, 4) float64
+    cells: np.ndarray           # (ceil(H / CELL) * ceil(W / CELL),) uint8: 1 where a pixel of the cell is crossed
 
     @property
     def crossed(self):
@@ -78,7 +87,16 @@ def coverage(desc, radiance32):
     pixels = np.zeros((width * height, 4))
     pixels[candidates, :3] = covered.T @ np.asarray(radiance32, dtype=np.float64)
     pixels[candidates, 3] = ((covered > EDGE_FRACTION) & (covered < 1.0 - EDGE_FRACTION)).any(axis=0)
-    return Coverage(pixels.astype(np.float32), triangles)
+    return Coverage(pixels.astype(np.float32), triangles, crossed_cells(pixels[:, 3], width, height))
+
+
+def crossed_cells(crossed, width, height):
+    """Coverage.cells from each pixel's crossed flag (H * W,)."""
+    y, x = np.divmod(np.flatnonzero(crossed), width)
+    across = -(-width // CELL)
+    cells = np.zeros(-(-height // CELL) * across, dtype=np.uint8)
+    cells[(y // CELL) * across + x // CELL] = 1
+    return cells
 
 
 def screen_triangles(desc, width, height):

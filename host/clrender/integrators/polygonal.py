@@ -21,6 +21,7 @@ class PolygonalIntegrator(Integrator):
     estimator_key = "method"
     params = ParamList(Param("samples", "int"), Param("alpha", "float"),
                        Param("pixel_coverage", "__global const float4*"),
+                       Param("coverage_cells", "__global const uchar*"),
                        Param("coverage_edges", "__global const double4*"), Param("coverage_triangles", "int"))
     packets = True
 
@@ -95,7 +96,9 @@ class PolygonalIntegrator(Integrator):
     def defines(self):
         defines = super().defines()
         if self.coverage is not None:
+            from ..emitter_coverage import CELL
             defines["EMITTER_COVERAGE"] = 1
+            defines["COVERAGE_CELL"] = CELL
         defines.update(dict.fromkeys(self.estimator.features, 1))
         if self.renderer["lightSampling"] == "solidAngle" and "lightSampling" in self.estimator.keys:
             defines["LIGHT_SOLID_ANGLE"] = 1
@@ -140,17 +143,19 @@ class PolygonalIntegrator(Integrator):
 
     def _coverage_args(self, context):
         """The coverage's buffers on `context`, made once per context (one
-        float4 and one double4 of zeros where there is no coverage: OpenCL
-        has no empty buffer)."""
+        float4, one uchar and one double4 of zeros where there is no
+        coverage: OpenCL has no empty buffer)."""
         import pyopencl as cl
         made = self._coverage_buffers
         if context.int_ptr not in made:
             found = self.coverage
             pixels = found.pixels if found is not None else np.zeros((1, 4), np.float32)
+            cells = found.cells if found is not None else np.zeros(1, np.uint8)
             edges = found.triangles.reshape(-1, 4) if found is not None else np.zeros((1, 4))
             flags = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
             made[context.int_ptr] = {
                 "pixel_coverage": cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(pixels)),
+                "coverage_cells": cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(cells)),
                 "coverage_edges": cl.Buffer(context, flags, hostbuf=np.ascontiguousarray(edges)),
                 "coverage_triangles": 0 if found is None else len(found.triangles)}
         return made[context.int_ptr]

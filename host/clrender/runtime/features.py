@@ -87,7 +87,9 @@ def _static():
                 "form factors and Phong-lobe moments of a tile"),
         Feature("PIXEL_JITTER", "camera rays jittered inside their pixel (else through its centre)"),
         Feature("EMITTER_COVERAGE", "polygonal lights: the pixel coverage of planar emitters' silhouettes as "
-                "a control variate of the camera samples (renderer.emitterCoverage)", requires=("PIXEL_JITTER",)),
+                "a control variate of the camera samples (renderer.emitterCoverage)",
+                requires=("PIXEL_JITTER", "COVERAGE_CELL")),
+        Feature("COVERAGE_CELL", "pixels per side of the coverage's cells (emitter_coverage.CELL)", value=True),
         Feature("SAMPLER_SOBOL", "Owen-scrambled Sobol points (sampler.cl)", group="sampler"),
         Feature("SAMPLER_INDEPENDENT", "Philox-4x32-10 counter-based random numbers (rng.cl)", group="sampler"),
         Feature("NEED_OCCLUSION", "shadow-ray (any-hit) traversal"),
