@@ -291,6 +291,23 @@ def test_sentinels_are_one_uniform_block_of_each_cell():
                                                                         dict(SMALL))), 1) is None
 
 
+def test_blocks_are_kept_per_film_and_packet_width():
+    """blocks_of gives a render the Blocks of an earlier one only where the
+    film and the packet width are the same, and no render can change them."""
+    path, overrides = BIAS_SCENES["grid"]
+    kept = adaptive.blocks_of(medium(path, overrides))
+    assert adaptive.blocks_of(medium(path, overrides)) is kept
+    for other in (clrender.load_scene(path, dict(overrides, **SMALL)),
+                  clrender.load_scene(path, dict(overrides, **MEDIUM), packet_width=4)):
+        blocks = adaptive.blocks_of(other)
+        fresh = adaptive.Blocks(other)
+        assert blocks is not kept
+        np.testing.assert_array_equal(blocks.slot_tiles, fresh.slot_tiles)
+        assert (blocks.count, blocks.tile) == (fresh.count, fresh.tile)
+    with pytest.raises(ValueError):
+        kept.tile_counts[0] = 0
+
+
 def test_a_render_to_a_target_is_one_sequence_checked_by_its_sentinels(monkeypatch):
     """Met within its first passes, a render to a target is passes 0 .. n - 1
     of its seed on every block, and its last pass n on whole sentinel

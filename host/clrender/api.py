@@ -80,7 +80,7 @@ def render_recorded(scene, seed=0, progress=False, passes=None, cluster=None, fi
     scene.integrator.check_passes(first_pass + passes - 1)
 
     scene.kernel()      # first: a compiler crash may narrow the packet width, and so the tiles
-    blocks = adaptive.Blocks(scene)
+    blocks = adaptive.blocks_of(scene)
     # A block stopped by the threshold is never sampled again: under a
     # target error it stops no earlier than at that error.
     threshold = renderer["noiseThreshold"] if target_error is None else \

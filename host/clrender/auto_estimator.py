@@ -104,6 +104,8 @@ SMALL_BUDGET_PASSES = 16
 # each scene measured, where with all of them 64 chose worse on the star
 # (docs/sampling.md, "The pilot's size").
 SMALL_BUDGET_CELLS = 64
+# _pilot_layout keeps the layouts of this many films, widths and cell sets.
+KEPT_LAYOUTS = 8
 # Raise whenever `measure` or the pilot would measure otherwise from the
 # same scene: cache files of other versions are then never read.
 PILOT_VERSION = 6
@@ -245,6 +247,30 @@ def pilot_tiles(scene, active):
     return tiles[active[(ty * tile_y // CELL) * cell_grid(scene)[0] + tx * tile_x // CELL]]
 
 
+_kept_layouts = {}
+
+
+def _pilot_layout(scene, active):
+    """(pilot_tiles, which of their lanes lie in the film, each of those
+    lanes' cell as an index into the cells measured, those cells' pixel
+    counts), kept for the next pilots of the same film and packet width
+    (the candidates share them; 0.6 ms a first render at 600x400, AMD EPYC
+    Zen 5)."""
+    key = (scene.width, scene.height, scene.packet_tile, active.tobytes())
+    if key not in _kept_layouts:
+        if len(_kept_layouts) >= KEPT_LAYOUTS:
+            _kept_layouts.clear()
+        tiles = pilot_tiles(scene, active)
+        lanes = scene.tile_pixels(tiles)
+        inside = lanes >= 0
+        y, x = np.divmod(lanes[inside], scene.width)
+        _, cell = np.unique((y // CELL) * cell_grid(scene)[0] + x // CELL, return_inverse=True)
+        _kept_layouts[key] = layout = (tiles, inside, cell, np.bincount(cell))
+        for array in layout:
+            array.setflags(write=False)
+    return _kept_layouts[key]
+
+
 def measure(scene, seed, active):
     """The estimated relMSE of PILOT_PASSES passes of `scene` (one sample
     sequence, as the render draws them) on the cells where `active` is
@@ -260,8 +286,7 @@ def measure(scene, seed, active):
     # The build (which may narrow the packet width, and so the tiles) is
     # not the estimator's cost.
     scene.kernel()
-    tiles = pilot_tiles(scene, active)
-    inside = scene.tile_pixels(tiles) >= 0
+    tiles, inside, cell, pixels = _pilot_layout(scene, active)
 
     def timed(sequence_seed):
         seconds = []
@@ -275,9 +300,6 @@ def measure(scene, seed, active):
     a, b = a[inside, :3] / PILOT_PASSES, b[inside, :3] / PILOT_PASSES
     mean = 0.5 * (a + b)
     terms = estimated_relmse_terms((a - b) ** 2 / 2.0, mean, (a - b) ** 2 / 4.0).mean(axis=1)
-    y, x = np.divmod(scene.tile_pixels(tiles)[inside], scene.width)
-    _, cell = np.unique((y // CELL) * cell_grid(scene)[0] + x // CELL, return_inverse=True)
-    pixels = np.bincount(cell)
     cell_rms = float((pixels * np.sqrt(np.bincount(cell, terms) / pixels)).sum() / len(terms))
     return float(terms.mean()), whole, cell_rms
 

@@ -42,8 +42,9 @@ def destinations(tile, active):
 
 def listed_destinations(blocks, active):
     """The destinations of the tiles of blocks.runs_of(active), in its order:
-    destinations' less the slots past the film."""
-    return destinations(blocks.tile, active)[(blocks.slot_tiles[active] >= 0).reshape(-1)]
+    destinations' less the slots past the film (a slot's destination is its
+    index in blocks.slot_tiles, flattened)."""
+    return np.flatnonzero((blocks.slot_tiles >= 0) & active[:, None])
 
 
 def make(scene, blocks):
