@@ -421,8 +421,9 @@ def _one_sequence(blocks, sums, seed_a, seed_b, sentinels, bound, render_sums, t
         ratio = np.ones(len(a)) if rate is None else (a / b) ** rate      # B = A where the rate is not known
         cell_estimates = 4.0 / (1.0 + ratio) * weights * halves_sum / (blocks.width * blocks.height)
         estimate = float(cell_estimates.sum())
-        record.rounds.append((int(held_a.max()), int(active.sum()), estimate))
-        _show(bar, int(held_a.max()), estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
+        reached = int(held_a.max())
+        record.rounds.append((reached, int(active.sum()), estimate))
+        _show(bar, reached, estimate, f"one sequence, {len(sentinel_rows)} sentinel blocks")
         if estimate <= target_error:
             record.stopped = "target error"
             return held_a, held_b
