@@ -539,6 +539,141 @@ typedef struct {
     intP shape;
 } SurfaceP;
 
+#ifdef SHADOW_SHAFT
+// A shaft (Haines and Wallace 1991): a convex region that holds every
+// segment from a point of box A to a point of box B.  It is their union box
+// cut, for each pair of axes, by the planes (parallel to the third axis)
+// through the edges of the convex hull of the two boxes' projections that
+// join a corner of one to a corner of the other: the hull of A and B lies
+// inside each.  A box wholly outside one plane, or outside the union box,
+// meets no such segment.
+#define SHAFT_PLANES 12
+typedef struct {
+    float3 lo, hi;
+    float n_i[SHAFT_PLANES], n_j[SHAFT_PLANES], d[SHAFT_PLANES];
+    int pair[SHAFT_PLANES];         // the axes (i, j): 0 (x, y), 1 (x, z), 2 (y, z)
+    int count;
+} Shaft;
+
+Shaft make_shaft(float3 a_lo, float3 a_hi, float3 b_lo, float3 b_hi)
+{
+    Shaft sh;
+    sh.lo = fmin(a_lo, b_lo);
+    sh.hi = fmax(a_hi, b_hi);
+    sh.count = 0;
+    for (int pair = 0; pair < 3; ++pair) {
+        uint i = pair == 2 ? 1u : 0u, j = pair == 0 ? 1u : 2u;
+        for (int q = 0; q < 4; ++q) {
+            bool up_i = (q & 1) != 0, up_j = (q & 2) != 0;
+            // The two boxes' corners that lie farthest in the quadrant (up_i, up_j).
+            float ai = component(up_i ? a_hi : a_lo, i), aj = component(up_j ? a_hi : a_lo, j);
+            float bi = component(up_i ? b_hi : b_lo, i), bj = component(up_j ? b_hi : b_lo, j);
+            float beyond_i = up_i ? ai - bi : bi - ai, beyond_j = up_j ? aj - bj : bj - aj;
+            // An edge of the hull joins them where each box reaches farther on one axis.
+            if (!((beyond_i > 0.0f && beyond_j < 0.0f) || (beyond_i < 0.0f && beyond_j > 0.0f))) {
+                continue;
+            }
+            float ni = bj - aj, nj = ai - bi;           // normal to b - a, turned outwards:
+            if ((up_i ? ni : -ni) + (up_j ? nj : -nj) < 0.0f) {
+                ni = -ni;
+                nj = -nj;
+            }
+            sh.n_i[sh.count] = ni;
+            sh.n_j[sh.count] = nj;
+            sh.d[sh.count] = fmax(ni * ai + nj * aj, ni * bi + nj * bj);
+            sh.pair[sh.count] = pair;
+            sh.count++;
+        }
+    }
+    return sh;
+}
+
+// Nonzero lanes: the 8 boxes (lo, hi per axis) that may meet the shaft.
+int8 shaft_boxes(const Shaft* sh, float8 lo_x, float8 lo_y, float8 lo_z, float8 hi_x, float8 hi_y,
+                 float8 hi_z)
+{
+    int8 outside = (lo_x > sh->hi.x) | (hi_x < sh->lo.x) | (lo_y > sh->hi.y) | (hi_y < sh->lo.y) |
+                   (lo_z > sh->hi.z) | (hi_z < sh->lo.z);
+    for (int c = 0; c < sh->count; ++c) {
+        int pair = sh->pair[c];
+        float ni = sh->n_i[c], nj = sh->n_j[c];
+        float8 lo_i = pair == 2 ? lo_y : lo_x, hi_i = pair == 2 ? hi_y : hi_x;
+        float8 lo_j = pair == 0 ? lo_y : lo_z, hi_j = pair == 0 ? hi_y : hi_z;
+        // The box's least n . x: each axis at the end its normal component points away from.
+        float8 least = (ni > 0.0f ? lo_i : hi_i) * ni + (nj > 0.0f ? lo_j : hi_j) * nj;
+        outside |= least > sh->d[c];
+    }
+    return ~outside;
+}
+
+// Whether no triangle, but those of shapes ignore_a and ignore_b, meets the
+// shaft: the any-hit traversal of bvh_occluded_from with the shaft for a
+// ray, each triangle by its box.
+bool shaft_clear(const Scene* s, const Shaft* sh, int ignore_a, int ignore_b)
+{
+    __global const WideNode* nodes = bvh_wide_nodes(s);
+    __global const TrianglePack* packs = bvh_packs(s);
+    int stack[BVH_STACK_SIZE + 1];
+    int sp = 0;
+    stack[sp++] = 0;
+    while (sp > 0) {
+        int entry = stack[--sp];
+        if (entry < 0) {
+            __global const TrianglePack* p = packs + ~entry;
+            int8 tested = ((int8)(0, 1, 2, 3, 4, 5, 6, 7) < (int8)(p->info.s1)) & (p->shape != (int8)(ignore_a)) &
+                          (p->shape != (int8)(ignore_b));
+            // The light's packs and the floor's, most often: nothing to test.
+            if (!or_of_lanes8(tested)) {
+                continue;
+            }
+            int8 meets = shaft_boxes(sh, fmin(fmin(p->v0_x, p->v1_x), p->v2_x), fmin(fmin(p->v0_y, p->v1_y), p->v2_y),
+                                     fmin(fmin(p->v0_z, p->v1_z), p->v2_z), fmax(fmax(p->v0_x, p->v1_x), p->v2_x),
+                                     fmax(fmax(p->v0_y, p->v1_y), p->v2_y), fmax(fmax(p->v0_z, p->v1_z), p->v2_z));
+            if (or_of_lanes8(meets & tested)) {
+                return false;
+            }
+            continue;
+        }
+        __global const WideNode* node = nodes + entry;
+        Int8Lanes meets, child;
+        meets.v = shaft_boxes(sh, node->lo_x, node->lo_y, node->lo_z, node->hi_x, node->hi_y, node->hi_z) &
+                  (node->child != (int8)(BVH_EMPTY));
+        child.v = node->child;
+        for (int k = 0; k < BVH_WIDTH; ++k) {
+            stack[sp] = child.s[k];
+            sp += meets.s[k] != 0 ? 1 : 0;
+        }
+    }
+    return true;
+}
+
+// Whether no shadow ray of the active lanes toward the scene's one emitter
+// (Scene.shadow_shaft: its box and shape) can be blocked, whichever light
+// points they aim at: the shaft from the lanes' hit points to the light's
+// box meets no triangle but the light's and, where every active lane is on
+// one shape that is planar (Scene.shape_planar), that shape's, which a ray
+// leaving its plane does not meet again.  Both boxes are grown by more than
+// the rays' origin offset (offset_origin_packet) and the traversal's
+// rounding, so that the shaft holds every ray the traversal would test.
+bool light_shaft_clear(const Scene* s, const SurfaceP* sh, maskP active)
+{
+    floatP inf = (floatP)(INFINITY);
+    float3 a_lo = (float3)(lanes_min(active ? sh->p.x : inf), lanes_min(active ? sh->p.y : inf),
+                           lanes_min(active ? sh->p.z : inf));
+    float3 a_hi = (float3)(lanes_max(active ? sh->p.x : -inf), lanes_max(active ? sh->p.y : -inf),
+                           lanes_max(active ? sh->p.z : -inf));
+    float4 light_lo = s->shadow_shaft[0], light_hi = s->shadow_shaft[1];
+    float3 b_lo = light_lo.xyz, b_hi = light_hi.xyz;
+    float3 extent = fmax(fmax(fabs(a_lo), fabs(a_hi)), fmax(fabs(b_lo), fabs(b_hi)));
+    float grow = 1e-4f * (1.0f + fmax(extent.x, fmax(extent.y, extent.z)));
+    int own = mask_first(active);
+    int shape = LANE_I(sh->shape, own);
+    bool planar = mask_none(active & (sh->shape != (intP)(shape))) && s->shape_planar[shape] != 0;
+    Shaft shaft = make_shaft(a_lo - grow, a_hi + grow, b_lo - grow, b_hi + grow);
+    return shaft_clear(s, &shaft, (int)light_lo.w, planar ? shape : -1);
+}
+#endif
+
 SurfaceP surface_at_packet(const Scene* s, const RayP* r, const HitP* h)
 {
     float3P v0, v1, v2, n0, n1, n2;

@@ -185,13 +185,20 @@ SampleSumsP polygonal_sample_sums_packet(const Scene* s, const SurfaceP* sh, con
     }
     return sums;
 #endif
+#ifdef SHADOW_SHAFT
+    // One test of the packet instead of its count shadow rays, where nothing
+    // can block them; it costs about what one of them does.
+    bool unblocked = count > 1 && mask_any(shaded) && light_shaft_clear(s, sh, shaded);
+#elif defined(TRACE_SHADOWS)
+    const bool unblocked = false;
+#endif
     for (int i = 0; i < count; ++i) {
         Sampler sampler = sampler_inner(camera, count, i, first_dim);
         LightSampleP ls = polygonal_light_sample_packet(s, sh, b, wo, shaded, &sampler);
         float3P h = ls.g;
 #ifdef TRACE_SHADOWS
         maskP nonzero = light_sample_nonzero(&ls);
-        if (mask_any(nonzero)) {
+        if (!unblocked && mask_any(nonzero)) {
             h = f3p_scale(ls.g, light_visibility_packet(s, sh, &ls, nonzero));
         }
 #endif

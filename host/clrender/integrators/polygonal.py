@@ -104,6 +104,9 @@ class PolygonalIntegrator(Integrator):
             defines["LIGHT_SOLID_ANGLE"] = 1
         if self.shadowed:
             defines["TRACE_SHADOWS"] = 1
+            emitters = self.desc.emitters
+            if len(emitters) == 1 and emitters[0].tri_count > 0:
+                defines["SHADOW_SHAFT"] = 1
         if self.bonus:
             defines["PHONG_LOBE"] = 1
         if self.ltc:

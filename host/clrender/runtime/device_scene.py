@@ -278,6 +278,70 @@ class HostArrays:
         self.emitter_tri_cdf[:len(et.cdf)] = et.cdf
         self.emitters = emitter_records(desc, relative)
         self.num_emitters = len(desc.emitters)
+        self.shadow_shaft = shaft_light(desc, relative)
+        # Read only by the shaft, which only a scene of one such emitter builds.
+        self.shape_planar = (planar_shapes(self.tri_verts, self.tri_shape, len(desc.shapes))
+                             if self.shadow_shaft[0, 3] >= 0 else np.zeros(max(len(desc.shapes), 1), np.int32))
+
+
+def shaft_light(desc, relative):
+    """The kernels' Scene.shadow_shaft (bvh_packet.cl, light_shaft_clear):
+    the box of the scene's one emitter of triangles (camera-relative) as
+    two float4s, lo and hi, the emitter's shape in lo.w; shape -1 where the
+    scene has no such single emitter (no shaft is built there:
+    PolygonalIntegrator.defines)."""
+    records = np.zeros((2, 4), dtype=np.float32)
+    records[0, 3] = -1
+    if len(desc.emitters) == 1 and desc.emitters[0].tri_count > 0:
+        et = desc.emitter_tris
+        v0 = relative.emitter_v0
+        corners = np.concatenate([v0, v0 + et.e0, v0 + et.e0 + et.e1])
+        records[0, :3], records[1, :3] = corners.min(axis=0), corners.max(axis=0)
+        records[0, 3] = desc.emitters[0].shape
+    return records
+
+
+# Shapes of at most this many triangles are checked for planarity; a larger
+# one counts as not planar (a planar one is rare, and the check's time grows
+# with the mesh).
+PLANAR_SHAPE_TRIANGLES = 4096
+# How far a corner may lie off its shape's plane, relative to 1 + its
+# coordinates: a tenth of a shadow ray's origin offset (offset_origin_packet),
+# so that no ray leaving the plane meets the shape again, and above float32's
+# rounding of a tilted plane's corners.
+PLANAR_SHAPE_TOLERANCE = 1e-6
+
+
+def planar_shapes(tri_verts, tri_shape, shape_count):
+    """(shapes,) int32: 1 where all of a shape's triangle corners (the
+    kernels' float32 ones, `tri_verts` (3 T, 4) in the order of `tri_shape`)
+    lie in the plane of its first triangle, within PLANAR_SHAPE_TOLERANCE;
+    the shadow shaft ignores such a shape for a tile on it (bvh_packet.cl,
+    light_shaft_clear)."""
+    planar = np.zeros(max(shape_count, 1), dtype=np.int32)
+    counts = np.bincount(tri_shape, minlength=shape_count)
+    checked = np.flatnonzero(counts[tri_shape] <= PLANAR_SHAPE_TRIANGLES)
+    if len(checked) == 0:
+        return planar
+    corners = tri_verts.reshape(-1, 3, 4)[checked, :, :3].astype(np.float64)
+    shapes = tri_shape[checked]
+    # Each shape's plane: that of its first triangle (a degenerate one has none).
+    first = np.full(shape_count, len(shapes))
+    np.minimum.at(first, shapes, np.arange(len(shapes)))
+    has = first < len(shapes)
+    reference = corners[first[has]]
+    face = np.cross(reference[:, 1] - reference[:, 0], reference[:, 2] - reference[:, 0])
+    length = np.linalg.norm(face, axis=1)
+    normal, point = np.zeros((shape_count, 3)), np.zeros((shape_count, 3))
+    normal[has] = face / np.where(length > 0, length, 1.0)[:, None]
+    point[has] = reference[:, 0]
+    off = np.abs(np.einsum("tcj,tj->tc", corners - point[shapes][:, None], normal[shapes])).max(axis=1)
+    scale = 1.0 + np.abs(corners).max(axis=(1, 2))
+    off_plane = np.bincount(shapes, off > PLANAR_SHAPE_TOLERANCE * scale, minlength=shape_count) > 0
+    flat_reference = np.zeros(shape_count, dtype=bool)
+    flat_reference[has] = length > 0
+    planar[:shape_count] = flat_reference & ~off_plane
+    return planar
 
 
 class DeviceScene:

@@ -103,6 +103,9 @@ def _static():
                 requires=("NEED_LIGHT_SAMPLES",)),
         Feature("TRACE_SHADOWS", "polygonal light samples trace their shadow rays (h = V g)",
                 implies=("NEED_OCCLUSION",), requires=("NEED_LIGHT_SAMPLES",)),
+        Feature("SHADOW_SHAFT", "polygonal light samples: a packet whose shaft to the scene's one emitter "
+                "meets no triangle traces no shadow ray (bvh_packet.cl, light_shaft_clear)",
+                requires=("TRACE_SHADOWS",)),
         Feature("LTC_TABLE", "the rows' (a, b, c, A) texels (initialiser)", value=True),
         Feature("ALPHA_AUTO", "controlVariates: per-pixel regression alpha by cross-fitting",
                 requires=("NEED_ANALYTIC", "NEED_LIGHT_SAMPLES")),

@@ -93,6 +93,8 @@ SCENE = ParamList(
     Param("emitter_tri_cdf", "__global const float*"),
     Param("emitters", "__global const float4*"),
     Param("num_emitters", "int"),
+    Param("shadow_shaft", "__global const float4*"),
+    Param("shape_planar", "__global const int*"),
 )
 CAMERA = ParamList(
     Param("cam_origin", "float4"),
