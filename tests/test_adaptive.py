@@ -568,11 +568,12 @@ def test_the_catch_up_keeps_to_the_time_budget(monkeypatch):
 
 def test_the_rounds_of_one_sequence_stop_short_of_the_last_pass():
     """The rounds over the whole film stop at the passes before the target:
-    the pilot's prediction rounded down (at least one pass), then
+    the pilot's prediction rounded to the nearest pass (at least one), then
     TARGET_REACH of the way to the passes where the estimate, falling as
     passes^-rate, meets it, rounded down, at least one pass."""
     rate = adaptive.SOBOL_RATE
-    assert [adaptive._sequence_step(0, None, p, rate) for p in (None, 0.4, 1.0, 3.7)] == [1, 1, 1, 3]
+    predictions = (None, 0.4, 1.0, 2.4, 2.6, 3.7)
+    assert [adaptive._sequence_step(0, None, p, rate) for p in predictions] == [1, 1, 1, 2, 3, 4]
     # 2 passes at 2.44x the target: it is met at 2 x 2.44^(1 / 1.5) = 3.62, 3.13 of the way.
     assert adaptive._sequence_step(2, 2.44, None, rate) == 1
     assert adaptive._sequence_step(4, 1.2, None, rate) == 1

@@ -492,12 +492,15 @@ def _sequence_passes(predicted_passes, rate):
 def _sequence_step(passes, reach, predicted_passes, rate):
     """Passes of a round of one sequence over the whole film, which stops
     short of the pass past the target (that one goes only where it is
-    needed: _one_sequence): the pilot's prediction (_sequence_passes)
-    rounded down at first, else one; then TARGET_REACH of the way to where
-    the estimate, falling as passes^-rate, meets the target, rounded down,
-    at most doubling the passes; at least one."""
+    needed: _one_sequence) but for the first: the pilot's prediction
+    (_sequence_passes) rounded to the nearest pass (a pass over the film
+    that the target may not need cost less than the round that rounding
+    down added where the prediction fell short: docs/sampling.md), else one; then
+    TARGET_REACH of the way to where the estimate, falling as passes^-rate,
+    meets the target, rounded down, at most doubling the passes; at least
+    one."""
     if passes == 0:
-        return 1 if predicted_passes is None else max(1, math.floor(predicted_passes))
+        return 1 if predicted_passes is None else max(1, math.floor(predicted_passes + 0.5))
     last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)
     return max(1, math.floor(min(2 * passes, last_before)) - passes)       # 2 passes where it is NaN
 
