@@ -195,3 +195,15 @@ def test_a_device_that_cannot_build_the_program_keeps_them_in_numpy(monkeypatch,
     monkeypatch.setattr(host_work, "program", crash)
     assert isinstance(half_sums.make(scene, blocks), half_sums.NumpyHalfSums)
     assert "in numpy instead" in capsys.readouterr().err
+
+
+def test_a_render_to_a_target_gives_the_same_image_with_the_sums_in_numpy(monkeypatch):
+    """The same seed's render to a target with its halves on the device
+    and in numpy: the same rounds and image, bit for bit."""
+    scene = clrender.load_scene(SCENES / "star" / "star.toml", {"film.width": 192, "film.height": 128,
+                                                               "renderer.traceShadows": True})
+    on_device, _, device_record = clrender.api.render_recorded(scene, seed=4, target_error=1e-3)
+    monkeypatch.setattr(half_sums, "make", lambda scene, blocks: half_sums.NumpyHalfSums(blocks))
+    in_numpy, _, numpy_record = clrender.api.render_recorded(scene, seed=4, target_error=1e-3)
+    assert device_record.rounds == numpy_record.rounds and len(device_record.rounds) > 1
+    np.testing.assert_array_equal(on_device, in_numpy)
