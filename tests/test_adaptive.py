@@ -567,8 +567,9 @@ def test_the_catch_up_keeps_to_the_time_budget(monkeypatch):
 
 
 def test_the_rounds_of_one_sequence_stop_short_of_the_last_pass():
-    """The rounds over the whole film stop at the passes before the target:
-    the pilot's prediction rounded to the nearest pass (at least one), then
+    """The rounds over the whole film after the first stop at the passes
+    before the target; the first goes to the pilot's prediction rounded to
+    the nearest pass (at least one), then
     TARGET_REACH of the way to the passes where the estimate, falling as
     passes^-rate, meets it, rounded down, at least one pass."""
     rate = adaptive.SOBOL_RATE

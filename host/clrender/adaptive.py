@@ -495,10 +495,10 @@ def _sequence_step(passes, reach, predicted_passes, rate):
     needed: _one_sequence) but for the first: the pilot's prediction
     (_sequence_passes) rounded to the nearest pass (a pass over the film
     that the target may not need cost less than the round that rounding
-    down added where the prediction fell short: docs/sampling.md), else one; then
-    TARGET_REACH of the way to where the estimate, falling as passes^-rate,
-    meets the target, rounded down, at most doubling the passes; at least
-    one."""
+    down added where the prediction fell short: docs/sampling.md), else
+    one; then TARGET_REACH of the way to where the estimate, falling as
+    passes^-rate, meets the target, rounded down, at most doubling the
+    passes; at least one."""
     if passes == 0:
         return 1 if predicted_passes is None else max(1, math.floor(predicted_passes + 0.5))
     last_before = passes + TARGET_REACH * (passes * reach ** (1.0 / rate) - passes)

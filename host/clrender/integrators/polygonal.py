@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import phong_lobe
 from ..errors import ClrenderError
+from ..runtime.device_scene import has_shaft_light
 from ..runtime.kernel_args import Param, ParamList
 from . import registry
 from .base import Integrator
@@ -104,8 +105,7 @@ class PolygonalIntegrator(Integrator):
             defines["LIGHT_SOLID_ANGLE"] = 1
         if self.shadowed:
             defines["TRACE_SHADOWS"] = 1
-            emitters = self.desc.emitters
-            if len(emitters) == 1 and emitters[0].tri_count > 0:
+            if has_shaft_light(self.desc):
                 defines["SHADOW_SHAFT"] = 1
         if self.bonus:
             defines["PHONG_LOBE"] = 1

@@ -284,15 +284,21 @@ class HostArrays:
                              if self.shadow_shaft[0, 3] >= 0 else np.zeros(max(len(desc.shapes), 1), np.int32))
 
 
+def has_shaft_light(desc):
+    """Whether the scene's emitters are one emitter of triangles, the light
+    a shadow shaft goes to (PolygonalIntegrator.defines, shaft_light)."""
+    return len(desc.emitters) == 1 and desc.emitters[0].tri_count > 0
+
+
 def shaft_light(desc, relative):
     """The kernels' Scene.shadow_shaft (bvh_packet.cl, light_shaft_clear):
     the box of the scene's one emitter of triangles (camera-relative) as
     two float4s, lo and hi, the emitter's shape in lo.w; shape -1 where the
-    scene has no such single emitter (no shaft is built there:
-    PolygonalIntegrator.defines)."""
+    scene has no such single emitter (has_shaft_light: no shaft is built
+    there)."""
     records = np.zeros((2, 4), dtype=np.float32)
     records[0, 3] = -1
-    if len(desc.emitters) == 1 and desc.emitters[0].tri_count > 0:
+    if has_shaft_light(desc):
         et = desc.emitter_tris
         v0 = relative.emitter_v0
         corners = np.concatenate([v0, v0 + et.e0, v0 + et.e0 + et.e1])
